@@ -1,0 +1,44 @@
+"""Numerical core of rotor_pendulum_ros (numpy and scipy only; no ROS imports).
+
+Murthy & Hammond, "Vibration Analysis of Rotor Blades with Pendulum Absorbers" (1981):
+transfer matrices of a rotating blade with coupled flap/lag/torsion, point relations of
+spherical and simple pendulums and concentrated masses, natural modes, fan diagrams.
+"""
+from .errors import ConfigError, RotorPendulumError, SolverError
+from .blade import Blade
+from .absorbers import Absorber, AbsorberAtStation
+from .loads import PointLoad, DistributedLoad, LoadCase
+from .model import BladeSystem
+from .modes import Mode, ModalResult, modal_analysis
+from .fan import FanResult, fan_diagram
+from .config import RotorConfig, load_config, config_from_parameters, parameters_from_yaml
+
+__all__ = ["ConfigError", "RotorPendulumError", "SolverError", "Blade", "Absorber",
+           "AbsorberAtStation", "PointLoad", "DistributedLoad", "LoadCase", "BladeSystem",
+           "Mode", "ModalResult", "modal_analysis", "FanResult", "fan_diagram", "RotorConfig",
+           "load_config", "config_from_parameters", "parameters_from_yaml", "system_for",
+           "default_config"]
+
+
+def system_for(config, rotor_speed=None, max_frequency=None):
+    """The :class:`BladeSystem` of a config at its (or the given) rotor speed."""
+    W = config.rotor_speed if rotor_speed is None else rotor_speed
+    top = config.max_frequency if max_frequency is None else max_frequency
+    return BladeSystem(config.blade, config.absorbers, W, top,
+                       extra_stations=config.loads.stations())
+
+
+def default_config():
+    """The embedded default: the paper's Table 2 blade with its spherical pendulum."""
+    from .paper import cases, DEFAULT_CASE
+    return config_from_parameters(_flat(cases()[DEFAULT_CASE]), source=f"<embedded {DEFAULT_CASE}>")
+
+
+def _flat(d, prefix=""):
+    out = {}
+    for k, v in d.items():
+        if isinstance(v, dict):
+            out.update(_flat(v, f"{prefix}{k}."))
+        else:
+            out[f"{prefix}{k}"] = v
+    return out

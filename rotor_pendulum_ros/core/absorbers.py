@@ -1,0 +1,258 @@
+"""Blade-mounted absorbers and their point (transmission) relations.
+
+Three kinds, all at a blade station ``x_A`` with hinge offsets (eta_A, zeta_A) in the
+section axes:
+
+``spherical``  a point mass M on a massless rod of length l with a spherical hinge:
+               two free angles, theta1 (in-plane, about the vertical z axis) and theta2
+               (out-of-plane, about the in-plane normal to the rod).
+``simple``     the same rod with a flap hinge: theta2 free; in-plane the rod is locked to
+               the blade section, so it turns with the lag slope v' (a mass on a rigid
+               arm in-plane).
+``mass``       a concentrated mass rigidly fixed at the hinge point (l = 0).
+
+Derivation (paper eqs. 1-15, re-derived; the printed Coriolis signs are wrong, see the
+reading notes).  Rotating frame, Omega about z.  Mass position, linear in the blade
+state z_d = (w, v, psi, nu, phi) at x_A and the pendulum angles::
+
+    x_p = r_A - y_A nu - z_A psi + l cos(Theta1) sin(Theta2)
+    y_p = y_A + v - z_A phi     - l sin(Theta1) sin(Theta2)
+    z_p = z_A + w + y_A phi     - l cos(Theta2)
+
+about the steady state Theta1 = Theta01 (eq. 7: the rod points away from the axis),
+Theta2 = 90 deg (eq. 4b).  Harmonic motion e^{i w t} gives the acceleration
+``a = G dp + a0`` with G = [[-(w^2+W^2), -2iwW, 0], [2iwW, -(w^2+W^2), 0], [0, 0, -w^2]]
+and a0 = -W^2 (x0, y0, 0).  The free angles obey "no moment about the hinge"
+(eqs. 2, 3 -> 5, 6 -> 9): n . (rho0 x da + drho x a0) = 0, n = z for theta1 and the
+hinge axis e_t = (s1, c1, 0) for theta2.  The inertial force F = -M a acts at the mass;
+its moment about the deformed shear centre (eq. 11) is R x F with R the arm from the
+shear centre to the mass (for the spherical pendulum the same as the arm to the hinge,
+since the rod carries no moment).  The jumps across the station are eqs. (13, 14)::
+
+    m_x^R = m_x^L - M_xp,  m_z^R = m_z^L - M_zp,  m_y^R = m_y^L + M_yp,
+    (-v_y)^R = (-v_y)^L + F_yp,  (-v_z)^R = (-v_z)^L + F_zp,  T^R = T^L - F_x0.
+
+Keeping the angles as unknowns (rather than dividing by a1, a2 of eq. 9) gives a
+relation that stays regular at the uncoupled pendulum frequencies; eliminating them
+gives the paper's point matrix [P] of eq. (15) (:meth:`AbsorberAtStation.point_matrix`).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+import math
+
+import numpy as np
+
+from .errors import ConfigError
+
+KINDS = ("spherical", "simple", "mass")
+#: Free angles of each kind, in the order they appear as unknowns.
+ANGLES = {"spherical": ("theta1", "theta2"), "simple": ("theta2",), "mass": ()}
+
+
+@dataclass(frozen=True)
+class Absorber:
+    """An absorber as the user specifies it (SI units).
+
+    Attributes:
+        name: identifier used in outputs (ROS joint names, JSON keys).
+        kind: ``spherical``, ``simple`` or ``mass``.
+        station: spanwise station of the hinge, from the blade root [m].
+        mass: pendulum (or concentrated) mass M [kg], >= 0.
+        length: pendulum length l [m], > 0 for pendulums (ignored for ``mass``).
+        eta: chordwise hinge offset eta_A from the elastic axis [m].
+        zeta: hinge offset zeta_A normal to the chord [m] (paper Table 2: 20.32 cm).
+    """
+
+    name: str
+    kind: str
+    station: float
+    mass: float
+    length: float = 0.0
+    eta: float = 0.0
+    zeta: float = 0.0
+
+    def __post_init__(self):
+        key = f"absorbers.{self.name}"
+        if not isinstance(self.name, str) or not self.name or "/" in self.name:
+            raise ConfigError("absorbers.names", self.name,
+                              "an absorber name must be a non-empty string without '/'")
+        if self.kind not in KINDS:
+            raise ConfigError(f"{key}.type", self.kind, f"must be one of {', '.join(KINDS)}")
+        for attr in ("station", "mass", "length", "eta", "zeta"):
+            val = getattr(self, attr)
+            if isinstance(val, bool) or not isinstance(val, (int, float, np.floating, np.integer)):
+                raise ConfigError(f"{key}.{attr}", val, "must be a number")
+            if not math.isfinite(float(val)):
+                raise ConfigError(f"{key}.{attr}", val, "must be finite")
+            object.__setattr__(self, attr, float(val))
+        if self.mass < 0.0:
+            raise ConfigError(f"{key}.mass", self.mass, "must be >= 0 kg")
+        if self.kind != "mass" and self.length <= 0.0:
+            raise ConfigError(f"{key}.length", self.length, "must be > 0 m for a pendulum")
+        if self.kind == "mass":
+            object.__setattr__(self, "length", 0.0)
+
+    @property
+    def angles(self):
+        return ANGLES[self.kind]
+
+
+class AbsorberAtStation:
+    """An :class:`Absorber` placed on a blade at rotor speed Omega.
+
+    Holds the steady state (Theta01, eq. 7), the hinge coordinates y_A, z_A
+    (Nomenclature: y_A = eta cos beta_A - zeta sin beta_A, z_A = eta sin beta_A +
+    zeta cos beta_A), the uncoupled frequencies (eq. 8) and the linear relations.
+    """
+
+    def __init__(self, absorber: Absorber, blade, rotor_speed: float):
+        a = absorber
+        if not 0.0 < a.station <= blade.span:
+            raise ConfigError(f"absorbers.{a.name}.station", a.station,
+                              f"must lie on the blade, 0 < x <= {blade.span} m")
+        self.absorber = a
+        self.name = a.name
+        self.kind = a.kind
+        self.station = a.station
+        self.mass = a.mass
+        self.length = a.length
+        self.rotor_speed = float(rotor_speed)
+        beta = float(blade.section_angle(a.station))
+        self.y = a.eta * math.cos(beta) - a.zeta * math.sin(beta)
+        self.z = a.eta * math.sin(beta) + a.zeta * math.cos(beta)
+        self.radius = float(blade.radius(a.station))
+        # eq. (7): x_A sin(T01) + y_A cos(T01) = 0, the root with the rod pointing outward
+        self.theta01 = math.atan2(-self.y, self.radius)
+        self.c1 = math.cos(self.theta01)
+        self.s1 = math.sin(self.theta01)
+        l = self.length
+        # steady position of the mass (rotating frame)
+        self.x0 = self.radius + l * self.c1
+        self.y0 = self.y - l * self.s1
+        self.z0 = self.z
+        self.n_angles = len(a.angles)
+
+    # -- steady state ---------------------------------------------------------------
+    @property
+    def steady_radial_force(self) -> float:
+        """F_x0 = M Omega^2 (x_A + l c1): the tension added inboard (eq. 19) [N]."""
+        return self.mass * self.rotor_speed ** 2 * self.x0
+
+    @property
+    def pendulum_frequencies(self):
+        """Uncoupled frequencies (omega_p1, omega_p2) of eq. (8) [rad/s].
+
+        omega_p1 = Omega sqrt((x_A c1 - y_A s1)/l), omega_p2 = Omega sqrt((x_A c1 + l -
+        y_A s1)/l).  A simple pendulum has only omega_p2 (omega_p1 is None); a mass none.
+        """
+        if self.kind == "mass":
+            return (None, None)
+        W, l = self.rotor_speed, self.length
+        base = self.radius * self.c1 - self.y * self.s1
+        p1 = W * math.sqrt(max(base, 0.0) / l)
+        p2 = W * math.sqrt(max(base + l, 0.0) / l)
+        return (p1 if self.kind == "spherical" else None, p2)
+
+    def angle_denominators(self, omega):
+        """The a_j of eq. (9) for the free angles: a1 = w^2 l - W^2(c1 x_A - s1 y_A)
+        for theta1 and a2 = W^2 l - a1 for theta2 (sign as in eq. 9)."""
+        w2 = np.asarray(omega) ** 2
+        W2, l = self.rotor_speed ** 2, self.length
+        base = self.radius * self.c1 - self.y * self.s1
+        a1 = w2 * l - W2 * base
+        a2 = W2 * l - a1
+        out = []
+        for name in self.absorber.angles:
+            out.append(a1 if name == "theta1" else a2)
+        return out
+
+    # -- linear relations -----------------------------------------------------------
+    def blocks(self, omega):
+        """Linear relations at frequencies ``omega`` (complex allowed, shape (n,)).
+
+        Returns (Bz, Bt, Ez, Et) with the jump of the force states
+        (m_x, m_z, m_y, -v_y, -v_z) equal to ``Bz @ z_d + Bt @ theta`` and the pendulum
+        equations ``Ez @ z_d + Et @ theta = 0`` (rows scaled to be dimensionless-ish:
+        divided by l * max(Omega^2, omega^2)).
+        """
+        om = np.atleast_1d(np.asarray(omega, dtype=complex))
+        n = om.size
+        W = self.rotor_speed
+        w2 = om ** 2
+        M, l = self.mass, self.length
+        yA, zA, c1, s1 = self.y, self.z, self.c1, self.s1
+        na = self.n_angles
+        ncol = 5 + na
+        # displacement of the mass (3 x ncol): columns w v psi nu phi | angles
+        dp = np.zeros((3, ncol))
+        dp[0, 2], dp[0, 3] = -zA, -yA          # x: -y_A nu - z_A psi
+        dp[1, 1], dp[1, 4] = 1.0, -zA          # y: v - z_A phi
+        dp[2, 0], dp[2, 4] = 1.0, yA           # z: w + y_A phi
+        drho = np.zeros((3, ncol))             # rod perturbation (mass minus hinge)
+        for j, name in enumerate(self.absorber.angles):
+            if name == "theta1":
+                drho[:, 5 + j] = (-l * s1, -l * c1, 0.0)
+            else:
+                drho[:, 5 + j] = (0.0, 0.0, l)
+        if self.kind == "simple":
+            # flap hinge: in-plane the rod turns with the section's lag slope nu
+            drho[0, 3] += l * s1
+            drho[1, 3] += l * c1
+        dp = dp + drho
+        # acceleration G dp per frequency
+        G = np.zeros((n, 3, 3), dtype=complex)
+        G[:, 0, 0] = G[:, 1, 1] = -(w2 + W * W)
+        G[:, 0, 1] = -2j * om * W
+        G[:, 1, 0] = 2j * om * W
+        G[:, 2, 2] = -w2
+        da = G @ dp                                            # (n, 3, ncol)
+        a0 = -W * W * np.array([self.x0, self.y0, 0.0])
+        F0 = -M * a0
+        dF = -M * da
+        # arm from the deformed shear centre to the mass
+        R0 = np.array([self.x0 - self.radius, self.y0, self.z0])
+        dR = dp.copy()
+        dR[1, 1] -= 1.0                                        # minus shear-centre motion (0, v, w)
+        dR[2, 0] -= 1.0
+        dM = np.cross(R0[None, :, None], dF, axis=1) + np.cross(dR, F0[:, None], axis=0)[None]
+        jump = np.empty((n, 5, ncol), dtype=complex)
+        jump[:, 0] = -dM[:, 0]                                 # m_x
+        jump[:, 1] = -dM[:, 2]                                 # m_z
+        jump[:, 2] = dM[:, 1]                                  # m_y
+        jump[:, 3] = dF[:, 1]                                  # -v_y
+        jump[:, 4] = dF[:, 2]                                  # -v_z
+        Bz, Bt = jump[:, :, :5], jump[:, :, 5:]
+        # pendulum equations: n . (rho0 x da + drho x a0) = 0
+        rho0 = np.array([l * c1, -l * s1, 0.0])
+        mom = np.cross(rho0[None, :, None], da, axis=1) + np.cross(drho, a0[:, None], axis=0)[None]
+        rows = []
+        for name in self.absorber.angles:
+            axis = np.array([0.0, 0.0, 1.0]) if name == "theta1" else np.array([s1, c1, 0.0])
+            rows.append(np.einsum("i,nij->nj", axis, mom))
+        if rows:
+            scale = 1.0 / (max(l, 1e-300) * np.maximum(W * W, np.abs(w2)).clip(min=1e-300))
+            E = np.stack(rows, axis=1) * scale[:, None, None]
+        else:
+            E = np.zeros((n, 0, ncol), dtype=complex)
+        return Bz, Bt, E[:, :, :5], E[:, :, 5:]
+
+    def solve_angles(self, omega, z_d):
+        """Pendulum angle amplitudes (eq. 9) for blade states z_d at x_A, shape (n, 5)."""
+        _, _, Ez, Et = self.blocks(omega)
+        return -np.linalg.solve(Et, np.einsum("nij,nj->ni", Ez, z_d)[..., None])[..., 0]
+
+    def point_matrix(self, omega):
+        """The 10x10 point transmission matrix [P] of eq. (15): z^R = P z^L.
+
+        Singular (undefined) exactly at the uncoupled pendulum frequencies.
+        """
+        Bz, Bt, Ez, Et = self.blocks(omega)
+        n = Bz.shape[0]
+        P = np.broadcast_to(np.eye(10, dtype=complex), (n, 10, 10)).copy()
+        if self.n_angles:
+            C = Bz - Bt @ np.linalg.solve(Et, Ez)
+        else:
+            C = Bz
+        P[:, 5:, :5] += C
+        return P

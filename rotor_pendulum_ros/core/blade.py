@@ -1,0 +1,196 @@
+"""Blade model: spanwise section properties and the centrifugal tension.
+
+SI units throughout.  Spanwise coordinate ``x`` is measured from the blade root
+(0 <= x <= R); the distance from the rotation axis is ``hub_offset + x`` (the paper's
+``RS``).  Properties are tabulated over stations and interpolated linearly; a station
+listed twice makes a step (the first value holds to its left, the second to its right).
+
+Section angle (paper, Nomenclature and the notes): beta(x) = collective + pretwist(x),
+with the pretwist tabulated like the other properties (the paper's blade: 0 at the root,
+-10 deg at the tip).  The radii of gyration are taken about the section mass centre, so
+the torsional inertia about the elastic axis is m (k_m1^2 + k_m2^2 + e^2).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+import math
+
+import numpy as np
+
+from .errors import ConfigError
+
+#: The spanwise property tables of a blade, in the order of :class:`Blade` fields.
+PROPERTY_NAMES = ("mass", "ei_flap", "ei_chord", "gj", "mk1_sq", "mk2_sq",
+                  "cg_offset", "pretwist")
+#: Properties that must be strictly positive everywhere.
+POSITIVE = ("mass", "ei_flap", "ei_chord", "gj")
+#: Properties that must be non-negative everywhere.
+NON_NEGATIVE = ("mk1_sq", "mk2_sq")
+
+
+def _finite(name, value):
+    if not isinstance(value, (int, float, np.floating, np.integer)) or isinstance(value, bool):
+        raise ConfigError(name, value, "must be a number")
+    if not math.isfinite(float(value)):
+        raise ConfigError(name, value, "must be finite")
+    return float(value)
+
+
+@dataclass(frozen=True, eq=False)
+class Blade:
+    """A rotating blade, clamped at the root and free at the tip.
+
+    Attributes (arrays are over ``stations``):
+        span: R, blade length from root to tip [m].
+        hub_offset: distance from the rotation axis to the root [m] (paper: RS).
+        stations: spanwise stations from the root [m], non-decreasing, first 0, last R.
+        mass: mass per unit length m [kg/m].
+        ei_flap: flapwise (out-of-plane, about the chord line) stiffness EI_1 [N m^2].
+        ei_chord: chordwise (in-plane) stiffness EI_2 [N m^2].
+        gj: torsional stiffness GJ [N m^2].
+        mk1_sq: m k_m1^2, mass moment of inertia per length about the chord line through
+            the mass centre [kg m].
+        mk2_sq: m k_m2^2, the same about the normal to the chord through the mass centre
+            [kg m].
+        cg_offset: chordwise offset e of the mass centre from the elastic axis [m]
+            (positive along the chordwise axis eta).
+        pretwist: built-in twist [rad], added to ``collective``.
+        collective: root collective pitch [rad].
+    """
+
+    span: float
+    hub_offset: float
+    stations: np.ndarray
+    mass: np.ndarray
+    ei_flap: np.ndarray
+    ei_chord: np.ndarray
+    gj: np.ndarray
+    mk1_sq: np.ndarray
+    mk2_sq: np.ndarray
+    cg_offset: np.ndarray
+    pretwist: np.ndarray
+    collective: float = 0.0
+    name: str = "blade"
+    _cum: np.ndarray = field(init=False, repr=False, compare=False)
+
+    def __post_init__(self):
+        span = _finite("blade.span", self.span)
+        if span <= 0.0:
+            raise ConfigError("blade.span", self.span, "must be > 0 m")
+        hub = _finite("blade.hub_offset", self.hub_offset)
+        if hub < 0.0:
+            raise ConfigError("blade.hub_offset", self.hub_offset, "must be >= 0 m")
+        _finite("blade.collective", self.collective)
+        st = np.asarray(self.stations, dtype=float)
+        if st.ndim != 1 or st.size < 2:
+            raise ConfigError("blade.stations", list(np.atleast_1d(st)),
+                              "needs at least two stations")
+        if not np.all(np.isfinite(st)):
+            raise ConfigError("blade.stations", st.tolist(), "must be finite")
+        if abs(st[0]) > 1e-12 or abs(st[-1] - span) > 1e-9 * span:
+            raise ConfigError("blade.stations", st.tolist(),
+                              f"must run from 0 to the span {span} m")
+        if np.any(np.diff(st) < 0.0):
+            raise ConfigError("blade.stations", st.tolist(), "must be non-decreasing")
+        for k in range(st.size - 2):
+            if st[k] == st[k + 1] == st[k + 2]:
+                raise ConfigError("blade.stations", st.tolist(),
+                                  "a station may appear at most twice (a step)")
+        if st[0] == st[1] or st[-1] == st[-2]:
+            raise ConfigError("blade.stations", st.tolist(),
+                              "the root and tip stations may not be repeated")
+        object.__setattr__(self, "span", span)
+        object.__setattr__(self, "hub_offset", hub)
+        object.__setattr__(self, "collective", float(self.collective))
+        object.__setattr__(self, "stations", st)
+        for name in PROPERTY_NAMES:
+            arr = np.asarray(getattr(self, name), dtype=float)
+            if arr.ndim == 0:
+                arr = np.full(st.size, float(arr))
+            key = f"blade.{name}"
+            if arr.shape != st.shape:
+                raise ConfigError(key, np.atleast_1d(arr).tolist(),
+                                  f"needs one value per station ({st.size})")
+            if not np.all(np.isfinite(arr)):
+                raise ConfigError(key, arr.tolist(), "must be finite")
+            if name in POSITIVE and np.any(arr <= 0.0):
+                raise ConfigError(key, arr.tolist(), "must be > 0 at every station")
+            if name in NON_NEGATIVE and np.any(arr < 0.0):
+                raise ConfigError(key, arr.tolist(), "must be >= 0 at every station")
+            arr.setflags(write=False)
+            object.__setattr__(self, name, arr)
+        st.setflags(write=False)
+        object.__setattr__(self, "_cum", self._centrifugal_cumulative())
+
+    # -- interpolation -------------------------------------------------------------
+    @property
+    def breakpoints(self) -> np.ndarray:
+        """Distinct stations: the ends of the intervals of linear variation."""
+        return np.unique(self.stations)
+
+    def interval_index(self, x, side="right"):
+        """Index k of the table interval [stations[k], stations[k+1]] holding x.
+
+        At a step, ``side='right'`` picks the outboard interval, ``'left'`` the inboard
+        one.  Zero-length intervals are never returned.
+        """
+        st = self.stations
+        x = np.asarray(x, dtype=float)
+        k = np.searchsorted(st, x, side=side) - 1
+        k = np.clip(k, 0, st.size - 2)
+        # never land on a zero-length interval (a step)
+        zero = st[k + 1] == st[k]
+        k = np.where(zero & (side == "right"), k + 1, np.where(zero, k - 1, k))
+        return np.clip(k, 0, st.size - 2)
+
+    def value(self, name, x, side="right"):
+        """Linear interpolation of property ``name`` at x (arrays allowed)."""
+        x = np.asarray(x, dtype=float)
+        k = self.interval_index(x, side)
+        st = self.stations
+        vals = getattr(self, name)
+        x0, x1 = st[k], st[k + 1]
+        t = (x - x0) / (x1 - x0)
+        return vals[k] + t * (vals[k + 1] - vals[k])
+
+    def section_angle(self, x, side="right"):
+        """beta(x) = collective + pretwist(x) [rad]."""
+        return self.collective + self.value("pretwist", x, side)
+
+    def radius(self, x):
+        """Distance from the rotation axis [m]."""
+        return self.hub_offset + np.asarray(x, dtype=float)
+
+    # -- centrifugal tension -------------------------------------------------------
+    def _centrifugal_cumulative(self):
+        """C[k] = integral from 0 to stations[k] of m(s) (RS + s) ds (exact, cubic)."""
+        st, m, rs = self.stations, self.mass, self.hub_offset
+        cum = np.zeros(st.size)
+        for k in range(st.size - 1):
+            cum[k + 1] = cum[k] + self._piece_integral(k, st[k], st[k + 1])
+        return cum
+
+    def _piece_integral(self, k, a, b):
+        """Integral of m(s)(RS+s) over [a, b] inside interval k (exact)."""
+        st, m, rs = self.stations, self.mass, self.hub_offset
+        if st[k + 1] == st[k]:
+            return 0.0
+        slope = (m[k + 1] - m[k]) / (st[k + 1] - st[k])
+        # m(s) = m_k + slope (s - s_k);  integrand = m(s) (rs + s)
+        c0 = m[k] - slope * st[k]
+        f = lambda s: c0 * (rs * s + 0.5 * s * s) + slope * (0.5 * rs * s * s + s ** 3 / 3.0)
+        return f(b) - f(a)
+
+    def centrifugal_integral(self, x):
+        """Integral from x to the tip of m(s)(RS + s) ds [kg m] (eq. 18 divided by Omega^2)."""
+        x = np.atleast_1d(np.asarray(x, dtype=float))
+        k = self.interval_index(x, "right")
+        st = self.stations
+        part = np.array([self._piece_integral(int(kk), st[kk], xx) for kk, xx in zip(k, x)])
+        inner = self._cum[k] + part
+        return self._cum[-1] - inner
+
+    @property
+    def total_mass(self) -> float:
+        st, m = self.stations, self.mass
+        return float(np.sum(0.5 * (m[1:] + m[:-1]) * np.diff(st)))

@@ -1,0 +1,102 @@
+"""Fan (Campbell) diagram: natural frequencies over rotor speed with mode tracking.
+
+Modes at successive rotor speeds are paired by the modal assurance criterion (MAC) of
+their kinetic-energy-weighted shapes on a fixed spanwise grid (w, v, phi and the
+pendulum swings), with a small penalty on the frequency jump, solved as an assignment
+problem; a mode without a partner starts or ends a track.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+import math
+
+import numpy as np
+from scipy.optimize import linear_sum_assignment
+
+from .model import BladeSystem
+from .modes import modal_analysis
+
+#: A pairing is accepted only above this MAC (otherwise the track ends).
+MIN_MAC = 0.3
+
+
+@dataclass
+class FanResult:
+    rotor_speeds: np.ndarray            # (n_speeds,) rad/s
+    frequencies: np.ndarray             # (n_tracks, n_speeds) rad/s, NaN where absent
+    labels: list                        # label of each track (at the speed it is best seen)
+    pendulum_mode: list                 # track is a pendulum mode somewhere
+    max_frequency: float
+
+    def as_dict(self):
+        def clean(v):
+            return [None if not math.isfinite(x) else float(x) for x in v]
+        return {"rotor_speeds_rad_s": [float(s) for s in self.rotor_speeds],
+                "modes": [{"label": lab, "pendulum_mode": bool(pm), "frequencies_rad_s": clean(f)}
+                          for lab, pm, f in zip(self.labels, self.pendulum_mode, self.frequencies)]}
+
+
+def _signature(system, mode, grid):
+    blade = system.blade
+    m = blade.value("mass", grid)
+    ip = blade.value("mk1_sq", grid) + blade.value("mk2_sq", grid) + m * blade.value("cg_offset", grid) ** 2
+    parts = []
+    for comp, wgt in ((0, np.sqrt(m)), (1, np.sqrt(m)), (4, np.sqrt(ip))):
+        re = np.interp(grid, mode.x, mode.shape[:, comp].real)
+        im = np.interp(grid, mode.x, mode.shape[:, comp].imag)
+        parts.append(wgt * (re + 1j * im) * math.sqrt(grid[1] - grid[0]))
+    for a in system.absorbers:
+        for name in a.absorber.angles:
+            th = mode.pendulum_angles[a.name][name]
+            parts.append(np.array([math.sqrt(a.mass) * a.length * th]))
+    return np.concatenate(parts)
+
+
+def _mac(a, b):
+    den = (np.vdot(a, a).real * np.vdot(b, b).real)
+    return abs(np.vdot(a, b)) ** 2 / den if den > 0 else 0.0
+
+
+def fan_diagram(blade, absorbers, rotor_speeds, max_frequency=450.0, progress=None) -> FanResult:
+    """Natural frequencies below ``max_frequency`` at each rotor speed, tracked."""
+    speeds = np.asarray(rotor_speeds, dtype=float)
+    grid = np.linspace(0.0, blade.span, 41)
+    tracks = []          # list of dict: {index_at_speed: (freq, label, pm)}, last signature
+    active = []          # track ids alive at the previous speed
+    prev_sig = []
+    for i, W in enumerate(speeds):
+        system = BladeSystem(blade, absorbers, W, max_frequency)
+        res = modal_analysis(system, max_frequency)
+        sigs = [_signature(system, m, grid) for m in res.modes]
+        assigned = [None] * len(res.modes)
+        if active and res.modes:
+            cost = np.zeros((len(active), len(res.modes)))
+            for r, tid in enumerate(active):
+                f_prev = tracks[tid]["f"][i - 1]
+                for c, m in enumerate(res.modes):
+                    mac = _mac(prev_sig[r], sigs[c])
+                    cost[r, c] = -(mac - 0.5 * abs(m.frequency - f_prev) / max(max_frequency, 1.0))
+            rows, cols = linear_sum_assignment(cost)
+            for r, c in zip(rows, cols):
+                if _mac(prev_sig[r], sigs[c]) >= MIN_MAC:
+                    assigned[c] = active[r]
+        new_active, new_sig = [], []
+        for c, m in enumerate(res.modes):
+            tid = assigned[c]
+            if tid is None:
+                tid = len(tracks)
+                tracks.append({"f": np.full(speeds.size, np.nan), "labels": [], "pm": False})
+            tracks[tid]["f"][i] = m.frequency
+            tracks[tid]["labels"].append(m.label)
+            tracks[tid]["pm"] = tracks[tid]["pm"] or m.pendulum_mode
+            new_active.append(tid)
+            new_sig.append(sigs[c])
+        active, prev_sig = new_active, new_sig
+        if progress is not None:
+            progress(i + 1, speeds.size)
+    freqs = np.array([t["f"] for t in tracks]) if tracks else np.zeros((0, speeds.size))
+    labels = [max(set(t["labels"]), key=t["labels"].count) for t in tracks]
+    order = np.argsort([np.nanmin(f) if np.any(np.isfinite(f)) else np.inf for f in freqs])
+    return FanResult(rotor_speeds=speeds, frequencies=freqs[order] if len(order) else freqs,
+                     labels=[labels[k] for k in order], pendulum_mode=[tracks[k]["pm"] for k in order],
+                     max_frequency=float(max_frequency))

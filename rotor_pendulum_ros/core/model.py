@@ -1,0 +1,169 @@
+"""The blade-plus-absorbers system at one rotor speed: transfer along the span.
+
+Product rule of eq. (20): the span is cut at every table station, absorber and load
+station into Magnus segments (``field.FieldSegments``); point relations act between
+them.  Instead of forming [P] (singular at the pendulum frequencies) the pendulum angles
+are carried as extra unknowns: with u = (z_f(0), theta_1, ..., theta_k) the state is
+z(x) = Z(x) u (+ a particular part for loads), and the clamped-free problem is the
+square "augmented" system
+
+    [ z_f(R) ; pendulum equations ] = Aug(omega) u (+ c) = 0.
+
+det Aug = det T_ff * a1 a2 ... up to constants, i.e. the paper's frequency determinant
+(eq. 21/22) with its poles at omega_p1, omega_p2 (Fig. 4) removed.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from .absorbers import AbsorberAtStation
+from .errors import ConfigError
+from .field import FieldSegments, local_wavenumber
+
+#: Magnus-6 step in units of the local wavenumber: chosen so that every frequency below
+#: the band top converges to < 1e-6 relative (see test_convergence).
+STEP_PER_WAVENUMBER = 0.35
+MIN_SEGMENTS_PER_PIECE = 2
+
+
+class BladeSystem:
+    """Blade, absorbers and rotor speed, ready to be swept over frequency.
+
+    Args:
+        blade: a :class:`~rotor_pendulum_ros.core.blade.Blade`.
+        absorbers: iterable of :class:`~rotor_pendulum_ros.core.absorbers.Absorber`.
+        rotor_speed: Omega [rad/s], >= 0.
+        max_frequency: top of the frequency band the segmentation must resolve [rad/s].
+        extra_stations: more cut points (load stations) [m].
+        refinement: multiplies the segment count (2 doubles it; for convergence checks).
+    """
+
+    def __init__(self, blade, absorbers=(), rotor_speed=0.0, max_frequency=500.0,
+                 extra_stations=(), refinement=1.0):
+        if isinstance(rotor_speed, bool) or not isinstance(rotor_speed, (int, float, np.floating)) \
+                or not math.isfinite(rotor_speed):
+            raise ConfigError("rotor_speed", rotor_speed, "must be a finite number")
+        if rotor_speed < 0.0:
+            raise ConfigError("rotor_speed", rotor_speed, "must be >= 0 rad/s")
+        if not (math.isfinite(max_frequency) and max_frequency > 0.0):
+            raise ConfigError("max_frequency", max_frequency, "must be > 0 rad/s")
+        self.blade = blade
+        self.rotor_speed = float(rotor_speed)
+        self.max_frequency = float(max_frequency)
+        absorbers = list(absorbers)
+        names = [a.name for a in absorbers]
+        if len(set(names)) != len(names):
+            raise ConfigError("absorbers.names", names, "absorber names must be unique")
+        self.absorbers = [AbsorberAtStation(a, blade, self.rotor_speed) for a in absorbers]
+        # unknown layout: 5 root forces, then the angles of each absorber
+        self.angle_columns = []
+        col = 5
+        for a in self.absorbers:
+            self.angle_columns.append(list(range(col, col + a.n_angles)))
+            col += a.n_angles
+        self.n_unknowns = col
+        for s in extra_stations:
+            if not (0.0 <= s <= blade.span):
+                raise ConfigError("load.station", s, f"must lie on the blade, 0 <= x <= {blade.span} m")
+        cuts = set(blade.breakpoints.tolist()) | {a.station for a in self.absorbers} \
+            | {float(s) for s in extra_stations}
+        cuts = np.array(sorted(cuts))
+        self._build_segments(cuts, refinement)
+
+    # -- construction -------------------------------------------------------------
+    def tension(self, x):
+        """Centrifugal tension T(x) [N], eq. (18) plus eq. (19) for absorbers outboard."""
+        x = np.atleast_1d(np.asarray(x, dtype=float))
+        W2 = self.rotor_speed ** 2
+        T = W2 * self.blade.centrifugal_integral(x)
+        for a in self.absorbers:
+            T = T + np.where(x < a.station, a.steady_radial_force, 0.0)
+        return T
+
+    def _build_segments(self, cuts, refinement):
+        blade = self.blade
+        edges = [cuts[0]]
+        interval = []
+        kappa_max = 1.0 / blade.span
+        for a, b in zip(cuts[:-1], cuts[1:]):
+            if b - a <= 1e-12 * blade.span:
+                continue
+            k = int(blade.interval_index(0.5 * (a + b)))
+            probe = np.linspace(a, b, 5)
+            kap = local_wavenumber(blade, probe, np.full(5, k), self.rotor_speed,
+                                   self.tension(probe), self.max_frequency)
+            kappa_max = max(kappa_max, float(kap))
+            n = max(MIN_SEGMENTS_PER_PIECE, int(math.ceil((b - a) * kap / STEP_PER_WAVENUMBER)))
+            n = int(math.ceil(n * refinement))
+            edges.extend(np.linspace(a, b, n + 1)[1:].tolist())
+            interval.extend([k] * n)
+        self.edges = np.array(edges)
+        self.segments = FieldSegments(blade, self.rotor_speed, self.edges, np.array(interval),
+                                      self.tension, kappa=kappa_max)
+        # which absorbers act at which edge
+        self._edge_index = {}
+        for j, a in enumerate(self.absorbers):
+            e = int(np.argmin(np.abs(self.edges - a.station)))
+            self._edge_index.setdefault(e, []).append(j)
+
+    def edge_of(self, station):
+        return int(np.argmin(np.abs(self.edges - station)))
+
+    # -- sweeping ------------------------------------------------------------------
+    def transfer(self, omega, loads=(), record=False):
+        """Carry the unknowns from root to tip at every frequency.
+
+        Returns (aug, rhs, states): ``aug`` (n, k, k), ``rhs`` (n, k) for the loads
+        (zeros without loads), and, if ``record``, the state matrices at every edge
+        (n, n_edges, 10, k+1) whose last column is the particular (load) part.
+        """
+        om = np.atleast_1d(np.asarray(omega, dtype=complex))
+        n = om.size
+        k = self.n_unknowns
+        ncol = k + 1
+        Z = np.zeros((n, 10, ncol), dtype=complex)
+        Z[:, 5:, :5] = np.eye(5)
+        rows = np.zeros((n, k - 5, ncol), dtype=complex)
+        load_at = {}
+        for ld in loads:
+            load_at.setdefault(self.edge_of(ld.station), []).append(ld.vector())
+        blocks = [a.blocks(om) for a in self.absorbers]
+        props = self.segments.propagators(om)
+        rec = np.empty((n, self.edges.size, 10, ncol), dtype=complex) if record else None
+
+        def point_events(e):
+            for j in self._edge_index.get(e, ()):
+                Bz, Bt, Ez, Et = blocks[j]
+                cols = self.angle_columns[j]
+                r0 = cols[0] - 5 if cols else 0
+                if cols:
+                    rows[:, r0:r0 + len(cols), :] = Ez @ Z[:, :5, :]
+                    rows[:, r0:r0 + len(cols), cols] += Et
+                Z[:, 5:, :] += Bz @ Z[:, :5, :]
+                if cols:
+                    Z[:, 5:, cols] += Bt
+            for f in load_at.get(e, ()):
+                Z[:, :, -1] += f
+
+        # a point event at the root edge acts on the root state (before any segment)
+        point_events(0)
+        if record:
+            rec[:, 0] = Z
+        for s in range(self.segments.count):
+            Z = props[:, s] @ Z
+            point_events(s + 1)
+            if record:
+                rec[:, s + 1] = Z
+        aug = np.concatenate([Z[:, 5:, :k], rows[:, :, :k]], axis=1)
+        rhs = -np.concatenate([Z[:, 5:, k], rows[:, :, k]], axis=1)
+        return aug, rhs, rec
+
+    def determinant(self, omega):
+        """Pole-free frequency function det Aug(omega) (complex)."""
+        aug, _, _ = self.transfer(omega)
+        return np.linalg.det(aug)
+
+    def uncoupled_pendulum_frequencies(self):
+        return {a.name: a.pendulum_frequencies for a in self.absorbers if a.kind != "mass"}

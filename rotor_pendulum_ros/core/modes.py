@@ -1,0 +1,171 @@
+"""Natural frequencies, mode shapes and mode labels of the clamped-free blade.
+
+Frequencies are the roots of the pole-free frequency determinant (``model``; the
+paper's eq. 21/22 times a1 a2 per spherical pendulum, a2 per simple one).  For each root
+the null vector of the augmented system gives z_f(0) and the pendulum angles (eq. 9),
+and the state is carried along the span for the mode shape.
+
+Normalisation (documented for the pendulum angles of Table 1 style outputs): each mode
+is scaled to unit generalised mass,
+``int (m |w|^2 + m |v|^2 + I_p |phi|^2) dx + sum M |dp|^2 = 1 kg m^2``, with the phase
+chosen so that the largest blade displacement is real and positive.  Ratios such as
+theta1/theta2 do not depend on this choice.
+
+Labels follow the paper's footnotes: F (predominantly flapwise bending, largest share of
+kinetic energy in w), C (chordwise bending, v), T (torsion, phi).  A mode is flagged as a
+pendulum mode (the paper's PM) when it is, for one of the free pendulum angles, the mode
+in which the rod's swing |l theta|^2 is largest against the blade's mean-square
+displacement (a measure that does not depend on the absorber mass, so it holds as M -> 0).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+import math
+
+import numpy as np
+
+from .errors import SolverError
+from .model import BladeSystem
+from .roots import find_roots
+
+#: Grid points per rad/s of band for the root scan (at least MIN_GRID).
+GRID_PER_RAD_S = 0.5
+MIN_GRID = 96
+
+
+@dataclass
+class Mode:
+    """One natural mode.
+
+    frequency: natural frequency [rad/s] (real part of the complex root);
+    frequency_imag: imaginary part of the root [rad/s] (zero without hinge offsets);
+    label: 'F', 'C' or 'T'; pendulum_mode: True for the paper's PM modes;
+    energy_shares: kinetic-energy shares {'flap', 'chord', 'torsion', 'absorbers'};
+    pendulum_angles: {absorber: {'theta1': complex, 'theta2': complex}} [rad];
+    x: stations [m]; shape: complex state (n_x, 10) along the span.
+    """
+
+    frequency: float
+    frequency_imag: float
+    label: str
+    pendulum_mode: bool
+    energy_shares: dict
+    pendulum_angles: dict
+    x: np.ndarray = field(repr=False)
+    shape: np.ndarray = field(repr=False)
+
+
+@dataclass
+class ModalResult:
+    rotor_speed: float
+    max_frequency: float
+    modes: list
+    pendulum_frequencies: dict
+
+    @property
+    def frequencies(self):
+        return np.array([m.frequency for m in self.modes])
+
+    @property
+    def labels(self):
+        return [m.label for m in self.modes]
+
+
+def _trapz(y, x):
+    return float(np.sum(0.5 * (y[1:] + y[:-1]) * np.diff(x)))
+
+
+def natural_frequencies(system: BladeSystem, max_frequency=None, min_frequency=None):
+    """Complex roots of the frequency determinant with real part in the band."""
+    top = system.max_frequency if max_frequency is None else float(max_frequency)
+    lo = min_frequency if min_frequency is not None else max(1e-3 * top, 1e-2)
+    n_grid = max(MIN_GRID, int(math.ceil(GRID_PER_RAD_S * (top - lo))))
+    fun = lambda z: system.determinant(z)
+    return find_roots(fun, lo, top, n_grid=n_grid)
+
+
+def mode_shape(system: BladeSystem, root):
+    """State along the span and the unknown vector (z_f(0), angles) at a root."""
+    aug, _, rec = system.transfer(np.array([root]), record=True)
+    _, s, vh = np.linalg.svd(aug[0])
+    u = vh[-1].conj()
+    states = rec[0][:, :, :-1] @ u
+    return states, u, s
+
+
+def _energy(system, x, states, u):
+    blade = system.blade
+    m = blade.value("mass", x)
+    ip = blade.value("mk1_sq", x) + blade.value("mk2_sq", x) + m * blade.value("cg_offset", x) ** 2
+    flap = _trapz(m * np.abs(states[:, 0]) ** 2, x)
+    chord = _trapz(m * np.abs(states[:, 1]) ** 2, x)
+    tors = _trapz(ip * np.abs(states[:, 4]) ** 2, x)
+    absorber = 0.0
+    angle_energy = {}
+    for j, a in enumerate(system.absorbers):
+        e = system.edge_of(a.station)
+        zd = states[e, :5]
+        th = u[system.angle_columns[j]]
+        # displacement of the mass: hinge motion plus rod swing (absorbers.blocks)
+        dx = -a.y * zd[3] - a.z * zd[2]
+        dy = zd[1] - a.z * zd[4]
+        dz = zd[0] + a.y * zd[4]
+        for name, t in zip(a.absorber.angles, th):
+            if name == "theta1":
+                dx, dy = dx - a.length * a.s1 * t, dy - a.length * a.c1 * t
+            else:
+                dz = dz + a.length * t
+            angle_energy[(a.name, name)] = abs(a.length * t) ** 2
+        absorber += a.mass * (abs(dx) ** 2 + abs(dy) ** 2 + abs(dz) ** 2)
+    return flap, chord, tors, absorber, angle_energy
+
+
+def modal_analysis(system: BladeSystem, max_frequency=None) -> ModalResult:
+    """Natural frequencies, shapes, labels and pendulum angles in the band."""
+    roots = natural_frequencies(system, max_frequency)
+    x = system.edges
+    modes = []
+    shares_by_angle = {}
+    for r in roots:
+        states, u, s = mode_shape(system, r)
+        if s[-1] > 1e-6 * s[0] and s[-1] > 0:
+            # not a clean root: the determinant vanished without a null vector
+            raise SolverError(f"root {r:.6g} rad/s has no null vector (s_min/s_max={s[-1]/s[0]:.2e})")
+        flap, chord, tors, absorber, angle_energy = _energy(system, x, states, u)
+        gm = flap + chord + tors + absorber
+        blade_mass = system.blade.total_mass
+        tiny = 1e-24 * blade_mass * float(np.sum(np.abs(u) ** 2))
+        scale = 1.0 / math.sqrt(gm) if gm > tiny else 1.0 / max(np.max(np.abs(u[5:])), 1e-300)
+        disp = np.concatenate([states[:, 0], states[:, 1]])
+        big = disp[np.argmax(np.abs(disp))] if disp.size else 1.0
+        phase = np.conj(big) / abs(big) if abs(big) > 0 else 1.0
+        states = states * scale * phase
+        u = u * scale * phase
+        blade_e = flap + chord + tors
+        shares = {"flap": flap / gm, "chord": chord / gm, "torsion": tors / gm,
+                  "absorbers": absorber / gm}
+        label = "FCT"[int(np.argmax([flap, chord, tors]))]
+        angles = {}
+        for j, a in enumerate(system.absorbers):
+            vals = {nm: complex(u[c]) for nm, c in zip(a.absorber.angles, system.angle_columns[j])}
+            angles[a.name] = vals
+        # mass-independent measure of how much of the mode is the rod's swing:
+        # |l theta|^2 against the blade's mean-square displacement
+        msq = (flap + chord + tors) / blade_mass
+        for key, e in angle_energy.items():
+            shares_by_angle.setdefault(key, []).append(e / (e + msq) if e + msq > 0 else 0.0)
+        modes.append(Mode(frequency=float(r.real), frequency_imag=float(r.imag), label=label,
+                          pendulum_mode=False, energy_shares=shares, pendulum_angles=angles,
+                          x=x.copy(), shape=states))
+    # the paper's PM: for each free angle, the mode that moves it most
+    for key, shares in shares_by_angle.items():
+        if shares:
+            modes[int(np.argmax(shares))].pendulum_mode = True
+    pend = {}
+    for a in system.absorbers:
+        p1, p2 = a.pendulum_frequencies
+        if a.kind != "mass":
+            pend[a.name] = {"omega_p1": p1, "omega_p2": p2}
+    top = system.max_frequency if max_frequency is None else float(max_frequency)
+    return ModalResult(rotor_speed=system.rotor_speed, max_frequency=top, modes=modes,
+                       pendulum_frequencies=pend)

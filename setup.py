@@ -1,0 +1,39 @@
+"""ament_python package rotor_pendulum_ros.
+
+The ROS 2 Python packages (rclpy, message packages) are not install_requires: a user with
+an apt-installed Jazzy builds against the system rclpy with colcon.  Without a system
+ROS, install them from PyPI with the ``ros`` extra or requirements/ros-jazzy.txt.
+"""
+from glob import glob
+
+from setuptools import find_packages, setup
+
+PACKAGE = "rotor_pendulum_ros"
+
+setup(
+    name=PACKAGE,
+    version="0.1.0",
+    packages=find_packages(exclude=["test", "test.*"]),
+    data_files=[
+        ("share/ament_index/resource_index/packages", [f"resource/{PACKAGE}"]),
+        (f"share/{PACKAGE}", ["package.xml"]),
+        (f"share/{PACKAGE}/config", sorted(glob("config/*.yaml"))),
+    ],
+    install_requires=["setuptools", "numpy", "scipy", "PyYAML", "matplotlib"],
+    extras_require={
+        "ros": ["ros-jazzy-rclpy[fastrtps]", "ros-jazzy-common-interfaces", "mcap",
+                "mcap-ros2-support"],
+        "test": ["pytest", "rosbags", "hypothesis"],
+    },
+    zip_safe=True,
+    maintainer="rotor_pendulum_ros maintainers",
+    maintainer_email="maintainers@rotor-pendulum.example.org",
+    description="Rotor blades with pendulum absorbers: transfer-matrix vibration analysis and a ROS 2 estimator node",
+    license="Apache-2.0",
+    tests_require=["pytest"],
+    entry_points={
+        "console_scripts": [
+            "rotor-pendulum = rotor_pendulum_ros.cli:main",
+        ],
+    },
+)

@@ -1,0 +1,26 @@
+"""Shared fixtures: the paper's cases, built once per session."""
+import os
+
+import pytest
+
+from rotor_pendulum_ros.core import config_from_parameters, _flat, system_for
+from rotor_pendulum_ros.core import paper
+from rotor_pendulum_ros.core.modes import modal_analysis
+
+HERE = os.path.dirname(os.path.abspath(__file__))
+ROOT = os.path.dirname(HERE)
+CONFIG_DIR = os.path.join(ROOT, "config")
+
+
+def paper_config(name):
+    return config_from_parameters(_flat(paper.cases()[name]), source=name)
+
+
+@pytest.fixture(scope="session")
+def table1_modes():
+    """Modal results of the four Table 1 columns."""
+    out = {}
+    for name in paper.TABLE1:
+        cfg = paper_config(name)
+        out[name] = modal_analysis(system_for(cfg), 450.0)
+    return out

@@ -1,0 +1,137 @@
+"""The command-line contract (`rotor-pendulum modes|fan`) and bad-input behaviour.
+
+Run through a subprocess, as other tools use it.
+"""
+import json
+import os
+import subprocess
+import sys
+
+import pytest
+import yaml
+
+from rotor_pendulum_ros.core import paper
+
+from conftest import CONFIG_DIR, ROOT
+
+
+def run(*args, check_rc=None):
+    p = subprocess.run([sys.executable, "-m", "rotor_pendulum_ros", *args], cwd=ROOT,
+                       capture_output=True, text=True, timeout=300)
+    if check_rc is not None:
+        assert p.returncode == check_rc, p.stderr
+    return p
+
+
+def test_modes_json_contract():
+    p = run("modes", os.path.join(CONFIG_DIR, "paper_table1_spherical.yaml"), "--json", check_rc=0)
+    out = json.loads(p.stdout)
+    assert set(out) >= {"rotor_speed_rad_s", "modes", "pendulum_frequencies_rad_s"}
+    assert out["rotor_speed_rad_s"] == pytest.approx(paper.OMEGA_360RPM)
+    freqs = [m["frequency_rad_s"] for m in out["modes"]]
+    assert freqs == sorted(freqs)
+    expected, labels, pm = paper.TABLE1["paper_table1_spherical"]
+    assert freqs == pytest.approx(expected, rel=1e-2)
+    assert "".join(m["label"] for m in out["modes"]) == labels
+    assert [i for i, m in enumerate(out["modes"]) if m["pendulum_mode"]] == pm
+    for m in out["modes"]:
+        ang = m["pendulum_angles_deg"]["pendulum"]
+        assert isinstance(ang["theta1"], float) and isinstance(ang["theta2"], float)
+    pf = out["pendulum_frequencies_rad_s"]["pendulum"]
+    assert pf["omega_p1"] == pytest.approx(124.08, abs=0.006)
+    assert pf["omega_p2"] == pytest.approx(129.68, abs=0.006)
+
+
+def test_modes_options_and_table():
+    p = run("modes", "paper_table1_blade", "--rotor-speed", "0", "--max-frequency", "100",
+            "--json", check_rc=0)
+    out = json.loads(p.stdout)
+    assert out["rotor_speed_rad_s"] == 0.0
+    assert all(m["frequency_rad_s"] <= 100.0 for m in out["modes"])
+    assert out["pendulum_frequencies_rad_s"] == {}
+    p = run("modes", check_rc=0)          # embedded default: Table 2 spherical case
+    assert "paper_table2_spherical" in p.stdout and "PM" in p.stdout
+
+
+def test_fan_json_and_plot(tmp_path):
+    png = tmp_path / "fan.png"
+    p = run("fan", "paper_table1_blade", "--speeds", "0:40:5", "--max-frequency", "150",
+            "--plot", str(png), "--json", check_rc=0)
+    out = json.loads(p.stdout)
+    assert out["rotor_speeds_rad_s"] == pytest.approx([0, 10, 20, 30, 40])
+    assert png.stat().st_size > 10_000 and png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    flap1 = out["modes"][0]
+    assert flap1["label"] == "F"
+    f = flap1["frequencies_rad_s"]
+    assert all(b > a for a, b in zip(f, f[1:]))     # centrifugal stiffening
+    for m in out["modes"]:
+        assert len(m["frequencies_rad_s"]) == 5
+
+
+def write_cfg(tmp_path, mutate):
+    params = yaml.safe_load(open(os.path.join(CONFIG_DIR, "paper_table1_spherical.yaml")))
+    body = params["/**"]["ros__parameters"]
+    mutate(body)
+    path = tmp_path / "bad.yaml"
+    path.write_text(yaml.safe_dump(params))
+    return str(path)
+
+
+BAD = {
+    "missing": (lambda b: b["blade"].pop("gj"), "blade.gj"),
+    "wrong_type": (lambda b: b["blade"].__setitem__("span", "long"), "blade.span"),
+    "zero_stiffness": (lambda b: b["blade"].__setitem__("ei_flap", [0.0, 0.0]), "blade.ei_flap"),
+    "negative_mass": (lambda b: b["blade"].__setitem__("mass", [-1.0, 10.0]), "blade.mass"),
+    "outside": (lambda b: b["absorbers"]["pendulum"].__setitem__("station", 7.5),
+                "absorbers.pendulum.station"),
+    "length": (lambda b: b["absorbers"]["pendulum"].__setitem__("length", 0.0),
+               "absorbers.pendulum.length"),
+    "negative_speed": (lambda b: b.__setitem__("rotor_speed", -3.0), "rotor_speed"),
+    "nan": (lambda b: b["blade"].__setitem__("gj", [float("nan"), 1.0]), "blade.gj"),
+    "kind": (lambda b: b["absorbers"]["pendulum"].__setitem__("type", "bifilar"),
+             "absorbers.pendulum.type"),
+    "unknown": (lambda b: b["blade"].__setitem__("ei_flp", [1.0, 1.0]), "blade.ei_flp"),
+}
+
+
+@pytest.mark.parametrize("case", sorted(BAD))
+def test_bad_config_one_line_exit_2(tmp_path, case):
+    mutate, key = BAD[case]
+    p = run("modes", write_cfg(tmp_path, mutate), "--json")
+    assert p.returncode == 2
+    lines = p.stderr.strip().splitlines()
+    assert len(lines) == 1, p.stderr
+    assert key in lines[0] and "Traceback" not in p.stderr
+    assert p.stdout == ""
+
+
+def test_bad_command_line_exit_2(tmp_path):
+    for args in (["modes", "paper_table1_blade", "--rotor-speed", "-1"],
+                 ["modes", "paper_table1_blade", "--max-frequency", "nan"],
+                 ["fan", "paper_table1_blade", "--speeds", "10:5:3"],
+                 ["fan", "paper_table1_blade", "--speeds", "a:b"],
+                 ["modes", str(tmp_path / "missing.yaml")]):
+        p = run(*args)
+        assert p.returncode == 2, args
+        assert len(p.stderr.strip().splitlines()) == 1 and "Traceback" not in p.stderr
+
+
+def test_core_raises_typed_error_with_the_same_message():
+    from rotor_pendulum_ros.core import Absorber, ConfigError
+    with pytest.raises(ConfigError, match=r"absorbers\.p\.length: 0\.0 is invalid: must be > 0"):
+        Absorber("p", "spherical", 1.0, 1.0, 0.0)
+
+
+def test_shipped_configs_match_generator():
+    """config/*.yaml are generated from core.paper (the single source of the data)."""
+    import numpy as np
+    from rotor_pendulum_ros.core import config_from_parameters, load_config, _flat
+    from rotor_pendulum_ros.core.blade import PROPERTY_NAMES
+    for name, params in paper.cases().items():
+        a = load_config(os.path.join(CONFIG_DIR, f"{name}.yaml"))
+        b = config_from_parameters(_flat(params))
+        for prop in PROPERTY_NAMES + ("stations",):
+            np.testing.assert_array_equal(getattr(a.blade, prop), getattr(b.blade, prop))
+        assert (a.blade.span, a.blade.collective) == (b.blade.span, b.blade.collective)
+        assert a.absorbers == b.absorbers and a.rotor_speed == b.rotor_speed
+        assert a.loads == b.loads

@@ -1,0 +1,116 @@
+"""Closed forms and published benchmarks for the blade field and the absorbers."""
+import math
+
+import numpy as np
+import pytest
+
+from rotor_pendulum_ros.core import Absorber, Blade, BladeSystem, modal_analysis
+
+# cantilever roots beta_n L of cos(bL) cosh(bL) = -1
+BL = [1.875104068711961, 4.694091132974175, 7.854757438237613, 10.99554073487547]
+
+
+def uniform_blade(L=5.0, m=10.0, ei1=1e5, ei2=3e6, gj=5e4, mk1=0.05, mk2=0.15, e=0.0,
+                  twist=0.0, collective=0.0):
+    return Blade(span=L, hub_offset=0.0, stations=[0.0, L], mass=m, ei_flap=ei1, ei_chord=ei2,
+                 gj=gj, mk1_sq=mk1, mk2_sq=mk2, cg_offset=e, pretwist=[0.0, twist],
+                 collective=collective)
+
+
+def freqs(blade, absorbers=(), W=0.0, top=450.0):
+    res = modal_analysis(BladeSystem(blade, absorbers, W, top), top)
+    return res
+
+
+def test_non_rotating_cantilever_flap_chord_torsion():
+    """Euler-Bernoulli cantilever (bL)^2 sqrt(EI/m L^4) and uniform shaft (2n-1) pi/2L
+    sqrt(GJ/I); the field is exact up to the Magnus error, so 1e-6 relative."""
+    L, m, ei1, ei2, gj, ip = 5.0, 10.0, 1e5, 3e6, 5e4, 0.2
+    b = uniform_blade(L, m, ei1, ei2, gj, 0.05, 0.15)
+    res = freqs(b)
+    flap = [x * x * math.sqrt(ei1 / (m * L ** 4)) for x in BL]
+    chord = [x * x * math.sqrt(ei2 / (m * L ** 4)) for x in BL]
+    tors = [(2 * n - 1) * math.pi / (2 * L) * math.sqrt(gj / ip) for n in (1, 2, 3)]
+    expected = sorted([(f, "F") for f in flap] + [(f, "C") for f in chord] + [(f, "T") for f in tors])
+    expected = [e for e in expected if e[0] < 450.0]
+    assert len(res.modes) == len(expected)
+    for mode, (f, lab) in zip(res.modes, expected):
+        assert mode.frequency == pytest.approx(f, rel=1e-6)
+        assert mode.label == lab
+
+
+def test_rotating_uniform_beam_benchmark():
+    """Hodges & Rutkowski (AIAA J. 19, 1981), rotating uniform cantilever, dimensionless
+    speed Omega sqrt(m L^4/EI) = 12: flap frequencies 13.1702, 37.6031, 79.6145 in units of
+    sqrt(EI/m L^4) (published to 6 digits, so 1e-5)."""
+    L, m, ei = 5.0, 10.0, 1e5
+    unit = math.sqrt(ei / (m * L ** 4))
+    W = 12.0 * unit
+    b = uniform_blade(L, m, ei, 1e9, 1e9, 0.0, 0.0)
+    res = freqs(b, W=W, top=85.0 * unit)
+    flap = [mo.frequency / unit for mo in res.modes if mo.label == "F"]
+    np.testing.assert_allclose(flap, [13.1702, 37.6031, 79.6145], rtol=1e-5)
+
+
+def test_lag_equals_flap_minus_omega_squared():
+    """Uniform untwisted blade without offsets: the lag equation is the flap equation
+    with omega^2 + Omega^2 in place of omega^2, so w_lag^2 = w_flap(EI_chord)^2 - Omega^2."""
+    W = 30.0
+    a = freqs(uniform_blade(ei1=1e5, ei2=4e5), W=W)
+    b = freqs(uniform_blade(ei1=4e5, ei2=1e9), W=W, top=500.0)
+    lag = [mo.frequency for mo in a.modes if mo.label == "C"]
+    flap = [mo.frequency for mo in b.modes if mo.label == "F"]
+    assert len(lag) >= 2
+    for k, f in enumerate(lag):
+        assert f == pytest.approx(math.sqrt(flap[k] ** 2 - W ** 2), rel=1e-6)
+
+
+def test_rotating_torsion_propeller_moment():
+    """Uniform untwisted shaft: GJ phi'' + (omega^2 I - Omega^2 (mk2 - mk1)) phi = 0, so
+    w^2 = w0^2 + Omega^2 (mk2 - mk1)/I (A65 with cos 2 beta = 1)."""
+    L, gj, mk1, mk2, W = 5.0, 5e4, 0.05, 0.15, 40.0
+    b = uniform_blade(L, 10.0, 1e9, 1e10, gj, mk1, mk2)
+    res = freqs(b, W=W, top=500.0)
+    tors = [mo.frequency for mo in res.modes if mo.label == "T"]
+    ip = mk1 + mk2
+    for n, f in zip((1, 2, 3), tors):
+        w0 = (2 * n - 1) * math.pi / (2 * L) * math.sqrt(gj / ip)
+        assert f == pytest.approx(math.sqrt(w0 ** 2 + W ** 2 * (mk2 - mk1) / ip), rel=1e-6)
+
+
+def test_pendulum_frequencies_eq8_with_offsets():
+    """eq. (8) with the hinge offset: omega_p1 = Omega sqrt(r/l), omega_p2 =
+    Omega sqrt((r + l)/l), r = |(x_A, y_A)| since the rod points away from the axis
+    (eq. 7); and the angle equations are singular exactly there."""
+    b = uniform_blade(collective=math.radians(12.0), twist=math.radians(-10.0))
+    W = 37.7
+    ab = Absorber("p", "spherical", 1.4, 6.8, 0.127, eta=0.05, zeta=0.2)
+    sysm = BladeSystem(b, [ab], W, 300.0)
+    a = sysm.absorbers[0]
+    beta = math.radians(12.0) - math.radians(10.0) * 1.4 / 5.0
+    yA = 0.05 * math.cos(beta) - 0.2 * math.sin(beta)
+    r = math.hypot(1.4, yA)
+    assert a.y == pytest.approx(yA, rel=1e-12)
+    assert math.tan(a.theta01) == pytest.approx(-yA / 1.4, rel=1e-12)
+    p1, p2 = a.pendulum_frequencies
+    assert p1 == pytest.approx(W * math.sqrt(r / 0.127), rel=1e-12)
+    assert p2 == pytest.approx(W * math.sqrt((r + 0.127) / 0.127), rel=1e-12)
+    _, _, _, Et = a.blocks(np.array([p1, p2]))
+    assert abs(np.linalg.det(Et[0])) < 1e-9 and abs(np.linalg.det(Et[1])) < 1e-9
+
+
+@pytest.mark.parametrize("kind", ["spherical", "simple", "mass"])
+def test_vanishing_absorber_mass(kind):
+    """M = 0: the blade's frequencies are unchanged and the only new roots are the
+    uncoupled pendulum frequencies (a decoupled pendulum); 1e-7 relative."""
+    b = uniform_blade(ei1=1e5, ei2=5e5, e=-0.02, collective=0.1, twist=-0.17)
+    W = 30.0
+    bare = freqs(b, W=W, top=300.0)
+    ab = Absorber("p", kind, 1.6, 0.0, 0.15 if kind != "mass" else 0.0)
+    res = freqs(b, [ab], W=W, top=300.0)
+    p1, p2 = BladeSystem(b, [ab], W, 300.0).absorbers[0].pendulum_frequencies
+    extra = [p for p in (p1, p2) if p is not None]
+    expected = sorted(list(bare.frequencies) + extra)
+    np.testing.assert_allclose(res.frequencies, expected, rtol=1e-7)
+    pm = [m.frequency for m in res.modes if m.pendulum_mode]
+    np.testing.assert_allclose(pm, sorted(extra), rtol=1e-7)

@@ -1,0 +1,39 @@
+"""Package skeleton: colcon sees an ament_python package; the core is ROS-free."""
+import os
+import shutil
+import subprocess
+import sys
+import xml.etree.ElementTree as ET
+
+import pytest
+
+from conftest import ROOT
+
+
+def test_package_xml_format3_with_exec_depends():
+    root = ET.parse(os.path.join(ROOT, "package.xml")).getroot()
+    assert root.tag == "package" and root.get("format") == "3"
+    assert root.findtext("name") == "rotor_pendulum_ros"
+    deps = {e.text for e in root.findall("exec_depend")}
+    assert {"rclpy", "sensor_msgs", "geometry_msgs", "diagnostic_msgs"} <= deps
+    assert root.find("export/build_type").text == "ament_python"
+
+
+def test_colcon_lists_ros_ament_python():
+    colcon = shutil.which("colcon", path=os.path.dirname(sys.executable)) or shutil.which("colcon")
+    if colcon is None:
+        pytest.skip("colcon not installed")
+    p = subprocess.run([colcon, "list", "--base-paths", ROOT], capture_output=True, text=True,
+                       timeout=120, cwd=ROOT)
+    assert p.returncode == 0, p.stderr
+    line = [ln for ln in p.stdout.splitlines() if ln.startswith("rotor_pendulum_ros")]
+    assert line and "(ros.ament_python)" in line[0], p.stdout
+
+
+def test_core_imports_no_ros():
+    code = ("import sys, rotor_pendulum_ros.core, rotor_pendulum_ros.cli; "
+            "bad = [m for m in sys.modules if m.split('.')[0] in "
+            "('rclpy', 'rosidl_runtime_py', 'sensor_msgs', 'geometry_msgs')]; "
+            "print(bad); sys.exit(1 if bad else 0)")
+    p = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=ROOT)
+    assert p.returncode == 0, p.stdout + p.stderr

@@ -1,0 +1,26 @@
+#!/usr/bin/env bash
+# Create .venv (Python 3.11) with the numerical dependencies, the ROS 2 Jazzy wheels
+# and this package in editable mode.  Idempotent: a second run only checks.
+set -euo pipefail
+here="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
+venv="${RPR_VENV:-$here/.venv}"
+py="${PYTHON:-python3}"
+stamp="$venv/.rpr-bootstrap"
+want="$(cat "$here/requirements/base.txt" "$here/requirements/ros-jazzy.txt" "$here/setup.py" | sha1sum | cut -c1-16)"
+if [ -f "$stamp" ] && [ "$(cat "$stamp")" = "$want" ]; then
+  exit 0
+fi
+if [ ! -x "$venv/bin/python" ]; then
+  "$py" -m venv "$venv"
+fi
+log="$(mktemp)"
+pipq() {
+  if ! "$venv/bin/python" -m pip install -q --disable-pip-version-check "$@" >"$log" 2>&1; then
+    grep -v "^WARNING: Location" "$log" >&2; rm -f "$log"; exit 1
+  fi
+}
+pipq -r "$here/requirements/base.txt" -r "$here/requirements/ros-jazzy.txt" hypothesis
+pipq --no-deps -e "$here"
+rm -f "$log"
+"$venv/bin/python" -c "import numpy, scipy, yaml, rotor_pendulum_ros" 
+echo "$want" > "$stamp"
