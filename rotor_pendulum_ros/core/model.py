@@ -165,5 +165,23 @@ class BladeSystem:
         aug, _, _ = self.transfer(omega)
         return np.linalg.det(aug)
 
+    def paper_determinant(self, omega):
+        """The paper's frequency determinant det T_ff(R) with [T] = T2 [P] T1 (eqs. 20-22).
+
+        Has poles at the uncoupled pendulum frequencies (Fig. 4); for plots and checks
+        only -- roots are searched on :meth:`determinant`.
+        """
+        om = np.atleast_1d(np.asarray(omega, dtype=complex))
+        props = self.segments.propagators(om)
+        T = np.broadcast_to(np.eye(10, dtype=complex), (om.size, 10, 10)).copy()
+        pms = {j: a.point_matrix(om) for j, a in enumerate(self.absorbers)}
+        for j in self._edge_index.get(0, ()):
+            T = pms[j] @ T
+        for s in range(self.segments.count):
+            T = props[:, s] @ T
+            for j in self._edge_index.get(s + 1, ()):
+                T = pms[j] @ T
+        return np.linalg.det(T[:, 5:, 5:])
+
     def uncoupled_pendulum_frequencies(self):
         return {a.name: a.pendulum_frequencies for a in self.absorbers if a.kind != "mass"}

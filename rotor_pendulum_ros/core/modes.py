@@ -13,8 +13,9 @@ theta1/theta2 do not depend on this choice.
 
 Labels follow the paper's footnotes: F (predominantly flapwise bending, largest share of
 kinetic energy in w), C (chordwise bending, v), T (torsion, phi).  A mode is flagged as a
-pendulum mode (the paper's PM) when it is, for one of the free pendulum angles, the mode
-in which the rod's swing |l theta|^2 is largest against the blade's mean-square
+pendulum mode (the paper's PM) when it is assigned to one of the free pendulum angles
+whose uncoupled frequency lies in the band (one mode per angle, each mode at most once,
+maximising the total score), the score being how much the rod's swing |l theta|^2 weighs against the blade's mean-square
 displacement (a measure that does not depend on the absorber mass, so it holds as M -> 0).
 """
 from __future__ import annotations
@@ -23,6 +24,7 @@ from dataclasses import dataclass, field
 import math
 
 import numpy as np
+from scipy.optimize import linear_sum_assignment
 
 from .errors import SolverError
 from .model import BladeSystem
@@ -157,10 +159,21 @@ def modal_analysis(system: BladeSystem, max_frequency=None) -> ModalResult:
         modes.append(Mode(frequency=float(r.real), frequency_imag=float(r.imag), label=label,
                           pendulum_mode=False, energy_shares=shares, pendulum_angles=angles,
                           x=x.copy(), shape=states))
-    # the paper's PM: for each free angle, the mode that moves it most
-    for key, shares in shares_by_angle.items():
-        if shares:
-            modes[int(np.argmax(shares))].pendulum_mode = True
+    # the paper's PM: one mode per free angle whose uncoupled frequency lies in the band,
+    # assigned (each mode at most once) to maximise the rod-swing measure
+    top_band = system.max_frequency if max_frequency is None else float(max_frequency)
+    keys = []
+    for a in system.absorbers:
+        p1, p2 = a.pendulum_frequencies
+        for name in a.absorber.angles:
+            wp = p1 if name == "theta1" else p2
+            if wp is not None and wp <= top_band and (a.name, name) in shares_by_angle:
+                keys.append((a.name, name))
+    if keys and modes:
+        score = np.array([shares_by_angle[k] for k in keys])
+        rows, cols = linear_sum_assignment(-score)
+        for c in cols:
+            modes[int(c)].pendulum_mode = True
     pend = {}
     for a in system.absorbers:
         p1, p2 = a.pendulum_frequencies
