@@ -21,18 +21,25 @@ def test_doubling_segments_changes_no_frequency_by_1e6(name):
     np.testing.assert_allclose(base.real, fine.real, rtol=1e-6)
 
 
-def test_transfer_matrix_matches_dop853():
+def test_transfer_matrix_matches_dop853_with_sixth_order():
     """T(R) of the twisted blade at 300 rad/s against an independent integration of
-    T' = A T with scipy's DOP853 at rtol 1e-12 (different method, same A(x))."""
+    T' = A T with scipy's DOP853 at rtol 1e-12 (different method, same A(x)).  The
+    default segmentation is tuned for frequencies (1e-6); its transfer matrix is good to
+    1e-5 here, and halving the step divides the error by 2^6 = 64 (sixth order: accept
+    30..130)."""
     cfg = paper_config("paper_table2_blade")
-    sysm = system_for(cfg, max_frequency=450.0)
     w = 300.0
-    seg = sysm.segments
-    props = seg.propagators(np.array([w]))[0]
-    T = np.eye(10)
-    for P in props:
-        T = P.real @ T
     blade = cfg.blade
+
+    def magnus_T(refinement):
+        sysm = BladeSystem(cfg.blade, [], cfg.rotor_speed, 450.0, refinement=refinement)
+        T = np.eye(10)
+        for P in sysm.segments.propagators(np.array([w]))[0]:
+            T = P @ T
+        return T, sysm
+
+    T1, sysm = magnus_T(1.0)
+    T2, _ = magnus_T(2.0)
 
     def rhs(x, y):
         A0, A2 = section_matrices(blade, np.array([x]), blade.interval_index(np.array([x])),
@@ -44,5 +51,8 @@ def test_transfer_matrix_matches_dop853():
                     rtol=1e-12, atol=1e-14)
     ref = sol.y[:, -1].reshape(10, 10)
     # compare column by column relative to each column's size (columns mix units)
-    err = np.linalg.norm(T - ref, axis=0) / np.linalg.norm(ref, axis=0)
-    assert np.max(err) < 1e-7
+    e1 = np.max(np.linalg.norm(T1 - ref, axis=0) / np.linalg.norm(ref, axis=0))
+    e2 = np.max(np.linalg.norm(T2 - ref, axis=0) / np.linalg.norm(ref, axis=0))
+    assert e1 < 1e-5
+    assert e2 < 2e-7
+    assert 30.0 < e1 / e2 < 130.0

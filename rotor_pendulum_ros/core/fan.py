@@ -24,8 +24,8 @@ MIN_MAC = 0.3
 class FanResult:
     rotor_speeds: np.ndarray            # (n_speeds,) rad/s
     frequencies: np.ndarray             # (n_tracks, n_speeds) rad/s, NaN where absent
-    labels: list                        # label of each track (at the speed it is best seen)
-    pendulum_mode: list                 # track is a pendulum mode somewhere
+    labels: list                        # most frequent label along each track
+    pendulum_mode: list                 # track is a pendulum mode at half its speeds or more
     max_frequency: float
 
     def as_dict(self):
@@ -85,10 +85,10 @@ def fan_diagram(blade, absorbers, rotor_speeds, max_frequency=450.0, progress=No
             tid = assigned[c]
             if tid is None:
                 tid = len(tracks)
-                tracks.append({"f": np.full(speeds.size, np.nan), "labels": [], "pm": False})
+                tracks.append({"f": np.full(speeds.size, np.nan), "labels": [], "pm": []})
             tracks[tid]["f"][i] = m.frequency
             tracks[tid]["labels"].append(m.label)
-            tracks[tid]["pm"] = tracks[tid]["pm"] or m.pendulum_mode
+            tracks[tid]["pm"].append(m.pendulum_mode)
             new_active.append(tid)
             new_sig.append(sigs[c])
         active, prev_sig = new_active, new_sig
@@ -98,5 +98,6 @@ def fan_diagram(blade, absorbers, rotor_speeds, max_frequency=450.0, progress=No
     labels = [max(set(t["labels"]), key=t["labels"].count) for t in tracks]
     order = np.argsort([np.nanmin(f) if np.any(np.isfinite(f)) else np.inf for f in freqs])
     return FanResult(rotor_speeds=speeds, frequencies=freqs[order] if len(order) else freqs,
-                     labels=[labels[k] for k in order], pendulum_mode=[tracks[k]["pm"] for k in order],
+                     labels=[labels[k] for k in order],
+                     pendulum_mode=[2 * sum(tracks[k]["pm"]) >= len(tracks[k]["pm"]) for k in order],
                      max_frequency=float(max_frequency))

@@ -137,38 +137,79 @@ class FieldSegments:
         self.A0 = A0.reshape(h.size, 3, 10, 10)
         self.A2 = A2.reshape(h.size, 3, 10, 10)
         self.nodes = xs
+        # Omega^[6] is a polynomial of degree 5 in omega^2; keep its balanced coefficients
+        d = self.scale
+        self.coefficients = np.array([P * (1.0 / d)[:, None] * d[None, :]
+                                      for P in self._exponent_polynomial()])
 
     @property
     def count(self):
         return self.h.size
 
-    def exponents(self, omega):
+    def _exponent_polynomial(self):
+        """Coefficients P_k (k = 0..5) with Omega^[6](omega) = sum_k omega^(2k) P_k.
+
+        Blanes, Casas, Oteo & Ros (2009), eq. (4.28): with the Gauss values A1, A2, A3,
+        a1 = h A2, a2 = sqrt(15) h (A3 - A1)/3, a3 = 10 h (A3 - 2 A2 + A1)/3,
+        c1 = [a1, a2], c2 = -[a1, 2 a3 + c1]/60,
+        Omega = a1 + a3/12 + [-20 a1 - a3 + c1, a2 + c2]/240.
+        Each a_i is linear in omega^2 (A = A0 + omega^2 A2), so the commutators are
+        polynomials; they are formed once here instead of once per frequency.
+        """
+        h = self.h[:, None, None]
+
+        def gauss(c):     # polynomial [const, omega^2] of sum_i c_i A(node_i)
+            return [h * np.einsum("i,sijk->sjk", c, self.A0), h * np.einsum("i,sijk->sjk", c, self.A2)]
+
+        r15 = np.sqrt(15.0) / 3.0
+        a1 = gauss(np.array([0.0, 1.0, 0.0]))
+        a2 = gauss(np.array([-r15, 0.0, r15]))
+        a3 = gauss(np.array([10.0 / 3.0, -20.0 / 3.0, 10.0 / 3.0]))
+
+        def add(*terms):
+            n = max(len(p) for _, p in terms)
+            out = [np.zeros_like(a1[0]) for _ in range(n)]
+            for c, p in terms:
+                for k, pk in enumerate(p):
+                    out[k] = out[k] + c * pk
+            return out
+
+        def comm(p, q):
+            out = [np.zeros_like(a1[0]) for _ in range(len(p) + len(q) - 1)]
+            for i, pi in enumerate(p):
+                for j, qj in enumerate(q):
+                    out[i + j] = out[i + j] + pi @ qj - qj @ pi
+            return out
+
+        c1 = comm(a1, a2)
+        c2 = [-x / 60.0 for x in comm(a1, add((2.0, a3), (1.0, c1)))]
+        u = add((-20.0, a1), (-1.0, a3), (1.0, c1))
+        v = add((1.0, a2), (1.0, c2))
+        return add((1.0, a1), (1.0 / 12.0, a3), (1.0 / 240.0, comm(u, v)))
+
+    def exponents(self, omega, balanced=False):
         """The Magnus exponents Omega^[6] of every segment, shape (n_omega, nseg, 10, 10)."""
         om = np.atleast_1d(np.asarray(omega))
-        w2 = (om ** 2)[:, None, None, None, None]
-        A = self.A0[None] + w2 * self.A2[None]                 # (nw, nseg, 3, 10, 10)
-        h = self.h[None, :, None, None]
-        A1, Am, A3 = A[:, :, 0], A[:, :, 1], A[:, :, 2]
-        a1 = h * Am
-        a2 = (np.sqrt(15.0) / 3.0) * h * (A3 - A1)
-        a3 = (10.0 / 3.0) * h * (A3 - 2.0 * Am + A1)
-        c1 = a1 @ a2 - a2 @ a1
-        t = 2.0 * a3 + c1
-        c2 = -(a1 @ t - t @ a1) / 60.0
-        u = -20.0 * a1 - a3 + c1
-        v = a2 + c2
-        return a1 + a3 / 12.0 + (u @ v - v @ u) / 240.0
+        w2 = om * om
+        powers = np.stack([w2 ** k for k in range(self.coefficients.shape[0])], axis=1)
+        X = np.tensordot(powers, self.coefficients, axes=(1, 0))
+        if balanced:
+            return X
+        d = self.scale
+        return X * d[:, None] * (1.0 / d)[None, :]
 
     def propagators(self, omega):
         """exp(Omega^[6]) of every segment: shape (n_omega, nseg, 10, 10).
 
         The exponents are balanced by the fixed diagonal similarity ``self.scale``
         (lengths in units of 1/kappa, loads in EI kappa) before the exponential.
+        Real frequencies give real propagators.
         """
-        X = self.exponents(omega)
+        om = np.atleast_1d(np.asarray(omega))
+        if np.iscomplexobj(om) and not np.any(om.imag):
+            om = om.real
+        E = expm_batched(self.exponents(om, balanced=True))
         d = self.scale
-        Xs = X * (1.0 / d)[:, None] * d[None, :]
-        E = expm_batched(Xs)
         return E * d[:, None] * (1.0 / d)[None, :]
 
     @property
@@ -184,35 +225,55 @@ class FieldSegments:
         return self._scale
 
 
-# Pade(13) coefficients (Higham 2005, "The scaling and squaring method for the matrix
-# exponential revisited", SIAM J. Matrix Anal. Appl. 26, 1179-1193)
-_B13 = (64764752532480000.0, 32382376266240000.0, 7771770303897600.0, 1187353796428800.0,
-        129060195264000.0, 10559470521600.0, 670442572800.0, 33522128640.0, 1323241920.0,
-        40840800.0, 960960.0, 16380.0, 182.0, 1.0)
-_THETA13 = 5.371920351148152
+# Pade approximants of exp (Higham 2005, "The scaling and squaring method for the matrix
+# exponential revisited", SIAM J. Matrix Anal. Appl. 26, 1179-1193): degree m is accurate
+# to double precision for ||X||_1 <= theta_m.
+_THETA = ((3, 1.495585217958292e-2), (5, 2.539398330063230e-1), (7, 9.504178996162932e-1),
+          (9, 2.097847961257068), (13, 5.371920351148152))
+
+
+def _pade_coefficients(m):
+    from math import factorial
+    return [factorial(2 * m - k) * factorial(m) / (factorial(2 * m) * factorial(k) * factorial(m - k))
+            for k in range(m + 1)]
+
+
+_PADE = {m: _pade_coefficients(m) for m, _ in _THETA}
 
 
 def expm_batched(X):
-    """Matrix exponential of a stack (..., n, n): scaling and squaring with Pade(13).
+    """Matrix exponential of a stack (..., n, n): scaling and squaring with Pade.
 
     One batched evaluation for the whole stack (no Python loop over matrices); the
-    scaling exponent is the largest the stack needs.
+    degree and the scaling exponent are the smallest that the largest 1-norm in the
+    stack needs.
     """
     X = np.asarray(X)
     n = X.shape[-1]
-    norm = np.max(np.sum(np.abs(X), axis=-2), axis=-1)          # 1-norms
-    nmax = float(np.max(norm)) if norm.size else 0.0
-    s = max(0, int(np.ceil(np.log2(nmax / _THETA13)))) if nmax > _THETA13 else 0
-    if s:
+    nmax = float(np.max(np.sum(np.abs(X), axis=-2))) if X.size else 0.0
+    s = 0
+    for m, theta in _THETA:
+        if nmax <= theta:
+            break
+    else:
+        m = 13
+        s = max(0, int(np.ceil(np.log2(nmax / _THETA[-1][1]))))
         X = X / (2.0 ** s)
-    b = _B13
+    b = _PADE[m]
     ident = np.eye(n, dtype=X.dtype)
     X2 = X @ X
-    X4 = X2 @ X2
-    X6 = X4 @ X2
-    U = X @ (X6 @ (b[13] * X6 + b[11] * X4 + b[9] * X2)
-             + b[7] * X6 + b[5] * X4 + b[3] * X2 + b[1] * ident)
-    V = X6 @ (b[12] * X6 + b[10] * X4 + b[8] * X2) + b[6] * X6 + b[4] * X4 + b[2] * X2 + b[0] * ident
+    if m == 13:
+        X4 = X2 @ X2
+        X6 = X4 @ X2
+        U = X @ (X6 @ (b[13] * X6 + b[11] * X4 + b[9] * X2)
+                 + b[7] * X6 + b[5] * X4 + b[3] * X2 + b[1] * ident)
+        V = X6 @ (b[12] * X6 + b[10] * X4 + b[8] * X2) + b[6] * X6 + b[4] * X4 + b[2] * X2 + b[0] * ident
+    else:
+        powers = [ident, X2]
+        for _ in range(2, m // 2 + 1):
+            powers.append(powers[-1] @ X2)
+        U = X @ sum(b[2 * k + 1] * powers[k] for k in range(m // 2 + 1))
+        V = sum(b[2 * k] * powers[k] for k in range(m // 2 + 1))
     E = np.linalg.solve(V - U, V + U)
     for _ in range(s):
         E = E @ E

@@ -22,9 +22,11 @@ from .absorbers import AbsorberAtStation
 from .errors import ConfigError
 from .field import FieldSegments, local_wavenumber
 
-#: Magnus-6 step in units of the local wavenumber: chosen so that every frequency below
-#: the band top converges to < 1e-6 relative (see test_convergence).
-STEP_PER_WAVENUMBER = 0.35
+#: Magnus-6 step in units of the local wavenumber.  On the paper's cases 0.35 gives
+#: 6e-10 and 0.8 about 2e-7 relative frequency error below 450 rad/s (sixth order:
+#: halving the step divides the error by ~64); 0.8 keeps a margin of five to the 1e-6
+#: target (test_convergence).
+STEP_PER_WAVENUMBER = 0.8
 MIN_SEGMENTS_PER_PIECE = 2
 
 

@@ -17,11 +17,14 @@ from __future__ import annotations
 import numpy as np
 
 
-def _secant(fun, x0, x1, tol, maxiter=60):
-    """Vectorised complex secant iteration; returns (x, converged)."""
+def _secant(fun, x0, x1, tol, maxiter=60, f0=None, center=None, radius=None):
+    """Vectorised complex secant iteration; returns (x, converged).
+
+    With ``center`` and ``radius`` an iterate leaving the disc is given up.
+    """
     x0 = np.asarray(x0, dtype=complex).copy()
     x1 = np.asarray(x1, dtype=complex).copy()
-    f0 = fun(x0)
+    f0 = fun(x0) if f0 is None else np.asarray(f0, dtype=complex).copy()
     f1 = fun(x1)
     done = np.zeros(x0.shape, dtype=bool)
     ok = np.zeros(x0.shape, dtype=bool)
@@ -37,6 +40,8 @@ def _secant(fun, x0, x1, tol, maxiter=60):
         big = mag > lim
         step = np.where(big, step * (lim / np.where(big, mag, 1.0)), step)
         conv = ~bad & (np.abs(step) <= tol * np.maximum(np.abs(x1), 1.0)) | (f1 == 0)
+        if center is not None:
+            bad = bad | (~conv & (np.abs(x1 - center) > radius))
         was = done
         ok = ok | (conv & ~was)
         done = was | conv | bad
@@ -50,7 +55,7 @@ def _secant(fun, x0, x1, tol, maxiter=60):
     return x1, ok & np.isfinite(x1)
 
 
-def find_roots(fun, lo, hi, n_grid=200, tol=1e-13, max_imag=None):
+def find_roots(fun, lo, hi, n_grid=200, tol=1e-12, max_imag=None):
     """All roots of ``fun`` with real part in [lo, hi].
 
     ``fun`` maps a complex array to a complex array.  ``max_imag`` bounds |Im root|
@@ -62,21 +67,30 @@ def find_roots(fun, lo, hi, n_grid=200, tol=1e-13, max_imag=None):
         max_imag = h
     f = fun(grid.astype(complex))
     a = np.abs(f)
-    starts0, starts1 = [], []
+    starts0, starts1, fstart = [], [], []
     for part in (f.real, f.imag):
         s = np.sign(part)
         idx = np.where((s[1:] * s[:-1] < 0))[0]
-        starts0.extend(grid[idx])
-        starts1.extend(grid[idx + 1])
+        # regula falsi point inside the bracket, secant from the nearer end
+        fa, fb = part[idx], part[idx + 1]
+        xr = grid[idx] - fa * h / (fb - fa)
+        near = np.where(np.abs(fa) < np.abs(fb), idx, idx + 1)
+        starts0.extend(grid[near])
+        fstart.extend(f[near])
+        starts1.extend(xr)
     idx = np.where((a[1:-1] < a[:-2]) & (a[1:-1] < a[2:]))[0] + 1
-    starts0.extend(grid[idx] - 0.25 * h)
+    starts0.extend(grid[idx])
+    fstart.extend(f[idx])
     starts1.extend(grid[idx] + 0.25 * h)
     # an exact zero on the grid
-    starts0.extend(grid[a == 0])
-    starts1.extend(grid[a == 0] + 1e-6 * h)
+    zero = np.where(a == 0)[0]
+    starts0.extend(grid[zero])
+    fstart.extend(f[zero])
+    starts1.extend(grid[zero] + 1e-6 * h)
     roots = []
     if starts0:
-        x, ok = _secant(fun, np.array(starts0), np.array(starts1), tol)
+        x, ok = _secant(fun, np.array(starts0), np.array(starts1), tol,
+                        f0=np.array(fstart, dtype=complex))
         roots = _accept(x[ok], lo, hi, max_imag, [])
     # deflation: look for a partner next to every root
     for _ in range(3):
@@ -92,8 +106,10 @@ def find_roots(fun, lo, hi, n_grid=200, tol=1e-13, max_imag=None):
 
         s0 = np.concatenate([known.real - 0.3 * h, known.real + 0.3 * h])
         s1 = np.concatenate([known.real - 0.1 * h, known.real + 0.1 * h])
-        x, ok = _secant(deflated, s0.astype(complex), s1.astype(complex), tol, maxiter=15)
-        near = np.abs(x - np.concatenate([known, known])) < 2.0 * h
+        centers = np.concatenate([known, known])
+        x, ok = _secant(deflated, s0.astype(complex), s1.astype(complex), tol, maxiter=20,
+                        center=centers, radius=2.0 * h)
+        near = np.abs(x - centers) < 2.0 * h
         new = _accept(x[ok & near], lo, hi, max_imag, roots)
         if not new:
             break
