@@ -69,12 +69,12 @@ SCHEMA = [
     Key("loads.<name>.station", "double", "m", "0 <= x <= span", None, "station of a concentrated load x_f"),
     Key("loads.<name>.stations", "double[]", "m", "inside the blade, non-decreasing", None,
         "stations of a distributed load table (instead of station)"),
-    Key("loads.<name>.q", "double | double[]", "N m (N m/m)", "finite", 0.0, "twisting moment q, in phase"),
-    Key("loads.<name>.l_y", "double | double[]", "N (N/m)", "finite", 0.0, "in-plane force l_y, in phase"),
-    Key("loads.<name>.l_z", "double | double[]", "N (N/m)", "finite", 0.0, "out-of-plane force l_z, in phase"),
-    Key("loads.<name>.q_imag", "double | double[]", "N m (N m/m)", "finite", 0.0, "q, quadrature part"),
-    Key("loads.<name>.l_y_imag", "double | double[]", "N (N/m)", "finite", 0.0, "l_y, quadrature part"),
-    Key("loads.<name>.l_z_imag", "double | double[]", "N (N/m)", "finite", 0.0, "l_z, quadrature part"),
+    Key("loads.<name>.q", "double | double[]", "N m (N m/m)", ">= 0", 0.0, "amplitude of the twisting moment q"),
+    Key("loads.<name>.l_y", "double | double[]", "N (N/m)", ">= 0", 0.0, "amplitude of the in-plane force l_y"),
+    Key("loads.<name>.l_z", "double | double[]", "N (N/m)", ">= 0", 0.0, "amplitude of the out-of-plane force l_z"),
+    Key("loads.<name>.q_phase_deg", "double | double[]", "deg", "finite", 0.0, "phase of q (load = amplitude e^{i phase} e^{i omega t})"),
+    Key("loads.<name>.l_y_phase_deg", "double | double[]", "deg", "finite", 0.0, "phase of l_y"),
+    Key("loads.<name>.l_z_phase_deg", "double | double[]", "deg", "finite", 0.0, "phase of l_z"),
 ]
 
 #: Keys of the ROS node that the core ignores (documented with the node).
@@ -227,6 +227,15 @@ class _Params:
                 raise ConfigError(key, v, "must contain only finite numbers")
         return np.array(v, dtype=float)
 
+    def table(self, key, n):
+        """A load table: a list with one value per station, or one number for all."""
+        arr = self.doubles(key, [0.0] * n, allow_scalar=True)
+        if arr.size == 1 and n > 1:
+            arr = np.full(n, arr[0])
+        if arr.size != n:
+            raise ConfigError(key, arr.tolist(), f"needs one value per station ({n})")
+        return arr
+
 
 def _positive(v):
     return v > 0.0, "must be > 0"
@@ -281,18 +290,21 @@ def config_from_parameters(params, source="<dict>") -> RotorConfig:
             st = P.doubles(f"{base}.stations")
             comps = {}
             for c in ("q", "l_y", "l_z"):
-                re = P.doubles(f"{base}.{c}", [0.0] * st.size, allow_scalar=True)
-                im = P.doubles(f"{base}.{c}_imag", [0.0] * st.size, allow_scalar=True)
-                for k, arr in ((f"{base}.{c}", re), (f"{base}.{c}_imag", im)):
-                    if arr.size != st.size:
-                        raise ConfigError(k, arr.tolist(), f"needs one value per station ({st.size})")
-                comps[c] = re + 1j * im
+                amp = P.table(f"{base}.{c}", st.size)
+                if np.any(amp < 0.0):
+                    raise ConfigError(f"{base}.{c}", amp.tolist(),
+                                      "amplitudes must be >= 0 (give the sign as a phase)")
+                comps[c] = amp * np.exp(1j * np.radians(P.table(f"{base}.{c}_phase_deg", st.size)))
             dist.append(DistributedLoad(name=name, stations=st, q=comps["q"], l_y=comps["l_y"],
                                         l_z=comps["l_z"], span=span))
         else:
             station = P.double(f"{base}.station")
-            amp = {c: complex(P.double(f"{base}.{c}", 0.0), P.double(f"{base}.{c}_imag", 0.0))
-                   for c in ("q", "l_y", "l_z")}
+            amp = {}
+            for c in ("q", "l_y", "l_z"):
+                a = P.double(f"{base}.{c}", 0.0,
+                             rule=lambda v: (v >= 0.0, "amplitudes must be >= 0 (give the sign as a phase)"))
+                ph = P.double(f"{base}.{c}_phase_deg", 0.0)
+                amp[c] = a * complex(math.cos(math.radians(ph)), math.sin(math.radians(ph)))
             point.append(PointLoad(station=station, name=name, span=span, **amp))
     known_prefixes = ("blade.", "absorbers.", "loads.", "excitation.")
     for key in params:

@@ -118,19 +118,26 @@ def local_wavenumber(blade, x, interval, rotor_speed, tension, omega_max):
 class FieldSegments:
     """Magnus segments of one blade span at one rotor speed.
 
-    ``edges`` are the segment ends; ``interval`` the table interval each segment lies in.
-    ``tension_fn(x)`` returns T(x) including the absorbers' contributions.
+    ``edges`` are the segment ends (contiguous segments), or pass ``starts`` and
+    ``ends`` for independent intervals; ``interval`` is the table interval each segment
+    lies in.  ``tension_fn(x)`` returns T(x) including the absorbers' contributions.
     """
 
-    def __init__(self, blade, rotor_speed, edges, interval, tension_fn, kappa=None):
+    def __init__(self, blade, rotor_speed, edges, interval, tension_fn, kappa=None,
+                 starts=None, ends=None):
         self.blade = blade
         self.kappa = kappa
         self.rotor_speed = float(rotor_speed)
-        self.edges = np.asarray(edges, dtype=float)
+        if starts is None:
+            self.edges = np.asarray(edges, dtype=float)
+            starts, ends = self.edges[:-1], self.edges[1:]
+        else:
+            self.edges = None
+        self.starts = np.asarray(starts, dtype=float)
         self.interval = np.asarray(interval, dtype=int)
-        h = np.diff(self.edges)
+        h = np.asarray(ends, dtype=float) - self.starts
         self.h = h
-        xs = self.edges[:-1, None] + h[:, None] * _GAUSS3[None, :]      # (nseg, 3)
+        xs = self.starts[:, None] + h[:, None] * _GAUSS3[None, :]      # (nseg, 3)
         ks = np.repeat(self.interval, 3)
         T = tension_fn(xs.ravel())
         A0, A2 = section_matrices(blade, xs.ravel(), ks, rotor_speed, T)

@@ -21,6 +21,7 @@ import numpy as np
 from .absorbers import AbsorberAtStation
 from .errors import ConfigError
 from .field import FieldSegments, local_wavenumber
+from .loads import LoadCase
 
 #: Magnus-6 step in units of the local wavenumber.  On the paper's cases 0.35 gives
 #: 6e-10 and 0.8 about 2e-7 relative frequency error below 450 rad/s (sixth order:
@@ -110,17 +111,61 @@ class BladeSystem:
             e = int(np.argmin(np.abs(self.edges - a.station)))
             self._edge_index.setdefault(e, []).append(j)
 
-    def edge_of(self, station):
-        return int(np.argmin(np.abs(self.edges - station)))
+    def edge_of(self, station, exact=False):
+        """Index of the segment edge at ``station`` (nearest; ``exact`` demands a cut)."""
+        e = int(np.argmin(np.abs(self.edges - station)))
+        if exact and abs(self.edges[e] - station) > 1e-9 * self.blade.span:
+            raise ConfigError("load.station", station,
+                              "is not a cut of this model: build it with extra_stations=[...]")
+        return e
+
+    def _distributed_terms(self, om, distributed):
+        """Particular part of eq. (24) over each segment: h sum_i w_i Phi(b, s_i) f(s_i).
+
+        Three Gauss-Legendre nodes s_i per segment (sixth order, like the Magnus step);
+        Phi(b, s_i) is the Magnus propagator from the node to the segment end.
+        Returns (n_omega, nseg, 10) or None.
+        """
+        if not distributed:
+            return None
+        seg = self.segments
+        nodes = seg.nodes                                          # (nseg, 3)
+        f = np.zeros((seg.count, 3, 10), dtype=complex)
+        for d in distributed:
+            f += d.density(nodes.ravel()).reshape(seg.count, 3, 10)
+        active = np.where(np.any(f != 0, axis=(1, 2)))[0]
+        out = np.zeros((om.size, seg.count, 10), dtype=complex)
+        if active.size == 0:
+            return out
+        key = (tuple(id(d) for d in distributed),)
+        cache = getattr(self, "_dist_cache", None)
+        if cache is None or cache[0] != key:
+            starts = nodes[active].ravel()
+            ends = np.repeat(self.edges[1:][active], 3)
+            sub = FieldSegments(self.blade, self.rotor_speed, None,
+                                np.repeat(seg.interval[active], 3), self.tension,
+                                kappa=seg.kappa, starts=starts, ends=ends)
+            self._dist_cache = cache = (key, sub, distributed)
+        sub = cache[1]
+        phi = sub.propagators(om).reshape(om.size, active.size, 3, 10, 10)
+        w = np.array([5.0, 8.0, 5.0]) / 18.0
+        contrib = np.einsum("nsiab,sib,i->nsa", phi, f[active], w)
+        out[:, active] = contrib * seg.h[active][None, :, None]
+        return out
 
     # -- sweeping ------------------------------------------------------------------
     def transfer(self, omega, loads=(), record=False):
         """Carry the unknowns from root to tip at every frequency.
 
-        Returns (aug, rhs, states): ``aug`` (n, k, k), ``rhs`` (n, k) for the loads
-        (zeros without loads), and, if ``record``, the state matrices at every edge
-        (n, n_edges, 10, k+1) whose last column is the particular (load) part.
+        ``loads`` is a :class:`~rotor_pendulum_ros.core.loads.LoadCase` or an iterable of
+        point loads.  Returns (aug, rhs, states): ``aug`` (n, k, k), ``rhs`` (n, k) for
+        the loads (zeros without loads), and, if ``record``, the state matrices at every
+        edge (n, n_edges, 10, k+1) whose last column is the particular (load) part.
         """
+        if isinstance(loads, LoadCase):
+            point, distributed = loads.point, loads.distributed
+        else:
+            point, distributed = list(loads), []
         om = np.atleast_1d(np.asarray(omega, dtype=complex))
         n = om.size
         k = self.n_unknowns
@@ -129,10 +174,11 @@ class BladeSystem:
         Z[:, 5:, :5] = np.eye(5)
         rows = np.zeros((n, k - 5, ncol), dtype=complex)
         load_at = {}
-        for ld in loads:
-            load_at.setdefault(self.edge_of(ld.station), []).append(ld.vector())
+        for ld in point:
+            load_at.setdefault(self.edge_of(ld.station, exact=True), []).append(ld.vector())
         blocks = [a.blocks(om) for a in self.absorbers]
         props = self.segments.propagators(om)
+        dist = self._distributed_terms(om, distributed)
         rec = np.empty((n, self.edges.size, 10, ncol), dtype=complex) if record else None
 
         def point_events(e):
@@ -155,6 +201,8 @@ class BladeSystem:
             rec[:, 0] = Z
         for s in range(self.segments.count):
             Z = props[:, s] @ Z
+            if dist is not None:
+                Z[:, :, -1] += dist[:, s]
             point_events(s + 1)
             if record:
                 rec[:, s + 1] = Z

@@ -1,0 +1,131 @@
+"""Forced harmonic response (eqs. 23-29): root forces and pendulum deflections.
+
+For harmonic loads at frequency omega the amplitudes obey z' = A z + f (eq. 23).  With
+the clamped root (z_d(0) = 0) and free tip (z_f(R) = 0) the unknowns are z_f(0) and the
+pendulum angle amplitudes; ``BladeSystem.transfer`` carries them with the particular
+(load) part along the span, and one square solve per frequency gives them all (the
+direct transmission-matrix method of eqs. 26-28, with the angles kept as unknowns).
+
+The excitation exactly at an uncoupled pendulum frequency needs no special case: there
+the angle's equation loses its own term (a1 = 0 or a2 = 0) and becomes the constraint of
+eq. (29) on the blade motion at the hinge (in general the vanishing of the numerator of
+eq. 9a; v_A = z_A phi_A at omega_p1 only without offsets and Theta01 = 0), while the angle
+amplitude is the unknown reaction.  The solution is continuous through omega_p.
+
+Sign convention of the results: the paper's Table 2 -- the state holds -v_y, -v_z; the
+results give m_x, m_z, m_y, v_y, v_z.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+import math
+
+import numpy as np
+
+from .errors import ConfigError, SolverError
+from .loads import LoadCase
+from .model import BladeSystem
+
+ROOT_LOADS = ("m_x", "m_z", "m_y", "v_y", "v_z")
+#: |a_j| below this fraction of Omega^2 l counts as "at the pendulum frequency".
+CONSTRAINED_TOL = 1e-9
+
+
+@dataclass
+class FrequencyResponse:
+    """Response at one or more excitation frequencies (arrays over frequencies).
+
+    root_loads: name -> complex array [N m for m_*, N for v_*], paper sign convention;
+    pendulum_angles: absorber -> {'theta1': complex array, 'theta2': ...} [rad];
+    constrained: bool array, True where omega is at an uncoupled pendulum frequency;
+    x, states: stations [m] and complex states (n_omega, n_x, 10) if requested.
+    """
+
+    rotor_speed: float
+    frequencies: np.ndarray
+    root_loads: dict
+    pendulum_angles: dict
+    constrained: np.ndarray
+    x: np.ndarray | None = None
+    states: np.ndarray | None = field(default=None, repr=False)
+
+    def root_vector(self):
+        """(n_omega, 5) complex array in the order m_x, m_z, m_y, v_y, v_z."""
+        return np.stack([self.root_loads[k] for k in ROOT_LOADS], axis=1)
+
+    def at(self, i):
+        """The i-th frequency as plain Python values (for messages and JSON)."""
+        return {"frequency_rad_s": float(self.frequencies[i]),
+                "root_loads": {k: complex(v[i]) for k, v in self.root_loads.items()},
+                "pendulum_angles": {a: {n: complex(v[i]) for n, v in d.items()}
+                                    for a, d in self.pendulum_angles.items()},
+                "constrained": bool(self.constrained[i])}
+
+
+def _check_frequencies(omega):
+    om = np.atleast_1d(np.asarray(omega, dtype=float))
+    if om.size == 0:
+        raise ConfigError("frequency", [], "needs at least one excitation frequency")
+    bad = ~np.isfinite(om) | (om <= 0.0)
+    if np.any(bad):
+        raise ConfigError("frequency", float(om[bad][0]), "must be a finite number > 0 rad/s")
+    return om
+
+
+def forced_response(system: BladeSystem, loads: LoadCase, omega, along_span=False):
+    """Root forces and pendulum angles for ``loads`` at frequencies ``omega`` [rad/s].
+
+    Vectorised over frequencies (one batched transfer and one batched solve).
+    """
+    om = _check_frequencies(omega)
+    if not isinstance(loads, LoadCase):
+        loads = LoadCase(point=list(loads))
+    if loads.empty:
+        raise ConfigError("loads.names", [], "the response needs at least one load")
+    aug, rhs, rec = system.transfer(om, loads, record=along_span)
+    cond_ok = np.all(np.isfinite(aug), axis=(1, 2)) & np.all(np.isfinite(rhs), axis=1)
+    if not np.all(cond_ok):
+        raise SolverError("the transfer produced non-finite numbers")
+    try:
+        u = np.linalg.solve(aug, rhs[..., None])[..., 0]
+    except np.linalg.LinAlgError:
+        # exactly at a natural frequency the undamped response is unbounded
+        raise SolverError("the excitation frequency is a natural frequency of the blade: "
+                          "the undamped response is unbounded") from None
+    if not np.all(np.isfinite(u)):
+        raise SolverError("the excitation frequency is a natural frequency of the blade")
+    root = {"m_x": u[:, 0], "m_z": u[:, 1], "m_y": u[:, 2], "v_y": -u[:, 3], "v_z": -u[:, 4]}
+    angles = {}
+    constrained = np.zeros(om.size, dtype=bool)
+    for j, a in enumerate(system.absorbers):
+        cols = system.angle_columns[j]
+        angles[a.name] = {n: u[:, c] for n, c in zip(a.absorber.angles, cols)}
+        scale = max(a.rotor_speed ** 2 * a.length, 1e-300)
+        for den in a.angle_denominators(om):
+            constrained |= np.abs(den) <= CONSTRAINED_TOL * scale
+    x = states = None
+    if along_span:
+        full = np.concatenate([u, np.ones((om.size, 1))], axis=1)
+        states = np.einsum("neij,nj->nei", rec, full)
+        x = system.edges.copy()
+    return FrequencyResponse(rotor_speed=system.rotor_speed, frequencies=om, root_loads=root,
+                             pendulum_angles=angles, constrained=constrained, x=x, states=states)
+
+
+def response_for(config, omega=None, rotor_speed=None, along_span=False):
+    """Response of a config's load case (default frequency: its excitation)."""
+    from . import system_for
+    W = config.rotor_speed if rotor_speed is None else rotor_speed
+    if omega is None:
+        omega = config.excitation_frequency(W)
+    om = _check_frequencies(omega)
+    top = max(config.max_frequency, float(np.max(om)) * 1.05)
+    system = system_for(config, W, top)
+    return forced_response(system, config.loads, om, along_span=along_span)
+
+
+def weighted_norm(root_vector, reference, weights=None):
+    """sqrt(sum_k w_k |F_k / F_ref,k|^2): root forces relative to a reference design."""
+    ref = np.where(np.abs(reference) > 0, np.abs(reference), 1.0)
+    w = np.ones(5) if weights is None else np.asarray(weights, dtype=float)
+    return np.sqrt(np.sum(w * np.abs(np.asarray(root_vector) / ref) ** 2, axis=-1))
