@@ -5,6 +5,10 @@ Sub-commands::
     rotor-pendulum modes [CONFIG] [--rotor-speed RAD_S] [--max-frequency RAD_S] [--json]
     rotor-pendulum fan [CONFIG] --speeds START:STOP:COUNT [--max-frequency RAD_S]
                        [--plot PNG] [--json]
+    rotor-pendulum response [CONFIG] [--frequency RAD_S | --harmonic N |
+                            --frequencies START:STOP:COUNT] [--plot PNG] [--json]
+    rotor-pendulum tune [CONFIG] --absorber NAME [--station MIN:MAX] [--length MIN:MAX]
+                        [--mass MIN:MAX] [--write-config OUT.yaml] [--json]
 
 CONFIG is a ROS 2 parameters YAML file, or the name of a shipped paper case
 (``paper_table1_spherical``...); without it the embedded default (the paper's Table 2
@@ -195,6 +199,167 @@ def cmd_fan(args):
     return 0
 
 
+def _pair(z):
+    z = complex(z)
+    return [z.real, z.imag]
+
+
+def response_json(res, absorbers):
+    out = {"rotor_speed_rad_s": res.rotor_speed, "results": []}
+    kinds = {a.name: a.kind for a in absorbers}
+    for i in range(res.frequencies.size):
+        r = res.at(i)
+        angles = {}
+        for name, vals in r["pendulum_angles"].items():
+            if kinds.get(name) == "mass":
+                continue
+            angles[name] = {"theta1": _pair(vals.get("theta1", 0j) * (180.0 / math.pi)),
+                            "theta2": _pair(vals.get("theta2", 0j) * (180.0 / math.pi))}
+        out["results"].append({"frequency_rad_s": r["frequency_rad_s"],
+                               "root_loads": {k: _pair(v) for k, v in r["root_loads"].items()},
+                               "pendulum_angles_deg": angles, "constrained": r["constrained"]})
+    return out
+
+
+def _frequencies(args, cfg):
+    if args.frequencies:
+        return parse_range(args.frequencies, "--frequencies", min_count=1, allow_zero_start=False)
+    if args.frequency is not None:
+        return np.array([args.frequency])
+    if args.harmonic is not None:
+        if cfg.rotor_speed <= 0.0:
+            raise ConfigError("--harmonic", args.harmonic, "needs a rotor speed > 0")
+        return np.array([args.harmonic * cfg.rotor_speed])
+    w = cfg.excitation_frequency()
+    if w <= 0.0:
+        raise ConfigError("excitation.frequency", w, "the excitation frequency must be > 0 rad/s")
+    return np.array([w])
+
+
+def cmd_response(args):
+    from .core.response import response_for, ROOT_LOADS
+    cfg = resolve_config(args.config)
+    om = _frequencies(args, cfg)
+    if cfg.loads.empty:
+        raise ConfigError("loads.names", [], "the config has no load case (see the README)")
+    res = response_for(cfg, om)
+    if args.plot:
+        from dataclasses import replace as _replace
+        from .plots import response_plot
+        bare = response_for(_replace(cfg, absorbers=[]), om) if cfg.absorbers else None
+        response_plot(res, args.plot, bare=bare, title=f"Root loads — {os.path.basename(str(cfg.source))}")
+    if args.json:
+        json.dump(response_json(res, cfg.absorbers), sys.stdout)
+        sys.stdout.write("\n")
+        return 0
+    W = res.rotor_speed
+    sys.stdout.write(f"Root loads at Omega = {W:.4f} rad/s — {cfg.source} (paper sign convention; "
+                     "N m for m_*, N for v_*)\n")
+    head = f"{'omega rad/s':>12} {'per rev':>7} " + " ".join(f"{k + ' re':>10} {k + ' im':>10}" for k in ROOT_LOADS)
+    sys.stdout.write(head + "\n")
+    for i, w in enumerate(res.frequencies):
+        vals = " ".join(f"{res.root_loads[k][i].real:>10.2f} {res.root_loads[k][i].imag:>10.2f}" for k in ROOT_LOADS)
+        flag = "  constrained (omega = omega_p)" if res.constrained[i] else ""
+        sys.stdout.write(f"{w:>12.4f} {w / W if W > 0 else float('nan'):>7.3f} {vals}{flag}\n")
+    if res.frequencies.size == 1:
+        for name, vals in res.pendulum_angles.items():
+            for ang, v in vals.items():
+                sys.stdout.write(f"{name} {ang}* = {abs(v[0]) * 180 / math.pi:.4f} deg, phase "
+                                 f"{math.degrees(math.atan2(v[0].imag, v[0].real)):.2f} deg\n")
+    if args.plot:
+        sys.stdout.write(f"plot written to {args.plot}\n")
+    return 0
+
+
+def _bounds(text, key):
+    if text is None:
+        return None
+    parts = text.split(":")
+    if len(parts) != 2:
+        raise ConfigError(key, text, "must be MIN:MAX")
+    try:
+        return float(parts[0]), float(parts[1])
+    except ValueError:
+        raise ConfigError(key, text, "must be MIN:MAX with numbers") from None
+
+
+def cmd_tune(args):
+    from .core.response import ROOT_LOADS
+    from .core.tuning import tune_absorber
+    cfg = resolve_config(args.config)
+    res = tune_absorber(cfg, args.absorber, station=_bounds(args.station, "--station"),
+                        length=_bounds(args.length, "--length"), mass=_bounds(args.mass, "--mass"))
+    a, a0 = res.absorber, res.initial_absorber
+    if args.write_config:
+        write_tuned_config(cfg, args.config, res, args.write_config)
+    if args.json:
+        out = {"absorber": a.name, "frequency_rad_s": res.frequency, "rotor_speed_rad_s": res.rotor_speed,
+               "tuned": {"station": a.station, "length": a.length, "mass": a.mass},
+               "initial": {"station": a0.station, "length": a0.length, "mass": a0.mass},
+               "objective": res.objective, "initial_objective": res.initial_objective,
+               "root_loads": {"bare": {k: _pair(v) for k, v in zip(ROOT_LOADS, res.bare)},
+                              "initial": {k: _pair(v) for k, v in zip(ROOT_LOADS, res.initial)},
+                              "tuned": {k: _pair(v) for k, v in zip(ROOT_LOADS, res.tuned)}},
+               "reduction": dict(zip(ROOT_LOADS, map(float, res.reductions))),
+               "pendulum_frequencies_rad_s": dict(zip(("omega_p1", "omega_p2"), res.pendulum_frequencies)),
+               "detuning_rad_s": dict(zip(("omega_p1", "omega_p2"), res.detuning)),
+               "evaluations": res.evaluations, "seconds": res.seconds}
+        if args.write_config:
+            out["written"] = args.write_config
+        json.dump(out, sys.stdout)
+        sys.stdout.write("\n")
+        return 0
+    o = sys.stdout
+    o.write(f"Tuning {a.name} ({a.kind}) at omega = {res.frequency:.4f} rad/s, Omega = {res.rotor_speed:.4f} rad/s\n")
+    o.write(f"{'':>10} {'station m':>10} {'length m':>10} {'mass kg':>10} {'J':>8}\n")
+    o.write(f"{'config':>10} {a0.station:>10.4f} {a0.length:>10.4f} {a0.mass:>10.4f} {res.initial_objective:>8.4f}\n")
+    o.write(f"{'tuned':>10} {a.station:>10.4f} {a.length:>10.4f} {a.mass:>10.4f} {res.objective:>8.4f}\n")
+    o.write("J = weighted norm of the root forces relative to the blade without the absorber (1 = no change)\n")
+    o.write(f"{'root load':>10} {'|bare|':>10} {'|config|':>10} {'|tuned|':>10} {'reduction':>10}\n")
+    for k, b, i, t, r in zip(ROOT_LOADS, res.bare, res.initial, res.tuned, res.reductions):
+        o.write(f"{k:>10} {abs(b):>10.2f} {abs(i):>10.2f} {abs(t):>10.2f} {100 * r:>9.1f}%\n")
+    for nm, p, d in zip(("omega_p1", "omega_p2"), res.pendulum_frequencies, res.detuning):
+        if p is not None:
+            o.write(f"{nm} = {p:.3f} rad/s (excitation minus {nm}: {d:+.3f} rad/s)\n")
+    o.write(f"{res.evaluations} evaluations in {res.seconds:.2f} s\n")
+    if args.write_config:
+        o.write(f"tuned config written to {args.write_config}\n")
+    return 0
+
+
+def write_tuned_config(cfg, source, res, out_path):
+    """Copy the config's parameters with the tuned absorber into a new params file."""
+    import yaml
+    from .core.config import load_parameters
+    from .core import paper, _flat
+    if source is None:
+        params = _flat(paper.cases()[paper.DEFAULT_CASE])
+    elif os.path.exists(source):
+        params = load_parameters(source)
+    else:
+        params = _flat(paper.cases()[source])
+    a = res.absorber
+    base = f"absorbers.{a.name}"
+    params[f"{base}.station"] = a.station
+    params[f"{base}.mass"] = a.mass
+    if a.kind != "mass":
+        params[f"{base}.length"] = a.length
+    nested = {}
+    for key, val in params.items():
+        d = nested
+        parts = key.split(".")
+        for p in parts[:-1]:
+            d = d.setdefault(p, {})
+        d[parts[-1]] = val.tolist() if hasattr(val, "tolist") else val
+    try:
+        with open(out_path, "w", encoding="utf-8") as fh:
+            fh.write(f"# tuned by rotor-pendulum tune --absorber {a.name}: J {res.initial_objective:.4f} -> "
+                     f"{res.objective:.4f}\n")
+            yaml.safe_dump({"/**": {"ros__parameters": nested}}, fh, sort_keys=False, default_flow_style=None)
+    except OSError as exc:
+        raise ConfigError("--write-config", out_path, f"cannot be written ({exc.strerror})") from None
+
+
 def build_parser():
     p = _Parser(prog="rotor-pendulum", description="Rotor blades with pendulum absorbers "
                 "(Murthy & Hammond 1981): natural modes, fan diagrams, forced response.")
@@ -212,6 +377,24 @@ def build_parser():
     f.add_argument("--plot", metavar="PNG")
     f.add_argument("--json", action="store_true")
     f.set_defaults(func=cmd_fan)
+    r = sub.add_parser("response", help="forced harmonic response: root loads and pendulum angles")
+    r.add_argument("config", nargs="?")
+    g = r.add_mutually_exclusive_group()
+    g.add_argument("--frequency", type=_positive_float("--frequency"), metavar="RAD_S")
+    g.add_argument("--harmonic", type=_positive_float("--harmonic"), metavar="N", help="omega = N Omega")
+    g.add_argument("--frequencies", metavar="START:STOP:COUNT", help="a sweep [rad/s]")
+    r.add_argument("--plot", metavar="PNG")
+    r.add_argument("--json", action="store_true")
+    r.set_defaults(func=cmd_response)
+    t = sub.add_parser("tune", help="tune an absorber's station, length and mass for the load case")
+    t.add_argument("config", nargs="?")
+    t.add_argument("--absorber", required=True, metavar="NAME")
+    t.add_argument("--station", metavar="MIN:MAX", help="station bounds [m]")
+    t.add_argument("--length", metavar="MIN:MAX", help="length bounds [m]")
+    t.add_argument("--mass", metavar="MIN:MAX", help="mass bounds [kg]")
+    t.add_argument("--write-config", metavar="OUT.yaml")
+    t.add_argument("--json", action="store_true")
+    t.set_defaults(func=cmd_tune)
     return p
 
 

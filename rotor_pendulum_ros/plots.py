@@ -47,3 +47,33 @@ def fan_plot(fan, path, title="Fan diagram", per_rev=range(1, 9), operating_poin
     fig.savefig(path)
     plt.close(fig)
     return path
+
+
+ROOT_LABELS = {"m_x": "m_x torsion [N m]", "m_z": "m_z in-plane bending [N m]",
+               "m_y": "m_y out-of-plane bending [N m]", "v_y": "v_y in-plane shear [N]",
+               "v_z": "v_z out-of-plane shear [N]"}
+
+
+def response_plot(res, path, bare=None, title="Root loads", natural=None):
+    """Magnitudes of the five root loads over frequency, with and without the absorber."""
+    plt = _pyplot()
+    fig, axes = plt.subplots(5, 1, figsize=(8, 11), dpi=110, sharex=True)
+    w = res.frequencies
+    for ax, key in zip(axes, ROOT_LABELS):
+        ax.semilogy(w, np.abs(res.root_loads[key]), color="tab:blue", lw=1.5, label="with absorbers")
+        if bare is not None:
+            ax.semilogy(bare.frequencies, np.abs(bare.root_loads[key]), color="0.5", lw=1.0,
+                        ls="--", label="blade alone")
+        if res.rotor_speed > 0:
+            for n in range(1, int(w.max() / res.rotor_speed) + 1):
+                if w.min() <= n * res.rotor_speed <= w.max():
+                    ax.axvline(n * res.rotor_speed, color="0.85", lw=0.8, zorder=0)
+        ax.set_ylabel(ROOT_LABELS[key], fontsize=8)
+        ax.grid(alpha=0.3, which="both")
+    axes[0].legend(fontsize=8, loc="upper right")
+    axes[0].set_title(f"{title} (Ω = {res.rotor_speed:.2f} rad/s; grey lines: N/rev)")
+    axes[-1].set_xlabel("excitation frequency ω [rad/s]")
+    fig.tight_layout()
+    fig.savefig(path)
+    plt.close(fig)
+    return path

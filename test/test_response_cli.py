@@ -1,0 +1,114 @@
+"""`rotor-pendulum response` and `tune`: JSON contracts, tuning quality, bad input."""
+import json
+import os
+
+import numpy as np
+import pytest
+import yaml
+
+from rotor_pendulum_ros.core import paper
+
+from conftest import CONFIG_DIR
+from test_cli import run
+
+NAMES = ("m_x", "m_z", "m_y", "v_y", "v_z")
+
+
+def test_response_json_contract_table2():
+    p = run("response", os.path.join(CONFIG_DIR, "paper_table2_blade.yaml"), "--json", check_rc=0)
+    out = json.loads(p.stdout)
+    assert out["rotor_speed_rad_s"] == pytest.approx(paper.OMEGA_360RPM)
+    (r,) = out["results"]
+    assert r["frequency_rad_s"] == pytest.approx(150.7965, abs=1e-4)
+    assert set(r["root_loads"]) == set(NAMES) and r["constrained"] is False
+    re = [r["root_loads"][k][0] for k in NAMES]
+    np.testing.assert_allclose(re, paper.TABLE2["paper_table2_blade"], rtol=1e-2)
+
+
+def test_response_harmonic_sweep_plot_and_angles(tmp_path):
+    png = tmp_path / "fr.png"
+    p = run("response", "paper_table2_spherical", "--frequencies", "100:200:11", "--plot", str(png),
+            "--json", check_rc=0)
+    out = json.loads(p.stdout)
+    assert [r["frequency_rad_s"] for r in out["results"]] == pytest.approx(np.linspace(100, 200, 11))
+    for r in out["results"]:
+        ang = r["pendulum_angles_deg"]["pendulum"]
+        assert len(ang["theta1"]) == 2 and len(ang["theta2"]) == 2
+    assert png.read_bytes()[:4] == b"\x89PNG"
+    a = json.loads(run("response", "paper_table2_spherical", "--harmonic", "4", "--json", check_rc=0).stdout)
+    b = json.loads(run("response", "paper_table2_spherical", "--json", check_rc=0).stdout)
+    assert a == b
+
+
+def test_response_at_pendulum_frequency_is_flagged_constrained():
+    out = json.loads(run("modes", "paper_table2_spherical", "--json", check_rc=0).stdout)
+    wp = out["pendulum_frequencies_rad_s"]["pendulum"]["omega_p2"]
+    r = json.loads(run("response", "paper_table2_spherical", "--frequency", repr(wp), "--json",
+                       check_rc=0).stdout)["results"][0]
+    assert r["constrained"] is True
+    assert all(np.isfinite(r["root_loads"][k]).all() for k in NAMES)
+
+
+def test_tune_beats_the_papers_hand_tuned_design(tmp_path):
+    """Bounds around the paper's Table 2 design (55 in, 5 in, 15 lb); the tuned weighted
+    norm J must not exceed the one of the paper's design evaluated by the same code."""
+    out_cfg = tmp_path / "tuned.yaml"
+    p = run("tune", "paper_table2_spherical", "--absorber", "pendulum", "--station", "0.8:2.5",
+            "--length", "0.06:0.25", "--mass", "4:9", "--write-config", str(out_cfg), "--json",
+            check_rc=0)
+    out = json.loads(p.stdout)
+    assert out["objective"] <= out["initial_objective"]
+    assert out["initial"] == pytest.approx({"station": 1.397, "length": 0.127, "mass": paper.PENDULUM_MASS})
+    t = out["tuned"]
+    assert 0.8 <= t["station"] <= 2.5 and 0.06 <= t["length"] <= 0.25 and 4 <= t["mass"] <= 9
+    # the written config reproduces the tuned root loads
+    r = json.loads(run("response", str(out_cfg), "--json", check_rc=0).stdout)["results"][0]
+    for k in NAMES:
+        assert r["root_loads"][k] == pytest.approx(out["root_loads"]["tuned"][k], rel=1e-6, abs=1e-6)
+    assert set(out["reduction"]) == set(NAMES)
+
+
+def mutate_cfg(tmp_path, fn, name="paper_table2_spherical.yaml"):
+    params = yaml.safe_load(open(os.path.join(CONFIG_DIR, name)))
+    fn(params["/**"]["ros__parameters"])
+    path = tmp_path / "bad.yaml"
+    path.write_text(yaml.safe_dump(params))
+    return str(path)
+
+
+@pytest.mark.parametrize("case,key", [
+    ("station", "loads.tip.station"), ("negative", "loads.tip.l_z"), ("nan", "loads.tip.l_z"),
+    ("empty_table", "loads.tip.stations"), ("no_loads", "loads.names")])
+def test_response_bad_load_input(tmp_path, case, key):
+    def fn(b):
+        tip = b["loads"]["tip"]
+        if case == "station":
+            tip["station"] = 9.0
+        elif case == "negative":
+            tip["l_z"] = -5.0
+        elif case == "nan":
+            tip["l_z"] = float("nan")
+        elif case == "empty_table":
+            tip.pop("station")
+            tip["stations"] = []
+            tip["l_z"] = []
+        else:
+            b.pop("loads")
+    p = run("response", mutate_cfg(tmp_path, fn), "--json")
+    assert p.returncode == 2 and key in p.stderr and len(p.stderr.strip().splitlines()) == 1
+    assert "Traceback" not in p.stderr
+
+
+@pytest.mark.parametrize("args,key", [
+    (["response", "paper_table2_blade", "--frequency", "0"], "--frequency"),
+    (["response", "paper_table2_blade", "--frequency", "-3"], "--frequency"),
+    (["response", "paper_table2_blade", "--frequencies", "0:10:3"], "--frequencies"),
+    (["tune", "paper_table2_spherical", "--absorber", "pendulum", "--station", "2:1"], "--station"),
+    (["tune", "paper_table2_spherical", "--absorber", "pendulum", "--length", "0.2:0.1"], "--length"),
+    (["tune", "paper_table2_spherical", "--absorber", "pendulum", "--station", "1:9"], "--station"),
+    (["tune", "paper_table2_spherical", "--absorber", "nope", "--mass", "1:2"], "--absorber"),
+])
+def test_bad_command_line(args, key):
+    p = run(*args)
+    assert p.returncode == 2 and key in p.stderr, p.stderr
+    assert len(p.stderr.strip().splitlines()) == 1 and "Traceback" not in p.stderr
