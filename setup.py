@@ -34,6 +34,7 @@ setup(
     entry_points={
         "console_scripts": [
             "rotor-pendulum = rotor_pendulum_ros.cli:main",
+            "estimator = rotor_pendulum_ros.ros.node:main",
         ],
     },
 )

@@ -34,7 +34,7 @@ def test_transfer_matrix_matches_dop853_with_sixth_order():
     def magnus_T(refinement):
         sysm = BladeSystem(cfg.blade, [], cfg.rotor_speed, 450.0, refinement=refinement)
         T = np.eye(10)
-        for P in sysm.segments.propagators(np.array([w]))[0]:
+        for P in sysm.segments.propagators(np.array([w * w]))[0]:
             T = P @ T
         return T, sysm
 
@@ -42,9 +42,9 @@ def test_transfer_matrix_matches_dop853_with_sixth_order():
     T2, _ = magnus_T(2.0)
 
     def rhs(x, y):
-        A0, A2 = section_matrices(blade, np.array([x]), blade.interval_index(np.array([x])),
-                                  sysm.rotor_speed, sysm.tension(np.array([x])))
-        A = A0[0] + w * w * A2[0]
+        Ac, AW, Aw = section_matrices(blade, np.array([x]), blade.interval_index(np.array([x])),
+                                      sysm.tension_per_omega2(np.array([x])))
+        A = Ac[0] + sysm.rotor_speed ** 2 * AW[0] + w * w * Aw[0]
         return (A @ y.reshape(10, 10)).ravel()
 
     sol = solve_ivp(rhs, (0.0, blade.span), np.eye(10).ravel(), method="DOP853",

@@ -90,7 +90,7 @@ def regular_response(system, loads, w):
     """Independent path: the paper's eq. (20) product with [P] (dividing by a1, a2) and
     eq. (28) for z_f(0)."""
     om = np.array([w])
-    props = system.segments.propagators(om)[0]
+    props = system.segments.propagators(om ** 2)[0]
     T = np.eye(10, dtype=complex)
     c = np.zeros(10, dtype=complex)
     ev = {}

@@ -141,6 +141,10 @@ class AbsorberAtStation:
 
     @property
     def pendulum_frequencies(self):
+        """Uncoupled frequencies (omega_p1, omega_p2) of eq. (8) at the model's rotor speed."""
+        return self.pendulum_frequencies_at(self.rotor_speed)
+
+    def pendulum_frequencies_at(self, rotor_speed):
         """Uncoupled frequencies (omega_p1, omega_p2) of eq. (8) [rad/s].
 
         omega_p1 = Omega sqrt((x_A c1 - y_A s1)/l), omega_p2 = Omega sqrt((x_A c1 + l -
@@ -148,17 +152,18 @@ class AbsorberAtStation:
         """
         if self.kind == "mass":
             return (None, None)
-        W, l = self.rotor_speed, self.length
+        W, l = float(rotor_speed), self.length
         base = self.radius * self.c1 - self.y * self.s1
         p1 = W * math.sqrt(max(base, 0.0) / l)
         p2 = W * math.sqrt(max(base + l, 0.0) / l)
         return (p1 if self.kind == "spherical" else None, p2)
 
-    def angle_denominators(self, omega):
+    def angle_denominators(self, omega, rotor_speed=None):
         """The a_j of eq. (9) for the free angles: a1 = w^2 l - W^2(c1 x_A - s1 y_A)
         for theta1 and a2 = W^2 l - a1 for theta2 (sign as in eq. 9)."""
         w2 = np.asarray(omega) ** 2
-        W2, l = self.rotor_speed ** 2, self.length
+        W = self.rotor_speed if rotor_speed is None else np.asarray(rotor_speed)
+        W2, l = W ** 2, self.length
         base = self.radius * self.c1 - self.y * self.s1
         a1 = w2 * l - W2 * base
         a2 = W2 * l - a1
@@ -168,8 +173,9 @@ class AbsorberAtStation:
         return out
 
     # -- linear relations -----------------------------------------------------------
-    def blocks(self, omega):
-        """Linear relations at frequencies ``omega`` (complex allowed, shape (n,)).
+    def blocks(self, omega, rotor_speed=None):
+        """Linear relations at frequencies ``omega`` (complex allowed, shape (n,)) and rotor
+        speeds ``rotor_speed`` (scalar or (n,); default the one given at construction).
 
         Returns (Bz, Bt, Ez, Et) with the jump of the force states
         (m_x, m_z, m_y, -v_y, -v_z) equal to ``Bz @ z_d + Bt @ theta`` and the pendulum
@@ -178,7 +184,8 @@ class AbsorberAtStation:
         """
         om = np.atleast_1d(np.asarray(omega, dtype=complex))
         n = om.size
-        W = self.rotor_speed
+        W = np.broadcast_to(np.asarray(self.rotor_speed if rotor_speed is None else rotor_speed,
+                                       dtype=float), (n,))
         w2 = om ** 2
         M, l = self.mass, self.length
         yA, zA, c1, s1 = self.y, self.z, self.c1, self.s1
@@ -207,7 +214,7 @@ class AbsorberAtStation:
         G[:, 1, 0] = 2j * om * W
         G[:, 2, 2] = -w2
         da = G @ dp                                            # (n, 3, ncol)
-        a0 = -W * W * np.array([self.x0, self.y0, 0.0])
+        a0 = -(W * W)[:, None] * np.array([self.x0, self.y0, 0.0])[None, :]   # (n, 3)
         F0 = -M * a0
         dF = -M * da
         # arm from the deformed shear centre to the mass
@@ -215,7 +222,7 @@ class AbsorberAtStation:
         dR = dp.copy()
         dR[1, 1] -= 1.0                                        # minus shear-centre motion (0, v, w)
         dR[2, 0] -= 1.0
-        dM = np.cross(R0[None, :, None], dF, axis=1) + np.cross(dR, F0[:, None], axis=0)[None]
+        dM = np.cross(R0[None, :, None], dF, axis=1) + np.cross(dR[None], F0[:, :, None], axis=1)
         jump = np.empty((n, 5, ncol), dtype=complex)
         jump[:, 0] = -dM[:, 0]                                 # m_x
         jump[:, 1] = -dM[:, 2]                                 # m_z
@@ -225,7 +232,7 @@ class AbsorberAtStation:
         Bz, Bt = jump[:, :, :5], jump[:, :, 5:]
         # pendulum equations: n . (rho0 x da + drho x a0) = 0
         rho0 = np.array([l * c1, -l * s1, 0.0])
-        mom = np.cross(rho0[None, :, None], da, axis=1) + np.cross(drho, a0[:, None], axis=0)[None]
+        mom = np.cross(rho0[None, :, None], da, axis=1) + np.cross(drho[None], a0[:, :, None], axis=1)
         rows = []
         for name in self.absorber.angles:
             axis = np.array([0.0, 0.0, 1.0]) if name == "theta1" else np.array([s1, c1, 0.0])
@@ -237,17 +244,17 @@ class AbsorberAtStation:
             E = np.zeros((n, 0, ncol), dtype=complex)
         return Bz, Bt, E[:, :, :5], E[:, :, 5:]
 
-    def solve_angles(self, omega, z_d):
+    def solve_angles(self, omega, z_d, rotor_speed=None):
         """Pendulum angle amplitudes (eq. 9) for blade states z_d at x_A, shape (n, 5)."""
-        _, _, Ez, Et = self.blocks(omega)
+        _, _, Ez, Et = self.blocks(omega, rotor_speed)
         return -np.linalg.solve(Et, np.einsum("nij,nj->ni", Ez, z_d)[..., None])[..., 0]
 
-    def point_matrix(self, omega):
+    def point_matrix(self, omega, rotor_speed=None):
         """The 10x10 point transmission matrix [P] of eq. (15): z^R = P z^L.
 
         Singular (undefined) exactly at the uncoupled pendulum frequencies.
         """
-        Bz, Bt, Ez, Et = self.blocks(omega)
+        Bz, Bt, Ez, Et = self.blocks(omega, rotor_speed)
         n = Bz.shape[0]
         P = np.broadcast_to(np.eye(10, dtype=complex), (n, 10, 10)).copy()
         if self.n_angles:

@@ -22,3 +22,13 @@ class ConfigError(RotorPendulumError, ValueError):
 
 class SolverError(RotorPendulumError, RuntimeError):
     """A numerical procedure could not deliver the accuracy it promises."""
+
+
+class InputError(RotorPendulumError, ValueError):
+    """A run-time input (a message) that cannot be used; the node rejects it and goes on."""
+
+    def __init__(self, field, value, rule):
+        self.field = field
+        self.value = value
+        self.rule = rule
+        super().__init__(f"{field}: {value!r} is invalid: {rule}")

@@ -6,8 +6,9 @@ State (paper, Nomenclature), 0-based here::
 
 A(x) is the Appendix's matrix with the corrections of the reading notes
 (A13 = A24 = A79 = A8,10 = 1, A56 = 1/GJ, A47 = (EI1 cos^2 + EI2 sin^2)/D,
-A10,5 = -A61) and depends on the frequency only through omega^2:
-``A = A0(x) + omega^2 A2(x)``.  The centrifugal tension is eq. (18)/(19):
+A10,5 = -A61) and is linear in Omega^2 and omega^2:
+``A = Ac(x) + Omega^2 AW(x) + omega^2 Aw(x)`` (the tension is Omega^2 times a function of
+x, and the pendulum's steady angle does not depend on Omega).  The centrifugal tension is eq. (18)/(19):
 T(x) = Omega^2 int_x^R m r ds plus M Omega^2 (x_A + l c1) for every absorber outboard.
 
 Each segment is advanced by the sixth-order Magnus integrator with three Gauss-Legendre
@@ -25,10 +26,11 @@ W, V, PSI, NU, PHI, MX, MZ, MY, NVY, NVZ = range(10)
 STATE_NAMES = ("w", "v", "psi", "nu", "phi", "m_x", "m_z", "m_y", "-v_y", "-v_z")
 
 
-def section_matrices(blade, x, interval, rotor_speed, tension):
-    """A0 and A2 (shape (n, 10, 10)) at points x lying in table intervals ``interval``.
+def section_matrices(blade, x, interval, tau):
+    """Parts of A at points x lying in table intervals ``interval``: (Ac, AW, Aw), each
+    (n, 10, 10), with A = Ac + Omega^2 AW + omega^2 Aw.
 
-    ``tension`` is T(x) [N] at the same points.
+    ``tau`` is the tension per Omega^2 at the same points, T(x)/Omega^2 [kg m] (eq. 18, 19).
     """
     x = np.asarray(x, dtype=float)
     n = x.size
@@ -49,45 +51,45 @@ def section_matrices(blade, x, interval, rotor_speed, tension):
     mk2 = prop("mk2_sq") + m * e * e           # about the elastic axis (notes)
     beta = blade.collective + prop("pretwist")
     r = blade.radius(x)
-    W2 = rotor_speed ** 2
     sb, cb = np.sin(beta), np.cos(beta)
     D = (ei1 * cb ** 2 + ei2 * sb ** 2) * (ei1 * sb ** 2 + ei2 * cb ** 2) \
         - (ei2 - ei1) ** 2 * cb ** 2 * sb ** 2
-    A0 = np.zeros((n, 10, 10))
-    A2 = np.zeros((n, 10, 10))
-    A0[:, W, PSI] = 1.0
-    A0[:, V, NU] = 1.0
-    A0[:, MZ, NVY] = 1.0
-    A0[:, MY, NVZ] = 1.0
+    Ac = np.zeros((n, 10, 10))
+    AW = np.zeros((n, 10, 10))
+    Aw = np.zeros((n, 10, 10))
+    Ac[:, W, PSI] = 1.0
+    Ac[:, V, NU] = 1.0
+    Ac[:, MZ, NVY] = 1.0
+    Ac[:, MY, NVZ] = 1.0
     a37 = -(ei2 - ei1) * sb * cb / D
-    A0[:, PSI, MZ] = a37
-    A0[:, PSI, MY] = (ei1 * sb ** 2 + ei2 * cb ** 2) / D
-    A0[:, NU, MZ] = (ei1 * cb ** 2 + ei2 * sb ** 2) / D
-    A0[:, NU, MY] = a37
-    A0[:, PHI, MX] = 1.0 / gj
+    Ac[:, PSI, MZ] = a37
+    Ac[:, PSI, MY] = (ei1 * sb ** 2 + ei2 * cb ** 2) / D
+    Ac[:, NU, MZ] = (ei1 * cb ** 2 + ei2 * sb ** 2) / D
+    Ac[:, NU, MY] = a37
+    Ac[:, PHI, MX] = 1.0 / gj
     # torsion row (A61..A65)
-    A2[:, MX, W] = -m * e * cb
-    A0[:, MX, V] = W2 * m * e * sb
-    A2[:, MX, V] = m * e * sb
-    a63 = W2 * m * r * e * cb
-    a64 = -W2 * m * r * e * sb
-    A0[:, MX, PSI] = a63
-    A0[:, MX, NU] = a64
-    A0[:, MX, PHI] = W2 * (mk2 - mk1) * np.cos(2.0 * beta)
-    A2[:, MX, PHI] = -(mk1 + mk2)
+    Aw[:, MX, W] = -m * e * cb
+    AW[:, MX, V] = m * e * sb
+    Aw[:, MX, V] = m * e * sb
+    a63 = m * r * e * cb                       # A63 / Omega^2
+    a64 = -m * r * e * sb                      # A64 / Omega^2
+    AW[:, MX, PSI] = a63
+    AW[:, MX, NU] = a64
+    AW[:, MX, PHI] = (mk2 - mk1) * np.cos(2.0 * beta)
+    Aw[:, MX, PHI] = -(mk1 + mk2)
     # bending rows
-    A0[:, MZ, NU] = tension
-    A0[:, MZ, PHI] = a64
-    A0[:, MY, PSI] = tension
-    A0[:, MY, PHI] = a63
+    AW[:, MZ, NU] = tau
+    AW[:, MZ, PHI] = a64
+    AW[:, MY, PSI] = tau
+    AW[:, MY, PHI] = a63
     # shear rows
-    A0[:, NVY, V] = W2 * m
-    A2[:, NVY, V] = m
-    A0[:, NVY, PHI] = -W2 * m * e * sb
-    A2[:, NVY, PHI] = -m * e * sb
-    A2[:, NVZ, W] = m
-    A2[:, NVZ, PHI] = m * e * cb
-    return A0, A2
+    AW[:, NVY, V] = m
+    Aw[:, NVY, V] = m
+    AW[:, NVY, PHI] = -m * e * sb
+    Aw[:, NVY, PHI] = -m * e * sb
+    Aw[:, NVZ, W] = m
+    Aw[:, NVZ, PHI] = m * e * cb
+    return Ac, AW, Aw
 
 
 def local_wavenumber(blade, x, interval, rotor_speed, tension, omega_max):
@@ -116,18 +118,23 @@ def local_wavenumber(blade, x, interval, rotor_speed, tension, omega_max):
 
 
 class FieldSegments:
-    """Magnus segments of one blade span at one rotor speed.
+    """Magnus segments of one blade span.
 
     ``edges`` are the segment ends (contiguous segments), or pass ``starts`` and
     ``ends`` for independent intervals; ``interval`` is the table interval each segment
-    lies in.  ``tension_fn(x)`` returns T(x) including the absorbers' contributions.
+    lies in; ``tau_fn(x)`` returns T(x)/Omega^2 including the absorbers (eq. 19).
+
+    The field is evaluated along a line of (Omega^2, omega^2): with the sweep variable s,
+    A = B0 + s B1 where B0 = Ac + alpha AW + beta Aw and B1 = gamma AW + delta Aw
+    (``line = (alpha, beta, gamma, delta)``).  At a fixed rotor speed Omega the line is
+    (Omega^2, 0, 0, 1) and s = omega^2; for an excitation omega^2 = a + b Omega^2 it is
+    (0, a, 1, b) and s = Omega^2.
     """
 
-    def __init__(self, blade, rotor_speed, edges, interval, tension_fn, kappa=None,
-                 starts=None, ends=None):
+    def __init__(self, blade, edges, interval, tau_fn, line, kappa=None, starts=None, ends=None):
         self.blade = blade
         self.kappa = kappa
-        self.rotor_speed = float(rotor_speed)
+        self.line = tuple(float(v) for v in line)
         if starts is None:
             self.edges = np.asarray(edges, dtype=float)
             starts, ends = self.edges[:-1], self.edges[1:]
@@ -139,12 +146,12 @@ class FieldSegments:
         self.h = h
         xs = self.starts[:, None] + h[:, None] * _GAUSS3[None, :]      # (nseg, 3)
         ks = np.repeat(self.interval, 3)
-        T = tension_fn(xs.ravel())
-        A0, A2 = section_matrices(blade, xs.ravel(), ks, rotor_speed, T)
-        self.A0 = A0.reshape(h.size, 3, 10, 10)
-        self.A2 = A2.reshape(h.size, 3, 10, 10)
+        Ac, AW, Aw = section_matrices(blade, xs.ravel(), ks, tau_fn(xs.ravel()))
+        al, be, ga, de = self.line
+        self.A0 = (Ac + al * AW + be * Aw).reshape(h.size, 3, 10, 10)
+        self.A2 = (ga * AW + de * Aw).reshape(h.size, 3, 10, 10)
         self.nodes = xs
-        # Omega^[6] is a polynomial of degree 5 in omega^2; keep its balanced coefficients
+        # Omega^[6] is a polynomial of degree 5 in s; keep its balanced coefficients
         d = self.scale
         self.coefficients = np.array([P * (1.0 / d)[:, None] * d[None, :]
                                       for P in self._exponent_polynomial()])
@@ -154,14 +161,14 @@ class FieldSegments:
         return self.h.size
 
     def _exponent_polynomial(self):
-        """Coefficients P_k (k = 0..5) with Omega^[6](omega) = sum_k omega^(2k) P_k.
+        """Coefficients P_k (k = 0..5) with Omega^[6](s) = sum_k s^k P_k.
 
         Blanes, Casas, Oteo & Ros (2009), eq. (4.28): with the Gauss values A1, A2, A3,
         a1 = h A2, a2 = sqrt(15) h (A3 - A1)/3, a3 = 10 h (A3 - 2 A2 + A1)/3,
         c1 = [a1, a2], c2 = -[a1, 2 a3 + c1]/60,
         Omega = a1 + a3/12 + [-20 a1 - a3 + c1, a2 + c2]/240.
-        Each a_i is linear in omega^2 (A = A0 + omega^2 A2), so the commutators are
-        polynomials; they are formed once here instead of once per frequency.
+        Each a_i is linear in s (A = B0 + s B1), so the commutators are polynomials;
+        they are formed once here instead of once per frequency.
         """
         h = self.h[:, None, None]
 
@@ -194,10 +201,10 @@ class FieldSegments:
         v = add((1.0, a2), (1.0, c2))
         return add((1.0, a1), (1.0 / 12.0, a3), (1.0 / 240.0, comm(u, v)))
 
-    def exponents(self, omega, balanced=False):
-        """The Magnus exponents Omega^[6] of every segment, shape (n_omega, nseg, 10, 10)."""
-        om = np.atleast_1d(np.asarray(omega))
-        w2 = om * om
+    def exponents(self, s, balanced=False):
+        """The Magnus exponents Omega^[6] of every segment at sweep values ``s`` (omega^2
+        or Omega^2, see the class docstring), shape (n, nseg, 10, 10)."""
+        w2 = np.atleast_1d(np.asarray(s))
         powers = np.stack([w2 ** k for k in range(self.coefficients.shape[0])], axis=1)
         X = np.tensordot(powers, self.coefficients, axes=(1, 0))
         if balanced:
@@ -205,17 +212,17 @@ class FieldSegments:
         d = self.scale
         return X * d[:, None] * (1.0 / d)[None, :]
 
-    def propagators(self, omega):
-        """exp(Omega^[6]) of every segment: shape (n_omega, nseg, 10, 10).
+    def propagators(self, s):
+        """exp(Omega^[6]) of every segment at sweep values ``s``: (n, nseg, 10, 10).
 
         The exponents are balanced by the fixed diagonal similarity ``self.scale``
         (lengths in units of 1/kappa, loads in EI kappa) before the exponential.
-        Real frequencies give real propagators.
+        Real values give real propagators.
         """
-        om = np.atleast_1d(np.asarray(omega))
-        if np.iscomplexobj(om) and not np.any(om.imag):
-            om = om.real
-        E = expm_batched(self.exponents(om, balanced=True))
+        sv = np.atleast_1d(np.asarray(s))
+        if np.iscomplexobj(sv) and not np.any(sv.imag):
+            sv = sv.real
+        E = expm_batched(self.exponents(sv, balanced=True))
         d = self.scale
         return E * d[:, None] * (1.0 / d)[None, :]
 

@@ -32,19 +32,24 @@ MIN_SEGMENTS_PER_PIECE = 2
 
 
 class BladeSystem:
-    """Blade, absorbers and rotor speed, ready to be swept over frequency.
+    """Blade and absorbers, ready to be swept over frequency or over rotor speed.
 
     Args:
         blade: a :class:`~rotor_pendulum_ros.core.blade.Blade`.
         absorbers: iterable of :class:`~rotor_pendulum_ros.core.absorbers.Absorber`.
-        rotor_speed: Omega [rad/s], >= 0.
+        rotor_speed: Omega [rad/s], >= 0 (with ``excitation``: the largest Omega the
+            segmentation must resolve).
         max_frequency: top of the frequency band the segmentation must resolve [rad/s].
         extra_stations: more cut points (load stations) [m].
         refinement: multiplies the segment count (2 doubles it; for convergence checks).
+        excitation: None to sweep over omega at the fixed ``rotor_speed``; or (a, b) to
+            sweep over the rotor speed with the excitation omega^2 = a + b Omega^2 (a
+            harmonic N: (0, N^2); a fixed frequency w0: (w0^2, 0)) -- the node's case,
+            where every rotor-speed message is a new point of the same model.
     """
 
     def __init__(self, blade, absorbers=(), rotor_speed=0.0, max_frequency=500.0,
-                 extra_stations=(), refinement=1.0):
+                 extra_stations=(), refinement=1.0, excitation=None):
         if isinstance(rotor_speed, bool) or not isinstance(rotor_speed, (int, float, np.floating)) \
                 or not math.isfinite(rotor_speed):
             raise ConfigError("rotor_speed", rotor_speed, "must be a finite number")
@@ -54,6 +59,10 @@ class BladeSystem:
             raise ConfigError("max_frequency", max_frequency, "must be > 0 rad/s")
         self.blade = blade
         self.rotor_speed = float(rotor_speed)
+        self.excitation = None if excitation is None else (float(excitation[0]), float(excitation[1]))
+        if self.excitation is not None:
+            a, b = self.excitation
+            max_frequency = max(float(max_frequency), math.sqrt(max(a + b * self.rotor_speed ** 2, 0.0)))
         self.max_frequency = float(max_frequency)
         absorbers = list(absorbers)
         names = [a.name for a in absorbers]
@@ -76,14 +85,18 @@ class BladeSystem:
         self._build_segments(cuts, refinement)
 
     # -- construction -------------------------------------------------------------
-    def tension(self, x):
-        """Centrifugal tension T(x) [N], eq. (18) plus eq. (19) for absorbers outboard."""
+    def tension_per_omega2(self, x):
+        """T(x)/Omega^2 [kg m]: eq. (18) plus eq. (19) for the absorbers outboard."""
         x = np.atleast_1d(np.asarray(x, dtype=float))
-        W2 = self.rotor_speed ** 2
-        T = W2 * self.blade.centrifugal_integral(x)
+        tau = self.blade.centrifugal_integral(x)
         for a in self.absorbers:
-            T = T + np.where(x < a.station, a.steady_radial_force, 0.0)
-        return T
+            tau = tau + np.where(x < a.station, a.mass * a.x0, 0.0)
+        return tau
+
+    def tension(self, x, rotor_speed=None):
+        """Centrifugal tension T(x) [N] at ``rotor_speed`` (default: the model's)."""
+        W = self.rotor_speed if rotor_speed is None else rotor_speed
+        return W * W * self.tension_per_omega2(x)
 
     def _build_segments(self, cuts, refinement):
         blade = self.blade
@@ -103,13 +116,28 @@ class BladeSystem:
             edges.extend(np.linspace(a, b, n + 1)[1:].tolist())
             interval.extend([k] * n)
         self.edges = np.array(edges)
-        self.segments = FieldSegments(blade, self.rotor_speed, self.edges, np.array(interval),
-                                      self.tension, kappa=kappa_max)
+        if self.excitation is None:
+            self.line = (self.rotor_speed ** 2, 0.0, 0.0, 1.0)
+        else:
+            self.line = (0.0, self.excitation[0], 1.0, self.excitation[1])
+        self.segments = FieldSegments(blade, self.edges, np.array(interval), self.tension_per_omega2,
+                                      self.line, kappa=kappa_max)
         # which absorbers act at which edge
         self._edge_index = {}
         for j, a in enumerate(self.absorbers):
             e = int(np.argmin(np.abs(self.edges - a.station)))
             self._edge_index.setdefault(e, []).append(j)
+
+    def points(self, values):
+        """(s, omega, Omega) of sweep values: frequencies, or rotor speeds with an excitation."""
+        v = np.atleast_1d(np.asarray(values))
+        if self.excitation is None:
+            om = v.astype(complex)
+            return om * om, om, np.full(om.shape, self.rotor_speed)
+        W = v.astype(float)
+        a, b = self.excitation
+        om = np.sqrt(np.maximum(a + b * W * W, 0.0)).astype(complex)
+        return W * W, om, W
 
     def edge_of(self, station, exact=False):
         """Index of the segment edge at ``station`` (nearest; ``exact`` demands a cut)."""
@@ -119,7 +147,7 @@ class BladeSystem:
                               "is not a cut of this model: build it with extra_stations=[...]")
         return e
 
-    def _distributed_terms(self, om, distributed):
+    def _distributed_terms(self, sv, distributed):
         """Particular part of eq. (24) over each segment: h sum_i w_i Phi(b, s_i) f(s_i).
 
         Three Gauss-Legendre nodes s_i per segment (sixth order, like the Magnus step);
@@ -134,7 +162,7 @@ class BladeSystem:
         for d in distributed:
             f += d.density(nodes.ravel()).reshape(seg.count, 3, 10)
         active = np.where(np.any(f != 0, axis=(1, 2)))[0]
-        out = np.zeros((om.size, seg.count, 10), dtype=complex)
+        out = np.zeros((sv.size, seg.count, 10), dtype=complex)
         if active.size == 0:
             return out
         key = (tuple(id(d) for d in distributed),)
@@ -142,12 +170,12 @@ class BladeSystem:
         if cache is None or cache[0] != key:
             starts = nodes[active].ravel()
             ends = np.repeat(self.edges[1:][active], 3)
-            sub = FieldSegments(self.blade, self.rotor_speed, None,
-                                np.repeat(seg.interval[active], 3), self.tension,
-                                kappa=seg.kappa, starts=starts, ends=ends)
+            sub = FieldSegments(self.blade, None, np.repeat(seg.interval[active], 3),
+                                self.tension_per_omega2, self.line, kappa=seg.kappa,
+                                starts=starts, ends=ends)
             self._dist_cache = cache = (key, sub, distributed)
         sub = cache[1]
-        phi = sub.propagators(om).reshape(om.size, active.size, 3, 10, 10)
+        phi = sub.propagators(sv).reshape(sv.size, active.size, 3, 10, 10)
         w = np.array([5.0, 8.0, 5.0]) / 18.0
         contrib = np.einsum("nsiab,sib,i->nsa", phi, f[active], w)
         out[:, active] = contrib * seg.h[active][None, :, None]
@@ -166,7 +194,7 @@ class BladeSystem:
             point, distributed = loads.point, loads.distributed
         else:
             point, distributed = list(loads), []
-        om = np.atleast_1d(np.asarray(omega, dtype=complex))
+        sv, om, Wv = self.points(omega)
         n = om.size
         k = self.n_unknowns
         ncol = k + 1
@@ -176,9 +204,9 @@ class BladeSystem:
         load_at = {}
         for ld in point:
             load_at.setdefault(self.edge_of(ld.station, exact=True), []).append(ld.vector())
-        blocks = [a.blocks(om) for a in self.absorbers]
-        props = self.segments.propagators(om)
-        dist = self._distributed_terms(om, distributed)
+        blocks = [a.blocks(om, Wv) for a in self.absorbers]
+        props = self.segments.propagators(sv)
+        dist = self._distributed_terms(sv, distributed)
         rec = np.empty((n, self.edges.size, 10, ncol), dtype=complex) if record else None
 
         def point_events(e):
@@ -221,10 +249,10 @@ class BladeSystem:
         Has poles at the uncoupled pendulum frequencies (Fig. 4); for plots and checks
         only -- roots are searched on :meth:`determinant`.
         """
-        om = np.atleast_1d(np.asarray(omega, dtype=complex))
-        props = self.segments.propagators(om)
+        sv, om, Wv = self.points(omega)
+        props = self.segments.propagators(sv)
         T = np.broadcast_to(np.eye(10, dtype=complex), (om.size, 10, 10)).copy()
-        pms = {j: a.point_matrix(om) for j, a in enumerate(self.absorbers)}
+        pms = {j: a.point_matrix(om, Wv) for j, a in enumerate(self.absorbers)}
         for j in self._edge_index.get(0, ()):
             T = pms[j] @ T
         for s in range(self.segments.count):

@@ -48,6 +48,7 @@ class FrequencyResponse:
     constrained: np.ndarray
     x: np.ndarray | None = None
     states: np.ndarray | None = field(default=None, repr=False)
+    rotor_speeds: np.ndarray | None = None
 
     def root_vector(self):
         """(n_omega, 5) complex array in the order m_x, m_z, m_y, v_y, v_z."""
@@ -75,14 +76,21 @@ def _check_frequencies(omega):
 def forced_response(system: BladeSystem, loads: LoadCase, omega, along_span=False):
     """Root forces and pendulum angles for ``loads`` at frequencies ``omega`` [rad/s].
 
-    Vectorised over frequencies (one batched transfer and one batched solve).
+    Vectorised over frequencies (one batched transfer and one batched solve).  For a
+    system built with an ``excitation`` the values are rotor speeds instead, each with
+    its own excitation frequency (``FrequencyResponse.rotor_speeds``).
     """
-    om = _check_frequencies(omega)
+    if system.excitation is None:
+        om = _check_frequencies(omega)
+        Wv = np.full(om.size, system.rotor_speed)
+    else:
+        _, omc, Wv = system.points(omega)
+        om = _check_frequencies(omc.real)
     if not isinstance(loads, LoadCase):
         loads = LoadCase(point=list(loads))
     if loads.empty:
         raise ConfigError("loads.names", [], "the response needs at least one load")
-    aug, rhs, rec = system.transfer(om, loads, record=along_span)
+    aug, rhs, rec = system.transfer(om if system.excitation is None else Wv, loads, record=along_span)
     cond_ok = np.all(np.isfinite(aug), axis=(1, 2)) & np.all(np.isfinite(rhs), axis=1)
     if not np.all(cond_ok):
         raise SolverError("the transfer produced non-finite numbers")
@@ -100,16 +108,17 @@ def forced_response(system: BladeSystem, loads: LoadCase, omega, along_span=Fals
     for j, a in enumerate(system.absorbers):
         cols = system.angle_columns[j]
         angles[a.name] = {n: u[:, c] for n, c in zip(a.absorber.angles, cols)}
-        scale = max(a.rotor_speed ** 2 * a.length, 1e-300)
-        for den in a.angle_denominators(om):
+        scale = np.maximum(Wv ** 2 * a.length, 1e-300)
+        for den in a.angle_denominators(om, Wv):
             constrained |= np.abs(den) <= CONSTRAINED_TOL * scale
     x = states = None
     if along_span:
         full = np.concatenate([u, np.ones((om.size, 1))], axis=1)
         states = np.einsum("neij,nj->nei", rec, full)
         x = system.edges.copy()
-    return FrequencyResponse(rotor_speed=system.rotor_speed, frequencies=om, root_loads=root,
-                             pendulum_angles=angles, constrained=constrained, x=x, states=states)
+    return FrequencyResponse(rotor_speed=float(Wv[0]), frequencies=om, root_loads=root,
+                             pendulum_angles=angles, constrained=constrained, x=x, states=states,
+                             rotor_speeds=Wv)
 
 
 def response_for(config, omega=None, rotor_speed=None, along_span=False):

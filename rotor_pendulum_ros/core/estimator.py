@@ -1,0 +1,207 @@
+"""The estimator behind the ROS node and the bag replay (no ROS here).
+
+It holds a validated configuration plus the node's run-time settings, keeps the blade
+model of the last rotor speed, and turns (rotor speed, harmonic load) into root loads,
+pendulum deflections and a status.  The node and ``replay`` call the same methods, so
+given the same inputs they publish the same numbers.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field, replace
+import math
+
+import numpy as np
+
+from .config import RotorConfig, config_from_parameters
+from .errors import ConfigError, InputError, RotorPendulumError
+from .loads import LoadCase, PointLoad
+from .model import BladeSystem
+from .modes import ModalResult, modal_analysis
+from .response import forced_response
+
+OK, WARN, ERROR = 0, 1, 2
+
+
+@dataclass(frozen=True)
+class Settings:
+    """Run-time settings of the estimator (node parameters that are not blade data).
+
+    harmonic_load_station: station of the concentrated load the ``harmonic_load`` topic
+        describes [m]; frequency_tolerance: natural frequencies are recomputed when the
+        rotor speed has moved by more than this [rad/s]; resonance_margin: WARN when the
+        excitation lies within this fraction of a natural frequency.
+    """
+
+    harmonic_load_station: float
+    frequency_tolerance: float = 0.5
+    resonance_margin: float = 0.05
+
+    def validate(self, span):
+        s = self.harmonic_load_station
+        if not (isinstance(s, (int, float)) and math.isfinite(s) and 0.0 <= s <= span):
+            raise ConfigError("harmonic_load_station", s, f"must lie on the blade, 0 <= x <= {span} m")
+        if not (math.isfinite(self.frequency_tolerance) and self.frequency_tolerance >= 0.0):
+            raise ConfigError("frequency_tolerance", self.frequency_tolerance, "must be >= 0 rad/s")
+        if not (math.isfinite(self.resonance_margin) and 0.0 <= self.resonance_margin < 1.0):
+            raise ConfigError("resonance_margin", self.resonance_margin, "must be in [0, 1)")
+        return self
+
+
+@dataclass
+class Estimate:
+    """One estimate: what the node publishes for one set of inputs."""
+
+    rotor_speed: float
+    frequency: float
+    root_loads: dict                 # name -> complex (paper sign convention)
+    pendulum_angles: dict            # absorber -> {angle: complex} [rad]; all pendulums
+    constrained: bool
+    level: int
+    message: str
+    values: dict = field(default_factory=dict)
+
+
+def default_load_station(config):
+    for p in config.loads.point:
+        return p.station
+    return config.blade.span
+
+
+def check_rotor_speed(value):
+    """A rotor speed from a message: finite and >= 0 rad/s, else InputError."""
+    if not isinstance(value, (int, float)) or isinstance(value, bool):
+        raise InputError("rotor_speed", value, "must be a number")
+    if not math.isfinite(value):
+        raise InputError("rotor_speed", value, "must be finite")
+    if value < 0.0:
+        raise InputError("rotor_speed", value, "must be >= 0 rad/s (negative speed)")
+    return float(value)
+
+
+def check_load(q, l_y, l_z):
+    out = []
+    for name, v in (("q", q), ("l_y", l_y), ("l_z", l_z)):
+        c = complex(v)
+        if not (math.isfinite(c.real) and math.isfinite(c.imag)):
+            raise InputError(f"harmonic_load.{name}", v, "must be finite")
+        out.append(c)
+    return tuple(out)
+
+
+class Estimator:
+    """Root loads and natural frequencies for a configuration at a rotor speed."""
+
+    def __init__(self, config: RotorConfig, settings: Settings | None = None):
+        self.config = config
+        self.settings = (settings or Settings(default_load_station(config))).validate(config.blade.span)
+        self._system = None
+        self._system_key = None
+        self.modal: ModalResult | None = None
+        self._modal_speed = None
+
+    # -- construction ------------------------------------------------------------------
+    @classmethod
+    def from_parameters(cls, params, source="<parameters>"):
+        cfg = config_from_parameters(params, source=source)
+        st = params.get("harmonic_load_station")
+        settings = Settings(harmonic_load_station=default_load_station(cfg) if st is None or
+                            (isinstance(st, float) and math.isnan(st)) else st,
+                            frequency_tolerance=params.get("frequency_tolerance", 0.5),
+                            resonance_margin=params.get("resonance_margin", 0.05))
+        return cls(cfg, settings)
+
+    def excitation_frequency(self, rotor_speed):
+        return self.config.excitation_frequency(rotor_speed)
+
+    def excitation_line(self):
+        """(a, b) of omega^2 = a + b Omega^2 for the configured excitation."""
+        cfg = self.config
+        if cfg.frequency > 0.0:
+            return (cfg.frequency ** 2, 0.0)
+        return (0.0, float(cfg.harmonic) ** 2)
+
+    def system(self, rotor_speed):
+        """One blade model for all rotor speeds up to its design speed, swept over Omega
+        with the excitation tied to it (``BladeSystem(excitation=...)``); rebuilt only
+        when a faster speed arrives."""
+        W = float(rotor_speed)
+        if self._system is None or W > self._system.rotor_speed:
+            design = max(W * 1.25, 1.5 * self.config.rotor_speed, 1.0)
+            self._system = BladeSystem(self.config.blade, self.config.absorbers, design,
+                                       self.config.max_frequency,
+                                       extra_stations=[self.settings.harmonic_load_station],
+                                       excitation=self.excitation_line())
+        return self._system
+
+    # -- estimates ---------------------------------------------------------------------
+    def natural_frequencies(self, rotor_speed, force=False):
+        """Modal result at ``rotor_speed``; recomputed only when the speed moved by more
+        than ``frequency_tolerance``.  Returns (result, recomputed)."""
+        W = check_rotor_speed(rotor_speed)
+        if (not force and self.modal is not None and self._modal_speed is not None
+                and abs(W - self._modal_speed) <= self.settings.frequency_tolerance):
+            return self.modal, False
+        s = BladeSystem(self.config.blade, self.config.absorbers, W, self.config.max_frequency)
+        self.modal = modal_analysis(s, self.config.max_frequency)
+        self._modal_speed = W
+        return self.modal, True
+
+    def estimate(self, rotor_speed, load):
+        """Root loads for the harmonic ``load`` = (q, l_y, l_z) complex amplitudes at the
+        load station, excitation at the configured harmonic of ``rotor_speed``."""
+        W = check_rotor_speed(rotor_speed)
+        q, ly, lz = check_load(*load)
+        w = self.excitation_frequency(W)
+        if w <= 0.0:
+            raise InputError("rotor_speed", W, "is zero: no harmonic excitation at rest")
+        system = self.system(W)
+        loads = LoadCase([PointLoad(self.settings.harmonic_load_station, q=q, l_y=ly, l_z=lz,
+                                    name="harmonic_load", span=self.config.blade.span)])
+        try:
+            res = forced_response(system, loads, [W])
+        except RotorPendulumError as exc:
+            raise InputError("excitation", w, f"cannot be solved: {exc}") from None
+        r = res.at(0)
+        for k, v in r["root_loads"].items():
+            if not (math.isfinite(v.real) and math.isfinite(v.imag)):
+                raise InputError("harmonic_load", (q, ly, lz), f"gives a non-finite {k}")
+        angles = {}
+        for a in system.absorbers:
+            if a.kind == "mass":
+                continue
+            vals = r["pendulum_angles"].get(a.name, {})
+            angles[a.name] = {"theta1": vals.get("theta1", 0j), "theta2": vals.get("theta2", 0j)}
+        level, message, values = self.status(W, w, r["constrained"], system)
+        return Estimate(rotor_speed=W, frequency=w, root_loads=r["root_loads"], pendulum_angles=angles,
+                        constrained=r["constrained"], level=level, message=message, values=values)
+
+    def status(self, W, w, constrained, system):
+        values = {"rotor_speed_rad_s": W, "excitation_rad_s": w}
+        level, message = OK, "estimating"
+        if constrained:
+            for a in system.absorbers:
+                for name, wp in zip(("omega_p1", "omega_p2"), a.pendulum_frequencies_at(W)):
+                    if wp is not None and abs(w - wp) <= 1e-6 * wp:
+                        level = WARN
+                        message = (f"excitation {w:.3f} rad/s at the uncoupled frequency {name} of "
+                                   f"{a.name} (constrained case, eq. 29)")
+        if self.modal is not None and self.modal.modes:
+            f = self.modal.frequencies
+            k = int(np.argmin(np.abs(f - w)))
+            m = self.modal.modes[k]
+            tag = f"mode {k + 1} ({m.label}{', PM' if m.pendulum_mode else ''})"
+            values.update({"nearest_mode": tag, "nearest_mode_frequency_rad_s": m.frequency,
+                           "nearest_mode_margin": abs(w - m.frequency) / m.frequency,
+                           "modes_rotor_speed_rad_s": self.modal.rotor_speed})
+            if abs(w - m.frequency) <= self.settings.resonance_margin * m.frequency and level == OK:
+                level = WARN
+                message = (f"excitation {w:.3f} rad/s within {100 * self.settings.resonance_margin:g} % "
+                           f"of {tag} at {m.frequency:.3f} rad/s")
+        return level, message, values
+
+    def with_changes(self, params, changes, source="<parameters>"):
+        """A new estimator with parameter ``changes`` applied to ``params`` (raises
+        ConfigError naming the key if the result is invalid)."""
+        merged = dict(params)
+        merged.update(changes)
+        return Estimator.from_parameters(merged, source=source), merged
