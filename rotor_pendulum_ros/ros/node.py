@@ -341,6 +341,7 @@ class EstimatorNode(Node):
                 speed = self._speed
                 load, load_ns = self._current_load()
                 estimator = self.estimator
+                generation = self._generation
             if speed is None or load is None:
                 continue
             W, speed_ns = speed
@@ -358,6 +359,8 @@ class EstimatorNode(Node):
                 continue
             with self._lock:
                 self.stats["computations"] += 1
+                if generation != self._generation:
+                    continue            # the model was re-tuned meanwhile: never publish a stale one
             for pub, msg in zip((self.pub_root["real"], self.pub_root["imag"]),
                                 M.root_load_wrenches(est, self._frame, stamp)):
                 pub.publish(msg)
