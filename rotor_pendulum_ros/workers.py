@@ -65,8 +65,11 @@ class ModalWorker:
 
     def _start(self):
         env = dict(os.environ)
+        # its own session: a Ctrl-C or SIGTERM for the node's process group must not reach
+        # it (the node ends it by closing its stdin; it also ends when the node dies)
         self._proc = subprocess.Popen([sys.executable, "-m", "rotor_pendulum_ros.workers"],
-                                      stdin=subprocess.PIPE, stdout=subprocess.PIPE, env=env)
+                                      stdin=subprocess.PIPE, stdout=subprocess.PIPE, env=env,
+                                      start_new_session=True)
 
     def compute(self, params, rotor_speed):
         with self._lock:
