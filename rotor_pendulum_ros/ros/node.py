@@ -316,6 +316,18 @@ class EstimatorNode(Node):
         self._on_load(msg, quadrature=True)
 
     # -- workers ---------------------------------------------------------------------------
+    def _publish(self, pub, msg):
+        """Publish from a worker; after a signal the context is gone first: drop quietly."""
+        if self._stop or not self.context.ok():
+            return False
+        try:
+            pub.publish(msg)
+            return True
+        except Exception:
+            if self._stop or not self.context.ok():
+                return False
+            raise
+
     def _current_load(self):
         """Complex (q, l_y, l_z) and the newest load stamp: the wrench topics, or the
         config's load at the load station until the first wrench."""
@@ -363,11 +375,11 @@ class EstimatorNode(Node):
                     continue            # the model was re-tuned meanwhile: never publish a stale one
             for pub, msg in zip((self.pub_root["real"], self.pub_root["imag"]),
                                 M.root_load_wrenches(est, self._frame, stamp)):
-                pub.publish(msg)
+                self._publish(pub, msg)
             if est.pendulum_angles:
                 for pub, msg in zip((self.pub_defl["real"], self.pub_defl["imag"]),
                                     M.deflection_states(est, self._frame, stamp)):
-                    pub.publish(msg)
+                    self._publish(pub, msg)
             with self._lock:
                 self.stats["outputs"] += 1
                 changed = est.level != self._status[0]
@@ -405,10 +417,12 @@ class EstimatorNode(Node):
                     continue
                 estimator.modal = modal
                 self.stats["modal_computations"] += 1
-            self.pub_modes.publish(M.natural_frequency_state(modal, self._frame, M.time_msg(ns)))
+            self._publish(self.pub_modes, M.natural_frequency_state(modal, self._frame, M.time_msg(ns)))
 
     # -- diagnostics -----------------------------------------------------------------------
     def _publish_diagnostics(self):
+        if self._stop or not self.context.ok():
+            return
         with self._lock:
             self._last_diag = time.monotonic()
             recent = self._recent_rejections
@@ -423,7 +437,7 @@ class EstimatorNode(Node):
             {**stats, "rejected_recent": recent, "last_rejection": last,
              **{f"rejected[{k}]": v for k, v in reasons.items()}})
         estimate = M.diagnostic_status(f"{NODE_NAME}: estimate", level, message, values)
-        self.pub_diag.publish(M.diagnostic_array([inputs, estimate], self.get_clock().now().to_msg()))
+        self._publish(self.pub_diag, M.diagnostic_array([inputs, estimate], self.get_clock().now().to_msg()))
 
     def destroy_node(self):
         with self._lock:
