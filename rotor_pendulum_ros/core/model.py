@@ -190,23 +190,29 @@ class BladeSystem:
         the loads (zeros without loads), and, if ``record``, the state matrices at every
         edge (n, n_edges, 10, k+1) whose last column is the particular (load) part.
         """
-        if isinstance(loads, LoadCase):
-            point, distributed = loads.point, loads.distributed
-        else:
-            point, distributed = list(loads), []
+        case = loads if isinstance(loads, LoadCase) else LoadCase(point=list(loads))
+        aug, rhs, rec = self.transfer_cases(omega, [case], record)
+        return aug, rhs[..., 0], rec
+
+    def transfer_cases(self, omega, cases, record=False):
+        """As :meth:`transfer` for several load cases at once: one particular column per
+        case, so ``rhs`` is (n, k, n_cases) and the states (n, n_edges, 10, k+n_cases)."""
         sv, om, Wv = self.points(omega)
         n = om.size
         k = self.n_unknowns
-        ncol = k + 1
+        p = len(cases)
+        ncol = k + p
         Z = np.zeros((n, 10, ncol), dtype=complex)
         Z[:, 5:, :5] = np.eye(5)
         rows = np.zeros((n, k - 5, ncol), dtype=complex)
         load_at = {}
-        for ld in point:
-            load_at.setdefault(self.edge_of(ld.station, exact=True), []).append(ld.vector())
+        for c, case in enumerate(cases):
+            for ld in case.point:
+                load_at.setdefault(self.edge_of(ld.station, exact=True), []).append((k + c, ld.vector()))
         blocks = [a.blocks(om, Wv) for a in self.absorbers]
         props = self.segments.propagators(sv)
-        dist = self._distributed_terms(sv, distributed)
+        dist = [(k + c, self._distributed_terms(sv, case.distributed))
+                for c, case in enumerate(cases) if case.distributed]
         rec = np.empty((n, self.edges.size, 10, ncol), dtype=complex) if record else None
 
         def point_events(e):
@@ -220,8 +226,8 @@ class BladeSystem:
                 Z[:, 5:, :] += Bz @ Z[:, :5, :]
                 if cols:
                     Z[:, 5:, cols] += Bt
-            for f in load_at.get(e, ()):
-                Z[:, :, -1] += f
+            for col, f in load_at.get(e, ()):
+                Z[:, :, col] += f
 
         # a point event at the root edge acts on the root state (before any segment)
         point_events(0)
@@ -229,13 +235,13 @@ class BladeSystem:
             rec[:, 0] = Z
         for s in range(self.segments.count):
             Z = props[:, s] @ Z
-            if dist is not None:
-                Z[:, :, -1] += dist[:, s]
+            for col, d in dist:
+                Z[:, :, col] += d[:, s]
             point_events(s + 1)
             if record:
                 rec[:, s + 1] = Z
         aug = np.concatenate([Z[:, 5:, :k], rows[:, :, :k]], axis=1)
-        rhs = -np.concatenate([Z[:, 5:, k], rows[:, :, k]], axis=1)
+        rhs = -np.concatenate([Z[:, 5:, k:], rows[:, :, k:]], axis=1)
         return aug, rhs, rec
 
     def determinant(self, omega):

@@ -29,7 +29,6 @@ from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import WrenchStamped
 from sensor_msgs.msg import JointState
 
-from ..core.errors import InputError
 
 LEVEL_BYTES = {0: DiagnosticStatus.OK, 1: DiagnosticStatus.WARN, 2: DiagnosticStatus.ERROR,
                3: DiagnosticStatus.STALE}
@@ -46,26 +45,6 @@ def stamp_ns(stamp):
 def time_msg(ns):
     ns = int(ns)
     return Time(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000)
-
-
-def rotor_speed_from(msg: JointState, joint: str):
-    """Omega [rad/s] of ``joint`` in a JointState; InputError if unusable."""
-    names = list(msg.name)
-    if len(msg.velocity) != len(names):
-        raise InputError("rotor_speed", f"{len(names)} names, {len(msg.velocity)} velocities",
-                         "name and velocity arrays must have the same length")
-    if joint not in names:
-        raise InputError("rotor_speed", names[:5], f"has no joint named {joint!r}")
-    return float(msg.velocity[names.index(joint)])
-
-
-def load_from(msg: WrenchStamped):
-    """(q, l_y, l_z) from a wrench: torque.x, force.y, force.z; all six must be finite."""
-    f, t = msg.wrench.force, msg.wrench.torque
-    vals = (f.x, f.y, f.z, t.x, t.y, t.z)
-    if not all(math.isfinite(v) for v in vals):
-        raise InputError("harmonic_load", vals, "all wrench components must be finite")
-    return (float(t.x), float(f.y), float(f.z))
 
 
 def root_load_wrenches(est, frame_id, stamp):

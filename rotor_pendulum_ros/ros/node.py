@@ -28,7 +28,8 @@ from sensor_msgs.msg import JointState
 from ..core import _flat, paper
 from ..core.config import REQUIRED, SCHEMA
 from ..core.errors import ConfigError, InputError, RotorPendulumError
-from ..core.estimator import ERROR, OK, WARN, Estimator, check_rotor_speed
+from ..core.estimator import ERROR, OK, WARN, Estimator
+from ..core.inputs import InputState
 from . import messages as M
 
 NODE_NAME = "rotor_vibration_estimator"
@@ -109,10 +110,8 @@ class EstimatorNode(Node):
         self.add_on_set_parameters_callback(self._on_set_parameters)
         self._joint = self.get_parameter("rotor_joint").value
         self._frame = self.get_parameter("frame_id").value
-        # newest inputs
-        self._speed = None                 # (Omega, stamp_ns)
-        self._load_re = None               # ((q, ly, lz), stamp_ns)
-        self._load_im = ((0.0, 0.0, 0.0), 0)
+        # newest inputs (the rules are the core's, shared with replay)
+        self.inputs = InputState(self._joint)
         self._dirty = False
         self._modal_request = None
         self._generation = 0
@@ -248,8 +247,8 @@ class EstimatorNode(Node):
             self.estimator = new
             self._params = merged
             self._generation += 1
-            self._dirty = self._speed is not None
-            self._modal_request = self._speed
+            self._dirty = self.inputs.speed is not None
+            self._modal_request = self.inputs.speed
             self._wake.notify_all()
         self.get_logger().info(f"re-tuned: {', '.join(f'{k}={v}' for k, v in changes.items())}")
         return SetParametersResult(successful=True)
@@ -273,44 +272,32 @@ class EstimatorNode(Node):
         return ns if ns > 0 else self.get_clock().now().nanoseconds
 
     def _on_rotor_speed(self, msg):
-        self.stats["rotor_speed_in"] += 1
+        ns = self._stamp(msg.header)
         try:
-            W = check_rotor_speed(M.rotor_speed_from(msg, self._joint))
+            with self._lock:
+                self.stats["rotor_speed_in"] += 1
+                self.inputs.on_rotor_speed(msg.name, msg.velocity, ns)
+                if self._dirty:
+                    self.stats["coalesced"] += 1
+                self._dirty = True
+                self._modal_request = self.inputs.speed
+                self._wake.notify_all()
         except InputError as exc:
             self._reject(str(exc))
-            return
-        ns = self._stamp(msg.header)
-        if self._speed is not None and ns < self._speed[1]:
-            self._reject(f"rotor_speed: stamp {ns} ns is invalid: older than the newest "
-                         f"accepted ({self._speed[1]} ns)")
-            return
-        with self._lock:
-            if self._dirty:
-                self.stats["coalesced"] += 1
-            self._speed = (W, ns)
-            self._dirty = True
-            self._modal_request = self._speed
-            self._wake.notify_all()
 
     def _on_load(self, msg, quadrature=False):
-        self.stats["quadrature_in" if quadrature else "harmonic_load_in"] += 1
+        ns = self._stamp(msg.header)
+        f, t = msg.wrench.force, msg.wrench.torque
         try:
-            if self._speed is None:
-                raise InputError("harmonic_load", "wrench", "arrived before any rotor speed")
-            load = M.load_from(msg)
+            with self._lock:
+                self.stats["quadrature_in" if quadrature else "harmonic_load_in"] += 1
+                self.inputs.on_load((f.x, f.y, f.z), (t.x, t.y, t.z), ns, quadrature)
+                if self._dirty:
+                    self.stats["coalesced"] += 1
+                self._dirty = True
+                self._wake.notify_all()
         except InputError as exc:
             self._reject(str(exc))
-            return
-        ns = self._stamp(msg.header)
-        with self._lock:
-            if self._dirty:
-                self.stats["coalesced"] += 1
-            if quadrature:
-                self._load_im = (load, ns)
-            else:
-                self._load_re = (load, ns)
-            self._dirty = True
-            self._wake.notify_all()
 
     def _on_quadrature(self, msg):
         self._on_load(msg, quadrature=True)
@@ -328,20 +315,6 @@ class EstimatorNode(Node):
                 return False
             raise
 
-    def _current_load(self):
-        """Complex (q, l_y, l_z) and the newest load stamp: the wrench topics, or the
-        config's load at the load station until the first wrench."""
-        if self._load_re is None:
-            cfg = self.estimator.config
-            st = self.estimator.settings.harmonic_load_station
-            for p in cfg.loads.point:
-                if abs(p.station - st) <= 1e-9 * cfg.blade.span:
-                    return (p.q, p.l_y, p.l_z), 0
-            return None, 0
-        (q, ly, lz), ns1 = self._load_re
-        (qi, lyi, lzi), ns2 = self._load_im
-        return (complex(q, qi), complex(ly, lyi), complex(lz, lzi)), max(ns1, ns2)
-
     def _estimate_loop(self):
         while True:
             with self._lock:
@@ -350,14 +323,13 @@ class EstimatorNode(Node):
                 if self._stop:
                     return
                 self._dirty = False
-                speed = self._speed
-                load, load_ns = self._current_load()
                 estimator = self.estimator
+                current = self.inputs.current(estimator)
                 generation = self._generation
-            if speed is None or load is None:
+            if current is None:
                 continue
-            W, speed_ns = speed
-            stamp = M.time_msg(max(speed_ns, load_ns))
+            W, load, newest_ns = current
+            stamp = M.time_msg(newest_ns)
             try:
                 est = estimator.estimate(W, load)
             except InputError as exc:
@@ -413,7 +385,7 @@ class EstimatorNode(Node):
                 continue
             with self._lock:
                 if generation != self._generation:
-                    self._modal_request = self._speed      # parameters changed meanwhile
+                    self._modal_request = self.inputs.speed      # parameters changed meanwhile
                     continue
                 estimator.modal = modal
                 self.stats["modal_computations"] += 1

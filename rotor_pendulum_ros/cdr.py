@@ -1,0 +1,215 @@
+"""Plain CDR (XCDR1, little endian) for the few message types the estimator exchanges.
+
+No ROS imports: bags are read and written without rclpy (replay, sample bags).  Encoded
+messages are byte-exact ROS 2 CDR: the 4-byte encapsulation header, primitives aligned to
+their size from the start of the payload, strings as uint32 length (with the NUL) + bytes
++ NUL, sequences as uint32 count + elements; the total length is padded to a multiple of 4
+as the middleware sends it.
+
+Messages are plain dicts: ``{"stamp": ns, "frame_id": str, ...}``.
+"""
+from __future__ import annotations
+
+import struct
+
+HEADER_LE = b"\x00\x01\x00\x00"
+
+
+class CdrError(ValueError):
+    """Bytes that are not a CDR message of the expected type."""
+
+
+class _Writer:
+    def __init__(self):
+        self.buf = bytearray()
+
+    def align(self, n):
+        pad = (-len(self.buf)) % n
+        self.buf += b"\x00" * pad
+
+    def u8(self, v):
+        self.buf += struct.pack("<B", v)
+
+    def i32(self, v):
+        self.align(4)
+        self.buf += struct.pack("<i", v)
+
+    def u32(self, v):
+        self.align(4)
+        self.buf += struct.pack("<I", v)
+
+    def f64(self, v):
+        self.align(8)
+        self.buf += struct.pack("<d", v)
+
+    def f64s(self, vals):
+        self.u32(len(vals))
+        if vals:
+            self.align(8)
+            self.buf += struct.pack(f"<{len(vals)}d", *vals)
+
+    def string(self, s):
+        b = s.encode("utf-8")
+        self.u32(len(b) + 1)
+        self.buf += b + b"\x00"
+
+    def strings(self, vals):
+        self.u32(len(vals))
+        for s in vals:
+            self.string(s)
+
+    def header(self, stamp_ns, frame_id):
+        stamp_ns = int(stamp_ns)
+        self.i32(stamp_ns // 1_000_000_000)
+        self.u32(stamp_ns % 1_000_000_000)
+        self.string(frame_id)
+
+    def done(self):
+        self.align(4)
+        return HEADER_LE + bytes(self.buf)
+
+
+class _Reader:
+    def __init__(self, data, what):
+        if len(data) < 4 or data[1] != 1:
+            raise CdrError(f"{what}: not little-endian CDR (encapsulation {bytes(data[:4])!r})")
+        self.d = memoryview(data)[4:]
+        self.p = 0
+        self.what = what
+
+    def _need(self, n):
+        if self.p + n > len(self.d):
+            raise CdrError(f"{self.what}: truncated at byte {self.p + 4} of {len(self.d) + 4}")
+
+    def align(self, n):
+        self.p += (-self.p) % n
+
+    def u8(self):
+        self._need(1)
+        v = self.d[self.p]
+        self.p += 1
+        return v
+
+    def i32(self):
+        self.align(4)
+        self._need(4)
+        (v,) = struct.unpack_from("<i", self.d, self.p)
+        self.p += 4
+        return v
+
+    def u32(self):
+        self.align(4)
+        self._need(4)
+        (v,) = struct.unpack_from("<I", self.d, self.p)
+        self.p += 4
+        return v
+
+    def f64(self):
+        self.align(8)
+        self._need(8)
+        (v,) = struct.unpack_from("<d", self.d, self.p)
+        self.p += 8
+        return v
+
+    def f64s(self):
+        n = self.u32()
+        if n == 0:
+            return []
+        self.align(8)
+        self._need(8 * n)
+        vals = list(struct.unpack_from(f"<{n}d", self.d, self.p))
+        self.p += 8 * n
+        return vals
+
+    def string(self):
+        n = self.u32()
+        self._need(n)
+        if n == 0:
+            return ""
+        s = bytes(self.d[self.p:self.p + n - 1]).decode("utf-8", errors="replace")
+        self.p += n
+        return s
+
+    def strings(self):
+        n = self.u32()
+        if n > len(self.d):
+            raise CdrError(f"{self.what}: sequence of {n} strings in {len(self.d)} bytes")
+        return [self.string() for _ in range(n)]
+
+    def header(self):
+        sec = self.i32()
+        nsec = self.u32()
+        return sec * 1_000_000_000 + nsec, self.string()
+
+
+# -- sensor_msgs/msg/JointState ------------------------------------------------------------
+def encode_joint_state(stamp, frame_id="", name=(), position=(), velocity=(), effort=()):
+    w = _Writer()
+    w.header(stamp, frame_id)
+    w.strings(list(name))
+    w.f64s(list(position))
+    w.f64s(list(velocity))
+    w.f64s(list(effort))
+    return w.done()
+
+
+def decode_joint_state(data):
+    r = _Reader(data, "sensor_msgs/msg/JointState")
+    stamp, frame = r.header()
+    return {"stamp": stamp, "frame_id": frame, "name": r.strings(), "position": r.f64s(),
+            "velocity": r.f64s(), "effort": r.f64s()}
+
+
+# -- geometry_msgs/msg/WrenchStamped -------------------------------------------------------
+def encode_wrench_stamped(stamp, frame_id="", force=(0.0, 0.0, 0.0), torque=(0.0, 0.0, 0.0)):
+    w = _Writer()
+    w.header(stamp, frame_id)
+    for v in tuple(force) + tuple(torque):
+        w.f64(float(v))
+    return w.done()
+
+
+def decode_wrench_stamped(data):
+    r = _Reader(data, "geometry_msgs/msg/WrenchStamped")
+    stamp, frame = r.header()
+    vals = [r.f64() for _ in range(6)]
+    return {"stamp": stamp, "frame_id": frame, "force": tuple(vals[:3]), "torque": tuple(vals[3:])}
+
+
+# -- diagnostic_msgs/msg/DiagnosticArray ---------------------------------------------------
+def encode_diagnostic_array(stamp, statuses, frame_id=""):
+    """``statuses``: dicts with level (int), name, message, hardware_id, values {k: v}."""
+    w = _Writer()
+    w.header(stamp, frame_id)
+    w.u32(len(statuses))
+    for s in statuses:
+        w.u8(int(s["level"]))
+        w.string(s["name"])
+        w.string(s["message"])
+        w.string(s.get("hardware_id", ""))
+        vals = s.get("values", {})
+        w.u32(len(vals))
+        for k, v in vals.items():
+            w.string(str(k))
+            w.string(str(v))
+    return w.done()
+
+
+def decode_diagnostic_array(data):
+    r = _Reader(data, "diagnostic_msgs/msg/DiagnosticArray")
+    stamp, frame = r.header()
+    out = []
+    for _ in range(r.u32()):
+        level = r.u8()
+        name, message, hw = r.string(), r.string(), r.string()
+        vals = {}
+        for _ in range(r.u32()):
+            k = r.string()
+            vals[k] = r.string()
+        out.append({"level": level, "name": name, "message": message, "hardware_id": hw, "values": vals})
+    return {"stamp": stamp, "frame_id": frame, "status": out}
+
+
+DECODERS = {"sensor_msgs/msg/JointState": decode_joint_state,
+            "geometry_msgs/msg/WrenchStamped": decode_wrench_stamped,
+            "diagnostic_msgs/msg/DiagnosticArray": decode_diagnostic_array}
