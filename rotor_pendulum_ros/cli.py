@@ -360,6 +360,33 @@ def write_tuned_config(cfg, source, res, out_path):
         raise ConfigError("--write-config", out_path, f"cannot be written ({exc.strerror})") from None
 
 
+def _topic_map(items):
+    out = {}
+    for it in items or []:
+        if "=" not in it:
+            raise ConfigError("--topics", it, "must be ROLE=TOPIC with ROLE rotor_speed, harmonic_load or quadrature")
+        role, topic = it.split("=", 1)
+        if role not in ("rotor_speed", "harmonic_load", "quadrature") or not topic:
+            raise ConfigError("--topics", it, "must be ROLE=TOPIC with ROLE rotor_speed, harmonic_load or quadrature")
+        out[role] = topic
+    return out
+
+
+def cmd_replay(args):
+    from .core.estimator import Estimator
+    from .replay import print_summary, replay
+    cfg = resolve_config(args.config)
+    est = Estimator(cfg)
+    summary = replay(args.input, est, args.out, topics=_topic_map(args.topics), joint=args.joint,
+                     progress=(not args.json) and sys.stderr.isatty(), plots=not args.no_plots)
+    if args.json:
+        json.dump(summary.as_dict(), sys.stdout)
+        sys.stdout.write("\n")
+    else:
+        print_summary(summary)
+    return 0
+
+
 def build_parser():
     p = _Parser(prog="rotor-pendulum", description="Rotor blades with pendulum absorbers "
                 "(Murthy & Hammond 1981): natural modes, fan diagrams, forced response.")
@@ -395,6 +422,16 @@ def build_parser():
     t.add_argument("--write-config", metavar="OUT.yaml")
     t.add_argument("--json", action="store_true")
     t.set_defaults(func=cmd_tune)
+    rp = sub.add_parser("replay", help="run a bag through the estimator: outputs bag, CSV, plots, summary")
+    rp.add_argument("input", metavar="IN", help="rosbag2 folder (metadata.yaml) or a bare .mcap")
+    rp.add_argument("--config", help="config (default: the embedded Table 2 spherical case)")
+    rp.add_argument("--out", required=True, metavar="OUTDIR")
+    rp.add_argument("--topics", nargs="*", metavar="ROLE=TOPIC",
+                    help="input topics, e.g. rotor_speed=/heli/rotor harmonic_load=/heli/load")
+    rp.add_argument("--joint", default="main_rotor", help="JointState joint carrying Omega")
+    rp.add_argument("--no-plots", action="store_true")
+    rp.add_argument("--json", action="store_true")
+    rp.set_defaults(func=cmd_replay)
     return p
 
 
@@ -406,6 +443,8 @@ def main(argv=None):
     except RotorPendulumError as exc:
         sys.stderr.write(f"rotor-pendulum: error: {exc}\n")
         return EXIT_BAD_INPUT
+    except BrokenPipeError:
+        return 1
     except KeyboardInterrupt:
         sys.stderr.write("rotor-pendulum: interrupted\n")
         return 130

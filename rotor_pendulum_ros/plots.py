@@ -77,3 +77,77 @@ def response_plot(res, path, bare=None, title="Root loads", natural=None):
     fig.savefig(path)
     plt.close(fig)
     return path
+
+
+def replay_plot(rows, path, t0_ns=0):
+    """Root-load magnitudes over bag time, with the rotor speed."""
+    plt = _pyplot()
+    t = np.array([r["time_s"] for r in rows]) - t0_ns * 1e-9
+    fig, axes = plt.subplots(6, 1, figsize=(9, 11), dpi=110, sharex=True)
+    axes[0].plot(t, [r["rotor_speed_rad_s"] for r in rows], color="k", lw=1.2)
+    axes[0].set_ylabel("Ω [rad/s]")
+    for ax, key in zip(axes[1:], ROOT_LABELS):
+        ax.plot(t, [r[f"{key}_abs"] for r in rows], color="tab:blue", lw=1.0)
+        ax.set_ylabel(f"|{ROOT_LABELS[key]}|", fontsize=7)
+        ax.grid(alpha=0.3)
+    axes[0].grid(alpha=0.3)
+    axes[0].set_title("Replay: rotor speed and root-load amplitudes")
+    axes[-1].set_xlabel("bag time [s]")
+    fig.tight_layout()
+    fig.savefig(path)
+    plt.close(fig)
+    return path
+
+
+def campbell_operating_plot(estimator, rows, path, count=16):
+    """Campbell diagram over the bag's speed range with its operating points (Omega, omega)
+    and the excitation line omega(Omega)."""
+    from .core.fan import fan_diagram
+    W = np.array([r["rotor_speed_rad_s"] for r in rows])
+    w = np.array([r["excitation_rad_s"] for r in rows])
+    cfg = estimator.config
+    top = max(cfg.max_frequency, 1.1 * float(w.max()))
+    hi = max(float(W.max()), 1e-3)
+    fan = fan_diagram(cfg.blade, cfg.absorbers, np.linspace(0.0, hi * 1.05, count), top)
+    return fan_plot(fan, path, title="Campbell diagram with the bag's operating points",
+                    operating_points=(W, w))
+
+
+def determinant_plot(system, path, lo=1.0, hi=None, n=1500, title="Frequency determinant (Fig. 4)"):
+    """The paper's det T_ff(R) (poles at the pendulum frequencies, marked) and the pole-free
+    function whose roots are the natural frequencies, as sign(f) log10(1 + |f|/scale)."""
+    from .core.modes import natural_frequencies
+    plt = _pyplot()
+    hi = system.max_frequency if hi is None else hi
+    w = np.linspace(lo, hi, n)
+    raw = system.paper_determinant(w).real
+    free = system.determinant(w)
+    phase = np.exp(-1j * np.angle(free[np.argmax(np.abs(free))]))
+    free = (free * phase).real
+
+    def squash(f):
+        s = np.median(np.abs(f)) + 1e-300
+        return np.sign(f) * np.log10(1.0 + np.abs(f) / s)
+
+    fig, axes = plt.subplots(2, 1, figsize=(9, 7), dpi=110, sharex=True)
+    axes[0].plot(w, squash(raw), color="tab:red", lw=1.0)
+    axes[0].set_ylabel("paper det T_ff (signed log)")
+    axes[1].plot(w, squash(free), color="tab:blue", lw=1.0)
+    axes[1].set_ylabel("pole-free det (signed log)")
+    for a in system.absorbers:
+        for wp, name in zip(a.pendulum_frequencies, ("ω_p1", "ω_p2")):
+            if wp is not None and lo <= wp <= hi:
+                for ax in axes:
+                    ax.axvline(wp, color="tab:orange", ls="--", lw=1.0)
+                axes[0].text(wp, axes[0].get_ylim()[1] * 0.9, f" {name} (pole)", color="tab:orange", fontsize=8)
+    roots = natural_frequencies(system, hi).real
+    for ax in axes:
+        ax.axhline(0.0, color="0.5", lw=0.6)
+        ax.plot(roots, np.zeros_like(roots), "ko", ms=4)
+        ax.grid(alpha=0.3)
+    axes[0].set_title(title)
+    axes[1].set_xlabel("ω [rad/s]  (dots: natural frequencies)")
+    fig.tight_layout()
+    fig.savefig(path)
+    plt.close(fig)
+    return path

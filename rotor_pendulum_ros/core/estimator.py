@@ -175,6 +175,60 @@ class Estimator:
         return Estimate(rotor_speed=W, frequency=w, root_loads=r["root_loads"], pendulum_angles=angles,
                         constrained=r["constrained"], level=level, message=message, values=values)
 
+    def estimate_many(self, speeds, loads, batch=256):
+        """Vectorised :meth:`estimate` for many inputs (replay): ``speeds`` (n,) rad/s,
+        ``loads`` (n, 3) complex (q, l_y, l_z).
+
+        The response is linear in the load, so each distinct rotor speed is solved once
+        for the three unit loads and the inputs are superposed (equal to the one-by-one
+        estimate to round-off).  Returns a dict of arrays: ``frequency``, ``root_loads``
+        {name: (n,)}, ``pendulum_angles`` {absorber: {angle: (n,)}}, ``constrained``,
+        ``valid`` (False where Omega = 0: no excitation at rest).
+        """
+        W = np.asarray(speeds, dtype=float)
+        L = np.asarray(loads, dtype=complex).reshape(W.size, 3)
+        for v in W:
+            check_rotor_speed(float(v))
+        if not np.all(np.isfinite(L)):
+            raise InputError("harmonic_load", "non-finite", "loads must be finite")
+        a, b = self.excitation_line()
+        w = np.sqrt(np.maximum(a + b * W * W, 0.0))
+        valid = w > 0.0
+        n = W.size
+        root = {k: np.full(n, np.nan + 0j) for k in ("m_x", "m_z", "m_y", "v_y", "v_z")}
+        constrained = np.zeros(n, dtype=bool)
+        if not np.any(valid):
+            return {"frequency": w, "root_loads": root, "pendulum_angles": {}, "constrained": constrained,
+                    "valid": valid}
+        system = self.system(float(W[valid].max()))
+        st, span = self.settings.harmonic_load_station, self.config.blade.span
+        cases = [LoadCase([PointLoad(st, q=1.0, span=span)]), LoadCase([PointLoad(st, l_y=1.0, span=span)]),
+                 LoadCase([PointLoad(st, l_z=1.0, span=span)])]
+        uniq, inv = np.unique(W[valid], return_inverse=True)
+        U = np.empty((uniq.size, system.n_unknowns, 3), dtype=complex)
+        for i in range(0, uniq.size, batch):
+            aug, rhs, _ = system.transfer_cases(uniq[i:i + batch], cases)
+            U[i:i + batch] = np.linalg.solve(aug, rhs)
+        u = np.einsum("nkj,nj->nk", U[inv], L[valid])
+        idx = np.where(valid)[0]
+        root["m_x"][idx], root["m_z"][idx], root["m_y"][idx] = u[:, 0], u[:, 1], u[:, 2]
+        root["v_y"][idx], root["v_z"][idx] = -u[:, 3], -u[:, 4]
+        angles = {}
+        for j, ab in enumerate(system.absorbers):
+            if ab.kind == "mass":
+                continue
+            names = dict(zip(ab.absorber.angles, system.angle_columns[j]))
+            angles[ab.name] = {}
+            for name in ("theta1", "theta2"):
+                arr = np.full(n, np.nan + 0j)
+                arr[idx] = u[:, names[name]] if name in names else 0.0
+                angles[ab.name][name] = arr
+            scale = np.maximum(W[idx] ** 2 * ab.length, 1e-300)
+            for den in ab.angle_denominators(w[idx], W[idx]):
+                constrained[idx] |= np.abs(den) <= 1e-9 * scale
+        return {"frequency": w, "root_loads": root, "pendulum_angles": angles,
+                "constrained": constrained, "valid": valid}
+
     def status(self, W, w, constrained, system):
         values = {"rotor_speed_rad_s": W, "excitation_rad_s": w}
         level, message = OK, "estimating"

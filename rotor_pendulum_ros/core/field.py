@@ -131,9 +131,11 @@ class FieldSegments:
     (0, a, 1, b) and s = Omega^2.
     """
 
-    def __init__(self, blade, edges, interval, tau_fn, line, kappa=None, starts=None, ends=None):
+    def __init__(self, blade, edges, interval, tau_fn, line, kappa=None, starts=None, ends=None,
+                 s_ref=None, scale=None):
         self.blade = blade
         self.kappa = kappa
+        self._scale = None if scale is None else np.asarray(scale, dtype=float)
         self.line = tuple(float(v) for v in line)
         if starts is None:
             self.edges = np.asarray(edges, dtype=float)
@@ -152,9 +154,11 @@ class FieldSegments:
         self.A2 = (ga * AW + de * Aw).reshape(h.size, 3, 10, 10)
         self.nodes = xs
         # Omega^[6] is a polynomial of degree 5 in s; keep its balanced coefficients
+        raw = np.array(self._exponent_polynomial())
+        if self._scale is None and s_ref is not None:
+            self._scale = _balance(raw, s_ref)
         d = self.scale
-        self.coefficients = np.array([P * (1.0 / d)[:, None] * d[None, :]
-                                      for P in self._exponent_polynomial()])
+        self.coefficients = raw * (1.0 / d)[None, None, :, None] * d[None, None, None, :]
 
     @property
     def count(self):
@@ -228,7 +232,8 @@ class FieldSegments:
 
     @property
     def scale(self):
-        """Diagonal D of the balancing z = D z~ (w, v in 1/kappa; loads in EI kappa)."""
+        """Diagonal D of the balancing z = D z~: from ``_balance`` at the top of the sweep,
+        else a physical guess (w, v in 1/kappa; loads in EI kappa)."""
         if getattr(self, "_scale", None) is None:
             b = self.blade
             ei = float(np.mean(np.sqrt(b.ei_flap * b.ei_chord)))
@@ -237,6 +242,22 @@ class FieldSegments:
             Mr = ei / L
             self._scale = np.array([L, L, 1.0, 1.0, 1.0, Mr, Mr, Mr, Mr / L, Mr / L])
         return self._scale
+
+
+def _balance(coefficients, s_ref):
+    """Diagonal similarity that balances the exponents at the top of the sweep.
+
+    Parlett-Reinsch balancing (scipy.linalg.matrix_balance, powers of two) of the
+    element-wise largest exponent magnitude over the segments: the state mixes metres,
+    radians, N m and N, and unbalanced the 1-norm is several times the spectral scale, which
+    would cost the exponential a higher Pade degree and squarings.
+    """
+    import scipy.linalg
+    powers = np.array([s_ref ** k for k in range(coefficients.shape[0])])
+    X = np.tensordot(powers, coefficients, axes=(0, 0))
+    rep = np.abs(X).max(axis=0)
+    _, (sc, _) = scipy.linalg.matrix_balance(rep, permute=False, separate=True)
+    return sc
 
 
 # Pade approximants of exp (Higham 2005, "The scaling and squaring method for the matrix

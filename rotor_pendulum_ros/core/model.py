@@ -120,8 +120,9 @@ class BladeSystem:
             self.line = (self.rotor_speed ** 2, 0.0, 0.0, 1.0)
         else:
             self.line = (0.0, self.excitation[0], 1.0, self.excitation[1])
+        s_ref = self.max_frequency ** 2 if self.excitation is None else self.rotor_speed ** 2
         self.segments = FieldSegments(blade, self.edges, np.array(interval), self.tension_per_omega2,
-                                      self.line, kappa=kappa_max)
+                                      self.line, kappa=kappa_max, s_ref=max(s_ref, 1e-12))
         # which absorbers act at which edge
         self._edge_index = {}
         for j, a in enumerate(self.absorbers):
@@ -172,7 +173,7 @@ class BladeSystem:
             ends = np.repeat(self.edges[1:][active], 3)
             sub = FieldSegments(self.blade, None, np.repeat(seg.interval[active], 3),
                                 self.tension_per_omega2, self.line, kappa=seg.kappa,
-                                starts=starts, ends=ends)
+                                starts=starts, ends=ends, scale=seg.scale)
             self._dist_cache = cache = (key, sub, distributed)
         sub = cache[1]
         phi = sub.propagators(sv).reshape(sv.size, active.size, 3, 10, 10)
