@@ -126,9 +126,9 @@ class Estimator:
         when a faster speed arrives."""
         W = float(rotor_speed)
         if self._system is None or W > self._system.rotor_speed:
-            design = max(W * 1.25, 1.5 * self.config.rotor_speed, 1.0)
-            self._system = BladeSystem(self.config.blade, self.config.absorbers, design,
-                                       self.config.max_frequency,
+            design = max(W * 1.1, 1.1 * self.config.rotor_speed, 1.0)
+            # resolve the excitation at the design speed (the modes' band is another model)
+            self._system = BladeSystem(self.config.blade, self.config.absorbers, design, 1.0,
                                        extra_stations=[self.settings.harmonic_load_station],
                                        excitation=self.excitation_line())
         return self._system

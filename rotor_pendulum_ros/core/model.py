@@ -107,13 +107,17 @@ class BladeSystem:
             if b - a <= 1e-12 * blade.span:
                 continue
             k = int(blade.interval_index(0.5 * (a + b)))
-            probe = np.linspace(a, b, 5)
-            kap = local_wavenumber(blade, probe, np.full(5, k), self.rotor_speed,
-                                   self.tension(probe), self.max_frequency)
-            kappa_max = max(kappa_max, float(kap))
-            n = max(MIN_SEGMENTS_PER_PIECE, int(math.ceil((b - a) * kap / STEP_PER_WAVENUMBER)))
+            # graded: edges at equal increments of int kappa dx (tension falls outboard)
+            probe = np.linspace(a, b, 17)
+            kap = np.array([local_wavenumber(blade, probe[i:i + 1], np.full(1, k), self.rotor_speed,
+                                             self.tension(probe[i:i + 1]), self.max_frequency)
+                            for i in range(probe.size)])
+            kappa_max = max(kappa_max, float(kap.max()))
+            cum = np.concatenate([[0.0], np.cumsum(0.5 * (kap[1:] + kap[:-1]) * np.diff(probe))])
+            n = max(MIN_SEGMENTS_PER_PIECE, int(math.ceil(cum[-1] / STEP_PER_WAVENUMBER)))
             n = int(math.ceil(n * refinement))
-            edges.extend(np.linspace(a, b, n + 1)[1:].tolist())
+            inner = np.interp(np.linspace(0.0, cum[-1], n + 1)[1:-1], cum, probe)
+            edges.extend(inner.tolist() + [b])
             interval.extend([k] * n)
         self.edges = np.array(edges)
         if self.excitation is None:
