@@ -387,6 +387,55 @@ def cmd_replay(args):
     return 0
 
 
+def compare_live_and_replay(live_bag, replay_bag, rtol=1e-6):
+    """Live node outputs against the replay's, matched by stamp (the newest input's).
+
+    Returns (matched, total, agreeing): a live output agrees when it equals the replay
+    output of the same stamp to ``rtol``.  Where the two input topics interleave
+    differently over DDS than in the bag (a load overtaking a rotor speed), the node has
+    computed on another pair of inputs than the replay for that stamp; those do not agree.
+    """
+    from .cdr import decode_wrench_stamped
+    from .replay import read_messages
+
+    def table(path):
+        out = {}
+        for t, topic, _, data in read_messages(path, {"root_loads/real"}).messages:
+            m = decode_wrench_stamped(data)
+            out[m["stamp"]] = m["force"] + m["torque"]
+        return out
+    a, b = table(live_bag), table(replay_bag)
+    n = agree = 0
+    for st, va in a.items():
+        vb = b.get(st)
+        if vb is None:
+            continue
+        n += 1
+        scale = max(max(abs(x) for x in vb), 1e-9)
+        if max(abs(x - y) for x, y in zip(va, vb)) <= rtol * scale:
+            agree += 1
+    return n, len(a), agree
+
+
+def cmd_demo(args):
+    from .core.estimator import Estimator
+    from .replay import print_summary, replay
+    from .ros.demo import run_demo
+    here = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+    bag = args.bag or os.path.join(here, "bags", "sample_runup")
+    live, rc, counts = run_demo(bag, args.out, rate=args.rate, config=args.config)
+    cfg = resolve_config(args.config)
+    summary = replay(bag, Estimator(cfg), os.path.join(args.out, "replay"), progress=sys.stderr.isatty())
+    print_summary(summary)
+    n, total, agree = compare_live_and_replay(live, summary.files["bag"])
+    sys.stdout.write(f"live node vs replay: {total} live outputs, {n} with a replay output of the same stamp, "
+                     f"{agree} of them equal to 1e-6 (the rest computed on another interleaving of the "
+                     f"two input topics)\n")
+    sys.stdout.write(f"results: live recording {live}; replay {os.path.join(args.out, 'replay')} "
+                     f"(replay.csv, root_loads.png, campbell.png, bag/)\n")
+    return 0 if rc == 0 else 1
+
+
 def build_parser():
     p = _Parser(prog="rotor-pendulum", description="Rotor blades with pendulum absorbers "
                 "(Murthy & Hammond 1981): natural modes, fan diagrams, forced response.")
@@ -432,6 +481,12 @@ def build_parser():
     rp.add_argument("--no-plots", action="store_true")
     rp.add_argument("--json", action="store_true")
     rp.set_defaults(func=cmd_replay)
+    d = sub.add_parser("demo", help="the node on the default config, the sample bag played into it, recorded, replayed")
+    d.add_argument("--bag", help="input bag (default: bags/sample_runup)")
+    d.add_argument("--config", help="params file for the node (default: embedded)")
+    d.add_argument("--rate", type=_positive_float("--rate"), default=4.0, help="playback speed-up")
+    d.add_argument("--out", default="out/demo", metavar="DIR")
+    d.set_defaults(func=cmd_demo)
     return p
 
 

@@ -87,7 +87,7 @@ def replay_plot(rows, path, t0_ns=0):
     axes[0].plot(t, [r["rotor_speed_rad_s"] for r in rows], color="k", lw=1.2)
     axes[0].set_ylabel("Ω [rad/s]")
     for ax, key in zip(axes[1:], ROOT_LABELS):
-        ax.plot(t, [r[f"{key}_abs"] for r in rows], color="tab:blue", lw=1.0)
+        ax.semilogy(t, [max(r[f"{key}_abs"], 1e-12) for r in rows], color="tab:blue", lw=1.0)
         ax.set_ylabel(f"|{ROOT_LABELS[key]}|", fontsize=7)
         ax.grid(alpha=0.3)
     axes[0].grid(alpha=0.3)

@@ -16,7 +16,7 @@ from .config import RotorConfig, config_from_parameters
 from .errors import ConfigError, InputError, RotorPendulumError
 from .loads import LoadCase, PointLoad
 from .model import BladeSystem
-from .modes import ModalResult, modal_analysis
+from .modes import ModalResult, modal_analysis, predict_roots
 from .response import forced_response
 
 OK, WARN, ERROR = 0, 1, 2
@@ -98,6 +98,7 @@ class Estimator:
         self._system_key = None
         self.modal: ModalResult | None = None
         self._modal_speed = None
+        self._modal_history = []
 
     # -- construction ------------------------------------------------------------------
     @classmethod
@@ -136,13 +137,16 @@ class Estimator:
     # -- estimates ---------------------------------------------------------------------
     def natural_frequencies(self, rotor_speed, force=False):
         """Modal result at ``rotor_speed``; recomputed only when the speed moved by more
-        than ``frequency_tolerance``.  Returns (result, recomputed)."""
+        than ``frequency_tolerance`` (continued from the last result when it is near).
+        Returns (result, recomputed)."""
         W = check_rotor_speed(rotor_speed)
         if (not force and self.modal is not None and self._modal_speed is not None
                 and abs(W - self._modal_speed) <= self.settings.frequency_tolerance):
             return self.modal, False
         s = BladeSystem(self.config.blade, self.config.absorbers, W, self.config.max_frequency)
-        self.modal = modal_analysis(s, self.config.max_frequency)
+        hist = [h for h in self._modal_history if abs(W - h[0]) <= 5.0]
+        self.modal = modal_analysis(s, self.config.max_frequency, guesses=predict_roots(hist, W))
+        self._modal_history = (self._modal_history + [(W, self.modal.roots)])[-2:]
         self._modal_speed = W
         return self.modal, True
 

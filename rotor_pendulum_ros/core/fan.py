@@ -14,7 +14,7 @@ import numpy as np
 from scipy.optimize import linear_sum_assignment
 
 from .model import BladeSystem
-from .modes import modal_analysis
+from .modes import modal_analysis, predict_roots
 
 #: A pairing is accepted only above this MAC (otherwise the track ends).
 MIN_MAC = 0.3
@@ -64,9 +64,11 @@ def fan_diagram(blade, absorbers, rotor_speeds, max_frequency=450.0, progress=No
     tracks = []          # list of dict: {index_at_speed: (freq, label, pm)}, last signature
     active = []          # track ids alive at the previous speed
     prev_sig = []
+    history = []
     for i, W in enumerate(speeds):
         system = BladeSystem(blade, absorbers, W, max_frequency)
-        res = modal_analysis(system, max_frequency)
+        res = modal_analysis(system, max_frequency, guesses=predict_roots(history[-2:], W))
+        history.append((W, res.roots))
         sigs = [_signature(system, m, grid) for m in res.modes]
         assigned = [None] * len(res.modes)
         if active and res.modes:

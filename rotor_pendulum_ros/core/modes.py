@@ -63,6 +63,7 @@ class ModalResult:
     max_frequency: float
     modes: list
     pendulum_frequencies: dict
+    roots: np.ndarray | None = field(default=None, repr=False)
 
     @property
     def frequencies(self):
@@ -77,21 +78,116 @@ def _trapz(y, x):
     return float(np.sum(0.5 * (y[1:] + y[:-1]) * np.diff(x)))
 
 
-def natural_frequencies(system: BladeSystem, max_frequency=None, min_frequency=None):
-    """Complex roots of the frequency determinant with real part in the band."""
+def _band(system, max_frequency, min_frequency=None):
     top = system.max_frequency if max_frequency is None else float(max_frequency)
     lo = min_frequency if min_frequency is not None else max(1e-3 * top, 1e-2)
-    n_grid = max(MIN_GRID, int(math.ceil(GRID_PER_RAD_S * (top - lo))))
+    return lo, top
+
+
+def natural_frequencies(system: BladeSystem, max_frequency=None, min_frequency=None, guesses=None):
+    """Complex roots of the frequency determinant with real part in the band.
+
+    With ``guesses`` (the roots of a nearby rotor speed, for fans and replays) the roots
+    are continued from them and the full scan runs only if the continuation cannot be
+    trusted (see :func:`continue_roots`).
+    """
+    lo, top = _band(system, max_frequency, min_frequency)
     fun = lambda z: system.determinant(z)
+    if guesses is not None and len(guesses):
+        roots = continue_roots(fun, np.asarray(guesses), lo, top)
+        if roots is not None:
+            return roots
+    n_grid = max(MIN_GRID, int(math.ceil(GRID_PER_RAD_S * (top - lo))))
     return find_roots(fun, lo, top, n_grid=n_grid)
+
+
+def predict_roots(history, rotor_speed):
+    """Roots at ``rotor_speed`` predicted from ``history`` [(Omega, roots), ...] (newest
+    last): linear extrapolation from the last two when their counts agree, else the last."""
+    if not history:
+        return None
+    W1, r1 = history[-1]
+    if r1 is None:
+        return None
+    if len(history) >= 2:
+        W0, r0 = history[-2]
+        if r0 is not None and len(r0) == len(r1) and W1 != W0:
+            return r1 + (r1 - r0) * ((rotor_speed - W1) / (W1 - W0))
+    return r1
+
+
+def continue_roots(fun, guesses, lo, top, tol=1e-11, margin=None):
+    """Refine predicted roots; None when the prediction is not safe to use.
+
+    Safe means: every guess converges, to a root closer to it than a quarter of the
+    distance to its neighbouring guesses, no two to the same root; and the parts of the
+    band below the lowest and above the highest root hold no further root (a root can only
+    enter the band at its ends: inside, roots move continuously with the rotor speed).
+    Entering roots are looked for within ``margin`` of the ends (default: a fifth of the
+    band, at least 10 rad/s): a step of the continuation moves a root by much less.
+    """
+    from .roots import _secant
+    g = np.sort_complex(np.asarray(guesses, dtype=complex))
+    g = g[(g.real > lo) & (g.real < top)]
+    if g.size == 0:
+        return None
+    x, ok = _secant(fun, g, g * (1 + 1e-6) + 1e-6, tol, maxiter=40)
+    if not np.all(ok):
+        return None
+    gaps = np.diff(g.real)
+    room = np.minimum(np.concatenate([[np.inf], gaps]), np.concatenate([gaps, [np.inf]]))
+    if np.any(np.abs(x - g) > 0.25 * room):
+        return None
+    x = np.sort_complex(x)
+    if np.any(np.abs(np.diff(x)) <= 1e-7 * np.abs(x[1:])):
+        return None
+    if np.any(x.real < lo) or np.any(x.real > top):
+        return None
+    # the band's ends: a coarse scan of [lo, first) and (last, top], near the ends, in one
+    # evaluation; any sign change or dip there that is not a known root sends us back to
+    # the full scan
+    m = max(10.0, 0.2 * (top - lo)) if margin is None else margin
+    grids = []
+    for a, b in ((lo, min(x[0].real, lo + m)), (max(x[-1].real, top - m), top)):
+        if b > a:
+            grids.append(np.linspace(a, b, max(8, int(math.ceil(GRID_PER_RAD_S * (b - a))) + 2)))
+    if grids:
+        pts = np.concatenate(grids)
+        f = fun(pts.astype(complex))
+        starts = []
+        off = 0
+        for g in grids:
+            fg = f[off:off + g.size]
+            off += g.size
+            for part in (fg.real, fg.imag):
+                sg = np.sign(part)
+                starts.extend(g[np.where(sg[1:] * sg[:-1] < 0)[0]])
+            a_ = np.abs(fg)
+            starts.extend(g[np.where((a_[1:-1] < a_[:-2]) & (a_[1:-1] < a_[2:]))[0] + 1])
+        if starts:
+            st = np.array(starts, dtype=complex)
+            y, oky = _secant(fun, st, st + 1e-3, tol, maxiter=40)
+            for r, good in zip(y, oky):
+                if not good:
+                    return None
+                if lo <= r.real <= top and min(abs(r - x)) > 1e-6 * max(abs(r), 1.0):
+                    return None
+    return x
 
 
 def mode_shape(system: BladeSystem, root):
     """State along the span and the unknown vector (z_f(0), angles) at a root."""
-    aug, _, rec = system.transfer(np.array([root]), record=True)
-    _, s, vh = np.linalg.svd(aug[0])
-    u = vh[-1].conj()
-    states = rec[0][:, :, :-1] @ u
+    states, u, s = mode_shapes(system, np.array([root]))
+    return states[0], u[0], s[0]
+
+
+def mode_shapes(system: BladeSystem, roots):
+    """Batched :func:`mode_shape`: states (n, n_edges, 10), vectors u (n, k), singular
+    values (n, k) of the augmented matrix at each root (null vector = last)."""
+    aug, _, rec = system.transfer(np.asarray(roots), record=True)
+    _, s, vh = np.linalg.svd(aug)
+    u = vh[:, -1, :].conj()
+    states = np.einsum("neij,nj->nei", rec[..., :-1], u)
     return states, u, s
 
 
@@ -122,14 +218,18 @@ def _energy(system, x, states, u):
     return flap, chord, tors, absorber, angle_energy
 
 
-def modal_analysis(system: BladeSystem, max_frequency=None) -> ModalResult:
-    """Natural frequencies, shapes, labels and pendulum angles in the band."""
-    roots = natural_frequencies(system, max_frequency)
+def modal_analysis(system: BladeSystem, max_frequency=None, guesses=None) -> ModalResult:
+    """Natural frequencies, shapes, labels and pendulum angles in the band.
+
+    ``guesses``: roots at a nearby rotor speed to continue from (see natural_frequencies).
+    """
+    roots = natural_frequencies(system, max_frequency, guesses=guesses)
     x = system.edges
     modes = []
     shares_by_angle = {}
-    for r in roots:
-        states, u, s = mode_shape(system, r)
+    all_states, all_u, all_s = mode_shapes(system, roots) if len(roots) else (None, None, None)
+    for i, r in enumerate(roots):
+        states, u, s = all_states[i], all_u[i], all_s[i]
         if s[-1] > 1e-6 * s[0] and s[-1] > 0:
             # not a clean root: the determinant vanished without a null vector
             raise SolverError(f"root {r:.6g} rad/s has no null vector (s_min/s_max={s[-1]/s[0]:.2e})")
@@ -181,4 +281,4 @@ def modal_analysis(system: BladeSystem, max_frequency=None) -> ModalResult:
             pend[a.name] = {"omega_p1": p1, "omega_p2": p2}
     top = system.max_frequency if max_frequency is None else float(max_frequency)
     return ModalResult(rotor_speed=system.rotor_speed, max_frequency=top, modes=modes,
-                       pendulum_frequencies=pend)
+                       pendulum_frequencies=pend, roots=roots)

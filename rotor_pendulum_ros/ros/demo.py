@@ -1,0 +1,113 @@
+"""The main job: the node on the embedded default, the sample bag played into it over DDS,
+its outputs recorded, then the replay analysis of the same bag for comparison.
+
+``rotor-pendulum demo [--bag BAG] [--rate X] [--out DIR]``
+
+1. start ``rotor_vibration_estimator`` as its own process (isolated ROS_DOMAIN_ID,
+   localhost discovery) on the embedded default config (the paper's Table 2 blade with its
+   spherical pendulum);
+2. play the bag's ``rotor_speed`` and ``harmonic_load`` messages (their recorded bytes)
+   at ``rate`` times real time;
+3. record inputs and the node's outputs to ``DIR/live_bag`` (rosbag2, MCAP);
+4. stop the node with SIGINT (it exits 0), then replay the bag offline into ``DIR/replay``
+   (outputs bag, CSV, plots) and print where everything is.
+"""
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import time
+
+from .. import cdr
+from ..replay import read_messages
+
+TOPICS = {"rotor_speed": "sensor_msgs/msg/JointState", "harmonic_load": "geometry_msgs/msg/WrenchStamped",
+          "root_loads/real": "geometry_msgs/msg/WrenchStamped", "root_loads/imag": "geometry_msgs/msg/WrenchStamped",
+          "pendulum_deflection/real": "sensor_msgs/msg/JointState",
+          "pendulum_deflection/imag": "sensor_msgs/msg/JointState",
+          "natural_frequencies": "sensor_msgs/msg/JointState", "/diagnostics": "diagnostic_msgs/msg/DiagnosticArray"}
+
+
+def run_demo(bag, out, rate=4.0, config=None, stream=sys.stdout):
+    import rclpy
+    from rclpy.context import Context
+    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
+    from geometry_msgs.msg import WrenchStamped
+    from sensor_msgs.msg import JointState
+    from .recorder import TopicRecorder
+
+    os.makedirs(out, exist_ok=True)
+    live = os.path.join(out, "live_bag")
+    if os.path.isdir(live):
+        import shutil
+        shutil.rmtree(live)
+    env = dict(os.environ)
+    domain = str(1 + os.getpid() % 100)
+    env.update({"ROS_DOMAIN_ID": domain, "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST"})
+    os.environ.update({"ROS_DOMAIN_ID": domain, "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST"})
+    cmd = [sys.executable, "-m", "rotor_pendulum_ros.ros.node"]
+    if config:
+        cmd += ["--ros-args", "--params-file", config]
+    node = subprocess.Popen(cmd, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+                            start_new_session=True)
+    read = read_messages(bag, {"rotor_speed", "harmonic_load"})
+    msgs = read.messages
+    stream.write(f"node started (pid {node.pid}, ROS_DOMAIN_ID {domain}); playing {len(msgs)} messages "
+                 f"from {bag} at {rate:g}x\n")
+    ctx = Context()
+    rclpy.init(context=ctx)
+    peer = rclpy.create_node("rotor_pendulum_player", context=ctx)
+    qos = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100, reliability=ReliabilityPolicy.BEST_EFFORT)
+    pubs = {"rotor_speed": peer.create_publisher(JointState, "rotor_speed", qos),
+            "harmonic_load": peer.create_publisher(WrenchStamped, "harmonic_load", qos)}
+    rec = TopicRecorder(peer, live, TOPICS)
+    ex = SingleThreadedExecutor(context=ctx)
+    ex.add_node(peer)
+    try:
+        # wait until the node has joined the graph
+        t_end = time.monotonic() + 20.0
+        while time.monotonic() < t_end and peer.count_subscribers("rotor_speed") == 0:
+            ex.spin_once(timeout_sec=0.05)
+        if peer.count_subscribers("rotor_speed") == 0:
+            raise RuntimeError("the node did not come up: " + _drain(node))
+        ex.spin_once(timeout_sec=0.3)
+        t0_bag = msgs[0][0] if msgs else 0
+        t0 = time.monotonic()
+        for i, (t, topic, _, data) in enumerate(msgs):
+            due = t0 + (t - t0_bag) * 1e-9 / rate
+            while True:
+                now = time.monotonic()
+                if now >= due:
+                    break
+                ex.spin_once(timeout_sec=min(0.005, due - now))
+            pubs[topic].publish(data)            # the recorded CDR bytes, as they were
+        t_end = time.monotonic() + 2.0
+        while time.monotonic() < t_end:
+            ex.spin_once(timeout_sec=0.02)
+    finally:
+        node.send_signal(signal.SIGINT)
+        try:
+            rc = node.wait(timeout=20)
+        except subprocess.TimeoutExpired:
+            node.kill()
+            rc = node.wait()
+        rec.close()
+        ex.shutdown()
+        peer.destroy_node()
+        rclpy.try_shutdown(context=ctx)
+    counts = rec.counts
+    stream.write(f"node stopped with exit status {rc}; recorded to {live}: "
+                 + ", ".join(f"{k} {v}" for k, v in counts.items()) + "\n")
+    return live, rc, counts
+
+
+def _drain(proc):
+    try:
+        proc.kill()
+        out, _ = proc.communicate(timeout=5)
+        return out.decode(errors="replace")[-2000:]
+    except Exception:
+        return ""
