@@ -129,9 +129,10 @@ def _qos_yaml(profiles):
 
 class BagWriter:
     """Write a rosbag2 bag (MCAP + metadata.yaml).  Thread-safe; ``close()`` is idempotent
-    and also runs from ``with`` blocks, so a file is always finished."""
+    and also runs from ``with`` blocks, so a file is always finished.  Chunks are small
+    (32 KiB before compression) so that a file cut short by a crash loses little."""
 
-    def __init__(self, directory, name=None, compression="zstd", chunk_size=256 * 1024):
+    def __init__(self, directory, name=None, compression="zstd", chunk_size=32 * 1024):
         from mcap.writer import CompressionType, Writer
         self.directory = os.fspath(directory)
         if os.path.exists(self.directory) and os.listdir(self.directory):

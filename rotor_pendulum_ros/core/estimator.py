@@ -94,8 +94,7 @@ class Estimator:
     def __init__(self, config: RotorConfig, settings: Settings | None = None):
         self.config = config
         self.settings = (settings or Settings(default_load_station(config))).validate(config.blade.span)
-        self._system = None
-        self._system_key = None
+        self._systems = {}
         self.modal: ModalResult | None = None
         self._modal_speed = None
         self._modal_history = []
@@ -122,17 +121,19 @@ class Estimator:
         return (0.0, float(cfg.harmonic) ** 2)
 
     def system(self, rotor_speed):
-        """One blade model for all rotor speeds up to its design speed, swept over Omega
-        with the excitation tied to it (``BladeSystem(excitation=...)``); rebuilt only
-        when a faster speed arrives."""
+        """The blade model for ``rotor_speed``: one model serves every speed up to its
+        design speed, swept over Omega with the excitation tied to it
+        (``BladeSystem(excitation=...)``).  Design speeds are 1.1 x the config's speed
+        times a power of two, a function of the speed alone, so that the node and replay
+        use the same model for the same input whatever came before."""
         W = float(rotor_speed)
-        if self._system is None or W > self._system.rotor_speed:
-            design = max(W * 1.1, 1.1 * self.config.rotor_speed, 1.0)
-            # resolve the excitation at the design speed (the modes' band is another model)
-            self._system = BladeSystem(self.config.blade, self.config.absorbers, design, 1.0,
-                                       extra_stations=[self.settings.harmonic_load_station],
-                                       excitation=self.excitation_line())
-        return self._system
+        base = 1.1 * max(self.config.rotor_speed, 1.0)
+        level = 0 if W <= base else int(math.ceil(math.log2(W / base)))
+        if level not in self._systems:
+            self._systems[level] = BladeSystem(
+                self.config.blade, self.config.absorbers, base * 2.0 ** level, 1.0,
+                extra_stations=[self.settings.harmonic_load_station], excitation=self.excitation_line())
+        return self._systems[level]
 
     # -- estimates ---------------------------------------------------------------------
     def natural_frequencies(self, rotor_speed, force=False):
@@ -204,21 +205,28 @@ class Estimator:
         if not np.any(valid):
             return {"frequency": w, "root_loads": root, "pendulum_angles": {}, "constrained": constrained,
                     "valid": valid}
-        system = self.system(float(W[valid].max()))
         st, span = self.settings.harmonic_load_station, self.config.blade.span
         cases = [LoadCase([PointLoad(st, q=1.0, span=span)]), LoadCase([PointLoad(st, l_y=1.0, span=span)]),
                  LoadCase([PointLoad(st, l_z=1.0, span=span)])]
         uniq, inv = np.unique(W[valid], return_inverse=True)
+        system = self.system(float(uniq[0]))
         U = np.empty((uniq.size, system.n_unknowns, 3), dtype=complex)
-        for i in range(0, uniq.size, batch):
-            aug, rhs, _ = system.transfer_cases(uniq[i:i + batch], cases)
-            U[i:i + batch] = np.linalg.solve(aug, rhs)
+        models = [id(self.system(float(v))) for v in uniq]
+        start = 0
+        while start < uniq.size:               # runs of speeds sharing a model, in batches
+            system = self.system(float(uniq[start]))
+            stop = start
+            while stop < uniq.size and models[stop] == id(system) and stop - start < batch:
+                stop += 1
+            aug, rhs, _ = system.transfer_cases(uniq[start:stop], cases)
+            U[start:stop] = np.linalg.solve(aug, rhs)
+            start = stop
         u = np.einsum("nkj,nj->nk", U[inv], L[valid])
         idx = np.where(valid)[0]
         root["m_x"][idx], root["m_z"][idx], root["m_y"][idx] = u[:, 0], u[:, 1], u[:, 2]
         root["v_y"][idx], root["v_z"][idx] = -u[:, 3], -u[:, 4]
         angles = {}
-        for j, ab in enumerate(system.absorbers):
+        for j, ab in enumerate(system.absorbers):   # the absorbers are the same in every model
             if ab.kind == "mass":
                 continue
             names = dict(zip(ab.absorber.angles, system.angle_columns[j]))

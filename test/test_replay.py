@@ -1,0 +1,206 @@
+"""Replay, sample bag, CDR codec: readable by independent readers, equal to the live node,
+robust to truncated and foreign files."""
+import json
+import os
+import shutil
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from rotor_pendulum_ros import cdr
+from rotor_pendulum_ros.bag import BEST_EFFORT, BagWriter
+from rotor_pendulum_ros.core import paper
+from rotor_pendulum_ros.core.estimator import Estimator
+from rotor_pendulum_ros.replay import ReplayError, read_messages, replay
+
+from conftest import ROOT, paper_config
+from test_cli import run
+
+SAMPLE = os.path.join(ROOT, "bags", "sample_runup")
+
+
+def rosbags_read(path):
+    from pathlib import Path
+    from rosbags.highlevel import AnyReader
+    out = {}
+    with AnyReader([Path(path)]) as r:
+        for conn, t, raw in r.messages():
+            out.setdefault(conn.topic, []).append(r.deserialize(raw, conn.msgtype))
+    return out
+
+
+def test_sample_bag_small_readable_and_regenerable(tmp_path):
+    size = sum(os.path.getsize(os.path.join(SAMPLE, f)) for f in os.listdir(SAMPLE))
+    assert size < 500_000
+    assert os.path.exists(os.path.join(SAMPLE, "metadata.yaml"))
+    msgs = rosbags_read(SAMPLE)
+    speeds = [m.velocity[0] for m in msgs["/rotor_speed"]]
+    assert speeds[0] == 0.0 and speeds[-1] == pytest.approx(paper.OMEGA_360RPM)
+    assert all(b >= a for a, b in zip(speeds, speeds[1:]))               # a run-up and a hold
+    assert msgs["/harmonic_load"][-1].wrench.force.z == pytest.approx(500 * paper.LBF)
+    # the committed script regenerates the same messages
+    out = tmp_path / "regen"
+    subprocess.run([sys.executable, os.path.join(ROOT, "bags", "make_sample_bag.py"), str(out)], check=True,
+                   capture_output=True)
+    a = read_messages(SAMPLE, {"rotor_speed", "harmonic_load"}).messages
+    b = read_messages(out, {"rotor_speed", "harmonic_load"}).messages
+    assert [(m[0], m[1], m[3]) for m in a] == [(m[0], m[1], m[3]) for m in b]
+
+
+def test_cdr_codec_against_rosbags_and_rclpy():
+    """Our encoder's bytes are what rosbags and rclpy decode; our decoder reads bytes that
+    rclpy/FastDDS produced on the wire (recorded by the node tests' recorder)."""
+    from rosbags.typesys import Stores, get_typestore
+    ts = get_typestore(Stores.ROS2_JAZZY)
+    b = cdr.encode_joint_state(1_234_567_890_123, "blade_root", ["a/theta1", "b"], [1.5, -2.0], [3.0, 4.0], [])
+    m = ts.deserialize_cdr(b, "sensor_msgs/msg/JointState")
+    assert list(m.name) == ["a/theta1", "b"] and list(m.position) == [1.5, -2.0]
+    assert (m.header.stamp.sec, m.header.stamp.nanosec, m.header.frame_id) == (1234, 567_890_123, "blade_root")
+    w = cdr.encode_wrench_stamped(5, "x", (1.0, 2.0, 3.0), (4.0, 5.0, 6.0))
+    mw = ts.deserialize_cdr(w, "geometry_msgs/msg/WrenchStamped")
+    assert (mw.wrench.force.z, mw.wrench.torque.x) == (3.0, 4.0)
+    d = cdr.encode_diagnostic_array(7, [{"level": 1, "name": "n", "message": "m", "values": {"k": "v"}}])
+    md = ts.deserialize_cdr(d, "diagnostic_msgs/msg/DiagnosticArray")
+    assert md.status[0].level == 1 and md.status[0].values[0].value == "v"
+    assert cdr.decode_diagnostic_array(d)["status"][0]["values"] == {"k": "v"}
+    rclpy = pytest.importorskip("rclpy")
+    from rclpy.serialization import deserialize_message
+    from sensor_msgs.msg import JointState
+    r = deserialize_message(b, JointState)
+    assert list(r.velocity) == [3.0, 4.0] and r.header.frame_id == "blade_root"
+    # wire bytes (a raw subscription of a real publisher)
+    from rclpy.context import Context
+    from rclpy.executors import SingleThreadedExecutor
+    os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "OFF"
+    ctx = Context()
+    rclpy.init(context=ctx)
+    try:
+        n = rclpy.create_node("cdr_probe", context=ctx)
+        got = []
+        n.create_subscription(JointState, "probe", got.append, 10, raw=True)
+        pub = n.create_publisher(JointState, "probe", 10)
+        msg = JointState(name=["main_rotor", "x"], velocity=[37.7, 1.0], position=[0.5, 0.25])
+        msg.header.frame_id = "hub"
+        ex = SingleThreadedExecutor(context=ctx)
+        ex.add_node(n)
+        for _ in range(200):
+            pub.publish(msg)
+            ex.spin_once(timeout_sec=0.01)
+            if got:
+                break
+        dec = cdr.decode_joint_state(got[0])
+        assert dec["name"] == ["main_rotor", "x"] and dec["velocity"] == [37.7, 1.0]
+        assert dec["position"] == [0.5, 0.25] and dec["frame_id"] == "hub"
+        assert cdr.encode_joint_state(0, "hub", ["main_rotor", "x"], [0.5, 0.25], [37.7, 1.0]) == bytes(got[0])
+    finally:
+        rclpy.try_shutdown(context=ctx)
+
+
+def test_replay_sample_bag_outputs(tmp_path):
+    p = run("replay", SAMPLE, "--out", str(tmp_path / "out"), "--json", check_rc=0)
+    s = json.loads(p.stdout)
+    assert s["messages_read"] == {"rotor_speed": 3001, "harmonic_load": 601}
+    assert s["computed"] == 3600 and s["error"] is None
+    assert s["rejections"] == {"rotor_speed(at rest)": 2}
+    assert s["peak_root_loads"]["v_z"]["abs"] > 0
+    for key in ("root_loads_png", "campbell_png", "csv", "bag"):
+        assert os.path.exists(s["files"][key])
+    out = rosbags_read(s["files"]["bag"])                  # independent reader
+    assert len(out["/root_loads/real"]) == 3600 and len(out["/pendulum_deflection/imag"]) == 3600
+    assert len(out["/natural_frequencies"]) >= 10
+    # mcap_ros2's decoder reads it too (it parses our ros2msg schemas)
+    from mcap.reader import make_reader
+    from mcap_ros2.decoder import DecoderFactory
+    with open(os.path.join(s["files"]["bag"], "replay_0.mcap"), "rb") as fh:
+        r = make_reader(fh, decoder_factories=[DecoderFactory()])
+        first = next(r.iter_decoded_messages(topics=["/root_loads/real"]))
+        assert first.decoded_message.header.frame_id == "blade_root"
+    # the hold at 360 rpm with the 4/rev tip load: the node's Table 2 spherical numbers
+    est = Estimator(paper_config("paper_table2_spherical")).estimate(paper.OMEGA_360RPM, (0, 0, 500 * paper.LBF))
+    last = out["/root_loads/real"][-1]
+    assert last.wrench.force.z == pytest.approx(est.root_loads["v_z"].real, rel=1e-9)
+    import csv
+    rows = list(csv.DictReader(open(s["files"]["csv"])))
+    assert len(rows) == 3600 and float(rows[-1]["rotor_speed_rad_s"]) == pytest.approx(paper.OMEGA_360RPM)
+
+
+def _short_bag(path, n=40):
+    """A few rotor speeds and loads, one per input, with distinct stamps."""
+    with BagWriter(path, name="short") as w:
+        w.add_topic("/rotor_speed", "sensor_msgs/msg/JointState", BEST_EFFORT)
+        w.add_topic("/harmonic_load", "geometry_msgs/msg/WrenchStamped", BEST_EFFORT)
+        t = 1_000_000_000
+        for k in range(n):
+            t += 10_000_000
+            W = 30.0 + 0.2 * k
+            w.write("/rotor_speed", cdr.encode_joint_state(t, "", ["main_rotor"], [0.0], [W]), t)
+            if k % 4 == 1:
+                t += 1
+                w.write("/harmonic_load", cdr.encode_wrench_stamped(t, "", (0.0, 100.0 * k, 2000.0),
+                                                                     (10.0, 0.0, 0.0)), t)
+    return path
+
+
+def test_replay_equals_live_node(tmp_path):
+    """The node given the bag's messages one at a time publishes what replay computes."""
+    pytest.importorskip("rclpy")
+    from ros_harness import Peer
+    from rotor_pendulum_ros.ros.node import EstimatorNode
+    bag = _short_bag(tmp_path / "in")
+    s = replay(bag, Estimator(paper_config("paper_table2_spherical")), tmp_path / "rep", plots=False)
+    rep = rosbags_read(s.files["bag"])["/root_loads/real"]
+    rep_i = rosbags_read(s.files["bag"])["/root_loads/imag"]
+    peer = Peer(tmp_path / "live")
+    node = EstimatorNode(context=peer.ctx, cli_args=["--ros-args", "--params-file",
+                                                     os.path.join(ROOT, "config", "paper_table2_spherical.yaml")])
+    peer.add_node(node)
+    try:
+        from rclpy.serialization import deserialize_message
+        from geometry_msgs.msg import WrenchStamped
+        from sensor_msgs.msg import JointState
+        for t, topic, mt, data in read_messages(bag, {"rotor_speed", "harmonic_load"}).messages:
+            before = peer.outputs()
+            pub = peer.pub_speed if topic == "rotor_speed" else peer.pub_load
+            pub.publish(deserialize_message(data, JointState if topic == "rotor_speed" else WrenchStamped))
+            assert peer.spin_until(lambda: peer.outputs() > before, timeout=5.0)
+        live = peer.received["root_loads/real"]
+        live_i = peer.received["root_loads/imag"]
+        assert len(live) == len(rep) == 50
+        for a, b, ai, bi in zip(live, rep, live_i, rep_i):
+            assert (a.header.stamp.sec, a.header.stamp.nanosec) == (b.header.stamp.sec, b.header.stamp.nanosec)
+            va = np.array([a.wrench.torque.x, a.wrench.torque.y, a.wrench.torque.z, a.wrench.force.y,
+                           a.wrench.force.z, ai.wrench.force.z])
+            vb = np.array([b.wrench.torque.x, b.wrench.torque.y, b.wrench.torque.z, b.wrench.force.y,
+                           b.wrench.force.z, bi.wrench.force.z])
+            # replay superposes unit-load solutions: equal to round-off
+            np.testing.assert_allclose(va, vb, rtol=1e-9, atol=1e-9 * np.abs(vb).max())
+    finally:
+        node.destroy_node()
+        peer.close()
+
+
+@pytest.mark.parametrize("fraction", [0.3, 0.6, 0.95])
+def test_truncated_bag_keeps_results_and_names_the_offset(tmp_path, fraction):
+    src = os.path.join(SAMPLE, "sample_runup_0.mcap")
+    data = open(src, "rb").read()
+    cut = tmp_path / "cut.mcap"
+    cut.write_bytes(data[: int(len(data) * fraction)])
+    p = run("replay", str(cut), "--out", str(tmp_path / "out"), "--json", "--no-plots")
+    assert p.returncode == 0, p.stderr
+    s = json.loads(p.stdout)
+    assert s["error"] and "cut.mcap" in s["error"] and "byte offset" in s["error"]
+    assert 0 < s["computed"] <= 3600           # cut in the summary section: all data is there
+    assert os.path.exists(os.path.join(s["files"]["bag"], "metadata.yaml"))
+    assert len(rosbags_read(s["files"]["bag"])["/root_loads/real"]) == s["computed"]
+
+
+def test_not_a_bag_exit_2(tmp_path):
+    junk = tmp_path / "junk.mcap"
+    junk.write_bytes(b"this is not an mcap file at all" * 10)
+    p = run("replay", str(junk), "--out", str(tmp_path / "o"))
+    assert p.returncode == 2 and "junk.mcap" in p.stderr and "byte offset" in p.stderr
+    assert len(p.stderr.strip().splitlines()) == 1
+    p = run("replay", str(tmp_path / "missing"), "--out", str(tmp_path / "o"))
+    assert p.returncode == 2 and "missing" in p.stderr
