@@ -436,6 +436,19 @@ def cmd_demo(args):
     return 0 if rc == 0 else 1
 
 
+def cmd_report(args):
+    from .report import write_report
+    cfg = resolve_config(args.config)
+    files = write_report(cfg, args.out, source=os.path.basename(str(cfg.source)))
+    if args.json:
+        json.dump(files, sys.stdout)
+        sys.stdout.write("\n")
+    else:
+        for k, v in files.items():
+            sys.stdout.write(f"{k}: {v}\n")
+    return 0
+
+
 def build_parser():
     p = _Parser(prog="rotor-pendulum", description="Rotor blades with pendulum absorbers "
                 "(Murthy & Hammond 1981): natural modes, fan diagrams, forced response.")
@@ -487,6 +500,11 @@ def build_parser():
     d.add_argument("--rate", type=_positive_float("--rate"), default=4.0, help="playback speed-up")
     d.add_argument("--out", default="out/demo", metavar="DIR")
     d.set_defaults(func=cmd_demo)
+    rep = sub.add_parser("report", help="paper reproduction tables (Markdown) and figures")
+    rep.add_argument("config", nargs="?")
+    rep.add_argument("--out", required=True, metavar="DIR")
+    rep.add_argument("--json", action="store_true")
+    rep.set_defaults(func=cmd_report)
     return p
 
 

@@ -126,7 +126,7 @@ def determinant_plot(system, path, lo=1.0, hi=None, n=1500, title="Frequency det
     free = (free * phase).real
 
     def squash(f):
-        s = np.median(np.abs(f)) + 1e-300
+        s = np.percentile(np.abs(f), 5) + 1e-300
         return np.sign(f) * np.log10(1.0 + np.abs(f) / s)
 
     fig, axes = plt.subplots(2, 1, figsize=(9, 7), dpi=110, sharex=True)
@@ -134,12 +134,16 @@ def determinant_plot(system, path, lo=1.0, hi=None, n=1500, title="Frequency det
     axes[0].set_ylabel("paper det T_ff (signed log)")
     axes[1].plot(w, squash(free), color="tab:blue", lw=1.0)
     axes[1].set_ylabel("pole-free det (signed log)")
+    k = 0
     for a in system.absorbers:
         for wp, name in zip(a.pendulum_frequencies, ("ω_p1", "ω_p2")):
             if wp is not None and lo <= wp <= hi:
                 for ax in axes:
                     ax.axvline(wp, color="tab:orange", ls="--", lw=1.0)
-                axes[0].text(wp, axes[0].get_ylim()[1] * 0.9, f" {name} (pole)", color="tab:orange", fontsize=8)
+                y0, y1 = axes[0].get_ylim()
+                axes[0].text(wp, y1 - (0.08 + 0.08 * k) * (y1 - y0), f" {name} (pole)", color="tab:orange",
+                             fontsize=8)
+                k += 1
     roots = natural_frequencies(system, hi).real
     for ax in axes:
         ax.axhline(0.0, color="0.5", lw=0.6)

@@ -204,3 +204,12 @@ def test_not_a_bag_exit_2(tmp_path):
     assert len(p.stderr.strip().splitlines()) == 1
     p = run("replay", str(tmp_path / "missing"), "--out", str(tmp_path / "o"))
     assert p.returncode == 2 and "missing" in p.stderr
+
+
+def test_report_tables_and_figures(tmp_path):
+    p = run("report", "paper_table2_spherical", "--out", str(tmp_path / "rep"), "--json", check_rc=0)
+    files = json.loads(p.stdout)
+    text = open(files["report"]).read()
+    assert "Table 1" in text and "Table 2" in text and "| 1 | 40.04 | F | 40.04 | F |" in text
+    for k in ("campbell", "determinant", "frequency_response"):
+        assert open(files[k], "rb").read(4) == b"\x89PNG"
