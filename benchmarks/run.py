@@ -1,0 +1,338 @@
+#!/usr/bin/env python3
+"""Benchmark suite: speed figures of the core, the node and replay, each against its target.
+
+    .venv/bin/python benchmarks/run.py [--quick] [--soak-seconds S] [--json OUT.json]
+
+Prints a table (median of repeated runs) and writes the figures as JSON.  Each figure is
+measured beside a baseline in the same run: the transfer matrix against scipy's solve_ivp
+(DOP853) at the same accuracy; the other figures against ``ref``, the time of a fixed
+numpy workload (1000 batched 10x10 products), so that their ratio holds on a noisy
+machine.  Not part of the test suite's pass/fail.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import statistics
+import subprocess
+import sys
+import threading
+import time
+
+import numpy as np
+
+HERE = os.path.dirname(os.path.abspath(__file__))
+ROOT = os.path.dirname(HERE)
+sys.path.insert(0, ROOT)
+
+from rotor_pendulum_ros.core import BladeSystem, _flat, config_from_parameters, paper, system_for  # noqa: E402
+from rotor_pendulum_ros.core.estimator import Estimator  # noqa: E402
+from rotor_pendulum_ros.core.fan import fan_diagram  # noqa: E402
+from rotor_pendulum_ros.core.field import section_matrices  # noqa: E402
+from rotor_pendulum_ros.core.modes import natural_frequencies  # noqa: E402
+
+
+def case(name):
+    return config_from_parameters(_flat(paper.cases()[name]), source=name)
+
+
+def timeit(fn, repeat=7, number=1):
+    times = []
+    for _ in range(repeat):
+        t = time.perf_counter()
+        for _ in range(number):
+            fn()
+        times.append((time.perf_counter() - t) / number)
+    return statistics.median(times)
+
+
+def reference():
+    a = np.random.default_rng(0).random((1000, 10, 10))
+    return timeit(lambda: a @ a, repeat=9, number=20)
+
+
+ROWS = []
+
+
+def row(name, value, unit, target, met, ref=None, **extra):
+    r = {"figure": name, "value": value, "unit": unit, "target": target, "met": bool(met)}
+    if ref is not None:
+        r["ratio_to_ref"] = value / ref if unit in ("s", "ms") else None
+    r.update(extra)
+    ROWS.append(r)
+    flag = "met" if met else "MISSED"
+    print(f"{name:<58} {value:>12.4g} {unit:<7} target {target:<14} {flag}", flush=True)
+
+
+# 1 ---------------------------------------------------------------------------------------
+def bench_transfer(ref):
+    cfg = case("paper_table1_spherical")
+    w = 300.0
+    # ours, refined until T(R) is good to 1e-6 (sixth order: 1.6x the frequency segmentation)
+    sysm = BladeSystem(cfg.blade, cfg.absorbers, cfg.rotor_speed, 450.0, refinement=1.6)
+    a = sysm.absorbers[0]
+    e_abs = sysm.edge_of(a.station)
+
+    def ours():
+        props = sysm.segments.propagators(np.array([w * w]))[0]
+        P = a.point_matrix(np.array([w]))[0]
+        T = np.eye(10, dtype=complex)
+        for s in range(props.shape[0]):
+            T = props[s] @ T
+            if s + 1 == e_abs:
+                T = P @ T
+        return T
+
+    def ivp(rtol):
+        from scipy.integrate import solve_ivp
+        blade = cfg.blade
+
+        def rhs(x, y):
+            Ac, AW, Aw = section_matrices(blade, np.array([x]), blade.interval_index(np.array([x])),
+                                          sysm.tension_per_omega2(np.array([x])))
+            A = Ac[0] + sysm.rotor_speed ** 2 * AW[0] + w * w * Aw[0]
+            return (A @ y.reshape(10, 10)).ravel()
+        s1 = solve_ivp(rhs, (0.0, a.station), np.eye(10).ravel(), method="DOP853", rtol=rtol, atol=rtol * 1e-3)
+        T1 = a.point_matrix(np.array([w]))[0] @ s1.y[:, -1].reshape(10, 10)
+        s2 = solve_ivp(rhs, (a.station, blade.span), np.eye(10).ravel(), method="DOP853", rtol=rtol,
+                       atol=rtol * 1e-3)
+        return s2.y[:, -1].reshape(10, 10) @ T1
+
+    exact = ivp(1e-13)
+
+    def err(T):
+        return float(np.max(np.linalg.norm(T - exact, axis=0) / np.linalg.norm(exact, axis=0)))
+
+    e_ours = err(ours())
+    rtol = 1e-6
+    while err(ivp(rtol)) > max(e_ours, 1e-6) and rtol > 1e-12:
+        rtol /= 3.0
+    e_ivp = err(ivp(rtol))
+    t_ours = timeit(ours, repeat=9, number=20)
+    t_ivp = timeit(lambda: ivp(rtol), repeat=3)
+    row("1 transfer matrix, one frequency (Magnus-6)", t_ours * 1e3, "ms", ">= 100x DOP853",
+        t_ivp / t_ours >= 100, ref, accuracy=e_ours, baseline_ms=t_ivp * 1e3, baseline_accuracy=e_ivp,
+        baseline_rtol=rtol, speedup=t_ivp / t_ours)
+    print(f"    DOP853 at rtol {rtol:.1e}: {t_ivp * 1e3:.1f} ms (accuracy {e_ivp:.1e}); ours "
+          f"{t_ours * 1e3:.3f} ms (accuracy {e_ours:.1e}): {t_ivp / t_ours:.0f}x")
+
+
+# 2, 3, 4 ----------------------------------------------------------------------------------
+def bench_core(ref, quick):
+    cfg = case("paper_table1_spherical")
+    s = system_for(cfg)
+    t = timeit(lambda: natural_frequencies(s, 450.0), repeat=5 if quick else 9)
+    row("2 all natural frequencies < 450 rad/s (Table 1 spherical)", t * 1e3, "ms", "<= 20 ms", t <= 0.020, ref)
+    speeds = np.linspace(0.0, 45.0, 60)
+    t = timeit(lambda: fan_diagram(cfg.blade, cfg.absorbers, speeds, 450.0), repeat=1 if quick else 3)
+    row("3 fan diagram, 60 speeds, MAC tracking", t, "s", "<= 1 s", t <= 1.0, ref)
+    e = Estimator(case("paper_table2_spherical"))
+    W = paper.OMEGA_360RPM
+    e.estimate(W, (0, 0, 2224.0))
+    k = [0]
+
+    def one():
+        k[0] += 1
+        e.estimate(W + 1e-9 * k[0], (0, 0, 2224.0))     # a new speed every call: no caching
+    t = timeit(one, repeat=9, number=50)
+    row("4 root forces at one (Omega, omega), Table 2 spherical", t * 1e3, "ms", "<= 0.5 ms", t <= 0.0005, ref)
+
+
+# 5, 6 -------------------------------------------------------------------------------------
+def _rss_kb(pid):
+    try:
+        for line in open(f"/proc/{pid}/status"):
+            if line.startswith("VmRSS:"):
+                return int(line.split()[1])
+    except OSError:
+        return None
+    return None
+
+
+def bench_node(ref, quick, soak_seconds):
+    try:
+        import rclpy  # noqa: F401
+    except ImportError:
+        print("    (rclpy not available: node figures skipped)")
+        return
+    from rclpy.context import Context
+    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
+    from geometry_msgs.msg import WrenchStamped
+    from sensor_msgs.msg import JointState
+    from diagnostic_msgs.msg import DiagnosticArray
+    from rotor_pendulum_ros.ros.messages import time_msg
+
+    def latency(node_in_process, n):
+        dom = str(1 + (os.getpid() + (7 if node_in_process else 13)) % 100)
+        os.environ["ROS_DOMAIN_ID"] = dom
+        os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "OFF" if node_in_process else "LOCALHOST"
+        ctx = Context()
+        rclpy.init(context=ctx)
+        peer = rclpy.create_node("bench_peer", context=ctx)
+        ex = SingleThreadedExecutor(context=ctx)
+        proc = node = None
+        if node_in_process:
+            from rotor_pendulum_ros.ros.node import EstimatorNode
+            node = EstimatorNode(context=ctx)
+            ex.add_node(node)
+        else:
+            env = dict(os.environ)
+            proc = subprocess.Popen([sys.executable, "-m", "rotor_pendulum_ros.ros.node"], env=env,
+                                    stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True)
+        ex.add_node(peer)
+        got = {}
+        peer.create_subscription(WrenchStamped, "root_loads/real",
+                                 lambda m: got.setdefault(m.header.stamp.sec * 10**9 + m.header.stamp.nanosec,
+                                                          time.perf_counter()), 100)
+        pub = peer.create_publisher(JointState, "rotor_speed", QoSProfile(
+            history=HistoryPolicy.KEEP_LAST, depth=100, reliability=ReliabilityPolicy.BEST_EFFORT))
+        lat = []
+        stamp = 1_000_000_000
+        try:
+            t_end = time.monotonic() + 20
+            while peer.count_subscribers("rotor_speed") == 0 and time.monotonic() < t_end:
+                ex.spin_once(timeout_sec=0.05)
+            for i in range(n + 20):
+                stamp += 1_000_000
+                m = JointState(name=["main_rotor"], velocity=[37.0 + 1e-4 * i])
+                m.header.stamp = time_msg(stamp)
+                t0 = time.perf_counter()
+                pub.publish(m)
+                deadline = t0 + 2.0
+                while stamp not in got and time.perf_counter() < deadline:
+                    ex.spin_once(timeout_sec=0.0005)
+                if stamp in got and i >= 20:          # the first 20 warm up
+                    lat.append(got[stamp] - t0)
+        finally:
+            if node is not None:
+                node.destroy_node()
+            if proc is not None:
+                proc.terminate()
+                proc.wait(timeout=10)
+            peer.destroy_node()
+            rclpy.try_shutdown(context=ctx)
+        return np.array(lat)
+
+    n = 300 if quick else 1000
+    for inproc in (True, False):
+        lat = latency(inproc, n)
+        if lat.size == 0:
+            row(f"5 node latency ({'one process' if inproc else 'two processes'})", float("nan"), "ms",
+                "median <= 2 ms" if inproc else "-", False, ref)
+            continue
+        med, p99 = float(np.median(lat)) * 1e3, float(np.percentile(lat, 99)) * 1e3
+        row(f"5 node latency, median ({'one process' if inproc else 'two processes'})", med, "ms",
+            "<= 2 ms" if inproc else "(reported)", med <= 2.0 if inproc else True, ref, p99_ms=p99, samples=int(lat.size))
+        row(f"5 node latency, p99 ({'one process' if inproc else 'two processes'})", p99, "ms", "(reported)", True, ref)
+
+    # 6: 1 kHz for soak_seconds against the node in its own process
+    dom = str(1 + (os.getpid() + 29) % 100)
+    env = dict(os.environ, ROS_DOMAIN_ID=dom, ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
+    os.environ.update(ROS_DOMAIN_ID=dom, ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
+    proc = subprocess.Popen([sys.executable, "-m", "rotor_pendulum_ros.ros.node"], env=env,
+                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True)
+    ctx = Context()
+    rclpy.init(context=ctx)
+    peer = rclpy.create_node("bench_stream", context=ctx)
+    diag = []
+    outs = [0]
+    peer.create_subscription(DiagnosticArray, "/diagnostics", diag.append, 10)
+    peer.create_subscription(WrenchStamped, "root_loads/real", lambda m: outs.__setitem__(0, outs[0] + 1), 1000)
+    pub = peer.create_publisher(JointState, "rotor_speed", QoSProfile(
+        history=HistoryPolicy.KEEP_LAST, depth=100, reliability=ReliabilityPolicy.BEST_EFFORT))
+    ex = SingleThreadedExecutor(context=ctx)
+    ex.add_node(peer)
+    spin = threading.Event()
+
+    def spinner():
+        while not spin.is_set():
+            ex.spin_once(timeout_sec=0.01)
+    th = threading.Thread(target=spinner, daemon=True)
+    th.start()
+    t_end = time.monotonic() + 20
+    while peer.count_subscribers("rotor_speed") == 0 and time.monotonic() < t_end:
+        time.sleep(0.05)
+    time.sleep(3.0)                                  # warm up (modal worker start)
+    rss0 = _rss_kb(proc.pid)
+    sent = 0
+    t0 = time.perf_counter()
+    W0 = 30.0
+    while time.perf_counter() - t0 < soak_seconds:
+        el = time.perf_counter() - t0
+        m = JointState(name=["main_rotor"], velocity=[W0 + 7.0 * (0.5 - 0.5 * np.cos(2 * np.pi * el / 20.0))])
+        pub.publish(m)
+        sent += 1
+        nxt = t0 + sent * 0.001
+        while time.perf_counter() < nxt:
+            time.sleep(0.0002)
+    time.sleep(2.0)
+    rss1 = _rss_kb(proc.pid)
+    stats = {}
+    for arr in reversed(diag):
+        for s in arr.status:
+            if s.name.endswith("inputs"):
+                stats = {kv.key: kv.value for kv in s.values}
+                break
+        if stats:
+            break
+    spin.set()
+    th.join(timeout=2)
+    proc.terminate()
+    rc = proc.wait(timeout=10)
+    peer.destroy_node()
+    rclpy.try_shutdown(context=ctx)
+    rin = int(stats.get("rotor_speed_in", 0))
+    comp = int(stats.get("computations", 0))
+    dropped = sent - rin
+    growth = (rss1 - rss0) / rss0 if rss0 and rss1 else float("nan")
+    row(f"6 node at 1 kHz for {soak_seconds:g} s: inputs dropped", dropped, "msgs", "0 (no backlog)",
+        dropped <= 0.001 * sent, ref, sent=sent, received=rin, computations=comp, outputs_received=outs[0],
+        coalesced=int(stats.get("coalesced", 0)), exit_status=rc)
+    row(f"6 node at 1 kHz for {soak_seconds:g} s: resident memory growth", 100 * growth, "%", "within 5 %",
+        abs(growth) <= 0.05, ref, rss_start_kb=rss0, rss_end_kb=rss1)
+    print(f"    sent {sent}, node received {rin}, computations {comp}, outputs received {outs[0]}, "
+          f"RSS {rss0} -> {rss1} kB, exit {rc}")
+
+
+# 7 ---------------------------------------------------------------------------------------
+def bench_replay(ref, quick):
+    import tempfile
+    from rotor_pendulum_ros.replay import replay
+    bag = os.path.join(ROOT, "bags", "sample_runup")
+    with tempfile.TemporaryDirectory() as d:
+        e = Estimator(case(paper.DEFAULT_CASE))
+        s = replay(bag, e, os.path.join(d, "out"), plots=False)
+        t0 = time.perf_counter()
+        s = replay(bag, Estimator(case(paper.DEFAULT_CASE)), os.path.join(d, "out2"), plots=False)
+        el = time.perf_counter() - t0
+    n = sum(s.messages_read.values())
+    row("7 replay throughput, sample bag (with natural frequencies)", n / el, "msgs/s", ">= 20000/s",
+        n / el >= 20000, ref, messages=n, seconds=el)
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--quick", action="store_true", help="fewer repeats, 10 s stream")
+    ap.add_argument("--soak-seconds", type=float, default=None, help="duration of the 1 kHz stream (60)")
+    ap.add_argument("--json", default=os.path.join(ROOT, "out", "benchmarks.json"))
+    ap.add_argument("--skip-node", action="store_true")
+    args = ap.parse_args()
+    soak = args.soak_seconds if args.soak_seconds is not None else (10.0 if args.quick else 60.0)
+    ref = reference()
+    print(f"reference workload (1000 batched 10x10 products): {ref * 1e3:.3f} ms")
+    bench_transfer(ref)
+    bench_core(ref, args.quick)
+    bench_replay(ref, args.quick)
+    if not args.skip_node:
+        bench_node(ref, args.quick, soak)
+    os.makedirs(os.path.dirname(args.json), exist_ok=True)
+    with open(args.json, "w") as fh:
+        json.dump({"reference_ms": ref * 1e3, "figures": ROWS, "machine": dict(zip(("sysname", "nodename", "release", "version", "machine"), os.uname())),
+                   "cpu_count": os.cpu_count()}, fh, indent=2)
+    print(f"written {args.json}")
+
+
+if __name__ == "__main__":
+    main()
