@@ -153,7 +153,14 @@ class BagWriter:
             except ImportError:
                 comp = CompressionType.NONE
         self._writer = Writer(self._fh, chunk_size=chunk_size, compression=comp)
-        self._writer.start(profile="ros2", library="rotor_pendulum_ros")
+        try:
+            self._writer.start(profile="ros2", library="rotor_pendulum_ros")
+            self._fh.flush()
+            os.fsync(self._fh.fileno())
+        except OSError as exc:
+            self._fh.close()
+            raise BagError(f"cannot write a bag at {self.directory}: {exc.strerror}") from None
+        self.error = None
         self._lock = threading.Lock()
         self._schemas = {}
         self._channels = {}          # topic -> (id, type, qos)
@@ -183,12 +190,16 @@ class BagWriter:
         """Append the serialised (CDR) message ``data`` on ``topic``."""
         t = time.time_ns() if log_time_ns is None else int(log_time_ns)
         with self._lock:
-            if self.closed:
+            if self.closed or self.error is not None:
                 return False
             cid = self._channels[topic][0]
-            self._writer.add_message(channel_id=cid, log_time=t, data=bytes(data),
-                                     publish_time=t if publish_time_ns is None else int(publish_time_ns),
-                                     sequence=self._counts[topic])
+            try:
+                self._writer.add_message(channel_id=cid, log_time=t, data=bytes(data),
+                                         publish_time=t if publish_time_ns is None else int(publish_time_ns),
+                                         sequence=self._counts[topic])
+            except OSError as exc:            # disk full: stop recording, keep the caller alive
+                self.error = f"writing {self.path} failed: {exc.strerror}"
+                return False
             self._counts[topic] += 1
             self._t0 = t if self._t0 is None else min(self._t0, t)
             self._t1 = t if self._t1 is None else max(self._t1, t)
@@ -235,10 +246,12 @@ class BagWriter:
                                                       yaml.safe_dump(meta["rosbag2_bagfile_information"],
                                                                      sort_keys=False)})
                 self._writer.finish()
+                with open(os.path.join(self.directory, "metadata.yaml"), "w", encoding="utf-8") as fh:
+                    fh.write(text)
+            except OSError as exc:
+                self.error = self.error or f"finishing {self.path} failed: {exc.strerror}"
             finally:
                 self._fh.close()
-            with open(os.path.join(self.directory, "metadata.yaml"), "w", encoding="utf-8") as fh:
-                fh.write(text)
 
     def __enter__(self):
         return self

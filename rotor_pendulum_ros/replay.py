@@ -202,7 +202,7 @@ def replay(inp, estimator: Estimator, out_dir, topics=None, joint="main_rotor", 
                 if mt and mt != JOINT_STATE:
                     raise InputError(topic, mt, f"must be {JOINT_STATE}")
                 m = cdr.decode_joint_state(data)
-                state.on_rotor_speed(m["name"], m["velocity"], m["stamp"] or t)
+                state.on_rotor_speed(m["name"], m["velocity"], m["stamp"] or t, estimator)
             else:
                 if mt and mt != WRENCH_STAMPED:
                     raise InputError(topic, mt, f"must be {WRENCH_STAMPED}")

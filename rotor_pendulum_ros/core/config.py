@@ -80,7 +80,7 @@ SCHEMA = [
 #: Keys of the ROS node that the core ignores (documented with the node).
 NODE_KEYS = {"rotor_joint", "frame_id", "use_sim_time", "frequency_tolerance",
              "resonance_margin", "record_path", "diagnostics_period", "qos_depth",
-             "harmonic_load_station"}
+             "harmonic_load_station", "max_rotor_speed"}
 
 
 @dataclass

@@ -35,6 +35,7 @@ class Settings:
     harmonic_load_station: float
     frequency_tolerance: float = 0.5
     resonance_margin: float = 0.05
+    max_rotor_speed: float = 100.0
 
     def validate(self, span):
         s = self.harmonic_load_station
@@ -44,6 +45,8 @@ class Settings:
             raise ConfigError("frequency_tolerance", self.frequency_tolerance, "must be >= 0 rad/s")
         if not (math.isfinite(self.resonance_margin) and 0.0 <= self.resonance_margin < 1.0):
             raise ConfigError("resonance_margin", self.resonance_margin, "must be in [0, 1)")
+        if not (math.isfinite(self.max_rotor_speed) and self.max_rotor_speed > 0.0):
+            raise ConfigError("max_rotor_speed", self.max_rotor_speed, "must be > 0 rad/s")
         return self
 
 
@@ -59,6 +62,12 @@ class Estimate:
     level: int
     message: str
     values: dict = field(default_factory=dict)
+
+
+def default_max_rotor_speed(config):
+    """Twice the configured rotor speed (at least 10 rad/s): beyond it a message is
+    taken for a fault (and the blade model would need thousands of segments)."""
+    return max(2.0 * config.rotor_speed, 10.0)
 
 
 def default_load_station(config):
@@ -93,7 +102,9 @@ class Estimator:
 
     def __init__(self, config: RotorConfig, settings: Settings | None = None):
         self.config = config
-        self.settings = (settings or Settings(default_load_station(config))).validate(config.blade.span)
+        self.settings = (settings or Settings(default_load_station(config),
+                                              max_rotor_speed=default_max_rotor_speed(config))
+                         ).validate(config.blade.span)
         self._systems = {}
         self.modal: ModalResult | None = None
         self._modal_speed = None
@@ -103,12 +114,23 @@ class Estimator:
     @classmethod
     def from_parameters(cls, params, source="<parameters>"):
         cfg = config_from_parameters(params, source=source)
+
+        def unset(v):
+            return v is None or (isinstance(v, float) and math.isnan(v))
         st = params.get("harmonic_load_station")
-        settings = Settings(harmonic_load_station=default_load_station(cfg) if st is None or
-                            (isinstance(st, float) and math.isnan(st)) else st,
+        mx = params.get("max_rotor_speed")
+        settings = Settings(harmonic_load_station=default_load_station(cfg) if unset(st) else st,
                             frequency_tolerance=params.get("frequency_tolerance", 0.5),
-                            resonance_margin=params.get("resonance_margin", 0.05))
+                            resonance_margin=params.get("resonance_margin", 0.05),
+                            max_rotor_speed=default_max_rotor_speed(cfg) if unset(mx) else mx)
         return cls(cfg, settings)
+
+    def check_speed(self, value):
+        """A rotor speed from a message: finite, >= 0 and <= max_rotor_speed."""
+        W = check_rotor_speed(value)
+        if W > self.settings.max_rotor_speed:
+            raise InputError("rotor_speed", W, f"exceeds max_rotor_speed ({self.settings.max_rotor_speed:g} rad/s)")
+        return W
 
     def excitation_frequency(self, rotor_speed):
         return self.config.excitation_frequency(rotor_speed)
@@ -154,7 +176,7 @@ class Estimator:
     def estimate(self, rotor_speed, load):
         """Root loads for the harmonic ``load`` = (q, l_y, l_z) complex amplitudes at the
         load station, excitation at the configured harmonic of ``rotor_speed``."""
-        W = check_rotor_speed(rotor_speed)
+        W = self.check_speed(rotor_speed)
         q, ly, lz = check_load(*load)
         w = self.excitation_frequency(W)
         if w <= 0.0:
@@ -193,7 +215,7 @@ class Estimator:
         W = np.asarray(speeds, dtype=float)
         L = np.asarray(loads, dtype=complex).reshape(W.size, 3)
         for v in W:
-            check_rotor_speed(float(v))
+            self.check_speed(float(v))
         if not np.all(np.isfinite(L)):
             raise InputError("harmonic_load", "non-finite", "loads must be finite")
         a, b = self.excitation_line()

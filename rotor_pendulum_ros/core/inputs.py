@@ -25,14 +25,15 @@ class InputState:
         self.load_re = None          # ((q, l_y, l_z), stamp_ns)
         self.load_im = ((0.0, 0.0, 0.0), 0)
 
-    def on_rotor_speed(self, names, velocities, stamp_ns):
+    def on_rotor_speed(self, names, velocities, stamp_ns, estimator=None):
         names = list(names)
         if len(velocities) != len(names):
             raise InputError("rotor_speed", f"{len(names)} names, {len(velocities)} velocities",
                              "name and velocity arrays must have the same length")
         if self.joint not in names:
             raise InputError("rotor_speed", names[:5], f"has no joint named {self.joint!r}")
-        W = check_rotor_speed(float(velocities[names.index(self.joint)]))
+        v = float(velocities[names.index(self.joint)])
+        W = estimator.check_speed(v) if estimator is not None else check_rotor_speed(v)
         if self.speed is not None and stamp_ns < self.speed[1]:
             raise InputError("rotor_speed", f"stamp {stamp_ns} ns",
                              f"older than the newest accepted ({self.speed[1]} ns)")

@@ -37,7 +37,7 @@ NODE_NAME = "rotor_vibration_estimator"
 #: keys a parameter set may change at run time (they rebuild the model)
 LIVE_SUFFIXES = (".station", ".length", ".mass")
 LIVE_KEYS = {"excitation.harmonic", "excitation.frequency", "harmonic_load_station",
-             "frequency_tolerance", "resonance_margin", "max_frequency"}
+             "frequency_tolerance", "resonance_margin", "max_frequency", "max_rotor_speed"}
 
 NODE_PARAMETERS = [
     # name, default, description, read_only
@@ -47,6 +47,8 @@ NODE_PARAMETERS = [
      "station of the load on harmonic_load [m]; NaN = the config's first point load, else the tip", False),
     ("frequency_tolerance", 0.5, "recompute natural frequencies when Omega moved more than this [rad/s]", False),
     ("resonance_margin", 0.05, "WARN when the excitation is within this fraction of a natural frequency", False),
+    ("max_rotor_speed", float("nan"),
+     "rotor speeds above this are rejected as faults [rad/s]; NaN = twice rotor_speed (at least 10)", False),
     ("diagnostics_period", 1.0, "period of /diagnostics [s]", True),
     ("record_path", "", "if set, record inputs and outputs to this rosbag2 (MCAP) folder", True),
 ]
@@ -127,7 +129,11 @@ class EstimatorNode(Node):
         path = self.get_parameter("record_path").value
         if path:
             from .recorder import TopicRecorder
-            self.recorder = TopicRecorder(self, path, {**INPUT_TOPICS, **self._resolved_outputs()})
+            try:
+                self.recorder = TopicRecorder(self, path, {**INPUT_TOPICS, **self._resolved_outputs()})
+            except Exception as exc:
+                self.get_logger().fatal(f"record_path: {path!r} is invalid: {exc}")
+                raise ConfigError("record_path", path, str(exc)) from None
         # inputs: sensor-data QoS (best effort), with a queue deep enough that a burst at
         # 1 kHz is taken whole and coalesced here rather than dropped by the middleware
         self.create_subscription(JointState, "rotor_speed", self._on_rotor_speed, SENSOR_QOS)
@@ -216,9 +222,10 @@ class EstimatorNode(Node):
     @staticmethod
     def _core_params(params):
         p = dict(params)
-        st = p.get("harmonic_load_station")
-        if st is None or (isinstance(st, float) and math.isnan(st)):
-            p.pop("harmonic_load_station", None)
+        for key in ("harmonic_load_station", "max_rotor_speed"):
+            v = p.get(key)
+            if v is None or (isinstance(v, float) and math.isnan(v)):
+                p.pop(key, None)
         for k in ("rotor_joint", "frame_id", "diagnostics_period", "record_path"):
             p.pop(k, None)
         return p
@@ -276,7 +283,7 @@ class EstimatorNode(Node):
         try:
             with self._lock:
                 self.stats["rotor_speed_in"] += 1
-                self.inputs.on_rotor_speed(msg.name, msg.velocity, ns)
+                self.inputs.on_rotor_speed(msg.name, msg.velocity, ns, self.estimator)
                 if self._dirty:
                     self.stats["coalesced"] += 1
                 self._dirty = True
@@ -420,17 +427,40 @@ class EstimatorNode(Node):
             t.join(timeout=5.0)
         if self.recorder is not None:
             self.recorder.close()
+            counts = self.recorder.counts
+            msg = (f"recording closed: {self.recorder.path}: "
+                   + ", ".join(f"{k} {v}" for k, v in counts.items()))
+            if self.recorder.writer.error:
+                msg += f" (incomplete: {self.recorder.writer.error})"
+            sys.stderr.write(msg + "\n")
         return super().destroy_node()
 
 
 def main(args=None):
-    """Entry point of ``ros2 run rotor_pendulum_ros estimator``; exit status 0 on SIGINT/SIGTERM."""
-    rclpy.init(args=args)
+    """Entry point of ``ros2 run rotor_pendulum_ros estimator``; exit status 0 on SIGINT/SIGTERM.
+
+    The node handles the two signals itself: they only end the spin loop, which then
+    stops the workers, closes the recording and shuts rclpy down in that order (rclpy's own
+    handlers would invalidate the context under a running spin).
+    """
+    import signal
+    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.signals import SignalHandlerOptions
+    stop = threading.Event()
+
+    def on_signal(signum, frame):
+        stop.set()
+    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    old = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
     node = None
     code = 0
     try:
         node = EstimatorNode()
-        rclpy.spin(node)
+        executor = SingleThreadedExecutor()
+        executor.add_node(node)
+        while not stop.is_set() and rclpy.ok():
+            executor.spin_once(timeout_sec=0.1)
+        executor.shutdown(timeout_sec=1.0)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except ConfigError as exc:
@@ -440,6 +470,8 @@ def main(args=None):
         if node is not None:
             node.destroy_node()
         rclpy.try_shutdown()
+        for s_, h in old.items():
+            signal.signal(s_, h)
     return code
 
 

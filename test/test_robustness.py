@@ -1,0 +1,316 @@
+"""Robustness: property-based core tests, config fuzzing, topic fuzzing against the node,
+signals while recording, unwritable output."""
+import math
+import os
+import random
+import re
+import signal
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pytest
+import yaml
+from hypothesis import HealthCheck, given, settings, strategies as st
+
+from rotor_pendulum_ros.core import (Absorber, Blade, BladeSystem, ConfigError, config_from_parameters,
+                                     modal_analysis, paper, _flat)
+from rotor_pendulum_ros.core.config import SCHEMA
+from rotor_pendulum_ros.core.errors import RotorPendulumError
+
+from conftest import CONFIG_DIR, ROOT
+from test_cli import run
+
+pos = st.floats(min_value=0.1, max_value=10.0)
+
+
+@st.composite
+def blades(draw):
+    span = draw(st.floats(min_value=2.0, max_value=8.0))
+    n = draw(st.integers(min_value=2, max_value=4))
+    inner = sorted(draw(st.lists(st.floats(min_value=0.05, max_value=0.95), min_size=n - 2, max_size=n - 2,
+                                 unique=True)))
+    stations = [0.0] + [span * f for f in inner] + [span]
+
+    def table(lo, hi):
+        return [draw(st.floats(min_value=lo, max_value=hi)) for _ in stations]
+    return Blade(span=span, hub_offset=draw(st.floats(min_value=0.0, max_value=1.0)), stations=stations,
+                 mass=table(3.0, 20.0), ei_flap=table(3e4, 3e5), ei_chord=table(3e5, 5e6), gj=table(2e4, 2e5),
+                 mk1_sq=table(0.0, 0.02), mk2_sq=table(0.05, 0.4), cg_offset=table(-0.03, 0.03),
+                 pretwist=table(-0.25, 0.05), collective=math.radians(draw(st.floats(min_value=0, max_value=12))))
+
+
+@st.composite
+def absorbers(draw, span):
+    out = []
+    for i in range(draw(st.integers(min_value=0, max_value=2))):
+        kind = draw(st.sampled_from(["spherical", "simple", "mass"]))
+        out.append(Absorber(f"a{i}", kind, draw(st.floats(min_value=0.1 * span, max_value=span)),
+                            draw(st.floats(min_value=0.0, max_value=8.0)),
+                            draw(st.floats(min_value=0.05, max_value=0.3)) if kind != "mass" else 0.0,
+                            eta=draw(st.floats(min_value=-0.1, max_value=0.1)),
+                            zeta=draw(st.floats(min_value=-0.25, max_value=0.25))))
+    return out
+
+
+@settings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(data=st.data())
+def test_random_valid_blades_give_finite_sorted_frequencies(data):
+    blade = data.draw(blades())
+    abs_ = data.draw(absorbers(blade.span))
+    W = data.draw(st.floats(min_value=0.0, max_value=50.0))
+    try:
+        res = modal_analysis(BladeSystem(blade, abs_, W, 200.0), 200.0)
+    except RotorPendulumError:
+        return                                  # a typed error is allowed, nothing else
+    f = res.frequencies
+    assert np.all(np.isfinite(f)) and np.all(np.diff(f) >= 0)
+    assert all(m.label in "FCT" for m in res.modes)
+
+
+@settings(max_examples=15, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(blade=blades(), W=st.floats(min_value=0.0, max_value=30.0), dW=st.floats(min_value=2.0, max_value=20.0))
+def test_flap_frequency_rises_with_rotor_speed(blade, W, dW):
+    """Centrifugal stiffening: the first flap mode of a blade without absorbers rises."""
+    f = []
+    for speed in (W, W + dW):
+        res = modal_analysis(BladeSystem(blade, [], speed, 120.0), 120.0)
+        flap = [m.frequency for m in res.modes if m.label == "F"]
+        f.append(flap[0] if flap else None)
+    if f[0] is not None and f[1] is not None:
+        assert f[1] > f[0]
+
+
+BAD_VALUES = {"mass": -1.0, "ei_flap": 0.0, "ei_chord": float("nan"), "gj": float("inf"), "mk1_sq": -0.1}
+
+
+@settings(max_examples=40, deadline=None)
+@given(field=st.sampled_from(sorted(BAD_VALUES)), where=st.integers(min_value=0, max_value=1))
+def test_random_invalid_blades_raise_the_typed_error_naming_the_field(field, where):
+    kw = dict(span=5.0, hub_offset=0.0, stations=[0.0, 5.0], mass=[10.0, 10.0], ei_flap=[1e5, 1e5],
+              ei_chord=[1e6, 1e6], gj=[5e4, 5e4], mk1_sq=[0.01, 0.01], mk2_sq=[0.1, 0.1], cg_offset=[0.0, 0.0],
+              pretwist=[0.0, 0.0])
+    vals = list(kw[field])
+    vals[where] = BAD_VALUES[field]
+    kw[field] = vals
+    with pytest.raises(ConfigError) as e:
+        Blade(**kw)
+    assert f"blade.{field}" in str(e.value)
+
+
+@settings(max_examples=30, deadline=None)
+@given(station=st.one_of(st.floats(max_value=0.0), st.floats(min_value=5.0001, max_value=1e6)),
+       length=st.floats(max_value=0.0))
+def test_random_invalid_absorbers_raise_the_typed_error(station, length):
+    b = Blade(span=5.0, hub_offset=0.0, stations=[0.0, 5.0], mass=10.0, ei_flap=1e5, ei_chord=1e6, gj=5e4,
+              mk1_sq=0.01, mk2_sq=0.1, cg_offset=0.0, pretwist=[0.0, 0.0])
+    with pytest.raises(ConfigError, match="absorbers.p.length"):
+        Absorber("p", "simple", 1.0, 1.0, length)
+    with pytest.raises(ConfigError, match="absorbers.p.station"):
+        BladeSystem(b, [Absorber("p", "simple", station, 1.0, 0.1)], 30.0, 100.0)
+
+
+# -- config fuzzing ---------------------------------------------------------------------------
+def _base():
+    return _flat(paper.cases()["paper_table2_spherical"])
+
+
+def _entry(key):
+    parts = key.split(".")
+    for k in SCHEMA:
+        kp = k.name.split(".")
+        if len(kp) == len(parts) and all(a == b or a == "<name>" for a, b in zip(kp, parts)):
+            return k
+    return None
+
+
+def mutations(key, value):
+    """(label, new value or DELETE, must_fail) for one key."""
+    from rotor_pendulum_ros.core.config import REQUIRED
+    entry = _entry(key)
+    required = entry is not None and entry.default is REQUIRED
+    out = [("missing", "DELETE", required), ("nan", float("nan"), True)]
+    if isinstance(value, list):
+        out += [("wrong_type", "abc", True), ("empty", [], True), ("scalar", 5.0, True)]
+        if all(isinstance(v, (int, float)) for v in value):
+            neg = entry is not None and entry.rule.startswith((">", "from 0"))
+            out.append(("negative", [-1.0] * len(value), bool(neg)))
+            if key == "blade.stations":
+                out.append(("unsorted", list(reversed(value)), True))
+    elif isinstance(value, str):
+        out += [("wrong_type", 3.5, True), ("unknown_kind", "bifilar", key.endswith(".type"))]
+    elif isinstance(value, (int, float)):
+        out += [("wrong_type", "abc", True), ("list", [1.0, 2.0], True)]
+        neg = entry is not None and (entry.rule.startswith((">", "0 <", "0 <=")))
+        out.append(("negative", -1.0, bool(neg)))
+    return out
+
+
+def test_config_fuzzing_every_key():
+    """Each key of the paper config replaced by a wrong type, a missing value, NaN, a
+    negative, an empty table, an unsorted table: a ConfigError naming the key whenever the
+    value breaks the key's rule (SCHEMA), and no other exception ever."""
+    base = _base()
+    tried = failed_as_expected = 0
+    for key, value in base.items():
+        for label, new, must_fail in mutations(key, value):
+            p = dict(base)
+            if new == "DELETE":
+                p.pop(key)
+            else:
+                p[key] = new
+            tried += 1
+            try:
+                config_from_parameters(p)
+            except ConfigError as exc:
+                msg = str(exc)
+                assert "\n" not in msg
+                related = key.rsplit(".", 1)[0]
+                assert key in msg or related in msg, (key, label, msg)
+                failed_as_expected += 1
+                continue
+            assert not must_fail, f"{key} {label}: accepted silently"
+    assert tried > 100 and failed_as_expected > 80
+
+
+@pytest.mark.parametrize("key,value", [("blade.gj", "abc"), ("blade.stations", [6.604, 0.0]),
+                                       ("absorbers.pendulum.mass", float("nan")), ("rotor_speed", None),
+                                       ("loads.tip.l_z", -1.0), ("blade.mass", [])])
+def test_config_fuzzing_through_the_cli(tmp_path, key, value):
+    params = yaml.safe_load(open(os.path.join(CONFIG_DIR, "paper_table2_spherical.yaml")))
+    body = params["/**"]["ros__parameters"]
+    d = body
+    parts = key.split(".")
+    for k in parts[:-1]:
+        d = d[k]
+    d[parts[-1]] = value
+    path = tmp_path / "fuzz.yaml"
+    path.write_text(yaml.safe_dump(params))
+    p = run("modes", str(path), "--json")
+    assert p.returncode == 2 and key in p.stderr
+    assert len(p.stderr.strip().splitlines()) == 1 and "Traceback" not in p.stderr
+
+
+# -- topic fuzzing ----------------------------------------------------------------------------
+def test_topic_fuzzing_against_the_running_node(tmp_path):
+    """10,000 random rotor-speed and load messages (NaN, inf, negative, huge, empty and
+    mismatched arrays, out-of-order stamps): the node stays up, never publishes NaN or inf,
+    and /diagnostics counts the rejections."""
+    pytest.importorskip("rclpy")
+    from ros_harness import Peer
+    from geometry_msgs.msg import WrenchStamped
+    from sensor_msgs.msg import JointState
+    from rotor_pendulum_ros.ros.messages import time_msg
+    from rotor_pendulum_ros.ros.node import EstimatorNode
+    peer = Peer(tmp_path / "bag")
+    node = EstimatorNode(context=peer.ctx)
+    peer.add_node(node)
+    rng = random.Random(7)
+    specials = [float("nan"), float("inf"), -float("inf"), -1.0, 1e300, -1e-9, 0.0, 37.7, 12.0, 1e6]
+    stamp = 10**12
+    sent = 0
+    try:
+        for i in range(10_000):
+            stamp += rng.choice([1_000_000, 1_000_000, 1_000_000, -5_000_000])   # some out of order
+            if rng.random() < 0.6:
+                m = JointState()
+                m.header.stamp = time_msg(max(stamp, 1))
+                k = rng.choice([0, 1, 1, 1, 2, 3])
+                m.name = rng.sample(["main_rotor", "tail_rotor", "x", ""], k)
+                nv = k if rng.random() < 0.8 else rng.choice([0, k + 1, max(k - 1, 0)])
+                m.velocity = [rng.choice(specials) if rng.random() < 0.5 else rng.uniform(0, 45) for _ in range(nv)]
+                peer.pub_speed.publish(m)
+            else:
+                m = WrenchStamped()
+                m.header.stamp = time_msg(max(stamp, 1))
+                vals = [rng.choice(specials) if rng.random() < 0.3 else rng.uniform(-3000, 3000) for _ in range(6)]
+                (m.wrench.force.x, m.wrench.force.y, m.wrench.force.z,
+                 m.wrench.torque.x, m.wrench.torque.y, m.wrench.torque.z) = vals
+                (peer.pub_quad if rng.random() < 0.2 else peer.pub_load).publish(m)
+            sent += 1
+            if i % 20 == 19:   # let the node take each burst (best effort drops beyond depth 100)
+                peer.spin_until(lambda: node.stats["rotor_speed_in"] + node.stats["harmonic_load_in"]
+                                + node.stats["quadrature_in"] >= sent, timeout=5.0)
+        peer.spin_until(lambda: node.stats["rotor_speed_in"] + node.stats["harmonic_load_in"]
+                        + node.stats["quadrature_in"] >= sent, timeout=20.0)
+        peer.spin(1.5)
+        assert all(t.is_alive() for t in node._workers)
+        received = node.stats["rotor_speed_in"] + node.stats["harmonic_load_in"] + node.stats["quadrature_in"]
+        assert received == sent
+        assert node.stats["rejected"] > 2000
+        for m in peer.received["root_loads/real"] + peer.received["root_loads/imag"]:
+            w = m.wrench
+            assert all(math.isfinite(v) for v in (w.force.x, w.force.y, w.force.z, w.torque.x, w.torque.y, w.torque.z))
+        for m in peer.received["pendulum_deflection/real"]:
+            assert all(math.isfinite(v) for v in m.position)
+        assert peer.spin_until(lambda: int(peer.statuses("inputs")[-1][2]["rejected"]) == node.stats["rejected"],
+                               timeout=5.0)
+        # and it still answers a good message
+        n = peer.outputs()
+        peer._stamp = stamp + 10**9
+        peer.speed(37.7)
+        peer.load(l_z=1000.0)
+        peer.load(quadrature=True)
+        assert peer.spin_until(lambda: peer.outputs() > n, timeout=10.0)
+        print(f"topic fuzz: {sent} sent, {received} received, {node.stats['rejected']} rejected, "
+              f"{node.stats['computations']} computations, node alive")
+    finally:
+        node.destroy_node()
+        peer.close()
+
+
+# -- recording under signals ------------------------------------------------------------------
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
+def test_signal_while_recording_leaves_a_complete_bag(tmp_path, sig):
+    pytest.importorskip("rclpy")
+    from ros_harness import Peer, domain_id, read_bag
+    offset = 40 + int(sig)
+    peer = Peer(tmp_path / "peer_bag", discovery="LOCALHOST", offset=offset)
+    bag = tmp_path / "node_bag"
+    env = dict(os.environ, ROS_DOMAIN_ID=str(domain_id(offset)), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
+    proc = subprocess.Popen([sys.executable, "-m", "rotor_pendulum_ros.ros.node", "--ros-args", "-p",
+                             f"record_path:={bag}"], env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                            start_new_session=True)
+    try:
+        t_end = time.monotonic() + 20
+        while peer.node.count_subscribers("rotor_speed") < 2 and time.monotonic() < t_end:
+            peer.spin(0.05)
+        t0 = time.monotonic()
+        k = 0
+        while time.monotonic() - t0 < 2.0:            # about 2 kHz
+            peer.speed(30.0 + (k % 100) * 0.01)
+            k += 1
+            if k % 10 == 0:
+                peer.spin(0.004)
+    finally:
+        os.killpg(proc.pid, sig)
+        out, err = proc.communicate(timeout=30)
+        peer.close()
+    err = err.decode()
+    assert proc.returncode == 0, err
+    m = re.search(r"recording closed: (\S+): (.*)", err)
+    assert m, err
+    counts = {a: int(b) for a, b in (x.rsplit(" ", 1) for x in m.group(2).split(", "))}
+    msgs = read_bag(bag)                              # rosbags reads it whole
+    for topic, n in counts.items():
+        assert len(msgs.get(topic, [])) == n, topic
+    assert counts["/rotor_speed"] > 1000
+
+
+def test_unwritable_record_path_is_a_clear_error_at_start(tmp_path):
+    pytest.importorskip("rclpy")
+    ro = tmp_path / "ro"
+    ro.mkdir()
+    (ro / "x").write_text("occupied")                 # not empty: the writer refuses it
+    p = subprocess.run([sys.executable, "-m", "rotor_pendulum_ros.ros.node", "--ros-args", "-p",
+                        f"record_path:={ro}"], capture_output=True, text=True, timeout=60,
+                       env=dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE="OFF"))
+    assert p.returncode == 2
+    line = [ln for ln in p.stderr.splitlines() if "error:" in ln]
+    assert line and "record_path" in line[-1] and str(ro) in line[-1]
+    assert "Traceback" not in p.stderr
+    p = subprocess.run([sys.executable, "-m", "rotor_pendulum_ros.ros.node", "--ros-args", "-p",
+                        "record_path:=/proc/no_such_dir/bag"], capture_output=True, text=True, timeout=60,
+                       env=dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE="OFF"))
+    assert p.returncode == 2 and "record_path" in p.stderr and "Traceback" not in p.stderr
