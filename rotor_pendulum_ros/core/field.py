@@ -209,8 +209,9 @@ class FieldSegments:
         """The Magnus exponents Omega^[6] of every segment at sweep values ``s`` (omega^2
         or Omega^2, see the class docstring), shape (n, nseg, 10, 10)."""
         w2 = np.atleast_1d(np.asarray(s))
-        powers = np.stack([w2 ** k for k in range(self.coefficients.shape[0])], axis=1)
-        X = np.tensordot(powers, self.coefficients, axes=(1, 0))
+        c = self.coefficients
+        powers = w2[:, None] ** np.arange(c.shape[0])[None, :]
+        X = (powers @ c.reshape(c.shape[0], -1)).reshape((w2.size,) + c.shape[1:])
         if balanced:
             return X
         d = self.scale

@@ -55,7 +55,7 @@ def _secant(fun, x0, x1, tol, maxiter=60, f0=None, center=None, radius=None):
     return x1, ok & np.isfinite(x1)
 
 
-def find_roots(fun, lo, hi, n_grid=200, tol=1e-12, max_imag=None):
+def find_roots(fun, lo, hi, n_grid=200, tol=1e-11, max_imag=None):
     """All roots of ``fun`` with real part in [lo, hi].
 
     ``fun`` maps a complex array to a complex array.  ``max_imag`` bounds |Im root|
