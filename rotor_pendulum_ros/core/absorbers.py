@@ -98,6 +98,20 @@ class Absorber:
         return ANGLES[self.kind]
 
 
+def _skew(a):
+    """The matrix S with S b = a x b."""
+    return np.array([[0.0, -a[2], a[1]], [a[2], 0.0, -a[0]], [-a[1], a[0], 0.0]])
+
+
+def _skew_batch(a):
+    """S for each row of a (n, 3)."""
+    S = np.zeros(a.shape[:-1] + (3, 3), dtype=a.dtype)
+    S[..., 0, 1], S[..., 0, 2] = -a[..., 2], a[..., 1]
+    S[..., 1, 0], S[..., 1, 2] = a[..., 2], -a[..., 0]
+    S[..., 2, 0], S[..., 2, 1] = -a[..., 1], a[..., 0]
+    return S
+
+
 class AbsorberAtStation:
     """An :class:`Absorber` placed on a blade at rotor speed Omega.
 
@@ -222,7 +236,7 @@ class AbsorberAtStation:
         dR = dp.copy()
         dR[1, 1] -= 1.0                                        # minus shear-centre motion (0, v, w)
         dR[2, 0] -= 1.0
-        dM = np.cross(R0[None, :, None], dF, axis=1) + np.cross(dR[None], F0[:, :, None], axis=1)
+        dM = _skew(R0) @ dF - _skew_batch(F0) @ dR              # R0 x dF + dR x F0
         jump = np.empty((n, 5, ncol), dtype=complex)
         jump[:, 0] = -dM[:, 0]                                 # m_x
         jump[:, 1] = -dM[:, 2]                                 # m_z
@@ -232,7 +246,7 @@ class AbsorberAtStation:
         Bz, Bt = jump[:, :, :5], jump[:, :, 5:]
         # pendulum equations: n . (rho0 x da + drho x a0) = 0
         rho0 = np.array([l * c1, -l * s1, 0.0])
-        mom = np.cross(rho0[None, :, None], da, axis=1) + np.cross(drho[None], a0[:, :, None], axis=1)
+        mom = _skew(rho0) @ da - _skew_batch(a0) @ drho          # rho0 x da + drho x a0
         rows = []
         for name in self.absorber.angles:
             axis = np.array([0.0, 0.0, 1.0]) if name == "theta1" else np.array([s1, c1, 0.0])
