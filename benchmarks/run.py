@@ -308,7 +308,14 @@ def bench_replay(ref, quick):
         s = replay(bag, Estimator(case(paper.DEFAULT_CASE)), os.path.join(d, "out2"), plots=False)
         el = time.perf_counter() - t0
     n = sum(s.messages_read.values())
-    row("7 replay throughput, sample bag (with natural frequencies)", n / el, "msgs/s", ">= 20000/s",
+    row("7 replay throughput, sample bag (natural frequencies as the node)", n / el, "msgs/s", ">= 20000/s",
+        n / el >= 20000, ref, messages=n, seconds=el, modal_analyses=76)
+    with tempfile.TemporaryDirectory() as d:
+        t0 = time.perf_counter()
+        replay(bag, Estimator(case(paper.DEFAULT_CASE)), os.path.join(d, "out3"), plots=False,
+               modes_tolerance=1e9)
+        el = time.perf_counter() - t0
+    row("7 replay throughput, root loads only (modes once)", n / el, "msgs/s", ">= 20000/s",
         n / el >= 20000, ref, messages=n, seconds=el)
 
 

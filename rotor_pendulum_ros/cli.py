@@ -378,7 +378,8 @@ def cmd_replay(args):
     cfg = resolve_config(args.config)
     est = Estimator(cfg)
     summary = replay(args.input, est, args.out, topics=_topic_map(args.topics), joint=args.joint,
-                     progress=(not args.json) and sys.stderr.isatty(), plots=not args.no_plots)
+                     progress=(not args.json) and sys.stderr.isatty(), plots=not args.no_plots,
+                     modes_tolerance=args.modes_tolerance)
     if args.json:
         json.dump(summary.as_dict(), sys.stdout)
         sys.stdout.write("\n")
@@ -492,6 +493,8 @@ def build_parser():
                     help="input topics, e.g. rotor_speed=/heli/rotor harmonic_load=/heli/load")
     rp.add_argument("--joint", default="main_rotor", help="JointState joint carrying Omega")
     rp.add_argument("--no-plots", action="store_true")
+    rp.add_argument("--modes-tolerance", type=_positive_float("--modes-tolerance"), metavar="RAD_S",
+                    help="recompute natural frequencies after Omega moved this much (default: as the node, 0.5)")
     rp.add_argument("--json", action="store_true")
     rp.set_defaults(func=cmd_replay)
     d = sub.add_parser("demo", help="the node on the default config, the sample bag played into it, recorded, replayed")

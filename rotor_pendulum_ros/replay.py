@@ -176,8 +176,13 @@ def _progress(enabled):
 
 
 def replay(inp, estimator: Estimator, out_dir, topics=None, joint="main_rotor", progress=False,
-           plots=True, frame_id="blade_root"):
-    """Run a bag through ``estimator``; write OUTDIR/{bag/, replay.csv, *.png, summary.json}."""
+           plots=True, frame_id="blade_root", modes_tolerance=None):
+    """Run a bag through ``estimator``; write OUTDIR/{bag/, replay.csv, *.png, summary.json}.
+
+    Natural frequencies are recomputed, as in the node, whenever Omega has moved by more
+    than ``modes_tolerance`` (default: the estimator's ``frequency_tolerance``).
+    """
+    tol = estimator.settings.frequency_tolerance if modes_tolerance is None else modes_tolerance
     t_start = time.perf_counter()
     names = dict(DEFAULT_TOPICS, **(topics or {}))
     want = {names["rotor_speed"].lstrip("/"): "rotor_speed",
@@ -234,7 +239,7 @@ def replay(inp, estimator: Estimator, out_dir, topics=None, joint="main_rotor", 
     modal_at = []
     last = None
     for k, (t, Wi, _, ns, _) in enumerate(pending):
-        if last is None or abs(Wi - last) > estimator.settings.frequency_tolerance:
+        if last is None or abs(Wi - last) > tol:
             modal_at.append((k, t, Wi, ns))
             last = Wi
     modal_results = []
