@@ -95,6 +95,9 @@ class EstimatorNode(Node):
 
     def __init__(self, **kwargs):
         super().__init__(NODE_NAME, **kwargs)
+        # the root-load worker must get the interpreter soon after a callback wakes it:
+        # Python's default 5 ms switch interval would add up to 5 ms to every estimate
+        sys.setswitchinterval(min(sys.getswitchinterval(), 0.0005))
         self._lock = threading.Lock()
         self._wake = threading.Condition(self._lock)
         self._stop = False
