@@ -242,14 +242,21 @@ def cmd_response(args):
     om = _frequencies(args, cfg)
     if cfg.loads.empty:
         raise ConfigError("loads.names", [], "the config has no load case (see the README)")
-    res = response_for(cfg, om)
+    res = response_for(cfg, om, along_span=args.along_span)
     if args.plot:
         from dataclasses import replace as _replace
         from .plots import response_plot
         bare = response_for(_replace(cfg, absorbers=[]), om) if cfg.absorbers else None
         response_plot(res, args.plot, bare=bare, title=f"Root loads — {os.path.basename(str(cfg.source))}")
     if args.json:
-        json.dump(response_json(res, cfg.absorbers), sys.stdout)
+        out = response_json(res, cfg.absorbers)
+        if args.along_span:
+            from .core.field import STATE_NAMES
+            for i, r in enumerate(out["results"]):
+                r["along_span"] = {"x_m": [float(x) for x in res.x],
+                                   "states": {nm: [_pair(v) for v in res.states[i][:, j]]
+                                              for j, nm in enumerate(STATE_NAMES)}}
+        json.dump(out, sys.stdout)
         sys.stdout.write("\n")
         return 0
     W = res.rotor_speed
@@ -474,6 +481,8 @@ def build_parser():
     g.add_argument("--harmonic", type=_positive_float("--harmonic"), metavar="N", help="omega = N Omega")
     g.add_argument("--frequencies", metavar="START:STOP:COUNT", help="a sweep [rad/s]")
     r.add_argument("--plot", metavar="PNG")
+    r.add_argument("--along-span", action="store_true",
+                   help="with --json: the state (w, v, psi, nu, phi, m_x, m_z, m_y, -v_y, -v_z) along the span")
     r.add_argument("--json", action="store_true")
     r.set_defaults(func=cmd_response)
     t = sub.add_parser("tune", help="tune an absorber's station, length and mass for the load case")

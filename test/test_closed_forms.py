@@ -114,3 +114,25 @@ def test_vanishing_absorber_mass(kind):
     np.testing.assert_allclose(res.frequencies, expected, rtol=1e-7)
     pm = [m.frequency for m in res.modes if m.pendulum_mode]
     np.testing.assert_allclose(pm, sorted(extra), rtol=1e-7)
+
+
+def test_stepped_shaft_torsion_closed_form():
+    """A step in the tables (a station listed twice): a clamped-free shaft of two uniform
+    parts has tan(k1 L1) tan(k2 L2) = GJ1 k1 / (GJ2 k2), k_i = omega sqrt(I_i / GJ_i)."""
+    from scipy.optimize import brentq
+    L1, L2, gj1, gj2, i1, i2 = 2.0, 3.0, 8e4, 3e4, 0.3, 0.1
+    b = Blade(span=L1 + L2, hub_offset=0.0, stations=[0.0, L1, L1, L1 + L2], mass=[10.0] * 4,
+              ei_flap=[1e9] * 4, ei_chord=[1e10] * 4, gj=[gj1, gj1, gj2, gj2],
+              mk1_sq=[0.0, 0.0, 0.0, 0.0], mk2_sq=[i1, i1, i2, i2], cg_offset=[0.0] * 4,
+              pretwist=[0.0] * 4)
+    res = freqs(b, top=700.0)
+    tors = [m.frequency for m in res.modes if m.label == "T"]
+
+    def g(w):
+        k1, k2 = w * math.sqrt(i1 / gj1), w * math.sqrt(i2 / gj2)
+        return math.sin(k1 * L1) * math.sin(k2 * L2) * gj2 * k2 - gj1 * k1 * math.cos(k1 * L1) * math.cos(k2 * L2)
+    grid = np.linspace(1.0, 700.0, 20000)
+    vals = [g(w) for w in grid]
+    exact = [brentq(g, a, c) for a, c, fa, fc in zip(grid, grid[1:], vals, vals[1:]) if fa * fc < 0]
+    assert len(tors) == len(exact) >= 2
+    np.testing.assert_allclose(tors, exact, rtol=1e-6)

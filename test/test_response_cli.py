@@ -112,3 +112,19 @@ def test_bad_command_line(args, key):
     p = run(*args)
     assert p.returncode == 2 and key in p.stderr, p.stderr
     assert len(p.stderr.strip().splitlines()) == 1 and "Traceback" not in p.stderr
+
+
+def test_response_along_the_span_meets_the_boundary_conditions():
+    """Clamped root (displacements 0) and free tip (forces 0 beyond the tip load); the root
+    end of the span matches the root loads (state holds -v_y, -v_z)."""
+    out = json.loads(run("response", "paper_table2_blade", "--along-span", "--json", check_rc=0).stdout)
+    r = out["results"][0]
+    st = r["along_span"]["states"]
+    x = r["along_span"]["x_m"]
+    assert x[0] == 0.0 and x[-1] == pytest.approx(6.604)
+    for k in ("w", "v", "psi", "nu", "phi"):
+        assert st[k][0] == [0.0, 0.0]
+    assert st["-v_z"][0][0] == pytest.approx(-r["root_loads"]["v_z"][0])
+    assert st["m_y"][0][0] == pytest.approx(r["root_loads"]["m_y"][0])
+    # at the tip only the applied load remains: -v_z jumps by l_z to zero
+    assert abs(st["m_y"][-1][0]) < 1e-6 * abs(st["m_y"][0][0])

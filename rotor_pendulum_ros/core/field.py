@@ -305,11 +305,18 @@ def expm_batched(X):
                  + b[7] * X6 + b[5] * X4 + b[3] * X2 + b[1] * ident)
         V = X6 @ (b[12] * X6 + b[10] * X4 + b[8] * X2) + b[6] * X6 + b[4] * X4 + b[2] * X2 + b[0] * ident
     else:
-        powers = [ident, X2]
-        for _ in range(2, m // 2 + 1):
-            powers.append(powers[-1] @ X2)
-        U = X @ sum(b[2 * k + 1] * powers[k] for k in range(m // 2 + 1))
-        V = sum(b[2 * k] * powers[k] for k in range(m // 2 + 1))
+        # accumulate in place (Python's sum() of arrays makes a temporary per term)
+        Uo = b[3] * X2
+        V = b[2] * X2
+        Pk = X2
+        for k in range(2, m // 2 + 1):
+            Pk = Pk @ X2
+            Uo += b[2 * k + 1] * Pk
+            V += b[2 * k] * Pk
+        idx = np.arange(n)
+        Uo[..., idx, idx] += b[1]
+        V[..., idx, idx] += b[0]
+        U = X @ Uo
     E = np.linalg.solve(V - U, V + U)
     for _ in range(s):
         E = E @ E
