@@ -54,28 +54,26 @@ def resolve_config(name):
                       f"({', '.join(sorted(cases))})")
 
 
-def _positive_float(key):
+def _float_arg(key, strict):
+    """argparse type: a finite number > 0 (``strict``) or >= 0, with a one-line error."""
     def conv(text):
         try:
             v = float(text)
         except ValueError:
             raise argparse.ArgumentTypeError(f"{key}: {text!r} is invalid: must be a number") from None
-        if not math.isfinite(v) or v <= 0.0:
-            raise argparse.ArgumentTypeError(f"{key}: {text!r} is invalid: must be a finite number > 0")
+        if not math.isfinite(v) or v < 0.0 or (strict and v == 0.0):
+            rule = "> 0" if strict else ">= 0"
+            raise argparse.ArgumentTypeError(f"{key}: {text!r} is invalid: must be a finite number {rule}")
         return v
     return conv
+
+
+def _positive_float(key):
+    return _float_arg(key, strict=True)
 
 
 def _non_negative_float(key):
-    def conv(text):
-        try:
-            v = float(text)
-        except ValueError:
-            raise argparse.ArgumentTypeError(f"{key}: {text!r} is invalid: must be a number") from None
-        if not math.isfinite(v) or v < 0.0:
-            raise argparse.ArgumentTypeError(f"{key}: {text!r} is invalid: must be a finite number >= 0")
-        return v
-    return conv
+    return _float_arg(key, strict=False)
 
 
 def parse_range(text, key="--speeds", min_count=1, allow_zero_start=True):

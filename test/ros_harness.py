@@ -22,6 +22,7 @@ from geometry_msgs.msg import WrenchStamped  # noqa: E402
 from sensor_msgs.msg import JointState  # noqa: E402
 
 from rotor_pendulum_ros.ros.messages import level_of  # noqa: E402
+from bagread import read_bag  # noqa: E402,F401
 
 SENSOR = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100, reliability=ReliabilityPolicy.BEST_EFFORT)
 RELIABLE = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000, reliability=ReliabilityPolicy.RELIABLE)
@@ -151,12 +152,3 @@ class Peer:
         rclpy.try_shutdown(context=self.ctx)
 
 
-def read_bag(path):
-    """Messages of a bag with the independent `rosbags` reader: {topic: [msg, ...]}."""
-    from rosbags.highlevel import AnyReader
-    from pathlib import Path
-    out = {}
-    with AnyReader([Path(path)]) as reader:
-        for conn, _, raw in reader.messages():
-            out.setdefault(conn.topic, []).append(reader.deserialize(raw, conn.msgtype))
-    return out

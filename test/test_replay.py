@@ -17,18 +17,9 @@ from rotor_pendulum_ros.replay import ReplayError, read_messages, replay
 
 from conftest import ROOT, paper_config
 from test_cli import run
+from bagread import read_bag as rosbags_read
 
 SAMPLE = os.path.join(ROOT, "bags", "sample_runup")
-
-
-def rosbags_read(path):
-    from pathlib import Path
-    from rosbags.highlevel import AnyReader
-    out = {}
-    with AnyReader([Path(path)]) as r:
-        for conn, t, raw in r.messages():
-            out.setdefault(conn.topic, []).append(r.deserialize(raw, conn.msgtype))
-    return out
 
 
 def test_sample_bag_small_readable_and_regenerable(tmp_path):

@@ -16,7 +16,7 @@ from hypothesis import HealthCheck, given, settings, strategies as st
 
 from rotor_pendulum_ros.core import (Absorber, Blade, BladeSystem, ConfigError, config_from_parameters,
                                      modal_analysis, paper, _flat)
-from rotor_pendulum_ros.core.config import SCHEMA
+from rotor_pendulum_ros.core.config import schema_entry
 from rotor_pendulum_ros.core.errors import RotorPendulumError
 
 from conftest import CONFIG_DIR, ROOT
@@ -116,19 +116,10 @@ def _base():
     return _flat(paper.cases()["paper_table2_spherical"])
 
 
-def _entry(key):
-    parts = key.split(".")
-    for k in SCHEMA:
-        kp = k.name.split(".")
-        if len(kp) == len(parts) and all(a == b or a == "<name>" for a, b in zip(kp, parts)):
-            return k
-    return None
-
-
 def mutations(key, value):
     """(label, new value or DELETE, must_fail) for one key."""
     from rotor_pendulum_ros.core.config import REQUIRED
-    entry = _entry(key)
+    entry = schema_entry(key)
     required = entry is not None and entry.default is REQUIRED
     out = [("missing", "DELETE", required), ("nan", float("nan"), True)]
     if isinstance(value, list):

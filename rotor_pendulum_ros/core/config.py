@@ -317,6 +317,17 @@ def config_from_parameters(params, source="<dict>") -> RotorConfig:
                        harmonic=harmonic, frequency=frequency, source=source)
 
 
+def schema_entry(key):
+    """The SCHEMA entry of a concrete key (``absorbers.pendulum.mass`` matches
+    ``absorbers.<name>.mass``), or None."""
+    parts = key.split(".")
+    for k in SCHEMA:
+        kp = k.name.split(".")
+        if len(kp) == len(parts) and all(a == b or a == "<name>" for a, b in zip(kp, parts)):
+            return k
+    return None
+
+
 def schema_markdown():
     """The README's table of configuration keys."""
     lines = ["| key | type | unit | rule | default | meaning |",

@@ -26,6 +26,15 @@ W, V, PSI, NU, PHI, MX, MZ, MY, NVY, NVZ = range(10)
 STATE_NAMES = ("w", "v", "psi", "nu", "phi", "m_x", "m_z", "m_y", "-v_y", "-v_z")
 
 
+def _interp(blade, name, x, interval):
+    """Property ``name`` at x, linear inside each point's table interval (steps respected)."""
+    st = blade.stations
+    vals = getattr(blade, name)
+    x0, x1 = st[interval], st[interval + 1]
+    t = (x - x0) / (x1 - x0)
+    return vals[interval] + t * (vals[interval + 1] - vals[interval])
+
+
 def section_matrices(blade, x, interval, tau):
     """Parts of A at points x lying in table intervals ``interval``: (Ac, AW, Aw), each
     (n, 10, 10), with A = Ac + Omega^2 AW + omega^2 Aw.
@@ -34,13 +43,9 @@ def section_matrices(blade, x, interval, tau):
     """
     x = np.asarray(x, dtype=float)
     n = x.size
-    st = blade.stations
 
     def prop(name):
-        vals = getattr(blade, name)
-        x0, x1 = st[interval], st[interval + 1]
-        t = (x - x0) / (x1 - x0)
-        return vals[interval] + t * (vals[interval + 1] - vals[interval])
+        return _interp(blade, name, x, interval)
 
     m = prop("mass")
     ei1 = prop("ei_flap")
@@ -98,13 +103,9 @@ def local_wavenumber(blade, x, interval, rotor_speed, tension, omega_max):
     Bending (omega^2 m / EI)^(1/4), tension sqrt(T/EI), torsion omega sqrt(I/GJ).
     """
     x = np.asarray(x, dtype=float)
-    st = blade.stations
 
     def prop(name):
-        vals = getattr(blade, name)
-        x0, x1 = st[interval], st[interval + 1]
-        t = (x - x0) / (x1 - x0)
-        return vals[interval] + t * (vals[interval + 1] - vals[interval])
+        return _interp(blade, name, x, interval)
 
     m = prop("mass")
     ei = np.minimum(prop("ei_flap"), prop("ei_chord"))

@@ -26,7 +26,7 @@ from geometry_msgs.msg import WrenchStamped
 from sensor_msgs.msg import JointState
 
 from ..core import _flat, paper
-from ..core.config import REQUIRED, SCHEMA
+from ..core.config import REQUIRED, SCHEMA, schema_entry
 from ..core.errors import ConfigError, InputError, RotorPendulumError
 from ..core.estimator import ERROR, OK, WARN, Estimator
 from ..core.inputs import InputState
@@ -64,16 +64,6 @@ SENSOR_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100, reliability=
                         durability=DurabilityPolicy.VOLATILE)
 LATCHED = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1, reliability=ReliabilityPolicy.RELIABLE,
                      durability=DurabilityPolicy.TRANSIENT_LOCAL)
-
-
-def _schema_for(key):
-    """The SCHEMA entry of a concrete key (absorbers.<name>.x -> absorbers.<name>.x)."""
-    parts = key.split(".")
-    for k in SCHEMA:
-        kp = k.name.split(".")
-        if len(kp) == len(parts) and all(a == b or a == "<name>" for a, b in zip(kp, parts)):
-            return k
-    return None
 
 
 def _range_descriptor(entry, read_only, doc_extra=""):
@@ -206,7 +196,7 @@ class EstimatorNode(Node):
                         if k in values:
                             keys.add(k)
                 for k in sorted(keys):
-                    entry = _schema_for(k)
+                    entry = schema_entry(k)
                     if entry is None:
                         raise ConfigError(k, values[k], "is not a known key (see the README's table)")
                     kind = entry.kind
