@@ -204,3 +204,26 @@ def test_report_tables_and_figures(tmp_path):
     assert "Table 1" in text and "Table 2" in text and "| 1 | 40.04 | F | 40.04 | F |" in text
     for k in ("campbell", "determinant", "frequency_response"):
         assert open(files[k], "rb").read(4) == b"\x89PNG"
+
+
+def test_demo_main_job(tmp_path):
+    """The README's main job: node on the default, sample bag over DDS, recording, replay."""
+    pytest.importorskip("rclpy")
+    out = tmp_path / "demo"
+    p = subprocess.run([sys.executable, "-m", "rotor_pendulum_ros", "demo", "--rate", "12", "--out", str(out)],
+                       capture_output=True, text=True, timeout=300, cwd=ROOT,
+                       env=dict(os.environ, ROS_DOMAIN_ID=str(1 + (os.getpid() + 61) % 100)))
+    assert p.returncode == 0, p.stdout + p.stderr
+    assert "node stopped with exit status 0" in p.stdout
+    live = rosbags_read(out / "live_bag")
+    assert len(live["/rotor_speed"]) > 2900 and len(live["/root_loads/real"]) > 100
+    for f in ("replay.csv", "root_loads.png", "campbell.png", "summary.json"):
+        assert (out / "replay" / f).exists()
+    import re
+    m = re.search(r"(\d+) live outputs, (\d+) with a replay output of the same stamp, (\d+) of them equal", p.stdout)
+    assert m, p.stdout
+    total, matched, agree = map(int, m.groups())
+    assert total > 100 and matched == total
+    # the rest computed on another interleaving of the two input topics (the comparison is
+    # exact where the node saw the same pair of inputs: test_replay_equals_live_node)
+    assert agree > 0.5 * matched

@@ -67,13 +67,21 @@ def run_demo(bag, out, rate=4.0, config=None, stream=sys.stdout):
     ex = SingleThreadedExecutor(context=ctx)
     ex.add_node(peer)
     try:
-        # wait until the node has joined the graph
-        t_end = time.monotonic() + 20.0
-        while time.monotonic() < t_end and peer.count_subscribers("rotor_speed") == 0:
+        # wait until the node has joined the graph both ways: its subscriptions see our
+        # publishers and our recorder sees its publishers (best effort and volatile
+        # outputs sent before that are lost)
+        def ready():
+            return (peer.count_subscribers("rotor_speed") >= 2 and peer.count_subscribers("harmonic_load") >= 2
+                    and peer.count_publishers("root_loads/real") >= 1
+                    and peer.count_publishers("natural_frequencies") >= 1)
+        t_end = time.monotonic() + 30.0
+        while time.monotonic() < t_end and not ready():
             ex.spin_once(timeout_sec=0.05)
-        if peer.count_subscribers("rotor_speed") == 0:
+        if not ready():
             raise RuntimeError("the node did not come up: " + _drain(node))
-        ex.spin_once(timeout_sec=0.3)
+        t_settle = time.monotonic() + 1.0
+        while time.monotonic() < t_settle:
+            ex.spin_once(timeout_sec=0.05)
         t0_bag = msgs[0][0] if msgs else 0
         t0 = time.monotonic()
         for i, (t, topic, _, data) in enumerate(msgs):
