@@ -121,6 +121,26 @@ class Peer:
         (self.pub_quad if quadrature else self.pub_load).publish(m)
         return m
 
+    def output_for_newest(self, timeout=10.0):
+        """Wait for the output stamped with the newest input's stamp (computed after it)."""
+        want = self._stamp
+
+        def done():
+            for m in self.received["root_loads/imag"]:
+                if m.header.stamp.sec * 10**9 + m.header.stamp.nanosec == want:
+                    return True
+            return False
+        assert self.spin_until(done, timeout=timeout), "no output for the newest input"
+        r = [m for m in self.received["root_loads/real"]
+             if m.header.stamp.sec * 10**9 + m.header.stamp.nanosec == want][-1]
+        i = [m for m in self.received["root_loads/imag"]
+             if m.header.stamp.sec * 10**9 + m.header.stamp.nanosec == want][-1]
+        return {"m_x": complex(r.wrench.torque.x, i.wrench.torque.x),
+                "m_y": complex(r.wrench.torque.y, i.wrench.torque.y),
+                "m_z": complex(r.wrench.torque.z, i.wrench.torque.z),
+                "v_y": complex(r.wrench.force.y, i.wrench.force.y),
+                "v_z": complex(r.wrench.force.z, i.wrench.force.z)}
+
     def outputs(self):
         """Number of complete (real and imaginary) root-load outputs received."""
         return min(len(self.received["root_loads/real"]), len(self.received["root_loads/imag"]))

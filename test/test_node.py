@@ -123,13 +123,11 @@ def test_live_retuning_and_rejected_parameters(rig):
     peer.speed(W)
     peer.spin(0.05)
     peer.load(l_z=TIP_LOAD)
-    assert peer.spin_until(lambda: len(peer.received["root_loads/real"]) >= 1)
-    before = peer.last_root()
-    n0 = len(peer.received["root_loads/real"])
+    before = peer.output_for_newest()
     r = _set(peer, "absorbers.pendulum.station", 2.0)
     assert r.successful
-    assert peer.spin_until(lambda: len(peer.received["root_loads/real"]) > n0)
-    after = peer.last_root()
+    peer.speed(W)                     # a new input after the set: its output uses the new model
+    after = peer.output_for_newest()
     cfg = load_config(os.path.join(CONFIG_DIR, "paper_table2_spherical.yaml"))
     from dataclasses import replace
     cfg.absorbers = [replace(cfg.absorbers[0], station=2.0)]
@@ -142,21 +140,18 @@ def test_live_retuning_and_rejected_parameters(rig):
     assert not bad.successful and "absorbers.pendulum.station" in bad.reason and "99" in bad.reason
     ro = _set(peer, "blade.span", 7.0)
     assert not ro.successful
-    n1 = len(peer.received["root_loads/real"])
     peer.speed(W)
-    assert peer.spin_until(lambda: len(peer.received["root_loads/real"]) > n1)
-    assert peer.last_root()["m_y"] == pytest.approx(after["m_y"], rel=1e-12)
+    assert peer.output_for_newest()["m_y"] == pytest.approx(after["m_y"], rel=1e-12)
     assert node.get_parameter("absorbers.pendulum.station").value == 2.0
     # harmonic order and load station are live too
     assert _set(peer, "excitation.harmonic", 3).successful
     assert _set(peer, "harmonic_load_station", 5.0).successful
-    n2 = len(peer.received["root_loads/real"])
     peer.speed(W)
-    assert peer.spin_until(lambda: len(peer.received["root_loads/real"]) > n2)
+    got = peer.output_for_newest()
     cfg.harmonic = 3
     from rotor_pendulum_ros.core.estimator import Settings
-    ref3 = Estimator(cfg, Settings(5.0)).estimate(W, (0.0, 0.0, TIP_LOAD))
-    assert peer.last_root()["v_z"] == pytest.approx(ref3.root_loads["v_z"], rel=1e-9)
+    ref3 = Estimator(cfg, Settings(5.0, max_rotor_speed=2 * W)).estimate(W, (0.0, 0.0, TIP_LOAD))
+    assert got["v_z"] == pytest.approx(ref3.root_loads["v_z"], rel=1e-9)
 
 
 BAD_SPEEDS = [

@@ -341,18 +341,19 @@ class EstimatorNode(Node):
             except Exception as exc:  # never die on numerics
                 self._reject(f"estimate: {type(exc).__name__}: {exc}")
                 continue
+            msgs = list(zip((self.pub_root["real"], self.pub_root["imag"]),
+                            M.root_load_wrenches(est, self._frame, stamp)))
+            if est.pendulum_angles:
+                msgs += list(zip((self.pub_defl["real"], self.pub_defl["imag"]),
+                                 M.deflection_states(est, self._frame, stamp)))
             with self._lock:
+                # check and publish under the lock: a re-tune cannot slip in between, so a
+                # result of a replaced model is never published
                 self.stats["computations"] += 1
                 if generation != self._generation:
-                    continue            # the model was re-tuned meanwhile: never publish a stale one
-            for pub, msg in zip((self.pub_root["real"], self.pub_root["imag"]),
-                                M.root_load_wrenches(est, self._frame, stamp)):
-                self._publish(pub, msg)
-            if est.pendulum_angles:
-                for pub, msg in zip((self.pub_defl["real"], self.pub_defl["imag"]),
-                                    M.deflection_states(est, self._frame, stamp)):
+                    continue
+                for pub, msg in msgs:
                     self._publish(pub, msg)
-            with self._lock:
                 self.stats["outputs"] += 1
                 changed = est.level != self._status[0]
                 self._status = (est.level, est.message, est.values)
