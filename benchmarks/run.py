@@ -325,13 +325,15 @@ def main():
     ap.add_argument("--soak-seconds", type=float, default=None, help="duration of the 1 kHz stream (60)")
     ap.add_argument("--json", default=os.path.join(ROOT, "out", "benchmarks.json"))
     ap.add_argument("--skip-node", action="store_true")
+    ap.add_argument("--node-only", action="store_true", help="only the node figures (5, 6): for the soak")
     args = ap.parse_args()
     soak = args.soak_seconds if args.soak_seconds is not None else (10.0 if args.quick else 60.0)
     ref = reference()
     print(f"reference workload (1000 batched 10x10 products): {ref * 1e3:.3f} ms")
-    bench_transfer(ref)
-    bench_core(ref, args.quick)
-    bench_replay(ref, args.quick)
+    if not args.node_only:
+        bench_transfer(ref)
+        bench_core(ref, args.quick)
+        bench_replay(ref, args.quick)
     if not args.skip_node:
         bench_node(ref, args.quick, soak)
     os.makedirs(os.path.dirname(args.json), exist_ok=True)
