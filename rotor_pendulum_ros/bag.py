@@ -148,7 +148,7 @@ class BagWriter:
         comp = CompressionType.NONE
         if compression == "zstd":
             try:
-                import zstandard  # noqa: F401
+                import zstandard  # noqa: F401  (mcap needs it for zstd chunks)
                 comp = CompressionType.ZSTD
             except ImportError:
                 comp = CompressionType.NONE

@@ -27,9 +27,9 @@ import numpy as np
 import yaml
 
 from . import cdr
-from .bag import BEST_EFFORT, RELIABLE, TRANSIENT_LOCAL, BagError, BagWriter
-from .core.errors import ConfigError, InputError, RotorPendulumError
-from .core.estimator import ERROR, OK, WARN, Estimator
+from .bag import RELIABLE, TRANSIENT_LOCAL, BagWriter
+from .core.errors import InputError, RotorPendulumError
+from .core.estimator import OK, Estimator
 from .core.inputs import InputState
 
 JOINT_STATE = "sensor_msgs/msg/JointState"

@@ -15,7 +15,7 @@ import numpy as np
 from .core import _flat, config_from_parameters, paper, system_for
 from .core.fan import fan_diagram
 from .core.modes import modal_analysis
-from .core.response import ROOT_LOADS, response_for
+from .core.response import response_for
 from . import plots
 
 

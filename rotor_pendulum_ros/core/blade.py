@@ -164,7 +164,7 @@ class Blade:
     # -- centrifugal tension -------------------------------------------------------
     def _centrifugal_cumulative(self):
         """C[k] = integral from 0 to stations[k] of m(s) (RS + s) ds (exact, cubic)."""
-        st, m, rs = self.stations, self.mass, self.hub_offset
+        st = self.stations
         cum = np.zeros(st.size)
         for k in range(st.size - 1):
             cum[k + 1] = cum[k] + self._piece_integral(k, st[k], st[k + 1])

@@ -16,7 +16,7 @@ import numpy as np
 import yaml
 
 from .absorbers import Absorber, KINDS
-from .blade import Blade, PROPERTY_NAMES
+from .blade import Blade
 from .errors import ConfigError
 from .loads import DistributedLoad, LoadCase, PointLoad
 

@@ -7,7 +7,7 @@ given the same inputs they publish the same numbers.
 """
 from __future__ import annotations
 
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 import math
 
 import numpy as np

@@ -243,7 +243,6 @@ def modal_analysis(system: BladeSystem, max_frequency=None, guesses=None) -> Mod
         phase = np.conj(big) / abs(big) if abs(big) > 0 else 1.0
         states = states * scale * phase
         u = u * scale * phase
-        blade_e = flap + chord + tors
         shares = {"flap": flap / gm, "chord": chord / gm, "torsion": tors / gm,
                   "absorbers": absorber / gm}
         label = "FCT"[int(np.argmax([flap, chord, tors]))]

@@ -18,8 +18,6 @@ results give m_x, m_z, m_y, v_y, v_z.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-import math
-
 import numpy as np
 
 from .errors import ConfigError, SolverError

@@ -20,7 +20,6 @@ import subprocess
 import sys
 import time
 
-from .. import cdr
 from ..replay import read_messages
 
 TOPICS = {"rotor_speed": "sensor_msgs/msg/JointState", "harmonic_load": "geometry_msgs/msg/WrenchStamped",

@@ -22,8 +22,6 @@ Topic contract (SI units, REP-103):
 """
 from __future__ import annotations
 
-import math
-
 from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import WrenchStamped

@@ -19,7 +19,6 @@ import rclpy
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, SetParametersResult
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
-from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import WrenchStamped
@@ -123,7 +122,7 @@ class EstimatorNode(Node):
         if path:
             from .recorder import TopicRecorder
             try:
-                self.recorder = TopicRecorder(self, path, {**INPUT_TOPICS, **self._resolved_outputs()})
+                self.recorder = TopicRecorder(self, path, {**INPUT_TOPICS, **OUTPUT_TOPICS})
             except Exception as exc:
                 self.get_logger().fatal(f"record_path: {path!r} is invalid: {exc}")
                 raise ConfigError("record_path", path, str(exc)) from None
@@ -146,12 +145,6 @@ class EstimatorNode(Node):
             f"estimating for {len(self.estimator.config.absorbers)} absorber(s), load at "
             f"{self.estimator.settings.harmonic_load_station:.4g} m, "
             f"excitation {'%.4g rad/s' % self.estimator.config.frequency if self.estimator.config.frequency > 0 else '%d/rev' % self.estimator.config.harmonic}")
-
-    def _resolved_outputs(self):
-        out = {}
-        for t, typ in OUTPUT_TOPICS.items():
-            out[t] = typ
-        return out
 
     # -- parameters ------------------------------------------------------------------------
     def _declare_all(self):
