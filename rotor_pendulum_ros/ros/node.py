@@ -84,10 +84,8 @@ class EstimatorNode(Node):
 
     def __init__(self, **kwargs):
         super().__init__(NODE_NAME, **kwargs)
-        # the root-load worker must get the interpreter soon after a callback wakes it:
-        # Python's default 5 ms switch interval would add up to 5 ms to every estimate
-        sys.setswitchinterval(min(sys.getswitchinterval(), 0.0005))
         self._lock = threading.Lock()
+        self._publish_lock = threading.Lock()
         self._wake = threading.Condition(self._lock)
         self._stop = False
         self.stats = {"rotor_speed_in": 0, "harmonic_load_in": 0, "quadrature_in": 0, "rejected": 0,
@@ -235,7 +233,7 @@ class EstimatorNode(Node):
         except RotorPendulumError as exc:
             self._reject(str(exc), log=True)
             return SetParametersResult(successful=False, reason=str(exc))
-        with self._lock:
+        with self._publish_lock, self._lock:
             new.modal = None
             self.estimator = new
             self._params = merged
@@ -334,19 +332,24 @@ class EstimatorNode(Node):
             except Exception as exc:  # never die on numerics
                 self._reject(f"estimate: {type(exc).__name__}: {exc}")
                 continue
-            msgs = list(zip((self.pub_root["real"], self.pub_root["imag"]),
-                            M.root_load_wrenches(est, self._frame, stamp)))
-            if est.pendulum_angles:
-                msgs += list(zip((self.pub_defl["real"], self.pub_defl["imag"]),
-                                 M.deflection_states(est, self._frame, stamp)))
-            with self._lock:
-                # check and publish under the lock: a re-tune cannot slip in between, so a
-                # result of a replaced model is never published
-                self.stats["computations"] += 1
-                if generation != self._generation:
+            # check and publish under the publish lock, which a re-tune takes to swap the
+            # model: a result of a replaced model is never published, and the input
+            # callbacks (which take only self._lock) are never held up by publishing.
+            # Root loads first: they are what a controller waits for.
+            with self._publish_lock:
+                with self._lock:
+                    self.stats["computations"] += 1
+                    stale = generation != self._generation
+                if stale:
                     continue
-                for pub, msg in msgs:
+                for pub, msg in zip((self.pub_root["real"], self.pub_root["imag"]),
+                                    M.root_load_wrenches(est, self._frame, stamp)):
                     self._publish(pub, msg)
+                if est.pendulum_angles:
+                    for pub, msg in zip((self.pub_defl["real"], self.pub_defl["imag"]),
+                                        M.deflection_states(est, self._frame, stamp)):
+                        self._publish(pub, msg)
+            with self._lock:
                 self.stats["outputs"] += 1
                 changed = est.level != self._status[0]
                 self._status = (est.level, est.message, est.values)
