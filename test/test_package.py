@@ -37,3 +37,10 @@ def test_core_imports_no_ros():
             "print(bad); sys.exit(1 if bad else 0)")
     p = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=ROOT)
     assert p.returncode == 0, p.stdout + p.stderr
+
+
+def test_readme_documents_every_config_key():
+    """The README's key table is the schema's (regenerate with core.config.schema_markdown)."""
+    from rotor_pendulum_ros.core.config import schema_markdown
+    readme = open(os.path.join(ROOT, "README.md"), encoding="utf-8").read()
+    assert schema_markdown() in readme

@@ -2,7 +2,6 @@
 robust to truncated and foreign files."""
 import json
 import os
-import shutil
 import subprocess
 import sys
 
@@ -13,7 +12,7 @@ from rotor_pendulum_ros import cdr
 from rotor_pendulum_ros.bag import BEST_EFFORT, BagWriter
 from rotor_pendulum_ros.core import paper
 from rotor_pendulum_ros.core.estimator import Estimator
-from rotor_pendulum_ros.replay import ReplayError, read_messages, replay
+from rotor_pendulum_ros.replay import read_messages, replay
 
 from conftest import ROOT, paper_config
 from test_cli import run

@@ -1,6 +1,4 @@
 """Forced harmonic response: Table 2, closed forms, the pendulum-resonance case."""
-import math
-
 import numpy as np
 import pytest
 

@@ -19,7 +19,7 @@ from rotor_pendulum_ros.core import (Absorber, Blade, BladeSystem, ConfigError, 
 from rotor_pendulum_ros.core.config import schema_entry
 from rotor_pendulum_ros.core.errors import RotorPendulumError
 
-from conftest import CONFIG_DIR, ROOT
+from conftest import CONFIG_DIR
 from test_cli import run
 
 pos = st.floats(min_value=0.1, max_value=10.0)

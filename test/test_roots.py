@@ -1,6 +1,5 @@
 """Root search: close pairs, no poles reported (Fig. 4), complex roots with offsets."""
 import numpy as np
-import pytest
 
 from rotor_pendulum_ros.core import Absorber, BladeSystem, modal_analysis, system_for
 from rotor_pendulum_ros.core.roots import find_roots

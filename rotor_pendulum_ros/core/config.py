@@ -69,12 +69,12 @@ SCHEMA = [
     Key("loads.<name>.station", "double", "m", "0 <= x <= span", None, "station of a concentrated load x_f"),
     Key("loads.<name>.stations", "double[]", "m", "inside the blade, non-decreasing", None,
         "stations of a distributed load table (instead of station)"),
-    Key("loads.<name>.q", "double | double[]", "N m (N m/m)", ">= 0", 0.0, "amplitude of the twisting moment q"),
-    Key("loads.<name>.l_y", "double | double[]", "N (N/m)", ">= 0", 0.0, "amplitude of the in-plane force l_y"),
-    Key("loads.<name>.l_z", "double | double[]", "N (N/m)", ">= 0", 0.0, "amplitude of the out-of-plane force l_z"),
-    Key("loads.<name>.q_phase_deg", "double | double[]", "deg", "finite", 0.0, "phase of q (load = amplitude e^{i phase} e^{i omega t})"),
-    Key("loads.<name>.l_y_phase_deg", "double | double[]", "deg", "finite", 0.0, "phase of l_y"),
-    Key("loads.<name>.l_z_phase_deg", "double | double[]", "deg", "finite", 0.0, "phase of l_z"),
+    Key("loads.<name>.q", "double or double[]", "N m (N m/m)", ">= 0", 0.0, "amplitude of the twisting moment q"),
+    Key("loads.<name>.l_y", "double or double[]", "N (N/m)", ">= 0", 0.0, "amplitude of the in-plane force l_y"),
+    Key("loads.<name>.l_z", "double or double[]", "N (N/m)", ">= 0", 0.0, "amplitude of the out-of-plane force l_z"),
+    Key("loads.<name>.q_phase_deg", "double or double[]", "deg", "finite", 0.0, "phase of q (load = amplitude e^{i phase} e^{i omega t})"),
+    Key("loads.<name>.l_y_phase_deg", "double or double[]", "deg", "finite", 0.0, "phase of l_y"),
+    Key("loads.<name>.l_z_phase_deg", "double or double[]", "deg", "finite", 0.0, "phase of l_z"),
 ]
 
 #: Keys of the ROS node that the core ignores (documented with the node).

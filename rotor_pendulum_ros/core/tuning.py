@@ -56,7 +56,7 @@ class TuningResult:
         return tuple(None if p is None else self.frequency - p for p in self.pendulum_frequencies)
 
 
-def _check_bounds(name, key, lo_hi, lower_limit, upper_limit):
+def _check_bounds(key, lo_hi, lower_limit, upper_limit):
     lo, hi = lo_hi
     for v in (lo, hi):
         if not math.isfinite(v):
@@ -89,13 +89,13 @@ def tune_absorber(config, name, station=None, length=None, mass=None, weights=No
     span = config.blade.span
     bounds = {}
     if station is not None:
-        bounds["station"] = _check_bounds(name, "--station", station, (0.0, True), span)
+        bounds["station"] = _check_bounds("--station", station, (0.0, True), span)
     if length is not None:
         if ab0.kind == "mass":
             raise ConfigError("--length", f"{length[0]}:{length[1]}", "a concentrated mass has no length")
-        bounds["length"] = _check_bounds(name, "--length", length, (0.0, True), None)
+        bounds["length"] = _check_bounds("--length", length, (0.0, True), None)
     if mass is not None:
-        bounds["mass"] = _check_bounds(name, "--mass", mass, (0.0, False), None)
+        bounds["mass"] = _check_bounds("--mass", mass, (0.0, False), None)
     if not bounds:
         raise ConfigError("--station/--length/--mass", None, "give bounds for at least one parameter")
     W = config.rotor_speed if rotor_speed is None else rotor_speed

@@ -191,7 +191,7 @@ class EstimatorNode(Node):
                     if entry is None:
                         raise ConfigError(k, values[k], "is not a known key (see the README's table)")
                     kind = entry.kind
-                    if "|" in kind:
+                    if " or " in kind:
                         kind = "double[]" if isinstance(values[k], (list, tuple)) else "double"
                     declare(k, kind, values[k], _range_descriptor(entry, not _is_live(k)))
         for name, default, doc, ro in NODE_PARAMETERS:
