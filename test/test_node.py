@@ -92,9 +92,14 @@ def test_spherical_pendulum_outputs_and_latched_frequencies(rig):
     assert list(d.name) == ["pendulum/theta1", "pendulum/theta2"]
     assert complex(d.position[1], di.position[1]) == ref.pendulum_angles["pendulum"]["theta2"]
     nf = peer.received["natural_frequencies"][-1]
-    assert [n.split("_")[1] for n in nf.name] == list("FCFTFTFCFT")
-    assert sum(n.endswith("_PM") for n in nf.name) == 2
-    assert list(nf.velocity) == sorted(nf.velocity)
+    # the core's modal analysis of the same config at the same speed (the node adapts it)
+    from rotor_pendulum_ros.core import modal_analysis, system_for
+    ref_modes = modal_analysis(system_for(load_config(os.path.join(CONFIG_DIR, "paper_table2_spherical.yaml")),
+                                          W), 450.0)
+    assert [n.split("_")[1] for n in nf.name] == ref_modes.labels
+    assert [n.endswith("_PM") for n in nf.name] == [m.pendulum_mode for m in ref_modes.modes]
+    assert sum(n.endswith("_PM") for n in nf.name) == 2          # one per pendulum angle
+    np.testing.assert_allclose(nf.velocity, ref_modes.frequencies, rtol=1e-9)
     assert nf.position[0] == pytest.approx(nf.velocity[0] / W)
     # a late subscriber still gets the latest (transient local)
     from sensor_msgs.msg import JointState
