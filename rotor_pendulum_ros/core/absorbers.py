@@ -258,11 +258,6 @@ class AbsorberAtStation:
             E = np.zeros((n, 0, ncol), dtype=complex)
         return Bz, Bt, E[:, :, :5], E[:, :, 5:]
 
-    def solve_angles(self, omega, z_d, rotor_speed=None):
-        """Pendulum angle amplitudes (eq. 9) for blade states z_d at x_A, shape (n, 5)."""
-        _, _, Ez, Et = self.blocks(omega, rotor_speed)
-        return -np.linalg.solve(Et, np.einsum("nij,nj->ni", Ez, z_d)[..., None])[..., 0]
-
     def point_matrix(self, omega, rotor_speed=None):
         """The 10x10 point transmission matrix [P] of eq. (15): z^R = P z^L.
 

@@ -286,10 +286,3 @@ class Estimator:
                 message = (f"excitation {w:.3f} rad/s within {100 * self.settings.resonance_margin:g} % "
                            f"of {tag} at {m.frequency:.3f} rad/s")
         return level, message, values
-
-    def with_changes(self, params, changes, source="<parameters>"):
-        """A new estimator with parameter ``changes`` applied to ``params`` (raises
-        ConfigError naming the key if the result is invalid)."""
-        merged = dict(params)
-        merged.update(changes)
-        return Estimator.from_parameters(merged, source=source), merged

@@ -271,6 +271,3 @@ class BladeSystem:
             for j in self._edge_index.get(s + 1, ()):
                 T = pms[j] @ T
         return np.linalg.det(T[:, 5:, 5:])
-
-    def uncoupled_pendulum_frequencies(self):
-        return {a.name: a.pendulum_frequencies for a in self.absorbers if a.kind != "mass"}

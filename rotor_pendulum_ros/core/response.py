@@ -129,10 +129,3 @@ def response_for(config, omega=None, rotor_speed=None, along_span=False):
     top = max(config.max_frequency, float(np.max(om)) * 1.05)
     system = system_for(config, W, top)
     return forced_response(system, config.loads, om, along_span=along_span)
-
-
-def weighted_norm(root_vector, reference, weights=None):
-    """sqrt(sum_k w_k |F_k / F_ref,k|^2): root forces relative to a reference design."""
-    ref = np.where(np.abs(reference) > 0, np.abs(reference), 1.0)
-    w = np.ones(5) if weights is None else np.asarray(weights, dtype=float)
-    return np.sqrt(np.sum(w * np.abs(np.asarray(root_vector) / ref) ** 2, axis=-1))
