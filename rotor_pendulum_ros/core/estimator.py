@@ -17,9 +17,12 @@ from .errors import ConfigError, InputError, RotorPendulumError
 from .loads import LoadCase, PointLoad
 from .model import BladeSystem
 from .modes import ModalResult, modal_analysis, predict_roots
-from .response import forced_response
+from .interpolant import PiecewiseChebyshev
+from .response import CONSTRAINED_TOL
 
 OK, WARN, ERROR = 0, 1, 2
+#: Chebyshev points per piece and geometric cuts of the rotor-speed interpolant.
+SWEEP_DEGREE, SWEEP_OCTAVES = 16, 6
 
 
 @dataclass(frozen=True)
@@ -106,6 +109,7 @@ class Estimator:
                                               max_rotor_speed=default_max_rotor_speed(config))
                          ).validate(config.blade.span)
         self._systems = {}
+        self._sweeps = {}
         self.modal: ModalResult | None = None
         self._modal_speed = None
         self._modal_history = []
@@ -142,16 +146,24 @@ class Estimator:
             return (cfg.frequency ** 2, 0.0)
         return (0.0, float(cfg.harmonic) ** 2)
 
-    def system(self, rotor_speed):
+    def levels(self, rotor_speeds):
+        """Rung of the design-speed ladder for each rotor speed: 0 up to 1.1 x the
+        config's speed, then L for (1.1 x 2^(L-1), 1.1 x 2^L] x the config's speed."""
+        W = np.atleast_1d(np.asarray(rotor_speeds, dtype=float))
+        base = 1.1 * max(self.config.rotor_speed, 1.0)
+        with np.errstate(divide="ignore"):
+            lev = np.ceil(np.log2(np.maximum(W, 1e-300) / base))
+        return np.where(W <= base, 0, lev).astype(int)
+
+    def system(self, rotor_speed, level=None):
         """The blade model for ``rotor_speed``: one model serves every speed up to its
         design speed, swept over Omega with the excitation tied to it
         (``BladeSystem(excitation=...)``).  Design speeds are 1.1 x the config's speed
         times a power of two, a function of the speed alone, so that the node and replay
         use the same model for the same input whatever came before."""
-        W = float(rotor_speed)
-        base = 1.1 * max(self.config.rotor_speed, 1.0)
-        level = 0 if W <= base else int(math.ceil(math.log2(W / base)))
+        level = int(self.levels(rotor_speed)[0]) if level is None else int(level)
         if level not in self._systems:
+            base = 1.1 * max(self.config.rotor_speed, 1.0)
             self._systems[level] = BladeSystem(
                 self.config.blade, self.config.absorbers, base * 2.0 ** level, 1.0,
                 extra_stations=[self.settings.harmonic_load_station], excitation=self.excitation_line())
@@ -173,6 +185,41 @@ class Estimator:
         self._modal_speed = W
         return self.modal, True
 
+    def unit_cases(self):
+        """The three unit load cases (q, l_y, l_z = 1) at the load station."""
+        st, span = self.settings.harmonic_load_station, self.config.blade.span
+        return [LoadCase([PointLoad(st, q=1.0, span=span)]), LoadCase([PointLoad(st, l_y=1.0, span=span)]),
+                LoadCase([PointLoad(st, l_z=1.0, span=span)])]
+
+    def sweep(self, level):
+        """Chebyshev interpolant of the rung's [aug | rhs] over the rotor speeds it serves
+        ((0, design] for rung 0, (design/2, design] above), built on first use from about
+        280 transfer evaluations (``core.interpolant``); after that a rotor speed costs a
+        16-term polynomial instead of ~15 matrix exponentials.  Its root loads agree with
+        the transfer solution to about 1e-9 on rung 0, far below the Magnus discretisation
+        error (test_interpolant)."""
+        if level not in self._sweeps:
+            system = self.system(None, level)
+            hi = system.rotor_speed
+            lo = 0.0 if level == 0 else 0.5 * hi
+            cases = self.unit_cases()
+            k = system.n_unknowns
+            self._sweeps[level] = PiecewiseChebyshev.build(
+                lambda W: system.sweep_matrices(W, cases), lo, hi, (k, k + 3),
+                degree=SWEEP_DEGREE, octaves=SWEEP_OCTAVES)
+        return self._sweeps[level]
+
+    def unit_solutions(self, speeds, level=None):
+        """(n, n_unknowns, 3): unknowns (root forces, pendulum angles) for unit q, l_y,
+        l_z at each rotor speed in ``speeds`` (all on one rung)."""
+        W = np.atleast_1d(np.asarray(speeds, dtype=float))
+        level = int(self.levels(W[0])[0]) if level is None else level
+        system = self.system(None, level)
+        cases = self.unit_cases()
+        M = self.sweep(level)(W, direct=lambda v: system.sweep_matrices(v, cases))
+        k = system.n_unknowns
+        return np.linalg.solve(M[:, :, :k], M[:, :, k:])
+
     def estimate(self, rotor_speed, load):
         """Root loads for the harmonic ``load`` = (q, l_y, l_z) complex amplitudes at the
         load station, excitation at the configured harmonic of ``rotor_speed``."""
@@ -181,41 +228,55 @@ class Estimator:
         w = self.excitation_frequency(W)
         if w <= 0.0:
             raise InputError("rotor_speed", W, "is zero: no harmonic excitation at rest")
-        system = self.system(W)
-        loads = LoadCase([PointLoad(self.settings.harmonic_load_station, q=q, l_y=ly, l_z=lz,
-                                    name="harmonic_load", span=self.config.blade.span)])
+        level = int(self.levels(W)[0])
+        system = self.system(None, level)
         try:
-            res = forced_response(system, loads, [W])
-        except RotorPendulumError as exc:
+            res = self._superpose(np.array([W]), np.array([[q, ly, lz]], dtype=complex), np.array([w]), level)
+        except np.linalg.LinAlgError as exc:
             raise InputError("excitation", w, f"cannot be solved: {exc}") from None
-        r = res.at(0)
-        for k, v in r["root_loads"].items():
+        root = {k: complex(v[0]) for k, v in res["root_loads"].items()}
+        for k, v in root.items():
             if not (math.isfinite(v.real) and math.isfinite(v.imag)):
                 raise InputError("harmonic_load", (q, ly, lz), f"gives a non-finite {k}")
+        angles = {a: {n: complex(v[0]) for n, v in d.items()} for a, d in res["pendulum_angles"].items()}
+        constrained = bool(res["constrained"][0])
+        level, message, values = self.status(W, w, constrained, system)
+        return Estimate(rotor_speed=W, frequency=w, root_loads=root, pendulum_angles=angles,
+                        constrained=constrained, level=level, message=message, values=values)
+
+    def _superpose(self, W, L, w, level):
+        """Root loads, angles and the constrained flag for speeds ``W`` (one rung) and
+        loads ``L`` (n, 3): unit solutions superposed (the response is linear in the load)."""
+        system = self.system(None, level)
+        U = self.unit_solutions(W, level)
+        u = np.einsum("nkj,nj->nk", U, L)
+        root = {"m_x": u[:, 0], "m_z": u[:, 1], "m_y": u[:, 2], "v_y": -u[:, 3], "v_z": -u[:, 4]}
         angles = {}
-        for a in system.absorbers:
-            if a.kind == "mass":
+        constrained = np.zeros(W.size, dtype=bool)
+        for j, ab in enumerate(system.absorbers):   # the absorbers are the same in every model
+            if ab.kind == "mass":
                 continue
-            vals = r["pendulum_angles"].get(a.name, {})
-            angles[a.name] = {"theta1": vals.get("theta1", 0j), "theta2": vals.get("theta2", 0j)}
-        level, message, values = self.status(W, w, r["constrained"], system)
-        return Estimate(rotor_speed=W, frequency=w, root_loads=r["root_loads"], pendulum_angles=angles,
-                        constrained=r["constrained"], level=level, message=message, values=values)
+            names = dict(zip(ab.absorber.angles, system.angle_columns[j]))
+            angles[ab.name] = {n: (u[:, names[n]] if n in names else np.zeros(W.size, complex))
+                               for n in ("theta1", "theta2")}
+            scale = np.maximum(W ** 2 * ab.length, 1e-300)
+            for den in ab.angle_denominators(w, W):
+                constrained |= np.abs(den) <= CONSTRAINED_TOL * scale
+        return {"root_loads": root, "pendulum_angles": angles, "constrained": constrained}
 
-    def estimate_many(self, speeds, loads, batch=256):
+    def estimate_many(self, speeds, loads):
         """Vectorised :meth:`estimate` for many inputs (replay): ``speeds`` (n,) rad/s,
-        ``loads`` (n, 3) complex (q, l_y, l_z).
+        ``loads`` (n, 3) complex (q, l_y, l_z); equal to one-by-one estimates.
 
-        The response is linear in the load, so each distinct rotor speed is solved once
-        for the three unit loads and the inputs are superposed (equal to the one-by-one
-        estimate to round-off).  Returns a dict of arrays: ``frequency``, ``root_loads``
-        {name: (n,)}, ``pendulum_angles`` {absorber: {angle: (n,)}}, ``constrained``,
-        ``valid`` (False where Omega = 0: no excitation at rest).
+        Returns a dict of arrays: ``frequency``, ``root_loads`` {name: (n,)},
+        ``pendulum_angles`` {absorber: {angle: (n,)}}, ``constrained``, ``valid`` (False
+        where Omega = 0: no excitation at rest).
         """
         W = np.asarray(speeds, dtype=float)
         L = np.asarray(loads, dtype=complex).reshape(W.size, 3)
-        for v in W:
-            self.check_speed(float(v))
+        if W.size and not (np.all(np.isfinite(W)) and W.min() >= 0.0 and W.max() <= self.settings.max_rotor_speed):
+            bad = W[~(np.isfinite(W) & (W >= 0.0) & (W <= self.settings.max_rotor_speed))][0]
+            self.check_speed(float(bad))
         if not np.all(np.isfinite(L)):
             raise InputError("harmonic_load", "non-finite", "loads must be finite")
         a, b = self.excitation_line()
@@ -224,42 +285,21 @@ class Estimator:
         n = W.size
         root = {k: np.full(n, np.nan + 0j) for k in ("m_x", "m_z", "m_y", "v_y", "v_z")}
         constrained = np.zeros(n, dtype=bool)
-        if not np.any(valid):
-            return {"frequency": w, "root_loads": root, "pendulum_angles": {}, "constrained": constrained,
-                    "valid": valid}
-        st, span = self.settings.harmonic_load_station, self.config.blade.span
-        cases = [LoadCase([PointLoad(st, q=1.0, span=span)]), LoadCase([PointLoad(st, l_y=1.0, span=span)]),
-                 LoadCase([PointLoad(st, l_z=1.0, span=span)])]
-        uniq, inv = np.unique(W[valid], return_inverse=True)
-        system = self.system(float(uniq[0]))
-        U = np.empty((uniq.size, system.n_unknowns, 3), dtype=complex)
-        models = [id(self.system(float(v))) for v in uniq]
-        start = 0
-        while start < uniq.size:               # runs of speeds sharing a model, in batches
-            system = self.system(float(uniq[start]))
-            stop = start
-            while stop < uniq.size and models[stop] == id(system) and stop - start < batch:
-                stop += 1
-            aug, rhs, _ = system.transfer_cases(uniq[start:stop], cases)
-            U[start:stop] = np.linalg.solve(aug, rhs)
-            start = stop
-        u = np.einsum("nkj,nj->nk", U[inv], L[valid])
-        idx = np.where(valid)[0]
-        root["m_x"][idx], root["m_z"][idx], root["m_y"][idx] = u[:, 0], u[:, 1], u[:, 2]
-        root["v_y"][idx], root["v_z"][idx] = -u[:, 3], -u[:, 4]
         angles = {}
-        for j, ab in enumerate(system.absorbers):   # the absorbers are the same in every model
-            if ab.kind == "mass":
-                continue
-            names = dict(zip(ab.absorber.angles, system.angle_columns[j]))
-            angles[ab.name] = {}
-            for name in ("theta1", "theta2"):
-                arr = np.full(n, np.nan + 0j)
-                arr[idx] = u[:, names[name]] if name in names else 0.0
-                angles[ab.name][name] = arr
-            scale = np.maximum(W[idx] ** 2 * ab.length, 1e-300)
-            for den in ab.angle_denominators(w[idx], W[idx]):
-                constrained[idx] |= np.abs(den) <= 1e-9 * scale
+        idx = np.where(valid)[0]
+        if idx.size == 0:
+            return {"frequency": w, "root_loads": root, "pendulum_angles": angles, "constrained": constrained,
+                    "valid": valid}
+        rung = self.levels(W[idx])
+        for level in np.unique(rung):                        # each model's speeds in one batch
+            sel = idx[rung == level]
+            r = self._superpose(W[sel], L[sel], w[sel], int(level))
+            for k2, v in r["root_loads"].items():
+                root[k2][sel] = v
+            for an, d in r["pendulum_angles"].items():
+                for nm, v in d.items():
+                    angles.setdefault(an, {}).setdefault(nm, np.full(n, np.nan + 0j))[sel] = v
+            constrained[sel] = r["constrained"]
         return {"frequency": w, "root_loads": root, "pendulum_angles": angles,
                 "constrained": constrained, "valid": valid}
 

@@ -249,6 +249,28 @@ class BladeSystem:
         rhs = -np.concatenate([Z[:, 5:, k:], rows[:, :, k:]], axis=1)
         return aug, rhs, rec
 
+    def sweep_matrices(self, speeds, cases):
+        """[aug | rhs] of :meth:`transfer_cases` over rotor ``speeds`` (a model built with
+        ``excitation``), as one (n, k, k + n_cases) array that is an entire function of
+        Omega: the pendulum rows, which ``AbsorberAtStation.blocks`` divides by
+        l max(Omega^2, |omega^2|) (not smooth in Omega), are divided instead by
+        l ((1 + b) Omega^2 + a), a polynomial that vanishes only where every term of the
+        row does (a = 0, Omega = 0).  Scaling a row does not change the solution."""
+        if self.excitation is None:
+            raise ConfigError("excitation", None, "sweep_matrices needs a model swept over rotor speed")
+        W = np.atleast_1d(np.asarray(speeds, dtype=float))
+        aug, rhs, _ = self.transfer_cases(W, cases)
+        out = np.concatenate([aug, rhs], axis=2)
+        if self.n_unknowns > 5:
+            a, b = self.excitation
+            W2 = W * W
+            w2 = np.maximum(a + b * W2, 0.0)
+            num = np.maximum(W2, w2).clip(min=1e-300)
+            den = ((1.0 + b) * W2 + a)
+            fac = np.where(den > 0.0, num / np.where(den > 0.0, den, 1.0), 1.0)
+            out[:, 5:] *= fac[:, None, None]
+        return out
+
     def determinant(self, omega):
         """Pole-free frequency function det Aug(omega) (complex)."""
         aug, _, _ = self.transfer(omega)

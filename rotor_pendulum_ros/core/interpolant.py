@@ -1,0 +1,165 @@
+"""Piecewise Chebyshev interpolation of a matrix-valued function of one real variable.
+
+Used for the node's and replay's forced-response problem swept over rotor speed: the
+augmented system (aug, rhs) of ``BladeSystem.transfer_cases`` is an entire function of
+Omega once the pendulum rows are rescaled by a polynomial factor (``model.sweep_system``),
+so a few Chebyshev pieces reproduce it to round-off and every later rotor speed costs a
+small matrix product instead of ~15 matrix exponentials.
+
+Construction (chebfun-style, but with an explicit check instead of a coefficient-tail
+rule): the interval is cut geometrically towards its low end (entries that scale like
+Omega^2 keep their relative accuracy at low speed), each piece is sampled at ``degree``
+Chebyshev points of the first kind (no sample at the ends, so a removable singularity
+at Omega = 0 is harmless) and accepted when the interpolant matches the function at the
+``degree - 1`` midpoints between those nodes to ``tol`` relative to each entry's
+magnitude on the piece (floored at 1e-3 of its row's largest entry, so that round-off
+noise in near-zero entries does not count).  A piece that
+fails is halved, up to ``max_depth`` times; a piece that still fails is marked
+``direct`` and callers evaluate the function itself there.  Accepted pieces are refitted
+on all 2 degree - 1 samples (more accurate than the checked interpolant).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+import math
+
+import numpy as np
+
+
+@dataclass
+class Piece:
+    lo: float
+    hi: float
+    coeffs: np.ndarray | None         # (degree, n_entries) complex, or None (direct)
+    error: float                      # measured relative error at the check points
+
+    @property
+    def direct(self):
+        return self.coeffs is None
+
+
+@dataclass
+class PiecewiseChebyshev:
+    """Interpolant of ``f: (n,) -> (n, *shape)`` on [lo, hi]; see module docstring."""
+
+    lo: float
+    hi: float
+    shape: tuple
+    pieces: list = field(default_factory=list)
+    evaluations: int = 0
+    tol: float = 1e-12
+
+    @classmethod
+    def build(cls, f, lo, hi, shape, degree=16, tol=1e-12, octaves=12, max_depth=6, rows=None):
+        """Sample ``f`` and build the pieces.
+
+        Args:
+            f: function of a 1-D float array returning (n, *shape) complex.
+            lo, hi: interval (lo >= 0).
+            shape: shape of one value of f, e.g. (k, k + p).
+            degree: Chebyshev points per piece.
+            tol: acceptance tolerance (relative, see module docstring).
+            octaves: geometric cuts hi/2, hi/4, ... down to hi/2**octaves (above lo).
+            max_depth: halvings of a failing piece before it is left to ``f`` itself.
+            rows: axis-0 size of one value used for the row-scaled floor (default shape[0]).
+        """
+        self = cls(float(lo), float(hi), tuple(shape), tol=tol)
+        cuts = [hi]
+        for _ in range(octaves):
+            c = cuts[-1] / 2.0
+            if c <= lo or c <= 0.0:
+                break
+            cuts.append(c)
+        cuts.append(lo)
+        work = [(a, b, 0) for a, b in zip(cuts[-1:0:-1], cuts[-2::-1])]
+        nodes = np.cos(np.pi * (np.arange(degree) + 0.5) / degree)[::-1]         # (degree,)
+        mids = np.cos(np.pi * np.arange(1, degree) / degree)[::-1]               # between them
+        E = int(np.prod(shape))
+        while work:
+            # evaluate every pending piece in one batch
+            xs = np.concatenate([_to(a, b, np.concatenate([nodes, mids])) for a, b, _ in work])
+            vals = np.asarray(f(xs)).reshape(xs.size, E)
+            self.evaluations += xs.size
+            nxt = []
+            for j, (a, b, depth) in enumerate(work):
+                v = vals[j * (2 * degree - 1):(j + 1) * (2 * degree - 1)]
+                vn, vm = v[:degree], v[degree:]
+                c = np.polynomial.chebyshev.chebfit(nodes, vn, degree - 1)
+                pm = _chebval(mids, c)
+                err = _relative_error(pm, vm, v, shape, rows)
+                if err <= tol:
+                    allx = np.concatenate([nodes, mids])
+                    c2 = np.polynomial.chebyshev.chebfit(allx, v, 2 * degree - 2)
+                    self.pieces.append(Piece(a, b, c2, err))
+                elif depth < max_depth:
+                    m = 0.5 * (a + b)
+                    nxt += [(a, m, depth + 1), (m, b, depth + 1)]
+                else:
+                    self.pieces.append(Piece(a, b, None, err))
+            work = nxt
+        self.pieces.sort(key=lambda p: p.lo)
+        self._edges = np.array([p.lo for p in self.pieces[1:]])
+        return self
+
+    @property
+    def covered(self):
+        """True if no piece needs the function itself."""
+        return not any(p.direct for p in self.pieces)
+
+    def piece_index(self, x):
+        return np.searchsorted(self._edges, np.asarray(x, dtype=float), side="right")
+
+    def __call__(self, x, direct=None):
+        """Values at ``x`` (n,) -> (n, *shape); ``direct(x_sub)`` is called for points in
+        pieces left to the function (required if any)."""
+        x = np.atleast_1d(np.asarray(x, dtype=float))
+        out = np.empty((x.size, int(np.prod(self.shape))), dtype=complex)
+        idx = self.piece_index(x)
+        for i in np.unique(idx):
+            sel = np.where(idx == i)[0]
+            p = self.pieces[i]
+            if p.direct:
+                if direct is None:
+                    raise ValueError(f"x in [{p.lo:g}, {p.hi:g}] needs the direct function")
+                out[sel] = np.asarray(direct(x[sel])).reshape(sel.size, -1)
+            else:
+                t = (2.0 * x[sel] - (p.lo + p.hi)) / (p.hi - p.lo)
+                out[sel] = _chebval(t, p.coeffs)
+        return out.reshape((x.size,) + self.shape)
+
+    def summary(self):
+        ok = [p for p in self.pieces if not p.direct]
+        return {"pieces": len(self.pieces), "direct_pieces": len(self.pieces) - len(ok),
+                "evaluations": self.evaluations,
+                "max_check_error": max((p.error for p in ok), default=math.nan)}
+
+
+def _to(a, b, t):
+    return 0.5 * (a + b) + 0.5 * (b - a) * t
+
+
+def _chebval(t, c):
+    """sum_j c_j T_j(t) for t (n,) and c (m, E): a real basis times the coefficients."""
+    t = np.asarray(t, dtype=float)
+    m = c.shape[0]
+    B = np.empty((t.size, m))
+    B[:, 0] = 1.0
+    if m > 1:
+        B[:, 1] = t
+    for j in range(2, m):
+        B[:, j] = 2.0 * t * B[:, j - 1] - B[:, j - 2]
+    if np.iscomplexobj(c):
+        cr = np.ascontiguousarray(c).view(float)          # (m, 2E) interleaved re/im
+        return (B @ cr).view(complex)
+    return B @ c
+
+
+def _relative_error(p, v, allv, shape, rows):
+    """max over entries of |p - v| / scale; scale = the entry's max over the piece,
+    floored at 1e-3 of the largest entry of its row on the piece."""
+    mag = np.abs(allv).max(axis=0)                                   # (E,)
+    r = shape[0] if rows is None else rows
+    rowmax = mag.reshape(r, -1).max(axis=1, keepdims=True)
+    scale = np.maximum(mag.reshape(r, -1), 1e-3 * rowmax).ravel()
+    scale = np.where(scale > 0.0, scale, 1.0)
+    return float((np.abs(p - v) / scale).max())

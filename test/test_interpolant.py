@@ -1,0 +1,126 @@
+"""The rotor-speed interpolant behind the node's and replay's estimates.
+
+Expected values come from closed forms (the generic interpolant) and from the transfer
+solution itself (``forced_response`` on the same model, and on a model with twice the
+segments, whose difference is the discretisation error the interpolant must stay below).
+"""
+import numpy as np
+import pytest
+
+from rotor_pendulum_ros.core import BladeSystem, LoadCase, PointLoad, _flat, config_from_parameters, paper
+from rotor_pendulum_ros.core.estimator import Estimator
+from rotor_pendulum_ros.core.interpolant import PiecewiseChebyshev
+from rotor_pendulum_ros.core.response import forced_response
+
+NAMES = ("m_x", "m_z", "m_y", "v_y", "v_z")
+
+
+def test_interpolant_of_entire_functions_is_at_round_off():
+    """exp, cos and a polynomial with a removable 0/0 at x = 0 (sin x / x): closed forms;
+    1e-12 relative to each entry's size (the acceptance tolerance)."""
+    def f(x):
+        with np.errstate(invalid="ignore", divide="ignore"):
+            sinc = np.where(x == 0.0, 1.0, np.sin(x) / np.where(x == 0.0, 1.0, x))
+        return np.stack([np.exp(2j * x), np.cos(3 * x) + 1j * x ** 3, sinc + 0j, 1e-6 * x ** 2 + 0j],
+                        axis=1).reshape(-1, 2, 2)
+    P = PiecewiseChebyshev.build(f, 0.0, 5.0, (2, 2), degree=16, octaves=4)
+    assert P.covered
+    x = np.concatenate([[0.0, 1e-3, 5.0], np.random.default_rng(0).uniform(0, 5, 200)])
+    ref = f(x)
+    got = P(x)
+    scale = np.abs(ref).max(axis=0)
+    assert np.max(np.abs(got - ref) / scale) < 1e-12
+
+
+def test_interpolant_leaves_a_kink_to_the_function():
+    """|x - 1| is not analytic: the pieces next to the kink cannot meet the tolerance
+    and are left to the function, which ``__call__`` then evaluates (exactly)."""
+    f = lambda x: np.abs(x - 1.0 / 3.0)[:, None, None] + 0j
+    P = PiecewiseChebyshev.build(f, 0.0, 1.0, (1, 1), degree=8, octaves=0, max_depth=3)
+    assert not P.covered
+    x = np.linspace(0.0, 1.0, 101)
+    np.testing.assert_allclose(P(x, direct=f)[:, 0, 0].real, np.abs(x - 1.0 / 3.0), atol=1e-12)
+    with pytest.raises(ValueError):
+        P(np.array([1.0 / 3.0]))
+
+
+def _config(name, **changes):
+    p = _flat(paper.cases()[name])
+    p.update(changes)
+    return config_from_parameters(p, source=name)
+
+
+CASES = {
+    "spherical": _config("paper_table2_spherical"),
+    "simple": _config("paper_table2_simple"),
+    # offsets, a cg offset, a mass absorber and 3/rev: not the paper's geometry
+    "offsets": _config("paper_table2_spherical", **{
+        "absorbers.pendulum.eta": 0.05, "absorbers.pendulum.zeta": 0.15, "blade.cg_offset": [0.02, -0.01],
+        "blade.hub_offset": 0.3, "excitation.harmonic": 3,
+        "absorbers.names": ["pendulum", "tipmass"], "absorbers.tipmass.type": "mass",
+        "absorbers.tipmass.mass": 2.0, "absorbers.tipmass.station": 5.5, "absorbers.tipmass.length": 0.0}),
+    "fixed_frequency": _config("paper_table2_simple", **{"excitation.frequency": 120.0}),
+}
+
+
+def _direct(est, system, W, load):
+    st, span = est.settings.harmonic_load_station, est.config.blade.span
+    r = forced_response(system, LoadCase([PointLoad(st, q=load[0], l_y=load[1], l_z=load[2], span=span)]), W)
+    return np.stack([r.root_loads[k] for k in NAMES], axis=1)
+
+
+@pytest.mark.parametrize("name", sorted(CASES))
+def test_estimates_equal_the_transfer_solution(name):
+    """Root loads from the interpolant against ``forced_response`` on the same model at
+    200 rotor speeds of rung 0 (from 1e-3 rad/s up to its design speed).
+
+    Tolerance: 1e-7 of the largest root load of the same input (mixed units: moments and
+    shears of one load case).  The interpolant is accepted at 1e-12 on its entries; the
+    measured differences are 3e-9 or below (median ~1e-14); the model with twice the
+    segments differs from this one by up to 1e-5 to 2e-4 (median 2e-9 to 1e-6) at the
+    same points, so the interpolant adds far less than the discretisation already has
+    (asserted on the medians).
+    """
+    cfg = CASES[name]
+    est = Estimator(cfg)
+    system = est.system(cfg.rotor_speed)
+    hi = system.rotor_speed
+    W = np.concatenate([np.geomspace(1e-3, hi, 100), np.random.default_rng(1).uniform(0.0, hi, 100)])
+    if cfg.frequency == 0.0:
+        W = W[W > 1e-6]
+    load = (30.0 + 5j, -200.0, 2224.0)
+    got = est.estimate_many(W, np.tile(load, (W.size, 1)))
+    got = np.stack([got["root_loads"][k] for k in NAMES], axis=1)
+    ref = _direct(est, system, W, load)
+    scale = np.abs(ref).max(axis=1, keepdims=True)
+    err = np.abs(got - ref) / scale
+    assert est.sweep(0).covered           # the fast path served every point
+    assert err.max() < 1e-7, f"{name}: interpolant vs transfer {err.max():.2e}"
+    fine = BladeSystem(cfg.blade, cfg.absorbers, hi, 1.0, extra_stations=[est.settings.harmonic_load_station],
+                       excitation=est.excitation_line(), refinement=2.0)
+    disc = np.abs(_direct(est, fine, W, load) - ref) / scale
+    assert np.median(err) < 0.1 * np.median(disc)
+    print(f"{name}: interpolant {err.max():.1e} (median {np.median(err):.1e}), "
+          f"discretisation {disc.max():.1e} (median {np.median(disc):.1e}), {est.sweep(0).summary()}")
+    # one estimate at a time is the same computation
+    one = est.estimate(float(W[7]), load)
+    np.testing.assert_allclose([one.root_loads[k] for k in NAMES], got[7], rtol=1e-12, atol=1e-12 * scale[7, 0])
+
+
+def test_estimate_at_the_pendulum_frequency_is_the_constrained_solution():
+    """Excitation at omega_p1 of the spherical pendulum (Omega where 4 Omega = omega_p1):
+    flagged constrained, finite, and equal to the transfer solution (1e-7)."""
+    cfg = CASES["spherical"]
+    est = Estimator(cfg)
+    system = est.system(cfg.rotor_speed)
+    ab = system.absorbers[0]
+    # a1 = w^2 l - W^2 base with w = 4 W has no zero for W > 0 unless base = 16 l: use
+    # the frequency-line form of omega_p1 directly instead
+    wp1 = ab.pendulum_frequencies_at(cfg.rotor_speed)[0]
+    fixed = Estimator(_config("paper_table2_spherical", **{"excitation.frequency": float(wp1)}))
+    e = fixed.estimate(cfg.rotor_speed, (0.0, 0.0, 2224.0))
+    assert e.constrained
+    ref = _direct(fixed, fixed.system(cfg.rotor_speed), np.array([cfg.rotor_speed]), (0.0, 0.0, 2224.0))[0]
+    got = np.array([e.root_loads[k] for k in NAMES])
+    assert np.all(np.isfinite(got))
+    assert np.max(np.abs(got - ref)) < 1e-7 * np.max(np.abs(ref))
