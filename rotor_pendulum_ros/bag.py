@@ -115,6 +115,30 @@ def message_definition(msgtype):
     return "\n".join(parts) + "\n"
 
 
+def dump_yaml(obj):
+    """YAML text (libyaml's emitter when PyYAML has it: ~10x faster), keys in order."""
+    return yaml.dump(obj, Dumper=getattr(yaml, "CSafeDumper", yaml.SafeDumper), sort_keys=False)
+
+
+def rosbag2_metadata(filename, topics, t0, t1):
+    """The ``rosbag2_bagfile_information`` of a one-file bag; ``topics``: (name, type,
+    qos profiles, message count) tuples; t0, t1: first and last log time [ns]."""
+    total = sum(t[3] for t in topics)
+    return {
+        "version": 9, "storage_identifier": "mcap",
+        "duration": {"nanoseconds": t1 - t0}, "starting_time": {"nanoseconds_since_epoch": t0},
+        "message_count": total,
+        "topics_with_message_count": [
+            {"topic_metadata": {"name": name, "type": mt, "serialization_format": "cdr",
+                                "offered_qos_profiles": qos, "type_description_hash": ""},
+             "message_count": count} for name, mt, qos, count in topics],
+        "compression_format": "", "compression_mode": "",
+        "relative_file_paths": [filename],
+        "files": [{"path": filename, "starting_time": {"nanoseconds_since_epoch": t0},
+                   "duration": {"nanoseconds": t1 - t0}, "message_count": total}],
+        "custom_data": None, "ros_distro": "jazzy"}
+
+
 def _qos_yaml(profiles):
     full = []
     for p in profiles:
@@ -181,7 +205,7 @@ class BagWriter:
             qos_list = _qos_yaml([qos])
             cid = self._writer.register_channel(
                 topic=topic, message_encoding="cdr", schema_id=self._schemas[msgtype],
-                metadata={"offered_qos_profiles": yaml.safe_dump(qos_list, sort_keys=False)})
+                metadata={"offered_qos_profiles": dump_yaml(qos_list)})
             self._channels[topic] = (cid, msgtype, qos_list)
             self._counts[topic] = 0
             return cid
@@ -211,27 +235,10 @@ class BagWriter:
 
     def metadata(self):
         t0 = self._t0 or 0
-        dur = (self._t1 - self._t0) if self._t0 is not None else 0
-        total = sum(self._counts.values())
-        return {"rosbag2_bagfile_information": {
-            "version": 9,
-            "storage_identifier": "mcap",
-            "duration": {"nanoseconds": dur},
-            "starting_time": {"nanoseconds_since_epoch": t0},
-            "message_count": total,
-            "topics_with_message_count": [
-                {"topic_metadata": {"name": topic, "type": mt, "serialization_format": "cdr",
-                                    "offered_qos_profiles": qos, "type_description_hash": ""},
-                 "message_count": self._counts[topic]}
-                for topic, (_, mt, qos) in self._channels.items()],
-            "compression_format": "",
-            "compression_mode": "",
-            "relative_file_paths": [self.filename],
-            "files": [{"path": self.filename, "starting_time": {"nanoseconds_since_epoch": t0},
-                       "duration": {"nanoseconds": dur}, "message_count": total}],
-            "custom_data": None,
-            "ros_distro": "jazzy",
-        }}
+        t1 = self._t1 if self._t0 is not None else t0
+        return {"rosbag2_bagfile_information": rosbag2_metadata(
+            self.filename, [(topic, mt, qos, self._counts[topic]) for topic, (_, mt, qos) in self._channels.items()],
+            t0, t1)}
 
     def close(self):
         """Finish the MCAP file (summary, statistics) and write metadata.yaml."""
@@ -240,11 +247,10 @@ class BagWriter:
                 return
             self.closed = True
             meta = self.metadata()
-            text = yaml.safe_dump(meta, sort_keys=False)
+            text = dump_yaml(meta)
             try:
                 self._writer.add_metadata("rosbag2", {"serialized_metadata":
-                                                      yaml.safe_dump(meta["rosbag2_bagfile_information"],
-                                                                     sort_keys=False)})
+                                                      dump_yaml(meta["rosbag2_bagfile_information"])})
                 self._writer.finish()
                 with open(os.path.join(self.directory, "metadata.yaml"), "w", encoding="utf-8") as fh:
                     fh.write(text)

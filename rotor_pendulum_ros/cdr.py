@@ -12,6 +12,8 @@ from __future__ import annotations
 
 import struct
 
+import numpy as np
+
 HEADER_LE = b"\x00\x01\x00\x00"
 
 
@@ -22,6 +24,7 @@ class CdrError(ValueError):
 class _Writer:
     def __init__(self):
         self.buf = bytearray()
+        self.slots = []          # byte offsets (in the finished message) of every float64
 
     def align(self, n):
         pad = (-len(self.buf)) % n
@@ -40,12 +43,14 @@ class _Writer:
 
     def f64(self, v):
         self.align(8)
+        self.slots.append(4 + len(self.buf))
         self.buf += struct.pack("<d", v)
 
     def f64s(self, vals):
         self.u32(len(vals))
         if vals:
             self.align(8)
+            self.slots.extend(4 + len(self.buf) + 8 * i for i in range(len(vals)))
             self.buf += struct.pack(f"<{len(vals)}d", *vals)
 
     def string(self, s):
@@ -208,6 +213,105 @@ def decode_diagnostic_array(data):
             vals[k] = r.string()
         out.append({"level": level, "name": name, "message": message, "hardware_id": hw, "values": vals})
     return {"stamp": stamp, "frame_id": frame, "status": out}
+
+
+# -- many messages of one layout at once (replay) ------------------------------------------
+def _batch(template, stamps, values):
+    """(n, M) uint8: ``template`` (a finished _Writer) repeated, with the header stamp and
+    every float64 slot replaced per row; ``values`` (n, n_slots)."""
+    msg = template.done()
+    n = len(stamps)
+    out = np.empty((n, len(msg)), dtype=np.uint8)
+    out[:] = np.frombuffer(msg, dtype=np.uint8)
+    fields = {"names": ["sec", "nsec"] + [f"v{i}" for i in range(len(template.slots))],
+              "formats": ["<i4", "<u4"] + ["<f8"] * len(template.slots),
+              "offsets": [4, 8] + list(template.slots), "itemsize": len(msg)}
+    view = out.view(np.dtype(fields)).reshape(n)
+    st = np.asarray(stamps, dtype=np.int64)
+    view["sec"] = st // 1_000_000_000
+    view["nsec"] = st % 1_000_000_000
+    vals = np.asarray(values, dtype=float).reshape(n, len(template.slots))
+    for i in range(len(template.slots)):
+        view[f"v{i}"] = vals[:, i]
+    return out
+
+
+def batch_wrench_stamped(stamps, frame_id, force, torque):
+    """n WrenchStamped messages (rows of an (n, M) uint8 array), byte-equal to
+    :func:`encode_wrench_stamped`; ``force``, ``torque`` (n, 3)."""
+    w = _Writer()
+    w.header(0, frame_id)
+    for _ in range(6):
+        w.f64(0.0)
+    return _batch(w, stamps, np.concatenate([np.asarray(force, float), np.asarray(torque, float)], axis=1))
+
+
+def batch_joint_state(stamps, frame_id, names, position):
+    """n JointState messages with fixed ``names`` and ``position`` (n, len(names)), empty
+    velocity and effort; byte-equal to :func:`encode_joint_state`."""
+    w = _Writer()
+    w.header(0, frame_id)
+    w.strings(list(names))
+    w.f64s([0.0] * len(names))
+    w.f64s([])
+    w.f64s([])
+    return _batch(w, stamps, position)
+
+
+def joint_state_velocities(data):
+    """(stamp_ns, names, velocities) of a JointState: the fast path of replay's input
+    decoding (struct on the buffer); anything unusual goes to :func:`decode_joint_state`
+    so that errors read the same."""
+    try:
+        if data[1] != 1:
+            raise ValueError
+        u = struct.unpack_from
+        sec, nsec, n = u("<iII", data, 4)
+        p = 16 + n
+        p += (-(p - 4)) % 4
+        (cnt,) = u("<I", data, p)
+        p += 4
+        names = []
+        for _ in range(cnt):
+            (k,) = u("<I", data, p)
+            names.append(bytes(data[p + 4:p + 3 + k]).decode("utf-8"))
+            p += 4 + k
+            p += (-(p - 4)) % 4
+        (npos,) = u("<I", data, p)
+        p += 4
+        if npos:
+            p += (-(p - 4)) % 8 + 8 * npos
+        (nvel,) = u("<I", data, p)
+        p += 4
+        if nvel:
+            p += (-(p - 4)) % 8
+            vel = u(f"<{nvel}d", data, p)
+        else:
+            vel = ()
+        if p + 8 * nvel > len(data) or cnt > len(data):
+            raise ValueError
+        return sec * 1_000_000_000 + nsec, names, vel
+    except Exception:
+        m = decode_joint_state(data)
+        return m["stamp"], m["name"], m["velocity"]
+
+
+_WRENCH = struct.Struct("<6d")
+
+
+def wrench_values(data):
+    """(stamp_ns, force, torque) of a WrenchStamped (fast path as above)."""
+    try:
+        if data[1] != 1:
+            raise ValueError
+        sec, nsec, n = struct.unpack_from("<iII", data, 4)
+        p = 16 + n
+        p += (-(p - 4)) % 8
+        v = _WRENCH.unpack_from(data, p)
+        return sec * 1_000_000_000 + nsec, v[:3], v[3:]
+    except Exception:
+        m = decode_wrench_stamped(data)
+        return m["stamp"], m["force"], m["torque"]
 
 
 DECODERS = {"sensor_msgs/msg/JointState": decode_joint_state,

@@ -16,9 +16,7 @@ there is written and the summary names the file and the byte offset.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-import csv
 import json
-import math
 import os
 import sys
 import time
@@ -26,10 +24,10 @@ import time
 import numpy as np
 import yaml
 
-from . import cdr
-from .bag import RELIABLE, TRANSIENT_LOCAL, BagWriter
+from . import cdr, mcapfile
+from .bag import RELIABLE, TRANSIENT_LOCAL
 from .core.errors import InputError, RotorPendulumError
-from .core.estimator import OK, Estimator
+from .core.estimator import OK, WARN, Estimator
 from .core.inputs import InputState
 
 JOINT_STATE = "sensor_msgs/msg/JointState"
@@ -68,28 +66,6 @@ def bag_files(path):
     return [path]
 
 
-class _Counting:
-    def __init__(self, fh):
-        self.fh = fh
-        self.pos = 0
-
-    def read(self, n=-1):
-        b = self.fh.read(n)
-        self.pos += len(b)
-        return b
-
-    def readinto(self, b):
-        n = self.fh.readinto(b)
-        self.pos += n or 0
-        return n
-
-    def seekable(self):
-        return False
-
-    def readable(self):
-        return True
-
-
 @dataclass
 class ReadResult:
     messages: list = field(default_factory=list)     # (log_time, topic, msgtype, data)
@@ -99,39 +75,16 @@ class ReadResult:
 
 def read_messages(path, topics):
     """Messages on ``topics`` of every file of the bag, in log-time order; stops cleanly at
-    the first broken record and reports where."""
-    from mcap.records import Channel, Message, Schema
-    from mcap.stream_reader import StreamReader
+    the first broken record and reports its byte offset (``mcapfile.read_messages``)."""
     res = ReadResult()
     for fname in bag_files(path):
         try:
-            fh = open(fname, "rb")
+            mcapfile.read_messages(fname, topics, res.messages, res.counts)
         except OSError as exc:
             raise ReplayError(f"{fname}: cannot be opened ({exc.strerror})") from None
-        with fh:
-            cnt = _Counting(fh)
-            schemas, channels = {}, {}
-            good = 0
-            nrec = 0
-            try:
-                for rec in StreamReader(cnt, record_size_limit=256 * 2 ** 20).records:
-                    nrec += 1
-                    if isinstance(rec, Schema):
-                        schemas[rec.id] = rec.name
-                    elif isinstance(rec, Channel):
-                        channels[rec.id] = (rec.topic, schemas.get(rec.schema_id, ""))
-                    elif isinstance(rec, Message):
-                        topic, mt = channels.get(rec.channel_id, (None, None))
-                        if topic is not None and topic.lstrip("/") in topics:
-                            res.messages.append((rec.log_time, topic.lstrip("/"), mt, rec.data))
-                            res.counts[topic.lstrip("/")] = res.counts.get(topic.lstrip("/"), 0) + 1
-                    good = cnt.pos
-            except Exception as exc:
-                kind = type(exc).__name__
-                detail = str(exc).strip() or "unexpected end of data"
-                res.error = (f"{fname}: broken at byte offset {good} of {os.path.getsize(fname)} "
-                             f"(after record {nrec}): {kind}: {detail}")
-                break
+        except mcapfile.McapError as exc:
+            res.error = f"{fname}: broken at byte offset {exc.offset} of {os.path.getsize(fname)}: {exc}"
+            break
     res.messages.sort(key=lambda m: m[0])
     return res
 
@@ -197,8 +150,8 @@ def replay(inp, estimator: Estimator, out_dir, topics=None, joint="main_rotor", 
     except OSError as exc:
         raise ReplayError(f"{out_dir}: cannot create the output folder ({exc.strerror})") from None
     state = InputState(joint)
-    pending = []               # (log_time, W, load, stamp_ns, input index)
-    rejections, rejected_at = {}, []
+    pending = []               # (log_time, W, load, stamp_ns)
+    rejections = {}
     n = len(read.messages)
     for i, (t, topic, mt, data) in enumerate(read.messages):
         role = want[topic]
@@ -206,133 +159,157 @@ def replay(inp, estimator: Estimator, out_dir, topics=None, joint="main_rotor", 
             if role == "rotor_speed":
                 if mt and mt != JOINT_STATE:
                     raise InputError(topic, mt, f"must be {JOINT_STATE}")
-                m = cdr.decode_joint_state(data)
-                state.on_rotor_speed(m["name"], m["velocity"], m["stamp"] or t, estimator)
+                stamp, names, vel = cdr.joint_state_velocities(data)
+                state.on_rotor_speed(names, vel, stamp or t, estimator)
             else:
                 if mt and mt != WRENCH_STAMPED:
                     raise InputError(topic, mt, f"must be {WRENCH_STAMPED}")
-                m = cdr.decode_wrench_stamped(data)
-                state.on_load(m["force"], m["torque"], m["stamp"] or t, quadrature=(role == "quadrature"))
+                stamp, force, torque = cdr.wrench_values(data)
+                state.on_load(force, torque, stamp or t, quadrature=(role == "quadrature"))
         except (InputError, cdr.CdrError) as exc:
             key = str(exc).split(":", 1)[0]
             rejections[key] = rejections.get(key, 0) + 1
-            rejected_at.append((t, str(exc)))
             continue
         cur = state.current(estimator)
         if cur is not None:
-            pending.append((t, cur[0], cur[1], cur[2], i))
-        if i % 2000 == 0:
+            pending.append((t, cur[0], cur[1], cur[2]))
+        if i % 5000 == 0:
             show(i, n, "decode")
     show(n, n, "decode")
-    # all estimates at once
-    if pending:
-        W = np.array([p[1] for p in pending])
-        L = np.array([p[2] for p in pending], dtype=complex)
-        est = estimator.estimate_many(W, L)
-    else:
-        est = {"valid": np.zeros(0, bool)}
+    m = len(pending)
+    T = np.array([p[0] for p in pending], dtype=np.int64)
+    W = np.array([p[1] for p in pending], dtype=float)
+    L = np.array([p[2] for p in pending], dtype=complex).reshape(m, 3)
+    NS = np.array([p[3] for p in pending], dtype=np.int64)
+    est = estimator.estimate_many(W, L)          # all estimates at once
     valid = est["valid"]
-    for (t, Wi, _, _, _), ok in zip(pending, valid):
-        if not ok:
-            rejections["rotor_speed(at rest)"] = rejections.get("rotor_speed(at rest)", 0) + 1
+    if np.any(~valid):
+        rejections["rotor_speed(at rest)"] = rejections.get("rotor_speed(at rest)", 0) + int(np.sum(~valid))
     # natural frequencies when Omega moved by more than the tolerance (the node's rule)
-    modal_at = []
-    last = None
-    for k, (t, Wi, _, ns, _) in enumerate(pending):
+    modal_at, last = [], None
+    for k, Wi in enumerate(W.tolist()):
         if last is None or abs(Wi - last) > tol:
-            modal_at.append((k, t, Wi, ns))
+            modal_at.append(k)
             last = Wi
     modal_results = []
-    for j, (k, t, Wi, ns) in enumerate(modal_at):
-        m, _ = estimator.natural_frequencies(Wi, force=True)
-        modal_results.append((k, t, ns, m))
+    for j, k in enumerate(modal_at):
+        mres, _ = estimator.natural_frequencies(float(W[k]), force=True)
+        modal_results.append(mres)
         show(j + 1, len(modal_at), "modes")
-    # outputs
+    # outputs, topic by topic as arrays
+    ok = np.where(valid)[0]
+    r = {nm: est["root_loads"][nm][ok] for nm in ROOT_NAMES}
+    w = est["frequency"][ok]
+    constrained = est["constrained"][ok]
+    t_ok, ns_ok = T[ok], NS[ok]
+    seg = np.searchsorted(np.array(modal_at, dtype=np.int64), ok, side="right") - 1   # modal result per row
+    levels = _levels(estimator, modal_results, seg, W[ok], w, constrained)
+    torque = lambda part: np.stack([part(r["m_x"]), part(r["m_y"]), part(r["m_z"])], axis=1)
+    force = lambda part: np.stack([np.zeros(ok.size), part(r["v_y"]), part(r["v_z"])], axis=1)
+    topics_out = [
+        mcapfile.Topic("/natural_frequencies", JOINT_STATE, TRANSIENT_LOCAL, T[modal_at] if modal_at else [],
+                       [_modal_msg(mres, int(NS[k]), frame_id) for k, mres in zip(modal_at, modal_results)]),
+        mcapfile.Topic("/root_loads/real", WRENCH_STAMPED, RELIABLE, t_ok,
+                       cdr.batch_wrench_stamped(ns_ok, frame_id, force(np.real), torque(np.real))),
+        mcapfile.Topic("/root_loads/imag", WRENCH_STAMPED, RELIABLE, t_ok,
+                       cdr.batch_wrench_stamped(ns_ok, frame_id, force(np.imag), torque(np.imag)))]
+    angle_names = [(a, nm) for a, d in est.get("pendulum_angles", {}).items() for nm in ("theta1", "theta2")]
+    ang = np.stack([est["pendulum_angles"][a][nm][ok] for a, nm in angle_names], axis=1) if angle_names \
+        else np.zeros((ok.size, 0), complex)
+    if angle_names:
+        labels = [f"{a}/{nm}" for a, nm in angle_names]
+        topics_out += [
+            mcapfile.Topic("/pendulum_deflection/real", JOINT_STATE, RELIABLE, t_ok,
+                           cdr.batch_joint_state(ns_ok, frame_id, labels, ang.real)),
+            mcapfile.Topic("/pendulum_deflection/imag", JOINT_STATE, RELIABLE, t_ok,
+                           cdr.batch_joint_state(ns_ok, frame_id, labels, ang.imag))]
+    diag_t, diag_msgs, last_diag_t = [], [], None
+    for j, t in enumerate(t_ok.tolist()):          # one diagnostics message a second, as the node
+        if last_diag_t is None or t - last_diag_t >= 1_000_000_000:
+            mres = modal_results[seg[j]] if seg[j] >= 0 else None
+            level, message, values = _status(estimator, mres, float(W[ok[j]]), float(w[j]), bool(constrained[j]))
+            diag_msgs.append(cdr.encode_diagnostic_array(int(ns_ok[j]), [
+                {"level": OK, "name": f"{NODE}: inputs", "message": "replay", "hardware_id": "rotor_blade",
+                 "values": {"computed": j + 1}},
+                {"level": level, "name": f"{NODE}: estimate", "message": message, "hardware_id": "rotor_blade",
+                 "values": {kk: (f"{vv:.6g}" if isinstance(vv, float) else vv) for kk, vv in values.items()}}]))
+            diag_t.append(t)
+            last_diag_t = t
+    topics_out.append(mcapfile.Topic("/diagnostics", "diagnostic_msgs/msg/DiagnosticArray", RELIABLE,
+                                     diag_t, diag_msgs))
     bag_dir = os.path.join(out_dir, "bag")
     if os.path.isdir(bag_dir) and os.listdir(bag_dir):
         import shutil
         shutil.rmtree(bag_dir)
-    writer = BagWriter(bag_dir, name="replay")
-    for t in ("/root_loads/real", "/root_loads/imag", "/pendulum_deflection/real", "/pendulum_deflection/imag"):
-        writer.add_topic(t, WRENCH_STAMPED if "root" in t else JOINT_STATE, RELIABLE)
-    writer.add_topic("/natural_frequencies", JOINT_STATE, TRANSIENT_LOCAL)
-    writer.add_topic("/diagnostics", "diagnostic_msgs/msg/DiagnosticArray", RELIABLE)
-    rows = []
-    peaks = {k: (0.0, None) for k in ROOT_NAMES}
-    mi = 0
-    current_modal = None
-    last_diag_t = None
-    computed = 0
-    angle_names = [(a, n) for a, d in est.get("pendulum_angles", {}).items() for n in ("theta1", "theta2")]
-    try:
-        for k, (t, Wi, load, ns, _) in enumerate(pending):
-            while mi < len(modal_results) and modal_results[mi][0] <= k:
-                _, tm, nsm, current_modal = modal_results[mi]
-                writer.write("/natural_frequencies", _modal_msg(current_modal, nsm, frame_id), tm)
-                mi += 1
-            if not valid[k]:
-                continue
-            computed += 1
-            r = {nm: est["root_loads"][nm][k] for nm in ROOT_NAMES}
-            force = (0.0, r["v_y"].real, r["v_z"].real)
-            writer.write("/root_loads/real", cdr.encode_wrench_stamped(
-                ns, frame_id, force, (r["m_x"].real, r["m_y"].real, r["m_z"].real)), t)
-            writer.write("/root_loads/imag", cdr.encode_wrench_stamped(
-                ns, frame_id, (0.0, r["v_y"].imag, r["v_z"].imag), (r["m_x"].imag, r["m_y"].imag, r["m_z"].imag)), t)
-            if angle_names:
-                vals = [est["pendulum_angles"][a][nm][k] for a, nm in angle_names]
-                labels = [f"{a}/{nm}" for a, nm in angle_names]
-                writer.write("/pendulum_deflection/real", cdr.encode_joint_state(
-                    ns, frame_id, labels, [v.real for v in vals]), t)
-                writer.write("/pendulum_deflection/imag", cdr.encode_joint_state(
-                    ns, frame_id, labels, [v.imag for v in vals]), t)
-            w = float(est["frequency"][k])
-            level, message, values = _status(estimator, current_modal, Wi, w, bool(est["constrained"][k]))
-            if last_diag_t is None or t - last_diag_t >= 1_000_000_000:
-                writer.write("/diagnostics", cdr.encode_diagnostic_array(ns, [
-                    {"level": OK, "name": f"{NODE}: inputs", "message": "replay", "hardware_id": "rotor_blade",
-                     "values": {"computed": computed}},
-                    {"level": level, "name": f"{NODE}: estimate", "message": message, "hardware_id": "rotor_blade",
-                     "values": {kk: (f"{vv:.6g}" if isinstance(vv, float) else vv) for kk, vv in values.items()}}]), t)
-                last_diag_t = t
-            for nm in ROOT_NAMES:
-                if abs(r[nm]) > peaks[nm][0]:
-                    peaks[nm] = (abs(r[nm]), t)
-            row = {"time_s": t * 1e-9, "rotor_speed_rad_s": Wi, "excitation_rad_s": w}
-            for nm in ROOT_NAMES:
-                row[f"{nm}_abs"] = abs(r[nm])
-                row[f"{nm}_phase_deg"] = math.degrees(math.atan2(r[nm].imag, r[nm].real))
-            for a, nm in angle_names:
-                v = est["pendulum_angles"][a][nm][k]
-                row[f"{a}_{nm}_abs_deg"] = math.degrees(abs(v))
-                row[f"{a}_{nm}_phase_deg"] = math.degrees(math.atan2(v.imag, v.real))
-            row["constrained"] = int(bool(est["constrained"][k]))
-            row["level"] = level
-            rows.append(row)
-    finally:
-        writer.close()
+    mcapfile.write_bag(bag_dir, "replay", topics_out)
+    # CSV and summary
+    cols = {"time_s": t_ok * 1e-9, "rotor_speed_rad_s": W[ok], "excitation_rad_s": w}
+    for nm in ROOT_NAMES:
+        cols[f"{nm}_abs"] = np.abs(r[nm])
+        cols[f"{nm}_phase_deg"] = np.degrees(np.angle(r[nm]))
+    for j, (a, nm) in enumerate(angle_names):
+        cols[f"{a}_{nm}_abs_deg"] = np.degrees(np.abs(ang[:, j]))
+        cols[f"{a}_{nm}_phase_deg"] = np.degrees(np.angle(ang[:, j]))
+    cols["constrained"] = constrained.astype(int)
+    cols["level"] = levels
     csv_path = os.path.join(out_dir, "replay.csv")
-    with open(csv_path, "w", newline="", encoding="utf-8") as fh:
-        if rows:
-            w = csv.DictWriter(fh, fieldnames=list(rows[0]))
-            w.writeheader()
-            w.writerows(rows)
+    _write_csv(csv_path, cols)
+    peaks = {}
+    for nm in ROOT_NAMES:
+        if ok.size:
+            j = int(np.argmax(np.abs(r[nm])))
+            peaks[nm] = {"abs": float(abs(r[nm][j])), "time_s": float(t_ok[j] * 1e-9)}
+        else:
+            peaks[nm] = {"abs": 0.0, "time_s": None}
     elapsed = time.perf_counter() - t_start
     files = {"bag": bag_dir, "csv": csv_path}
     t0 = read.messages[0][0] if read.messages else 0
-    if plots and rows:
+    if plots and ok.size:
         from .plots import campbell_operating_plot, replay_plot
+        rows = _rows(cols)
         files["root_loads_png"] = replay_plot(rows, os.path.join(out_dir, "root_loads.png"), t0)
         files["campbell_png"] = campbell_operating_plot(estimator, rows, os.path.join(out_dir, "campbell.png"))
     summary = ReplaySummary(
-        input=os.fspath(inp), output=os.fspath(out_dir), messages_read=read.counts, computed=computed,
-        rejected=sum(rejections.values()), rejections=rejections,
-        peak_root_loads={k: {"abs": v[0], "time_s": None if v[1] is None else v[1] * 1e-9} for k, v in peaks.items()},
-        seconds=elapsed, throughput_msgs_per_s=(len(read.messages) / elapsed if elapsed > 0 else 0.0),
+        input=os.fspath(inp), output=os.fspath(out_dir), messages_read=read.counts, computed=int(ok.size),
+        rejected=sum(rejections.values()), rejections=rejections, peak_root_loads=peaks,
+        seconds=elapsed, throughput_msgs_per_s=(n / elapsed if elapsed > 0 else 0.0),
         error=read.error, files=files)
     with open(os.path.join(out_dir, "summary.json"), "w", encoding="utf-8") as fh:
         json.dump(summary.as_dict(), fh, indent=2)
     return summary
+
+
+def _levels(estimator, modal_results, seg, W, w, constrained):
+    """Diagnostic level of every output row (vectorised ``Estimator.status``)."""
+    level = np.zeros(w.size, dtype=int)
+    margin = estimator.settings.resonance_margin
+    for i, mres in enumerate(modal_results):
+        sel = np.where(seg == i)[0]
+        if sel.size == 0 or not mres.modes:
+            continue
+        f = mres.frequencies
+        d = np.abs(w[sel, None] - f[None, :])
+        k = np.argmin(d, axis=1)
+        level[sel[d[np.arange(sel.size), k] <= margin * f[k]]] = WARN
+    for j in np.where(constrained & (level == OK))[0]:      # at a pendulum frequency (rare)
+        mres = modal_results[seg[j]] if seg[j] >= 0 else None
+        level[j] = _status(estimator, mres, float(W[j]), float(w[j]), True)[0]
+    return level
+
+
+def _write_csv(path, cols):
+    names = list(cols)
+    ints = {"constrained", "level"}
+    fmt = ",".join("%d" if k in ints else "%.12g" for k in names) + "\n"
+    data = np.column_stack([np.asarray(cols[k], dtype=float) for k in names]) if names else np.zeros((0, 0))
+    with open(path, "w", encoding="utf-8", newline="") as fh:
+        fh.write(",".join(names) + "\n")
+        fh.write("".join(fmt % tuple(row) for row in data.tolist()))
+
+
+def _rows(cols):
+    names = list(cols)
+    return [dict(zip(names, vals)) for vals in zip(*(np.asarray(cols[k]).tolist() for k in names))]
 
 
 def _modal_msg(modal, ns, frame_id):

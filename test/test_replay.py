@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from rotor_pendulum_ros import cdr
-from rotor_pendulum_ros.bag import BEST_EFFORT, BagWriter
+from rotor_pendulum_ros.bag import BEST_EFFORT, RELIABLE, BagWriter
 from rotor_pendulum_ros.core import paper
 from rotor_pendulum_ros.core.estimator import Estimator
 from rotor_pendulum_ros.replay import read_messages, replay
@@ -226,3 +226,64 @@ def test_demo_main_job(tmp_path):
     # the rest computed on another interleaving of the two input topics (the comparison is
     # exact where the node saw the same pair of inputs: test_replay_equals_live_node)
     assert agree > 0.5 * matched
+
+
+def test_bulk_mcap_writer_is_valid_mcap(tmp_path):
+    """``mcapfile.write_bag`` against the ``mcap`` library: CRCs validate (seeking and
+    streaming readers), the summary's statistics and chunk indexes give every message,
+    payloads are byte-equal to the one-message encoders, log times are in order."""
+    from mcap.reader import NonSeekingReader, SeekingReader
+    from rotor_pendulum_ros import mcapfile
+    rng = np.random.default_rng(3)
+    n = 5000                                   # several 64 KiB chunks
+    t = np.sort(rng.integers(1, 10 ** 12, n)).astype(np.int64)
+    F, T = rng.normal(size=(n, 3)), rng.normal(size=(n, 3))
+    P = rng.normal(size=(n, 2))
+    names = ["pendulum/theta1", "pendulum/theta2"]
+    few = [cdr.encode_diagnostic_array(int(x), [{"level": 0, "name": "n", "message": "m" * int(x % 7)}])
+           for x in t[::500]]
+    topics = [mcapfile.Topic("/w", "geometry_msgs/msg/WrenchStamped", RELIABLE, t,
+                             cdr.batch_wrench_stamped(t, "blade_root", F, T)),
+              mcapfile.Topic("/j", "sensor_msgs/msg/JointState", RELIABLE, t + 1,
+                             cdr.batch_joint_state(t, "", names, P)),
+              mcapfile.Topic("/d", "diagnostic_msgs/msg/DiagnosticArray", RELIABLE, t[::500], few)]
+    for comp in ("zstd", ""):
+        path = mcapfile.write_bag(tmp_path / f"b{comp}", "b", topics, chunk_size=64 * 1024, compression=comp)
+        for Reader in (SeekingReader, NonSeekingReader):
+            with open(path, "rb") as fh:
+                got = {}
+                last = 0
+                for schema, ch, msg in Reader(fh, validate_crcs=True).iter_messages(log_time_order=False):
+                    got.setdefault(ch.topic, []).append(msg)
+                    if Reader is NonSeekingReader:       # file order is log-time order
+                        assert msg.log_time >= last
+                        last = msg.log_time
+        assert [len(got[k]) for k in ("/w", "/j", "/d")] == [n, n, len(few)]
+        for i in (0, 1234, n - 1):
+            assert got["/w"][i].data == cdr.encode_wrench_stamped(int(t[i]), "blade_root", F[i], T[i])
+            assert got["/j"][i].data == cdr.encode_joint_state(int(t[i]), "", names, P[i])
+            assert got["/j"][i].log_time == t[i] + 1 and got["/w"][i].sequence == i
+        assert [m.data for m in got["/d"]] == few
+        with open(path, "rb") as fh:
+            summ = SeekingReader(fh).get_summary()
+        assert summ.statistics.message_count == 2 * n + len(few) and len(summ.chunk_indexes) > 3
+        # our own reader reads it back, and reads the mcap library's lz4 / uncompressed chunks
+        out, counts = [], {}
+        mcapfile.read_messages(path, {"w", "j", "d"}, out, counts)
+        assert counts == {"w": n, "j": n, "d": len(few)}
+    from mcap.writer import CompressionType, Writer
+    for comp in (CompressionType.LZ4, CompressionType.NONE):
+        p = tmp_path / f"lib_{comp.name}.mcap"
+        with open(p, "wb") as fh:
+            w = Writer(fh, compression=comp, chunk_size=4096)
+            w.start(profile="ros2")
+            sid = w.register_schema(name="geometry_msgs/msg/WrenchStamped", encoding="ros2msg", data=b"")
+            cid = w.register_channel(topic="/harmonic_load", message_encoding="cdr", schema_id=sid)
+            for i in range(300):
+                w.add_message(channel_id=cid, log_time=i, publish_time=i, data=bytes([i % 256]) * 9)
+            w.finish()
+        out, counts = [], {}
+        mcapfile.read_messages(str(p), {"harmonic_load"}, out, counts)
+        assert counts == {"harmonic_load": 300} and out[299] == (299, "harmonic_load",
+                                                                 "geometry_msgs/msg/WrenchStamped",
+                                                                 bytes([299 % 256]) * 9)

@@ -13,7 +13,7 @@ import math
 import numpy as np
 
 from .config import RotorConfig, config_from_parameters
-from .errors import ConfigError, InputError, RotorPendulumError
+from .errors import ConfigError, InputError
 from .loads import LoadCase, PointLoad
 from .model import BladeSystem
 from .modes import ModalResult, modal_analysis, predict_roots
