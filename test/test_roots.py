@@ -59,3 +59,23 @@ def test_offsets_give_complex_roots_reported_by_real_part():
     assert im.max() > 1e-6 and im.max() < 0.1
     res0 = modal_analysis(system_for(paper_config("paper_table1_spherical")))
     assert max(abs(m.frequency_imag) for m in res0.modes) < 1e-9
+
+
+def test_continuation_catches_roots_entering_the_band():
+    """A run-up in 2.5 rad/s steps with the band's top at 150 rad/s, where flap and
+    pendulum modes climb out of the band and (run down) back into it: the continued roots
+    (``fan_diagram``'s path, margin set by the step) equal the full scan at every speed."""
+    from rotor_pendulum_ros.core.modes import natural_frequencies, predict_roots
+    cfg = paper_config("paper_table2_spherical")
+    speeds = np.concatenate([np.arange(0.0, 75.1, 2.5), np.arange(72.5, -0.1, -2.5)])
+    history = []
+    for W in speeds:
+        s = BladeSystem(cfg.blade, cfg.absorbers, float(W), 150.0)
+        cont = natural_frequencies(s, 150.0, guesses=predict_roots(history[-2:], W),
+                                   speed_step=(W - history[-1][0]) if history else None)
+        full = natural_frequencies(s, 150.0)
+        history.append((W, cont))
+        assert len(cont) == len(full), f"Omega={W}: {np.round(cont.real, 2)} vs {np.round(full.real, 2)}"
+        np.testing.assert_allclose(np.sort(cont.real), np.sort(full.real), rtol=1e-9)
+    counts = [len(h[1]) for h in history]
+    assert max(counts) > min(counts)          # roots did cross the band's top

@@ -180,7 +180,8 @@ class Estimator:
             return self.modal, False
         s = BladeSystem(self.config.blade, self.config.absorbers, W, self.config.max_frequency)
         hist = [h for h in self._modal_history if abs(W - h[0]) <= 5.0]
-        self.modal = modal_analysis(s, self.config.max_frequency, guesses=predict_roots(hist, W))
+        self.modal = modal_analysis(s, self.config.max_frequency, guesses=predict_roots(hist, W),
+                                    speed_step=(W - hist[-1][0]) if hist else None)
         self._modal_history = (self._modal_history + [(W, self.modal.roots)])[-2:]
         self._modal_speed = W
         return self.modal, True

@@ -97,8 +97,9 @@ def section_matrices(blade, x, interval, tau):
     return Ac, AW, Aw
 
 
-def local_wavenumber(blade, x, interval, rotor_speed, tension, omega_max):
-    """An upper estimate of the largest spatial rate of A at omega_max [1/m].
+def local_wavenumber(blade, x, interval, rotor_speed, tension, omega_max, reduce=True):
+    """An upper estimate of the largest spatial rate of A at omega_max [1/m] (the
+    largest over ``x``, or at each x with ``reduce=False``).
 
     Bending (omega^2 m / EI)^(1/4), tension sqrt(T/EI), torsion omega sqrt(I/GJ).
     """
@@ -115,7 +116,8 @@ def local_wavenumber(blade, x, interval, rotor_speed, tension, omega_max):
     kb = (w2 * m / ei) ** 0.25
     kt = np.sqrt(np.abs(tension) / ei)
     kq = np.sqrt(w2 * ip / gj) + np.sqrt(rotor_speed ** 2 * np.abs(prop("mk2_sq") - prop("mk1_sq")) / gj)
-    return np.max(np.maximum(np.maximum(kb, kt), kq))
+    k = np.maximum(np.maximum(kb, kt), kq)
+    return np.max(k) if reduce else k
 
 
 class FieldSegments:

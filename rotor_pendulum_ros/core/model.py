@@ -109,9 +109,8 @@ class BladeSystem:
             k = int(blade.interval_index(0.5 * (a + b)))
             # graded: edges at equal increments of int kappa dx (tension falls outboard)
             probe = np.linspace(a, b, 17)
-            kap = np.array([local_wavenumber(blade, probe[i:i + 1], np.full(1, k), self.rotor_speed,
-                                             self.tension(probe[i:i + 1]), self.max_frequency)
-                            for i in range(probe.size)])
+            kap = local_wavenumber(blade, probe, np.full(probe.size, k), self.rotor_speed,
+                                   self.tension(probe), self.max_frequency, reduce=False)
             kappa_max = max(kappa_max, float(kap.max()))
             cum = np.concatenate([[0.0], np.cumsum(0.5 * (kap[1:] + kap[:-1]) * np.diff(probe))])
             n = max(MIN_SEGMENTS_PER_PIECE, int(math.ceil(cum[-1] / STEP_PER_WAVENUMBER)))

@@ -84,17 +84,20 @@ def _band(system, max_frequency, min_frequency=None):
     return lo, top
 
 
-def natural_frequencies(system: BladeSystem, max_frequency=None, min_frequency=None, guesses=None):
+def natural_frequencies(system: BladeSystem, max_frequency=None, min_frequency=None, guesses=None,
+                        speed_step=None):
     """Complex roots of the frequency determinant with real part in the band.
 
     With ``guesses`` (the roots of a nearby rotor speed, for fans and replays) the roots
     are continued from them and the full scan runs only if the continuation cannot be
-    trusted (see :func:`continue_roots`).
+    trusted (see :func:`continue_roots`).  ``speed_step``: how far [rad/s] the rotor speed
+    of the guesses is from this one; it sets how far from the band's ends an entering
+    root is looked for (``entry_margin``).
     """
     lo, top = _band(system, max_frequency, min_frequency)
     fun = lambda z: system.determinant(z)
     if guesses is not None and len(guesses):
-        roots = continue_roots(fun, np.asarray(guesses), lo, top)
+        roots = continue_roots(fun, np.asarray(guesses), lo, top, margin=entry_margin(speed_step, lo, top))
         if roots is not None:
             return roots
     n_grid = max(MIN_GRID, int(math.ceil(GRID_PER_RAD_S * (top - lo))))
@@ -116,13 +119,28 @@ def predict_roots(history, rotor_speed):
     return r1
 
 
+#: Upper bound of |d omega_n / d Omega| for the margin of entering roots: flap modes have
+#: omega_n^2 = omega_n0^2 + K_n Omega^2, so the slope is below sqrt(K_n) (2.7 for the
+#: second flap mode, about 4 for the third); pendulum modes scale with Omega (omega_p1 /
+#: Omega = 3.3 on the paper's design).  8 leaves a factor of two.
+MAX_ROOT_SLOPE = 8.0
+
+
+def entry_margin(speed_step, lo, top):
+    """How far inside the band a root can have entered after a rotor-speed step:
+    MAX_ROOT_SLOPE |step|, at least 10 rad/s; unknown step: a fifth of the band."""
+    if speed_step is None or not math.isfinite(speed_step):
+        return max(10.0, 0.2 * (top - lo))
+    return min(max(10.0, MAX_ROOT_SLOPE * abs(speed_step)), top - lo)
+
+
 def continue_roots(fun, guesses, lo, top, tol=1e-11, margin=None):
     """Refine predicted roots; None when the prediction is not safe to use.
 
     Safe means: every guess converges, to a root closer to it than a quarter of the
     distance to its neighbouring guesses, no two to the same root; and the parts of the
-    band below the lowest and above the highest root hold no further root (a root can only
-    enter the band at its ends: inside, roots move continuously with the rotor speed).
+    band within ``margin`` of its ends hold no further root (a root can only enter the band
+    at its ends: inside, roots move continuously with the rotor speed).
     Entering roots are looked for within ``margin`` of the ends (default: a fifth of the
     band, at least 10 rad/s): a step of the continuation moves a root by much less.
     """
@@ -143,12 +161,13 @@ def continue_roots(fun, guesses, lo, top, tol=1e-11, margin=None):
         return None
     if np.any(x.real < lo) or np.any(x.real > top):
         return None
-    # the band's ends: a coarse scan of [lo, first) and (last, top], near the ends, in one
-    # evaluation; any sign change or dip there that is not a known root sends us back to
-    # the full scan
+    # the band's ends: a coarse scan of [lo, lo + m] and [top - m, top] in one evaluation
+    # (all of it, known roots or not: an entering root can overtake the lowest known one,
+    # as the pendulum modes do, rising from 0 like Omega, at the start of a run-up); any
+    # sign change or dip there that is not a known root sends us back to the full scan
     m = max(10.0, 0.2 * (top - lo)) if margin is None else margin
     grids = []
-    for a, b in ((lo, min(x[0].real, lo + m)), (max(x[-1].real, top - m), top)):
+    for a, b in ((lo, min(top, lo + m)), (max(lo, top - m), top)):
         if b > a:
             grids.append(np.linspace(a, b, max(8, int(math.ceil(GRID_PER_RAD_S * (b - a))) + 2)))
     if grids:
@@ -218,12 +237,13 @@ def _energy(system, x, states, u):
     return flap, chord, tors, absorber, angle_energy
 
 
-def modal_analysis(system: BladeSystem, max_frequency=None, guesses=None) -> ModalResult:
+def modal_analysis(system: BladeSystem, max_frequency=None, guesses=None, speed_step=None) -> ModalResult:
     """Natural frequencies, shapes, labels and pendulum angles in the band.
 
-    ``guesses``: roots at a nearby rotor speed to continue from (see natural_frequencies).
+    ``guesses``: roots at a nearby rotor speed (``speed_step`` rad/s away) to continue
+    from (see natural_frequencies).
     """
-    roots = natural_frequencies(system, max_frequency, guesses=guesses)
+    roots = natural_frequencies(system, max_frequency, guesses=guesses, speed_step=speed_step)
     x = system.edges
     modes = []
     shares_by_angle = {}
