@@ -64,7 +64,9 @@ def test_offsets_give_complex_roots_reported_by_real_part():
 def test_continuation_catches_roots_entering_the_band():
     """A run-up in 2.5 rad/s steps with the band's top at 150 rad/s, where flap and
     pendulum modes climb out of the band and (run down) back into it: the continued roots
-    (``fan_diagram``'s path, margin set by the step) equal the full scan at every speed."""
+    (``fan_diagram``'s path, margin set by the step) equal the full scan at every speed.
+    Tolerance 1e-8: near the band's top the determinant's round-off moves a root by up to
+    ~2e-9 relative (measured), so two searches from different starts agree to that."""
     from rotor_pendulum_ros.core.modes import natural_frequencies, predict_roots
     cfg = paper_config("paper_table2_spherical")
     speeds = np.concatenate([np.arange(0.0, 75.1, 2.5), np.arange(72.5, -0.1, -2.5)])
@@ -76,6 +78,25 @@ def test_continuation_catches_roots_entering_the_band():
         full = natural_frequencies(s, 150.0)
         history.append((W, cont))
         assert len(cont) == len(full), f"Omega={W}: {np.round(cont.real, 2)} vs {np.round(full.real, 2)}"
-        np.testing.assert_allclose(np.sort(cont.real), np.sort(full.real), rtol=1e-9)
+        np.testing.assert_allclose(np.sort(cont.real), np.sort(full.real), rtol=1e-8)
     counts = [len(h[1]) for h in history]
     assert max(counts) > min(counts)          # roots did cross the band's top
+
+
+def test_interpolated_propagators_equal_the_exponentials():
+    """The per-segment Chebyshev interpolant of exp(Omega^[6](s)) against the Pade
+    exponential at 200 frequencies over the band (and complex ones next to the axis), in
+    the balanced (dimensionless) coordinates the interpolant works in: 1e-12 relative to
+    each segment matrix's largest entry (its acceptance tolerance; measured ~4e-15)."""
+    cfg = paper_config("paper_table2_spherical")
+    for W in (0.0, 37.7):
+        s = BladeSystem(cfg.blade, cfg.absorbers, W, 450.0)
+        seg = s.segments
+        w = np.concatenate([np.random.default_rng(2).uniform(0.0, 450.0, 200), [0.0, 450.0]])
+        for z in (w, w * (1 + 1e-7j)):
+            d = seg.scale
+            got = seg.propagators(z * z) / d[:, None] * d[None, :]
+            ref = seg.propagators(z * z, exact=True) / d[:, None] * d[None, :]
+            scale = np.abs(ref).max(axis=(2, 3), keepdims=True)
+            assert np.max(np.abs(got - ref) / scale) < 1e-12
+        assert seg._interpolant is not None and seg._interpolant.covered

@@ -120,6 +120,11 @@ def local_wavenumber(blade, x, interval, rotor_speed, tension, omega_max, reduce
     return np.max(k) if reduce else k
 
 
+#: Chebyshev points per segment-propagator interpolant (8 already gives 1e-14 on the
+#: paper's blade over 0 <= omega <= 450 rad/s; 10 leaves a margin).
+PROPAGATOR_DEGREE = 10
+
+
 class FieldSegments:
     """Magnus segments of one blade span.
 
@@ -135,8 +140,10 @@ class FieldSegments:
     """
 
     def __init__(self, blade, edges, interval, tau_fn, line, kappa=None, starts=None, ends=None,
-                 s_ref=None, scale=None):
+                 s_ref=None, scale=None, s_range=None):
         self.blade = blade
+        self.s_range = None if s_range is None else (float(s_range[0]), float(s_range[1]))
+        self._interpolant = None
         self.kappa = kappa
         self._scale = None if scale is None else np.asarray(scale, dtype=float)
         self.line = tuple(float(v) for v in line)
@@ -220,19 +227,61 @@ class FieldSegments:
         d = self.scale
         return X * d[:, None] * (1.0 / d)[None, :]
 
-    def propagators(self, s):
+    def propagators(self, s, exact=False):
         """exp(Omega^[6]) of every segment at sweep values ``s``: (n, nseg, 10, 10).
 
         The exponents are balanced by the fixed diagonal similarity ``self.scale``
         (lengths in units of 1/kappa, loads in EI kappa) before the exponential.
-        Real values give real propagators.
+        Real values give real propagators.  ``exact``: always the Pade exponential (no
+        interpolant; used to polish roots).
         """
         sv = np.atleast_1d(np.asarray(s))
         if np.iscomplexobj(sv) and not np.any(sv.imag):
             sv = sv.real
-        E = expm_batched(self.exponents(sv, balanced=True))
+        E = self._direct(sv) if exact else self._balanced_propagators(sv)
         d = self.scale
         return E * d[:, None] * (1.0 / d)[None, :]
+
+    def _direct(self, sv):
+        return expm_batched(self.exponents(sv, balanced=True))
+
+    def _balanced_propagators(self, sv):
+        """exp of the balanced exponents: from the per-segment Chebyshev interpolant in s
+        over ``s_range`` where it applies (s real or within 1e-3 of the range's half
+        width of the real axis), the Pade exponential elsewhere.
+
+        Each segment's propagator exp(h A(s)) is an entire function of s with
+        ||h A|| of order one (the step rule), so about ten Chebyshev terms reproduce it to
+        round-off over the whole band (``core.interpolant`` checks it when building; a
+        range it cannot meet is left to the exponential).  A sweep then costs one small
+        matrix product per point instead of ~19 exponentials.
+        """
+        if self.s_range is None or sv.size < 2:
+            return self._direct(sv)
+        lo, hi = self.s_range
+        half = 0.5 * (hi - lo)
+        re = sv.real
+        inside = (re >= lo) & (re <= hi)
+        if np.iscomplexobj(sv):
+            inside &= np.abs(sv.imag) <= 1e-3 * half
+        if not np.any(inside):
+            return self._direct(sv)
+        if self._interpolant is None:
+            from .interpolant import PiecewiseChebyshev
+            n = self.count
+            self._interpolant = PiecewiseChebyshev.build(
+                lambda x: self._direct(x).reshape(x.size, n * 10, 10), lo, hi, (n * 10, 10),
+                degree=PROPAGATOR_DEGREE, octaves=0, max_depth=2, rows=n * 10)
+        P = self._interpolant
+        out = np.empty((sv.size, self.count, 10, 10), dtype=complex if np.iscomplexobj(sv) else float)
+        idx = np.where(inside)[0]
+        vals = P(sv[idx], direct=lambda x: self._direct(x).reshape(x.size, -1, 10))
+        out[idx] = vals.reshape(idx.size, self.count, 10, 10) if np.iscomplexobj(out) else \
+            vals.real.reshape(idx.size, self.count, 10, 10)
+        rest = np.where(~inside)[0]
+        if rest.size:
+            out[rest] = self._direct(sv[rest])
+        return out
 
     @property
     def scale(self):

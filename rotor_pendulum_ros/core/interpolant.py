@@ -75,6 +75,13 @@ class PiecewiseChebyshev:
         nodes = np.cos(np.pi * (np.arange(degree) + 0.5) / degree)[::-1]         # (degree,)
         mids = np.cos(np.pi * np.arange(1, degree) / degree)[::-1]               # between them
         E = int(np.prod(shape))
+        # coefficients from samples: the interpolant at the first-kind nodes (discrete
+        # orthogonality), and the least-squares fit of degree 2 degree - 2 on nodes + mids
+        # (which interpolates: 2 degree - 1 points); both as fixed matrices
+        fit = np.polynomial.chebyshev.chebvander(nodes, degree - 1).T * (2.0 / degree)
+        fit[0] *= 0.5
+        allx = np.concatenate([nodes, mids])
+        refit = np.linalg.inv(np.polynomial.chebyshev.chebvander(allx, 2 * degree - 2))
         while work:
             # evaluate every pending piece in one batch
             xs = np.concatenate([_to(a, b, np.concatenate([nodes, mids])) for a, b, _ in work])
@@ -84,13 +91,11 @@ class PiecewiseChebyshev:
             for j, (a, b, depth) in enumerate(work):
                 v = vals[j * (2 * degree - 1):(j + 1) * (2 * degree - 1)]
                 vn, vm = v[:degree], v[degree:]
-                c = np.polynomial.chebyshev.chebfit(nodes, vn, degree - 1)
+                c = fit @ vn
                 pm = _chebval(mids, c)
                 err = _relative_error(pm, vm, v, shape, rows)
                 if err <= tol:
-                    allx = np.concatenate([nodes, mids])
-                    c2 = np.polynomial.chebyshev.chebfit(allx, v, 2 * degree - 2)
-                    self.pieces.append(Piece(a, b, c2, err))
+                    self.pieces.append(Piece(a, b, refit @ v, err))
                 elif depth < max_depth:
                     m = 0.5 * (a + b)
                     nxt += [(a, m, depth + 1), (m, b, depth + 1)]
@@ -111,10 +116,14 @@ class PiecewiseChebyshev:
 
     def __call__(self, x, direct=None):
         """Values at ``x`` (n,) -> (n, *shape); ``direct(x_sub)`` is called for points in
-        pieces left to the function (required if any)."""
-        x = np.atleast_1d(np.asarray(x, dtype=float))
-        out = np.empty((x.size, int(np.prod(self.shape))), dtype=complex)
-        idx = self.piece_index(x)
+        pieces left to the function (required if any).  Complex ``x`` near the real axis
+        is allowed (the series is entire; the piece is chosen by the real part)."""
+        x = np.atleast_1d(np.asarray(x))
+        if not np.iscomplexobj(x):
+            x = x.astype(float)
+        kinds = [p.coeffs.dtype for p in self.pieces if not p.direct] + [x.dtype]
+        out = np.empty((x.size, int(np.prod(self.shape))), dtype=np.result_type(*kinds))
+        idx = self.piece_index(x.real)
         for i in np.unique(idx):
             sel = np.where(idx == i)[0]
             p = self.pieces[i]
@@ -139,16 +148,16 @@ def _to(a, b, t):
 
 
 def _chebval(t, c):
-    """sum_j c_j T_j(t) for t (n,) and c (m, E): a real basis times the coefficients."""
-    t = np.asarray(t, dtype=float)
+    """sum_j c_j T_j(t) for t (n,) and c (m, E): the basis matrix times the coefficients."""
+    t = np.asarray(t)
     m = c.shape[0]
-    B = np.empty((t.size, m))
+    B = np.empty((t.size, m), dtype=t.dtype if np.iscomplexobj(t) else float)
     B[:, 0] = 1.0
     if m > 1:
         B[:, 1] = t
     for j in range(2, m):
         B[:, j] = 2.0 * t * B[:, j - 1] - B[:, j - 2]
-    if np.iscomplexobj(c):
+    if np.iscomplexobj(c) and not np.iscomplexobj(B):
         cr = np.ascontiguousarray(c).view(float)          # (m, 2E) interleaved re/im
         return (B @ cr).view(complex)
     return B @ c

@@ -125,7 +125,8 @@ class BladeSystem:
             self.line = (0.0, self.excitation[0], 1.0, self.excitation[1])
         s_ref = self.max_frequency ** 2 if self.excitation is None else self.rotor_speed ** 2
         self.segments = FieldSegments(blade, self.edges, np.array(interval), self.tension_per_omega2,
-                                      self.line, kappa=kappa_max, s_ref=max(s_ref, 1e-12))
+                                      self.line, kappa=kappa_max, s_ref=max(s_ref, 1e-12),
+                                      s_range=(0.0, max(s_ref, 1e-12)))
         # which absorbers act at which edge
         self._edge_index = {}
         for j, a in enumerate(self.absorbers):
@@ -176,7 +177,7 @@ class BladeSystem:
             ends = np.repeat(self.edges[1:][active], 3)
             sub = FieldSegments(self.blade, None, np.repeat(seg.interval[active], 3),
                                 self.tension_per_omega2, self.line, kappa=seg.kappa,
-                                starts=starts, ends=ends, scale=seg.scale)
+                                starts=starts, ends=ends, scale=seg.scale, s_range=seg.s_range)
             self._dist_cache = cache = (key, sub, distributed)
         sub = cache[1]
         phi = sub.propagators(sv).reshape(sv.size, active.size, 3, 10, 10)
@@ -198,9 +199,10 @@ class BladeSystem:
         aug, rhs, rec = self.transfer_cases(omega, [case], record)
         return aug, rhs[..., 0], rec
 
-    def transfer_cases(self, omega, cases, record=False):
+    def transfer_cases(self, omega, cases, record=False, exact=False):
         """As :meth:`transfer` for several load cases at once: one particular column per
-        case, so ``rhs`` is (n, k, n_cases) and the states (n, n_edges, 10, k+n_cases)."""
+        case, so ``rhs`` is (n, k, n_cases) and the states (n, n_edges, 10, k+n_cases).
+        ``exact``: segment propagators from the exponential, not their interpolant."""
         sv, om, Wv = self.points(omega)
         n = om.size
         k = self.n_unknowns
@@ -214,7 +216,7 @@ class BladeSystem:
             for ld in case.point:
                 load_at.setdefault(self.edge_of(ld.station, exact=True), []).append((k + c, ld.vector()))
         blocks = [a.blocks(om, Wv) for a in self.absorbers]
-        props = self.segments.propagators(sv)
+        props = self.segments.propagators(sv, exact=exact)
         dist = [(k + c, self._distributed_terms(sv, case.distributed))
                 for c, case in enumerate(cases) if case.distributed]
         rec = np.empty((n, self.edges.size, 10, ncol), dtype=complex) if record else None
@@ -270,9 +272,10 @@ class BladeSystem:
             out[:, 5:] *= fac[:, None, None]
         return out
 
-    def determinant(self, omega):
-        """Pole-free frequency function det Aug(omega) (complex)."""
-        aug, _, _ = self.transfer(omega)
+    def determinant(self, omega, exact=False):
+        """Pole-free frequency function det Aug(omega) (complex); ``exact`` as in
+        :meth:`transfer_cases`."""
+        aug, _, _ = self.transfer_cases(omega, [LoadCase()], exact=exact)
         return np.linalg.det(aug)
 
     def paper_determinant(self, omega):

@@ -96,12 +96,13 @@ def natural_frequencies(system: BladeSystem, max_frequency=None, min_frequency=N
     """
     lo, top = _band(system, max_frequency, min_frequency)
     fun = lambda z: system.determinant(z)
+    roots = None
     if guesses is not None and len(guesses):
         roots = continue_roots(fun, np.asarray(guesses), lo, top, margin=entry_margin(speed_step, lo, top))
-        if roots is not None:
-            return roots
-    n_grid = max(MIN_GRID, int(math.ceil(GRID_PER_RAD_S * (top - lo))))
-    return find_roots(fun, lo, top, n_grid=n_grid)
+    if roots is None:
+        n_grid = max(MIN_GRID, int(math.ceil(GRID_PER_RAD_S * (top - lo))))
+        roots = find_roots(fun, lo, top, n_grid=n_grid)
+    return roots
 
 
 def predict_roots(history, rotor_speed):

@@ -28,6 +28,7 @@ def _secant(fun, x0, x1, tol, maxiter=60, f0=None, center=None, radius=None):
     f1 = fun(x1)
     done = np.zeros(x0.shape, dtype=bool)
     ok = np.zeros(x0.shape, dtype=bool)
+    prev = np.full(x0.shape, np.inf)
     for _ in range(maxiter):
         if done.all():
             break
@@ -39,7 +40,14 @@ def _secant(fun, x0, x1, tol, maxiter=60, f0=None, center=None, radius=None):
         mag = np.abs(step)
         big = mag > lim
         step = np.where(big, step * (lim / np.where(big, mag, 1.0)), step)
-        conv = ~bad & (np.abs(step) <= tol * np.maximum(np.abs(x1), 1.0)) | (f1 == 0)
+        # converged: a step below tol, or steps that stopped shrinking below 1e-9
+        # relative (the function's round-off floor: an ill-conditioned determinant
+        # cannot give tol)
+        mag = np.abs(step)
+        scale_x = np.maximum(np.abs(x1), 1.0)
+        stalled = (mag <= 1e-9 * scale_x) & (mag >= 0.5 * prev)
+        conv = ~bad & ((mag <= tol * scale_x) | stalled) | (f1 == 0)
+        prev = np.where(bad, prev, mag)
         if center is not None:
             bad = bad | (~conv & (np.abs(x1 - center) > radius))
         was = done
