@@ -297,26 +297,45 @@ def bench_node(ref, quick, soak_seconds):
 
 
 # 7 ---------------------------------------------------------------------------------------
+def stand_bag(path, seconds=60.0, rate=1000.0, load_rate=100.0):
+    """A test-stand bag: the sample bag's run-up (20 s to 360 rpm) then a hold, rotor speed
+    at ``rate`` and the 4/rev tip load at ``load_rate`` (written in bulk)."""
+    from rotor_pendulum_ros import cdr, mcapfile
+    from rotor_pendulum_ros.bag import BEST_EFFORT
+    Wf = paper.OMEGA_360RPM
+    t = np.arange(int(seconds * rate) + 1) / rate
+    W = Wf * 0.5 * (1.0 - np.cos(np.pi * np.minimum(t, 20.0) / 20.0))
+    ns = (1_000_000_000 + np.round(t * 1e9)).astype(np.int64)
+    step = int(round(rate / load_rate))
+    tl, nl = t[::step], ns[::step] + 1
+    lz = 500 * paper.LBF * (W[::step] / Wf) ** 2
+    zeros = np.zeros((tl.size, 3))
+    mcapfile.write_bag(path, "stand", [
+        mcapfile.Topic("/rotor_speed", "sensor_msgs/msg/JointState", BEST_EFFORT, ns,
+                       cdr.batch_joint_state(ns, "", ["main_rotor"], np.zeros((t.size, 1)), W[:, None])),
+        mcapfile.Topic("/harmonic_load", "geometry_msgs/msg/WrenchStamped", BEST_EFFORT, nl,
+                       cdr.batch_wrench_stamped(nl, "blade_root", np.stack([zeros[:, 0], zeros[:, 1], lz], 1), zeros))])
+    return path, t.size + tl.size
+
+
 def bench_replay(ref, quick):
     import tempfile
     from rotor_pendulum_ros.replay import replay
-    bag = os.path.join(ROOT, "bags", "sample_runup")
+    sample = os.path.join(ROOT, "bags", "sample_runup")
     with tempfile.TemporaryDirectory() as d:
-        e = Estimator(case(paper.DEFAULT_CASE))
-        s = replay(bag, e, os.path.join(d, "out"), plots=False)
-        t0 = time.perf_counter()
-        s = replay(bag, Estimator(case(paper.DEFAULT_CASE)), os.path.join(d, "out2"), plots=False)
-        el = time.perf_counter() - t0
-    n = sum(s.messages_read.values())
-    row("7 replay throughput, sample bag (natural frequencies as the node)", n / el, "msgs/s", ">= 20000/s",
-        n / el >= 20000, ref, messages=n, seconds=el, modal_analyses=76)
-    with tempfile.TemporaryDirectory() as d:
-        t0 = time.perf_counter()
-        replay(bag, Estimator(case(paper.DEFAULT_CASE)), os.path.join(d, "out3"), plots=False,
-               modes_tolerance=1e9)
-        el = time.perf_counter() - t0
-    row("7 replay throughput, root loads only (modes once)", n / el, "msgs/s", ">= 20000/s",
-        n / el >= 20000, ref, messages=n, seconds=el)
+        stand, n_stand = stand_bag(os.path.join(d, "stand"), seconds=20.0 if quick else 60.0)
+        replay(sample, Estimator(case(paper.DEFAULT_CASE)), os.path.join(d, "warm"), plots=False)
+        for label, bag in (("sample bag, 100 Hz run-up, 30 s", sample),
+                           (f"test-stand bag, 1 kHz, {20 if quick else 60} s", stand)):
+            for modes, tol in (("natural frequencies as the node", None), ("root loads only", 1e9)):
+                t0 = time.perf_counter()
+                s = replay(bag, Estimator(case(paper.DEFAULT_CASE)), os.path.join(d, "out"), plots=False,
+                           modes_tolerance=tol)
+                el = time.perf_counter() - t0
+                n = sum(s.messages_read.values())
+                row(f"7 replay throughput, {label} ({modes})", n / el, "msgs/s", ">= 20000/s",
+                    n / el >= 20000, ref, messages=n, seconds=el, computed=s.computed)
+                print(f"    {n} messages in {el:.3f} s")
 
 
 def main():

@@ -246,16 +246,20 @@ def batch_wrench_stamped(stamps, frame_id, force, torque):
     return _batch(w, stamps, np.concatenate([np.asarray(force, float), np.asarray(torque, float)], axis=1))
 
 
-def batch_joint_state(stamps, frame_id, names, position):
-    """n JointState messages with fixed ``names`` and ``position`` (n, len(names)), empty
-    velocity and effort; byte-equal to :func:`encode_joint_state`."""
+def batch_joint_state(stamps, frame_id, names, position, velocity=None):
+    """n JointState messages with fixed ``names``, ``position`` (n, len(names)) and
+    optionally ``velocity`` (n, len(names)), empty effort; byte-equal to
+    :func:`encode_joint_state`."""
     w = _Writer()
     w.header(0, frame_id)
     w.strings(list(names))
     w.f64s([0.0] * len(names))
+    w.f64s([] if velocity is None else [0.0] * len(names))
     w.f64s([])
-    w.f64s([])
-    return _batch(w, stamps, position)
+    vals = np.asarray(position, float).reshape(len(stamps), -1)
+    if velocity is not None:
+        vals = np.concatenate([vals, np.asarray(velocity, float).reshape(len(stamps), -1)], axis=1)
+    return _batch(w, stamps, vals)
 
 
 def joint_state_velocities(data):

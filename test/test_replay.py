@@ -263,6 +263,8 @@ def test_bulk_mcap_writer_is_valid_mcap(tmp_path):
             assert got["/w"][i].data == cdr.encode_wrench_stamped(int(t[i]), "blade_root", F[i], T[i])
             assert got["/j"][i].data == cdr.encode_joint_state(int(t[i]), "", names, P[i])
             assert got["/j"][i].log_time == t[i] + 1 and got["/w"][i].sequence == i
+        v = cdr.batch_joint_state(t[:3], "hub", ["main_rotor"], np.zeros((3, 1)), [[1.0], [2.0], [3.5]])
+        assert v[2].tobytes() == cdr.encode_joint_state(int(t[2]), "hub", ["main_rotor"], [0.0], [3.5])
         assert [m.data for m in got["/d"]] == few
         with open(path, "rb") as fh:
             summ = SeekingReader(fh).get_summary()
