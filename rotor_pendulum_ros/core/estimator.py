@@ -182,7 +182,7 @@ class Estimator:
         hist = [h for h in self._modal_history if abs(W - h[0]) <= 5.0]
         self.modal = modal_analysis(s, self.config.max_frequency, guesses=predict_roots(hist, W),
                                     speed_step=(W - hist[-1][0]) if hist else None)
-        self._modal_history = (self._modal_history + [(W, self.modal.roots)])[-2:]
+        self._modal_history = (self._modal_history + [(W, self.modal.roots)])[-3:]
         self._modal_speed = W
         return self.modal, True
 

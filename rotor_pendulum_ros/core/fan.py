@@ -67,7 +67,7 @@ def fan_diagram(blade, absorbers, rotor_speeds, max_frequency=450.0, progress=No
     history = []
     for i, W in enumerate(speeds):
         system = BladeSystem(blade, absorbers, W, max_frequency)
-        res = modal_analysis(system, max_frequency, guesses=predict_roots(history[-2:], W),
+        res = modal_analysis(system, max_frequency, guesses=predict_roots(history[-3:], W),
                              speed_step=(W - history[-1][0]) if history else None)
         history.append((W, res.roots))
         sigs = [_signature(system, m, grid) for m in res.modes]

@@ -107,17 +107,26 @@ def natural_frequencies(system: BladeSystem, max_frequency=None, min_frequency=N
 
 def predict_roots(history, rotor_speed):
     """Roots at ``rotor_speed`` predicted from ``history`` [(Omega, roots), ...] (newest
-    last): linear extrapolation from the last two when their counts agree, else the last."""
+    last): Lagrange extrapolation through the newest entries whose root counts agree with
+    the newest (up to three: quadratic), else the newest roots."""
     if not history:
         return None
     W1, r1 = history[-1]
     if r1 is None:
         return None
-    if len(history) >= 2:
-        W0, r0 = history[-2]
-        if r0 is not None and len(r0) == len(r1) and W1 != W0:
-            return r1 + (r1 - r0) * ((rotor_speed - W1) / (W1 - W0))
-    return r1
+    pts = [(W1, np.asarray(r1))]
+    for W, r in reversed(history[:-1]):
+        if len(pts) == 3 or r is None or len(r) != len(r1) or any(W == p[0] for p in pts):
+            break
+        pts.append((W, np.asarray(r)))
+    out = np.zeros(len(r1), dtype=complex)
+    for i, (Wi, ri) in enumerate(pts):
+        w = 1.0
+        for j, (Wj, _) in enumerate(pts):
+            if j != i:
+                w *= (rotor_speed - Wj) / (Wi - Wj)
+        out = out + w * ri
+    return out
 
 
 #: Upper bound of |d omega_n / d Omega| for the margin of entering roots: flap modes have
