@@ -153,6 +153,22 @@ class Blade:
         t = (x - x0) / (x1 - x0)
         return vals[k] + t * (vals[k + 1] - vals[k])
 
+    def inertia_weights(self, x):
+        """(m, I_p) at stations ``x``: mass per length and polar mass moment per length
+        about the elastic axis, m (k_m1^2 + k_m2^2) + m e^2 (the kinetic-energy weights of
+        flap/lag and torsion).  Cached per station array (mode labels ask for the same
+        stations once per mode)."""
+        x = np.asarray(x, dtype=float)
+        key = x.tobytes()
+        cache = self.__dict__.setdefault("_inertia_cache", {})
+        if key not in cache:
+            if len(cache) > 64:
+                cache.clear()
+            m = self.value("mass", x)
+            ip = self.value("mk1_sq", x) + self.value("mk2_sq", x) + m * self.value("cg_offset", x) ** 2
+            cache[key] = (m, ip)
+        return cache[key]
+
     def section_angle(self, x, side="right"):
         """beta(x) = collective + pretwist(x) [rad]."""
         return self.collective + self.value("pretwist", x, side)

@@ -38,8 +38,7 @@ class FanResult:
 
 def _signature(system, mode, grid):
     blade = system.blade
-    m = blade.value("mass", grid)
-    ip = blade.value("mk1_sq", grid) + blade.value("mk2_sq", grid) + m * blade.value("cg_offset", grid) ** 2
+    m, ip = blade.inertia_weights(grid)
     parts = []
     for comp, wgt in ((0, np.sqrt(m)), (1, np.sqrt(m)), (4, np.sqrt(ip))):
         re = np.interp(grid, mode.x, mode.shape[:, comp].real)

@@ -239,11 +239,13 @@ class BladeSystem:
         point_events(0)
         if record:
             rec[:, 0] = Z
+        events = set(self._edge_index) | set(load_at)
         for s in range(self.segments.count):
             Z = props[:, s] @ Z
             for col, d in dist:
                 Z[:, :, col] += d[:, s]
-            point_events(s + 1)
+            if s + 1 in events:
+                point_events(s + 1)
             if record:
                 rec[:, s + 1] = Z
         aug = np.concatenate([Z[:, 5:, :k], rows[:, :, :k]], axis=1)

@@ -222,8 +222,7 @@ def mode_shapes(system: BladeSystem, roots):
 
 def _energy(system, x, states, u):
     blade = system.blade
-    m = blade.value("mass", x)
-    ip = blade.value("mk1_sq", x) + blade.value("mk2_sq", x) + m * blade.value("cg_offset", x) ** 2
+    m, ip = blade.inertia_weights(x)
     flap = _trapz(m * np.abs(states[:, 0]) ** 2, x)
     chord = _trapz(m * np.abs(states[:, 1]) ** 2, x)
     tors = _trapz(ip * np.abs(states[:, 4]) ** 2, x)
