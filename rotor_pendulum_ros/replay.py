@@ -159,8 +159,8 @@ def replay(inp, estimator: Estimator, out_dir, topics=None, joint="main_rotor", 
             if role == "rotor_speed":
                 if mt and mt != JOINT_STATE:
                     raise InputError(topic, mt, f"must be {JOINT_STATE}")
-                stamp, names, vel = cdr.joint_state_velocities(data)
-                state.on_rotor_speed(names, vel, stamp or t, estimator)
+                stamp, joints, vel = cdr.joint_state_velocities(data)
+                state.on_rotor_speed(joints, vel, stamp or t, estimator)
             else:
                 if mt and mt != WRENCH_STAMPED:
                     raise InputError(topic, mt, f"must be {WRENCH_STAMPED}")
