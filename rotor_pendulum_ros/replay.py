@@ -8,7 +8,11 @@ optionally ``harmonic_load/quadrature``) messages from any recorder.  Messages a
 bag (log) time and go through the node's input rules (``core.inputs``) and the node's
 estimator, one output per accepted input (the live node coalesces bursts; given the same
 messages one at a time it publishes the same numbers).  No ROS installation is needed:
-MCAP is read with the ``mcap`` library and CDR with ``rotor_pendulum_ros.cdr``.
+MCAP is read and the output bag written whole by ``rotor_pendulum_ros.mcapfile``, CDR by
+``rotor_pendulum_ros.cdr`` (batch encoders for the fixed-layout outputs).  All estimates
+are computed in one vectorised call (``Estimator.estimate_many``); the natural frequencies
+follow the node's rule (recomputed when Omega moved by more than the tolerance), so their
+count, not the message count, sets the cost of a run-up.
 
 A truncated or corrupt file is read up to the record where it breaks; everything up to
 there is written and the summary names the file and the byte offset.
