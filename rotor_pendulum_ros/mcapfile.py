@@ -48,7 +48,7 @@ def _string(buf, p):
 
 def _decompress(kind, data, size):
     if kind == "":
-        return data
+        return bytes(data)                      # a copy: no view may outlive the mapping
     if kind == "zstd":
         import zstandard
         return zstandard.ZstdDecompressor().decompress(bytes(data), max_output_size=size)
@@ -62,8 +62,25 @@ def read_messages(path, topics, out, counts):
     """Append (log_time, topic, msgtype, data) of the messages on ``topics`` (names
     without the leading slash) in ``path`` to ``out``; count them in ``counts``.
     Raises McapError at the first record that cannot be read."""
+    import mmap
     with open(path, "rb") as fh:
-        buf = memoryview(fh.read())
+        try:                                   # mapped, not read: bags can be large
+            mm = mmap.mmap(fh.fileno(), 0, access=mmap.ACCESS_READ)
+        except ValueError:                     # an empty file cannot be mapped
+            mm = None
+    buf = memoryview(mm) if mm is not None else memoryview(b"")
+    try:
+        _read(buf, topics, out, counts)
+    finally:
+        try:
+            buf.release()
+            if mm is not None:
+                mm.close()
+        except BufferError:                    # a view still alive (a traceback): leave it to gc
+            pass
+
+
+def _read(buf, topics, out, counts):
     if bytes(buf[:8]) != MAGIC:
         raise McapError(f"not an MCAP file (magic {bytes(buf[:8])!r})", 0)
     schemas, channels = {}, {}

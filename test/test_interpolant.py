@@ -86,8 +86,8 @@ def test_estimates_equal_the_transfer_solution(name):
     system = est.system(cfg.rotor_speed)
     hi = system.rotor_speed
     W = np.concatenate([np.geomspace(1e-3, hi, 100), np.random.default_rng(1).uniform(0.0, hi, 100)])
-    if cfg.frequency == 0.0:
-        W = W[W > 1e-6]
+    if cfg.frequency > 0.0:
+        W = np.concatenate([[0.0], W])        # a fixed frequency is excited at rest too
     load = (30.0 + 5j, -200.0, 2224.0)
     got = est.estimate_many(W, np.tile(load, (W.size, 1)))
     got = np.stack([got["root_loads"][k] for k in NAMES], axis=1)

@@ -273,6 +273,14 @@ def test_bulk_mcap_writer_is_valid_mcap(tmp_path):
         out, counts = [], {}
         mcapfile.read_messages(path, {"w", "j", "d"}, out, counts)
         assert counts == {"w": n, "j": n, "d": len(few)}
+        # cut in the middle: the chunks before the cut are read, the error names the offset
+        data = open(path, "rb").read()
+        cut = tmp_path / f"cut{comp}.mcap"
+        cut.write_bytes(data[: len(data) // 2])
+        out, counts = [], {}
+        with pytest.raises(mcapfile.McapError) as err:
+            mcapfile.read_messages(str(cut), {"w"}, out, counts)
+        assert 0 < err.value.offset < len(data) // 2 and 0 < counts["w"] < n
     from mcap.writer import CompressionType, Writer
     for comp in (CompressionType.LZ4, CompressionType.NONE):
         p = tmp_path / f"lib_{comp.name}.mcap"
