@@ -210,12 +210,6 @@ class Estimator:
                 degree=SWEEP_DEGREE, octaves=SWEEP_OCTAVES)
         return self._sweeps[level]
 
-    def prepare(self):
-        """Build the first rung's model and interpolant now (about 40 ms), so that the
-        first estimate after a start or a re-tune is not the one that pays for them."""
-        self.sweep(0)
-        return self
-
     def unit_solutions(self, speeds, level=None):
         """(n, n_unknowns, 3): unknowns (root forces, pendulum angles) for unit q, l_y,
         l_z at each rotor speed in ``speeds`` (all on one rung)."""

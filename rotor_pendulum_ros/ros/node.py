@@ -95,7 +95,7 @@ class EstimatorNode(Node):
         self._recent_rejections = 0
         self._params = self._declare_all()
         try:
-            self.estimator = Estimator.from_parameters(self._core_params(self._params), source="parameters").prepare()
+            self.estimator = Estimator.from_parameters(self._core_params(self._params), source="parameters")
         except ConfigError as exc:
             self.get_logger().fatal(f"invalid configuration: {exc}")
             raise
@@ -229,7 +229,7 @@ class EstimatorNode(Node):
         try:
             merged = dict(self._params)
             merged.update(changes)
-            new = Estimator.from_parameters(self._core_params(merged), source="parameters").prepare()
+            new = Estimator.from_parameters(self._core_params(merged), source="parameters")
         except RotorPendulumError as exc:
             self._reject(str(exc), log=True)
             return SetParametersResult(successful=False, reason=str(exc))
