@@ -124,3 +124,34 @@ def test_estimate_at_the_pendulum_frequency_is_the_constrained_solution():
     got = np.array([e.root_loads[k] for k in NAMES])
     assert np.all(np.isfinite(got))
     assert np.max(np.abs(got - ref)) < 1e-7 * np.max(np.abs(ref))
+
+
+def _refinement_spread(cfg, W):
+    """Largest difference of the root loads between models with 2 and 4 x the segments
+    (fixed rotor speed W, excitation 4 W), relative to the largest root load."""
+    lc = LoadCase([PointLoad(cfg.blade.span, l_z=2224.0, span=cfg.blade.span)])
+    out = [forced_response(BladeSystem(cfg.blade, cfg.absorbers, W, 4 * W, extra_stations=[cfg.blade.span],
+                                       refinement=r), lc, [4 * W]).root_vector()[0] for r in (2.0, 4.0)]
+    return np.max(np.abs(out[0] - out[1])) / np.max(np.abs(out[1]))
+
+
+def test_speeds_where_the_solution_runs_out_of_digits_are_rejected():
+    """Centrifugal stiffening makes the clamped-free solve amplify round-off by the
+    root-to-tip growth of the fastest evanescent solution.  Independent check, models
+    with 2 and 4 x the segments: just below the limit they agree to better than 1e-3, at
+    130 rad/s (growth 1e15.6) they do not (the digits are gone).  The limit lies above the
+    default max_rotor_speed (2 x 37.7 rad/s); above it a speed is an InputError naming
+    the rule, even with a larger max_rotor_speed."""
+    from rotor_pendulum_ros.core.errors import InputError
+    from rotor_pendulum_ros.core.estimator import Settings
+    cfg = CASES["spherical"]
+    est = Estimator(cfg, Settings(cfg.blade.span, max_rotor_speed=1000.0))
+    lim = est.speed_limit()
+    assert lim > 2 * cfg.rotor_speed
+    assert _refinement_spread(cfg, 0.99 * lim) < 1e-3
+    assert _refinement_spread(cfg, 130.0) > 1e-3
+    est.estimate(0.99 * lim, (0.0, 0.0, 2224.0))
+    with pytest.raises(InputError, match="rotor_speed.*significant digits"):
+        est.estimate(1.01 * lim, (0.0, 0.0, 2224.0))
+    with pytest.raises(InputError, match="rotor_speed"):
+        est.estimate_many(np.array([30.0, 1.5 * lim]), np.zeros((2, 3)))

@@ -15,7 +15,7 @@ import numpy as np
 from .config import RotorConfig, config_from_parameters
 from .errors import ConfigError, InputError
 from .loads import LoadCase, PointLoad
-from .model import BladeSystem
+from .model import MAX_GROWTH_DIGITS, BladeSystem
 from .modes import ModalResult, modal_analysis, predict_roots
 from .interpolant import PiecewiseChebyshev
 from .response import CONSTRAINED_TOL
@@ -110,6 +110,7 @@ class Estimator:
                          ).validate(config.blade.span)
         self._systems = {}
         self._sweeps = {}
+        self._speed_limit = None
         self.modal: ModalResult | None = None
         self._modal_speed = None
         self._modal_history = []
@@ -130,11 +131,35 @@ class Estimator:
         return cls(cfg, settings)
 
     def check_speed(self, value):
-        """A rotor speed from a message: finite, >= 0 and <= max_rotor_speed."""
+        """A rotor speed from a message: finite, >= 0, <= max_rotor_speed and <= the
+        speed where the solution runs out of digits (:meth:`speed_limit`)."""
         W = check_rotor_speed(value)
         if W > self.settings.max_rotor_speed:
             raise InputError("rotor_speed", W, f"exceeds max_rotor_speed ({self.settings.max_rotor_speed:g} rad/s)")
+        if W > self.speed_limit():
+            raise InputError("rotor_speed", W, f"exceeds {self.speed_limit():.4g} rad/s, above which centrifugal "
+                             f"stiffening grows the root-to-tip transfer by more than 1e{MAX_GROWTH_DIGITS:g} and "
+                             "the root loads would keep fewer than four significant digits")
         return W
+
+    def speed_limit(self):
+        """Largest rotor speed [rad/s] whose root-to-tip growth, at its excitation
+        frequency, stays within MAX_GROWTH_DIGITS (``BladeSystem.growth_digits``; about
+        101 rad/s, 2.7 x the design speed, on the paper's blade).  Computed once."""
+        if self._speed_limit is None:
+            system = self.system(None, 0)
+            g = lambda W: system.growth_digits(W, self.excitation_frequency(W))
+            lo, hi = 0.0, max(self.config.rotor_speed, 1.0)
+            while g(hi) <= MAX_GROWTH_DIGITS and hi < 1e6:
+                lo, hi = hi, 2.0 * hi
+            if g(hi) <= MAX_GROWTH_DIGITS:
+                self._speed_limit = math.inf
+            else:
+                for _ in range(40):
+                    mid = 0.5 * (lo + hi)
+                    lo, hi = (mid, hi) if g(mid) <= MAX_GROWTH_DIGITS else (lo, mid)
+                self._speed_limit = lo
+        return self._speed_limit
 
     def excitation_frequency(self, rotor_speed):
         return self.config.excitation_frequency(rotor_speed)
@@ -275,8 +300,9 @@ class Estimator:
         """
         W = np.asarray(speeds, dtype=float)
         L = np.asarray(loads, dtype=complex).reshape(W.size, 3)
-        if W.size and not (np.all(np.isfinite(W)) and W.min() >= 0.0 and W.max() <= self.settings.max_rotor_speed):
-            bad = W[~(np.isfinite(W) & (W >= 0.0) & (W <= self.settings.max_rotor_speed))][0]
+        cap = min(self.settings.max_rotor_speed, self.speed_limit())
+        if W.size and not (np.all(np.isfinite(W)) and W.min() >= 0.0 and W.max() <= cap):
+            bad = W[~(np.isfinite(W) & (W >= 0.0) & (W <= cap))][0]
             self.check_speed(float(bad))
         if not np.all(np.isfinite(L)):
             raise InputError("harmonic_load", "non-finite", "loads must be finite")

@@ -29,6 +29,9 @@ from .loads import LoadCase
 #: target (test_convergence).
 STEP_PER_WAVENUMBER = 0.8
 MIN_SEGMENTS_PER_PIECE = 2
+#: Largest root-to-tip growth (decimal digits, ``BladeSystem.growth_digits``) at which the
+#: clamped-free solve still keeps about four significant digits of the root forces.
+MAX_GROWTH_DIGITS = 12.0
 
 
 class BladeSystem:
@@ -97,6 +100,24 @@ class BladeSystem:
         """Centrifugal tension T(x) [N] at ``rotor_speed`` (default: the model's)."""
         W = self.rotor_speed if rotor_speed is None else rotor_speed
         return W * W * self.tension_per_omega2(x)
+
+    def growth_digits(self, rotor_speed, omega, n=400):
+        """log10 of the growth of the fastest evanescent solution from root to tip,
+        exp(int_0^R k_e dx), with k_e^2 = T/2EI + sqrt((T/2EI)^2 + m omega^2/EI) the decay
+        rate of a locally uniform tensioned beam (EI the smaller bending stiffness).
+
+        The clamped-free solve recovers the root forces from tip conditions that mix this
+        solution with the decaying ones, so round-off is amplified by about this factor:
+        on the paper's blade the solution loses 1e-4 at 12 digits, 1e-2 at 14 and 1e-1 at 16
+        (twice-refined models compared), hence :data:`MAX_GROWTH_DIGITS`.
+        """
+        b = self.blade
+        x = np.linspace(0.0, b.span, n)
+        ei = np.minimum(b.value("ei_flap", x), b.value("ei_chord", x))
+        m = b.value("mass", x)
+        t2 = 0.5 * np.abs(self.tension(x, rotor_speed)) / ei
+        ke = np.sqrt(t2 + np.sqrt(t2 * t2 + m * float(omega) ** 2 / ei))
+        return float(np.sum(0.5 * (ke[1:] + ke[:-1]) * np.diff(x))) / math.log(10.0)
 
     def _build_segments(self, cuts, refinement):
         blade = self.blade
