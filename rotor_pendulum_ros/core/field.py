@@ -233,22 +233,23 @@ class FieldSegments:
         The exponents are balanced by the fixed diagonal similarity ``self.scale``
         (lengths in units of 1/kappa, loads in EI kappa) before the exponential.
         Real values give real propagators.  ``exact``: always the Pade exponential (no
-        interpolant; used to polish roots).
+        interpolant; for checks).
         """
         sv = np.atleast_1d(np.asarray(s))
         if np.iscomplexobj(sv) and not np.any(sv.imag):
             sv = sv.real
-        E = self._direct(sv) if exact else self._balanced_propagators(sv)
+        return self._direct(sv) if exact else self._interpolated(sv)
+
+    def _direct(self, sv):
+        """Pade exponential of the balanced exponents, unbalanced: (n, nseg, 10, 10)."""
+        E = expm_batched(self.exponents(sv, balanced=True))
         d = self.scale
         return E * d[:, None] * (1.0 / d)[None, :]
 
-    def _direct(self, sv):
-        return expm_batched(self.exponents(sv, balanced=True))
-
-    def _balanced_propagators(self, sv):
-        """exp of the balanced exponents: from the per-segment Chebyshev interpolant in s
-        over ``s_range`` where it applies (s real or within 1e-3 of the range's half
-        width of the real axis), the Pade exponential elsewhere.
+    def _interpolated(self, sv):
+        """The propagators from the per-segment Chebyshev interpolant in s over
+        ``s_range`` where it applies (s real or within 1e-3 of the range's half width of
+        the real axis), the Pade exponential elsewhere.
 
         Each segment's propagator exp(h A(s)) is an entire function of s with
         ||h A|| of order one (the step rule), so about ten Chebyshev terms reproduce it to
@@ -269,10 +270,22 @@ class FieldSegments:
         if self._interpolant is None:
             from .interpolant import PiecewiseChebyshev
             n = self.count
-            self._interpolant = PiecewiseChebyshev.build(
-                lambda x: self._direct(x).reshape(x.size, n * 10, 10), lo, hi, (n * 10, 10),
-                degree=PROPAGATOR_DEGREE, octaves=0, max_depth=2, rows=n * 10)
+            d = self.scale
+            unbalance = d[:, None] / d[None, :]
+            pattern = np.tile(unbalance.ravel(), n)
+            # built and checked on the balanced (dimensionless) propagators; the
+            # unbalancing D P D^-1 is then folded into the coefficients
+            P = PiecewiseChebyshev.build(
+                lambda x: (self._direct(x) / unbalance).reshape(x.size, n * 10, 10),
+                lo, hi, (n * 10, 10), degree=PROPAGATOR_DEGREE, octaves=0, max_depth=2, rows=n * 10)
+            for piece in P.pieces:
+                if not piece.direct:
+                    piece.coeffs = piece.coeffs * pattern[None, :]
+            self._interpolant = P
         P = self._interpolant
+        if inside.all():                                   # the usual case: no copy
+            return P(sv, direct=lambda x: self._direct(x).reshape(x.size, -1, 10)).reshape(
+                sv.size, self.count, 10, 10)
         out = np.empty((sv.size, self.count, 10, 10), dtype=complex if np.iscomplexobj(sv) else float)
         idx = np.where(inside)[0]
         vals = P(sv[idx], direct=lambda x: self._direct(x).reshape(x.size, -1, 10))

@@ -121,6 +121,10 @@ class PiecewiseChebyshev:
         x = np.atleast_1d(np.asarray(x))
         if not np.iscomplexobj(x):
             x = x.astype(float)
+        if len(self.pieces) == 1 and not self.pieces[0].direct:      # one piece: no bookkeeping
+            p = self.pieces[0]
+            t = (2.0 * x - (p.lo + p.hi)) / (p.hi - p.lo)
+            return _chebval(t, p.coeffs).reshape((x.size,) + self.shape)
         kinds = [p.coeffs.dtype for p in self.pieces if not p.direct] + [x.dtype]
         out = np.empty((x.size, int(np.prod(self.shape))), dtype=np.result_type(*kinds))
         idx = self.piece_index(x.real)
@@ -160,6 +164,11 @@ def _chebval(t, c):
     if np.iscomplexobj(c) and not np.iscomplexobj(B):
         cr = np.ascontiguousarray(c).view(float)          # (m, 2E) interleaved re/im
         return (B @ cr).view(complex)
+    if np.iscomplexobj(B) and not np.iscomplexobj(c):     # two real products, no upcast copy of c
+        out = np.empty((B.shape[0], c.shape[1]), dtype=complex)
+        out.real = B.real @ c
+        out.imag = B.imag @ c
+        return out
     return B @ c
 
 
