@@ -111,12 +111,16 @@ class BladeSystem:
         on the paper's blade the solution loses 1e-4 at 12 digits, 1e-2 at 14 and 1e-1 at 16
         (twice-refined models compared), hence :data:`MAX_GROWTH_DIGITS`.
         """
-        b = self.blade
-        x = np.linspace(0.0, b.span, n)
-        ei = np.minimum(b.value("ei_flap", x), b.value("ei_chord", x))
-        m = b.value("mass", x)
-        t2 = 0.5 * np.abs(self.tension(x, rotor_speed)) / ei
-        ke = np.sqrt(t2 + np.sqrt(t2 * t2 + m * float(omega) ** 2 / ei))
+        cache = getattr(self, "_growth_tables", None)
+        if cache is None or cache[0] != n:
+            b = self.blade
+            x = np.linspace(0.0, b.span, n)
+            ei = np.minimum(b.value("ei_flap", x), b.value("ei_chord", x))
+            cache = (n, x, np.abs(self.tension_per_omega2(x)) / (2.0 * ei), b.value("mass", x) / ei)
+            self._growth_tables = cache
+        _, x, tau, m_ei = cache
+        t2 = float(rotor_speed) ** 2 * tau
+        ke = np.sqrt(t2 + np.sqrt(t2 * t2 + m_ei * float(omega) ** 2))
         return float(np.sum(0.5 * (ke[1:] + ke[:-1]) * np.diff(x))) / math.log(10.0)
 
     def _build_segments(self, cuts, refinement):
