@@ -254,7 +254,11 @@ def bench_node(ref, quick, soak_seconds):
     t_end = time.monotonic() + 20
     while peer.count_subscribers("rotor_speed") == 0 and time.monotonic() < t_end:
         time.sleep(0.05)
-    time.sleep(3.0)                                  # warm up (modal worker start)
+    # warm-up, 3 s at 10 Hz: the node builds its model and interpolant at the first
+    # message and starts its modal worker; the memory figure is the growth after that
+    for k in range(30):
+        pub.publish(JointState(name=["main_rotor"], velocity=[30.0 + 0.1 * k]))
+        time.sleep(0.1)
     rss0 = _rss_kb(proc.pid)
     sent = 0
     t0 = time.perf_counter()
@@ -285,7 +289,7 @@ def bench_node(ref, quick, soak_seconds):
     rclpy.try_shutdown(context=ctx)
     rin = int(stats.get("rotor_speed_in", 0))
     comp = int(stats.get("computations", 0))
-    dropped = sent - rin
+    dropped = sent + 30 - rin                       # the 30 warm-up messages are counted by the node too
     growth = (rss1 - rss0) / rss0 if rss0 and rss1 else float("nan")
     row(f"6 node at 1 kHz for {soak_seconds:g} s: inputs dropped", dropped, "msgs", "0 (no backlog)",
         dropped <= 0.001 * sent, ref, sent=sent, received=rin, computations=comp, outputs_received=outs[0],
