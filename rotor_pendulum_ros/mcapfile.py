@@ -216,7 +216,7 @@ def write_bag(directory, name, topics, chunk_size=1 << 20, compression="zstd"):
         if topics else np.zeros(0, np.uint32)
     order = np.lexsort((chan, times))
     rec_len = 31 + sizes[order]
-    starts = np.concatenate([[0], np.cumsum(rec_len)[:-1]]).astype(np.int64) + len(prelude)
+    starts = (np.cumsum(rec_len) - rec_len).astype(np.int64) + len(prelude)
     total = len(prelude) + int(rec_len.sum())
     stream = np.empty(total, dtype=np.uint8)
     stream[:len(prelude)] = np.frombuffer(prelude, dtype=np.uint8)

@@ -297,3 +297,22 @@ def test_bulk_mcap_writer_is_valid_mcap(tmp_path):
         assert counts == {"harmonic_load": 300} and out[299] == (299, "harmonic_load",
                                                                  "geometry_msgs/msg/WrenchStamped",
                                                                  bytes([299 % 256]) * 9)
+
+
+def test_replay_of_a_bag_whose_inputs_are_all_rejected(tmp_path):
+    """Negative rotor speeds and wrenches before any valid speed: nothing to compute, every
+    input counted as rejected with its reason, and an empty but valid output bag."""
+    with BagWriter(tmp_path / "in", name="bad") as w:
+        w.add_topic("/rotor_speed", "sensor_msgs/msg/JointState", BEST_EFFORT)
+        w.add_topic("/harmonic_load", "geometry_msgs/msg/WrenchStamped", BEST_EFFORT)
+        for k in range(5):
+            t = 1_000_000_000 + k * 10_000_000
+            w.write("/rotor_speed", cdr.encode_joint_state(t, "", ["main_rotor"], [0.0], [-1.0 - k]), t)
+            if k < 2:
+                w.write("/harmonic_load", cdr.encode_wrench_stamped(t + 1, "", (0.0, 0.0, 1.0)), t + 1)
+    s = replay(tmp_path / "in", Estimator(paper_config("paper_table2_spherical")), tmp_path / "out", plots=False)
+    assert s.computed == 0 and s.rejected == 7 and s.error is None
+    assert set(s.rejections) == {"rotor_speed", "harmonic_load"}
+    out = rosbags_read(s.files["bag"])
+    assert not out.get("/root_loads/real")
+    assert open(s.files["csv"]).read().count("\n") == 1          # the header only
