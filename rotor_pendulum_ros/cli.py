@@ -176,14 +176,14 @@ def cmd_modes(args):
 
 
 def _warn_digits(system, W, top):
-    """One stderr line when the transfer at (W, top) grows by more than 1e12, where the
-    solution keeps fewer than four digits (``BladeSystem.growth_digits``)."""
+    """One stderr line when the transfer at (W, top) grows by more than 1e14, where the
+    solution keeps fewer than two digits (``BladeSystem.growth_digits``)."""
     from .core.model import MAX_GROWTH_DIGITS
     g = system.growth_digits(W, top)
     if g > MAX_GROWTH_DIGITS:
         sys.stderr.write(f"warning: at Omega = {W:g} rad/s and omega = {top:g} rad/s the root-to-tip transfer "
                          f"grows by 1e{g:.1f} (centrifugal stiffening): frequencies near the top of the band "
-                         "keep fewer than four significant digits\n")
+                         "keep fewer than two significant digits\n")
 
 
 def cmd_fan(args):

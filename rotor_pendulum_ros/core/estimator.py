@@ -139,13 +139,13 @@ class Estimator:
         if W > self.speed_limit():
             raise InputError("rotor_speed", W, f"exceeds {self.speed_limit():.4g} rad/s, above which centrifugal "
                              f"stiffening grows the root-to-tip transfer by more than 1e{MAX_GROWTH_DIGITS:g} and "
-                             "the root loads would keep fewer than four significant digits")
+                             "the root loads would keep fewer than two significant digits")
         return W
 
     def speed_limit(self):
         """Largest rotor speed [rad/s] whose root-to-tip growth, at its excitation
         frequency, stays within MAX_GROWTH_DIGITS (``BladeSystem.growth_digits``; about
-        101 rad/s, 2.7 x the design speed, on the paper's blade).  Computed once."""
+        116 rad/s, 3.1 x the design speed, on the paper's blade).  Computed once."""
         if self._speed_limit is None:
             system = self.system(None, 0)
             g = lambda W: system.growth_digits(W, self.excitation_frequency(W))

@@ -30,8 +30,9 @@ from .loads import LoadCase
 STEP_PER_WAVENUMBER = 0.8
 MIN_SEGMENTS_PER_PIECE = 2
 #: Largest root-to-tip growth (decimal digits, ``BladeSystem.growth_digits``) at which the
-#: clamped-free solve still keeps about four significant digits of the root forces.
-MAX_GROWTH_DIGITS = 12.0
+#: clamped-free solve still keeps about two significant digits of the root forces (1e-4
+#: relative at 12 digits, 1e-2 at 14 on the paper's blade).
+MAX_GROWTH_DIGITS = 14.0
 
 
 class BladeSystem:
@@ -108,8 +109,8 @@ class BladeSystem:
 
         The clamped-free solve recovers the root forces from tip conditions that mix this
         solution with the decaying ones, so round-off is amplified by about this factor:
-        on the paper's blade the solution loses 1e-4 at 12 digits, 1e-2 at 14 and 1e-1 at 16
-        (twice-refined models compared), hence :data:`MAX_GROWTH_DIGITS`.
+        on the paper's blade the solution is good to 1e-4 at 12 digits, 1e-2 at 14 and 1e-1 at
+        16 (twice-refined models compared), hence :data:`MAX_GROWTH_DIGITS`.
         """
         cache = getattr(self, "_growth_tables", None)
         if cache is None or cache[0] != n:
