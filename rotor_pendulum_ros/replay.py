@@ -231,7 +231,7 @@ def replay(inp, estimator: Estimator, out_dir, topics=None, joint="main_rotor", 
     for j, t in enumerate(t_ok.tolist()):          # one diagnostics message a second, as the node
         if last_diag_t is None or t - last_diag_t >= 1_000_000_000:
             mres = modal_results[seg[j]] if seg[j] >= 0 else None
-            level, message, values = _status(estimator, mres, float(W[ok[j]]), float(w[j]), bool(constrained[j]))
+            level, message, values = estimator.status(float(W[ok[j]]), float(w[j]), bool(constrained[j]), mres)
             diag_msgs.append(cdr.encode_diagnostic_array(int(ns_ok[j]), [
                 {"level": OK, "name": f"{NODE}: inputs", "message": "replay", "hardware_id": "rotor_blade",
                  "values": {"computed": j + 1}},
@@ -286,18 +286,13 @@ def replay(inp, estimator: Estimator, out_dir, topics=None, joint="main_rotor", 
 def _levels(estimator, modal_results, seg, W, w, constrained):
     """Diagnostic level of every output row (vectorised ``Estimator.status``)."""
     level = np.zeros(w.size, dtype=int)
-    margin = estimator.settings.resonance_margin
     for i, mres in enumerate(modal_results):
         sel = np.where(seg == i)[0]
-        if sel.size == 0 or not mres.modes:
-            continue
-        f = mres.frequencies
-        d = np.abs(w[sel, None] - f[None, :])
-        k = np.argmin(d, axis=1)
-        level[sel[d[np.arange(sel.size), k] <= margin * f[k]]] = WARN
+        if sel.size and mres.modes:
+            level[sel[estimator.nearest_modes(mres, w[sel])[1]]] = WARN
     for j in np.where(constrained & (level == OK))[0]:      # at a pendulum frequency (rare)
         mres = modal_results[seg[j]] if seg[j] >= 0 else None
-        level[j] = _status(estimator, mres, float(W[j]), float(w[j]), True)[0]
+        level[j] = estimator.status(float(W[j]), float(w[j]), True, mres)[0]
     return level
 
 
@@ -323,15 +318,6 @@ def _modal_msg(modal, ns, frame_id):
         vel.append(m.frequency)
         pos.append(m.frequency / modal.rotor_speed if modal.rotor_speed > 0 else 0.0)
     return cdr.encode_joint_state(ns, frame_id, names, pos, vel)
-
-
-def _status(estimator, modal, W, w, constrained):
-    keep = estimator.modal
-    estimator.modal = modal
-    try:
-        return estimator.status(W, w, constrained, estimator.system(W))
-    finally:
-        estimator.modal = keep
 
 
 def print_summary(s, stream=sys.stdout):

@@ -21,6 +21,7 @@ from .interpolant import PiecewiseChebyshev
 from .response import CONSTRAINED_TOL
 
 OK, WARN, ERROR = 0, 1, 2
+_LAST = object()          # status(): "the estimator's last modal result"
 #: Chebyshev points per piece and geometric cuts of the rotor-speed interpolant.
 SWEEP_DEGREE, SWEEP_OCTAVES = 16, 6
 
@@ -111,6 +112,7 @@ class Estimator:
         self._systems = {}
         self._sweeps = {}
         self._speed_limit = None
+        self._unit_cases = None
         self.modal: ModalResult | None = None
         self._modal_speed = None
         self._modal_history = []
@@ -147,7 +149,7 @@ class Estimator:
         frequency, stays within MAX_GROWTH_DIGITS (``BladeSystem.growth_digits``; about
         116 rad/s, 3.1 x the design speed, on the paper's blade).  Computed once."""
         if self._speed_limit is None:
-            system = self.system(None, 0)
+            system = self._model(0)
             g = lambda W: system.growth_digits(W, self.excitation_frequency(W))
             lo, hi = 0.0, max(self.config.rotor_speed, 1.0)
             while g(hi) <= MAX_GROWTH_DIGITS and hi < 1e6:
@@ -180,13 +182,16 @@ class Estimator:
             lev = np.ceil(np.log2(np.maximum(W, 1e-300) / base))
         return np.where(W <= base, 0, lev).astype(int)
 
-    def system(self, rotor_speed, level=None):
+    def system(self, rotor_speed):
         """The blade model for ``rotor_speed``: one model serves every speed up to its
         design speed, swept over Omega with the excitation tied to it
         (``BladeSystem(excitation=...)``).  Design speeds are 1.1 x the config's speed
         times a power of two, a function of the speed alone, so that the node and replay
         use the same model for the same input whatever came before."""
-        level = int(self.levels(rotor_speed)[0]) if level is None else int(level)
+        return self._model(int(self.levels(rotor_speed)[0]))
+
+    def _model(self, level):
+        """The model of rung ``level`` (see :meth:`system`)."""
         if level not in self._systems:
             base = 1.1 * max(self.config.rotor_speed, 1.0)
             self._systems[level] = BladeSystem(
@@ -212,10 +217,13 @@ class Estimator:
         return self.modal, True
 
     def unit_cases(self):
-        """The three unit load cases (q, l_y, l_z = 1) at the load station."""
-        st, span = self.settings.harmonic_load_station, self.config.blade.span
-        return [LoadCase([PointLoad(st, q=1.0, span=span)]), LoadCase([PointLoad(st, l_y=1.0, span=span)]),
-                LoadCase([PointLoad(st, l_z=1.0, span=span)])]
+        """The three unit load cases (q, l_y, l_z = 1) at the load station (made once)."""
+        if self._unit_cases is None:
+            st, span = self.settings.harmonic_load_station, self.config.blade.span
+            self._unit_cases = [LoadCase([PointLoad(st, q=1.0, span=span)]),
+                                LoadCase([PointLoad(st, l_y=1.0, span=span)]),
+                                LoadCase([PointLoad(st, l_z=1.0, span=span)])]
+        return self._unit_cases
 
     def sweep(self, level):
         """Chebyshev interpolant of the rung's [aug | rhs] over the rotor speeds it serves
@@ -225,7 +233,7 @@ class Estimator:
         the transfer solution to about 1e-9 on rung 0, far below the Magnus discretisation
         error (test_interpolant)."""
         if level not in self._sweeps:
-            system = self.system(None, level)
+            system = self._model(level)
             hi = system.rotor_speed
             lo = 0.0 if level == 0 else 0.5 * hi
             cases = self.unit_cases()
@@ -235,12 +243,11 @@ class Estimator:
                 degree=SWEEP_DEGREE, octaves=SWEEP_OCTAVES)
         return self._sweeps[level]
 
-    def unit_solutions(self, speeds, level=None):
+    def unit_solutions(self, speeds, level):
         """(n, n_unknowns, 3): unknowns (root forces, pendulum angles) for unit q, l_y,
-        l_z at each rotor speed in ``speeds`` (all on one rung)."""
+        l_z at each rotor speed in ``speeds`` (all on rung ``level``)."""
         W = np.atleast_1d(np.asarray(speeds, dtype=float))
-        level = int(self.levels(W[0])[0]) if level is None else level
-        system = self.system(None, level)
+        system = self._model(level)
         cases = self.unit_cases()
         M = self.sweep(level)(W, direct=lambda v: system.sweep_matrices(v, cases))
         k = system.n_unknowns
@@ -254,10 +261,9 @@ class Estimator:
         w = self.excitation_frequency(W)
         if w <= 0.0:
             raise InputError("rotor_speed", W, "is zero: no harmonic excitation at rest")
-        level = int(self.levels(W)[0])
-        system = self.system(None, level)
+        rung = int(self.levels(W)[0])
         try:
-            res = self._superpose(np.array([W]), np.array([[q, ly, lz]], dtype=complex), np.array([w]), level)
+            res = self._superpose(np.array([W]), np.array([[q, ly, lz]], dtype=complex), np.array([w]), rung)
         except np.linalg.LinAlgError as exc:
             raise InputError("excitation", w, f"cannot be solved: {exc}") from None
         root = {k: complex(v[0]) for k, v in res["root_loads"].items()}
@@ -266,14 +272,14 @@ class Estimator:
                 raise InputError("harmonic_load", (q, ly, lz), f"gives a non-finite {k}")
         angles = {a: {n: complex(v[0]) for n, v in d.items()} for a, d in res["pendulum_angles"].items()}
         constrained = bool(res["constrained"][0])
-        level, message, values = self.status(W, w, constrained, system)
+        level, message, values = self.status(W, w, constrained)
         return Estimate(rotor_speed=W, frequency=w, root_loads=root, pendulum_angles=angles,
                         constrained=constrained, level=level, message=message, values=values)
 
     def _superpose(self, W, L, w, level):
         """Root loads, angles and the constrained flag for speeds ``W`` (one rung) and
         loads ``L`` (n, 3): unit solutions superposed (the response is linear in the load)."""
-        system = self.system(None, level)
+        system = self._model(level)
         U = self.unit_solutions(W, level)
         u = np.einsum("nkj,nj->nk", U, L)
         root = {"m_x": u[:, 0], "m_z": u[:, 1], "m_y": u[:, 2], "v_y": -u[:, 3], "v_z": -u[:, 4]}
@@ -330,25 +336,36 @@ class Estimator:
         return {"frequency": w, "root_loads": root, "pendulum_angles": angles,
                 "constrained": constrained, "valid": valid}
 
-    def status(self, W, w, constrained, system):
+    def nearest_modes(self, modal, w):
+        """Index of the natural frequency of ``modal`` nearest to each excitation ``w``
+        (array) and whether ``w`` lies within ``resonance_margin`` of it (the WARN rule)."""
+        f = modal.frequencies
+        d = np.abs(np.asarray(w, dtype=float)[..., None] - f)
+        k = np.argmin(d, axis=-1)
+        near = np.take_along_axis(d, k[..., None], axis=-1)[..., 0] <= self.settings.resonance_margin * f[k]
+        return k, near
+
+    def status(self, W, w, constrained, modal=_LAST):
+        """(level, message, values) of an estimate at (W, w); ``modal``: the natural
+        frequencies to compare with (default: the last computed; None: none)."""
+        modal = self.modal if modal is _LAST else modal
         values = {"rotor_speed_rad_s": W, "excitation_rad_s": w}
         level, message = OK, "estimating"
         if constrained:
-            for a in system.absorbers:
+            for a in self.system(W).absorbers:
                 for name, wp in zip(("omega_p1", "omega_p2"), a.pendulum_frequencies_at(W)):
                     if wp is not None and abs(w - wp) <= 1e-6 * wp:
                         level = WARN
                         message = (f"excitation {w:.3f} rad/s at the uncoupled frequency {name} of "
                                    f"{a.name} (constrained case, eq. 29)")
-        if self.modal is not None and self.modal.modes:
-            f = self.modal.frequencies
-            k = int(np.argmin(np.abs(f - w)))
-            m = self.modal.modes[k]
-            tag = f"mode {k + 1} ({m.label}{', PM' if m.pendulum_mode else ''})"
+        if modal is not None and modal.modes:
+            k, near = self.nearest_modes(modal, w)
+            m = modal.modes[int(k)]
+            tag = f"mode {int(k) + 1} ({m.label}{', PM' if m.pendulum_mode else ''})"
             values.update({"nearest_mode": tag, "nearest_mode_frequency_rad_s": m.frequency,
                            "nearest_mode_margin": abs(w - m.frequency) / m.frequency,
-                           "modes_rotor_speed_rad_s": self.modal.rotor_speed})
-            if abs(w - m.frequency) <= self.settings.resonance_margin * m.frequency and level == OK:
+                           "modes_rotor_speed_rad_s": modal.rotor_speed})
+            if near and level == OK:
                 level = WARN
                 message = (f"excitation {w:.3f} rad/s within {100 * self.settings.resonance_margin:g} % "
                            f"of {tag} at {m.frequency:.3f} rad/s")

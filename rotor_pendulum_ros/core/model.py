@@ -225,10 +225,9 @@ class BladeSystem:
         aug, rhs, rec = self.transfer_cases(omega, [case], record)
         return aug, rhs[..., 0], rec
 
-    def transfer_cases(self, omega, cases, record=False, exact=False):
+    def transfer_cases(self, omega, cases, record=False):
         """As :meth:`transfer` for several load cases at once: one particular column per
-        case, so ``rhs`` is (n, k, n_cases) and the states (n, n_edges, 10, k+n_cases).
-        ``exact``: segment propagators from the exponential, not their interpolant."""
+        case, so ``rhs`` is (n, k, n_cases) and the states (n, n_edges, 10, k+n_cases)."""
         sv, om, Wv = self.points(omega)
         n = om.size
         k = self.n_unknowns
@@ -242,7 +241,7 @@ class BladeSystem:
             for ld in case.point:
                 load_at.setdefault(self.edge_of(ld.station, exact=True), []).append((k + c, ld.vector()))
         blocks = [a.blocks(om, Wv) for a in self.absorbers]
-        props = self.segments.propagators(sv, exact=exact)
+        props = self.segments.propagators(sv)
         dist = [(k + c, self._distributed_terms(sv, case.distributed))
                 for c, case in enumerate(cases) if case.distributed]
         rec = np.empty((n, self.edges.size, 10, ncol), dtype=complex) if record else None
@@ -300,10 +299,9 @@ class BladeSystem:
             out[:, 5:] *= fac[:, None, None]
         return out
 
-    def determinant(self, omega, exact=False):
-        """Pole-free frequency function det Aug(omega) (complex); ``exact`` as in
-        :meth:`transfer_cases`."""
-        aug, _, _ = self.transfer_cases(omega, [LoadCase()], exact=exact)
+    def determinant(self, omega):
+        """Pole-free frequency function det Aug(omega) (complex)."""
+        aug, _, _ = self.transfer_cases(omega, [LoadCase()])
         return np.linalg.det(aug)
 
     def paper_determinant(self, omega):
