@@ -11,13 +11,13 @@ bytes every run (fixed stamps from t = 1 s).
 """
 import math
 import os
-import shutil
 import sys
 
 sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 
-from rotor_pendulum_ros import cdr  # noqa: E402
-from rotor_pendulum_ros.bag import BEST_EFFORT, BagWriter  # noqa: E402
+from rotor_pendulum_ros.io import cdr  # noqa: E402
+from rotor_pendulum_ros.io.bag import BagWriter  # noqa: E402
+from rotor_pendulum_ros.ros.qos import offered  # noqa: E402
 
 OMEGA_F = 360.0 * 2.0 * math.pi / 60.0
 T_RUNUP, T_HOLD = 20.0, 10.0
@@ -29,12 +29,20 @@ def omega(t):
     return OMEGA_F * 0.5 * (1.0 - math.cos(math.pi * min(t, T_RUNUP) / T_RUNUP))
 
 
+OWN = {"metadata.yaml", "sample_runup_0.mcap"}
+
+
 def main(out):
-    if os.path.exists(out):
-        shutil.rmtree(out)
-    with BagWriter(out, name="sample_runup") as w:
-        w.add_topic("/rotor_speed", "sensor_msgs/msg/JointState", BEST_EFFORT)
-        w.add_topic("/harmonic_load", "geometry_msgs/msg/WrenchStamped", BEST_EFFORT)
+    if os.path.isdir(out):                   # replace only a bag this script wrote
+        present = set(os.listdir(out))
+        if present - OWN:
+            sys.exit(f"{out} holds other files ({', '.join(sorted(present - OWN))}): not replaced")
+        for f in present:
+            os.remove(os.path.join(out, f))
+        os.rmdir(out)
+    with BagWriter(out, name="sample_runup", flush_period=None, chunk_size=32 * 1024) as w:
+        w.add_topic("/rotor_speed", "sensor_msgs/msg/JointState", offered("rotor_speed"))
+        w.add_topic("/harmonic_load", "geometry_msgs/msg/WrenchStamped", offered("harmonic_load"))
         n = int((T_RUNUP + T_HOLD) * 100)
         for k in range(n + 1):
             t = k / 100.0

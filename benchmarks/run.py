@@ -303,23 +303,30 @@ def bench_node(ref, quick, soak_seconds):
 # 7 ---------------------------------------------------------------------------------------
 def stand_bag(path, seconds=60.0, rate=1000.0, load_rate=100.0):
     """A test-stand bag: the sample bag's run-up (20 s to 360 rpm) then a hold, rotor speed
-    at ``rate`` and the 4/rev tip load at ``load_rate`` (written in bulk)."""
-    from rotor_pendulum_ros import cdr, mcapfile
-    from rotor_pendulum_ros.bag import BEST_EFFORT
+    at ``rate`` and the 4/rev tip load at ``load_rate`` (written through the mcap library)."""
+    from rotor_pendulum_ros.io import cdr
+    from rotor_pendulum_ros.io.bag import BagWriter
+    from rotor_pendulum_ros.ros.qos import offered
     Wf = paper.OMEGA_360RPM
     t = np.arange(int(seconds * rate) + 1) / rate
-    W = Wf * 0.5 * (1.0 - np.cos(np.pi * np.minimum(t, 20.0) / 20.0))
+    W = Wf * 0.5 * (1.0 - np.cos(np.pi * np.minimum(np.mod(t, 60.0), 20.0) / 20.0))
     ns = (1_000_000_000 + np.round(t * 1e9)).astype(np.int64)
     step = int(round(rate / load_rate))
-    tl, nl = t[::step], ns[::step] + 1
+    nl = ns[::step] + 1
     lz = 500 * paper.LBF * (W[::step] / Wf) ** 2
-    zeros = np.zeros((tl.size, 3))
-    mcapfile.write_bag(path, "stand", [
-        mcapfile.Topic("/rotor_speed", "sensor_msgs/msg/JointState", BEST_EFFORT, ns,
-                       cdr.batch_joint_state(ns, "", ["main_rotor"], np.zeros((t.size, 1)), W[:, None])),
-        mcapfile.Topic("/harmonic_load", "geometry_msgs/msg/WrenchStamped", BEST_EFFORT, nl,
-                       cdr.batch_wrench_stamped(nl, "blade_root", np.stack([zeros[:, 0], zeros[:, 1], lz], 1), zeros))])
-    return path, t.size + tl.size
+    zeros = np.zeros((nl.size, 3))
+    speeds = cdr.batch_joint_state(ns, "", ["main_rotor"], np.zeros((t.size, 1)), W[:, None])
+    loads = cdr.batch_wrench_stamped(nl, "blade_root", np.stack([zeros[:, 0], zeros[:, 1], lz], 1), zeros)
+    with BagWriter(path, name="stand", flush_period=None, chunk_size=1 << 20) as w:
+        w.add_topic("/rotor_speed", "sensor_msgs/msg/JointState", offered("rotor_speed"))
+        w.add_topic("/harmonic_load", "geometry_msgs/msg/WrenchStamped", offered("harmonic_load"))
+        j = 0
+        for i in range(t.size):
+            w.write("/rotor_speed", speeds[i].tobytes(), int(ns[i]))
+            if i % step == 0:
+                w.write("/harmonic_load", loads[j].tobytes(), int(nl[j]))
+                j += 1
+    return path, t.size + nl.size
 
 
 def bench_replay(ref, quick):

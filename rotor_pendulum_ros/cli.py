@@ -399,7 +399,7 @@ def cmd_replay(args):
     est = Estimator(cfg)
     summary = replay(args.input, est, args.out, topics=_topic_map(args.topics), joint=args.joint,
                      progress=(not args.json) and sys.stderr.isatty(), plots=not args.no_plots,
-                     modes_tolerance=args.modes_tolerance)
+                     modes_tolerance=args.modes_tolerance, force=args.force)
     if args.json:
         json.dump(summary.as_dict(), sys.stdout)
         sys.stdout.write("\n")
@@ -416,14 +416,15 @@ def compare_live_and_replay(live_bag, replay_bag, rtol=1e-6):
     differently over DDS than in the bag (a load overtaking a rotor speed), the node has
     computed on another pair of inputs than the replay for that stamp; those do not agree.
     """
-    from .cdr import decode_wrench_stamped
-    from .replay import read_messages
+    from .io.bag import BagReader
+    from .io.cdr import decode_wrench_stamped
 
     def table(path):
         out = {}
-        for t, topic, _, data in read_messages(path, {"root_loads/real"}).messages:
-            m = decode_wrench_stamped(data)
-            out[m["stamp"]] = m["force"] + m["torque"]
+        with BagReader(path, {"root_loads/real"}) as reader:
+            for m in reader.messages():
+                d = decode_wrench_stamped(m.data)
+                out[d["stamp"]] = d["force"] + d["torque"]
         return out
     a, b = table(live_bag), table(replay_bag)
     n = agree = 0
@@ -444,9 +445,10 @@ def cmd_demo(args):
     from .ros.demo import run_demo
     here = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
     bag = args.bag or os.path.join(here, "bags", "sample_runup")
-    live, rc, counts = run_demo(bag, args.out, rate=args.rate, config=args.config)
+    live, rc, counts = run_demo(bag, args.out, rate=args.rate, config=args.config, force=args.force)
     cfg = resolve_config(args.config)
-    summary = replay(bag, Estimator(cfg), os.path.join(args.out, "replay"), progress=sys.stderr.isatty())
+    summary = replay(bag, Estimator(cfg), os.path.join(args.out, "replay"), progress=sys.stderr.isatty(),
+                     force=args.force)
     print_summary(summary)
     n, total, agree = compare_live_and_replay(live, summary.files["bag"])
     sys.stdout.write(f"live node vs replay: {total} live outputs, {n} with a replay output of the same stamp, "
@@ -455,6 +457,22 @@ def cmd_demo(args):
     sys.stdout.write(f"results: live recording {live}; replay {os.path.join(args.out, 'replay')} "
                      f"(replay.csv, root_loads.png, campbell.png, bag/)\n")
     return 0 if rc == 0 else 1
+
+
+def cmd_reindex(args):
+    from .reindex import reindex
+    rep = reindex(args.bag, force=args.force)
+    if args.json:
+        json.dump(rep, sys.stdout)
+        sys.stdout.write("\n")
+        return 0
+    for f in rep["files"]:
+        state = "intact, kept as it is" if f["intact"] else f"recovered {f['messages']} message(s) into {f['written']}"
+        sys.stdout.write(f"{f['input']}: {state}\n")
+    for w in rep["warnings"]:
+        sys.stdout.write(f"  WARNING: {w}\n")
+    sys.stdout.write(f"metadata: {rep['metadata']} ({rep['messages']} messages)\n")
+    return 0
 
 
 def cmd_report(args):
@@ -517,13 +535,22 @@ def build_parser():
     rp.add_argument("--no-plots", action="store_true")
     rp.add_argument("--modes-tolerance", type=_positive_float("--modes-tolerance"), metavar="RAD_S",
                     help="recompute natural frequencies after Omega moved this much (default: as the node, 0.5)")
+    rp.add_argument("--force", action="store_true",
+                    help="replace replay's own earlier outputs in OUTDIR (never anything else)")
     rp.add_argument("--json", action="store_true")
     rp.set_defaults(func=cmd_replay)
+    ri = sub.add_parser("reindex", help="make a cut or damaged recording readable: finalised MCAP + metadata.yaml")
+    ri.add_argument("bag", metavar="BAG_DIR", help="rosbag2 folder (or one .mcap file)")
+    ri.add_argument("--force", action="store_true",
+                    help="write metadata.yaml even if one exists (the old one is kept as metadata.yaml.orig)")
+    ri.add_argument("--json", action="store_true")
+    ri.set_defaults(func=cmd_reindex)
     d = sub.add_parser("demo", help="the node on the default config, the sample bag played into it, recorded, replayed")
     d.add_argument("--bag", help="input bag (default: bags/sample_runup)")
     d.add_argument("--config", help="params file for the node (default: embedded)")
     d.add_argument("--rate", type=_positive_float("--rate"), default=4.0, help="playback speed-up")
     d.add_argument("--out", default="out/demo", metavar="DIR")
+    d.add_argument("--force", action="store_true", help="replace the demo's own earlier outputs in DIR")
     d.set_defaults(func=cmd_demo)
     rep = sub.add_parser("report", help="paper reproduction tables (Markdown) and figures")
     rep.add_argument("config", nargs="?")

@@ -79,15 +79,17 @@ def response_plot(res, path, bare=None, title="Root loads", natural=None):
     return path
 
 
-def replay_plot(rows, path, t0_ns=0):
-    """Root-load magnitudes over bag time, with the rotor speed."""
+def replay_plot(t, W, mags, path):
+    """Root-load magnitudes over bag time [s from the first output], with the rotor speed;
+    ``mags`` (n, 5) in the order m_x, m_z, m_y, v_y, v_z (a max-preserving decimation of a
+    long replay shows the envelope)."""
     plt = _pyplot()
-    t = np.array([r["time_s"] for r in rows]) - t0_ns * 1e-9
     fig, axes = plt.subplots(6, 1, figsize=(9, 11), dpi=110, sharex=True)
-    axes[0].plot(t, [r["rotor_speed_rad_s"] for r in rows], color="k", lw=1.2)
+    axes[0].plot(t, W, color="k", lw=1.2)
     axes[0].set_ylabel("Ω [rad/s]")
-    for ax, key in zip(axes[1:], ROOT_LABELS):
-        ax.semilogy(t, [max(r[f"{key}_abs"], 1e-12) for r in rows], color="tab:blue", lw=1.0)
+    for i, (ax, key) in enumerate(zip(axes[1:], ROOT_LABELS)):
+        ax.semilogy(t, np.maximum(mags[:, ("m_x", "m_z", "m_y", "v_y", "v_z").index(key)], 1e-12),
+                    color="tab:blue", lw=1.0)
         ax.set_ylabel(f"|{ROOT_LABELS[key]}|", fontsize=7)
         ax.grid(alpha=0.3)
     axes[0].grid(alpha=0.3)
@@ -99,12 +101,11 @@ def replay_plot(rows, path, t0_ns=0):
     return path
 
 
-def campbell_operating_plot(estimator, rows, path, count=16):
+def campbell_operating_plot(estimator, W, w, path, count=16):
     """Campbell diagram over the bag's speed range with its operating points (Omega, omega)
     and the excitation line omega(Omega)."""
     from .core.fan import fan_diagram
-    W = np.array([r["rotor_speed_rad_s"] for r in rows])
-    w = np.array([r["excitation_rad_s"] for r in rows])
+    W, w = np.asarray(W, dtype=float), np.asarray(w, dtype=float)
     cfg = estimator.config
     top = max(cfg.max_frequency, 1.1 * float(w.max()))
     hi = max(float(W.max()), 1e-3)

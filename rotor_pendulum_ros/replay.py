@@ -1,21 +1,23 @@
 """Replay a bag through the estimator: the node's outputs, a CSV, plots and a summary.
 
-``rotor-pendulum replay IN [--config CONFIG] --out OUTDIR [--topics ...] [--json]``
+``rotor-pendulum replay IN [--config CONFIG] --out OUTDIR [--topics ...] [--force] [--json]``
 
-IN is a rosbag2 folder (metadata.yaml + MCAP files) or a bare ``.mcap`` with
-``rotor_speed`` (sensor_msgs/JointState) and ``harmonic_load`` (geometry_msgs/WrenchStamped,
-optionally ``harmonic_load/quadrature``) messages from any recorder.  Messages are taken in
-bag (log) time and go through the node's input rules (``core.inputs``) and the node's
-estimator, one output per accepted input (the live node coalesces bursts; given the same
-messages one at a time it publishes the same numbers).  No ROS installation is needed:
-MCAP is read and the output bag written whole by ``rotor_pendulum_ros.mcapfile``, CDR by
-``rotor_pendulum_ros.cdr`` (batch encoders for the fixed-layout outputs).  All estimates
-are computed in one vectorised call (``Estimator.estimate_many``); the natural frequencies
-follow the node's rule (recomputed when Omega moved by more than the tolerance), so their
-count, not the message count, sets the cost of a run-up.
+IN is a rosbag2 folder (metadata.yaml + MCAP files) or a bare ``.mcap`` from any recorder.
+Its messages are read in log-time order by :class:`~rotor_pendulum_ros.io.bag.BagReader`
+(every file, past damaged records, duplicates once), go through the node's input rules
+(``core.inputs``, with the record's log time as the clock) and the node's estimator, one
+output per accepted input (the live node coalesces bursts; given the same messages one at a
+time it publishes the same numbers).  The natural frequencies follow the node's rule
+(recomputed when Omega moved by more than the tolerance).
 
-A truncated or corrupt file is read up to the record where it breaks; everything up to
-there is written and the summary names the file and the byte offset.
+Streaming: messages are taken in batches (vectorised estimates, ``Estimator.estimate_many``),
+and each batch's outputs go to the output bag and the CSV at once; what is kept for the end
+is bounded (running peaks, a max-preserving decimation for the plots), so memory does not
+grow with the bag's length.
+
+Output safety: OUTDIR may not hold the input; replay writes only its own files (``bag/``,
+``replay.csv``, ``summary.json``, ``root_loads.png``, ``campbell.png``), never over files that
+exist unless ``force``, and then only over its own earlier outputs.
 """
 from __future__ import annotations
 
@@ -26,78 +28,119 @@ import sys
 import time
 
 import numpy as np
-import yaml
 
-from . import cdr, mcapfile
-from .bag import RELIABLE, TRANSIENT_LOCAL
+from . import outputs
 from .core.errors import InputError, RotorPendulumError
 from .core.estimator import OK, WARN, Estimator
 from .core.inputs import InputState
+from .core.response import ROOT_LOADS
+from .io import cdr
+from .io.bag import BagError, BagReader, BagWriter
+from .io.msgdefs import DIAGNOSTIC_ARRAY, JOINT_STATE, WRENCH_STAMPED
+from .ros.qos import offered
 
-JOINT_STATE = "sensor_msgs/msg/JointState"
-WRENCH_STAMPED = "geometry_msgs/msg/WrenchStamped"
+#: input roles and their default topic names (relative; a bag's leading slash is ignored)
 DEFAULT_TOPICS = {"rotor_speed": "rotor_speed", "harmonic_load": "harmonic_load",
                   "quadrature": "harmonic_load/quadrature"}
-ROOT_NAMES = ("m_x", "m_z", "m_y", "v_y", "v_z")
-NODE = "rotor_vibration_estimator"
+ROLE_TYPES = {"rotor_speed": JOINT_STATE, "harmonic_load": WRENCH_STAMPED, "quadrature": WRENCH_STAMPED}
+NODE = "/rotor_vibration_estimator"
+#: files replay writes in OUTDIR (and nothing else)
+OUTPUT_FILES = ("replay.csv", "summary.json", "root_loads.png", "campbell.png")
+BAG_FILES = ("metadata.yaml", "replay_0.mcap")
+#: units of the CSV columns (README)
+UNITS = {"m_x": "N_m", "m_z": "N_m", "m_y": "N_m", "v_y": "N", "v_z": "N"}
 
 
 class ReplayError(RotorPendulumError):
-    """Nothing could be read from the input."""
+    """The replay cannot run (nothing readable, an unsafe output folder, unknown topics)."""
 
 
-# -- reading ---------------------------------------------------------------------------------
-def bag_files(path):
-    """MCAP files of a bag folder (metadata.yaml order) or the bare file itself."""
-    path = os.fspath(path)
-    if os.path.isdir(path):
-        meta = os.path.join(path, "metadata.yaml")
-        files = []
-        if os.path.exists(meta):
-            try:
-                with open(meta, encoding="utf-8") as fh:
-                    info = yaml.safe_load(fh)["rosbag2_bagfile_information"]
-                files = [os.path.join(path, f) for f in info.get("relative_file_paths", [])]
-            except Exception as exc:
-                raise ReplayError(f"{meta}: cannot be read as rosbag2 metadata ({exc})") from None
-        if not files:
-            files = sorted(os.path.join(path, f) for f in os.listdir(path) if f.endswith(".mcap"))
-        if not files:
-            raise ReplayError(f"{path}: no MCAP file in the bag folder")
-        return files
-    if not os.path.exists(path):
-        raise ReplayError(f"{path}: no such file or folder")
-    return [path]
+# -- output folder -------------------------------------------------------------------------
+def _inside(path, folder):
+    path, folder = os.path.realpath(path), os.path.realpath(folder)
+    return path == folder or path.startswith(folder.rstrip(os.sep) + os.sep)
 
 
-@dataclass
-class ReadResult:
-    messages: list = field(default_factory=list)     # (log_time, topic, msgtype, data)
-    counts: dict = field(default_factory=dict)
-    error: str | None = None
+def prepare_output(inp, out_dir, force=False):
+    """Check that replay may write its outputs into ``out_dir``; with ``force`` remove its
+    own earlier outputs (only those).  Raises ReplayError with one line otherwise."""
+    out_dir = os.fspath(out_dir)
+    if _inside(inp, out_dir):
+        raise ReplayError(f"--out {out_dir} holds the input {os.fspath(inp)}: replay never writes where its "
+                          "input is; choose another folder")
+    if os.path.lexists(out_dir) and not os.path.isdir(out_dir):
+        raise ReplayError(f"--out {out_dir} exists and is not a folder")
+    bag = os.path.join(out_dir, "bag")
+    present = [f for f in OUTPUT_FILES if os.path.lexists(os.path.join(out_dir, f))]
+    if os.path.lexists(bag):
+        present.append("bag/")
+    if not present:
+        return
+    if not force:
+        raise ReplayError(f"{out_dir} already holds {', '.join(present)}: replay never overwrites; "
+                          "use --force to replace replay's own earlier outputs, or another --out")
+    if os.path.lexists(bag):
+        foreign = sorted(set(os.listdir(bag)) - set(BAG_FILES)) if os.path.isdir(bag) else ["bag"]
+        if foreign:
+            raise ReplayError(f"{bag} holds files replay did not write ({', '.join(foreign[:5])}): "
+                              "not replaced even with --force")
+    for f in OUTPUT_FILES:
+        p = os.path.join(out_dir, f)
+        if os.path.lexists(p) and not os.path.isfile(p):
+            raise ReplayError(f"{p} is not a file replay wrote: not replaced even with --force")
+    for f in OUTPUT_FILES:
+        p = os.path.join(out_dir, f)
+        if os.path.lexists(p):
+            os.remove(p)
+    if os.path.isdir(bag):
+        for f in BAG_FILES:
+            if os.path.lexists(os.path.join(bag, f)):
+                os.remove(os.path.join(bag, f))
+        os.rmdir(bag)
 
 
-def read_messages(path, topics):
-    """Messages on ``topics`` of every file of the bag, in log-time order; stops cleanly at
-    the first broken record and reports its byte offset (``mcapfile.read_messages``)."""
-    res = ReadResult()
-    for fname in bag_files(path):
-        try:
-            mcapfile.read_messages(fname, topics, res.messages, res.counts)
-        except OSError as exc:
-            raise ReplayError(f"{fname}: cannot be opened ({exc.strerror})") from None
-        except mcapfile.McapError as exc:
-            res.error = f"{fname}: broken at byte offset {exc.offset} of {os.path.getsize(fname)}: {exc}"
-            break
-    res.messages.sort(key=lambda m: m[0])
-    return res
+# -- topics --------------------------------------------------------------------------------
+def resolve_topics(channels, requested=None):
+    """{role: topic in the bag} for the input roles.  Requested names (``--topics``) are
+    taken as given; otherwise the default name, else the one topic of the role's type.
+    Raises ReplayError naming the topics present when a role is ambiguous."""
+    requested = dict(requested or {})
+    present = {t.lstrip("/"): (t, mt) for t, (mt, _) in channels.items()}
+    out = {}
+    for role in ("rotor_speed", "harmonic_load", "quadrature"):
+        if role in requested:
+            want = requested[role].lstrip("/")
+            out[role] = present[want][0] if want in present else requested[role]
+            continue
+        name = DEFAULT_TOPICS[role]
+        if name in present:
+            out[role] = present[name][0]
+            continue
+        kind = ROLE_TYPES[role]
+        cands = [t for t, (full, mt) in present.items() if mt == kind and t not in {v.lstrip("/") for v in out.values()}]
+        if role == "quadrature":
+            cands = [t for t in cands if t.endswith("harmonic_load/quadrature")]
+        elif role == "harmonic_load":
+            cands = [t for t in cands if not t.endswith("/quadrature")]
+        if len(cands) == 1:
+            out[role] = present[cands[0]][0]
+        elif len(cands) > 1:
+            listing = ", ".join(f"{present[t][0]} ({present[t][1]})" for t in sorted(present))
+            raise ReplayError(f"the bag has {len(cands)} {kind} topics for {role} ({', '.join(sorted(cands))}); "
+                              f"topics present: {listing}; choose with --topics {role}=TOPIC")
+    if "rotor_speed" not in out:
+        listing = ", ".join(f"{full} ({mt or '?'})" for full, mt in sorted(present.values())) or "none"
+        raise ReplayError(f"no rotor-speed topic ({JOINT_STATE}) in the bag; topics present: {listing}; "
+                          "choose with --topics rotor_speed=TOPIC")
+    return out
 
 
-# -- replay ----------------------------------------------------------------------------------
+# -- summary ------------------------------------------------------------------------------
 @dataclass
 class ReplaySummary:
     input: str
     output: str
+    topics: dict
     messages_read: dict
     computed: int
     rejected: int
@@ -105,6 +148,8 @@ class ReplaySummary:
     peak_root_loads: dict
     seconds: float
     throughput_msgs_per_s: float
+    duplicates: int = 0
+    warnings: list = field(default_factory=list)
     error: str | None = None
     files: dict = field(default_factory=dict)
 
@@ -114,171 +159,295 @@ class ReplaySummary:
 
 def _progress(enabled):
     if not enabled:
-        return lambda *a: None
+        return lambda *a, **k: None
     t0 = time.monotonic()
-    state = {"shown": False}
 
-    def show(done, total, what):
+    def show(done, what, final=False):
         el = time.monotonic() - t0
-        if el < 1.0 and done < total:
+        if el < 1.0 and not final:
             return
-        frac = done / max(total, 1)
-        bar = "#" * int(30 * frac)
-        sys.stderr.write(f"\r{what:<10} [{bar:<30}] {done}/{total} {el:5.1f}s")
-        state["shown"] = True
-        if done >= total:
+        sys.stderr.write(f"\r{what:<10} {done:>10} messages {el:6.1f}s")
+        if final:
             sys.stderr.write("\n")
         sys.stderr.flush()
     return show
 
 
+class _Envelope:
+    """A bounded, max-preserving record of the rows for the plots: when it holds more than
+    ``cap`` rows, neighbouring pairs are merged, keeping each column's larger magnitude."""
+
+    def __init__(self, cap=20000):
+        self.cap = cap
+        self.cols = None
+
+    def add(self, t, W, w, mags):
+        block = np.column_stack([t, W, w, mags])
+        self.cols = block if self.cols is None else np.concatenate([self.cols, block])
+        while self.cols.shape[0] > 2 * self.cap:
+            c = self.cols
+            n = c.shape[0] // 2 * 2
+            a, b = c[0:n:2], c[1:n:2]
+            merged = np.concatenate([a[:, :3], np.maximum(a[:, 3:], b[:, 3:])], axis=1)
+            self.cols = np.concatenate([merged, c[n:]])
+
+    def arrays(self):
+        c = self.cols if self.cols is not None else np.zeros((0, 8))
+        return c[:, 0], c[:, 1], c[:, 2], c[:, 3:]
+
+
+class _Outputs:
+    """The output bag, CSV, peaks and plot record of a replay, written batch by batch."""
+
+    def __init__(self, out_dir, estimator, frame_id, angle_names, node, hardware_id):
+        self.out_dir = out_dir
+        self.frame_id = frame_id
+        self.node = node
+        self.hardware_id = hardware_id
+        self.bag_dir = os.path.join(out_dir, "bag")
+        self.bag = BagWriter(self.bag_dir, name="replay", flush_period=None, chunk_size=1 << 20)
+        self.topics = {"natural_frequencies": JOINT_STATE, "root_loads/real": WRENCH_STAMPED,
+                       "root_loads/imag": WRENCH_STAMPED, "/diagnostics": DIAGNOSTIC_ARRAY}
+        if angle_names:
+            self.topics.update({"pendulum_deflection/real": JOINT_STATE, "pendulum_deflection/imag": JOINT_STATE})
+        for role, mt in self.topics.items():
+            self.bag.add_topic("/" + role.lstrip("/"), mt, offered(role))
+        self.angle_names = angle_names
+        self.csv_path = os.path.join(out_dir, "replay.csv")
+        self.csv = open(self.csv_path, "x", encoding="utf-8", newline="")
+        cols = ["stamp_ns", "time_s", "rotor_speed_rad_s", "excitation_rad_s"]
+        for nm in ROOT_LOADS:
+            cols += [f"{nm}_abs_{UNITS[nm]}", f"{nm}_phase_deg"]
+        for a, nm in angle_names:
+            cols += [f"{a}_{nm}_abs_deg", f"{a}_{nm}_phase_deg"]
+        cols += ["constrained", "level"]
+        self.csv.write(",".join(cols) + "\n")
+        self.peaks = {nm: {"abs": 0.0, "time_s": None} for nm in ROOT_LOADS}
+        self.envelope = _Envelope()
+        self.computed = 0
+        self.t0 = None
+        self.last_diag = None
+
+    def modes(self, log_ns, stamp_ns, modal):
+        names, pos, vel = outputs.mode_fields(modal)
+        self.bag.write("/natural_frequencies", cdr.encode_joint_state(stamp_ns, self.frame_id, names, pos, vel),
+                       log_ns)
+
+    def rows(self, T, NS, W, w, root, angles, constrained, levels, statuses):
+        """One batch of outputs (arrays over the batch's computed rows)."""
+        n = T.size
+        if n == 0:
+            return
+        if self.t0 is None:
+            self.t0 = int(T[0])
+        payload = {}
+        for part, tag in ((np.real, "real"), (np.imag, "imag")):
+            force, torque = outputs.root_load_parts(root, part)
+            payload[f"/root_loads/{tag}"] = cdr.batch_wrench_stamped(NS, self.frame_id, force, torque)
+            if self.angle_names:
+                payload[f"/pendulum_deflection/{tag}"] = cdr.batch_joint_state(
+                    NS, self.frame_id, [f"{a}/{nm}" for a, nm in self.angle_names], part(angles))
+        order = [k for k in ("/root_loads/real", "/root_loads/imag", "/pendulum_deflection/real",
+                             "/pendulum_deflection/imag") if k in payload]
+        cuts = [0] + [j for j, _ in statuses] + [n]
+        diag = dict(statuses)
+        for a, b in zip(cuts[:-1], cuts[1:]):      # the diagnostics in their place among the rows
+            if a in diag:
+                self.bag.write("/diagnostics", cdr.encode_diagnostic_array(int(NS[a]), diag[a]), int(T[a]))
+            if b > a:
+                self.bag.write_rows(order, [payload[k][a:b] for k in order], T[a:b])
+        # CSV
+        ts = (T - self.t0) * 1e-9
+        cols = [NS.astype(np.int64), ts, W, w]
+        mags = []
+        for nm in ROOT_LOADS:
+            mag = np.abs(root[nm])
+            mags.append(mag)
+            cols += [mag, np.degrees(np.angle(root[nm]))]
+            j = int(np.argmax(mag))
+            if mag[j] > self.peaks[nm]["abs"] or self.peaks[nm]["time_s"] is None:
+                self.peaks[nm] = {"abs": float(mag[j]), "time_s": float(ts[j])}
+        for i in range(len(self.angle_names)):
+            cols += [np.degrees(np.abs(angles[:, i])), np.degrees(np.angle(angles[:, i]))]
+        cols += [constrained.astype(int), levels.astype(int)]
+        fmt = ",".join(["%d", "%.9f"] + ["%.12g"] * (len(cols) - 4) + ["%d", "%d"]) + "\n"
+        self.csv.write("".join(fmt % r for r in zip(*(np.asarray(c).tolist() for c in cols))))
+        self.envelope.add(ts, W, w, np.column_stack(mags))
+        self.computed += n
+
+    def close(self):
+        self.csv.close()
+        self.bag.close()
+        if self.bag.error:
+            raise ReplayError(self.bag.error)
+
+    def remove(self):
+        """Remove what this replay wrote (nothing else)."""
+        for p in (self.csv_path, os.path.join(self.bag_dir, "metadata.yaml"), self.bag.path):
+            if os.path.lexists(p):
+                os.remove(p)
+        if os.path.isdir(self.bag_dir) and not os.listdir(self.bag_dir):
+            os.rmdir(self.bag_dir)
+
+
 def replay(inp, estimator: Estimator, out_dir, topics=None, joint="main_rotor", progress=False,
-           plots=True, frame_id="blade_root", modes_tolerance=None):
+           plots=True, frame_id="blade_root", modes_tolerance=None, force=False, batch=8192,
+           node=NODE, hardware_id=None):
     """Run a bag through ``estimator``; write OUTDIR/{bag/, replay.csv, *.png, summary.json}.
 
     Natural frequencies are recomputed, as in the node, whenever Omega has moved by more
-    than ``modes_tolerance`` (default: the estimator's ``frequency_tolerance``).
+    than ``modes_tolerance`` (default: the estimator's ``frequency_tolerance``).  Returns a
+    :class:`ReplaySummary`; raises ReplayError (one line) when nothing can be read or the
+    output folder is unsafe.
     """
     tol = estimator.settings.frequency_tolerance if modes_tolerance is None else modes_tolerance
+    hardware_id = hardware_id or estimator.config.blade.name
     t_start = time.perf_counter()
-    names = dict(DEFAULT_TOPICS, **(topics or {}))
-    want = {names["rotor_speed"].lstrip("/"): "rotor_speed",
-            names["harmonic_load"].lstrip("/"): "harmonic_load",
-            names["quadrature"].lstrip("/"): "quadrature"}
-    show = _progress(progress)
-    read = read_messages(inp, set(want))
-    if not read.messages and read.error:
-        raise ReplayError(read.error)
+    out_dir = os.fspath(out_dir)
+    if os.path.lexists(inp) and _inside(inp, out_dir):
+        raise ReplayError(f"--out {out_dir} holds the input {os.fspath(inp)}: replay never writes where its "
+                          "input is; choose another folder")
+    try:
+        reader = BagReader(inp)
+        reader.scan()
+    except BagError as exc:
+        raise ReplayError(str(exc)) from None
+    if reader.readable == 0:
+        raise ReplayError("; ".join(reader.warnings) or f"{os.fspath(inp)}: nothing could be read")
+    channels = reader.channels()
+    if not channels and reader.skipped:
+        reader.close()
+        raise ReplayError("nothing could be read: " + "; ".join(str(s) for s in reader.skipped[:3]))
+    names = resolve_topics(channels, topics)
+    role_of = {t.lstrip("/"): r for r, t in names.items()}
+    reader.topics = set(role_of)
+    warnings = []
+    for t, (mt, enc) in channels.items():
+        if t.lstrip("/") in role_of and enc != "cdr":
+            warnings.append(f"topic {t} has message encoding {enc!r}, not cdr: its messages are rejected")
+    prepare_output(inp, out_dir, force)
     try:
         os.makedirs(out_dir, exist_ok=True)
     except OSError as exc:
         raise ReplayError(f"{out_dir}: cannot create the output folder ({exc.strerror})") from None
+    show = _progress(progress)
     state = InputState(joint)
-    pending = []               # (log_time, W, load, stamp_ns)
     rejections = {}
-    n = len(read.messages)
-    for i, (t, topic, mt, data) in enumerate(read.messages):
-        role = want[topic]
-        try:
-            if role == "rotor_speed":
-                if mt and mt != JOINT_STATE:
-                    raise InputError(topic, mt, f"must be {JOINT_STATE}")
-                stamp, joints, vel = cdr.joint_state_velocities(data)
-                state.on_rotor_speed(joints, vel, stamp or t, estimator)
-            else:
-                if mt and mt != WRENCH_STAMPED:
-                    raise InputError(topic, mt, f"must be {WRENCH_STAMPED}")
-                stamp, force, torque = cdr.wrench_values(data)
-                state.on_load(force, torque, stamp or t, quadrature=(role == "quadrature"))
-        except (InputError, cdr.CdrError) as exc:
-            key = str(exc).split(":", 1)[0]
-            rejections[key] = rejections.get(key, 0) + 1
-            continue
-        cur = state.current(estimator)
-        if cur is not None:
-            pending.append((t, cur[0], cur[1], cur[2]))
-        if i % 5000 == 0:
-            show(i, n, "decode")
-    show(n, n, "decode")
-    m = len(pending)
-    T = np.array([p[0] for p in pending], dtype=np.int64)
-    W = np.array([p[1] for p in pending], dtype=float)
-    L = np.array([p[2] for p in pending], dtype=complex).reshape(m, 3)
-    NS = np.array([p[3] for p in pending], dtype=np.int64)
-    est = estimator.estimate_many(W, L)          # all estimates at once
-    valid = est["valid"]
-    if np.any(~valid):
-        rejections["rotor_speed(at rest)"] = rejections.get("rotor_speed(at rest)", 0) + int(np.sum(~valid))
-    # natural frequencies when Omega moved by more than the tolerance (the node's rule)
-    modal_at, last = [], None
-    for k, Wi in enumerate(W.tolist()):
-        if last is None or abs(Wi - last) > tol:
-            modal_at.append(k)
-            last = Wi
-    modal_results = []
-    for j, k in enumerate(modal_at):
-        mres, _ = estimator.natural_frequencies(float(W[k]), force=True)
-        modal_results.append(mres)
-        show(j + 1, len(modal_at), "modes")
-    # outputs, topic by topic as arrays
-    ok = np.where(valid)[0]
-    r = {nm: est["root_loads"][nm][ok] for nm in ROOT_NAMES}
-    w = est["frequency"][ok]
-    constrained = est["constrained"][ok]
-    t_ok, ns_ok = T[ok], NS[ok]
-    seg = np.searchsorted(np.array(modal_at, dtype=np.int64), ok, side="right") - 1   # modal result per row
-    levels = _levels(estimator, modal_results, seg, W[ok], w, constrained)
-    torque = lambda part: np.stack([part(r["m_x"]), part(r["m_y"]), part(r["m_z"])], axis=1)
-    force = lambda part: np.stack([np.zeros(ok.size), part(r["v_y"]), part(r["v_z"])], axis=1)
-    topics_out = [
-        mcapfile.Topic("/natural_frequencies", JOINT_STATE, TRANSIENT_LOCAL, T[modal_at] if modal_at else [],
-                       [_modal_msg(mres, int(NS[k]), frame_id) for k, mres in zip(modal_at, modal_results)]),
-        mcapfile.Topic("/root_loads/real", WRENCH_STAMPED, RELIABLE, t_ok,
-                       cdr.batch_wrench_stamped(ns_ok, frame_id, force(np.real), torque(np.real))),
-        mcapfile.Topic("/root_loads/imag", WRENCH_STAMPED, RELIABLE, t_ok,
-                       cdr.batch_wrench_stamped(ns_ok, frame_id, force(np.imag), torque(np.imag)))]
-    angle_names = [(a, nm) for a, d in est.get("pendulum_angles", {}).items() for nm in ("theta1", "theta2")]
-    ang = np.stack([est["pendulum_angles"][a][nm][ok] for a, nm in angle_names], axis=1) if angle_names \
-        else np.zeros((ok.size, 0), complex)
-    if angle_names:
-        labels = [f"{a}/{nm}" for a, nm in angle_names]
-        topics_out += [
-            mcapfile.Topic("/pendulum_deflection/real", JOINT_STATE, RELIABLE, t_ok,
-                           cdr.batch_joint_state(ns_ok, frame_id, labels, ang.real)),
-            mcapfile.Topic("/pendulum_deflection/imag", JOINT_STATE, RELIABLE, t_ok,
-                           cdr.batch_joint_state(ns_ok, frame_id, labels, ang.imag))]
-    diag_t, diag_msgs, last_diag_t = [], [], None
-    for j, t in enumerate(t_ok.tolist()):          # one diagnostics message a second, as the node
-        if last_diag_t is None or t - last_diag_t >= 1_000_000_000:
-            mres = modal_results[seg[j]] if seg[j] >= 0 else None
-            level, message, values = estimator.status(float(W[ok[j]]), float(w[j]), bool(constrained[j]), mres)
-            diag_msgs.append(cdr.encode_diagnostic_array(int(ns_ok[j]), [
-                {"level": OK, "name": f"{NODE}: inputs", "message": "replay", "hardware_id": "rotor_blade",
-                 "values": {"computed": j + 1}},
-                {"level": level, "name": f"{NODE}: estimate", "message": message, "hardware_id": "rotor_blade",
-                 "values": {kk: (f"{vv:.6g}" if isinstance(vv, float) else vv) for kk, vv in values.items()}}]))
-            diag_t.append(t)
-            last_diag_t = t
-    topics_out.append(mcapfile.Topic("/diagnostics", "diagnostic_msgs/msg/DiagnosticArray", RELIABLE,
-                                     diag_t, diag_msgs))
-    bag_dir = os.path.join(out_dir, "bag")
-    if os.path.isdir(bag_dir) and os.listdir(bag_dir):
-        import shutil
-        shutil.rmtree(bag_dir)
-    mcapfile.write_bag(bag_dir, "replay", topics_out)
-    # CSV and summary
-    cols = {"time_s": t_ok * 1e-9, "rotor_speed_rad_s": W[ok], "excitation_rad_s": w}
-    for nm in ROOT_NAMES:
-        cols[f"{nm}_abs"] = np.abs(r[nm])
-        cols[f"{nm}_phase_deg"] = np.degrees(np.angle(r[nm]))
-    for j, (a, nm) in enumerate(angle_names):
-        cols[f"{a}_{nm}_abs_deg"] = np.degrees(np.abs(ang[:, j]))
-        cols[f"{a}_{nm}_phase_deg"] = np.degrees(np.angle(ang[:, j]))
-    cols["constrained"] = constrained.astype(int)
-    cols["level"] = levels
-    csv_path = os.path.join(out_dir, "replay.csv")
-    _write_csv(csv_path, cols)
-    peaks = {}
-    for nm in ROOT_NAMES:
-        if ok.size:
-            j = int(np.argmax(np.abs(r[nm])))
-            peaks[nm] = {"abs": float(abs(r[nm][j])), "time_s": float(t_ok[j] * 1e-9)}
-        else:
-            peaks[nm] = {"abs": 0.0, "time_s": None}
-    elapsed = time.perf_counter() - t_start
-    files = {"bag": bag_dir, "csv": csv_path}
-    t0 = read.messages[0][0] if read.messages else 0
-    if plots and ok.size:
+    est_cfg = estimator.config
+    angle_names = [(a.name, nm) for a in est_cfg.absorbers if a.kind != "mass" for nm in ("theta1", "theta2")]
+    out = _Outputs(out_dir, estimator, frame_id, angle_names, node, hardware_id)
+    sched = {"last": None, "modal": None}
+    read_count = 0
+    pend = {"T": [], "W": [], "L": [], "NS": []}
+
+    def reject(key):
+        rejections[key] = rejections.get(key, 0) + 1
+
+    def flush():
+        if not pend["T"]:
+            return
+        T = np.array(pend["T"], dtype=np.int64)
+        W = np.array(pend["W"], dtype=float)
+        L = np.array(pend["L"], dtype=complex).reshape(-1, 3)
+        NS = np.array(pend["NS"], dtype=np.int64)
+        for v in pend.values():
+            v.clear()
+        est = estimator.estimate_many(W, L)
+        valid = est["valid"]
+        if np.any(~valid):
+            rejections["rotor_speed(at rest)"] = rejections.get("rotor_speed(at rest)", 0) + int(np.sum(~valid))
+        # natural frequencies when Omega moved by more than the tolerance (the node's rule)
+        seg_modal, seg_start = [], []
+        for k, Wi in enumerate(W.tolist()):
+            if sched["last"] is None or abs(Wi - sched["last"]) > tol:
+                mres, _ = estimator.natural_frequencies(Wi, force=True)
+                sched["last"], sched["modal"] = Wi, mres
+                out.modes(int(T[k]), int(NS[k]), mres)
+                seg_modal.append(mres)
+                seg_start.append(k)
+            elif not seg_start:
+                seg_modal.append(sched["modal"])
+                seg_start.append(0)
+        ok = np.where(valid)[0]
+        seg = np.searchsorted(np.array(seg_start), ok, side="right") - 1
+        root = {nm: est["root_loads"][nm][ok] for nm in ROOT_LOADS}
+        w = est["frequency"][ok]
+        constrained = est["constrained"][ok]
+        ang = (np.stack([est["pendulum_angles"][a][nm][ok] for a, nm in angle_names], axis=1)
+               if angle_names else np.zeros((ok.size, 0), complex))
+        levels = _levels(estimator, seg_modal, seg, W[ok], w, constrained)
+        statuses = []
+        for j, t in enumerate(T[ok].tolist()):      # one diagnostics message a second, as the node
+            if out.last_diag is None or t - out.last_diag >= 1_000_000_000:
+                mres = seg_modal[seg[j]] if seg[j] >= 0 else None
+                level, message, values = estimator.status(float(W[ok[j]]), float(w[j]), bool(constrained[j]), mres)
+                statuses.append((j, [
+                    outputs.status(f"{node}: inputs", OK, "replay", {"computed": out.computed + j + 1}, hardware_id),
+                    outputs.status(f"{node}: estimate", level, message, values, hardware_id)]))
+                out.last_diag = t
+        out.rows(T[ok], NS[ok], W[ok], w, root, ang, constrained, levels, statuses)
+
+    try:
+        for m in reader.messages():
+            read_count += 1
+            role = role_of.get(m.topic.lstrip("/"))
+            t = m.log_time
+            try:
+                if m.encoding != "cdr":
+                    raise InputError(m.topic, m.encoding, "message encoding must be cdr")
+                if m.msgtype and m.msgtype != ROLE_TYPES[role]:
+                    raise InputError(m.topic, m.msgtype, f"must be {ROLE_TYPES[role]}")
+                if role == "rotor_speed":
+                    js = cdr.decode_joint_state(m.data)
+                    state.on_rotor_speed(js["name"], js["velocity"], js["stamp"] or t, estimator, now_ns=t)
+                else:
+                    ws = cdr.decode_wrench_stamped(m.data)
+                    state.on_load(ws["force"], ws["torque"], ws["stamp"] or t, quadrature=(role == "quadrature"),
+                                  now_ns=t)
+            except (InputError, cdr.CdrError) as exc:
+                reject(str(exc).split(":", 1)[0])
+                continue
+            cur = state.current(estimator)
+            if cur is not None:
+                pend["T"].append(t)
+                pend["W"].append(cur[0])
+                pend["L"].append(cur[1])
+                pend["NS"].append(cur[2])
+                if len(pend["T"]) >= batch:
+                    flush()
+            if read_count % 5000 == 0:
+                show(read_count, "replay")
+        flush()
+        show(read_count, "replay", final=True)
+    except BaseException:
+        out.csv.close()
+        out.bag.close()
+        raise
+    finally:
+        reader.close()
+    out.close()
+    if read_count == 0 and reader.skipped:
+        out.remove()
+        raise ReplayError("nothing could be read: " + "; ".join(str(s) for s in reader.skipped[:3]))
+    warnings = reader.warnings + warnings
+    if state.clock_resets:
+        warnings.append(f"the log time went back {state.clock_resets} time(s): the stamp ordering was restarted")
+    files = {"bag": out.bag_dir, "csv": out.csv_path}
+    if plots and out.computed:
         from .plots import campbell_operating_plot, replay_plot
-        rows = _rows(cols)
-        files["root_loads_png"] = replay_plot(rows, os.path.join(out_dir, "root_loads.png"), t0)
-        files["campbell_png"] = campbell_operating_plot(estimator, rows, os.path.join(out_dir, "campbell.png"))
+        t, W, w, mags = out.envelope.arrays()
+        files["root_loads_png"] = replay_plot(t, W, mags, os.path.join(out_dir, "root_loads.png"))
+        files["campbell_png"] = campbell_operating_plot(estimator, W, w, os.path.join(out_dir, "campbell.png"))
+    elapsed = time.perf_counter() - t_start
     summary = ReplaySummary(
-        input=os.fspath(inp), output=os.fspath(out_dir), messages_read=read.counts, computed=int(ok.size),
-        rejected=sum(rejections.values()), rejections=rejections, peak_root_loads=peaks,
-        seconds=elapsed, throughput_msgs_per_s=(n / elapsed if elapsed > 0 else 0.0),
-        error=read.error, files=files)
-    with open(os.path.join(out_dir, "summary.json"), "w", encoding="utf-8") as fh:
+        input=os.fspath(inp), output=out_dir, topics=names, messages_read=dict(reader.counts),
+        computed=out.computed, rejected=sum(rejections.values()), rejections=rejections,
+        peak_root_loads=out.peaks, seconds=elapsed,
+        throughput_msgs_per_s=(read_count / elapsed if elapsed > 0 else 0.0), duplicates=reader.duplicates,
+        warnings=warnings, files=files,
+        error=(f"{len(reader.skipped)} damaged byte range(s) skipped, first: {reader.skipped[0]}"
+               if reader.skipped else None))
+    with open(os.path.join(out_dir, "summary.json"), "x", encoding="utf-8") as fh:
         json.dump(summary.as_dict(), fh, indent=2)
     return summary
 
@@ -288,7 +457,7 @@ def _levels(estimator, modal_results, seg, W, w, constrained):
     level = np.zeros(w.size, dtype=int)
     for i, mres in enumerate(modal_results):
         sel = np.where(seg == i)[0]
-        if sel.size and mres.modes:
+        if sel.size and mres is not None and mres.modes:
             level[sel[estimator.nearest_modes(mres, w[sel])[1]]] = WARN
     for j in np.where(constrained & (level == OK))[0]:      # at a pendulum frequency (rare)
         mres = modal_results[seg[j]] if seg[j] >= 0 else None
@@ -296,33 +465,10 @@ def _levels(estimator, modal_results, seg, W, w, constrained):
     return level
 
 
-def _write_csv(path, cols):
-    names = list(cols)
-    ints = {"constrained", "level"}
-    fmt = ",".join("%d" if k in ints else "%.12g" for k in names) + "\n"
-    data = np.column_stack([np.asarray(cols[k], dtype=float) for k in names]) if names else np.zeros((0, 0))
-    with open(path, "w", encoding="utf-8", newline="") as fh:
-        fh.write(",".join(names) + "\n")
-        fh.write("".join(fmt % tuple(row) for row in data.tolist()))
-
-
-def _rows(cols):
-    names = list(cols)
-    return [dict(zip(names, vals)) for vals in zip(*(np.asarray(cols[k]).tolist() for k in names))]
-
-
-def _modal_msg(modal, ns, frame_id):
-    names, vel, pos = [], [], []
-    for k, m in enumerate(modal.modes, 1):
-        names.append(f"mode{k}_{m.label}{'_PM' if m.pendulum_mode else ''}")
-        vel.append(m.frequency)
-        pos.append(m.frequency / modal.rotor_speed if modal.rotor_speed > 0 else 0.0)
-    return cdr.encode_joint_state(ns, frame_id, names, pos, vel)
-
-
 def print_summary(s, stream=sys.stdout):
     o = stream
     o.write(f"replay of {s.input} -> {s.output}\n")
+    o.write(f"  topics: {', '.join(f'{k} = {v}' for k, v in s.topics.items())}\n")
     o.write(f"  messages read: {', '.join(f'{k} {v}' for k, v in s.messages_read.items()) or 'none'}\n")
     o.write(f"  computed: {s.computed}; rejected: {s.rejected}"
             + (f" ({', '.join(f'{k}: {v}' for k, v in s.rejections.items())})" if s.rejections else "") + "\n")
@@ -331,7 +477,9 @@ def print_summary(s, stream=sys.stdout):
             unit = "N m" if k.startswith("m") else "N"
             o.write(f"  peak |{k}| = {v['abs']:.1f} {unit} at t = {v['time_s']:.3f} s\n")
     o.write(f"  {s.seconds:.2f} s ({s.throughput_msgs_per_s:.0f} input messages/s)\n")
+    for w in s.warnings:
+        o.write(f"  WARNING: {w}\n")
     if s.error:
-        o.write(f"  INCOMPLETE INPUT: {s.error}; the results up to there are written\n")
+        o.write(f"  INCOMPLETE INPUT: {s.error}\n")
     for k, v in s.files.items():
         o.write(f"  {k}: {v}\n")

@@ -8,11 +8,14 @@ import sys
 import numpy as np
 import pytest
 
-from rotor_pendulum_ros import cdr
-from rotor_pendulum_ros.bag import BEST_EFFORT, RELIABLE, BagWriter
 from rotor_pendulum_ros.core import paper
 from rotor_pendulum_ros.core.estimator import Estimator
-from rotor_pendulum_ros.replay import read_messages, replay
+from rotor_pendulum_ros.io import cdr
+from rotor_pendulum_ros.io.bag import BagReader, BagWriter
+from rotor_pendulum_ros.replay import replay
+from rotor_pendulum_ros.ros.qos import offered
+
+BEST_EFFORT = offered("rotor_speed")
 
 from conftest import ROOT, paper_config
 from test_cli import run
@@ -34,9 +37,9 @@ def test_sample_bag_small_readable_and_regenerable(tmp_path):
     out = tmp_path / "regen"
     subprocess.run([sys.executable, os.path.join(ROOT, "bags", "make_sample_bag.py"), str(out)], check=True,
                    capture_output=True)
-    a = read_messages(SAMPLE, {"rotor_speed", "harmonic_load"}).messages
-    b = read_messages(out, {"rotor_speed", "harmonic_load"}).messages
-    assert [(m[0], m[1], m[3]) for m in a] == [(m[0], m[1], m[3]) for m in b]
+    a = list(BagReader(SAMPLE).messages())
+    b = list(BagReader(out).messages())
+    assert [(m.log_time, m.topic, m.data) for m in a] == [(m.log_time, m.topic, m.data) for m in b]
 
 
 def test_cdr_codec_against_rosbags_and_rclpy():
@@ -91,15 +94,22 @@ def test_cdr_codec_against_rosbags_and_rclpy():
 def test_replay_sample_bag_outputs(tmp_path):
     p = run("replay", SAMPLE, "--out", str(tmp_path / "out"), "--json", check_rc=0)
     s = json.loads(p.stdout)
-    assert s["messages_read"] == {"rotor_speed": 3001, "harmonic_load": 601}
-    assert s["computed"] == 3600 and s["error"] is None
+    assert s["messages_read"] == {"/rotor_speed": 3001, "/harmonic_load": 601}
+    assert s["computed"] == 3600 and s["error"] is None and s["warnings"] == []
     assert s["rejections"] == {"rotor_speed(at rest)": 2}
     assert s["peak_root_loads"]["v_z"]["abs"] > 0
     for key in ("root_loads_png", "campbell_png", "csv", "bag"):
         assert os.path.exists(s["files"][key])
     out = rosbags_read(s["files"]["bag"])                  # independent reader
     assert len(out["/root_loads/real"]) == 3600 and len(out["/pendulum_deflection/imag"]) == 3600
-    assert len(out["/natural_frequencies"]) >= 10
+    # the node's rule, applied here to the bag's speeds: recompute when Omega moved more
+    # than 0.5 rad/s from the last computation (the two speeds at rest give no output)
+    speeds = [m.velocity[0] for m in rosbags_read(SAMPLE)["/rotor_speed"]][2:]
+    expected, last = 0, None
+    for W in speeds:
+        if last is None or abs(W - last) > 0.5:
+            expected, last = expected + 1, W
+    assert len(out["/natural_frequencies"]) == expected
     # mcap_ros2's decoder reads it too (it parses our ros2msg schemas)
     from mcap.reader import make_reader
     from mcap_ros2.decoder import DecoderFactory
@@ -114,6 +124,12 @@ def test_replay_sample_bag_outputs(tmp_path):
     import csv
     rows = list(csv.DictReader(open(s["files"]["csv"])))
     assert len(rows) == 3600 and float(rows[-1]["rotor_speed_rad_s"]) == pytest.approx(paper.OMEGA_360RPM)
+    # nanoseconds kept: every row has its own stamp; seconds counted from the first output
+    stamps = [int(r["stamp_ns"]) for r in rows]
+    assert len(set(stamps)) == 3600 and stamps == sorted(stamps)
+    assert float(rows[0]["time_s"]) == 0.0
+    assert float(rows[-1]["time_s"]) == pytest.approx((stamps[-1] - stamps[0]) * 1e-9, abs=1e-9)
+    assert {"m_x_abs_N_m", "v_z_abs_N", "pendulum_theta2_abs_deg", "level"} <= set(rows[0])
 
 
 def _short_bag(path, n=40):
@@ -150,10 +166,11 @@ def test_replay_equals_live_node(tmp_path):
         from rclpy.serialization import deserialize_message
         from geometry_msgs.msg import WrenchStamped
         from sensor_msgs.msg import JointState
-        for t, topic, mt, data in read_messages(bag, {"rotor_speed", "harmonic_load"}).messages:
+        for m in BagReader(bag).messages():
             before = peer.outputs()
-            pub = peer.pub_speed if topic == "rotor_speed" else peer.pub_load
-            pub.publish(deserialize_message(data, JointState if topic == "rotor_speed" else WrenchStamped))
+            speed = m.topic == "/rotor_speed"
+            pub = peer.pub_speed if speed else peer.pub_load
+            pub.publish(deserialize_message(m.data, JointState if speed else WrenchStamped))
             assert peer.spin_until(lambda: peer.outputs() > before, timeout=5.0)
         live = peer.received["root_loads/real"]
         live_i = peer.received["root_loads/imag"]
@@ -180,7 +197,8 @@ def test_truncated_bag_keeps_results_and_names_the_offset(tmp_path, fraction):
     p = run("replay", str(cut), "--out", str(tmp_path / "out"), "--json", "--no-plots")
     assert p.returncode == 0, p.stderr
     s = json.loads(p.stdout)
-    assert s["error"] and "cut.mcap" in s["error"] and "byte offset" in s["error"]
+    assert s["error"] and "cut.mcap" in s["error"] and "skipped" in s["error"]
+    assert any("cut.mcap: bytes" in w for w in s["warnings"])
     assert 0 < s["computed"] <= 3600           # cut in the summary section: all data is there
     assert os.path.exists(os.path.join(s["files"]["bag"], "metadata.yaml"))
     assert len(rosbags_read(s["files"]["bag"])["/root_loads/real"]) == s["computed"]
@@ -190,7 +208,7 @@ def test_not_a_bag_exit_2(tmp_path):
     junk = tmp_path / "junk.mcap"
     junk.write_bytes(b"this is not an mcap file at all" * 10)
     p = run("replay", str(junk), "--out", str(tmp_path / "o"))
-    assert p.returncode == 2 and "junk.mcap" in p.stderr and "byte offset" in p.stderr
+    assert p.returncode == 2 and "junk.mcap" in p.stderr and "not an MCAP file" in p.stderr
     assert len(p.stderr.strip().splitlines()) == 1
     p = run("replay", str(tmp_path / "missing"), "--out", str(tmp_path / "o"))
     assert p.returncode == 2 and "missing" in p.stderr
@@ -226,77 +244,6 @@ def test_demo_main_job(tmp_path):
     # the rest computed on another interleaving of the two input topics (the comparison is
     # exact where the node saw the same pair of inputs: test_replay_equals_live_node)
     assert agree > 0.5 * matched
-
-
-def test_bulk_mcap_writer_is_valid_mcap(tmp_path):
-    """``mcapfile.write_bag`` against the ``mcap`` library: CRCs validate (seeking and
-    streaming readers), the summary's statistics and chunk indexes give every message,
-    payloads are byte-equal to the one-message encoders, log times are in order."""
-    from mcap.reader import NonSeekingReader, SeekingReader
-    from rotor_pendulum_ros import mcapfile
-    rng = np.random.default_rng(3)
-    n = 5000                                   # several 64 KiB chunks
-    t = np.sort(rng.integers(1, 10 ** 12, n)).astype(np.int64)
-    F, T = rng.normal(size=(n, 3)), rng.normal(size=(n, 3))
-    P = rng.normal(size=(n, 2))
-    names = ["pendulum/theta1", "pendulum/theta2"]
-    few = [cdr.encode_diagnostic_array(int(x), [{"level": 0, "name": "n", "message": "m" * int(x % 7)}])
-           for x in t[::500]]
-    topics = [mcapfile.Topic("/w", "geometry_msgs/msg/WrenchStamped", RELIABLE, t,
-                             cdr.batch_wrench_stamped(t, "blade_root", F, T)),
-              mcapfile.Topic("/j", "sensor_msgs/msg/JointState", RELIABLE, t + 1,
-                             cdr.batch_joint_state(t, "", names, P)),
-              mcapfile.Topic("/d", "diagnostic_msgs/msg/DiagnosticArray", RELIABLE, t[::500], few)]
-    for comp in ("zstd", ""):
-        path = mcapfile.write_bag(tmp_path / f"b{comp}", "b", topics, chunk_size=64 * 1024, compression=comp)
-        for Reader in (SeekingReader, NonSeekingReader):
-            with open(path, "rb") as fh:
-                got = {}
-                last = 0
-                for schema, ch, msg in Reader(fh, validate_crcs=True).iter_messages(log_time_order=False):
-                    got.setdefault(ch.topic, []).append(msg)
-                    if Reader is NonSeekingReader:       # file order is log-time order
-                        assert msg.log_time >= last
-                        last = msg.log_time
-        assert [len(got[k]) for k in ("/w", "/j", "/d")] == [n, n, len(few)]
-        for i in (0, 1234, n - 1):
-            assert got["/w"][i].data == cdr.encode_wrench_stamped(int(t[i]), "blade_root", F[i], T[i])
-            assert got["/j"][i].data == cdr.encode_joint_state(int(t[i]), "", names, P[i])
-            assert got["/j"][i].log_time == t[i] + 1 and got["/w"][i].sequence == i
-        v = cdr.batch_joint_state(t[:3], "hub", ["main_rotor"], np.zeros((3, 1)), [[1.0], [2.0], [3.5]])
-        assert v[2].tobytes() == cdr.encode_joint_state(int(t[2]), "hub", ["main_rotor"], [0.0], [3.5])
-        assert [m.data for m in got["/d"]] == few
-        with open(path, "rb") as fh:
-            summ = SeekingReader(fh).get_summary()
-        assert summ.statistics.message_count == 2 * n + len(few) and len(summ.chunk_indexes) > 3
-        # our own reader reads it back, and reads the mcap library's lz4 / uncompressed chunks
-        out, counts = [], {}
-        mcapfile.read_messages(path, {"w", "j", "d"}, out, counts)
-        assert counts == {"w": n, "j": n, "d": len(few)}
-        # cut in the middle: the chunks before the cut are read, the error names the offset
-        data = open(path, "rb").read()
-        cut = tmp_path / f"cut{comp}.mcap"
-        cut.write_bytes(data[: len(data) // 2])
-        out, counts = [], {}
-        with pytest.raises(mcapfile.McapError) as err:
-            mcapfile.read_messages(str(cut), {"w"}, out, counts)
-        assert 0 < err.value.offset < len(data) // 2 and 0 < counts["w"] < n
-    from mcap.writer import CompressionType, Writer
-    for comp in (CompressionType.LZ4, CompressionType.NONE):
-        p = tmp_path / f"lib_{comp.name}.mcap"
-        with open(p, "wb") as fh:
-            w = Writer(fh, compression=comp, chunk_size=4096)
-            w.start(profile="ros2")
-            sid = w.register_schema(name="geometry_msgs/msg/WrenchStamped", encoding="ros2msg", data=b"")
-            cid = w.register_channel(topic="/harmonic_load", message_encoding="cdr", schema_id=sid)
-            for i in range(300):
-                w.add_message(channel_id=cid, log_time=i, publish_time=i, data=bytes([i % 256]) * 9)
-            w.finish()
-        out, counts = [], {}
-        mcapfile.read_messages(str(p), {"harmonic_load"}, out, counts)
-        assert counts == {"harmonic_load": 300} and out[299] == (299, "harmonic_load",
-                                                                 "geometry_msgs/msg/WrenchStamped",
-                                                                 bytes([299 % 256]) * 9)
 
 
 def test_replay_of_a_bag_whose_inputs_are_all_rejected(tmp_path):

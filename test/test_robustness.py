@@ -199,11 +199,12 @@ def test_topic_fuzzing_against_the_running_node(tmp_path):
     peer.add_node(node)
     rng = random.Random(7)
     specials = [float("nan"), float("inf"), -float("inf"), -1.0, 1e300, -1e-9, 0.0, 37.7, 12.0, 1e6]
-    stamp = 10**12
+    stamp = top = 10**12
     sent = 0
     try:
         for i in range(10_000):
             stamp += rng.choice([1_000_000, 1_000_000, 1_000_000, -5_000_000])   # some out of order
+            top = max(top, stamp)
             if rng.random() < 0.6:
                 m = JointState()
                 m.header.stamp = time_msg(max(stamp, 1))
@@ -237,9 +238,10 @@ def test_topic_fuzzing_against_the_running_node(tmp_path):
             assert all(math.isfinite(v) for v in m.position)
         assert peer.spin_until(lambda: int(peer.statuses("inputs")[-1][2]["rejected"]) == node.stats["rejected"],
                                timeout=5.0)
-        # and it still answers a good message
+        # and it still answers a good message (stamped after everything sent: the input
+        # rules reject a stamp older than the newest accepted one of its topic)
         n = peer.outputs()
-        peer._stamp = stamp + 10**9
+        peer._stamp = top + 10**9
         peer.speed(37.7)
         peer.load(l_z=1000.0)
         peer.load(quadrature=True)

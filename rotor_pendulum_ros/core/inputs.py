@@ -1,12 +1,22 @@
 """The estimator's input rules, shared by the ROS node and the bag replay (no ROS here).
 
 A rotor-speed message is a JointState: Omega is the velocity of the joint named
-``joint``; names and velocities must pair up; Omega finite and >= 0; its stamp not older
-than the newest accepted one (a zero stamp means "now", the receive time).  A load is a
-wrench (force xyz, torque xyz, all finite) giving the in-phase (or, on the quadrature
-topic, out-of-phase) parts of q = torque.x, l_y = force.y, l_z = force.z; it is rejected
-before any rotor speed.  Until the first wrench the config's point load at the load
-station, if there is one, is the load.
+``joint``; names and velocities must pair up; Omega finite and >= 0.  A load is a wrench
+(force xyz, torque xyz, all finite) giving the in-phase (or, on the quadrature topic,
+out-of-phase) parts of q = torque.x, l_y = force.y, l_z = force.z; it is rejected before
+any rotor speed.  Until the first wrench the config's point load at the load station, if
+there is one, is the load.
+
+Stamps (``now_ns`` is the receiver's clock: the node's clock, sim time included, or a
+bag record's log time; 0 means "no clock yet" and disables the clock rules):
+
+* a zero stamp means "now" (the caller passes the receive time);
+* a stamp more than ``max_lead_ns`` ahead of the clock is a fault and rejected;
+* a message is stale, and rejected, when its stamp is older than the newest accepted one
+  of its topic -- where an accepted stamp counts at most as "now" (its receive time), so
+  that one message stamped ahead of the clock can never hold back the ones after it;
+* when the clock itself jumps back by more than ``max_lead_ns`` (a simulation reset, a
+  bag played again) the ordering starts afresh.
 """
 from __future__ import annotations
 
@@ -15,17 +25,45 @@ import math
 from .errors import InputError
 from .estimator import check_rotor_speed
 
+#: default largest lead of a stamp over the receiver's clock [ns]
+MAX_STAMP_LEAD_NS = 500_000_000
+
 
 class InputState:
     """Newest valid inputs; every ``on_*`` raises InputError for a message to reject."""
 
-    def __init__(self, joint="main_rotor"):
+    def __init__(self, joint="main_rotor", max_lead_ns=MAX_STAMP_LEAD_NS):
         self.joint = joint
+        self.max_lead_ns = int(max_lead_ns)
         self.speed = None            # (Omega, stamp_ns)
         self.load_re = None          # ((q, l_y, l_z), stamp_ns)
         self.load_im = ((0.0, 0.0, 0.0), 0)
+        self._keys = {}              # topic -> ordering key of its newest accepted stamp
+        self.clock_resets = 0
 
-    def on_rotor_speed(self, names, velocities, stamp_ns, estimator=None):
+    def _order(self, topic, stamp_ns, now_ns):
+        """The ordering key of an acceptable stamp, or InputError (see the module doc)."""
+        stamp_ns = int(stamp_ns)
+        now_ns = int(now_ns or 0)
+        last = self._keys.get(topic)
+        if now_ns > 0:
+            lead = stamp_ns - now_ns
+            if lead > self.max_lead_ns:
+                raise InputError(topic, f"stamp {stamp_ns} ns",
+                                 f"is {lead * 1e-9:.3g} s ahead of the clock ({now_ns} ns); more than "
+                                 f"{self.max_lead_ns * 1e-9:g} s ahead is a fault")
+            if last is not None and now_ns + self.max_lead_ns < last:
+                self._keys.clear()                   # the clock went back: start afresh
+                self.clock_resets += 1
+                last = None
+            key = min(stamp_ns, now_ns)
+        else:
+            key = stamp_ns
+        if last is not None and stamp_ns < last:
+            raise InputError(topic, f"stamp {stamp_ns} ns", f"older than the newest accepted ({last} ns)")
+        return key
+
+    def on_rotor_speed(self, names, velocities, stamp_ns, estimator=None, now_ns=0):
         names = list(names)
         if len(velocities) != len(names):
             raise InputError("rotor_speed", f"{len(names)} names, {len(velocities)} velocities",
@@ -34,19 +72,20 @@ class InputState:
             raise InputError("rotor_speed", names[:5], f"has no joint named {self.joint!r}")
         v = float(velocities[names.index(self.joint)])
         W = estimator.check_speed(v) if estimator is not None else check_rotor_speed(v)
-        if self.speed is not None and stamp_ns < self.speed[1]:
-            raise InputError("rotor_speed", f"stamp {stamp_ns} ns",
-                             f"older than the newest accepted ({self.speed[1]} ns)")
+        key = self._order("rotor_speed", stamp_ns, now_ns)
+        self._keys["rotor_speed"] = key
         self.speed = (W, int(stamp_ns))
         return W
 
-    def on_load(self, force, torque, stamp_ns, quadrature=False):
+    def on_load(self, force, torque, stamp_ns, quadrature=False, now_ns=0):
         topic = "harmonic_load/quadrature" if quadrature else "harmonic_load"
         vals = tuple(force) + tuple(torque)
         if len(vals) != 6 or not all(isinstance(v, (int, float)) and math.isfinite(v) for v in vals):
             raise InputError(topic, vals, "all wrench components must be finite")
         if self.speed is None:
             raise InputError(topic, "wrench", "arrived before any rotor speed")
+        key = self._order(topic, stamp_ns, now_ns)
+        self._keys[topic] = key
         load = (float(torque[0]), float(force[1]), float(force[2]))
         if quadrature:
             self.load_im = (load, int(stamp_ns))

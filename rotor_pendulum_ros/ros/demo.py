@@ -20,7 +20,7 @@ import subprocess
 import sys
 import time
 
-from ..replay import read_messages
+from ..io.bag import BagReader
 
 TOPICS = {"rotor_speed": "sensor_msgs/msg/JointState", "harmonic_load": "geometry_msgs/msg/WrenchStamped",
           "root_loads/real": "geometry_msgs/msg/WrenchStamped", "root_loads/imag": "geometry_msgs/msg/WrenchStamped",
@@ -29,20 +29,18 @@ TOPICS = {"rotor_speed": "sensor_msgs/msg/JointState", "harmonic_load": "geometr
           "natural_frequencies": "sensor_msgs/msg/JointState", "/diagnostics": "diagnostic_msgs/msg/DiagnosticArray"}
 
 
-def run_demo(bag, out, rate=4.0, config=None, stream=sys.stdout):
+def run_demo(bag, out, rate=4.0, config=None, stream=sys.stdout, force=False):
     import rclpy
     from rclpy.context import Context
     from rclpy.executors import SingleThreadedExecutor
-    from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
     from geometry_msgs.msg import WrenchStamped
     from sensor_msgs.msg import JointState
+    from . import qos as Q
     from .recorder import TopicRecorder
 
     os.makedirs(out, exist_ok=True)
     live = os.path.join(out, "live_bag")
-    if os.path.isdir(live):
-        import shutil
-        shutil.rmtree(live)
+    _clear_own_bag(live, force)
     env = dict(os.environ)
     domain = str(1 + os.getpid() % 100)
     env.update({"ROS_DOMAIN_ID": domain, "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST"})
@@ -52,16 +50,16 @@ def run_demo(bag, out, rate=4.0, config=None, stream=sys.stdout):
         cmd += ["--ros-args", "--params-file", config]
     node = subprocess.Popen(cmd, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
                             start_new_session=True)
-    read = read_messages(bag, {"rotor_speed", "harmonic_load"})
-    msgs = read.messages
+    with BagReader(bag, {"rotor_speed", "harmonic_load"}) as reader:
+        msgs = [(m.log_time, m.topic.lstrip("/"), m.msgtype, m.data) for m in reader.messages()]
     stream.write(f"node started (pid {node.pid}, ROS_DOMAIN_ID {domain}); playing {len(msgs)} messages "
                  f"from {bag} at {rate:g}x\n")
     ctx = Context()
     rclpy.init(context=ctx)
     peer = rclpy.create_node("rotor_pendulum_player", context=ctx)
-    qos = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100, reliability=ReliabilityPolicy.BEST_EFFORT)
-    pubs = {"rotor_speed": peer.create_publisher(JointState, "rotor_speed", qos),
-            "harmonic_load": peer.create_publisher(WrenchStamped, "harmonic_load", qos)}
+    pubs = {"rotor_speed": peer.create_publisher(JointState, "rotor_speed", Q.rclpy_profile(Q.offered("rotor_speed"))),
+            "harmonic_load": peer.create_publisher(WrenchStamped, "harmonic_load",
+                                                   Q.rclpy_profile(Q.offered("harmonic_load")))}
     rec = TopicRecorder(peer, live, TOPICS)
     ex = SingleThreadedExecutor(context=ctx)
     ex.add_node(peer)
@@ -109,6 +107,25 @@ def run_demo(bag, out, rate=4.0, config=None, stream=sys.stdout):
     stream.write(f"node stopped with exit status {rc}; recorded to {live}: "
                  + ", ".join(f"{k} {v}" for k, v in counts.items()) + "\n")
     return live, rc, counts
+
+
+def _clear_own_bag(path, force):
+    """Make room for the live recording: refuse an existing folder unless ``force``, and
+    then remove only a recording this command made (metadata.yaml + live_bag_0.mcap)."""
+    from ..replay import ReplayError
+    if not os.path.lexists(path):
+        return
+    if not force:
+        raise ReplayError(f"{path} exists: the demo never overwrites; use --force to replace the demo's own "
+                          "earlier recording, or another --out")
+    own = {"metadata.yaml", "live_bag_0.mcap"}
+    present = set(os.listdir(path)) if os.path.isdir(path) else {"?"}
+    if present - own:
+        raise ReplayError(f"{path} holds files the demo did not write ({', '.join(sorted(present - own)[:5])}): "
+                          "not replaced even with --force")
+    for f in present:
+        os.remove(os.path.join(path, f))
+    os.rmdir(path)
 
 
 def _drain(proc):

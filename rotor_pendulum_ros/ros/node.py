@@ -19,7 +19,6 @@ import rclpy
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, SetParametersResult
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
-from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import WrenchStamped
 from sensor_msgs.msg import JointState
@@ -29,7 +28,10 @@ from ..core.config import REQUIRED, SCHEMA, schema_entry
 from ..core.errors import ConfigError, InputError, RotorPendulumError
 from ..core.estimator import ERROR, OK, WARN, Estimator
 from ..core.inputs import InputState
+from .. import outputs
+from ..io.msgdefs import DIAGNOSTIC_ARRAY, JOINT_STATE, WRENCH_STAMPED
 from . import messages as M
+from . import qos as Q
 
 NODE_NAME = "rotor_vibration_estimator"
 
@@ -52,17 +54,15 @@ NODE_PARAMETERS = [
     ("record_path", "", "if set, record inputs and outputs to this rosbag2 (MCAP) folder", True),
 ]
 
-OUTPUT_TOPICS = {"root_loads/real": M.WRENCH_STAMPED, "root_loads/imag": M.WRENCH_STAMPED,
-                 "pendulum_deflection/real": M.JOINT_STATE, "pendulum_deflection/imag": M.JOINT_STATE,
-                 "natural_frequencies": M.JOINT_STATE, "/diagnostics": M.DIAGNOSTIC_ARRAY}
-INPUT_TOPICS = {"rotor_speed": M.JOINT_STATE, "harmonic_load": M.WRENCH_STAMPED,
-                "harmonic_load/quadrature": M.WRENCH_STAMPED}
+OUTPUT_TOPICS = {"root_loads/real": WRENCH_STAMPED, "root_loads/imag": WRENCH_STAMPED,
+                 "pendulum_deflection/real": JOINT_STATE, "pendulum_deflection/imag": JOINT_STATE,
+                 "natural_frequencies": JOINT_STATE, "/diagnostics": DIAGNOSTIC_ARRAY}
+INPUT_TOPICS = {"rotor_speed": JOINT_STATE, "harmonic_load": WRENCH_STAMPED,
+                "harmonic_load/quadrature": WRENCH_STAMPED}
 
-RELIABLE = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10, reliability=ReliabilityPolicy.RELIABLE)
-SENSOR_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100, reliability=ReliabilityPolicy.BEST_EFFORT,
-                        durability=DurabilityPolicy.VOLATILE)
-LATCHED = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1, reliability=ReliabilityPolicy.RELIABLE,
-                     durability=DurabilityPolicy.TRANSIENT_LOCAL)
+
+def _qos(role):
+    return Q.rclpy_profile(Q.offered(role))
 
 
 def _range_descriptor(entry, read_only, doc_extra=""):
@@ -109,12 +109,12 @@ class EstimatorNode(Node):
         self._generation = 0
         self._status = (OK, "waiting for rotor speed", {})
         # outputs
-        self.pub_root = {p: self.create_publisher(WrenchStamped, f"root_loads/{p}", RELIABLE)
+        self.pub_root = {p: self.create_publisher(WrenchStamped, f"root_loads/{p}", _qos(f"root_loads/{p}"))
                          for p in ("real", "imag")}
-        self.pub_defl = {p: self.create_publisher(JointState, f"pendulum_deflection/{p}", RELIABLE)
-                         for p in ("real", "imag")}
-        self.pub_modes = self.create_publisher(JointState, "natural_frequencies", LATCHED)
-        self.pub_diag = self.create_publisher(DiagnosticArray, "/diagnostics", RELIABLE)
+        self.pub_defl = {p: self.create_publisher(JointState, f"pendulum_deflection/{p}",
+                                                  _qos(f"pendulum_deflection/{p}")) for p in ("real", "imag")}
+        self.pub_modes = self.create_publisher(JointState, "natural_frequencies", _qos("natural_frequencies"))
+        self.pub_diag = self.create_publisher(DiagnosticArray, "/diagnostics", _qos("/diagnostics"))
         self.recorder = None
         path = self.get_parameter("record_path").value
         if path:
@@ -126,9 +126,10 @@ class EstimatorNode(Node):
                 raise ConfigError("record_path", path, str(exc)) from None
         # inputs: sensor-data QoS (best effort), with a queue deep enough that a burst at
         # 1 kHz is taken whole and coalesced here rather than dropped by the middleware
-        self.create_subscription(JointState, "rotor_speed", self._on_rotor_speed, SENSOR_QOS)
-        self.create_subscription(WrenchStamped, "harmonic_load", self._on_load, SENSOR_QOS)
-        self.create_subscription(WrenchStamped, "harmonic_load/quadrature", self._on_quadrature, SENSOR_QOS)
+        self.create_subscription(JointState, "rotor_speed", self._on_rotor_speed, _qos("rotor_speed"))
+        self.create_subscription(WrenchStamped, "harmonic_load", self._on_load, _qos("harmonic_load"))
+        self.create_subscription(WrenchStamped, "harmonic_load/quadrature", self._on_quadrature,
+                                 _qos("harmonic_load/quadrature"))
         self._diag_timer = self.create_timer(self.get_parameter("diagnostics_period").value,
                                              self._publish_diagnostics)
         self._last_diag = 0.0
@@ -400,12 +401,12 @@ class EstimatorNode(Node):
             stats = dict(self.stats)
             reasons = dict(self._reasons)
             last = self._last_rejection
-        inputs = M.diagnostic_status(
+        inputs = outputs.status(
             f"{NODE_NAME}: inputs", ERROR if recent else OK,
             f"rejected {recent} input(s): {last}" if recent else "inputs OK",
             {**stats, "rejected_recent": recent, "last_rejection": last,
-             **{f"rejected[{k}]": v for k, v in reasons.items()}})
-        estimate = M.diagnostic_status(f"{NODE_NAME}: estimate", level, message, values)
+             **{f"rejected[{k}]": v for k, v in reasons.items()}}, "rotor_blade")
+        estimate = outputs.status(f"{NODE_NAME}: estimate", level, message, values, "rotor_blade")
         self._publish(self.pub_diag, M.diagnostic_array([inputs, estimate], self.get_clock().now().to_msg()))
 
     def destroy_node(self):

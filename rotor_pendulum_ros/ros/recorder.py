@@ -1,35 +1,29 @@
 """Record topics to a rosbag2 (MCAP) bag from inside a process: the wire bytes.
 
-``TopicRecorder`` subscribes with ``raw=True`` (the CDR bytes the middleware delivers,
-not re-serialised) and appends them to a :class:`rotor_pendulum_ros.bag.BagWriter` with
-the receive time as log time and the sender's source timestamp as publish time.  It is
-used by the node (parameter ``record_path``), the node tests and the sample-bag tools;
-``close()`` finishes the file, and it is called on shutdown and from an ``atexit`` hook so
-that SIGINT/SIGTERM leave a complete bag.
+``TopicRecorder`` subscribes with ``raw=True`` (the CDR bytes the middleware delivers, not
+re-serialised) and appends them to a :class:`rotor_pendulum_ros.io.bag.BagWriter` with the
+receive time as log time and the sender's source timestamp as publish time.
+
+* Names are recorded as they are on the graph: each topic is resolved by the node
+  (``Node.resolve_topic_name``: its namespace and the remapping rules of the command line),
+  exactly as the node's own publishers and subscriptions are.
+* ``offered_qos_profiles`` are what the publishers on the graph offer
+  (``get_publishers_info_by_topic`` when the topic's first message arrives); a topic that
+  stays silent is recorded with the profile of the QoS table (``ros.qos``).
+* The subscription is compatible with every publisher of the table (same reliability and
+  durability) with a deep queue, so the recorder does not drop a burst the node takes.
+* The writer finishes a chunk every second (``flush_period``), so a SIGKILL loses at most
+  the last second of messages; ``close()`` finishes the file and is also called from an
+  ``atexit`` hook.
 """
 from __future__ import annotations
 
 import atexit
 import importlib
+import threading
 
-from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
-
-from ..bag import BEST_EFFORT, RELIABLE, TRANSIENT_LOCAL, BagWriter
-
-#: subscription QoS per topic role: inputs are sensor data, outputs reliable
-QOS = {
-    "best_effort": (QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000,
-                               reliability=ReliabilityPolicy.BEST_EFFORT), BEST_EFFORT),
-    "reliable": (QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000,
-                            reliability=ReliabilityPolicy.RELIABLE), RELIABLE),
-    "transient_local": (QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
-                                   reliability=ReliabilityPolicy.RELIABLE,
-                                   durability=DurabilityPolicy.TRANSIENT_LOCAL), TRANSIENT_LOCAL),
-}
-
-#: how the estimator's topics are offered
-ROLE = {"rotor_speed": "best_effort", "harmonic_load": "best_effort",
-        "harmonic_load/quadrature": "best_effort", "natural_frequencies": "transient_local"}
+from ..io.bag import BagWriter
+from . import qos as Q
 
 
 def message_class(msgtype):
@@ -38,32 +32,55 @@ def message_class(msgtype):
 
 
 class TopicRecorder:
-    """Record ``topics`` ({topic: 'pkg/msg/Type'}) of ``node``'s graph into ``path``."""
+    """Record ``topics`` ({topic or role: 'pkg/msg/Type'}, relative names resolved by
+    ``node``) of ``node``'s graph into the bag folder ``path``."""
 
-    def __init__(self, node, path, topics, roles=None):
+    def __init__(self, node, path, topics, flush_period=1.0):
         self.node = node
-        self.writer = BagWriter(path)
+        self.writer = BagWriter(path, flush_period=flush_period)
         self._subs = []
-        roles = dict(ROLE, **(roles or {}))
-        ns = node.get_namespace().rstrip("/")
-        for topic, msgtype in topics.items():
-            role = roles.get(topic.lstrip("/"), "reliable")
-            qos, offered = QOS[role]
-            name = topic if topic.startswith("/") else f"{ns}/{topic}"
-            self.writer.add_topic(name, msgtype, offered)
+        self._lock = threading.Lock()
+        self._pending = {}            # resolved name -> (msgtype, role): not registered yet
+        self.names = {}               # role -> resolved name
+        for role, msgtype in topics.items():
+            name = node.resolve_topic_name(role)
+            self.names[role] = name
+            self._pending[name] = (msgtype, role)
+            profile = Q.offered(role.lstrip("/"))
+            sub_qos = Q.rclpy_profile(profile, depth=10 if profile["durability"] == "transient_local" else 1000)
             self._subs.append(node.create_subscription(
-                message_class(msgtype), topic, self._callback(name), qos, raw=True))
+                message_class(msgtype), role, self._callback(name), sub_qos, raw=True))
         atexit.register(self.close)
+
+    def _register(self, name):
+        """Register a topic with the QoS its publishers offer (the table's if none is seen)."""
+        with self._lock:
+            entry = self._pending.pop(name, None)
+        if entry is None:
+            return
+        msgtype, role = entry
+        profiles = []
+        try:
+            for info in self.node.get_publishers_info_by_topic(name):
+                p = Q.profile_of_rclpy(info.qos_profile)
+                if p not in profiles:
+                    profiles.append(p)
+        except Exception:
+            profiles = []
+        self.writer.add_topic(name, msgtype, profiles or [Q.offered(role.lstrip("/"))])
 
     def _callback(self, name):
         def cb(data, info):
+            if not self.writer.has_topic(name):
+                self._register(name)
             self.writer.write(name, data, log_time_ns=info.get("received_timestamp") or None,
                               publish_time_ns=info.get("source_timestamp") or None)
         return cb
 
     @property
     def counts(self):
-        return self.writer.counts
+        """Messages recorded per resolved topic name (0 for a topic not heard yet)."""
+        return {**{n: 0 for n in self.names.values()}, **self.writer.counts}
 
     @property
     def path(self):
@@ -76,4 +93,7 @@ class TopicRecorder:
             except Exception:
                 pass
         self._subs = []
+        if not self.writer.closed:
+            for name in list(self._pending):
+                self._register(name)
         self.writer.close()

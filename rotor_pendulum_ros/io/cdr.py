@@ -6,7 +6,11 @@ their size from the start of the payload, strings as uint32 length (with the NUL
 + NUL, sequences as uint32 count + elements; the total length is padded to a multiple of 4
 as the middleware sends it.
 
-Messages are plain dicts: ``{"stamp": ns, "frame_id": str, ...}``.
+Messages are plain dicts: ``{"stamp": ns, "frame_id": str, ...}``.  One decoder per type;
+every length and count in the bytes is checked against what is left before it is used, so
+hostile bytes give a :class:`CdrError` naming the type and the byte, never a huge
+allocation.  The batch encoders (``batch_*``) write many messages of one layout as rows of
+a numpy array, byte-equal to the one-message encoders.
 """
 from __future__ import annotations
 
@@ -75,19 +79,30 @@ class _Writer:
 
 
 class _Reader:
+    """Bounds-checked reads from a CDR payload (offsets from the end of the 4-byte
+    encapsulation header, where alignment counts from)."""
+
+    __slots__ = ("d", "p", "n", "what")
+
     def __init__(self, data, what):
-        if len(data) < 4 or data[1] != 1:
+        if len(data) < 4 or data[0] != 0 or data[1] != 1:
             raise CdrError(f"{what}: not little-endian CDR (encapsulation {bytes(data[:4])!r})")
         self.d = memoryview(data)[4:]
+        self.n = len(self.d)
         self.p = 0
         self.what = what
 
-    def _need(self, n):
-        if self.p + n > len(self.d):
-            raise CdrError(f"{self.what}: truncated at byte {self.p + 4} of {len(self.d) + 4}")
+    def _need(self, k):
+        if self.p + k > self.n:
+            raise CdrError(f"{self.what}: truncated at byte {self.p + 4} of {self.n + 4}")
 
-    def align(self, n):
-        self.p += (-self.p) % n
+    def _count(self, size):
+        """A sequence length, checked against the bytes left (``size`` per element)."""
+        n = self.u32()
+        if n * size > self.n - self.p:
+            raise CdrError(f"{self.what}: sequence of {n} elements at byte {self.p + 4} "
+                           f"does not fit in {self.n + 4} bytes")
+        return n
 
     def u8(self):
         self._need(1)
@@ -96,55 +111,60 @@ class _Reader:
         return v
 
     def i32(self):
-        self.align(4)
+        self.p += (-self.p) % 4
         self._need(4)
-        (v,) = struct.unpack_from("<i", self.d, self.p)
+        (v,) = _I32.unpack_from(self.d, self.p)
         self.p += 4
         return v
 
     def u32(self):
-        self.align(4)
+        self.p += (-self.p) % 4
         self._need(4)
-        (v,) = struct.unpack_from("<I", self.d, self.p)
+        (v,) = _U32.unpack_from(self.d, self.p)
         self.p += 4
         return v
 
     def f64(self):
-        self.align(8)
+        self.p += (-self.p) % 8
         self._need(8)
-        (v,) = struct.unpack_from("<d", self.d, self.p)
+        (v,) = _F64.unpack_from(self.d, self.p)
         self.p += 8
         return v
 
     def f64s(self):
-        n = self.u32()
+        n = self._count(8)
         if n == 0:
             return []
-        self.align(8)
+        self.p += (-self.p) % 8
         self._need(8 * n)
         vals = list(struct.unpack_from(f"<{n}d", self.d, self.p))
         self.p += 8 * n
         return vals
 
     def string(self):
-        n = self.u32()
-        self._need(n)
+        n = self._count(1)
         if n == 0:
             return ""
+        if self.d[self.p + n - 1] != 0:
+            raise CdrError(f"{self.what}: string at byte {self.p + 4} is not NUL-terminated")
         s = bytes(self.d[self.p:self.p + n - 1]).decode("utf-8", errors="replace")
         self.p += n
         return s
 
     def strings(self):
-        n = self.u32()
-        if n > len(self.d):
-            raise CdrError(f"{self.what}: sequence of {n} strings in {len(self.d)} bytes")
-        return [self.string() for _ in range(n)]
+        return [self.string() for _ in range(self._count(5))]
 
     def header(self):
         sec = self.i32()
         nsec = self.u32()
+        if nsec >= 1_000_000_000:
+            raise CdrError(f"{self.what}: header stamp nanosec {nsec} is not below 1e9")
         return sec * 1_000_000_000 + nsec, self.string()
+
+
+_I32, _U32, _F64 = struct.Struct("<i"), struct.Struct("<I"), struct.Struct("<d")
+_HEAD = struct.Struct("<iII")              # stamp sec, nanosec, frame_id length
+_SIX = struct.Struct("<6d")
 
 
 # -- sensor_msgs/msg/JointState ------------------------------------------------------------
@@ -159,10 +179,53 @@ def encode_joint_state(stamp, frame_id="", name=(), position=(), velocity=(), ef
 
 
 def decode_joint_state(data):
-    r = _Reader(data, "sensor_msgs/msg/JointState")
-    stamp, frame = r.header()
-    return {"stamp": stamp, "frame_id": frame, "name": r.strings(), "position": r.f64s(),
-            "velocity": r.f64s(), "effort": r.f64s()}
+    """A JointState's fields; every length is checked against the bytes left (the input
+    decoder of replay: written out, without the generic reader's calls, for speed)."""
+    what = "sensor_msgs/msg/JointState"
+    d = memoryview(data)
+    if len(d) < 4 or d[0] != 0 or d[1] != 1:
+        raise CdrError(f"{what}: not little-endian CDR (encapsulation {bytes(d[:4])!r})")
+    end = len(d)
+    try:
+        sec, nsec, k = _HEAD.unpack_from(d, 4)
+        if nsec >= 1_000_000_000:
+            raise CdrError(f"{what}: header stamp nanosec {nsec} is not below 1e9")
+        p = 16
+        if p + k > end or (k and d[p + k - 1] != 0):
+            raise CdrError(f"{what}: frame_id at byte {p} runs past the end or is not NUL-terminated")
+        frame = bytes(d[p:p + k - 1]).decode("utf-8", errors="replace") if k else ""
+        p += k
+        p += (-(p - 4)) % 4
+        (cnt,) = _U32.unpack_from(d, p)
+        p += 4
+        if cnt * 5 > end - p:
+            raise CdrError(f"{what}: {cnt} names at byte {p} do not fit in {end} bytes")
+        names = []
+        for _ in range(cnt):
+            p += (-(p - 4)) % 4
+            (k,) = _U32.unpack_from(d, p)
+            p += 4
+            if p + k > end or (k and d[p + k - 1] != 0):
+                raise CdrError(f"{what}: name at byte {p} runs past the end or is not NUL-terminated")
+            names.append(bytes(d[p:p + k - 1]).decode("utf-8", errors="replace") if k else "")
+            p += k
+        arrays = []
+        for _ in range(3):
+            p += (-(p - 4)) % 4
+            (cnt,) = _U32.unpack_from(d, p)
+            p += 4
+            if cnt:
+                p += (-(p - 4)) % 8
+                if p + 8 * cnt > end:
+                    raise CdrError(f"{what}: {cnt} values at byte {p} do not fit in {end} bytes")
+                arrays.append(list(struct.unpack_from(f"<{cnt}d", d, p)))
+                p += 8 * cnt
+            else:
+                arrays.append([])
+    except struct.error:
+        raise CdrError(f"{what}: truncated ({end} bytes)") from None
+    return {"stamp": sec * 1_000_000_000 + nsec, "frame_id": frame, "name": names, "position": arrays[0],
+            "velocity": arrays[1], "effort": arrays[2]}
 
 
 # -- geometry_msgs/msg/WrenchStamped -------------------------------------------------------
@@ -175,10 +238,24 @@ def encode_wrench_stamped(stamp, frame_id="", force=(0.0, 0.0, 0.0), torque=(0.0
 
 
 def decode_wrench_stamped(data):
-    r = _Reader(data, "geometry_msgs/msg/WrenchStamped")
-    stamp, frame = r.header()
-    vals = [r.f64() for _ in range(6)]
-    return {"stamp": stamp, "frame_id": frame, "force": tuple(vals[:3]), "torque": tuple(vals[3:])}
+    what = "geometry_msgs/msg/WrenchStamped"
+    d = memoryview(data)
+    if len(d) < 4 or d[0] != 0 or d[1] != 1:
+        raise CdrError(f"{what}: not little-endian CDR (encapsulation {bytes(d[:4])!r})")
+    try:
+        sec, nsec, k = _HEAD.unpack_from(d, 4)
+        if nsec >= 1_000_000_000:
+            raise CdrError(f"{what}: header stamp nanosec {nsec} is not below 1e9")
+        p = 16
+        if p + k > len(d) or (k and d[p + k - 1] != 0):
+            raise CdrError(f"{what}: frame_id at byte {p} runs past the end or is not NUL-terminated")
+        frame = bytes(d[p:p + k - 1]).decode("utf-8", errors="replace") if k else ""
+        p += k
+        p += (-(p - 4)) % 8
+        v = _SIX.unpack_from(d, p)
+    except struct.error:
+        raise CdrError(f"{what}: truncated ({len(d)} bytes)") from None
+    return {"stamp": sec * 1_000_000_000 + nsec, "frame_id": frame, "force": v[:3], "torque": v[3:]}
 
 
 # -- diagnostic_msgs/msg/DiagnosticArray ---------------------------------------------------
@@ -260,64 +337,3 @@ def batch_joint_state(stamps, frame_id, names, position, velocity=None):
     if velocity is not None:
         vals = np.concatenate([vals, np.asarray(velocity, float).reshape(len(stamps), -1)], axis=1)
     return _batch(w, stamps, vals)
-
-
-def joint_state_velocities(data):
-    """(stamp_ns, names, velocities) of a JointState: the fast path of replay's input
-    decoding (struct on the buffer); anything unusual goes to :func:`decode_joint_state`
-    so that errors read the same."""
-    try:
-        if data[1] != 1:
-            raise ValueError
-        u = struct.unpack_from
-        sec, nsec, n = u("<iII", data, 4)
-        p = 16 + n
-        p += (-(p - 4)) % 4
-        (cnt,) = u("<I", data, p)
-        p += 4
-        names = []
-        for _ in range(cnt):
-            (k,) = u("<I", data, p)
-            names.append(bytes(data[p + 4:p + 3 + k]).decode("utf-8"))
-            p += 4 + k
-            p += (-(p - 4)) % 4
-        (npos,) = u("<I", data, p)
-        p += 4
-        if npos:
-            p += (-(p - 4)) % 8 + 8 * npos
-        (nvel,) = u("<I", data, p)
-        p += 4
-        if nvel:
-            p += (-(p - 4)) % 8
-            vel = u(f"<{nvel}d", data, p)
-        else:
-            vel = ()
-        if p + 8 * nvel > len(data) or cnt > len(data):
-            raise ValueError
-        return sec * 1_000_000_000 + nsec, names, vel
-    except Exception:
-        m = decode_joint_state(data)
-        return m["stamp"], m["name"], m["velocity"]
-
-
-_WRENCH = struct.Struct("<6d")
-
-
-def wrench_values(data):
-    """(stamp_ns, force, torque) of a WrenchStamped (fast path as above)."""
-    try:
-        if data[1] != 1:
-            raise ValueError
-        sec, nsec, n = struct.unpack_from("<iII", data, 4)
-        p = 16 + n
-        p += (-(p - 4)) % 8
-        v = _WRENCH.unpack_from(data, p)
-        return sec * 1_000_000_000 + nsec, v[:3], v[3:]
-    except Exception:
-        m = decode_wrench_stamped(data)
-        return m["stamp"], m["force"], m["torque"]
-
-
-DECODERS = {"sensor_msgs/msg/JointState": decode_joint_state,
-            "geometry_msgs/msg/WrenchStamped": decode_wrench_stamped,
-            "diagnostic_msgs/msg/DiagnosticArray": decode_diagnostic_array}

@@ -1,0 +1,66 @@
+"""What the estimator publishes, as plain values: one source for the node (which fills
+rclpy messages, ``ros.messages``) and replay (which encodes CDR, ``io.cdr``).
+
+Topic contract (SI units, REP-103):
+
+``root_loads/real``, ``root_loads/imag`` (geometry_msgs/WrenchStamped): torque.x = m_x,
+    torque.y = m_y, torque.z = m_z [N m], force.y = v_y, force.z = v_z [N], force.x = 0;
+    the paper's sign convention (Table 2).
+``pendulum_deflection/real``, ``/imag`` (sensor_msgs/JointState): names
+    ``<absorber>/theta1``, ``<absorber>/theta2``, positions [rad] (a simple pendulum's theta1
+    is 0: its rod is locked in-plane).
+``natural_frequencies`` (sensor_msgs/JointState): one entry per mode below
+    ``max_frequency``, sorted: name ``mode<k>_<F|C|T>`` with ``_PM`` for a pendulum mode,
+    velocity = natural frequency [rad/s], position = frequency per rev omega/Omega (0 at rest).
+``/diagnostics`` (diagnostic_msgs/DiagnosticArray): ``<node>: inputs`` and ``<node>:
+    estimate`` statuses; levels 0 OK, 1 WARN, 2 ERROR; values as text (floats to 6 digits).
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from .core.response import ROOT_LOADS
+
+LEVEL_NAMES = {0: "OK", 1: "WARN", 2: "ERROR", 3: "STALE"}
+
+
+def root_load_parts(root, part):
+    """(force, torque), each (n, 3), of root loads ``root`` {name: complex array or scalar};
+    ``part`` is numpy.real or numpy.imag."""
+    r = {k: np.atleast_1d(part(np.asarray(root[k]))) for k in ROOT_LOADS}
+    zero = np.zeros_like(r["v_y"], dtype=float)
+    force = np.stack([zero, r["v_y"], r["v_z"]], axis=1).astype(float)
+    torque = np.stack([r["m_x"], r["m_y"], r["m_z"]], axis=1).astype(float)
+    return force, torque
+
+
+def deflection_names(angles):
+    """JointState names of the pendulum angles {absorber: {angle: value}}."""
+    return [f"{a}/{nm}" for a in angles for nm in ("theta1", "theta2")]
+
+
+def deflection_parts(angles, part):
+    """(n, len(names)) positions [rad] of the pendulum angles in ``deflection_names`` order."""
+    cols = [np.atleast_1d(part(np.asarray(d.get(nm, 0j), dtype=complex)))
+            for d in angles.values() for nm in ("theta1", "theta2")]
+    if not cols:
+        return np.zeros((0, 0))
+    n = max(c.size for c in cols)
+    return np.stack([np.broadcast_to(c, (n,)) for c in cols], axis=1).astype(float)
+
+
+def mode_fields(modal):
+    """(names, positions per rev, velocities rad/s) of a modal result's natural frequencies."""
+    W = modal.rotor_speed
+    names, pos, vel = [], [], []
+    for k, m in enumerate(modal.modes, 1):
+        names.append(f"mode{k}_{m.label}{'_PM' if m.pendulum_mode else ''}")
+        vel.append(float(m.frequency))
+        pos.append(float(m.frequency / W) if W > 0 else 0.0)
+    return names, pos, vel
+
+
+def status(name, level, message, values, hardware_id):
+    """One diagnostic status as a dict (level int, name, message, hardware_id, values text)."""
+    return {"level": int(level), "name": str(name), "message": str(message), "hardware_id": str(hardware_id),
+            "values": {str(k): (f"{v:.6g}" if isinstance(v, float) else str(v)) for k, v in values.items()}}

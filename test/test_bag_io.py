@@ -1,0 +1,387 @@
+"""Bags on the mcap library: what we write is read by validating readers; what we read
+survives damage.  The damaged bags are written by ``mcap.writer.Writer`` itself (small
+chunks), then damaged byte-wise; expected counts come from the library's own index of the
+undamaged file, not from our reader."""
+import json
+import os
+import signal
+import subprocess
+import sys
+import textwrap
+import time
+
+import numpy as np
+import pytest
+
+from rotor_pendulum_ros.core.estimator import Estimator
+from rotor_pendulum_ros.io import cdr
+from rotor_pendulum_ros.io.bag import BagReader, BagWriter
+from rotor_pendulum_ros.io.msgdefs import JOINT_STATE, WRENCH_STAMPED, message_definition
+from rotor_pendulum_ros.replay import replay
+from rotor_pendulum_ros.ros.qos import offered
+
+from conftest import ROOT, paper_config
+from test_cli import run
+from bagread import read_bag as rosbags_read
+
+T0 = 1_000_000_000
+
+
+def _library_file(path, n=400, chunk_size=1024, compression="zstd", twice=False, prefix="", encoding="cdr",
+                  speeds=None):
+    """An MCAP written by the mcap library: n rotor speeds (10 ms apart) and a load every
+    fourth; ``twice`` writes every message twice."""
+    from mcap.writer import CompressionType, Writer
+    comp = {"zstd": CompressionType.ZSTD, "lz4": CompressionType.LZ4, "": CompressionType.NONE}[compression]
+    with open(path, "wb") as fh:
+        w = Writer(fh, chunk_size=chunk_size, compression=comp)
+        w.start(profile="ros2")
+        sj = w.register_schema(name=JOINT_STATE, encoding="ros2msg", data=message_definition(JOINT_STATE).encode())
+        sw = w.register_schema(name=WRENCH_STAMPED, encoding="ros2msg",
+                               data=message_definition(WRENCH_STAMPED).encode())
+        cj = w.register_channel(topic=f"{prefix}/rotor_speed", message_encoding=encoding, schema_id=sj)
+        cw = w.register_channel(topic=f"{prefix}/harmonic_load", message_encoding=encoding, schema_id=sw)
+        for k in range(n):
+            t = T0 + k * 10_000_000
+            W = 30.0 + 0.01 * k if speeds is None else speeds[k]
+            msgs = [(cj, cdr.encode_joint_state(t, "", ["main_rotor"], [0.0], [W]), t)]
+            if k % 4 == 1:
+                msgs.append((cw, cdr.encode_wrench_stamped(t + 1, "", (0.0, 50.0, 2000.0)), t + 1))
+            for _ in range(2 if twice else 1):
+                for cid, data, tt in msgs:
+                    w.add_message(channel_id=cid, log_time=tt, publish_time=tt, data=data, sequence=k)
+        w.finish()
+    return path
+
+
+def _library_chunks(path):
+    """(chunk index, message count) of every chunk, from the mcap library's summary."""
+    from mcap.reader import make_reader
+    from mcap.stream_reader import breakup_chunk
+    from mcap.records import Chunk, Message
+    from mcap.stream_reader import StreamReader
+    import io
+    data = open(path, "rb").read()
+    with open(path, "rb") as fh:
+        summary = make_reader(fh).get_summary()
+    out = []
+    for ci in sorted(summary.chunk_indexes, key=lambda c: c.chunk_start_offset):
+        raw = data[ci.chunk_start_offset:ci.chunk_start_offset + ci.chunk_length]
+        chunk = next(iter(StreamReader(io.BytesIO(raw), skip_magic=True, emit_chunks=True).records))
+        assert isinstance(chunk, Chunk)
+        out.append((ci, sum(isinstance(r, Message) for r in breakup_chunk(chunk))))
+    return out
+
+
+def _count(path):
+    r = BagReader(path)
+    n = sum(1 for _ in r.messages())
+    r.close()
+    return n, r
+
+
+def test_writer_output_read_by_validating_readers(tmp_path):
+    """BagWriter (mcap.writer.Writer underneath): CRC-validating seeking and streaming
+    readers of the mcap library, mcap_ros2's decoder and rosbags all read every message."""
+    from mcap.reader import NonSeekingReader, SeekingReader
+    from mcap_ros2.decoder import DecoderFactory
+    n = 3000
+    with BagWriter(tmp_path / "b", name="b", chunk_size=8192, flush_period=None) as w:
+        w.add_topic("/rotor_speed", JOINT_STATE, offered("rotor_speed"))
+        w.add_topic("/root_loads/real", WRENCH_STAMPED, offered("root_loads/real"))
+        for k in range(n):
+            t = T0 + k
+            w.write("/rotor_speed", cdr.encode_joint_state(t, "", ["main_rotor"], [0.0], [k * 0.01]), t)
+            w.write("/root_loads/real", cdr.encode_wrench_stamped(t, "blade_root", (0.0, k, 2.0)), t)
+    path = tmp_path / "b" / "b_0.mcap"
+    for Reader in (SeekingReader, NonSeekingReader):
+        with open(path, "rb") as fh:
+            got = [m for _, _, m in Reader(fh, validate_crcs=True).iter_messages()]
+        assert len(got) == 2 * n
+    with open(path, "rb") as fh:
+        r = SeekingReader(fh, decoder_factories=[DecoderFactory()])
+        first = next(r.iter_decoded_messages(topics=["/root_loads/real"]))
+        assert first.decoded_message.header.frame_id == "blade_root" and first.decoded_message.wrench.force.z == 2.0
+        summ = r.get_summary()
+        assert summ.statistics.message_count == 2 * n and len(summ.chunk_indexes) > 3
+    bag = rosbags_read(tmp_path / "b")
+    assert len(bag["/rotor_speed"]) == n and bag["/root_loads/real"][-1].wrench.force.y == n - 1
+    meta = (tmp_path / "b" / "metadata.yaml").read_text()
+    assert "RIHS01_" in meta and "depth: 10" in meta and "best_effort" in meta   # the QoS table's profiles
+
+
+@pytest.mark.parametrize("compression", ["zstd", "lz4", ""])
+def test_reader_reads_library_files(tmp_path, compression):
+    p = _library_file(tmp_path / "a.mcap", compression=compression)
+    r = BagReader(p)
+    msgs = list(r.messages())
+    assert len(msgs) == 400 + 100 and r.warnings == [] and r.skipped == []
+    assert [m.log_time for m in msgs] == sorted(m.log_time for m in msgs)
+    assert cdr.decode_joint_state(msgs[-1].data)["velocity"] == [30.0 + 0.01 * 399]
+
+
+def test_flipped_crc_bit_loses_only_that_chunk(tmp_path):
+    src = _library_file(tmp_path / "a.mcap")
+    chunks = _library_chunks(src)
+    ci0, n0 = chunks[0]
+    data = bytearray(open(src, "rb").read())
+    data[ci0.chunk_start_offset + 9 + 24] ^= 0x01           # a bit of chunk 0's uncompressed CRC
+    bad = tmp_path / "bad.mcap"
+    bad.write_bytes(bytes(data))
+    n, r = _count(bad)
+    assert n == 500 - n0 and len(r.skipped) == 1
+    s = r.skipped[0]
+    assert s.start == ci0.chunk_start_offset and s.messages == n0 and "crc" in s.reason.lower()
+    # replay: exit 0, every other chunk computed, the skipped range in the summary
+    p = run("replay", str(bad), "--out", str(tmp_path / "o"), "--json", "--no-plots", check_rc=0)
+    out = json.loads(p.stdout)
+    assert sum(out["messages_read"].values()) == 500 - n0
+    assert any(f"bytes {ci0.chunk_start_offset}-" in w and f"{n0} message(s) lost" in w for w in out["warnings"])
+
+
+def test_zeroed_chunk_loses_only_that_chunk(tmp_path):
+    src = _library_file(tmp_path / "a.mcap")
+    chunks = _library_chunks(src)
+    ci, nk = chunks[len(chunks) // 2]
+    data = bytearray(open(src, "rb").read())
+    data[ci.chunk_start_offset:ci.chunk_start_offset + ci.chunk_length] = bytes(ci.chunk_length)
+    bad = tmp_path / "bad.mcap"
+    bad.write_bytes(bytes(data))
+    n, r = _count(bad)
+    assert n == 500 - nk
+    assert len(r.skipped) == 1 and r.skipped[0].messages == nk and "zero" in r.skipped[0].reason
+
+
+def test_zero_filled_region_is_never_taken_for_records(tmp_path):
+    """900 zero bytes (100 x 9: 100 'empty records' to a naive reader) between two chunks,
+    and 90 zeros inside another chunk: both reported; nothing silent."""
+    src = _library_file(tmp_path / "a.mcap")
+    chunks = _library_chunks(src)
+    ci, _ = chunks[3]
+    cj, nj = chunks[6]
+    data = open(src, "rb").read()
+    a = cj.chunk_start_offset + cj.chunk_length - 120       # inside the compressed records
+    data = data[:a] + bytes(90) + data[a + 90:]
+    b = ci.chunk_start_offset + ci.chunk_length + ci.message_index_length
+    data = data[:b] + bytes(900) + data[b:]
+    bad = tmp_path / "bad.mcap"
+    bad.write_bytes(data)
+    n, r = _count(bad)
+    assert n == 500 - nj
+    reasons = [s.reason for s in r.skipped]
+    assert any("zero-filled" in x for x in reasons) and any("chunk cannot be read" in x for x in reasons)
+    inserted = [s for s in r.skipped if s.start == b]
+    assert inserted and inserted[0].end == b + 900
+
+
+def test_duplicates_are_read_once_and_counted(tmp_path):
+    src = _library_file(tmp_path / "a.mcap")
+    chunks = _library_chunks(src)
+    ci, nk = chunks[2]
+    data = open(src, "rb").read()
+    seg = data[ci.chunk_start_offset:ci.chunk_start_offset + ci.chunk_length]
+    at = ci.chunk_start_offset + ci.chunk_length + ci.message_index_length
+    dup = tmp_path / "dup.mcap"
+    dup.write_bytes(data[:at] + seg + data[at:])
+    n, r = _count(dup)
+    assert n == 500 and r.duplicates == nk
+    twice = _library_file(tmp_path / "twice.mcap", twice=True)
+    n, r = _count(twice)
+    assert n == 500 and r.duplicates == 500
+    # a file listed twice in metadata.yaml: replay computes each input once
+    folder = tmp_path / "bag"
+    folder.mkdir()
+    _library_file(folder / "x.mcap")
+    (folder / "metadata.yaml").write_text(
+        "rosbag2_bagfile_information:\n  version: 9\n  relative_file_paths: [x.mcap, x.mcap]\n")
+    s = replay(folder, Estimator(paper_config("paper_table2_spherical")), tmp_path / "o", plots=False)
+    assert s.computed == 500 and any("listed more than once" in w for w in s.warnings)
+
+
+def test_every_file_of_a_bag_is_read(tmp_path):
+    """A two-file bag whose first file is broken: the second is read whole."""
+    folder = tmp_path / "bag"
+    folder.mkdir()
+    (folder / "a_0.mcap").write_bytes(b"\x89MCAP0\r\n" + b"\xff" * 500)
+    _library_file(folder / "a_1.mcap")
+    (folder / "metadata.yaml").write_text(
+        "rosbag2_bagfile_information:\n  version: 9\n  relative_file_paths: [a_0.mcap, a_1.mcap]\n")
+    p = run("replay", str(folder), "--out", str(tmp_path / "o"), "--json", "--no-plots", check_rc=0)
+    out = json.loads(p.stdout)
+    assert sum(out["messages_read"].values()) == 500 and any("a_0.mcap: bytes 8-" in w for w in out["warnings"])
+
+
+def test_foreign_encoding_fifo_and_bad_metadata_are_one_line(tmp_path):
+    js = _library_file(tmp_path / "json.mcap", encoding="json")
+    s = replay(js, Estimator(paper_config("paper_table2_spherical")), tmp_path / "o1", plots=False)
+    assert s.computed == 0 and s.rejected == 500 and any("not cdr" in w for w in s.warnings)
+    fifo = tmp_path / "pipe.mcap"
+    os.mkfifo(fifo)
+    t = time.monotonic()
+    p = run("replay", str(fifo), "--out", str(tmp_path / "o2"))
+    assert p.returncode == 2 and "not a regular file" in p.stderr and time.monotonic() - t < 30
+    assert len(p.stderr.strip().splitlines()) == 1
+    folder = tmp_path / "bag"
+    folder.mkdir()
+    _library_file(folder / "x.mcap")
+    for text in ("rosbag2_bagfile_information: [\n  - {", "a: &x [*x, *x]\n", "- " * 3000 + "x\n",
+                 "rosbag2_bagfile_information:\n  relative_file_paths: [../../etc/passwd]\n"):
+        (folder / "metadata.yaml").write_text(text)
+        p = run("replay", str(folder), "--out", str(tmp_path / "o3"))
+        assert p.returncode == 2 and "metadata.yaml" in p.stderr, p.stderr
+        assert len(p.stderr.strip().splitlines()) == 1, p.stderr
+
+
+def test_replay_never_deletes_or_overwrites(tmp_path):
+    cfg = paper_config("paper_table2_spherical")
+    out = tmp_path / "out"
+    inside = out / "bag"
+    inside.mkdir(parents=True)
+    src = _library_file(inside / "x.mcap")
+    before = src.read_bytes()
+    p = run("replay", str(src), "--out", str(out))
+    assert p.returncode == 2 and "holds the input" in p.stderr and len(p.stderr.strip().splitlines()) == 1
+    assert src.read_bytes() == before and sorted(os.listdir(inside)) == ["x.mcap"]
+    # a second run over replay's own outputs: refused without --force, replaced with it
+    good = _library_file(tmp_path / "in.mcap")
+    o2 = tmp_path / "o2"
+    replay(good, Estimator(cfg), o2, plots=False)
+    keep = o2 / "notes.txt"
+    keep.write_text("mine")
+    p = run("replay", str(good), "--out", str(o2))
+    assert p.returncode == 2 and "never overwrites" in p.stderr
+    run("replay", str(good), "--out", str(o2), "--force", "--no-plots", check_rc=0)
+    assert keep.read_text() == "mine"                     # not replay's: untouched
+    (o2 / "bag" / "mine.txt").write_text("x")
+    p = run("replay", str(good), "--out", str(o2), "--force")
+    assert p.returncode == 2 and "did not write" in p.stderr and (o2 / "bag" / "mine.txt").exists()
+
+
+def test_far_future_stamp_does_not_freeze_the_speed(tmp_path):
+    """One rotor speed stamped 2^31 - 1 s: rejected as a fault; every later speed taken."""
+    from mcap.writer import Writer
+    path = tmp_path / "f.mcap"
+    with open(path, "wb") as fh:
+        w = Writer(fh, chunk_size=1024)
+        w.start(profile="ros2")
+        sid = w.register_schema(name=JOINT_STATE, encoding="ros2msg", data=message_definition(JOINT_STATE).encode())
+        cid = w.register_channel(topic="/rotor_speed", message_encoding="cdr", schema_id=sid)
+        for k in range(100):
+            t = T0 + k * 10_000_000
+            stamp = (2 ** 31 - 1) * 1_000_000_000 if k == 10 else t
+            w.add_message(channel_id=cid, log_time=t, publish_time=t,
+                          data=cdr.encode_joint_state(stamp, "", ["main_rotor"], [0.0], [30.0 + k * 0.01]))
+        w.finish()
+    cfg = paper_config("paper_table2_spherical")
+    s = replay(path, Estimator(cfg), tmp_path / "o", plots=False)
+    assert s.rejections == {"rotor_speed": 1} and s.computed == 99
+
+
+def test_namespaced_bag_found_by_type(tmp_path):
+    cfg = paper_config("paper_table2_spherical")
+    p = _library_file(tmp_path / "ns.mcap", prefix="/rotor1")
+    s = replay(p, Estimator(cfg), tmp_path / "o", plots=False)
+    assert s.topics == {"rotor_speed": "/rotor1/rotor_speed", "harmonic_load": "/rotor1/harmonic_load"}
+    assert s.computed == 500
+    # two blades in one bag: the roles are ambiguous; the error names the topics and --topics
+    from mcap.writer import Writer
+    two = tmp_path / "two.mcap"
+    with open(two, "wb") as fh:
+        w = Writer(fh)
+        w.start(profile="ros2")
+        sid = w.register_schema(name=JOINT_STATE, encoding="ros2msg", data=message_definition(JOINT_STATE).encode())
+        for ns in ("/rotor1", "/rotor2"):
+            c = w.register_channel(topic=f"{ns}/rotor_speed", message_encoding="cdr", schema_id=sid)
+            w.add_message(channel_id=c, log_time=T0, publish_time=T0,
+                          data=cdr.encode_joint_state(T0, "", ["main_rotor"], [0.0], [30.0]))
+        w.finish()
+    p = run("replay", str(two), "--out", str(tmp_path / "o2"))
+    assert p.returncode == 2 and "/rotor1/rotor_speed" in p.stderr and "--topics rotor_speed=" in p.stderr
+    run("replay", str(two), "--out", str(tmp_path / "o3"), "--topics", "rotor_speed=/rotor2/rotor_speed",
+        "--no-plots", check_rc=0)
+
+
+KILLED_WRITER = textwrap.dedent("""
+    import sys, time
+    from rotor_pendulum_ros.io import cdr
+    from rotor_pendulum_ros.io.bag import BagWriter
+    from rotor_pendulum_ros.ros.qos import offered
+    w = BagWriter(sys.argv[1], name="rec", flush_period=0.2)
+    w.add_topic("/rotor_speed", "sensor_msgs/msg/JointState", offered("rotor_speed"))
+    k = 0
+    while True:
+        t = 1_000_000_000 + k * 1_000_000
+        w.write("/rotor_speed", cdr.encode_joint_state(t, "", ["main_rotor"], [0.0], [k * 1e-3]), t)
+        k += 1
+        if k % 100 == 0:
+            print(k, flush=True)
+        time.sleep(0.001)
+""")
+
+
+def test_killed_recording_is_reindexed_for_standard_tools(tmp_path):
+    """SIGKILL while recording: no summary, no metadata.yaml; ``reindex`` makes a finalised
+    file and metadata.yaml that rosbags reads, with every message up to the last flush
+    (0.2 s here) before the kill."""
+    bag = tmp_path / "rec"
+    proc = subprocess.Popen([sys.executable, "-c", KILLED_WRITER, str(bag)], stdout=subprocess.PIPE, text=True,
+                            cwd=ROOT)
+    written = 0
+    t_end = time.monotonic() + 2.0
+    while time.monotonic() < t_end:
+        written = int(proc.stdout.readline())
+    proc.send_signal(signal.SIGKILL)
+    proc.wait()
+    assert not (bag / "metadata.yaml").exists()
+    original = (bag / "rec_0.mcap").read_bytes()
+    with pytest.raises(Exception):
+        rosbags_read(bag)                          # what a standard tool makes of it
+    p = run("reindex", str(bag), "--json", check_rc=0)
+    rep = json.loads(p.stdout)
+    assert (bag / "rec_0.mcap").read_bytes() == original        # the user's file untouched
+    msgs = rosbags_read(bag)["/rotor_speed"]
+    # at ~1 kHz a flush period of 0.2 s holds ~200 messages (4x margin for a busy machine)
+    assert written - 800 <= len(msgs) and len(msgs) == rep["messages"]
+    v = [m.velocity[0] for m in msgs]
+    assert v == sorted(v) and v[0] == 0.0
+    p = run("reindex", str(bag))
+    assert p.returncode == 2 and "exists" in p.stderr                # never over the new metadata
+
+
+def test_cdr_decoders_on_hostile_bytes():
+    """Truncations, flipped bytes and huge counts of valid messages: a CdrError or a
+    decoded message, never another exception or a huge allocation; valid messages from
+    rosbags' serialiser decode to their fields."""
+    import random
+    from rosbags.typesys import Stores, get_typestore
+    ts = get_typestore(Stores.ROS2_JAZZY)
+    JS = ts.types[JOINT_STATE]
+    Header = ts.types["std_msgs/msg/Header"]
+    Time = ts.types["builtin_interfaces/msg/Time"]
+    rng = random.Random(5)
+    for _ in range(300):
+        k = rng.randrange(0, 4)
+        names = ["".join(rng.choice("ab_/") for _ in range(rng.randrange(0, 9))) for _ in range(k)]
+        vals = [np.array([rng.uniform(-1e6, 1e6) for _ in range(rng.randrange(0, 4))]) for _ in range(3)]
+        msg = JS(header=Header(stamp=Time(sec=rng.randrange(0, 2 ** 31), nanosec=rng.randrange(0, 10 ** 9)),
+                               frame_id=rng.choice(["", "hub", "blade_root"])), name=names,
+                 position=vals[0], velocity=vals[1], effort=vals[2])
+        raw = bytes(ts.serialize_cdr(msg, JOINT_STATE))
+        d = cdr.decode_joint_state(raw)
+        assert d["name"] == names and d["velocity"] == list(vals[1]) and d["frame_id"] == msg.header.frame_id
+        for _ in range(10):
+            bad = bytearray(raw)
+            how = rng.random()
+            if how < 0.4:
+                bad = bad[:rng.randrange(0, len(bad))]
+            elif how < 0.8:
+                for _ in range(rng.randrange(1, 4)):
+                    bad[rng.randrange(0, len(bad))] = rng.randrange(256)
+            else:                          # a count of 2^32 - 1 where a length is
+                p = rng.randrange(4, max(5, len(bad) - 4))
+                bad[p:p + 4] = b"\xff\xff\xff\xff"
+            for dec in (cdr.decode_joint_state, cdr.decode_wrench_stamped, cdr.decode_diagnostic_array):
+                try:
+                    dec(bytes(bad))
+                except cdr.CdrError:
+                    pass
