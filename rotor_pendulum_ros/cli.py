@@ -40,12 +40,14 @@ class _Parser(argparse.ArgumentParser):
         raise SystemExit(EXIT_BAD_INPUT)
 
 
-def resolve_config(name):
-    """A config path, a shipped case name, or None for the embedded default."""
+def resolve_config(name, node=None):
+    """A config path, a shipped case name, or None for the embedded default; a file's
+    sections are those that apply to the node ``node`` (default
+    /rotor_vibration_estimator), as the node itself would take them."""
     if name is None:
         return default_config()
     if os.path.exists(name):
-        return load_config(name)
+        return load_config(name, node)
     from .core import paper, _flat
     cases = paper.cases()
     if name in cases:
@@ -161,7 +163,7 @@ def _progress_printer(enabled, what):
 
 
 def cmd_modes(args):
-    cfg = resolve_config(args.config)
+    cfg = resolve_config(args.config, args.node)
     W = cfg.rotor_speed if args.rotor_speed is None else args.rotor_speed
     top = cfg.max_frequency if args.max_frequency is None else args.max_frequency
     system = system_for(cfg, W, top)
@@ -187,7 +189,7 @@ def _warn_digits(system, W, top):
 
 
 def cmd_fan(args):
-    cfg = resolve_config(args.config)
+    cfg = resolve_config(args.config, args.node)
     speeds = parse_range(args.speeds)
     top = cfg.max_frequency if args.max_frequency is None else args.max_frequency
     if speeds.size:
@@ -251,7 +253,7 @@ def _frequencies(args, cfg):
 
 def cmd_response(args):
     from .core.response import response_for, ROOT_LOADS
-    cfg = resolve_config(args.config)
+    cfg = resolve_config(args.config, args.node)
     om = _frequencies(args, cfg)
     if cfg.loads.empty:
         raise ConfigError("loads.names", [], "the config has no load case (see the README)")
@@ -306,12 +308,12 @@ def _bounds(text, key):
 def cmd_tune(args):
     from .core.response import ROOT_LOADS
     from .core.tuning import tune_absorber
-    cfg = resolve_config(args.config)
+    cfg = resolve_config(args.config, args.node)
     res = tune_absorber(cfg, args.absorber, station=_bounds(args.station, "--station"),
                         length=_bounds(args.length, "--length"), mass=_bounds(args.mass, "--mass"))
     a, a0 = res.absorber, res.initial_absorber
     if args.write_config:
-        write_tuned_config(cfg, args.config, res, args.write_config)
+        write_tuned_config(cfg, args.config, res, args.write_config, args.node)
     if args.json:
         out = {"absorber": a.name, "frequency_rad_s": res.frequency, "rotor_speed_rad_s": res.rotor_speed,
                "tuned": {"station": a.station, "length": a.length, "mass": a.mass},
@@ -347,7 +349,7 @@ def cmd_tune(args):
     return 0
 
 
-def write_tuned_config(cfg, source, res, out_path):
+def write_tuned_config(cfg, source, res, out_path, args_node=None):
     """Copy the config's parameters with the tuned absorber into a new params file."""
     import yaml
     from .core.config import load_parameters
@@ -355,7 +357,7 @@ def write_tuned_config(cfg, source, res, out_path):
     if source is None:
         params = _flat(paper.cases()[paper.DEFAULT_CASE])
     elif os.path.exists(source):
-        params = load_parameters(source)
+        params = load_parameters(source, args_node)
     else:
         params = _flat(paper.cases()[source])
     a = res.absorber
@@ -395,7 +397,7 @@ def _topic_map(items):
 def cmd_replay(args):
     from .core.estimator import Estimator
     from .replay import print_summary, replay
-    cfg = resolve_config(args.config)
+    cfg = resolve_config(args.config, args.node)
     est = Estimator(cfg)
     summary = replay(args.input, est, args.out, topics=_topic_map(args.topics), joint=args.joint,
                      progress=(not args.json) and sys.stderr.isatty(), plots=not args.no_plots,
@@ -446,7 +448,7 @@ def cmd_demo(args):
     here = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
     bag = args.bag or os.path.join(here, "bags", "sample_runup")
     live, rc, counts = run_demo(bag, args.out, rate=args.rate, config=args.config, force=args.force)
-    cfg = resolve_config(args.config)
+    cfg = resolve_config(args.config, args.node)
     summary = replay(bag, Estimator(cfg), os.path.join(args.out, "replay"), progress=sys.stderr.isatty(),
                      force=args.force)
     print_summary(summary)
@@ -477,7 +479,7 @@ def cmd_reindex(args):
 
 def cmd_report(args):
     from .report import write_report
-    cfg = resolve_config(args.config)
+    cfg = resolve_config(args.config, args.node)
     files = write_report(cfg, args.out, source=os.path.basename(str(cfg.source)))
     if args.json:
         json.dump(files, sys.stdout)
@@ -491,6 +493,9 @@ def cmd_report(args):
 def build_parser():
     p = _Parser(prog="rotor-pendulum", description="Rotor blades with pendulum absorbers "
                 "(Murthy & Hammond 1981): natural modes, fan diagrams, forced response.")
+    p.add_argument("--node", default=None, metavar="NAME",
+                   help="read a params file's sections for this node (fully qualified name; default "
+                        "/rotor_vibration_estimator), as rclpy would")
     sub = p.add_subparsers(dest="command", required=True, parser_class=_Parser)
     m = sub.add_parser("modes", help="natural frequencies, labels and pendulum angles")
     m.add_argument("config", nargs="?", help="ROS 2 parameters YAML or a shipped case name")

@@ -13,7 +13,6 @@ import math
 import os
 
 import numpy as np
-import yaml
 
 from .absorbers import Absorber, KINDS
 from .blade import Blade
@@ -21,66 +20,142 @@ from .errors import ConfigError
 from .loads import DistributedLoad, LoadCase, PointLoad
 
 NODE_NAME = "rotor_vibration_estimator"
+NODE_FQN = "/" + NODE_NAME
+#: the longest property table a blade may have
+MAX_STATIONS = 10_000
 
 REQUIRED = object()
 
 
 @dataclass(frozen=True)
 class Key:
+    """One parameter: type, unit, structured rule, default and meaning.
+
+    The rule is data: a range ``lo`` .. ``hi`` (numbers, or the name of another key whose
+    value bounds it, e.g. ``"blade.span"``), open at an end with ``lo_open``/``hi_open``,
+    plus ``extra`` words for what a range cannot say.  The README's rule text, the core's
+    checks and the node's parameter descriptors all come from it.  The bounds are
+    physical plausibility: a value outside them is a typo or a fault, not a rotor.
+    """
+
     name: str
-    kind: str            # 'double', 'double[]', 'int', 'string', 'string[]'
+    kind: str            # 'double', 'double[]', 'int', 'string', 'string[]', 'double or double[]'
     unit: str
-    rule: str
+    doc: str
     default: object = REQUIRED
-    doc: str = ""
+    lo: object = None
+    hi: object = None
+    lo_open: bool = False
+    hi_open: bool = False
+    extra: str = ""
+    choices: tuple = ()
+
+    @property
+    def rule(self):
+        parts = []
+        if self.choices:
+            parts.append("one of " + ", ".join(self.choices))
+        if self.lo is not None and self.hi is not None:
+            parts.append(f"{_num(self.lo)} {'<' if self.lo_open else '<='} x {'<' if self.hi_open else '<='} "
+                         f"{_num(self.hi)}")
+        elif self.lo is not None:
+            parts.append(f"{'>' if self.lo_open else '>='} {_num(self.lo)}")
+        elif self.hi is not None:
+            parts.append(f"{'<' if self.hi_open else '<='} {_num(self.hi)}")
+        if self.extra:
+            parts.append(self.extra)
+        return ", ".join(parts) or "finite"
+
+    def bounds(self, context=None):
+        """(lo, hi) as numbers, references resolved in ``context`` ({key: value})."""
+        def val(b):
+            if isinstance(b, str):
+                v = (context or {}).get(b)
+                return float(v) if isinstance(v, (int, float)) and not isinstance(v, bool) else None
+            return None if b is None else float(b)
+        return val(self.lo), val(self.hi)
+
+    def check(self, value, context=None):
+        """None if every number in ``value`` lies in the range, else the rule it breaks."""
+        lo, hi = self.bounds(context)
+        arr = np.atleast_1d(np.asarray(value, dtype=float))
+        bad = (lo is not None and np.any(arr <= lo if self.lo_open else arr < lo)) or \
+              (hi is not None and np.any(arr >= hi if self.hi_open else arr > hi))
+        if not bad:
+            return None
+        rule = self.rule
+        if lo is not None and isinstance(self.lo, str):
+            rule = rule.replace(self.lo, f"{self.lo} = {lo:g}")
+        if hi is not None and isinstance(self.hi, str):
+            rule = rule.replace(self.hi, f"{self.hi} = {hi:g}")
+        return f"must be {rule}" + ("" if self.unit in ("-", "") else f" [{self.unit}]")
 
 
+def _num(v):
+    return v if isinstance(v, str) else f"{v:g}"
+
+
+#: blade tables: unit, lo, hi, lo_open, meaning
 _BLADE_ARRAYS = {
-    "mass": ("kg/m", "> 0", "mass per unit length m"),
-    "ei_flap": ("N m^2", "> 0", "flapwise bending stiffness EI_1 (about the chord line)"),
-    "ei_chord": ("N m^2", "> 0", "chordwise bending stiffness EI_2"),
-    "gj": ("N m^2", "> 0", "torsional stiffness GJ"),
-    "mk1_sq": ("kg m", ">= 0", "m k_m1^2 about the mass centre (flapwise radius of gyration)"),
-    "mk2_sq": ("kg m", ">= 0", "m k_m2^2 about the mass centre (chordwise radius of gyration)"),
-    "cg_offset": ("m", "finite", "chordwise mass-centre offset e from the elastic axis"),
-    "pretwist_deg": ("deg", "finite", "built-in twist; section angle = collective + pretwist"),
+    "mass": ("kg/m", 0.0, 1e5, True, "mass per unit length m"),
+    "ei_flap": ("N m^2", 0.0, 1e13, True, "flapwise bending stiffness EI_1 (about the chord line)"),
+    "ei_chord": ("N m^2", 0.0, 1e13, True, "chordwise bending stiffness EI_2"),
+    "gj": ("N m^2", 0.0, 1e13, True, "torsional stiffness GJ"),
+    "mk1_sq": ("kg m", 0.0, 1e5, False, "m k_m1^2 about the mass centre (flapwise radius of gyration)"),
+    "mk2_sq": ("kg m", 0.0, 1e5, False, "m k_m2^2 about the mass centre (chordwise radius of gyration)"),
+    "cg_offset": ("m", -10.0, 10.0, False, "chordwise mass-centre offset e from the elastic axis"),
+    "pretwist_deg": ("deg", -180.0, 180.0, False, "built-in twist; section angle = collective + pretwist"),
 }
 
 SCHEMA = [
-    Key("rotor_speed", "double", "rad/s", ">= 0", REQUIRED, "rotor speed Omega"),
-    Key("max_frequency", "double", "rad/s", "> 0", 450.0, "top of the band for natural frequencies"),
-    Key("blade.span", "double", "m", "> 0", REQUIRED, "blade length R from root to tip"),
-    Key("blade.hub_offset", "double", "m", ">= 0", 0.0, "rotation axis to blade root (paper RS)"),
-    Key("blade.collective_deg", "double", "deg", "finite", 0.0, "root collective pitch"),
-    Key("blade.stations", "double[]", "m", "from 0 to span, non-decreasing; a repeated station is a step",
-        REQUIRED, "spanwise stations of the property tables"),
-] + [Key(f"blade.{k}", "double[]", u, r + ", one value per station", REQUIRED, d)
-     for k, (u, r, d) in _BLADE_ARRAYS.items()] + [
-    Key("absorbers.names", "string[]", "-", "unique, no '/'", [], "absorbers on the blade (omit for none)"),
-    Key("absorbers.<name>.type", "string", "-", "spherical | simple | mass", REQUIRED, "absorber kind"),
-    Key("absorbers.<name>.station", "double", "m", "0 < x <= span", REQUIRED, "hinge station x_A from the root"),
-    Key("absorbers.<name>.mass", "double", "kg", ">= 0", REQUIRED, "pendulum or concentrated mass M"),
-    Key("absorbers.<name>.length", "double", "m", "> 0 for pendulums", 0.0, "pendulum length l"),
-    Key("absorbers.<name>.eta", "double", "m", "finite", 0.0, "chordwise hinge offset eta_A"),
-    Key("absorbers.<name>.zeta", "double", "m", "finite", 0.0, "hinge offset zeta_A normal to the chord"),
-    Key("excitation.harmonic", "int", "per rev", ">= 1", 4, "excitation order N: omega = N Omega"),
-    Key("excitation.frequency", "double", "rad/s", ">= 0", 0.0, "excitation frequency; > 0 overrides the harmonic"),
-    Key("loads.names", "string[]", "-", "unique", [], "harmonic loads (omit for none)"),
-    Key("loads.<name>.station", "double", "m", "0 <= x <= span", None, "station of a concentrated load x_f"),
-    Key("loads.<name>.stations", "double[]", "m", "inside the blade, non-decreasing", None,
-        "stations of a distributed load table (instead of station)"),
-    Key("loads.<name>.q", "double or double[]", "N m (N m/m)", ">= 0", 0.0, "amplitude of the twisting moment q"),
-    Key("loads.<name>.l_y", "double or double[]", "N (N/m)", ">= 0", 0.0, "amplitude of the in-plane force l_y"),
-    Key("loads.<name>.l_z", "double or double[]", "N (N/m)", ">= 0", 0.0, "amplitude of the out-of-plane force l_z"),
-    Key("loads.<name>.q_phase_deg", "double or double[]", "deg", "finite", 0.0, "phase of q (load = amplitude e^{i phase} e^{i omega t})"),
-    Key("loads.<name>.l_y_phase_deg", "double or double[]", "deg", "finite", 0.0, "phase of l_y"),
-    Key("loads.<name>.l_z_phase_deg", "double or double[]", "deg", "finite", 0.0, "phase of l_z"),
+    Key("rotor_speed", "double", "rad/s", "rotor speed Omega", REQUIRED, 0.0, 5000.0),
+    Key("max_frequency", "double", "rad/s", "top of the band for natural frequencies", 450.0, 0.0, 1e5, True),
+    Key("blade.span", "double", "m", "blade length R from root to tip", REQUIRED, 0.0, 300.0, True),
+    Key("blade.hub_offset", "double", "m", "rotation axis to blade root (paper RS)", 0.0, 0.0, 1000.0),
+    Key("blade.collective_deg", "double", "deg", "root collective pitch", 0.0, -90.0, 90.0),
+    Key("blade.stations", "double[]", "m", "spanwise stations of the property tables", REQUIRED, 0.0, "blade.span",
+        extra="from 0 to the span, non-decreasing, a repeated station is a step, at most 10000"),
+] + [Key(f"blade.{k}", "double[]", u, d, REQUIRED, lo, hi, op, extra="one value per station")
+     for k, (u, lo, hi, op, d) in _BLADE_ARRAYS.items()] + [
+    Key("absorbers.names", "string[]", "-", "absorbers on the blade (omit for none)", [],
+        extra="unique, no '/', at most 64"),
+    Key("absorbers.<name>.type", "string", "-", "absorber kind", REQUIRED, choices=("spherical", "simple", "mass")),
+    Key("absorbers.<name>.station", "double", "m", "hinge station x_A from the root", REQUIRED, 0.0, "blade.span",
+        lo_open=True),
+    Key("absorbers.<name>.mass", "double", "kg", "pendulum or concentrated mass M", REQUIRED, 0.0, 1e4),
+    Key("absorbers.<name>.length", "double", "m", "pendulum length l", 0.0, 0.0, "blade.span",
+        extra="> 0 for pendulums"),
+    Key("absorbers.<name>.eta", "double", "m", "chordwise hinge offset eta_A", 0.0, -10.0, 10.0),
+    Key("absorbers.<name>.zeta", "double", "m", "hinge offset zeta_A normal to the chord", 0.0, -10.0, 10.0),
+    Key("excitation.harmonic", "int", "per rev", "excitation order N: omega = N Omega", 4, 1, 64),
+    Key("excitation.frequency", "double", "rad/s", "excitation frequency; > 0 overrides the harmonic", 0.0, 0.0, 1e5),
+    Key("loads.names", "string[]", "-", "harmonic loads (omit for none)", [], extra="unique, at most 64"),
+    Key("loads.<name>.station", "double", "m", "station of a concentrated load x_f", None, 0.0, "blade.span"),
+    Key("loads.<name>.stations", "double[]", "m", "stations of a distributed load table (instead of station)", None,
+        0.0, "blade.span", extra="non-decreasing"),
+    Key("loads.<name>.q", "double or double[]", "N m (N m/m)", "amplitude of the twisting moment q", 0.0, 0.0, 1e9,
+        extra="a sign is given as the phase"),
+    Key("loads.<name>.l_y", "double or double[]", "N (N/m)", "amplitude of the in-plane force l_y", 0.0, 0.0, 1e9,
+        extra="a sign is given as the phase"),
+    Key("loads.<name>.l_z", "double or double[]", "N (N/m)", "amplitude of the out-of-plane force l_z", 0.0, 0.0, 1e9,
+        extra="a sign is given as the phase"),
+    Key("loads.<name>.q_phase_deg", "double or double[]", "deg",
+        "phase of q (load = amplitude e^{i phase} e^{i omega t})", 0.0, -360.0, 360.0),
+    Key("loads.<name>.l_y_phase_deg", "double or double[]", "deg", "phase of l_y", 0.0, -360.0, 360.0),
+    Key("loads.<name>.l_z_phase_deg", "double or double[]", "deg", "phase of l_z", 0.0, -360.0, 360.0),
 ]
 
 #: Keys of the ROS node that the core ignores (documented with the node).
-NODE_KEYS = {"rotor_joint", "frame_id", "use_sim_time", "frequency_tolerance",
-             "resonance_margin", "record_path", "diagnostics_period", "qos_depth",
-             "harmonic_load_station", "max_rotor_speed"}
+NODE_KEYS = {"rotor_joint", "frame_id", "frequency_tolerance", "resonance_margin", "record_path",
+             "diagnostics_period", "harmonic_load_station", "max_rotor_speed", "hardware_id",
+             "max_stamp_lead", "modal_timeout"}
+#: Parameters rclpy declares on every node (settable, and found in a ``ros2 param dump``).
+ROS_OWNED = {"use_sim_time", "start_type_description_service"}
+ROS_OWNED_PREFIXES = ("qos_overrides.",)
+
+
+def is_ros_owned(key):
+    return key in ROS_OWNED or key.startswith(ROS_OWNED_PREFIXES)
 
 
 @dataclass
@@ -102,64 +177,55 @@ class RotorConfig:
 
 
 # -- reading ---------------------------------------------------------------------------
-def _flatten(d, prefix=""):
-    out = {}
-    for k, v in d.items():
-        key = f"{prefix}{k}"
-        if isinstance(v, dict):
-            out.update(_flatten(v, key + "."))
-        else:
-            out[key] = v
-    return out
+def parameters_from_yaml(text, source="<string>", node=None):
+    """The flat parameters the node ``node`` (fully qualified name; default
+    ``/rotor_vibration_estimator``) takes from a ROS 2 parameters file, read by the rules
+    of rcl and rclpy (``core.paramfile``)."""
+    from .paramfile import parameters_for
+    return parameters_for(text, node or NODE_FQN, source=source)
 
 
-def parameters_from_yaml(text, source="<string>"):
-    """The flat parameter dict of a ROS 2 parameters YAML document."""
-    try:
-        doc = yaml.safe_load(text)
-    except yaml.YAMLError as exc:
-        line = getattr(getattr(exc, "problem_mark", None), "line", None)
-        where = f" at line {line + 1}" if line is not None else ""
-        raise ConfigError(source, "<yaml>", f"is not valid YAML{where}") from None
-    if not isinstance(doc, dict):
-        raise ConfigError(source, type(doc).__name__,
-                          "must be a ROS 2 parameters file: '<node>: {ros__parameters: ...}'")
-    sections = {k: v for k, v in doc.items() if isinstance(v, dict) and "ros__parameters" in v}
-    if not sections:
-        raise ConfigError(source, list(doc)[:3],
-                          "needs a '/**:' or '<node name>:' entry with 'ros__parameters'")
-    params = {}
-    for name in sorted(sections, key=lambda n: (n not in ("/**", "**"), n != NODE_NAME, n)):
-        body = sections[name]["ros__parameters"]
-        if body is None:
-            continue
-        if not isinstance(body, dict):
-            raise ConfigError(f"{name}.ros__parameters", body, "must be a mapping")
-        for k, v in _flatten(body).items():
-            params.setdefault(k, v)
-    return params
-
-
-def load_parameters(path):
+def load_parameters(path, node=None):
     path = os.fspath(path)
+    from .paramfile import MAX_BYTES
     try:
-        with open(path, "r", encoding="utf-8") as fh:
-            text = fh.read()
+        st = os.stat(path)
+        if not os.path.isfile(path):
+            raise ConfigError("config", path, "is not a regular file")
+        if st.st_size > MAX_BYTES:
+            raise ConfigError("config", path, f"is {st.st_size} bytes, larger than a parameter file may be "
+                              f"({MAX_BYTES})")
+        with open(path, "rb") as fh:
+            text = fh.read(MAX_BYTES + 1)
     except OSError as exc:
         raise ConfigError("config", path, f"cannot be read ({exc.strerror})") from None
-    return parameters_from_yaml(text, source=path)
+    return parameters_from_yaml(text, source=path, node=node)
 
 
-def load_config(path) -> RotorConfig:
-    """Read a ROS 2 parameters YAML file into a :class:`RotorConfig`."""
-    return config_from_parameters(load_parameters(path), source=os.fspath(path))
+def load_config(path, node=None) -> RotorConfig:
+    """Read a ROS 2 parameters YAML file into a :class:`RotorConfig` (the sections that
+    apply to the node ``node``, default ``/rotor_vibration_estimator``)."""
+    return config_from_parameters(load_parameters(path, node), source=os.fspath(path))
 
 
 # -- typed access ------------------------------------------------------------------------
 class _Params:
+    """Typed reads of flat parameters, each checked against its schema entry's range
+    (references such as ``blade.span`` resolved from the values read so far)."""
+
     def __init__(self, params):
         self.p = params
         self.used = set()
+        self.context = {}
+
+    def _range(self, key, value):
+        entry = schema_entry(key)
+        if entry is not None:
+            broken = entry.check(value, self.context)
+            if broken:
+                raise ConfigError(key, value.tolist() if isinstance(value, np.ndarray) else value, broken)
+        self.context[key] = value
+        return value
 
     def has(self, key):
         return key in self.p
@@ -175,26 +241,25 @@ class _Params:
         self.used.add(key)
         return default
 
-    def double(self, key, default=REQUIRED, rule=None):
+    def double(self, key, default=REQUIRED):
         v = self._get(key, default)
         if isinstance(v, bool) or not isinstance(v, (int, float)):
             raise ConfigError(key, v, "must be a number")
-        v = float(v)
+        try:
+            v = float(v)
+        except OverflowError:
+            raise ConfigError(key, v, "must be a finite number") from None
         if not math.isfinite(v):
             raise ConfigError(key, v, "must be finite")
-        if rule is not None:
-            ok, text = rule(v)
-            if not ok:
-                raise ConfigError(key, v, text)
-        return v
+        return self._range(key, v)
 
     def integer(self, key, default=REQUIRED):
         v = self._get(key, default)
-        if isinstance(v, float) and v.is_integer():
+        if isinstance(v, float) and v.is_integer() and abs(v) < 2 ** 53:
             v = int(v)
         if isinstance(v, bool) or not isinstance(v, int):
             raise ConfigError(key, v, "must be an integer")
-        return v
+        return self._range(key, v)
 
     def string(self, key, default=REQUIRED):
         v = self._get(key, default)
@@ -202,17 +267,19 @@ class _Params:
             raise ConfigError(key, v, "must be a string")
         return v
 
-    def strings(self, key, default=REQUIRED):
+    def strings(self, key, default=REQUIRED, limit=64):
         v = self._get(key, default)
         if isinstance(v, str) or not isinstance(v, (list, tuple)):
             raise ConfigError(key, v, "must be a list of strings")
-        if any(not isinstance(s, str) or not s for s in v):
-            raise ConfigError(key, v, "must be a list of non-empty strings")
+        if len(v) > limit:
+            raise ConfigError(key, v, f"at most {limit} names")
+        if any(not isinstance(s, str) or not s or len(s) > 200 for s in v):
+            raise ConfigError(key, v, "must be a list of non-empty strings (at most 200 characters)")
         if len(set(v)) != len(v):
             raise ConfigError(key, v, "names must be unique")
         return list(v)
 
-    def doubles(self, key, default=REQUIRED, allow_scalar=False):
+    def doubles(self, key, default=REQUIRED, allow_scalar=False, limit=MAX_STATIONS):
         v = self._get(key, default)
         if allow_scalar and isinstance(v, (int, float)) and not isinstance(v, bool):
             v = [v]
@@ -220,12 +287,18 @@ class _Params:
             raise ConfigError(key, v, "must be a list of numbers")
         if len(v) == 0:
             raise ConfigError(key, [], "must not be empty")
+        if len(v) > limit:
+            raise ConfigError(key, v, f"at most {limit} values")
         for x in v:
             if isinstance(x, bool) or not isinstance(x, (int, float)):
                 raise ConfigError(key, v, "must be a list of numbers")
-            if not math.isfinite(float(x)):
-                raise ConfigError(key, v, "must contain only finite numbers")
-        return np.array(v, dtype=float)
+        try:
+            arr = np.array(v, dtype=float)
+        except OverflowError:
+            raise ConfigError(key, v, "must contain only finite numbers") from None
+        if not np.all(np.isfinite(arr)):
+            raise ConfigError(key, v, "must contain only finite numbers")
+        return self._range(key, arr)
 
     def table(self, key, n):
         """A load table: a list with one value per station, or one number for all."""
@@ -237,20 +310,12 @@ class _Params:
         return arr
 
 
-def _positive(v):
-    return v > 0.0, "must be > 0"
-
-
-def _non_negative(v):
-    return v >= 0.0, "must be >= 0"
-
-
 def config_from_parameters(params, source="<dict>") -> RotorConfig:
     """Build and validate a :class:`RotorConfig` from flat parameters."""
     P = _Params(params)
-    rotor_speed = P.double("rotor_speed", rule=_non_negative)
-    max_frequency = P.double("max_frequency", 450.0, rule=_positive)
-    span = P.double("blade.span", rule=_positive)
+    rotor_speed = P.double("rotor_speed")
+    max_frequency = P.double("max_frequency", 450.0)
+    span = P.double("blade.span")
     stations = P.doubles("blade.stations")
     arrays = {}
     for key in _BLADE_ARRAYS:
@@ -258,7 +323,7 @@ def config_from_parameters(params, source="<dict>") -> RotorConfig:
         if arrays[key].size != stations.size:
             raise ConfigError(f"blade.{key}", arrays[key].tolist(),
                               f"needs one value per station ({stations.size} stations)")
-    blade = Blade(span=span, hub_offset=P.double("blade.hub_offset", 0.0, rule=_non_negative),
+    blade = Blade(span=span, hub_offset=P.double("blade.hub_offset", 0.0),
                   stations=stations,
                   mass=arrays["mass"], ei_flap=arrays["ei_flap"], ei_chord=arrays["ei_chord"],
                   gj=arrays["gj"], mk1_sq=arrays["mk1_sq"], mk2_sq=arrays["mk2_sq"],
@@ -271,18 +336,14 @@ def config_from_parameters(params, source="<dict>") -> RotorConfig:
         if kind not in KINDS:
             raise ConfigError(f"{base}.type", kind, f"must be one of {', '.join(KINDS)}")
         station = P.double(f"{base}.station")
-        if not 0.0 < station <= span:
-            raise ConfigError(f"{base}.station", station, f"must lie on the blade, 0 < x <= {span} m")
+        length = P.double(f"{base}.length") if kind != "mass" else P.double(f"{base}.length", 0.0)
+        if kind != "mass" and length <= 0.0:
+            raise ConfigError(f"{base}.length", length, "must be > 0 m for a pendulum")
         absorbers.append(Absorber(
-            name=name, kind=kind, station=station,
-            mass=P.double(f"{base}.mass", rule=_non_negative),
-            length=(P.double(f"{base}.length", rule=_positive) if kind != "mass"
-                    else P.double(f"{base}.length", 0.0)),
+            name=name, kind=kind, station=station, mass=P.double(f"{base}.mass"), length=length,
             eta=P.double(f"{base}.eta", 0.0), zeta=P.double(f"{base}.zeta", 0.0)))
     harmonic = P.integer("excitation.harmonic", 4)
-    if harmonic < 1:
-        raise ConfigError("excitation.harmonic", harmonic, "must be >= 1")
-    frequency = P.double("excitation.frequency", 0.0, rule=_non_negative)
+    frequency = P.double("excitation.frequency", 0.0)
     point, dist = [], []
     for name in P.strings("loads.names", []):
         base = f"loads.{name}"
@@ -291,9 +352,6 @@ def config_from_parameters(params, source="<dict>") -> RotorConfig:
             comps = {}
             for c in ("q", "l_y", "l_z"):
                 amp = P.table(f"{base}.{c}", st.size)
-                if np.any(amp < 0.0):
-                    raise ConfigError(f"{base}.{c}", amp.tolist(),
-                                      "amplitudes must be >= 0 (give the sign as a phase)")
                 comps[c] = amp * np.exp(1j * np.radians(P.table(f"{base}.{c}_phase_deg", st.size)))
             dist.append(DistributedLoad(name=name, stations=st, q=comps["q"], l_y=comps["l_y"],
                                         l_z=comps["l_z"], span=span))
@@ -301,17 +359,14 @@ def config_from_parameters(params, source="<dict>") -> RotorConfig:
             station = P.double(f"{base}.station")
             amp = {}
             for c in ("q", "l_y", "l_z"):
-                a = P.double(f"{base}.{c}", 0.0,
-                             rule=lambda v: (v >= 0.0, "amplitudes must be >= 0 (give the sign as a phase)"))
+                a = P.double(f"{base}.{c}", 0.0)
                 ph = P.double(f"{base}.{c}_phase_deg", 0.0)
                 amp[c] = a * complex(math.cos(math.radians(ph)), math.sin(math.radians(ph)))
             point.append(PointLoad(station=station, name=name, span=span, **amp))
-    known_prefixes = ("blade.", "absorbers.", "loads.", "excitation.")
     for key in params:
-        if key in P.used or key in NODE_KEYS:
+        if key in P.used or key in NODE_KEYS or is_ros_owned(key):
             continue
-        if key.startswith(known_prefixes) or key in ("rotor_speed", "max_frequency"):
-            raise ConfigError(key, params[key], "is not a known key (see the README's table)")
+        raise ConfigError(key, params[key], "is not a known key (see the README's table)")
     return RotorConfig(blade=blade, absorbers=absorbers, rotor_speed=rotor_speed,
                        max_frequency=max_frequency, loads=LoadCase(point, dist),
                        harmonic=harmonic, frequency=frequency, source=source)

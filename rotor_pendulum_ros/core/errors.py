@@ -10,14 +10,34 @@ class RotorPendulumError(Exception):
     """Base class of all errors raised on purpose by rotor_pendulum_ros."""
 
 
+def brief(value, limit=120):
+    """A bounded repr for messages: long strings and sequences are cut (a hostile value
+    is never formatted whole), and the text stays on one line."""
+    if isinstance(value, (list, tuple)) and len(value) > 8:
+        head = ", ".join(brief(v, 24) for v in list(value[:6]))
+        text = f"[{head}, ... ({len(value)} items)]"
+    elif isinstance(value, str) and len(value) > limit:
+        text = repr(value[:limit]) + f"... ({len(value)} characters)"
+    else:
+        try:
+            text = repr(value)
+        except Exception:               # a value whose repr fails or is too deep
+            text = f"<{type(value).__name__}>"
+    text = text.replace("\n", " ")
+    return text if len(text) <= limit else text[:limit] + "..."
+
+
 class _FieldError(RotorPendulumError, ValueError):
-    """An error about one field: ``<field>: <value> is invalid: <rule>``."""
+    """An error about one field: ``<field>: <value> is invalid: <rule>`` (one line, the
+    value shortened)."""
 
     def __init__(self, field, value, rule):
         self.field = field
         self.value = value
         self.rule = rule
-        super().__init__(f"{field}: {value!r} is invalid: {rule}")
+        name = " ".join(str(field).split())
+        name = name if len(name) <= 200 else name[:200] + "..."
+        super().__init__(f"{name}: {brief(value)} is invalid: {rule}")
 
 
 class ConfigError(_FieldError):
