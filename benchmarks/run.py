@@ -74,8 +74,11 @@ def bench_transfer(ref):
     a = sysm.absorbers[0]
     e_abs = sysm.edge_of(a.station)
 
+    from rotor_pendulum_ros.core.field import expm_batched
+
     def ours():
-        props = sysm.segments.propagators(np.array([w * w]))[0]
+        # root-to-tip: each Magnus step's exponent is the negated backward one of the march
+        props = expm_batched(-sysm.segments.exponents(np.array([w * w]))[0])
         P = a.point_matrix(np.array([w]))[0]
         T = np.eye(10, dtype=complex)
         for s in range(props.shape[0]):
@@ -136,7 +139,17 @@ def bench_core(ref, quick):
         k[0] += 1
         e.estimate(W + 1e-9 * k[0], (0, 0, 2224.0))     # a new speed every call: no caching
     t = timeit(one, repeat=9, number=50)
-    row("4 root forces at one (Omega, omega), Table 2 spherical", t * 1e3, "ms", "<= 0.5 ms", t <= 0.0005, ref)
+    row("4 root forces at one (Omega, omega), Table 2 spherical", t * 1e3, "ms", "<= 0.2 ms", t <= 0.0002, ref)
+    # natural frequencies at a new rotor speed, continued as the node does (0.6 rad/s steps)
+    e.natural_frequencies(20.0, force=True)
+    ts = []
+    for i in range(1, 31):
+        t0 = time.perf_counter()
+        e.natural_frequencies(20.0 + 0.6 * i, force=True)
+        ts.append(time.perf_counter() - t0)
+    t = statistics.median(ts)
+    row("4b natural frequencies at a new speed (continued, node)", t * 1e3, "ms", "<= 10 ms", t <= 0.010, ref,
+        max_ms=max(ts) * 1e3)
 
 
 # 5, 6 -------------------------------------------------------------------------------------
@@ -339,8 +352,9 @@ def bench_replay(ref, quick):
         for label, bag in (("sample bag, 100 Hz run-up, 30 s", sample),
                            (f"test-stand bag, 1 kHz, {20 if quick else 60} s", stand)):
             for modes, tol in (("natural frequencies as the node", None), ("root loads only", 1e9)):
+                out_dir = os.path.join(d, f"out_{len(ROWS)}")
                 t0 = time.perf_counter()
-                s = replay(bag, Estimator(case(paper.DEFAULT_CASE)), os.path.join(d, "out"), plots=False,
+                s = replay(bag, Estimator(case(paper.DEFAULT_CASE)), out_dir, plots=False,
                            modes_tolerance=tol)
                 el = time.perf_counter() - t0
                 n = sum(s.messages_read.values())

@@ -167,7 +167,6 @@ def cmd_modes(args):
     W = cfg.rotor_speed if args.rotor_speed is None else args.rotor_speed
     top = cfg.max_frequency if args.max_frequency is None else args.max_frequency
     system = system_for(cfg, W, top)
-    _warn_digits(system, W, top)
     res = modal_analysis(system, top)
     if args.json:
         json.dump(modes_json(res), sys.stdout)
@@ -177,23 +176,10 @@ def cmd_modes(args):
     return 0
 
 
-def _warn_digits(system, W, top):
-    """One stderr line when the transfer at (W, top) grows by more than 1e14, where the
-    solution keeps fewer than two digits (``BladeSystem.growth_digits``)."""
-    from .core.model import MAX_GROWTH_DIGITS
-    g = system.growth_digits(W, top)
-    if g > MAX_GROWTH_DIGITS:
-        sys.stderr.write(f"warning: at Omega = {W:g} rad/s and omega = {top:g} rad/s the root-to-tip transfer "
-                         f"grows by 1e{g:.1f} (centrifugal stiffening): frequencies near the top of the band "
-                         "keep fewer than two significant digits\n")
-
-
 def cmd_fan(args):
     cfg = resolve_config(args.config, args.node)
     speeds = parse_range(args.speeds)
     top = cfg.max_frequency if args.max_frequency is None else args.max_frequency
-    if speeds.size:
-        _warn_digits(system_for(cfg, float(np.max(speeds)), top), float(np.max(speeds)), top)
     progress = _progress_printer(not args.json and sys.stderr.isatty(), "fan")
     fan = fan_diagram(cfg.blade, cfg.absorbers, speeds, top, progress=progress)
     if args.plot:

@@ -54,16 +54,6 @@ def test_modes_options_and_table():
     assert "warning" not in p.stderr
 
 
-def test_modes_warn_where_the_solution_runs_out_of_digits():
-    """At 150 rad/s the paper blade's transfer grows by about 1e17, past the 1e14 beyond
-    which refined models stop agreeing (test_interpolant shows it at 140 rad/s): one
-    warning line, still exit 0."""
-    p = run("modes", "paper_table1_blade", "--rotor-speed", "150", "--max-frequency", "200", "--json",
-            check_rc=0)
-    lines = [ln for ln in p.stderr.splitlines() if ln.startswith("warning")]
-    assert len(lines) == 1 and "significant digits" in lines[0]
-
-
 def test_fan_json_and_plot(tmp_path):
     png = tmp_path / "fan.png"
     p = run("fan", "paper_table1_blade", "--speeds", "0:40:5", "--max-frequency", "150",

@@ -32,10 +32,13 @@ def test_transfer_matrix_matches_dop853_with_sixth_order():
     blade = cfg.blade
 
     def magnus_T(refinement):
+        """Root-to-tip product of the Magnus steps: each step's exponent is the negated
+        backward one the march uses (the method is time-symmetric)."""
+        import scipy.linalg
         sysm = BladeSystem(cfg.blade, [], cfg.rotor_speed, 450.0, refinement=refinement)
         T = np.eye(10)
-        for P in sysm.segments.propagators(np.array([w * w]))[0]:
-            T = P @ T
+        for X in sysm.segments.exponents(np.array([w * w]))[0]:
+            T = scipy.linalg.expm(-X) @ T
         return T, sysm
 
     T1, sysm = magnus_T(1.0)

@@ -75,8 +75,8 @@ def test_estimates_equal_the_transfer_solution(name):
     200 rotor speeds of rung 0 (from 1e-3 rad/s up to its design speed).
 
     Tolerance: 1e-7 of the largest root load of the same input (mixed units: moments and
-    shears of one load case).  The interpolant is accepted at 1e-12 on its entries; the
-    measured differences are 3e-9 or below (median ~1e-14); the model with twice the
+    shears of one load case).  The interpolant is accepted at 1e-10 on its entries (the
+    march's outputs carry ~1e-11 of round-off); the model with twice the
     segments differs from this one by up to 1e-5 to 2e-4 (median 2e-9 to 1e-6) at the
     same points, so the interpolant adds far less than the discretisation already has
     (asserted on the medians).
@@ -133,25 +133,3 @@ def _refinement_spread(cfg, W):
     out = [forced_response(BladeSystem(cfg.blade, cfg.absorbers, W, 4 * W, extra_stations=[cfg.blade.span],
                                        refinement=r), lc, [4 * W]).root_vector()[0] for r in (2.0, 4.0)]
     return np.max(np.abs(out[0] - out[1])) / np.max(np.abs(out[1]))
-
-
-def test_speeds_where_the_solution_runs_out_of_digits_are_rejected():
-    """Centrifugal stiffening makes the clamped-free solve amplify round-off by the
-    root-to-tip growth of the fastest evanescent solution.  Independent check, models
-    with 2 and 4 x the segments: just below the limit (growth 1e14) they still agree to
-    1e-2, at 140 rad/s (growth about 1e16.8) they differ by more than that (the digits are
-    gone).  The limit lies above the default max_rotor_speed (2 x 37.7 rad/s); above it a
-    speed is an InputError naming the rule, even with a larger max_rotor_speed."""
-    from rotor_pendulum_ros.core.errors import InputError
-    from rotor_pendulum_ros.core.estimator import Settings
-    cfg = CASES["spherical"]
-    est = Estimator(cfg, Settings(cfg.blade.span, max_rotor_speed=1000.0))
-    lim = est.speed_limit()
-    assert lim > 2 * cfg.rotor_speed
-    assert _refinement_spread(cfg, 0.99 * lim) < 1e-2
-    assert _refinement_spread(cfg, 140.0) > 1e-2
-    est.estimate(0.99 * lim, (0.0, 0.0, 2224.0))
-    with pytest.raises(InputError, match="rotor_speed.*significant digits"):
-        est.estimate(1.01 * lim, (0.0, 0.0, 2224.0))
-    with pytest.raises(InputError, match="rotor_speed"):
-        est.estimate_many(np.array([30.0, 1.5 * lim]), np.zeros((2, 3)))

@@ -63,7 +63,8 @@ def test_zero_mass_absorber_changes_nothing_and_superposition():
     loads_a = LoadCase([PointLoad(6.604, l_z=2224.0)])
     loads_b = LoadCase([PointLoad(3.0, l_y=500.0 - 200.0j, q=80.0)])
     both = LoadCase(loads_a.point + loads_b.point)
-    base = BladeSystem(cfg.blade, [], W, 450.0, extra_stations=[3.0, 6.604])
+    # the same cuts with and without the massless absorber (its station is a cut)
+    base = BladeSystem(cfg.blade, [], W, 450.0, extra_stations=[2.0, 3.0, 6.604])
     ra = forced_response(base, loads_a, [w]).root_vector()
     rb = forced_response(base, loads_b, [w]).root_vector()
     rab = forced_response(base, both, [w]).root_vector()
@@ -88,7 +89,8 @@ def regular_response(system, loads, w):
     """Independent path: the paper's eq. (20) product with [P] (dividing by a1, a2) and
     eq. (28) for z_f(0)."""
     om = np.array([w])
-    props = system.segments.propagators(om ** 2)[0]
+    # forward segment propagators: the inverses of the march's backward ones
+    props = np.linalg.inv(system.segments.propagators(om ** 2, balanced=False)[0])
     T = np.eye(10, dtype=complex)
     c = np.zeros(10, dtype=complex)
     ev = {}
@@ -127,13 +129,14 @@ def test_excitation_at_pendulum_frequency_is_the_limit(which):
     at = r.root_vector()[0]
     assert np.all(np.isfinite(at))
     # the augmented system is the regular method's physics: equal where [P] is well
-    # conditioned (1e-3 and 1e-4 from omega_p: 1e-8), and still to 1e-5 at eps, where the
-    # regular 1/a terms have lost about six digits (reading notes)
+    # conditioned; the regular 1/a terms lose about log10(1/|d|) digits of the ~1e-12 the
+    # two agree to elsewhere (measured 3e-12 to 4e-10 at 60-200 rad/s), so 1e-8 at 1e-3
+    # from omega_p, 1e-7 at 1e-4, and still 1e-5 at eps (reading notes)
     for d in (-1e-3, -1e-4, 1e-4, 1e-3):
         w = wp * (1 + d)
         ours = forced_response(s, cfg.loads, [w]).root_vector()[0]
         reg_w = regular_response(s, cfg.loads, w)
-        assert np.linalg.norm(ours - reg_w) < 1e-8 * np.linalg.norm(reg_w)
+        assert np.linalg.norm(ours - reg_w) < (1e-8 if abs(d) >= 1e-3 else 1e-7) * np.linalg.norm(reg_w)
     reg = {d: regular_response(s, cfg.loads, wp + d * eps) for d in (-2, -1, 1, 2)}
     ours = forced_response(s, cfg.loads, [wp + d * eps for d in (-2, -1, 1, 2)]).root_vector()
     for i, d in enumerate((-2, -1, 1, 2)):

@@ -122,8 +122,9 @@ def test_response_along_the_span_meets_the_boundary_conditions():
     st = r["along_span"]["states"]
     x = r["along_span"]["x_m"]
     assert x[0] == 0.0 and x[-1] == pytest.approx(6.604)
-    for k in ("w", "v", "psi", "nu", "phi"):
-        assert st[k][0] == [0.0, 0.0]
+    for k in ("w", "v", "psi", "nu", "phi"):       # zero to round-off of the largest value
+        big = max(abs(complex(*v)) for v in st[k])
+        assert abs(complex(*st[k][0])) <= 1e-12 * big
     assert st["-v_z"][0][0] == pytest.approx(-r["root_loads"]["v_z"][0])
     assert st["m_y"][0][0] == pytest.approx(r["root_loads"]["m_y"][0])
     # at the tip only the applied load remains: -v_z jumps by l_z to zero

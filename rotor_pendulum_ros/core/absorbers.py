@@ -187,14 +187,15 @@ class AbsorberAtStation:
         return out
 
     # -- linear relations -----------------------------------------------------------
-    def blocks(self, omega, rotor_speed=None):
+    def blocks(self, omega, rotor_speed=None, row_scale=None):
         """Linear relations at frequencies ``omega`` (complex allowed, shape (n,)) and rotor
         speeds ``rotor_speed`` (scalar or (n,); default the one given at construction).
 
         Returns (Bz, Bt, Ez, Et) with the jump of the force states
         (m_x, m_z, m_y, -v_y, -v_z) equal to ``Bz @ z_d + Bt @ theta`` and the pendulum
-        equations ``Ez @ z_d + Et @ theta = 0`` (rows scaled to be dimensionless-ish:
-        divided by l * max(Omega^2, omega^2)).
+        equations ``Ez @ z_d + Et @ theta = 0``, their rows multiplied by ``row_scale``
+        (a constant keeps them polynomial in omega and Omega; default 1/(l max(Omega^2,
+        |omega|^2)), dimensionless at each point).
         """
         om = np.atleast_1d(np.asarray(omega, dtype=complex))
         n = om.size
@@ -252,7 +253,10 @@ class AbsorberAtStation:
             axis = np.array([0.0, 0.0, 1.0]) if name == "theta1" else np.array([s1, c1, 0.0])
             rows.append(np.einsum("i,nij->nj", axis, mom))
         if rows:
-            scale = 1.0 / (max(l, 1e-300) * np.maximum(W * W, np.abs(w2)).clip(min=1e-300))
+            if row_scale is None:
+                scale = 1.0 / (max(l, 1e-300) * np.maximum(W * W, np.abs(w2)).clip(min=1e-300))
+            else:
+                scale = np.full(n, float(row_scale))
             E = np.stack(rows, axis=1) * scale[:, None, None]
         else:
             E = np.zeros((n, 0, ncol), dtype=complex)

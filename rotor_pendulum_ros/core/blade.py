@@ -181,29 +181,28 @@ class Blade:
     def _centrifugal_cumulative(self):
         """C[k] = integral from 0 to stations[k] of m(s) (RS + s) ds (exact, cubic)."""
         st = self.stations
-        cum = np.zeros(st.size)
-        for k in range(st.size - 1):
-            cum[k + 1] = cum[k] + self._piece_integral(k, st[k], st[k + 1])
-        return cum
+        k = np.arange(st.size - 1)
+        return np.concatenate([[0.0], np.cumsum(self._piece_integral(k, st[:-1], st[1:]))])
 
     def _piece_integral(self, k, a, b):
-        """Integral of m(s)(RS+s) over [a, b] inside interval k (exact)."""
+        """Integral of m(s)(RS+s) over [a, b] inside table intervals ``k`` (exact; arrays)."""
         st, m, rs = self.stations, self.mass, self.hub_offset
-        if st[k + 1] == st[k]:
-            return 0.0
-        slope = (m[k + 1] - m[k]) / (st[k + 1] - st[k])
+        k = np.asarray(k)
+        dx = st[k + 1] - st[k]
+        step = dx == 0.0
+        slope = np.where(step, 0.0, (m[k + 1] - m[k]) / np.where(step, 1.0, dx))
         # m(s) = m_k + slope (s - s_k);  integrand = m(s) (rs + s)
         c0 = m[k] - slope * st[k]
-        f = lambda s: c0 * (rs * s + 0.5 * s * s) + slope * (0.5 * rs * s * s + s ** 3 / 3.0)
-        return f(b) - f(a)
+
+        def f(s):
+            return c0 * (rs * s + 0.5 * s * s) + slope * (0.5 * rs * s * s + s ** 3 / 3.0)
+        return np.where(step, 0.0, f(np.asarray(b, dtype=float)) - f(np.asarray(a, dtype=float)))
 
     def centrifugal_integral(self, x):
         """Integral from x to the tip of m(s)(RS + s) ds [kg m] (eq. 18 divided by Omega^2)."""
         x = np.atleast_1d(np.asarray(x, dtype=float))
         k = self.interval_index(x, "right")
-        st = self.stations
-        part = np.array([self._piece_integral(int(kk), st[kk], xx) for kk, xx in zip(k, x)])
-        inner = self._cum[k] + part
+        inner = self._cum[k] + self._piece_integral(k, self.stations[k], x)
         return self._cum[-1] - inner
 
     @property

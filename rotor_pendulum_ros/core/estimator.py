@@ -15,15 +15,17 @@ import numpy as np
 from .config import RotorConfig, config_from_parameters
 from .errors import ConfigError, InputError
 from .loads import LoadCase, PointLoad
-from .model import MAX_GROWTH_DIGITS, BladeSystem
+from .model import BladeSystem
 from .modes import ModalResult, modal_analysis, predict_roots
 from .interpolant import PiecewiseChebyshev
 from .response import CONSTRAINED_TOL
 
 OK, WARN, ERROR = 0, 1, 2
 _LAST = object()          # status(): "the estimator's last modal result"
-#: Chebyshev points per piece and geometric cuts of the rotor-speed interpolant.
-SWEEP_DEGREE, SWEEP_OCTAVES = 16, 6
+#: Chebyshev points per piece, geometric cuts and acceptance tolerance of the rotor-speed
+#: interpolant.  The march's outputs are smooth (not entire) in Omega and carry the
+#: factorisations' round-off of ~1e-11 relative in their small entries, so 1e-10.
+SWEEP_DEGREE, SWEEP_OCTAVES, SWEEP_TOL = 16, 6, 1e-10
 
 
 @dataclass(frozen=True)
@@ -70,7 +72,7 @@ class Estimate:
 
 def default_max_rotor_speed(config):
     """Twice the configured rotor speed (at least 10 rad/s): beyond it a message is
-    taken for a fault (and the blade model would need thousands of segments)."""
+    taken for a fault (a rotor does not run at twice its speed)."""
     return max(2.0 * config.rotor_speed, 10.0)
 
 
@@ -111,7 +113,6 @@ class Estimator:
                          ).validate(config.blade.span)
         self._systems = {}
         self._sweeps = {}
-        self._speed_limit = None
         self._unit_cases = None
         self.modal: ModalResult | None = None
         self._modal_speed = None
@@ -133,35 +134,11 @@ class Estimator:
         return cls(cfg, settings)
 
     def check_speed(self, value):
-        """A rotor speed from a message: finite, >= 0, <= max_rotor_speed and <= the
-        speed where the solution runs out of digits (:meth:`speed_limit`)."""
+        """A rotor speed from a message: finite, >= 0 and <= max_rotor_speed."""
         W = check_rotor_speed(value)
         if W > self.settings.max_rotor_speed:
             raise InputError("rotor_speed", W, f"exceeds max_rotor_speed ({self.settings.max_rotor_speed:g} rad/s)")
-        if W > self.speed_limit():
-            raise InputError("rotor_speed", W, f"exceeds {self.speed_limit():.4g} rad/s, above which centrifugal "
-                             f"stiffening grows the root-to-tip transfer by more than 1e{MAX_GROWTH_DIGITS:g} and "
-                             "the root loads would keep fewer than two significant digits")
         return W
-
-    def speed_limit(self):
-        """Largest rotor speed [rad/s] whose root-to-tip growth, at its excitation
-        frequency, stays within MAX_GROWTH_DIGITS (``BladeSystem.growth_digits``; about
-        116 rad/s, 3.1 x the design speed, on the paper's blade).  Computed once."""
-        if self._speed_limit is None:
-            system = self._model(0)
-            g = lambda W: system.growth_digits(W, self.excitation_frequency(W))
-            lo, hi = 0.0, max(self.config.rotor_speed, 1.0)
-            while g(hi) <= MAX_GROWTH_DIGITS and hi < 1e6:
-                lo, hi = hi, 2.0 * hi
-            if g(hi) <= MAX_GROWTH_DIGITS:
-                self._speed_limit = math.inf
-            else:
-                for _ in range(40):
-                    mid = 0.5 * (lo + hi)
-                    lo, hi = (mid, hi) if g(mid) <= MAX_GROWTH_DIGITS else (lo, mid)
-                self._speed_limit = lo
-        return self._speed_limit
 
     def excitation_frequency(self, rotor_speed):
         return self.config.excitation_frequency(rotor_speed)
@@ -226,12 +203,11 @@ class Estimator:
         return self._unit_cases
 
     def sweep(self, level):
-        """Chebyshev interpolant of the rung's [aug | rhs] over the rotor speeds it serves
-        ((0, design] for rung 0, (design/2, design] above), built on first use from about
-        280 transfer evaluations (``core.interpolant``); after that a rotor speed costs a
-        16-term polynomial instead of ~15 matrix exponentials.  Its root loads agree with
-        the transfer solution to about 1e-9 on rung 0, far below the Magnus discretisation
-        error (test_interpolant)."""
+        """Chebyshev interpolant of the rung's march arrays (``BladeSystem.sweep_matrices``:
+        the root system, its right-hand sides for unit q, l_y, l_z, and the root-load and
+        angle rows) over the rotor speeds it serves ((0, design] for rung 0, (design/2,
+        design] above), built on first use (``core.interpolant``); after that a rotor speed
+        costs a polynomial and a small solve instead of a march."""
         if level not in self._sweeps:
             system = self._model(level)
             hi = system.rotor_speed
@@ -239,19 +215,22 @@ class Estimator:
             cases = self.unit_cases()
             k = system.n_unknowns
             self._sweeps[level] = PiecewiseChebyshev.build(
-                lambda W: system.sweep_matrices(W, cases), lo, hi, (k, k + 3),
-                degree=SWEEP_DEGREE, octaves=SWEEP_OCTAVES)
+                lambda W: system.sweep_matrices(W, cases), lo, hi, (2 * k, k + 3),
+                degree=SWEEP_DEGREE, octaves=SWEEP_OCTAVES, tol=SWEEP_TOL)
         return self._sweeps[level]
 
     def unit_solutions(self, speeds, level):
         """(n, n_unknowns, 3): unknowns (root forces, pendulum angles) for unit q, l_y,
-        l_z at each rotor speed in ``speeds`` (all on rung ``level``)."""
+        l_z at each rotor speed in ``speeds`` (all on rung ``level``): M w = rhs solved,
+        the root and angle rows applied to w."""
         W = np.atleast_1d(np.asarray(speeds, dtype=float))
         system = self._model(level)
         cases = self.unit_cases()
-        M = self.sweep(level)(W, direct=lambda v: system.sweep_matrices(v, cases))
+        A = self.sweep(level)(W, direct=lambda v: system.sweep_matrices(v, cases))
         k = system.n_unknowns
-        return np.linalg.solve(M[:, :, :k], M[:, :, k:])
+        M, rhs, root, root_p, ang, ang_p = BladeSystem.unpack_sweep(A, k)
+        w = np.linalg.solve(M, rhs)
+        return np.concatenate([root @ w + root_p, ang @ w + ang_p], axis=1)
 
     def estimate(self, rotor_speed, load):
         """Root loads for the harmonic ``load`` = (q, l_y, l_z) complex amplitudes at the
@@ -306,7 +285,7 @@ class Estimator:
         """
         W = np.asarray(speeds, dtype=float)
         L = np.asarray(loads, dtype=complex).reshape(W.size, 3)
-        cap = min(self.settings.max_rotor_speed, self.speed_limit())
+        cap = self.settings.max_rotor_speed
         if W.size and not (np.all(np.isfinite(W)) and W.min() >= 0.0 and W.max() <= cap):
             bad = W[~(np.isfinite(W) & (W >= 0.0) & (W <= cap))][0]
             self.check_speed(float(bad))

@@ -14,7 +14,7 @@ import numpy as np
 from scipy.optimize import linear_sum_assignment
 
 from .model import BladeSystem
-from .modes import modal_analysis, predict_roots
+from .modes import mac as _mac, modal_analysis, predict_roots, shape_signature as _signature
 
 #: A pairing is accepted only above this MAC (otherwise the track ends).
 MIN_MAC = 0.3
@@ -34,26 +34,6 @@ class FanResult:
         return {"rotor_speeds_rad_s": [float(s) for s in self.rotor_speeds],
                 "modes": [{"label": lab, "pendulum_mode": bool(pm), "frequencies_rad_s": clean(f)}
                           for lab, pm, f in zip(self.labels, self.pendulum_mode, self.frequencies)]}
-
-
-def _signature(system, mode, grid):
-    blade = system.blade
-    m, ip = blade.inertia_weights(grid)
-    parts = []
-    for comp, wgt in ((0, np.sqrt(m)), (1, np.sqrt(m)), (4, np.sqrt(ip))):
-        re = np.interp(grid, mode.x, mode.shape[:, comp].real)
-        im = np.interp(grid, mode.x, mode.shape[:, comp].imag)
-        parts.append(wgt * (re + 1j * im) * math.sqrt(grid[1] - grid[0]))
-    for a in system.absorbers:
-        for name in a.absorber.angles:
-            th = mode.pendulum_angles[a.name][name]
-            parts.append(np.array([math.sqrt(a.mass) * a.length * th]))
-    return np.concatenate(parts)
-
-
-def _mac(a, b):
-    den = (np.vdot(a, a).real * np.vdot(b, b).real)
-    return abs(np.vdot(a, b)) ** 2 / den if den > 0 else 0.0
 
 
 def fan_diagram(blade, absorbers, rotor_speeds, max_frequency=450.0, progress=None) -> FanResult:

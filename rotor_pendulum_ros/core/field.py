@@ -137,11 +137,19 @@ class FieldSegments:
     (``line = (alpha, beta, gamma, delta)``).  At a fixed rotor speed Omega the line is
     (Omega^2, 0, 0, 1) and s = omega^2; for an excitation omega^2 = a + b Omega^2 it is
     (0, a, 1, b) and s = Omega^2.
+
+    ``reverse``: the propagators carry the state from each segment's end back to its start,
+    exp(-Omega^[6]) (the sixth-order Magnus method with symmetric Gauss nodes is
+    time-symmetric, so this is exactly the inverse of the forward step).
+
+    Propagators are in balanced coordinates z~ = D^-1 z (``scale`` = D) unless asked
+    otherwise: the stabilized march orthonormalises in them.
     """
 
     def __init__(self, blade, edges, interval, tau_fn, line, kappa=None, starts=None, ends=None,
-                 s_ref=None, scale=None, s_range=None):
+                 s_ref=None, scale=None, s_range=None, reverse=False):
         self.blade = blade
+        self.reverse = bool(reverse)
         self.s_range = None if s_range is None else (float(s_range[0]), float(s_range[1]))
         self._interpolant = None
         self.kappa = kappa
@@ -165,6 +173,8 @@ class FieldSegments:
         self.nodes = xs
         # Omega^[6] is a polynomial of degree 5 in s; keep its balanced coefficients
         raw = np.array(self._exponent_polynomial())
+        if self.reverse:
+            raw = -raw
         if self._scale is None and s_ref is not None:
             self._scale = _balance(raw, s_ref)
         d = self.scale
@@ -227,29 +237,32 @@ class FieldSegments:
         d = self.scale
         return X * d[:, None] * (1.0 / d)[None, :]
 
-    def propagators(self, s, exact=False):
-        """exp(Omega^[6]) of every segment at sweep values ``s``: (n, nseg, 10, 10).
+    def propagators(self, s, exact=False, balanced=True):
+        """exp(Omega^[6]) of every segment at sweep values ``s``: (n, nseg, 10, 10), in
+        balanced coordinates (``balanced=False``: physical units, D P D^-1).
 
-        The exponents are balanced by the fixed diagonal similarity ``self.scale``
-        (lengths in units of 1/kappa, loads in EI kappa) before the exponential.
         Real values give real propagators.  ``exact``: always the Pade exponential (no
         interpolant; for checks).
         """
         sv = np.atleast_1d(np.asarray(s))
         if np.iscomplexobj(sv) and not np.any(sv.imag):
             sv = sv.real
-        return self._direct(sv) if exact else self._interpolated(sv)
+        P = self._direct(sv) if exact else self._interpolated(sv)
+        if not balanced:
+            d = self.scale
+            P = P * d[:, None] * (1.0 / d)[None, :]
+        return P
 
     def _direct(self, sv):
-        """Pade exponential of the balanced exponents, unbalanced: (n, nseg, 10, 10)."""
-        E = expm_batched(self.exponents(sv, balanced=True))
-        d = self.scale
-        return E * d[:, None] * (1.0 / d)[None, :]
+        """Pade exponential of the balanced exponents: (n, nseg, 10, 10)."""
+        return expm_batched(self.exponents(sv, balanced=True))
 
     def _interpolated(self, sv):
         """The propagators from the per-segment Chebyshev interpolant in s over
-        ``s_range`` where it applies (s real or within 1e-3 of the range's half width of
-        the real axis), the Pade exponential elsewhere.
+        ``s_range`` where it applies (s within 5e-2 of the range's half width of the real
+        axis: the series of an entire function converges in every Bernstein ellipse, and
+        this close to the segment its error grows by less than (1.06)^10 = 1.8), the Pade
+        exponential elsewhere.
 
         Each segment's propagator exp(h A(s)) is an entire function of s with
         ||h A|| of order one (the step rule), so about ten Chebyshev terms reproduce it to
@@ -264,31 +277,22 @@ class FieldSegments:
         re = sv.real
         inside = (re >= lo) & (re <= hi)
         if np.iscomplexobj(sv):
-            inside &= np.abs(sv.imag) <= 1e-3 * half
+            inside &= np.abs(sv.imag) <= 5e-2 * half
         if not np.any(inside):
             return self._direct(sv)
         if self._interpolant is None:
             from .interpolant import PiecewiseChebyshev
             n = self.count
-            d = self.scale
-            unbalance = d[:, None] / d[None, :]
-            pattern = np.tile(unbalance.ravel(), n)
-            # built and checked on the balanced (dimensionless) propagators; the
-            # unbalancing D P D^-1 is then folded into the coefficients
-            P = PiecewiseChebyshev.build(
-                lambda x: (self._direct(x) / unbalance).reshape(x.size, n * 10, 10),
+            self._interpolant = PiecewiseChebyshev.build(
+                lambda x: self._direct(x).reshape(x.size, n * 10, 10),
                 lo, hi, (n * 10, 10), degree=PROPAGATOR_DEGREE, octaves=0, max_depth=2, rows=n * 10)
-            for piece in P.pieces:
-                if not piece.direct:
-                    piece.coeffs = piece.coeffs * pattern[None, :]
-            self._interpolant = P
         P = self._interpolant
+        direct = lambda x: self._direct(x).reshape(x.size, -1, 10)
         if inside.all():                                   # the usual case: no copy
-            return P(sv, direct=lambda x: self._direct(x).reshape(x.size, -1, 10)).reshape(
-                sv.size, self.count, 10, 10)
+            return P(sv, direct=direct).reshape(sv.size, self.count, 10, 10)
         out = np.empty((sv.size, self.count, 10, 10), dtype=complex if np.iscomplexobj(sv) else float)
         idx = np.where(inside)[0]
-        vals = P(sv[idx], direct=lambda x: self._direct(x).reshape(x.size, -1, 10))
+        vals = P(sv[idx], direct=direct)
         out[idx] = vals.reshape(idx.size, self.count, 10, 10) if np.iscomplexobj(out) else \
             vals.real.reshape(idx.size, self.count, 10, 10)
         rest = np.where(~inside)[0]

@@ -1,10 +1,10 @@
 """Piecewise Chebyshev interpolation of a matrix-valued function of one real variable.
 
-Used for the node's and replay's forced-response problem swept over rotor speed: the
-augmented system (aug, rhs) of ``BladeSystem.transfer_cases`` is an entire function of
-Omega once the pendulum rows are rescaled by a polynomial factor (``model.sweep_system``),
-so a few Chebyshev pieces reproduce it to round-off and every later rotor speed costs a
-small matrix product instead of ~15 matrix exponentials.
+Used for the segment propagators over omega^2 (entire functions) and for the node's and
+replay's forced-response problem swept over rotor speed: the final arrays of the
+stabilized march (``BladeSystem.sweep_matrices``) are smooth in Omega, so a few Chebyshev
+pieces reproduce them to their round-off and every later rotor speed costs a small matrix
+product instead of a march.
 
 Construction (chebfun-style, but with an explicit check instead of a coefficient-tail
 rule): the interval is cut geometrically towards its low end (entries that scale like

@@ -1,19 +1,43 @@
-"""The blade-plus-absorbers system at one rotor speed: transfer along the span.
+"""The blade-plus-absorbers system at one rotor speed: the clamped-free problem.
 
-Product rule of eq. (20): the span is cut at every table station, absorber and load
-station into Magnus segments (``field.FieldSegments``); point relations act between
-them.  Instead of forming [P] (singular at the pendulum frequencies) the pendulum angles
-are carried as extra unknowns: with u = (z_f(0), theta_1, ..., theta_k) the state is
-z(x) = Z(x) u (+ a particular part for loads), and the clamped-free problem is the
-square "augmented" system
+The span is cut at every table station, absorber and load station into Magnus segments
+(``field.FieldSegments``); point relations act between them (the product rule of eq. 20).
+Instead of forming [P] (singular at the pendulum frequencies) the pendulum angles are
+unknowns, so that nothing divides by a1 or a2 (eq. 9).
 
-    [ z_f(R) ; pendulum equations ] = Aug(omega) u (+ c) = 0.
+Why not the plain transfer matrix: the clamped root fixes five of the ten state
+components, and marched to the tip the five columns all turn towards the fastest growing
+(evanescent) solution, whose growth exp(int k_e dx) follows the centrifugal tension; the
+tip conditions are then a determinant of nearly parallel columns, and at a few times the
+design speed no digit is left (the reading notes, ``numerics-at-speed``).
 
-det Aug = det T_ff * a1 a2 ... up to constants, i.e. the paper's frequency determinant
-(eq. 21/22) with its poles at omega_p1, omega_p2 (Fig. 4) removed.
+The formulation (Godunov's orthonormalisation with Conte's particular solution; Conte,
+SIAM Review 8 (1966) 309; Ascher, Mattheij & Russell (1988) ch. 6), marched from the free
+tip to the clamped root so that the root loads are read where the march ends:
+
+* at the tip z_f(R) = 0, so the state is z = Y w with Y = [I5; 0] and w the five tip
+  displacements (balanced coordinates z = D z~, ``FieldSegments.scale``);
+* each segment carries Y back by exp(-Omega^[6]); a point load at x_f is the jump
+  z^L = z^R - f (eqs. 25-27), a distributed load adds -int Phi(a, s) f(s) ds;
+* at an absorber the jump z_f^L = z_f^R - (B_z z_d + B_t theta) brings new unknowns theta
+  (its free angles): they become new columns, and the stack gains their pendulum equations
+  (E_z z_d + E_t theta = 0, eqs. 5, 6 with the notes' corrections) and observation rows
+  (theta itself), so the stack S = [Y; C; H] always has full column rank;
+* every few segments the stack is orthonormalised, S = Q R (Householder, diag R real > 0),
+  the coordinates change to w' = R w, and the particular columns lose their projection on
+  span(Q) (their coefficients go into w');
+* at the root z_d(0) = 0 and the pendulum equations give the square system M w = rhs,
+  and the root loads z_f(0) and the angles are the stack's force and observation rows
+  applied to w.
+
+det M is the analytic frequency determinant divided by the positive product of the
+det R: the same zeros, the same signs of its real and imaginary parts, no poles, bounded
+by one, continuous in omega -- and well conditioned however large the growth.  The forced
+response uses the same march (one column per load case).
 """
 from __future__ import annotations
 
+from dataclasses import dataclass, field
 import math
 
 import numpy as np
@@ -23,16 +47,50 @@ from .errors import ConfigError
 from .field import FieldSegments, local_wavenumber
 from .loads import LoadCase
 
-#: Magnus-6 step in units of the local wavenumber.  On the paper's cases 0.35 gives
-#: 6e-10 and 0.8 about 2e-7 relative frequency error below 450 rad/s (sixth order:
-#: halving the step divides the error by ~64); 0.8 keeps a margin of five to the 1e-6
-#: target (test_convergence).
-STEP_PER_WAVENUMBER = 0.8
+#: Magnus-6 step in units of the local wavenumber.  Doubling the segments moves the paper
+#: cases' frequencies below 450 rad/s by at most 7.6e-7 with 0.8, 1.0e-7 with 0.55 and
+#: 5.5e-8 with 0.5 at 200 rad/s (5e-9 at the design speed), measured; 0.5 keeps a margin
+#: of two to the 1e-7 target (test_convergence).
+STEP_PER_WAVENUMBER = 0.5
 MIN_SEGMENTS_PER_PIECE = 2
-#: Largest root-to-tip growth (decimal digits, ``BladeSystem.growth_digits``) at which the
-#: clamped-free solve still keeps about two significant digits of the root forces (1e-4
-#: relative at 12 digits, 1e-2 at 14 on the paper's blade).
-MAX_GROWTH_DIGITS = 14.0
+#: Orthonormalise once the growth of the fastest evanescent solution since the last
+#: factorisation reaches this factor (the reading notes: keep it about 1e3), so that the
+#: columns stay within a condition number of about that between two factorisations.
+MAX_GROWTH_BETWEEN_QR = 1e3
+#: The most Magnus segments a model may have (work budget): memory and time of a sweep
+#: grow with it; a model that would need more is refused with the rule.
+MAX_SEGMENTS = 4000
+
+
+class BudgetError(ConfigError):
+    """A model whose work exceeds the budget (too many segments or evaluations)."""
+
+
+@dataclass
+class March:
+    """What the stabilized march gives at n sweep points (frequencies, or rotor speeds of
+    a model swept over Omega), k unknowns, c load cases.
+
+    M (n, k, k), rhs (n, k, c): the root conditions and pendulum equations, M w = rhs;
+    root (n, 5, k), root_p (n, 5, c): the root state forces z_f(0) = root w + root_p
+    (m_x, m_z, m_y, -v_y, -v_z; N m and N);
+    angles (n, k-5, k), angles_p (n, k-5, c): the pendulum angles [rad] (absorber order).
+    """
+
+    M: np.ndarray
+    rhs: np.ndarray
+    root: np.ndarray
+    root_p: np.ndarray
+    angles: np.ndarray
+    angles_p: np.ndarray
+    records: list = field(default=None, repr=False)
+
+    def unknowns(self, w):
+        """u = (z_f(0), angles) for coordinates ``w`` (n, k) or (n, k, c)."""
+        if w.ndim == 2:
+            return np.concatenate([np.einsum("nij,nj->ni", self.root, w),
+                                   np.einsum("nij,nj->ni", self.angles, w)], axis=1)
+        return np.concatenate([self.root @ w + self.root_p, self.angles @ w + self.angles_p], axis=1)
 
 
 class BladeSystem:
@@ -50,10 +108,12 @@ class BladeSystem:
             sweep over the rotor speed with the excitation omega^2 = a + b Omega^2 (a
             harmonic N: (0, N^2); a fixed frequency w0: (w0^2, 0)) -- the node's case,
             where every rotor-speed message is a new point of the same model.
+        budget_key: the parameter named when the model exceeds :data:`MAX_SEGMENTS`
+            (default: the one that drives the segment count).
     """
 
     def __init__(self, blade, absorbers=(), rotor_speed=0.0, max_frequency=500.0,
-                 extra_stations=(), refinement=1.0, excitation=None):
+                 extra_stations=(), refinement=1.0, excitation=None, budget_key=None):
         if isinstance(rotor_speed, bool) or not isinstance(rotor_speed, (int, float, np.floating)) \
                 or not math.isfinite(rotor_speed):
             raise ConfigError("rotor_speed", rotor_speed, "must be a finite number")
@@ -68,12 +128,14 @@ class BladeSystem:
             a, b = self.excitation
             max_frequency = max(float(max_frequency), math.sqrt(max(a + b * self.rotor_speed ** 2, 0.0)))
         self.max_frequency = float(max_frequency)
+        self.budget_key = budget_key
         absorbers = list(absorbers)
         names = [a.name for a in absorbers]
         if len(set(names)) != len(names):
             raise ConfigError("absorbers.names", names, "absorber names must be unique")
         self.absorbers = [AbsorberAtStation(a, blade, self.rotor_speed) for a in absorbers]
-        # unknown layout: 5 root forces, then the angles of each absorber
+        # unknowns u = (z_f(0), angles of each absorber in order); rows of the stack:
+        # 10 state rows, then each absorber's pendulum equations, then its angles
         self.angle_columns = []
         col = 5
         for a in self.absorbers:
@@ -102,62 +164,92 @@ class BladeSystem:
         W = self.rotor_speed if rotor_speed is None else rotor_speed
         return W * W * self.tension_per_omega2(x)
 
-    def growth_digits(self, rotor_speed, omega, n=400):
-        """log10 of the growth of the fastest evanescent solution from root to tip,
-        exp(int_0^R k_e dx), with k_e^2 = T/2EI + sqrt((T/2EI)^2 + m omega^2/EI) the decay
-        rate of a locally uniform tensioned beam (EI the smaller bending stiffness).
-
-        The clamped-free solve recovers the root forces from tip conditions that mix this
-        solution with the decaying ones, so round-off is amplified by about this factor:
-        on the paper's blade the solution is good to 1e-4 at 12 digits, 1e-2 at 14 and 1e-1 at
-        16 (twice-refined models compared), hence :data:`MAX_GROWTH_DIGITS`.
-        """
-        cache = getattr(self, "_growth_tables", None)
-        if cache is None or cache[0] != n:
-            b = self.blade
-            x = np.linspace(0.0, b.span, n)
-            ei = np.minimum(b.value("ei_flap", x), b.value("ei_chord", x))
-            cache = (n, x, np.abs(self.tension_per_omega2(x)) / (2.0 * ei), b.value("mass", x) / ei)
-            self._growth_tables = cache
-        _, x, tau, m_ei = cache
-        t2 = float(rotor_speed) ** 2 * tau
-        ke = np.sqrt(t2 + np.sqrt(t2 * t2 + m_ei * float(omega) ** 2))
-        return float(np.sum(0.5 * (ke[1:] + ke[:-1]) * np.diff(x))) / math.log(10.0)
-
     def _build_segments(self, cuts, refinement):
+        """Graded segments: in each piece between cuts, edges at equal increments of the
+        integral of the local wavenumber (tension falls outboard); the count is checked
+        against the work budget before anything is allocated."""
         blade = self.blade
-        edges = [cuts[0]]
-        interval = []
-        kappa_max = 1.0 / blade.span
-        for a, b in zip(cuts[:-1], cuts[1:]):
-            if b - a <= 1e-12 * blade.span:
-                continue
-            k = int(blade.interval_index(0.5 * (a + b)))
-            # graded: edges at equal increments of int kappa dx (tension falls outboard)
-            probe = np.linspace(a, b, 17)
-            kap = local_wavenumber(blade, probe, np.full(probe.size, k), self.rotor_speed,
-                                   self.tension(probe), self.max_frequency, reduce=False)
-            kappa_max = max(kappa_max, float(kap.max()))
-            cum = np.concatenate([[0.0], np.cumsum(0.5 * (kap[1:] + kap[:-1]) * np.diff(probe))])
-            n = max(MIN_SEGMENTS_PER_PIECE, int(math.ceil(cum[-1] / STEP_PER_WAVENUMBER)))
-            n = int(math.ceil(n * refinement))
-            inner = np.interp(np.linspace(0.0, cum[-1], n + 1)[1:-1], cum, probe)
-            edges.extend(inner.tolist() + [b])
-            interval.extend([k] * n)
-        self.edges = np.array(edges)
+        a, b = cuts[:-1], cuts[1:]
+        keep = (b - a) > 1e-12 * blade.span
+        a, b = a[keep], b[keep]
+        k = blade.interval_index(0.5 * (a + b))
+        probe = a[:, None] + (b - a)[:, None] * np.linspace(0.0, 1.0, 17)[None, :]
+        kap = local_wavenumber(blade, probe.ravel(), np.repeat(k, 17), self.rotor_speed,
+                               self.tension(probe.ravel()), self.max_frequency, reduce=False).reshape(probe.shape)
+        cum = np.concatenate([np.zeros((a.size, 1)),
+                              np.cumsum(0.5 * (kap[:, 1:] + kap[:, :-1]) * np.diff(probe, axis=1), axis=1)], axis=1)
+        counts = np.maximum(MIN_SEGMENTS_PER_PIECE, np.ceil(cum[:, -1] / STEP_PER_WAVENUMBER))
+        counts = np.ceil(counts * refinement)
+        total = float(np.sum(counts))
+        if total > MAX_SEGMENTS:
+            self._refuse(total, a.size, refinement)
+        counts = counts.astype(int)
+        edges = [np.array([cuts[0]])]
+        for i in range(a.size):
+            inner = np.interp(np.linspace(0.0, cum[i, -1], counts[i] + 1)[1:-1], cum[i], probe[i])
+            edges.append(np.concatenate([inner, [b[i]]]))
+        self.edges = np.concatenate(edges)
+        interval = np.repeat(k, counts)
+        kappa_max = max(1.0 / blade.span, float(kap.max()) if kap.size else 0.0)
         if self.excitation is None:
             self.line = (self.rotor_speed ** 2, 0.0, 0.0, 1.0)
         else:
             self.line = (0.0, self.excitation[0], 1.0, self.excitation[1])
         s_ref = self.max_frequency ** 2 if self.excitation is None else self.rotor_speed ** 2
-        self.segments = FieldSegments(blade, self.edges, np.array(interval), self.tension_per_omega2,
+        self.segments = FieldSegments(blade, self.edges, interval, self.tension_per_omega2,
                                       self.line, kappa=kappa_max, s_ref=max(s_ref, 1e-12),
-                                      s_range=(0.0, max(s_ref, 1e-12)))
-        # which absorbers act at which edge
+                                      s_range=(0.0, max(s_ref, 1e-12)), reverse=True)
+        # which absorbers act at which edge; the stack's rows of each absorber
         self._edge_index = {}
-        for j, a in enumerate(self.absorbers):
-            e = int(np.argmin(np.abs(self.edges - a.station)))
+        p = self.n_unknowns - 5
+        self._rows = []
+        off = 0
+        for j, ab in enumerate(self.absorbers):
+            e = int(np.argmin(np.abs(self.edges - ab.station)))
             self._edge_index.setdefault(e, []).append(j)
+            self._rows.append((10 + off, 10 + p + off))
+            off += ab.n_angles
+        self._qr_after = self._qr_schedule(kappa_max)
+        # pendulum equations scaled by a constant (polynomial in omega and Omega)
+        W2 = max(self.rotor_speed ** 2, self.max_frequency ** 2, 1e-300)
+        self._row_scale = [1.0 / (max(ab.length, 1e-300) * W2) for ab in self.absorbers]
+
+    def _qr_schedule(self, kappa_max):
+        """Segments after which the march orthonormalises: where the growth of the fastest
+        evanescent solution, exp(int k_e dx) with k_e^2 = t + sqrt(t^2 + m omega^2/EI),
+        t = T/2EI (a locally uniform tensioned beam) at the band's top, reaches
+        MAX_GROWTH_BETWEEN_QR since the last factorisation (marching from the tip)."""
+        b = self.blade
+        x = self.segments.nodes[:, 1]
+        ei = np.minimum(b.value("ei_flap", x), b.value("ei_chord", x))
+        t = np.abs(self.tension(x)) / (2.0 * ei)
+        ke = np.sqrt(t + np.sqrt(t * t + b.value("mass", x) * self.max_frequency ** 2 / ei))
+        g = ke * self.segments.h
+        out, acc = set(), 0.0
+        for s in range(self.segments.count - 1, -1, -1):
+            acc += g[s]
+            if acc >= math.log(MAX_GROWTH_BETWEEN_QR) - (g[s - 1] if s else 0.0):
+                out.add(s)
+                acc = 0.0
+        out.add(0)
+        return out
+
+    def _refuse(self, total, pieces, refinement):
+        """BudgetError naming the parameter that drives the segment count."""
+        key = self.budget_key
+        if key is None:
+            if pieces * MIN_SEGMENTS_PER_PIECE * refinement > MAX_SEGMENTS:
+                key = "blade.stations"
+            elif self.excitation is not None:
+                key = "excitation"
+            else:
+                key = "max_frequency"
+        value = {"blade.stations": f"{pieces} table intervals",
+                 "max_frequency": self.max_frequency, "rotor_speed": self.rotor_speed}.get(
+            key, f"{self.max_frequency:g} rad/s at Omega = {self.rotor_speed:g} rad/s")
+        raise BudgetError(key, value, f"the model would need {int(total)} Magnus segments (band to "
+                          f"{self.max_frequency:g} rad/s at Omega = {self.rotor_speed:g} rad/s); the work budget "
+                          f"is {MAX_SEGMENTS}")
 
     def points(self, values):
         """(s, omega, Omega) of sweep values: frequencies, or rotor speeds with an excitation."""
@@ -179,12 +271,10 @@ class BladeSystem:
         return e
 
     def _distributed_terms(self, sv, distributed):
-        """Particular part of eq. (24) over each segment: h sum_i w_i Phi(b, s_i) f(s_i).
-
-        Three Gauss-Legendre nodes s_i per segment (sixth order, like the Magnus step);
-        Phi(b, s_i) is the Magnus propagator from the node to the segment end.
-        Returns (n_omega, nseg, 10) or None.
-        """
+        """The particular part of eq. (24) over each segment, carried back to its start:
+        -h sum_i w_i Phi(a, s_i) f(s_i) (balanced), with three Gauss-Legendre nodes s_i
+        (sixth order, like the Magnus step) and Phi(a, s_i) the backward Magnus propagator
+        from the node to the segment start.  Returns (n, nseg, 10) or None."""
         if not distributed:
             return None
         seg = self.segments
@@ -192,6 +282,7 @@ class BladeSystem:
         f = np.zeros((seg.count, 3, 10), dtype=complex)
         for d in distributed:
             f += d.density(nodes.ravel()).reshape(seg.count, 3, 10)
+        f = f / seg.scale[None, None, :]
         active = np.where(np.any(f != 0, axis=(1, 2)))[0]
         out = np.zeros((sv.size, seg.count, 10), dtype=complex)
         if active.size == 0:
@@ -199,125 +290,211 @@ class BladeSystem:
         key = (tuple(id(d) for d in distributed),)
         cache = getattr(self, "_dist_cache", None)
         if cache is None or cache[0] != key:
-            starts = nodes[active].ravel()
-            ends = np.repeat(self.edges[1:][active], 3)
+            starts = np.repeat(self.edges[:-1][active], 3)
+            ends = nodes[active].ravel()
             sub = FieldSegments(self.blade, None, np.repeat(seg.interval[active], 3),
                                 self.tension_per_omega2, self.line, kappa=seg.kappa,
-                                starts=starts, ends=ends, scale=seg.scale, s_range=seg.s_range)
+                                starts=starts, ends=ends, scale=seg.scale, s_range=seg.s_range, reverse=True)
             self._dist_cache = cache = (key, sub, distributed)
         sub = cache[1]
         phi = sub.propagators(sv).reshape(sv.size, active.size, 3, 10, 10)
         w = np.array([5.0, 8.0, 5.0]) / 18.0
         contrib = np.einsum("nsiab,sib,i->nsa", phi, f[active], w)
-        out[:, active] = contrib * seg.h[active][None, :, None]
+        out[:, active] = -contrib * seg.h[active][None, :, None]
         return out
 
-    # -- sweeping ------------------------------------------------------------------
-    def transfer(self, omega, loads=(), record=False):
-        """Carry the unknowns from root to tip at every frequency.
-
-        ``loads`` is a :class:`~rotor_pendulum_ros.core.loads.LoadCase` or an iterable of
-        point loads.  Returns (aug, rhs, states): ``aug`` (n, k, k), ``rhs`` (n, k) for
-        the loads (zeros without loads), and, if ``record``, the state matrices at every
-        edge (n, n_edges, 10, k+1) whose last column is the particular (load) part.
-        """
-        case = loads if isinstance(loads, LoadCase) else LoadCase(point=list(loads))
-        aug, rhs, rec = self.transfer_cases(omega, [case], record)
-        return aug, rhs[..., 0], rec
-
-    def transfer_cases(self, omega, cases, record=False):
-        """As :meth:`transfer` for several load cases at once: one particular column per
-        case, so ``rhs`` is (n, k, n_cases) and the states (n, n_edges, 10, k+n_cases)."""
-        sv, om, Wv = self.points(omega)
+    # -- the stabilized march ------------------------------------------------------
+    def march(self, values, cases=(), record=False):
+        """Carry the solution space from the tip to the root at every sweep value (see the
+        module docstring); ``cases``: load cases (one particular column each).  With
+        ``record`` the states at every edge can be recovered (:meth:`states`)."""
+        sv, om, Wv = self.points(values)
         n = om.size
         k = self.n_unknowns
-        p = len(cases)
-        ncol = k + p
-        Z = np.zeros((n, 10, ncol), dtype=complex)
-        Z[:, 5:, :5] = np.eye(5)
-        rows = np.zeros((n, k - 5, ncol), dtype=complex)
+        p = k - 5
+        cases = [c if isinstance(c, LoadCase) else LoadCase(point=list(c)) for c in cases]
+        c = len(cases)
+        D = self.segments.scale
+        Dd, Df = D[:5], D[5:]
+        rows = 10 + 2 * p
+        S = np.zeros((n, rows, k), dtype=complex)
+        P = np.zeros((n, rows, c), dtype=complex)
+        S[:, :5, :5] = np.eye(5)
+        active = [5]
         load_at = {}
-        for c, case in enumerate(cases):
+        for ci, case in enumerate(cases):
             for ld in case.point:
-                load_at.setdefault(self.edge_of(ld.station, exact=True), []).append((k + c, ld.vector()))
-        blocks = [a.blocks(om, Wv) for a in self.absorbers]
+                load_at.setdefault(self.edge_of(ld.station, exact=True), []).append((ci, ld.vector() / D))
+        blocks = []
+        for j, a in enumerate(self.absorbers):
+            Bz, Bt, Ez, Et = a.blocks(om, Wv, row_scale=self._row_scale[j])
+            blocks.append((Bz * (1.0 / Df)[:, None] * Dd[None, :], Bt * (1.0 / Df)[:, None], Ez * Dd[None, :], Et))
         props = self.segments.propagators(sv)
-        dist = [(k + c, self._distributed_terms(sv, case.distributed))
-                for c, case in enumerate(cases) if case.distributed]
-        rec = np.empty((n, self.edges.size, 10, ncol), dtype=complex) if record else None
+        dist = {ci: self._distributed_terms(sv, case.distributed)
+                for ci, case in enumerate(cases) if case.distributed}
+        records = [] if record else None
 
-        def point_events(e):
+        def events(e):
             for j in self._edge_index.get(e, ()):
                 Bz, Bt, Ez, Et = blocks[j]
-                cols = self.angle_columns[j]
-                r0 = cols[0] - 5 if cols else 0
-                if cols:
-                    rows[:, r0:r0 + len(cols), :] = Ez @ Z[:, :5, :]
-                    rows[:, r0:r0 + len(cols), cols] += Et
-                Z[:, 5:, :] += Bz @ Z[:, :5, :]
-                if cols:
-                    Z[:, 5:, cols] += Bt
-            for col, f in load_at.get(e, ()):
-                Z[:, :, col] += f
+                a0 = active[0]
+                kj = self.absorbers[j].n_angles
+                zd, pd = S[:, :5, :a0], P[:, :5, :]
+                r0, o0 = self._rows[j]
+                if kj:
+                    S[:, r0:r0 + kj, :a0] = Ez @ zd
+                    S[:, r0:r0 + kj, a0:a0 + kj] = Et
+                    P[:, r0:r0 + kj, :] = Ez @ pd
+                    S[:, o0:o0 + kj, a0:a0 + kj] = np.eye(kj)
+                    S[:, 5:10, a0:a0 + kj] = -Bt
+                S[:, 5:10, :a0] -= Bz @ zd
+                P[:, 5:10, :] -= Bz @ pd
+                active[0] = a0 + kj
+            for ci, f in load_at.get(e, ()):
+                P[:, :10, ci] -= f
 
-        # a point event at the root edge acts on the root state (before any segment)
-        point_events(0)
+        nseg = self.segments.count
+        events(nseg)
         if record:
-            rec[:, 0] = Z
-        events = set(self._edge_index) | set(load_at)
-        for s in range(self.segments.count):
-            Z = props[:, s] @ Z
-            for col, d in dist:
-                Z[:, :, col] += d[:, s]
-            if s + 1 in events:
-                point_events(s + 1)
+            records.append(("edge", nseg, active[0], S[:, :10, :active[0]].copy(), P[:, :10, :].copy()))
+        steps = self._steps(props, n, set(load_at)) if not (record or dist) else \
+            [(s, props[:, s]) for s in range(nseg - 1, -1, -1)]
+        for s, T in steps:
+            a0 = active[0]
+            S[:, :10, :a0] = T @ S[:, :10, :a0]
+            if c:
+                P[:, :10, :] = T @ P[:, :10, :]
+                for ci, d in dist.items():
+                    P[:, :10, ci] += d[:, s]
+            events(s)
+            if s in self._qr_after:
+                R, coeff = _orthonormalise(S, P, active[0])
+                if record:
+                    records.append(("qr", R, coeff))
             if record:
-                rec[:, s + 1] = Z
-        aug = np.concatenate([Z[:, 5:, :k], rows[:, :, :k]], axis=1)
-        rhs = -np.concatenate([Z[:, 5:, k:], rows[:, :, k:]], axis=1)
-        return aug, rhs, rec
+                records.append(("edge", s, active[0], S[:, :10, :active[0]].copy(), P[:, :10, :].copy()))
+        p_rows = list(range(10, 10 + p))
+        M = np.concatenate([S[:, :5, :], S[:, p_rows, :]], axis=1)
+        rhs = -np.concatenate([P[:, :5, :], P[:, p_rows, :]], axis=1)
+        root = S[:, 5:10, :] * Df[None, :, None]
+        root_p = P[:, 5:10, :] * Df[None, :, None]
+        return March(M, rhs, root, root_p, S[:, 10 + p:, :], P[:, 10 + p:, :], records)
 
-    def sweep_matrices(self, speeds, cases):
-        """[aug | rhs] of :meth:`transfer_cases` over rotor ``speeds`` (a model built with
-        ``excitation``), as one (n, k, k + n_cases) array that is an entire function of
-        Omega: the pendulum rows, which ``AbsorberAtStation.blocks`` divides by
-        l max(Omega^2, |omega^2|) (not smooth in Omega), are divided instead by
-        l ((1 + b) Omega^2 + a), a polynomial that vanishes only where every term of the
-        row does (a = 0, Omega = 0).  Scaling a row does not change the solution."""
-        if self.excitation is None:
-            raise ConfigError("excitation", None, "sweep_matrices needs a model swept over rotor speed")
-        W = np.atleast_1d(np.asarray(speeds, dtype=float))
-        aug, rhs, _ = self.transfer_cases(W, cases)
-        out = np.concatenate([aug, rhs], axis=2)
-        if self.n_unknowns > 5:
-            a, b = self.excitation
-            W2 = W * W
-            w2 = np.maximum(a + b * W2, 0.0)
-            num = np.maximum(W2, w2).clip(min=1e-300)
-            den = ((1.0 + b) * W2 + a)
-            fac = np.where(den > 0.0, num / np.where(den > 0.0, den, 1.0), 1.0)
-            out[:, 5:] *= fac[:, None, None]
-        return out
+    #: below this many sweep points the march multiplies the segments between two stops
+    #: (an event or a factorisation) first, in a few batched products: fewer, larger
+    #: numpy calls (the march is then bound by call overhead, not arithmetic)
+    GROUP_BELOW = 64
+
+    def _steps(self, props, n, load_edges=()):
+        """(inner edge, propagator) of each step of the march from the tip: single segments,
+        or with few sweep points the products of the segments between two stops (edges
+        with an absorber or a load, factorisations)."""
+        nseg = self.segments.count
+        if n >= self.GROUP_BELOW:
+            return [(s, props[:, s]) for s in range(nseg - 1, -1, -1)]
+        stops = frozenset(set(self._edge_index) | set(self._qr_after) | {0} | set(load_edges))
+        cache = self.__dict__.setdefault("_groups", {})
+        groups = cache.get(stops)
+        if groups is None:
+            groups, end = [], nseg
+            for s in range(nseg - 1, -1, -1):
+                if s in stops:
+                    groups.append((s, end))       # segments s .. end-1, applied end-1 first
+                    end = s
+            L = max(e - b for b, e in groups)
+            idx = np.full((len(groups), L), nseg, dtype=int)
+            for g, (b, e) in enumerate(groups):
+                idx[g, :e - b] = np.arange(b, e)
+            cache[stops] = groups = (groups, idx)
+        groups, idx = groups
+        eye = np.broadcast_to(np.eye(10, dtype=props.dtype), (n, 1, 10, 10))
+        padded = np.concatenate([props, eye], axis=1)
+        G = padded[:, idx[:, -1]]
+        for j in range(idx.shape[1] - 2, -1, -1):
+            G = padded[:, idx[:, j]] @ G
+        return [(b, G[:, g]) for g, (b, _) in enumerate(groups)]
+
+    def states(self, march, w):
+        """States z (n, n_edges, 10) at every edge (root first), physical units, for final
+        coordinates ``w`` (n, k) -- a mode -- or (n, k, c) with the load cases' particular
+        parts (one state per case: (n, n_edges, 10, c)); back-substitution through the
+        factorisations of a recorded march."""
+        D = self.segments.scale
+        cases = w.ndim == 3
+        cur = w if cases else w[..., None]
+        nedge = self.edges.size
+        out = np.zeros((w.shape[0], nedge, 10, cur.shape[2]), dtype=complex)
+        for rec in reversed(march.records):
+            if rec[0] == "qr":
+                _, R, coeff = rec
+                a0 = R.shape[1]
+                x = cur[:, :a0, :] - (coeff if cases else 0.0)
+                cur = np.linalg.solve(R, x)
+            else:
+                _, e, a0, Y, Pst = rec
+                z = Y @ cur[:, :a0, :]
+                if cases:
+                    z = z + Pst
+                out[:, e] = z * D[None, :, None]
+        return out if cases else out[..., 0]
 
     def determinant(self, omega):
-        """Pole-free frequency function det Aug(omega) (complex)."""
-        aug, _, _ = self.transfer_cases(omega, [LoadCase()])
-        return np.linalg.det(aug)
+        """The pole-free frequency function det M (complex, bounded by one): the
+        frequency determinant divided by a positive function (module docstring)."""
+        return np.linalg.det(self.march(omega).M)
+
+    def solve(self, values, cases):
+        """Unknowns u = (z_f(0), angles) for each load case: (n, k, c)."""
+        m = self.march(values, cases)
+        w = np.linalg.solve(m.M, m.rhs)
+        return m.unknowns(w)
+
+    def sweep_matrices(self, speeds, cases):
+        """The march's final arrays over rotor ``speeds`` (a model built with
+        ``excitation``) as one (n, k + 5 + p, k + c) array [[M, rhs], [root, root_p],
+        [angles, angles_p]], smooth in Omega (the factorisations are unique with a
+        positive diagonal): what ``Estimator.sweep`` interpolates."""
+        if self.excitation is None:
+            raise ConfigError("excitation", None, "sweep_matrices needs a model swept over rotor speed")
+        m = self.march(np.atleast_1d(np.asarray(speeds, dtype=float)), cases)
+        return np.concatenate([np.concatenate([m.M, m.rhs], axis=2),
+                               np.concatenate([m.root, m.root_p], axis=2),
+                               np.concatenate([m.angles, m.angles_p], axis=2)], axis=1)
+
+    @staticmethod
+    def unpack_sweep(A, k):
+        """Split :meth:`sweep_matrices` rows back into (M, rhs, root, root_p, angles, angles_p)."""
+        return (A[:, :k, :k], A[:, :k, k:], A[:, k:k + 5, :k], A[:, k:k + 5, k:], A[:, k + 5:, :k],
+                A[:, k + 5:, k:])
 
     def paper_determinant(self, omega):
-        """The paper's frequency determinant det T_ff(R) with [T] = T2 [P] T1 (eqs. 20-22).
-
-        Has poles at the uncoupled pendulum frequencies (Fig. 4); for plots and checks
-        only -- roots are searched on :meth:`determinant`.
-        """
+        """The paper's frequency determinant det T_ff(R) with [T] = T2 [P] T1 (eqs. 20-22),
+        from the root: poles at the uncoupled pendulum frequencies (Fig. 4) and the plain
+        transfer's loss of digits; for plots and checks only."""
         sv, om, Wv = self.points(omega)
-        props = self.segments.propagators(sv)
+        back = self.segments.propagators(sv, balanced=False)
         T = np.broadcast_to(np.eye(10, dtype=complex), (om.size, 10, 10)).copy()
         pms = {j: a.point_matrix(om, Wv) for j, a in enumerate(self.absorbers)}
         for j in self._edge_index.get(0, ()):
             T = pms[j] @ T
         for s in range(self.segments.count):
-            T = props[:, s] @ T
+            T = np.linalg.solve(back[:, s], T)
             for j in self._edge_index.get(s + 1, ()):
                 T = pms[j] @ T
         return np.linalg.det(T[:, 5:, 5:])
+
+
+def _orthonormalise(S, P, a):
+    """S[:, :, :a] = Q R in place (Householder; diag R real and positive, so Q is unique
+    and continuous in the sweep value); the particular columns P lose their projection on
+    span(Q).  Returns (R, Q^H P): the new coordinates are R w + Q^H P."""
+    A = S[:, :, :a]
+    Q, R = np.linalg.qr(A)
+    d = np.diagonal(R, axis1=1, axis2=2)
+    ph = np.where(np.abs(d) > 0, d / np.where(np.abs(d) > 0, np.abs(d), 1.0), 1.0)
+    Q = Q * ph[:, None, :]
+    R = R * np.conj(ph)[:, :, None]
+    coeff = np.conj(np.swapaxes(Q, 1, 2)) @ P
+    P -= Q @ coeff
+    S[:, :, :a] = Q
+    return R, coeff

@@ -28,11 +28,15 @@ from scipy.optimize import linear_sum_assignment
 
 from .errors import SolverError
 from .model import BladeSystem
-from .roots import find_roots
+from .roots import _secant, search_band
 
-#: Grid points per rad/s of band for the root scan (at least MIN_GRID).
-GRID_PER_RAD_S = 0.5
+#: Cells per rad/s of band for the counted root search (at least MIN_GRID): 4 rad/s
+#: cells, half as tall; the count does not depend on it, only how often an edge needs
+#: subdividing and how many roots share a cell.
+GRID_PER_RAD_S = 0.25
 MIN_GRID = 96
+#: Scan density of the band's ends in the continuation (points per rad/s).
+EDGE_SCAN_PER_RAD_S = 0.5
 
 
 @dataclass
@@ -100,9 +104,21 @@ def natural_frequencies(system: BladeSystem, max_frequency=None, min_frequency=N
     if guesses is not None and len(guesses):
         roots = continue_roots(fun, np.asarray(guesses), lo, top, margin=entry_margin(speed_step, lo, top))
     if roots is None:
-        n_grid = max(MIN_GRID, int(math.ceil(GRID_PER_RAD_S * (top - lo))))
-        roots = find_roots(fun, lo, top, n_grid=n_grid)
+        roots = counted_roots(fun, lo, top).roots
     return roots
+
+
+def counted_roots(fun, lo, top):
+    """The band's roots by the counted search (``roots.search_band``); a count the roots
+    found do not match is searched again on a grid twice as fine, then a SolverError."""
+    n_grid = max(MIN_GRID, int(math.ceil(GRID_PER_RAD_S * (top - lo))))
+    for attempt in range(3):
+        res = search_band(fun, lo, top, n_grid=n_grid)
+        if res.complete:
+            return res
+        n_grid = 2 * n_grid + 1
+    raise SolverError(f"natural frequencies in [{lo:g}, {top:g}] rad/s: the argument principle counts "
+                      f"{res.counted} but {res.roots.size} were found")
 
 
 def predict_roots(history, rotor_speed):
@@ -154,7 +170,6 @@ def continue_roots(fun, guesses, lo, top, tol=1e-11, margin=None):
     Entering roots are looked for within ``margin`` of the ends (default: a fifth of the
     band, at least 10 rad/s): a step of the continuation moves a root by much less.
     """
-    from .roots import _secant
     g = np.sort_complex(np.asarray(guesses, dtype=complex))
     g = g[(g.real > lo) & (g.real < top)]
     if g.size == 0:
@@ -179,7 +194,7 @@ def continue_roots(fun, guesses, lo, top, tol=1e-11, margin=None):
     grids = []
     for a, b in ((lo, min(top, lo + m)), (max(lo, top - m), top)):
         if b > a:
-            grids.append(np.linspace(a, b, max(8, int(math.ceil(GRID_PER_RAD_S * (b - a))) + 2)))
+            grids.append(np.linspace(a, b, max(8, int(math.ceil(EDGE_SCAN_PER_RAD_S * (b - a))) + 2)))
     if grids:
         pts = np.concatenate(grids)
         f = fun(pts.astype(complex))
@@ -211,13 +226,13 @@ def mode_shape(system: BladeSystem, root):
 
 
 def mode_shapes(system: BladeSystem, roots):
-    """Batched :func:`mode_shape`: states (n, n_edges, 10), vectors u (n, k), singular
-    values (n, k) of the augmented matrix at each root (null vector = last)."""
-    aug, _, rec = system.transfer(np.asarray(roots), record=True)
-    _, s, vh = np.linalg.svd(aug)
-    u = vh[:, -1, :].conj()
-    states = np.einsum("neij,nj->nei", rec[..., :-1], u)
-    return states, u, s
+    """Batched :func:`mode_shape`: states (n, n_edges, 10), unknowns u (n, k) and the
+    singular values (n, k) of the march's root system at each root (null vector = last),
+    the states recovered along the span by back-substitution (``BladeSystem.states``)."""
+    m = system.march(np.asarray(roots), record=True)
+    _, s, vh = np.linalg.svd(m.M)
+    w = vh[:, -1, :].conj()
+    return system.states(m, w), m.unknowns(w), s
 
 
 def _energy(system, x, states, u):
@@ -244,6 +259,50 @@ def _energy(system, x, states, u):
             angle_energy[(a.name, name)] = abs(a.length * t) ** 2
         absorber += a.mass * (abs(dx) ** 2 + abs(dy) ** 2 + abs(dz) ** 2)
     return flap, chord, tors, absorber, angle_energy
+
+
+def shape_signature(system, mode, grid):
+    """A mode's kinetic-energy-weighted shape on a fixed spanwise grid (w, v, phi and the
+    pendulum swings): the vector the modal assurance criterion compares."""
+    blade = system.blade
+    m, ip = blade.inertia_weights(grid)
+    parts = []
+    for comp, wgt in ((0, np.sqrt(m)), (1, np.sqrt(m)), (4, np.sqrt(ip))):
+        re = np.interp(grid, mode.x, mode.shape[:, comp].real)
+        im = np.interp(grid, mode.x, mode.shape[:, comp].imag)
+        parts.append(wgt * (re + 1j * im) * math.sqrt(grid[1] - grid[0]))
+    for a in system.absorbers:
+        for name in a.absorber.angles:
+            th = mode.pendulum_angles[a.name][name]
+            parts.append(np.array([math.sqrt(a.mass) * a.length * th]))
+    return np.concatenate(parts)
+
+
+def mac(a, b):
+    """Modal assurance criterion |a^H b|^2 / (|a|^2 |b|^2) of two signatures."""
+    den = (np.vdot(a, a).real * np.vdot(b, b).real)
+    return abs(np.vdot(a, b)) ** 2 / den if den > 0 else 0.0
+
+
+#: Two roots closer than this (relative) whose shapes have a MAC above DUPLICATE_MAC are
+#: one mode found twice.
+DUPLICATE_GAP, DUPLICATE_MAC = 1e-6, 0.99
+
+
+def _distinct(system, modes):
+    """The modes without a mode reported twice: neighbours closer than DUPLICATE_GAP
+    whose shapes agree (MAC > DUPLICATE_MAC) are one root found twice."""
+    if len(modes) < 2:
+        return modes
+    grid = np.linspace(0.0, system.blade.span, 41)
+    keep = [modes[0]]
+    for m in modes[1:]:
+        prev = keep[-1]
+        if abs(m.frequency - prev.frequency) <= DUPLICATE_GAP * max(abs(m.frequency), 1.0) and \
+                mac(shape_signature(system, m, grid), shape_signature(system, prev, grid)) > DUPLICATE_MAC:
+            continue
+        keep.append(m)
+    return keep
 
 
 def modal_analysis(system: BladeSystem, max_frequency=None, guesses=None, speed_step=None) -> ModalResult:
@@ -282,23 +341,26 @@ def modal_analysis(system: BladeSystem, max_frequency=None, guesses=None, speed_
         # mass-independent measure of how much of the mode is the rod's swing:
         # |l theta|^2 against the blade's mean-square displacement
         msq = (flap + chord + tors) / blade_mass
-        for key, e in angle_energy.items():
-            shares_by_angle.setdefault(key, []).append(e / (e + msq) if e + msq > 0 else 0.0)
-        modes.append(Mode(frequency=float(r.real), frequency_imag=float(r.imag), label=label,
-                          pendulum_mode=False, energy_shares=shares, pendulum_angles=angles,
-                          x=x.copy(), shape=states))
-    # the paper's PM: one mode per free angle whose uncoupled frequency lies in the band,
-    # assigned (each mode at most once) to maximise the rod-swing measure
+        mode = Mode(frequency=float(r.real), frequency_imag=float(r.imag), label=label,
+                    pendulum_mode=False, energy_shares=shares, pendulum_angles=angles,
+                    x=x.copy(), shape=states)
+        shares_by_angle[id(mode)] = {key: (e / (e + msq) if e + msq > 0 else 0.0)
+                                     for key, e in angle_energy.items()}
+        modes.append(mode)
+    # a root found twice is one mode; then the paper's PM: one mode per free angle whose
+    # uncoupled frequency lies in the band, assigned (each mode at most once) to maximise
+    # the rod-swing measure
+    modes = _distinct(system, modes)
     top_band = system.max_frequency if max_frequency is None else float(max_frequency)
     keys = []
     for a in system.absorbers:
         p1, p2 = a.pendulum_frequencies
         for name in a.absorber.angles:
             wp = p1 if name == "theta1" else p2
-            if wp is not None and wp <= top_band and (a.name, name) in shares_by_angle:
+            if wp is not None and wp <= top_band:
                 keys.append((a.name, name))
     if keys and modes:
-        score = np.array([shares_by_angle[k] for k in keys])
+        score = np.array([[shares_by_angle[id(m)].get(k, 0.0) for m in modes] for k in keys])
         rows, cols = linear_sum_assignment(-score)
         for c in cols:
             modes[int(c)].pendulum_mode = True
@@ -309,4 +371,5 @@ def modal_analysis(system: BladeSystem, max_frequency=None, guesses=None, speed_
             pend[a.name] = {"omega_p1": p1, "omega_p2": p2}
     top = system.max_frequency if max_frequency is None else float(max_frequency)
     return ModalResult(rotor_speed=system.rotor_speed, max_frequency=top, modes=modes,
-                       pendulum_frequencies=pend, roots=roots)
+                       pendulum_frequencies=pend,
+                       roots=np.array([complex(m.frequency, m.frequency_imag) for m in modes]))

@@ -88,12 +88,12 @@ def forced_response(system: BladeSystem, loads: LoadCase, omega, along_span=Fals
         loads = LoadCase(point=list(loads))
     if loads.empty:
         raise ConfigError("loads.names", [], "the response needs at least one load")
-    aug, rhs, rec = system.transfer(om if system.excitation is None else Wv, loads, record=along_span)
-    cond_ok = np.all(np.isfinite(aug), axis=(1, 2)) & np.all(np.isfinite(rhs), axis=1)
-    if not np.all(cond_ok):
-        raise SolverError("the transfer produced non-finite numbers")
+    march = system.march(om if system.excitation is None else Wv, [loads], record=along_span)
+    if not (np.all(np.isfinite(march.M)) and np.all(np.isfinite(march.rhs))):
+        raise SolverError("the march produced non-finite numbers")
     try:
-        u = np.linalg.solve(aug, rhs[..., None])[..., 0]
+        w = np.linalg.solve(march.M, march.rhs)
+        u = march.unknowns(w)[..., 0]
     except np.linalg.LinAlgError:
         # exactly at a natural frequency the undamped response is unbounded
         raise SolverError("the excitation frequency is a natural frequency of the blade: "
@@ -111,8 +111,7 @@ def forced_response(system: BladeSystem, loads: LoadCase, omega, along_span=Fals
             constrained |= np.abs(den) <= CONSTRAINED_TOL * scale
     x = states = None
     if along_span:
-        full = np.concatenate([u, np.ones((om.size, 1))], axis=1)
-        states = np.einsum("neij,nj->nei", rec, full)
+        states = system.states(march, w)[..., 0]
         x = system.edges.copy()
     return FrequencyResponse(rotor_speed=float(Wv[0]), frequencies=om, root_loads=root,
                              pendulum_angles=angles, constrained=constrained, x=x, states=states,

@@ -1,20 +1,39 @@
-"""Roots of an analytic frequency function in a band of the real axis.
+"""Roots of an analytic frequency function in a band of the real axis, counted.
 
-The pole-free frequency determinant is analytic in omega; with hinge offsets it is
-complex and its roots sit slightly off the real axis (reading notes).  The search:
+``fun`` is the pole-free frequency function of ``model`` (det M of the stabilized march):
+the analytic frequency determinant divided by a positive function, so its zeros are the
+natural frequencies and its phase is the determinant's.  The argument principle then
+counts its zeros inside any closed contour: (1/2 pi) times the change of arg f around it.
 
-1. sample f on a grid of the band (one vectorised call);
-2. candidates: sign changes of Re f or Im f, and local minima of |f| (which catch
-   pairs of roots closer than the grid step, where no sign change shows);
-3. refine every candidate at once with the complex secant method;
-4. deflate every root found, g = f / prod(omega - r), and search again next to it, so
-   that a second root of a close pair is not lost.
+The search (``search_band``):
 
-Poles cannot be reported: the function has none (see ``model``).
+1. cover the band [lo, hi] with cells [x_i, x_i+1] x [-delta, delta] and sample f at
+   x_i and x_i +- i delta (one vectorised call);
+2. each cell's winding number, the sum of the phase increments along its four edges, is
+   the number of roots it holds; an edge where the phase moves by more than pi/3 between
+   samples is subdivided until it does not, so the increments are exact;
+3. starting points, in the cells that hold roots only: sign changes of Re f and Im f on
+   the real line, minima of |f| along the three lines, the cell's centre; refined by the
+   complex secant method, all at once;
+4. every cell whose count exceeds the roots found in it (a close pair: no sign change
+   shows between grid points) is searched again from points inside it with the known
+   roots divided out; a cell that still disagrees makes the search report the mismatch
+   (``BandSearch.complete`` False).
+
+Roots with |Im| > delta are outside the contour and neither counted nor reported: delta
+bounds the imaginary parts the caller accepts (hinge offsets give about 1e-4 to 3e-2
+rad/s; structural damping more).
 """
 from __future__ import annotations
 
+from dataclasses import dataclass, field
+import math
+
 import numpy as np
+
+#: largest phase step between two samples of a contour edge (subdivided beyond it)
+MAX_PHASE_STEP = math.pi / 3
+MAX_SUBDIVISIONS = 14
 
 
 def _secant(fun, x0, x1, tol, maxiter=60, f0=None, center=None, radius=None):
@@ -63,66 +82,129 @@ def _secant(fun, x0, x1, tol, maxiter=60, f0=None, center=None, radius=None):
     return x1, ok & np.isfinite(x1)
 
 
-def find_roots(fun, lo, hi, n_grid=200, tol=1e-11, max_imag=None):
-    """All roots of ``fun`` with real part in [lo, hi].
-
-    ``fun`` maps a complex array to a complex array.  ``max_imag`` bounds |Im root|
-    (default: one grid step).  Returns the complex roots sorted by real part.
-    """
-    grid = np.linspace(lo, hi, n_grid)
-    h = grid[1] - grid[0]
-    if max_imag is None:
-        max_imag = h
-    f = fun(grid.astype(complex))
-    a = np.abs(f)
-    starts0, starts1, fstart = [], [], []
-    for part in (f.real, f.imag):
-        s = np.sign(part)
-        idx = np.where((s[1:] * s[:-1] < 0))[0]
-        # regula falsi point inside the bracket, secant from the nearer end
-        fa, fb = part[idx], part[idx + 1]
-        xr = grid[idx] - fa * h / (fb - fa)
-        near = np.where(np.abs(fa) < np.abs(fb), idx, idx + 1)
-        starts0.extend(grid[near])
-        fstart.extend(f[near])
-        starts1.extend(xr)
-    idx = np.where((a[1:-1] < a[:-2]) & (a[1:-1] < a[2:]))[0] + 1
-    starts0.extend(grid[idx])
-    fstart.extend(f[idx])
-    starts1.extend(grid[idx] + 0.25 * h)
-    # an exact zero on the grid
-    zero = np.where(a == 0)[0]
-    starts0.extend(grid[zero])
-    fstart.extend(f[zero])
-    starts1.extend(grid[zero] + 1e-6 * h)
-    roots = []
-    if starts0:
-        x, ok = _secant(fun, np.array(starts0), np.array(starts1), tol,
-                        f0=np.array(fstart, dtype=complex))
-        roots = _accept(x[ok], lo, hi, max_imag, [])
-    # deflation: look for a partner next to every root
-    for _ in range(3):
-        if not roots:
+def phase_increments(fun, za, zb, fa, fb):
+    """arg f(zb) - arg f(za) along the straight segments za -> zb (arrays), exact as long
+    as f has no zero on them: segments whose phase step exceeds MAX_PHASE_STEP are halved
+    (all of them at once, level by level).  Returns (increments, reliable)."""
+    za, zb = np.asarray(za, dtype=complex), np.asarray(zb, dtype=complex)
+    fa, fb = np.asarray(fa, dtype=complex), np.asarray(fb, dtype=complex)
+    total = np.zeros(za.size)
+    reliable = np.ones(za.size, dtype=bool)
+    owner = np.arange(za.size)
+    for level in range(MAX_SUBDIVISIONS + 1):
+        with np.errstate(divide="ignore", invalid="ignore"):
+            d = np.angle(fb / fa)
+        zero = (fa == 0) | (fb == 0) | ~np.isfinite(d)
+        big = (np.abs(d) > MAX_PHASE_STEP) & ~zero
+        done = ~big
+        np.add.at(total, owner[done & ~zero], d[done & ~zero])
+        reliable[owner[zero]] = False
+        if not np.any(big) or level == MAX_SUBDIVISIONS:
+            if np.any(big):
+                np.add.at(total, owner[big], d[big])
+                reliable[owner[big]] = False
             break
-        known = np.array(roots)
+        a, b, A, B, o = za[big], zb[big], fa[big], fb[big], owner[big]
+        zm = 0.5 * (a + b)
+        fm = fun(zm)
+        za, zb = np.concatenate([a, zm]), np.concatenate([zm, b])
+        fa, fb = np.concatenate([A, fm]), np.concatenate([fm, B])
+        owner = np.concatenate([o, o])
+    return total, reliable
+
+
+@dataclass
+class BandSearch:
+    """Roots of a band and their count."""
+
+    roots: np.ndarray
+    counted: int                      # zeros inside the contour (argument principle)
+    complete: bool                    # every cell's count matched by roots found in it
+    cells: np.ndarray = field(repr=False, default=None)   # cell edges x_0 .. x_n
+    windings: np.ndarray = field(repr=False, default=None)
+
+
+def search_band(fun, lo, hi, n_grid=200, tol=1e-11, delta=None):
+    """All roots of ``fun`` in [lo, hi] x [-delta, delta], counted (module docstring).
+    ``delta`` defaults to half a cell."""
+    x = np.linspace(lo, hi, max(int(n_grid), 2))
+    h = x[1] - x[0]
+    delta = 0.5 * h if delta is None else float(delta)
+    n = x.size
+    zb, zm, zt = x - 1j * delta, x.astype(complex), x + 1j * delta
+    F = fun(np.concatenate([zb, zm, zt]))
+    fb, fm, ft = F[:n], F[n:2 * n], F[2 * n:]
+    # edges: bottom i (zb_i -> zb_i+1), top i (zt_i -> zt_i+1), vertical j in two halves
+    inc, rel = phase_increments(fun, np.concatenate([zb[:-1], zt[:-1], zb, zm]),
+                                np.concatenate([zb[1:], zt[1:], zm, zt]),
+                                np.concatenate([fb[:-1], ft[:-1], fb, fm]),
+                                np.concatenate([fb[1:], ft[1:], fm, ft]))
+    bottom, top = inc[:n - 1], inc[n - 1:2 * (n - 1)]
+    vert = inc[2 * (n - 1):2 * (n - 1) + n] + inc[2 * (n - 1) + n:]
+    wind = (bottom + vert[1:] - top - vert[:-1]) / (2 * math.pi)
+    windings = np.round(wind).astype(int)
+    counted = int(windings.sum())
+    reliable = bool(np.all(rel)) and bool(np.all(np.abs(wind - windings) < 0.1))
+    # starting points, only in the cells that hold roots: each sign change of Re f or Im f
+    # on the real line (its regula-falsi point), each minimum of |f| on the three lines,
+    # the cell's centre; at most the cell's count plus one per cell, best first
+    cand = {}
+
+    def add(k, z0, f0, rank):
+        if 0 <= k < n - 1 and windings[k] > 0:
+            cand.setdefault(k, []).append((rank, complex(z0), complex(f0)))
+    for part in (fm.real, fm.imag):
+        sg = np.sign(part)
+        for i in np.where(sg[1:] * sg[:-1] < 0)[0]:
+            xr = x[i] - part[i] * h / (part[i + 1] - part[i])
+            add(i, xr, np.nan, 0)
+    for line, fl in ((zm, fm), (zb, fb), (zt, ft)):
+        a = np.abs(fl)
+        for i in np.where((a[1:-1] < a[:-2]) & (a[1:-1] < a[2:]))[0] + 1:
+            add(min(i, n - 2) if line[i].real >= x[min(i, n - 2)] else i - 1, line[i], fl[i], 1)
+    for k in np.where(windings > 0)[0]:
+        add(int(k), 0.5 * (x[k] + x[k + 1]), np.nan, 2)
+    starts = []
+    for k, lst in cand.items():
+        lst.sort(key=lambda t: t[0])
+        starts.extend(z for _, z, _ in lst[:windings[k] + 1])
+    roots = []
+    if starts:
+        st = np.array(starts, dtype=complex)
+        xs, ok = _secant(fun, st, st + 0.05 * h, tol)
+        roots = _accept(xs[ok], lo, hi, delta, [])
+    # cells that hold more roots than found (a close pair, a root the secant left): search
+    # them again from points inside, the known roots divided out
+    for _ in range(4):
+        found = np.histogram(np.array([r.real for r in roots]), bins=x)[0] if roots else np.zeros(n - 1, int)
+        short = np.where(windings > found)[0]
+        if short.size == 0:
+            break
+        known = np.array(roots) if roots else np.zeros(0, complex)
 
         def deflated(z, known=known):
             out = fun(z)
             for r in known:
                 out = out / (z - r)
             return out
-
-        s0 = np.concatenate([known.real - 0.3 * h, known.real + 0.3 * h])
-        s1 = np.concatenate([known.real - 0.1 * h, known.real + 0.1 * h])
-        centers = np.concatenate([known, known])
-        x, ok = _secant(deflated, s0.astype(complex), s1.astype(complex), tol, maxiter=20,
-                        center=centers, radius=2.0 * h)
-        near = np.abs(x - centers) < 2.0 * h
-        new = _accept(x[ok & near], lo, hi, max_imag, roots)
+        frac = np.array([0.2, 0.5, 0.8])
+        s0 = (x[short, None] + h * frac[None, :]).ravel().astype(complex)
+        s0 = np.concatenate([s0 + 0.3j * delta, s0 - 0.3j * delta])
+        xs, ok = _secant(deflated, s0, s0 + 0.05 * h, tol, maxiter=40)
+        new = _accept(xs[ok], lo, hi, delta, roots)
         if not new:
             break
         roots = sorted(roots + new, key=lambda z: z.real)
-    return np.array(sorted(roots, key=lambda z: z.real))
+    roots = np.array(sorted(roots, key=lambda z: z.real))
+    found = np.histogram(roots.real, bins=x)[0] if roots.size else np.zeros(n - 1, int)
+    complete = reliable and bool(np.all(found == windings))
+    return BandSearch(roots=roots, counted=counted, complete=complete, cells=x, windings=windings)
+
+
+def find_roots(fun, lo, hi, n_grid=200, tol=1e-11, max_imag=None):
+    """All roots of ``fun`` with real part in [lo, hi] and |Im| <= ``max_imag`` (default
+    half a grid step), sorted by real part (``search_band`` without its report)."""
+    return search_band(fun, lo, hi, n_grid, tol, max_imag).roots
 
 
 def _accept(cands, lo, hi, max_imag, known, rtol=1e-7):

@@ -1,0 +1,145 @@
+"""The clamped-free problem at every rotor speed and band, against an independent
+finite-element model (``fe_model``: Hermite elements from the energy functional, absorbers
+from their kinematics, a quadratic eigenproblem -- nothing of the transfer code).
+
+Tolerances: frequencies within 1e-4 of the FE (the issue's; the FE with 200 elements is
+itself converged to about 1e-5: 160 against 320 elements differ by up to 7e-6 on the soft
+blade at 200 rad/s, measured), none missing or spurious (equal counts); root loads within
+1e-3 of the FE's largest; convergence of our own discretisation 1e-7 at 200 rad/s.
+"""
+import dataclasses
+import json
+
+import numpy as np
+import pytest
+
+from rotor_pendulum_ros.core import Blade, BladeSystem
+from rotor_pendulum_ros.core.loads import LoadCase, PointLoad
+from rotor_pendulum_ros.core.modes import modal_analysis, natural_frequencies
+from rotor_pendulum_ros.core.response import forced_response
+
+from conftest import paper_config
+from fe_model import FEModel
+from test_cli import run
+
+NAMES = ("m_x", "m_z", "m_y", "v_y", "v_z")
+
+
+def scaled(cfg, factor):
+    """The config with every stiffness times ``factor`` (a stiff and a soft blade)."""
+    b = cfg.blade
+    nb = Blade(span=b.span, hub_offset=b.hub_offset, stations=b.stations, mass=b.mass,
+               ei_flap=b.ei_flap * factor, ei_chord=b.ei_chord * factor, gj=b.gj * factor, mk1_sq=b.mk1_sq,
+               mk2_sq=b.mk2_sq, cg_offset=b.cg_offset, pretwist=b.pretwist, collective=b.collective)
+    return dataclasses.replace(cfg, blade=nb)
+
+
+def blades():
+    base = paper_config("paper_table2_spherical")      # with its pendulum and hinge offsets
+    return {"paper": base, "stiff": scaled(base, 10.0), "soft": scaled(base, 0.1)}
+
+
+BLADES = blades()
+
+
+@pytest.mark.parametrize("blade", sorted(BLADES))
+@pytest.mark.parametrize("W", [0.0, 37.7, 90.0, 150.0, 200.0])
+def test_natural_frequencies_against_fe(blade, W):
+    cfg = BLADES[blade]
+    res = modal_analysis(BladeSystem(cfg.blade, cfg.absorbers, W, 450.0), 450.0)
+    fe = FEModel(cfg.blade, cfg.absorbers, W, n=200).frequencies(450.0)
+    ours = res.frequencies
+    assert len(ours) == len(fe), f"{blade} at {W}: {np.round(ours, 3)} vs FE {np.round(fe, 3)}"
+    np.testing.assert_allclose(ours, fe, rtol=1e-4)
+    assert np.all(np.diff(ours) > 0)                     # no mode twice
+
+
+@pytest.mark.parametrize("blade", ["paper", "soft"])
+def test_a_2000_rad_s_band_against_fe(blade):
+    cfg = BLADES[blade]
+    res = modal_analysis(BladeSystem(cfg.blade, cfg.absorbers, 37.7, 2000.0), 2000.0)
+    fe = FEModel(cfg.blade, cfg.absorbers, 37.7, n=200).frequencies(2000.0)
+    assert len(res.modes) == len(fe) > 20
+    np.testing.assert_allclose(res.frequencies, fe, rtol=1e-4)
+
+
+def test_no_mode_appears_at_a_vanishing_rotor_speed():
+    """Omega = 1e-300 is Omega = 0 (it used to add a mode)."""
+    cfg = BLADES["paper"]
+    a = natural_frequencies(BladeSystem(cfg.blade, cfg.absorbers, 0.0, 450.0)).real
+    b = natural_frequencies(BladeSystem(cfg.blade, cfg.absorbers, 1e-300, 450.0)).real
+    assert len(a) == len(b)
+    np.testing.assert_allclose(a, b, rtol=1e-12)
+
+
+@pytest.mark.parametrize("name", ["paper_table2_blade", "paper_table2_spherical", "paper_table2_simple"])
+def test_root_loads_at_100_rad_s_against_fe(name):
+    """The 4/rev tip load at 100 rad/s (2.7 times the design speed): the five root loads
+    within 1e-3 of the FE forced response's largest (measured 2e-5 and below)."""
+    cfg = paper_config(name)
+    W = 100.0
+    w = 4 * W
+    ours = forced_response(BladeSystem(cfg.blade, cfg.absorbers, W, 1.05 * w, extra_stations=cfg.loads.stations()),
+                           cfg.loads, [w])
+    ours = np.array([ours.root_loads[k][0] for k in NAMES])
+    ld = cfg.loads.point[0]
+    fe = FEModel(cfg.blade, cfg.absorbers, W, n=200, stations=cfg.loads.stations()).root_loads(
+        w, ld.station, q=ld.q, l_y=ld.l_y, l_z=ld.l_z)
+    fe = np.array([fe[k] for k in NAMES])
+    assert np.max(np.abs(ours - fe)) < 1e-3 * np.max(np.abs(fe))
+
+
+def test_fe_root_load_convention_from_statics():
+    """The FE's reactions are read in the paper's convention: a static tip force F_z gives
+    v_z = F and m_y = F R (a positive moment is EI times a positive curvature), F_y gives
+    v_y = F and m_z = F R, a tip torque q gives m_x = q -- as our transfer solution does."""
+    L, F = 5.0, 1000.0
+    b = Blade(span=L, hub_offset=0.0, stations=[0.0, L], mass=10.0, ei_flap=1e5, ei_chord=3e6, gj=5e4,
+              mk1_sq=0.05, mk2_sq=0.15, cg_offset=0.0, pretwist=[0.0, 0.0])
+    fe = FEModel(b, [], 0.0, n=20)
+    s = BladeSystem(b, [], 0.0, 100.0, extra_stations=[L])
+    for load in ({"l_z": F}, {"l_y": F}, {"q": F}):
+        f = fe.root_loads(1e-4, L, **load)
+        t = forced_response(s, LoadCase([PointLoad(L, **load)]), [1e-4])
+        for k in NAMES:
+            assert f[k].real == pytest.approx(t.root_loads[k][0].real, rel=1e-6, abs=1e-6 * F)
+    assert fe.root_loads(1e-4, L, l_z=F)["m_y"].real == pytest.approx(F * L, rel=1e-6)
+
+
+@pytest.mark.parametrize("name", ["paper_table1_blade", "paper_table1_spherical", "paper_table2_spherical"])
+def test_doubling_the_segments_at_200_rad_s(name):
+    """Our own discretisation: twice the segments move no frequency below 450 rad/s by
+    more than 1e-7 at 200 rad/s (5.3 times the design speed)."""
+    cfg = paper_config(name)
+    f1 = natural_frequencies(BladeSystem(cfg.blade, cfg.absorbers, 200.0, 450.0)).real
+    f2 = natural_frequencies(BladeSystem(cfg.blade, cfg.absorbers, 200.0, 450.0, refinement=2.0)).real
+    assert len(f1) == len(f2)
+    assert np.max(np.abs(f2 - f1) / f1) < 1e-7
+
+
+def test_the_command_line_at_500_rad_s():
+    """13 times the design speed: exit 0, no warning, the FE's modes."""
+    p = run("modes", "paper_table1_blade", "--rotor-speed", "500", "--max-frequency", "800", "--json", check_rc=0)
+    assert "warning" not in p.stderr.lower() and "Traceback" not in p.stderr
+    out = json.loads(p.stdout)
+    ours = np.array([m["frequency_rad_s"] for m in out["modes"]])
+    cfg = paper_config("paper_table1_blade")
+    fe = FEModel(cfg.blade, [], 500.0, n=200).frequencies(800.0)
+    assert len(ours) == len(fe)
+    np.testing.assert_allclose(ours, fe, rtol=1e-4)
+
+
+def test_estimates_at_six_times_the_design_speed():
+    """The node's estimator up to 6 x the design speed (max_rotor_speed raised): root loads
+    equal the forced response of the same model and, within 1e-3, the FE's."""
+    from rotor_pendulum_ros.core.estimator import Estimator, Settings
+    cfg = paper_config("paper_table2_spherical")
+    est = Estimator(cfg, Settings(cfg.blade.span, max_rotor_speed=6.5 * cfg.rotor_speed))
+    ld = cfg.loads.point[0]
+    for W in (2.0 * cfg.rotor_speed, 4.0 * cfg.rotor_speed, 6.0 * cfg.rotor_speed):
+        e = est.estimate(W, (ld.q, ld.l_y, ld.l_z))
+        ours = np.array([e.root_loads[k] for k in NAMES])
+        fe = FEModel(cfg.blade, cfg.absorbers, W, n=200, stations=[cfg.blade.span]).root_loads(
+            4 * W, ld.station, q=ld.q, l_y=ld.l_y, l_z=ld.l_z)
+        fe = np.array([fe[k] for k in NAMES])
+        assert np.max(np.abs(ours - fe)) < 1e-3 * np.max(np.abs(fe)), W
