@@ -33,7 +33,8 @@ setup(
     entry_points={
         "console_scripts": [
             "rotor-pendulum = rotor_pendulum_ros.cli:main",
-            "estimator = rotor_pendulum_ros.ros.node:main",
+            "estimator = rotor_pendulum_ros.ros.entry:estimator",
+            "managed_estimator = rotor_pendulum_ros.ros.entry:managed_estimator",
         ],
     },
 )

@@ -192,7 +192,7 @@ def bench_node(ref, quick, soak_seconds):
             ex.add_node(node)
         else:
             env = dict(os.environ)
-            proc = subprocess.Popen([sys.executable, "-m", "rotor_pendulum_ros.ros.node"], env=env,
+            proc = subprocess.Popen([sys.executable, "-m", "rotor_pendulum_ros.ros.entry"], env=env,
                                     stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True)
         ex.add_node(peer)
         got = {}
@@ -244,7 +244,7 @@ def bench_node(ref, quick, soak_seconds):
     dom = str(1 + (os.getpid() + 29) % 100)
     env = dict(os.environ, ROS_DOMAIN_ID=dom, ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
     os.environ.update(ROS_DOMAIN_ID=dom, ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
-    proc = subprocess.Popen([sys.executable, "-m", "rotor_pendulum_ros.ros.node"], env=env,
+    proc = subprocess.Popen([sys.executable, "-m", "rotor_pendulum_ros.ros.entry"], env=env,
                             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True)
     ctx = Context()
     rclpy.init(context=ctx)

@@ -122,6 +122,15 @@ def _set(peer, name, value):
     return fut.result().results[0]
 
 
+def _retuned(peer, node, generation, timeout=10.0):
+    """Wait until a re-tuned model is in service: /diagnostics' node status reports a
+    newer generation (the set itself only validates; the model is built beside the old)."""
+    def done():
+        st = peer.statuses(": node")
+        return bool(st) and int(st[-1][2]["generation"]) > generation and st[-1][1] == "running"
+    assert peer.spin_until(done, timeout=timeout), "the re-tuned model did not come into service"
+
+
 def test_live_retuning_and_rejected_parameters(rig):
     peer, node = rig("paper_table2_spherical.yaml")
     W = paper.OMEGA_360RPM
@@ -131,7 +140,8 @@ def test_live_retuning_and_rejected_parameters(rig):
     before = peer.output_for_newest()
     r = _set(peer, "absorbers.pendulum.station", 2.0)
     assert r.successful
-    peer.speed(W)                     # a new input after the set: its output uses the new model
+    _retuned(peer, node, 0)
+    peer.speed(W)                     # a new input after the swap: its output uses the new model
     after = peer.output_for_newest()
     cfg = load_config(os.path.join(CONFIG_DIR, "paper_table2_spherical.yaml"))
     from dataclasses import replace
@@ -149,8 +159,10 @@ def test_live_retuning_and_rejected_parameters(rig):
     assert peer.output_for_newest()["m_y"] == pytest.approx(after["m_y"], rel=1e-12)
     assert node.get_parameter("absorbers.pendulum.station").value == 2.0
     # harmonic order and load station are live too
+    g = node._generation
     assert _set(peer, "excitation.harmonic", 3).successful
     assert _set(peer, "harmonic_load_station", 5.0).successful
+    _retuned(peer, node, g)
     peer.speed(W)
     got = peer.output_for_newest()
     cfg.harmonic = 3
@@ -198,14 +210,18 @@ def test_diagnostics_warn_at_pendulum_frequency_and_near_resonance(rig):
     peer.speed(W)
     assert peer.spin_until(lambda: peer.received["natural_frequencies"], timeout=30.0)
     wp2 = node.estimator.system(W).absorbers[0].pendulum_frequencies_at(W)[1]
+    g = node._generation
     assert _set(peer, "excitation.frequency", wp2).successful
+    _retuned(peer, node, g)
     peer.speed(W)
     assert peer.spin_until(lambda: any(s[0] == 1 and "constrained" in s[1] for s in peer.statuses("estimate")),
                            timeout=10.0)
     assert peer.received["root_loads/real"]
     nf = peer.received["natural_frequencies"][-1]
     w6 = nf.velocity[5]                              # mode 6 (T)
+    g = node._generation
     assert _set(peer, "excitation.frequency", w6 * 1.01).successful
+    _retuned(peer, node, g)
     peer.speed(W)
     assert peer.spin_until(lambda: node.estimator.modal is not None, timeout=30.0)
     peer.speed(W)

@@ -227,7 +227,7 @@ def test_topic_fuzzing_against_the_running_node(tmp_path):
         peer.spin_until(lambda: node.stats["rotor_speed_in"] + node.stats["harmonic_load_in"]
                         + node.stats["quadrature_in"] >= sent, timeout=20.0)
         peer.spin(1.5)
-        assert all(t.is_alive() for t in node._workers)
+        assert all(t.is_alive() for t in node._threads)
         received = node.stats["rotor_speed_in"] + node.stats["harmonic_load_in"] + node.stats["quadrature_in"]
         assert received == sent
         assert node.stats["rejected"] > 2000
@@ -262,7 +262,7 @@ def test_signal_while_recording_leaves_a_complete_bag(tmp_path, sig):
     peer = Peer(tmp_path / "peer_bag", discovery="LOCALHOST", offset=offset)
     bag = tmp_path / "node_bag"
     env = dict(os.environ, ROS_DOMAIN_ID=str(domain_id(offset)), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
-    proc = subprocess.Popen([sys.executable, "-m", "rotor_pendulum_ros.ros.node", "--ros-args", "-p",
+    proc = subprocess.Popen([sys.executable, "-m", "rotor_pendulum_ros.ros.entry", "--ros-args", "-p",
                              f"record_path:={bag}"], env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
                             start_new_session=True)
     try:
@@ -296,14 +296,14 @@ def test_unwritable_record_path_is_a_clear_error_at_start(tmp_path):
     ro = tmp_path / "ro"
     ro.mkdir()
     (ro / "x").write_text("occupied")                 # not empty: the writer refuses it
-    p = subprocess.run([sys.executable, "-m", "rotor_pendulum_ros.ros.node", "--ros-args", "-p",
+    p = subprocess.run([sys.executable, "-m", "rotor_pendulum_ros.ros.entry", "--ros-args", "-p",
                         f"record_path:={ro}"], capture_output=True, text=True, timeout=60,
                        env=dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE="OFF"))
     assert p.returncode == 2
-    line = [ln for ln in p.stderr.splitlines() if "error:" in ln]
-    assert line and "record_path" in line[-1] and str(ro) in line[-1]
+    line = [ln for ln in p.stderr.splitlines() if "FATAL" in ln]
+    assert len(line) == 1 and "record_path" in line[0] and str(ro) in line[0]
     assert "Traceback" not in p.stderr
-    p = subprocess.run([sys.executable, "-m", "rotor_pendulum_ros.ros.node", "--ros-args", "-p",
+    p = subprocess.run([sys.executable, "-m", "rotor_pendulum_ros.ros.entry", "--ros-args", "-p",
                         "record_path:=/proc/no_such_dir/bag"], capture_output=True, text=True, timeout=60,
                        env=dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE="OFF"))
     assert p.returncode == 2 and "record_path" in p.stderr and "Traceback" not in p.stderr

@@ -4,7 +4,7 @@ Murthy & Hammond, "Vibration Analysis of Rotor Blades with Pendulum Absorbers" (
 transfer matrices of a rotating blade with coupled flap/lag/torsion, point relations of
 spherical and simple pendulums and concentrated masses, natural modes, fan diagrams.
 """
-from .errors import ConfigError, InputError, RotorPendulumError, SolverError
+from .errors import Cancelled, ConfigError, InputError, RotorPendulumError, SolverError
 from .blade import Blade
 from .absorbers import Absorber, AbsorberAtStation
 from .loads import PointLoad, DistributedLoad, LoadCase
@@ -13,7 +13,7 @@ from .modes import Mode, ModalResult, modal_analysis
 from .fan import FanResult, fan_diagram
 from .config import RotorConfig, load_config, config_from_parameters, parameters_from_yaml
 
-__all__ = ["ConfigError", "InputError", "RotorPendulumError", "SolverError", "Blade", "Absorber",
+__all__ = ["Cancelled", "ConfigError", "InputError", "RotorPendulumError", "SolverError", "Blade", "Absorber",
            "AbsorberAtStation", "PointLoad", "DistributedLoad", "LoadCase", "BladeSystem",
            "Mode", "ModalResult", "modal_analysis", "FanResult", "fan_diagram", "RotorConfig",
            "load_config", "config_from_parameters", "parameters_from_yaml", "system_for",

@@ -145,10 +145,30 @@ SCHEMA = [
     Key("loads.<name>.l_z_phase_deg", "double or double[]", "deg", "phase of l_z", 0.0, -360.0, 360.0),
 ]
 
-#: Keys of the ROS node that the core ignores (documented with the node).
-NODE_KEYS = {"rotor_joint", "frame_id", "frequency_tolerance", "resonance_margin", "record_path",
-             "diagnostics_period", "harmonic_load_station", "max_rotor_speed", "hardware_id",
-             "max_stamp_lead", "modal_timeout"}
+#: The node's own parameters (run-time settings, not blade data).  NaN (harmonic_load_station,
+#: max_rotor_speed) means "derived": the rule then does not apply.
+NODE_SCHEMA = [
+    Key("rotor_joint", "string", "-", "JointState joint whose velocity is the rotor speed", "main_rotor"),
+    Key("frame_id", "string", "-", "frame of the published root loads", "blade_root"),
+    Key("hardware_id", "string", "-", "hardware_id of the diagnostics (empty: the node's namespace, else "
+        "the blade's name)", ""),
+    Key("harmonic_load_station", "double", "m", "station of the load on harmonic_load (NaN: the config's first "
+        "point load, else the tip)", float("nan"), 0.0, "blade.span", extra="or NaN"),
+    Key("frequency_tolerance", "double", "rad/s", "recompute natural frequencies when Omega moved more than "
+        "this", 0.5, 0.0, 100.0),
+    Key("modes_hold", "double", "s", "recompute natural frequencies at the held speed once Omega has stayed "
+        "within a tenth of frequency_tolerance this long", 0.5, 0.0, 3600.0),
+    Key("resonance_margin", "double", "-", "WARN when the excitation is within this fraction of a natural "
+        "frequency", 0.05, 0.0, 1.0, hi_open=True),
+    Key("max_rotor_speed", "double", "rad/s", "faster rotor speeds are rejected as faults (NaN: twice "
+        "rotor_speed, at least 10)", float("nan"), 0.0, 5000.0, lo_open=True, extra="or NaN"),
+    Key("max_stamp_lead", "double", "s", "a stamp further ahead of the node's clock is a fault", 0.5, 0.0, 3600.0),
+    Key("modal_timeout", "double", "s", "a natural-frequency computation taking longer is abandoned",
+        30.0, 0.1, 3600.0),
+    Key("diagnostics_period", "double", "s", "period of /diagnostics", 1.0, 0.01, 3600.0),
+    Key("record_path", "string", "-", "if set, record inputs and outputs to this rosbag2 (MCAP) folder", ""),
+]
+NODE_KEYS = {k.name for k in NODE_SCHEMA}
 #: Parameters rclpy declares on every node (settable, and found in a ``ros2 param dump``).
 ROS_OWNED = {"use_sim_time", "start_type_description_service"}
 ROS_OWNED_PREFIXES = ("qos_overrides.",)
@@ -373,10 +393,10 @@ def config_from_parameters(params, source="<dict>") -> RotorConfig:
 
 
 def schema_entry(key):
-    """The SCHEMA entry of a concrete key (``absorbers.pendulum.mass`` matches
-    ``absorbers.<name>.mass``), or None."""
+    """The SCHEMA (or NODE_SCHEMA) entry of a concrete key (``absorbers.pendulum.mass``
+    matches ``absorbers.<name>.mass``), or None."""
     parts = key.split(".")
-    for k in SCHEMA:
+    for k in SCHEMA + NODE_SCHEMA:
         kp = k.name.split(".")
         if len(kp) == len(parts) and all(a == b or a == "<name>" for a, b in zip(kp, parts)):
             return k

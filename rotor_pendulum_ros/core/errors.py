@@ -48,5 +48,9 @@ class SolverError(RotorPendulumError, RuntimeError):
     """A numerical procedure could not deliver the accuracy it promises."""
 
 
+class Cancelled(RotorPendulumError):
+    """A computation given up on request (a newer one supersedes it, or its time ran out)."""
+
+
 class InputError(_FieldError):
     """A run-time input (a message) that cannot be used; the node rejects it and goes on."""

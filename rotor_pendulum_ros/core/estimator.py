@@ -22,6 +22,11 @@ from .response import CONSTRAINED_TOL
 
 OK, WARN, ERROR = 0, 1, 2
 _LAST = object()          # status(): "the estimator's last modal result"
+#: Largest work of a natural-frequency computation: segments times the samples of the
+#: counted search (about 2 s of a 2-core machine).
+MODAL_WORK_BUDGET = 1_000_000
+#: ... and of building a rung's rotor-speed interpolant (about 1,500 march points).
+SWEEP_SAMPLES, SWEEP_WORK_BUDGET = 1500, 1_500_000
 #: Chebyshev points per piece, geometric cuts and acceptance tolerance of the rotor-speed
 #: interpolant.  The march's outputs are smooth (not entire) in Omega and carry the
 #: factorisations' round-off of ~1e-11 relative in their small entries, so 1e-10.
@@ -30,30 +35,66 @@ SWEEP_DEGREE, SWEEP_OCTAVES, SWEEP_TOL = 16, 6, 1e-10
 
 @dataclass(frozen=True)
 class Settings:
-    """Run-time settings of the estimator (node parameters that are not blade data).
+    """Run-time settings of the estimator (the node parameters that are not blade data;
+    their rules are ``config.NODE_SCHEMA``).
 
     harmonic_load_station: station of the concentrated load the ``harmonic_load`` topic
         describes [m]; frequency_tolerance: natural frequencies are recomputed when the
-        rotor speed has moved by more than this [rad/s]; resonance_margin: WARN when the
-        excitation lies within this fraction of a natural frequency.
+        rotor speed has moved by more than this [rad/s]; modes_hold: ... and at a speed
+        held (within a tenth of the tolerance) this long [s]; resonance_margin: WARN when
+        the excitation lies within this fraction of a natural frequency; max_rotor_speed:
+        faster is a fault [rad/s]; max_stamp_lead: a stamp further ahead of the clock is a
+        fault [s]; modal_timeout: a natural-frequency computation taking longer is
+        abandoned [s].
     """
 
     harmonic_load_station: float
     frequency_tolerance: float = 0.5
     resonance_margin: float = 0.05
     max_rotor_speed: float = 100.0
+    modes_hold: float = 0.5
+    max_stamp_lead: float = 0.5
+    modal_timeout: float = 30.0
 
     def validate(self, span):
-        s = self.harmonic_load_station
-        if not (isinstance(s, (int, float)) and math.isfinite(s) and 0.0 <= s <= span):
-            raise ConfigError("harmonic_load_station", s, f"must lie on the blade, 0 <= x <= {span} m")
-        if not (math.isfinite(self.frequency_tolerance) and self.frequency_tolerance >= 0.0):
-            raise ConfigError("frequency_tolerance", self.frequency_tolerance, "must be >= 0 rad/s")
-        if not (math.isfinite(self.resonance_margin) and 0.0 <= self.resonance_margin < 1.0):
-            raise ConfigError("resonance_margin", self.resonance_margin, "must be in [0, 1)")
-        if not (math.isfinite(self.max_rotor_speed) and self.max_rotor_speed > 0.0):
-            raise ConfigError("max_rotor_speed", self.max_rotor_speed, "must be > 0 rad/s")
+        from .config import schema_entry
+        context = {"blade.span": span}
+        for name in ("harmonic_load_station", "frequency_tolerance", "resonance_margin", "max_rotor_speed",
+                     "modes_hold", "max_stamp_lead", "modal_timeout"):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
+                raise ConfigError(name, v, "must be a finite number")
+            broken = schema_entry(name).check(v, context)
+            if broken:
+                raise ConfigError(name, v, broken)
         return self
+
+
+class ModalSchedule:
+    """When the natural frequencies are recomputed (the node's rule, replayed the same):
+    when Omega has moved by more than ``tolerance`` from the last computation, or, once
+    Omega has stayed within a tenth of the tolerance for ``hold`` seconds, at the held
+    speed (so that a run-up stopping between two recomputations is not left with the
+    frequencies of a speed it has left).  Times are the rotor-speed stamps [ns]."""
+
+    def __init__(self, tolerance, hold):
+        self.tolerance = float(tolerance)
+        self.hold_ns = int(round(float(hold) * 1e9))
+        self.last = None          # speed of the last computation
+        self._ref = None          # (speed, stamp) where the current hold began
+
+    def due(self, W, stamp_ns):
+        W, t = float(W), int(stamp_ns)
+        if self.last is None or abs(W - self.last) > self.tolerance:
+            return True
+        if self._ref is None or abs(W - self._ref[0]) > 0.1 * self.tolerance or t < self._ref[1]:
+            self._ref = (W, t)
+            return False
+        return t - self._ref[1] >= self.hold_ns and abs(W - self.last) > 1e-9 * max(abs(W), 1.0)
+
+    def done(self, W, stamp_ns):
+        self.last = float(W)
+        self._ref = (float(W), int(stamp_ns))
 
 
 @dataclass
@@ -117,6 +158,7 @@ class Estimator:
         self.modal: ModalResult | None = None
         self._modal_speed = None
         self._modal_history = []
+        self.check_budget()
 
     # -- construction ------------------------------------------------------------------
     @classmethod
@@ -130,8 +172,44 @@ class Estimator:
         settings = Settings(harmonic_load_station=default_load_station(cfg) if unset(st) else st,
                             frequency_tolerance=params.get("frequency_tolerance", 0.5),
                             resonance_margin=params.get("resonance_margin", 0.05),
-                            max_rotor_speed=default_max_rotor_speed(cfg) if unset(mx) else mx)
+                            max_rotor_speed=default_max_rotor_speed(cfg) if unset(mx) else mx,
+                            modes_hold=params.get("modes_hold", 0.5),
+                            max_stamp_lead=params.get("max_stamp_lead", 0.5),
+                            modal_timeout=params.get("modal_timeout", 30.0))
         return cls(cfg, settings)
+
+    def check_budget(self):
+        """Refuse, before any work, a configuration whose models exceed the work budget
+        (segment counts only, not the models: a fraction of a millisecond each): every rung
+        model up to ``max_rotor_speed`` (its segments times the interpolant's samples;
+        a BudgetError names the excitation), and the natural frequencies' model at
+        ``max_rotor_speed`` (segments times the counted search's samples)."""
+        from .model import BudgetError
+        from .modes import search_samples
+        cfg = self.config
+        key = "excitation.frequency" if cfg.frequency > 0.0 else "excitation.harmonic"
+        base = 1.1 * max(cfg.rotor_speed, 1.0)
+        for level in range(int(self.levels(self.settings.max_rotor_speed)[0]) + 1):
+            W = base * 2.0 ** level
+            n = BladeSystem.count_segments(cfg.blade, cfg.absorbers, W, 1.0,
+                                           extra_stations=[self.settings.harmonic_load_station],
+                                           excitation=self.excitation_line(), budget_key=key)
+            if n * SWEEP_SAMPLES > SWEEP_WORK_BUDGET:
+                raise BudgetError(key, getattr(cfg, key.split(".")[1]),
+                                  f"the estimate's model up to Omega = {W:g} rad/s needs {n} segments, "
+                                  f"{n * SWEEP_SAMPLES:.3g} segment evaluations to interpolate; the work budget is "
+                                  f"{SWEEP_WORK_BUDGET:.3g}")
+        n = BladeSystem.count_segments(cfg.blade, cfg.absorbers, self.settings.max_rotor_speed, cfg.max_frequency,
+                                       budget_key="max_frequency")
+        work = n * search_samples(cfg.max_frequency)
+        if work > MODAL_WORK_BUDGET:
+            raise BudgetError("max_frequency", cfg.max_frequency,
+                              f"natural frequencies to it at Omega = {self.settings.max_rotor_speed:g} rad/s would "
+                              f"take {work:.3g} segment evaluations; the work budget is {MODAL_WORK_BUDGET:.3g}")
+
+    def schedule(self):
+        """A fresh :class:`ModalSchedule` with this estimator's tolerance and hold."""
+        return ModalSchedule(self.settings.frequency_tolerance, self.settings.modes_hold)
 
     def check_speed(self, value):
         """A rotor speed from a message: finite, >= 0 and <= max_rotor_speed."""
@@ -171,27 +249,38 @@ class Estimator:
         """The model of rung ``level`` (see :meth:`system`)."""
         if level not in self._systems:
             base = 1.1 * max(self.config.rotor_speed, 1.0)
+            key = "excitation.frequency" if self.config.frequency > 0.0 else "excitation.harmonic"
             self._systems[level] = BladeSystem(
                 self.config.blade, self.config.absorbers, base * 2.0 ** level, 1.0,
-                extra_stations=[self.settings.harmonic_load_station], excitation=self.excitation_line())
+                extra_stations=[self.settings.harmonic_load_station], excitation=self.excitation_line(),
+                budget_key=key)
         return self._systems[level]
 
     # -- estimates ---------------------------------------------------------------------
-    def natural_frequencies(self, rotor_speed, force=False):
+    def natural_frequencies(self, rotor_speed, force=False, cancel=None):
         """Modal result at ``rotor_speed``; recomputed only when the speed moved by more
         than ``frequency_tolerance`` (continued from the last result when it is near).
+        ``cancel``: a callable raising ``Cancelled`` to give up (checked at every march).
         Returns (result, recomputed)."""
         W = check_rotor_speed(rotor_speed)
         if (not force and self.modal is not None and self._modal_speed is not None
                 and abs(W - self._modal_speed) <= self.settings.frequency_tolerance):
             return self.modal, False
         s = BladeSystem(self.config.blade, self.config.absorbers, W, self.config.max_frequency)
+        s.cancel = cancel
         hist = [h for h in self._modal_history if abs(W - h[0]) <= 5.0]
         self.modal = modal_analysis(s, self.config.max_frequency, guesses=predict_roots(hist, W),
                                     speed_step=(W - hist[-1][0]) if hist else None)
         self._modal_history = (self._modal_history + [(W, self.modal.roots)])[-3:]
         self._modal_speed = W
         return self.modal, True
+
+    def prepare(self, rotor_speed):
+        """Build what an estimate at ``rotor_speed`` needs (its rung's interpolant) now,
+        so that the first estimate there does not pay for it."""
+        W = check_rotor_speed(rotor_speed)
+        self.sweep(int(self.levels(min(W, self.settings.max_rotor_speed))[0]))
+        return self
 
     def unit_cases(self):
         """The three unit load cases (q, l_y, l_z = 1) at the load station (made once)."""

@@ -112,6 +112,15 @@ class BladeSystem:
             (default: the one that drives the segment count).
     """
 
+    @classmethod
+    def count_segments(cls, *args, **kwargs):
+        """The segments a model of these arguments would have (BudgetError beyond the
+        budget), without building it: a fraction of a millisecond."""
+        self = cls.__new__(cls)
+        self._count_only = True
+        self.__init__(*args, **kwargs)
+        return self.segment_count
+
     def __init__(self, blade, absorbers=(), rotor_speed=0.0, max_frequency=500.0,
                  extra_stations=(), refinement=1.0, excitation=None, budget_key=None):
         if isinstance(rotor_speed, bool) or not isinstance(rotor_speed, (int, float, np.floating)) \
@@ -123,6 +132,9 @@ class BladeSystem:
             raise ConfigError("max_frequency", max_frequency, "must be > 0 rad/s")
         self.blade = blade
         self.rotor_speed = float(rotor_speed)
+        #: a callable raising ``errors.Cancelled`` to give up a long computation (checked at
+        #: every march: a modal analysis makes tens of them)
+        self.cancel = None
         self.excitation = None if excitation is None else (float(excitation[0]), float(excitation[1]))
         if self.excitation is not None:
             a, b = self.excitation
@@ -164,10 +176,9 @@ class BladeSystem:
         W = self.rotor_speed if rotor_speed is None else rotor_speed
         return W * W * self.tension_per_omega2(x)
 
-    def _build_segments(self, cuts, refinement):
-        """Graded segments: in each piece between cuts, edges at equal increments of the
-        integral of the local wavenumber (tension falls outboard); the count is checked
-        against the work budget before anything is allocated."""
+    def _pieces(self, cuts, refinement):
+        """The pieces between cuts and how many segments each needs: (a, b, table
+        interval, probe points, cumulative wavenumber integral, counts)."""
         blade = self.blade
         a, b = cuts[:-1], cuts[1:]
         keep = (b - a) > 1e-12 * blade.span
@@ -179,10 +190,20 @@ class BladeSystem:
         cum = np.concatenate([np.zeros((a.size, 1)),
                               np.cumsum(0.5 * (kap[:, 1:] + kap[:, :-1]) * np.diff(probe, axis=1), axis=1)], axis=1)
         counts = np.maximum(MIN_SEGMENTS_PER_PIECE, np.ceil(cum[:, -1] / STEP_PER_WAVENUMBER))
-        counts = np.ceil(counts * refinement)
+        return a, b, k, probe, kap, cum, np.ceil(counts * refinement)
+
+    def _build_segments(self, cuts, refinement):
+        """Graded segments: in each piece between cuts, edges at equal increments of the
+        integral of the local wavenumber (tension falls outboard); the count is checked
+        against the work budget before anything is allocated."""
+        blade = self.blade
+        a, b, k, probe, kap, cum, counts = self._pieces(cuts, refinement)
         total = float(np.sum(counts))
         if total > MAX_SEGMENTS:
             self._refuse(total, a.size, refinement)
+        if getattr(self, "_count_only", False):
+            self.segment_count = int(total)
+            return
         counts = counts.astype(int)
         edges = [np.array([cuts[0]])]
         for i in range(a.size):
@@ -304,10 +325,25 @@ class BladeSystem:
         return out
 
     # -- the stabilized march ------------------------------------------------------
+    #: largest propagator array of one march call [bytes]: longer sweeps go in chunks
+    MARCH_BYTES = 64 * 1024 * 1024
+
     def march(self, values, cases=(), record=False):
         """Carry the solution space from the tip to the root at every sweep value (see the
         module docstring); ``cases``: load cases (one particular column each).  With
-        ``record`` the states at every edge can be recovered (:meth:`states`)."""
+        ``record`` the states at every edge can be recovered (:meth:`states`).  A sweep
+        whose propagators would exceed MARCH_BYTES is marched in chunks."""
+        if self.cancel is not None:
+            self.cancel()
+        v = np.atleast_1d(np.asarray(values))
+        chunk = max(1, int(self.MARCH_BYTES // (self.segments.count * 1600)))
+        if v.size > chunk and not record:
+            parts = [self._march(v[i:i + chunk], cases, False) for i in range(0, v.size, chunk)]
+            return March(*(np.concatenate([getattr(p, f) for p in parts]) for f in
+                           ("M", "rhs", "root", "root_p", "angles", "angles_p")), None)
+        return self._march(v, cases, record)
+
+    def _march(self, values, cases, record):
         sv, om, Wv = self.points(values)
         n = om.size
         k = self.n_unknowns

@@ -108,6 +108,13 @@ def natural_frequencies(system: BladeSystem, max_frequency=None, min_frequency=N
     return roots
 
 
+def search_samples(top, lo=None):
+    """Samples of the counted search over a band to ``top`` (its three lines; before any
+    subdivision or refinement): what the work budget counts."""
+    lo = max(1e-3 * top, 1e-2) if lo is None else lo
+    return 3 * max(MIN_GRID, int(math.ceil(GRID_PER_RAD_S * (top - lo))))
+
+
 def counted_roots(fun, lo, top):
     """The band's roots by the counted search (``roots.search_band``); a count the roots
     found do not match is searched again on a grid twice as fine, then a SolverError."""

@@ -45,7 +45,7 @@ def run_demo(bag, out, rate=4.0, config=None, stream=sys.stdout, force=False):
     domain = str(1 + os.getpid() % 100)
     env.update({"ROS_DOMAIN_ID": domain, "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST"})
     os.environ.update({"ROS_DOMAIN_ID": domain, "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST"})
-    cmd = [sys.executable, "-m", "rotor_pendulum_ros.ros.node"]
+    cmd = [sys.executable, "-m", "rotor_pendulum_ros.ros.entry"]
     if config:
         cmd += ["--ros-args", "--params-file", config]
     node = subprocess.Popen(cmd, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,

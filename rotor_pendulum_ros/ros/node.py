@@ -2,11 +2,27 @@
 
 Inputs are coalesced: the subscription callbacks only validate and store the newest
 message and wake a worker thread, which computes on the newest inputs and publishes; a
-second worker recomputes the natural frequencies when the rotor speed has moved by more
-than ``frequency_tolerance``.  The executor therefore never waits for numerics.
+second thread asks a worker process (``modal_worker``) for the natural frequencies when
+the rotor speed has moved (``core.estimator.ModalSchedule``).  The executor therefore
+never waits for numerics.
+
+* Parameters: every configuration key, declared with its schema rule and range
+  (``params``); an unknown key refuses the start; the parameters rclpy owns
+  (``use_sim_time`` ...) are rclpy's.  A live re-tune is validated at once (the rule in the
+  reply) and its model built beside the running one, which keeps publishing until the new
+  one is ready; a newer set supersedes a build in progress; a result is never computed on a
+  mixture of the two.
+* Stamps are checked against the node's clock (sim time included): more than
+  ``max_stamp_lead`` ahead is a fault; one such stamp cannot freeze the ordering.
+* Diagnostics (``/diagnostics``, names ``<fully qualified name>: inputs|estimate|node``,
+  ``hardware_id`` parameter): input rates, coalesced inputs, inputs lost before the node
+  took them (gaps in the publishers' sequence numbers), rejections by reason; the
+  estimate's level and nearest mode; parameter rejections, the model, a duplicate of this
+  node's name on the graph.
 
 Run it with ``ros2 run rotor_pendulum_ros estimator --ros-args --params-file X.yaml``
-(without a params file it runs the embedded default, the paper's Table 2 case).
+(without a params file it runs the embedded default, the paper's Table 2 case).  The
+managed (lifecycle) variant is ``ros.lifecycle`` (executable ``managed_estimator``).
 """
 from __future__ import annotations
 
@@ -15,275 +31,334 @@ import sys
 import threading
 import time
 
-import rclpy
-from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, SetParametersResult
-from rclpy.executors import ExternalShutdownException
+from rcl_interfaces.msg import SetParametersResult
 from rclpy.node import Node
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import WrenchStamped
 from sensor_msgs.msg import JointState
 
-from ..core import _flat, paper
-from ..core.config import REQUIRED, SCHEMA, schema_entry
-from ..core.errors import ConfigError, InputError, RotorPendulumError
+from .. import outputs
+from ..core.config import NODE_NAME, is_ros_owned
+from ..core.errors import Cancelled, ConfigError, InputError, RotorPendulumError
 from ..core.estimator import ERROR, OK, WARN, Estimator
 from ..core.inputs import InputState
-from .. import outputs
 from ..io.msgdefs import DIAGNOSTIC_ARRAY, JOINT_STATE, WRENCH_STAMPED
 from . import messages as M
 from . import qos as Q
-
-NODE_NAME = "rotor_vibration_estimator"
-
-#: keys a parameter set may change at run time (they rebuild the model)
-LIVE_SUFFIXES = (".station", ".length", ".mass")
-LIVE_KEYS = {"excitation.harmonic", "excitation.frequency", "harmonic_load_station",
-             "frequency_tolerance", "resonance_margin", "max_frequency", "max_rotor_speed"}
-
-NODE_PARAMETERS = [
-    # name, default, description, read_only
-    ("rotor_joint", "main_rotor", "JointState joint whose velocity is the rotor speed [rad/s]", True),
-    ("frame_id", "blade_root", "frame of the published root loads", True),
-    ("harmonic_load_station", float("nan"),
-     "station of the load on harmonic_load [m]; NaN = the config's first point load, else the tip", False),
-    ("frequency_tolerance", 0.5, "recompute natural frequencies when Omega moved more than this [rad/s]", False),
-    ("resonance_margin", 0.05, "WARN when the excitation is within this fraction of a natural frequency", False),
-    ("max_rotor_speed", float("nan"),
-     "rotor speeds above this are rejected as faults [rad/s]; NaN = twice rotor_speed (at least 10)", False),
-    ("diagnostics_period", 1.0, "period of /diagnostics [s]", True),
-    ("record_path", "", "if set, record inputs and outputs to this rosbag2 (MCAP) folder", True),
-]
+from .params import core_params, declare_all, is_live
 
 OUTPUT_TOPICS = {"root_loads/real": WRENCH_STAMPED, "root_loads/imag": WRENCH_STAMPED,
                  "pendulum_deflection/real": JOINT_STATE, "pendulum_deflection/imag": JOINT_STATE,
                  "natural_frequencies": JOINT_STATE, "/diagnostics": DIAGNOSTIC_ARRAY}
 INPUT_TOPICS = {"rotor_speed": JOINT_STATE, "harmonic_load": WRENCH_STAMPED,
                 "harmonic_load/quadrature": WRENCH_STAMPED}
+#: seconds after the start at which a node of the same name on the graph refuses this one
+DUPLICATE_CHECK_AT = 1.0
 
 
 def _qos(role):
     return Q.rclpy_profile(Q.offered(role))
 
 
-def _range_descriptor(entry, read_only, doc_extra=""):
-    d = ParameterDescriptor(description=f"{entry.doc} [{entry.unit}] ({entry.rule}){doc_extra}",
-                            read_only=read_only, dynamic_typing=False)
-    if entry.kind == "double" and entry.rule.startswith((">= 0", "> 0")):
-        d.floating_point_range = [FloatingPointRange(from_value=0.0, to_value=1e12, step=0.0)]
-    if entry.kind == "int" and entry.rule.startswith(">= 1"):
-        d.integer_range = [IntegerRange(from_value=1, to_value=1000, step=1)]
-    return d
+class SequenceGaps:
+    """Inputs lost before the node took them, from gaps in the publishers' sequence
+    numbers (``MessageInfo.publication_sequence_number``): each publisher's numbers form a
+    stream; a number that continues none of them starts a new one."""
+
+    def __init__(self, window=100_000):
+        self.window = window
+        self.streams = []
+        self.lost = 0
+
+    def take(self, seq):
+        if not seq:
+            return
+        for i, last in enumerate(self.streams):
+            if last < seq <= last + self.window:
+                self.lost += seq - last - 1
+                self.streams[i] = seq
+                return
+        self.streams = (self.streams + [seq])[-8:]
 
 
-def _is_live(key):
-    return key in LIVE_KEYS or (key.startswith("absorbers.") and key.endswith(LIVE_SUFFIXES))
+class EstimatorCore:
+    """What the plain and the managed node share; mixed into a ``Node``/``LifecycleNode``."""
 
-
-class EstimatorNode(Node):
-    """Rotor speed and harmonic loads in; root loads, deflections, frequencies out."""
-
-    def __init__(self, **kwargs):
-        super().__init__(NODE_NAME, **kwargs)
+    def _init_state(self):
         self._lock = threading.Lock()
         self._publish_lock = threading.Lock()
         self._wake = threading.Condition(self._lock)
         self._stop = False
+        self._active = False
         self.stats = {"rotor_speed_in": 0, "harmonic_load_in": 0, "quadrature_in": 0, "rejected": 0,
-                      "computations": 0, "outputs": 0, "coalesced": 0, "modal_computations": 0}
+                      "computations": 0, "outputs": 0, "coalesced": 0, "lost": 0, "modal_computations": 0,
+                      "modal_abandoned": 0, "parameters_rejected": 0, "retunes": 0}
+        self._period = dict(self.stats)
+        self._period_t = time.monotonic()
         self._reasons = {}
         self._last_rejection = ""
+        self._last_parameter_rejection = ""
         self._recent_rejections = 0
-        self._params = self._declare_all()
-        try:
-            self.estimator = Estimator.from_parameters(self._core_params(self._params), source="parameters")
-        except ConfigError as exc:
-            self.get_logger().fatal(f"invalid configuration: {exc}")
-            raise
-        self.add_on_set_parameters_callback(self._on_set_parameters)
-        self._joint = self.get_parameter("rotor_joint").value
-        self._frame = self.get_parameter("frame_id").value
-        # newest inputs (the rules are the core's, shared with replay)
-        self.inputs = InputState(self._joint)
+        self._gaps = {t: SequenceGaps() for t in INPUT_TOPICS}
         self._dirty = False
         self._modal_request = None
         self._generation = 0
         self._status = (OK, "waiting for rotor speed", {})
-        # outputs
-        self.pub_root = {p: self.create_publisher(WrenchStamped, f"root_loads/{p}", _qos(f"root_loads/{p}"))
-                         for p in ("real", "imag")}
-        self.pub_defl = {p: self.create_publisher(JointState, f"pendulum_deflection/{p}",
-                                                  _qos(f"pendulum_deflection/{p}")) for p in ("real", "imag")}
-        self.pub_modes = self.create_publisher(JointState, "natural_frequencies", _qos("natural_frequencies"))
-        self.pub_diag = self.create_publisher(DiagnosticArray, "/diagnostics", _qos("/diagnostics"))
+        self._pending = None              # newest accepted parameters awaiting their model
+        self._building = False
+        self._build_wake = threading.Event()
+        self._duplicate = None
+        self._entities = []
         self.recorder = None
+        self._threads = []
+        self._last_diag = 0.0
+
+    # -- configuration -----------------------------------------------------------------------
+    def _load(self, live_blade=False):
+        """Declare the parameters and build the estimator; ConfigError on a bad config."""
+        self._params = declare_all(self, live_blade=live_blade)
+        self.estimator = Estimator.from_parameters(core_params(self._params), source="parameters")
+        self._joint = self.get_parameter("rotor_joint").value
+        self._frame = self.get_parameter("frame_id").value
+        hw = self.get_parameter("hardware_id").value
+        ns = self.get_namespace()
+        self._hardware_id = hw or (ns.strip("/") if ns != "/" else "") or self.estimator.config.blade.name
+        self._fqn = self.get_fully_qualified_name()
+        self.inputs = InputState(self._joint, max_lead_ns=int(self.estimator.settings.max_stamp_lead * 1e9))
+        self._schedule = self.estimator.schedule()
+
+    def _on_set_parameters(self, params):
+        changes = {}
+        for prm in params:
+            if is_ros_owned(prm.name):
+                continue                                   # rclpy's own (use_sim_time ...)
+            if prm.name not in self._params:
+                return self._refuse(f"{prm.name}: unknown parameter")
+            if not self._settable(prm.name):
+                return self._refuse(f"{prm.name}: read-only (restart the node to change it)")
+            v = prm.value
+            if isinstance(v, int) and not isinstance(v, bool) and isinstance(self._params[prm.name], float):
+                v = float(v)
+            changes[prm.name] = v
+        if not changes:
+            return SetParametersResult(successful=True)
+        merged = dict(self._params)
+        merged.update(changes)
+        try:
+            # the config's rules and the work budget (the models' segment counts: milliseconds)
+            new = Estimator.from_parameters(core_params(merged), source="parameters")
+        except RotorPendulumError as exc:
+            return self._refuse(str(exc))
+        with self._lock:
+            self._params = merged
+            self._pending = new
+            self.stats["retunes"] += 1
+        self._build_wake.set()
+        self.get_logger().info(f"re-tune accepted ({', '.join(f'{k}={v}' for k, v in changes.items())}); "
+                               "building its model beside the running one")
+        return SetParametersResult(successful=True)
+
+    def _settable(self, name):
+        return is_live(name)
+
+    def _refuse(self, reason):
+        with self._lock:
+            self.stats["parameters_rejected"] += 1
+            self._last_parameter_rejection = reason
+        self.get_logger().warn(f"parameter set refused: {reason}")
+        return SetParametersResult(successful=False, reason=reason)
+
+    def _build_loop(self):
+        """Build re-tuned models beside the running one; swap when ready (newest wins)."""
+        while not self._stop:
+            self._build_wake.wait(0.5)
+            self._build_wake.clear()
+            with self._lock:
+                new, self._pending = self._pending, None
+                speed = self.inputs.speed
+                self._building = new is not None
+            if new is None or self._stop:
+                continue
+            try:
+                if speed is not None:
+                    new.prepare(speed[0])
+            except RotorPendulumError as exc:
+                self.get_logger().error(f"re-tuned model failed: {exc}; the running one stays")
+                self._building = False
+                continue
+            with self._publish_lock, self._lock:
+                self._building = False
+                if self._pending is not None:              # superseded while building
+                    self._build_wake.set()
+                    continue
+                new.modal = None
+                self.estimator = new
+                self._schedule = new.schedule()
+                self.inputs.max_lead_ns = int(new.settings.max_stamp_lead * 1e9)
+                self._generation += 1
+                self._dirty = self.inputs.speed is not None
+                self._modal_request = self.inputs.speed
+                self._wake.notify_all()
+            self._modal_worker.supersede()
+            self.get_logger().info("re-tuned model in service")
+
+    # -- entities ----------------------------------------------------------------------------
+    def _create_publisher(self, msg, topic):
+        return self.create_publisher(msg, topic, _qos(topic))
+
+    def _start_io(self):
+        """Publishers, subscriptions, timers, recorder and workers."""
+        self._stop = False
+        self.pub_root = {p: self._create_publisher(WrenchStamped, f"root_loads/{p}") for p in ("real", "imag")}
+        self.pub_defl = {p: self._create_publisher(JointState, f"pendulum_deflection/{p}") for p in ("real", "imag")}
+        self.pub_modes = self._create_publisher(JointState, "natural_frequencies")
+        self.pub_diag = self._create_publisher(DiagnosticArray, "/diagnostics")
         path = self.get_parameter("record_path").value
         if path:
             from .recorder import TopicRecorder
             try:
                 self.recorder = TopicRecorder(self, path, {**INPUT_TOPICS, **OUTPUT_TOPICS})
-            except Exception as exc:
-                self.get_logger().fatal(f"record_path: {path!r} is invalid: {exc}")
+            except RotorPendulumError as exc:
                 raise ConfigError("record_path", path, str(exc)) from None
-        # inputs: sensor-data QoS (best effort), with a queue deep enough that a burst at
-        # 1 kHz is taken whole and coalesced here rather than dropped by the middleware
-        self.create_subscription(JointState, "rotor_speed", self._on_rotor_speed, _qos("rotor_speed"))
-        self.create_subscription(WrenchStamped, "harmonic_load", self._on_load, _qos("harmonic_load"))
-        self.create_subscription(WrenchStamped, "harmonic_load/quadrature", self._on_quadrature,
-                                 _qos("harmonic_load/quadrature"))
-        self._diag_timer = self.create_timer(self.get_parameter("diagnostics_period").value,
-                                             self._publish_diagnostics)
-        self._last_diag = 0.0
-        from ..workers import ModalWorker
+        self._subs = [
+            self.create_subscription(JointState, "rotor_speed", self._on_rotor_speed, _qos("rotor_speed")),
+            self.create_subscription(WrenchStamped, "harmonic_load", self._on_load, _qos("harmonic_load")),
+            self.create_subscription(WrenchStamped, "harmonic_load/quadrature", self._on_quadrature,
+                                     _qos("harmonic_load/quadrature"))]
+        self._timers = [self.create_timer(self.get_parameter("diagnostics_period").value, self._publish_diagnostics),
+                        self.create_timer(DUPLICATE_CHECK_AT, self._check_duplicate_once)]
+        from .modal_worker import ModalWorker
         self._modal_worker = ModalWorker()
-        self._modal_busy = False
-        self._workers = [threading.Thread(target=self._estimate_loop, name="estimate", daemon=True),
-                         threading.Thread(target=self._modal_loop, name="modes", daemon=True)]
-        for t in self._workers:
+        self._modal_worker.start()
+        self._threads = [threading.Thread(target=self._estimate_loop, name="estimate", daemon=True),
+                         threading.Thread(target=self._modal_loop, name="modes", daemon=True),
+                         threading.Thread(target=self._build_loop, name="retune", daemon=True)]
+        for t in self._threads:
             t.start()
-        self.get_logger().info(
-            f"estimating for {len(self.estimator.config.absorbers)} absorber(s), load at "
-            f"{self.estimator.settings.harmonic_load_station:.4g} m, "
-            f"excitation {'%.4g rad/s' % self.estimator.config.frequency if self.estimator.config.frequency > 0 else '%d/rev' % self.estimator.config.harmonic}")
+        self._active = True
+        self._startup_log()
 
-    # -- parameters ------------------------------------------------------------------------
-    def _declare_all(self):
-        overrides = {name: p.value for name, p in getattr(self, "_parameter_overrides", {}).items()}
-        user_config = any(k.startswith("blade.") for k in overrides)
-        base = {} if user_config else _flat(paper.cases()[paper.DEFAULT_CASE])
-        values = dict(base)
-        values.update(overrides)
-        declared = {}
-
-        def declare(key, entry_kind, value, descriptor):
-            if entry_kind == "double" and isinstance(value, int) and not isinstance(value, bool):
-                value = float(value)
-            if entry_kind == "double[]" and isinstance(value, (list, tuple)):
-                value = [float(v) if isinstance(v, int) and not isinstance(v, bool) else v for v in value]
-            if entry_kind == "int" and isinstance(value, float) and value.is_integer():
-                value = int(value)
-            if value is None:
-                return
-            try:
-                self.declare_parameter(key, value, descriptor, ignore_override=True)
-            except Exception as exc:  # type errors of a params file: name the key
-                raise ConfigError(key, value, f"cannot be declared as {entry_kind} ({type(exc).__name__})") from None
-            declared[key] = self.get_parameter(key).value
-
-        for entry in SCHEMA:
-            if "<name>" in entry.name:
-                continue
-            key = entry.name
-            if key not in values:
-                if entry.default is REQUIRED:
-                    raise ConfigError(key, "<missing>", "is required")
-                values[key] = entry.default if entry.default != [] else None
-            declare(key, entry.kind, values[key], _range_descriptor(entry, not _is_live(key)))
-        for group in ("absorbers", "loads"):
-            for name in declared.get(f"{group}.names") or []:
-                prefix = f"{group}.{name}."
-                keys = {k for k in values if k.startswith(prefix)}
-                for entry in SCHEMA:
-                    if entry.name.startswith(f"{group}.<name>."):
-                        k = prefix + entry.name.split(".")[-1]
-                        if k in values:
-                            keys.add(k)
-                for k in sorted(keys):
-                    entry = schema_entry(k)
-                    if entry is None:
-                        raise ConfigError(k, values[k], "is not a known key (see the README's table)")
-                    kind = entry.kind
-                    if " or " in kind:
-                        kind = "double[]" if isinstance(values[k], (list, tuple)) else "double"
-                    declare(k, kind, values[k], _range_descriptor(entry, not _is_live(k)))
-        for name, default, doc, ro in NODE_PARAMETERS:
-            v = values.get(name, default)
-            kind = "double" if isinstance(default, float) else "string"
-            declare(name, kind, v, ParameterDescriptor(description=doc, read_only=ro))
-        unknown = [k for k in overrides if k not in declared and k != "use_sim_time"]
-        for k in unknown:
-            self.get_logger().warn(f"parameter {k} is not used by {NODE_NAME}")
-        return declared
-
-    @staticmethod
-    def _core_params(params):
-        p = dict(params)
-        for key in ("harmonic_load_station", "max_rotor_speed"):
-            v = p.get(key)
-            if v is None or (isinstance(v, float) and math.isnan(v)):
-                p.pop(key, None)
-        for k in ("rotor_joint", "frame_id", "diagnostics_period", "record_path"):
-            p.pop(k, None)
-        return p
-
-    def _on_set_parameters(self, params):
-        changes = {}
-        for prm in params:
-            if prm.name not in self._params:
-                return SetParametersResult(successful=False, reason=f"{prm.name}: unknown parameter")
-            if not _is_live(prm.name):
-                return SetParametersResult(successful=False,
-                                           reason=f"{prm.name}: read-only (restart the node to change it)")
-            v = prm.value
-            if isinstance(v, int) and not isinstance(v, bool) and isinstance(self._params[prm.name], float):
-                v = float(v)
-            changes[prm.name] = v
-        try:
-            merged = dict(self._params)
-            merged.update(changes)
-            new = Estimator.from_parameters(self._core_params(merged), source="parameters")
-        except RotorPendulumError as exc:
-            self._reject(str(exc), log=True)
-            return SetParametersResult(successful=False, reason=str(exc))
-        with self._publish_lock, self._lock:
-            new.modal = None
-            self.estimator = new
-            self._params = merged
-            self._generation += 1
-            self._dirty = self.inputs.speed is not None
-            self._modal_request = self.inputs.speed
+    def _stop_io(self):
+        with self._lock:
+            self._stop = True
+            self._active = False
             self._wake.notify_all()
-        self.get_logger().info(f"re-tuned: {', '.join(f'{k}={v}' for k, v in changes.items())}")
-        return SetParametersResult(successful=True)
+        self._build_wake.set()
+        if getattr(self, "_modal_worker", None) is not None:
+            self._modal_worker.shutdown()
+        for t in self._threads:
+            t.join(timeout=5.0)
+        self._threads = []
+        for s in getattr(self, "_subs", []):
+            self.destroy_subscription(s)
+        self._subs = []
+        for t in getattr(self, "_timers", []):
+            self.destroy_timer(t)
+        self._timers = []
+        if self.recorder is not None:
+            self.recorder.close()
+            counts = self.recorder.counts
+            msg = f"recording closed: {self.recorder.path}: " + ", ".join(f"{k} {v}" for k, v in counts.items())
+            if self.recorder.writer.error:
+                msg += f" (incomplete: {self.recorder.writer.error})"
+            sys.stderr.write(msg + "\n")
+            self.recorder = None
 
-    # -- inputs ----------------------------------------------------------------------------
-    def _reject(self, reason, log=True):
+    def _destroy_publishers(self):
+        for p in list(getattr(self, "pub_root", {}).values()) + list(getattr(self, "pub_defl", {}).values()) + \
+                [getattr(self, "pub_modes", None), getattr(self, "pub_diag", None)]:
+            if p is not None:
+                try:
+                    self.destroy_publisher(p)
+                except Exception:
+                    pass
+        self.pub_root, self.pub_defl, self.pub_modes, self.pub_diag = {}, {}, None, None
+
+    def _startup_log(self):
+        est = self.estimator
+        cfg = est.config
+        src = "embedded default (paper_table2_spherical)" if not any(
+            k.startswith("blade.") for k in getattr(self, "_parameter_overrides", {})) else "parameters (params file / -p)"
+        topics = ", ".join(f"{t} -> {self.resolve_topic_name(t)}" for t in (*INPUT_TOPICS, *OUTPUT_TOPICS))
+        m = est._model(0)
+        exc = f"{cfg.frequency:g} rad/s" if cfg.frequency > 0 else f"{cfg.harmonic}/rev"
+        self.get_logger().info(
+            f"{self._fqn}: config {src}; joint {self._joint!r}; frame {self._frame!r}; hardware_id "
+            f"{self._hardware_id!r}; record_path {self.get_parameter('record_path').value or '(none)'}; model: "
+            f"{m.segments.count} segments, {len(cfg.absorbers)} absorber(s), load at "
+            f"{est.settings.harmonic_load_station:.4g} m, excitation {exc}, natural frequencies to "
+            f"{cfg.max_frequency:g} rad/s, max_rotor_speed {est.settings.max_rotor_speed:g} rad/s; topics: {topics}")
+
+    def _check_duplicate_once(self):
+        self._check_duplicate(refuse=True)
+        if self._timers:
+            t = self._timers.pop()
+            self.destroy_timer(t)
+
+    def _check_duplicate(self, refuse=False):
+        """Another node of this fully qualified name on the graph: within the first second
+        this node refuses to run (FATAL, non-zero exit); later, an ERROR on diagnostics."""
+        try:
+            names = self.get_node_names_and_namespaces()
+        except Exception:
+            return
+        me = (self.get_name(), self.get_namespace())
+        if sum(1 for n in names if n == me) > 1:
+            self._duplicate = f"another node named {self._fqn} is on the graph: each input would be answered twice"
+            if refuse:
+                self.get_logger().fatal(f"{self._duplicate}; refusing to run (give each instance its own name "
+                                        "or namespace)")
+                self._refused = True
+
+    # -- inputs ------------------------------------------------------------------------------
+    def _reject(self, reason):
         with self._lock:
             self.stats["rejected"] += 1
             self._recent_rejections += 1
             key = reason.split(":", 1)[0]
             self._reasons[key] = self._reasons.get(key, 0) + 1
             self._last_rejection = reason
-        if log:
-            self.get_logger().warn(f"rejected: {reason}", throttle_duration_sec=1.0)
-        now = time.monotonic()
-        if now - self._last_diag > 0.1:
+        self.get_logger().warn(f"rejected: {reason}", throttle_duration_sec=1.0)
+        if time.monotonic() - self._last_diag > 0.1:
             self._publish_diagnostics()
 
-    def _stamp(self, header):
-        ns = M.stamp_ns(header.stamp)
-        return ns if ns > 0 else self.get_clock().now().nanoseconds
+    def _now(self):
+        return self.get_clock().now().nanoseconds
 
-    def _on_rotor_speed(self, msg):
-        ns = self._stamp(msg.header)
+    def _stamp(self, header, now):
+        ns = M.stamp_ns(header.stamp)
+        return ns if ns > 0 else now
+
+    def _on_rotor_speed(self, msg, info):
+        now = self._now()
+        ns = self._stamp(msg.header, now)
         try:
             with self._lock:
                 self.stats["rotor_speed_in"] += 1
-                self.inputs.on_rotor_speed(msg.name, msg.velocity, ns, self.estimator)
+                if info:
+                    self._gaps["rotor_speed"].take(info.get("publication_sequence_number"))
+                W = self.inputs.on_rotor_speed(msg.name, msg.velocity, ns, self.estimator, now_ns=now)
                 if self._dirty:
                     self.stats["coalesced"] += 1
                 self._dirty = True
-                self._modal_request = self.inputs.speed
+                if self._schedule.due(W, ns):
+                    self._schedule.done(W, ns)              # requested: not asked again for this speed
+                    self._modal_request = self.inputs.speed
                 self._wake.notify_all()
         except InputError as exc:
             self._reject(str(exc))
 
-    def _on_load(self, msg, quadrature=False):
-        ns = self._stamp(msg.header)
+    def _on_load(self, msg, info, quadrature=False):
+        now = self._now()
+        ns = self._stamp(msg.header, now)
         f, t = msg.wrench.force, msg.wrench.torque
+        topic = "harmonic_load/quadrature" if quadrature else "harmonic_load"
         try:
             with self._lock:
                 self.stats["quadrature_in" if quadrature else "harmonic_load_in"] += 1
-                self.inputs.on_load((f.x, f.y, f.z), (t.x, t.y, t.z), ns, quadrature)
+                if info:
+                    self._gaps[topic].take(info.get("publication_sequence_number"))
+                self.inputs.on_load((f.x, f.y, f.z), (t.x, t.y, t.z), ns, quadrature, now_ns=now)
                 if self._dirty:
                     self.stats["coalesced"] += 1
                 self._dirty = True
@@ -291,13 +366,13 @@ class EstimatorNode(Node):
         except InputError as exc:
             self._reject(str(exc))
 
-    def _on_quadrature(self, msg):
-        self._on_load(msg, quadrature=True)
+    def _on_quadrature(self, msg, info):
+        self._on_load(msg, info, quadrature=True)
 
-    # -- workers ---------------------------------------------------------------------------
+    # -- workers -----------------------------------------------------------------------------
     def _publish(self, pub, msg):
         """Publish from a worker; after a signal the context is gone first: drop quietly."""
-        if self._stop or not self.context.ok():
+        if self._stop or pub is None or not self.context.ok():
             return False
         try:
             pub.publish(msg)
@@ -358,8 +433,8 @@ class EstimatorNode(Node):
                 self._publish_diagnostics()
 
     def _modal_loop(self):
-        """Ask the modal worker process for natural frequencies whenever the rotor speed
-        has moved by more than ``frequency_tolerance`` since the last result."""
+        """Ask the modal worker for natural frequencies when the schedule says so; a newer
+        request supersedes one in progress, and each has the modal_timeout."""
         while True:
             with self._lock:
                 while self._modal_request is None and not self._stop:
@@ -369,101 +444,108 @@ class EstimatorNode(Node):
                 W, ns = self._modal_request
                 self._modal_request = None
                 estimator = self.estimator
-                params = self._core_params(self._params)
+                params = core_params(self._params)
                 generation = self._generation
-            last = estimator.modal
-            if last is not None and abs(W - last.rotor_speed) <= estimator.settings.frequency_tolerance:
-                continue
             try:
-                modal = self._modal_worker.compute(params, W)
+                modal = self._modal_worker.compute(params, W, estimator.settings.modal_timeout,
+                                                   newer=lambda: self._modal_request is not None or self._stop)
+            except Cancelled as exc:
+                with self._lock:
+                    self.stats["modal_abandoned"] += 1
+                    if "modal_timeout" in str(exc) or "restarted" in str(exc):
+                        self._status = (WARN, f"natural frequencies at {W:.4g} rad/s abandoned: {exc}",
+                                        dict(self._status[2]))
+                continue
             except Exception as exc:
                 if self._stop:
                     return
-                self._reject(f"natural_frequencies: {type(exc).__name__}: {exc}")
+                with self._lock:
+                    self.stats["modal_abandoned"] += 1
+                    self._status = (WARN, f"natural frequencies at {W:.4g} rad/s failed: {exc}",
+                                    dict(self._status[2]))
                 continue
             with self._lock:
                 if generation != self._generation:
-                    self._modal_request = self.inputs.speed      # parameters changed meanwhile
+                    self._modal_request = self._modal_request or self.inputs.speed
                     continue
                 estimator.modal = modal
                 self.stats["modal_computations"] += 1
             self._publish(self.pub_modes, M.natural_frequency_state(modal, self._frame, M.time_msg(ns)))
 
-    # -- diagnostics -----------------------------------------------------------------------
+    # -- diagnostics -------------------------------------------------------------------------
     def _publish_diagnostics(self):
-        if self._stop or not self.context.ok():
+        if self._stop or not self._active or not self.context.ok():
             return
+        if self._duplicate is None:
+            self._check_duplicate()
         with self._lock:
-            self._last_diag = time.monotonic()
+            now = time.monotonic()
+            self._last_diag = now
             recent = self._recent_rejections
             self._recent_rejections = 0
+            self.stats["lost"] = sum(g.lost for g in self._gaps.values())
             level, message, values = self._status
             stats = dict(self.stats)
             reasons = dict(self._reasons)
             last = self._last_rejection
+            dt = max(now - self._period_t, 1e-9)
+            delta = {k: stats[k] - self._period.get(k, 0) for k in stats}
+            self._period, self._period_t = dict(stats), now
+            building = self._pending is not None or self._building
+        rates = {f"{k[:-3]}_rate_hz": delta[k] / dt for k in ("rotor_speed_in", "harmonic_load_in", "quadrature_in")}
+        taken = delta["rotor_speed_in"] + delta["harmonic_load_in"] + delta["quadrature_in"]
+        in_level, in_msg = OK, "inputs OK"
+        if delta["lost"] > 0:
+            frac = delta["lost"] / max(delta["lost"] + taken, 1)
+            in_level, in_msg = WARN, (f"cannot keep up: {delta['lost']} input(s) lost before the node took them "
+                                      f"({100 * frac:.0f} % over {dt:.1f} s)")
+        if recent:
+            in_level, in_msg = ERROR, f"rejected {recent} input(s): {last}"
         inputs = outputs.status(
-            f"{NODE_NAME}: inputs", ERROR if recent else OK,
-            f"rejected {recent} input(s): {last}" if recent else "inputs OK",
-            {**stats, "rejected_recent": recent, "last_rejection": last,
-             **{f"rejected[{k}]": v for k, v in reasons.items()}}, "rotor_blade")
-        estimate = outputs.status(f"{NODE_NAME}: estimate", level, message, values, "rotor_blade")
-        self._publish(self.pub_diag, M.diagnostic_array([inputs, estimate], self.get_clock().now().to_msg()))
+            f"{self._fqn}: inputs", in_level, in_msg,
+            {**{k: v for k, v in stats.items() if k not in ("parameters_rejected", "retunes")}, **rates,
+             "coalesced_recent": delta["coalesced"], "lost_recent": delta["lost"], "rejected_recent": recent,
+             "last_rejection": last, **{f"rejected[{k}]": v for k, v in reasons.items()}}, self._hardware_id)
+        estimate = outputs.status(f"{self._fqn}: estimate", level, message, values, self._hardware_id)
+        node_level = ERROR if self._duplicate else OK
+        node_msg = self._duplicate or ("re-tuned model building" if building else "running")
+        node = outputs.status(f"{self._fqn}: node", node_level, node_msg,
+                              {"parameters_rejected": stats["parameters_rejected"], "retunes": stats["retunes"],
+                               "last_parameter_rejection": self._last_parameter_rejection,
+                               "modal_abandoned": stats["modal_abandoned"], "generation": self._generation},
+                              self._hardware_id)
+        self._publish(self.pub_diag, M.diagnostic_array([inputs, estimate, node], self.get_clock().now().to_msg()))
+
+
+class EstimatorNode(EstimatorCore, Node):
+    """Rotor speed and harmonic loads in; root loads, deflections, frequencies out."""
+
+    def __init__(self, node_name=NODE_NAME, **kwargs):
+        super().__init__(node_name, **kwargs)
+        self._init_state()
+        self._refused = False
+        try:
+            self._load()
+        except ConfigError as exc:
+            self.get_logger().fatal(f"invalid configuration: {exc}")
+            raise
+        self.add_on_set_parameters_callback(self._on_set_parameters)
+        try:
+            self._start_io()
+        except ConfigError as exc:
+            self.get_logger().fatal(f"invalid configuration: {exc}")
+            self._stop_io()
+            raise
 
     def destroy_node(self):
-        with self._lock:
-            self._stop = True
-            self._wake.notify_all()
-        self._modal_worker.shutdown()
-        for t in self._workers:
-            t.join(timeout=5.0)
-        if self.recorder is not None:
-            self.recorder.close()
-            counts = self.recorder.counts
-            msg = (f"recording closed: {self.recorder.path}: "
-                   + ", ".join(f"{k} {v}" for k, v in counts.items()))
-            if self.recorder.writer.error:
-                msg += f" (incomplete: {self.recorder.writer.error})"
-            sys.stderr.write(msg + "\n")
+        self._stop_io()
         return super().destroy_node()
 
 
 def main(args=None):
-    """Entry point of ``ros2 run rotor_pendulum_ros estimator``; exit status 0 on SIGINT/SIGTERM.
-
-    The node handles the two signals itself: they only end the spin loop, which then
-    stops the workers, closes the recording and shuts rclpy down in that order (rclpy's own
-    handlers would invalidate the context under a running spin).
-    """
-    import signal
-    from rclpy.executors import SingleThreadedExecutor
-    from rclpy.signals import SignalHandlerOptions
-    stop = threading.Event()
-
-    def on_signal(signum, frame):
-        stop.set()
-    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
-    old = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
-    node = None
-    code = 0
-    try:
-        node = EstimatorNode()
-        executor = SingleThreadedExecutor()
-        executor.add_node(node)
-        while not stop.is_set() and rclpy.ok():
-            executor.spin_once(timeout_sec=0.1)
-        executor.shutdown(timeout_sec=1.0)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except ConfigError as exc:
-        sys.stderr.write(f"{NODE_NAME}: error: {exc}\n")
-        code = 2
-    finally:
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
-        for s_, h in old.items():
-            signal.signal(s_, h)
-    return code
+    """``ros2 run rotor_pendulum_ros estimator``: see ``ros.entry``."""
+    from .entry import run
+    return run(EstimatorNode, args)
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -1,0 +1,125 @@
+"""The node's parameters, declared from the schema (``core.config.SCHEMA`` and
+``NODE_SCHEMA``): every key with a descriptor whose description carries the unit and the
+rule, and whose range comes from the rule's structured bounds (a reference such as
+``blade.span`` resolved from the values being declared)."""
+from __future__ import annotations
+
+import math
+
+from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
+
+from ..core import _flat, paper
+from ..core.config import NODE_SCHEMA, REQUIRED, SCHEMA, is_ros_owned, schema_entry
+from ..core.errors import ConfigError
+
+#: keys a parameter set may change at run time (they rebuild the model)
+LIVE_SUFFIXES = (".station", ".length", ".mass")
+LIVE_KEYS = {"excitation.harmonic", "excitation.frequency", "harmonic_load_station", "frequency_tolerance",
+             "modes_hold", "resonance_margin", "max_frequency", "max_rotor_speed", "max_stamp_lead",
+             "modal_timeout"}
+
+
+def is_live(key):
+    return key in LIVE_KEYS or (key.startswith("absorbers.") and key.endswith(LIVE_SUFFIXES))
+
+
+def descriptor(entry, read_only, context):
+    """A ParameterDescriptor of a schema entry; a numeric range where the rule has one."""
+    d = ParameterDescriptor(description=f"{entry.doc} [{entry.unit}] ({entry.rule})", read_only=read_only,
+                            dynamic_typing=False)
+    if entry.kind in ("double", "int") and entry.lo is not None and "NaN" not in entry.extra:
+        lo, hi = entry.bounds(context)
+        if lo is not None:
+            if entry.kind == "double":
+                d.floating_point_range = [FloatingPointRange(from_value=float(lo),
+                                                             to_value=float(hi if hi is not None else 1e300),
+                                                             step=0.0)]
+            else:
+                d.integer_range = [IntegerRange(from_value=int(lo), to_value=int(hi if hi is not None else 2 ** 62),
+                                                step=1)]
+    return d
+
+
+def _coerce(kind, value):
+    if kind == "double" and isinstance(value, int) and not isinstance(value, bool):
+        return float(value)
+    if kind == "double[]" and isinstance(value, (list, tuple)):
+        return [float(v) if isinstance(v, int) and not isinstance(v, bool) else v for v in value]
+    if kind == "int" and isinstance(value, float) and value.is_integer():
+        return int(value)
+    return value
+
+
+def declare_all(node, live_blade=False):
+    """Declare every parameter of the node's configuration; returns {name: value}.
+
+    Without a blade in the overrides the embedded default (the paper's Table 2 spherical
+    case) is the configuration.  An override that no schema key takes (a typo) is a
+    ConfigError naming it; parameters rclpy owns (use_sim_time, ...) are left to rclpy.
+    ``live_blade``: blade data settable (the lifecycle node takes it at configure).
+    """
+    overrides = {name: p.value for name, p in getattr(node, "_parameter_overrides", {}).items()}
+    user_config = any(k.startswith("blade.") for k in overrides)
+    values = {} if user_config else _flat(paper.cases()[paper.DEFAULT_CASE])
+    values.update(overrides)
+    declared = {}
+    context = dict(values)
+
+    def declare(key, kind, value, entry):
+        value = _coerce(kind, value)
+        if value is None:
+            return
+        ro = not (is_live(key) or (live_blade and entry not in NODE_SCHEMA))
+        try:
+            node.declare_parameter(key, value, descriptor(entry, ro, context), ignore_override=True)
+        except Exception as exc:  # type or range errors of a params file: name the key
+            raise ConfigError(key, value, f"cannot be declared as {kind} ({type(exc).__name__}: "
+                              f"{str(exc).splitlines()[0][:160] if str(exc) else ''})") from None
+        declared[key] = node.get_parameter(key).value
+
+    for entry in SCHEMA:
+        if "<name>" in entry.name:
+            continue
+        key = entry.name
+        if key not in values:
+            if entry.default is REQUIRED:
+                raise ConfigError(key, "<missing>", "is required")
+            values[key] = entry.default if entry.default != [] else None
+        declare(key, entry.kind, values[key], entry)
+    for group in ("absorbers", "loads"):
+        for name in declared.get(f"{group}.names") or []:
+            prefix = f"{group}.{name}."
+            keys = {k for k in values if k.startswith(prefix)}
+            for entry in SCHEMA:
+                if entry.name.startswith(f"{group}.<name>."):
+                    k = prefix + entry.name.split(".")[-1]
+                    if k in values:
+                        keys.add(k)
+            for k in sorted(keys):
+                entry = schema_entry(k)
+                if entry is None:
+                    raise ConfigError(k, values[k], "is not a known key (see the README's table)")
+                kind = entry.kind
+                if " or " in kind:
+                    kind = "double[]" if isinstance(values[k], (list, tuple)) else "double"
+                declare(k, kind, values[k], entry)
+    for entry in NODE_SCHEMA:
+        declare(entry.name, entry.kind, values.get(entry.name, entry.default), entry)
+    unknown = sorted(k for k in overrides if k not in declared and not is_ros_owned(k))
+    if unknown:
+        raise ConfigError(unknown[0], overrides[unknown[0]], "is not a known key (see the README's table)"
+                          + (f"; {len(unknown) - 1} more unknown" if len(unknown) > 1 else ""))
+    return declared
+
+
+def core_params(params):
+    """The parameters the core's ``Estimator.from_parameters`` takes (NaN-derived node
+    settings left out, the ROS-only ones dropped)."""
+    p = {k: v for k, v in params.items() if not is_ros_owned(k)}
+    for key in ("harmonic_load_station", "max_rotor_speed"):
+        v = p.get(key)
+        if v is None or (isinstance(v, float) and math.isnan(v)):
+            p.pop(key, None)
+    for k in ("rotor_joint", "frame_id", "diagnostics_period", "record_path", "hardware_id"):
+        p.pop(k, None)
+    return p

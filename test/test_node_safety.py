@@ -1,0 +1,241 @@
+"""The node against what an attacker or an integrator does to it, in one process (private
+Context, launch-free): stamps ahead of the clock, parameter values that used to disable
+it, rapid re-tunes, floods, rejected parameters, names and ranges, sim time, a hold."""
+import os
+import time
+
+import numpy as np
+import pytest
+
+from ros_harness import Peer, rclpy  # noqa: F401  (skips without rclpy)
+
+from rotor_pendulum_ros.core import load_config, paper
+from rotor_pendulum_ros.core.estimator import Estimator
+from rotor_pendulum_ros.ros.node import EstimatorNode
+
+from conftest import CONFIG_DIR
+from test_node import _retuned, _set
+
+TIP = 500.0 * paper.LBF
+W0 = paper.OMEGA_360RPM
+
+
+@pytest.fixture
+def rig(tmp_path):
+    made = []
+
+    def make(config="paper_table2_spherical.yaml", params=None, **kw):
+        peer = Peer(tmp_path / f"bag{len(made)}")
+        args = ["--ros-args", "--params-file", os.path.join(CONFIG_DIR, config)]
+        for k, v in (params or {}).items():
+            args += ["-p", f"{k}:={v}"]
+        node = EstimatorNode(context=peer.ctx, cli_args=args, **kw)
+        peer.add_node(node)
+        made.append((peer, node))
+        return peer, node
+    yield make
+    for peer, node in made:
+        node.destroy_node()
+        peer.close()
+
+
+def test_a_far_future_stamp_is_a_fault_and_freezes_nothing(rig):
+    peer, node = rig()
+    peer.speed(30.0)
+    peer.load(l_z=TIP)
+    peer.output_for_newest()
+    from rotor_pendulum_ros.ros.messages import time_msg
+    from sensor_msgs.msg import JointState
+    m = JointState(name=["main_rotor"], velocity=[20.0])
+    m.header.stamp = time_msg((2 ** 31 - 1) * 10 ** 9)
+    before = node.stats["rejected"]
+    peer.pub_speed.publish(m)
+    assert peer.spin_until(lambda: node.stats["rejected"] > before)
+    assert "ahead of the clock" in node._last_rejection
+    peer.speed(35.0)                                   # the next ordinary stamp is taken
+    out = peer.output_for_newest()
+    ref = Estimator(load_config(os.path.join(CONFIG_DIR, "paper_table2_spherical.yaml"))).estimate(35.0, (0, 0, TIP))
+    assert out["v_z"] == ref.root_loads["v_z"]
+
+
+def test_stamps_are_checked_against_sim_time(rig):
+    """With use_sim_time the node's clock is /clock: a stamp 10 s ahead of it is a fault,
+    one at it is taken."""
+    from rosgraph_msgs.msg import Clock
+    from builtin_interfaces.msg import Time
+    peer, node = rig(params={"use_sim_time": "true"})
+    clock = peer.node.create_publisher(Clock, "/clock", 10)
+    assert peer.spin_until(lambda: (clock.publish(Clock(clock=Time(sec=100))) or
+                                    node.get_clock().now().nanoseconds == 100 * 10 ** 9), timeout=10.0)
+    peer._stamp = 100 * 10 ** 9 - 10 ** 7
+    peer.speed(30.0)
+    peer.load(l_z=TIP)
+    peer.output_for_newest()
+    before = node.stats["rejected"]
+    peer._stamp = 110 * 10 ** 9
+    peer.speed(31.0)
+    assert peer.spin_until(lambda: node.stats["rejected"] > before)
+    assert "ahead of the clock" in node._last_rejection
+
+
+@pytest.mark.parametrize("name,value,rule", [
+    ("excitation.frequency", 1e12, "Max: 100000"),           # the advertised range (rclpy refuses)
+    ("excitation.harmonic", 1000, "Max: 64"),
+    ("max_frequency", 5e4, "work budget"),                    # in range, but beyond the budget (ours)
+])
+def test_parameter_values_that_used_to_disable_it_are_refused(rig, name, value, rule):
+    peer, node = rig()
+    peer.speed(W0)
+    peer.load(l_z=TIP)
+    peer.output_for_newest()
+    r = _set(peer, name, value)
+    assert not r.successful and rule in r.reason and name in r.reason
+    peer.speed(W0)
+    assert peer.output_for_newest()                    # still answering, the old model
+    if rule == "work budget":
+        # a refused parameter is not an input rejection: the inputs status stays OK
+        assert peer.spin_until(lambda: peer.statuses(": node")
+                               and int(peer.statuses(": node")[-1][2]["parameters_rejected"]) >= 1, timeout=5.0)
+        assert peer.statuses(": inputs")[-1][0] == 0
+
+
+def test_a_long_modal_computation_is_superseded(rig):
+    """max_frequency 5,000 rad/s makes a computation of seconds; set back to 450 within a
+    second, the natural frequencies of 450 arrive within seconds (not after the long one)."""
+    peer, node = rig()
+    peer.speed(W0)
+    assert peer.spin_until(lambda: peer.received["natural_frequencies"], timeout=30.0)
+    g = node._generation
+    assert _set(peer, "max_frequency", 5000.0).successful
+    _retuned(peer, node, g)
+    peer.speed(W0 + 1.0)
+    peer.spin(0.5)
+    g = node._generation
+    t0 = time.monotonic()
+    assert _set(peer, "max_frequency", 450.0).successful
+    _retuned(peer, node, g)
+    n = len(peer.received["natural_frequencies"])
+    peer.speed(W0 + 2.0)
+    assert peer.spin_until(lambda: len(peer.received["natural_frequencies"]) > n
+                           and max(peer.received["natural_frequencies"][-1].velocity) <= 450.0, timeout=15.0)
+    assert time.monotonic() - t0 < 15.0
+    assert node.stats["modal_abandoned"] >= 1
+
+
+def test_rapid_retunes_do_not_starve_the_outputs(rig):
+    """100 station sets in about 2 s while rotor speeds stream at ~300 Hz: the outputs go on
+    (the old model publishes until the new one is ready); the largest gap stays short."""
+    peer, node = rig()
+    peer.speed(W0)
+    peer.load(l_z=TIP)
+    peer.output_for_newest()
+    from rcl_interfaces.srv import SetParameters
+    from rclpy.parameter import Parameter
+    cli = peer.node.create_client(SetParameters, "/rotor_vibration_estimator/set_parameters")
+    assert cli.wait_for_service(timeout_sec=5.0)
+    times = []
+    peer.node.create_subscription(type(peer.received["root_loads/real"][0]), "root_loads/real",
+                                  lambda m: times.append(time.monotonic()), 100)
+    t0 = time.monotonic()
+    k = 0
+    while time.monotonic() - t0 < 2.0:
+        peer.speed(W0)
+        if k < 100 and time.monotonic() - t0 > 0.02 * k:
+            st = 1.2 + 0.005 * k
+            cli.call_async(SetParameters.Request(
+                parameters=[Parameter("absorbers.pendulum.station", value=st).to_parameter_msg()]))
+            k += 1
+        peer.spin(0.003)
+    peer.spin(1.0)
+    inside = [t for t in times if t0 <= t <= t0 + 2.0]
+    gaps = np.diff(inside)
+    assert k == 100 and len(inside) > 100 and gaps.max() < 0.5, (len(inside), gaps.max())
+    # in the end the last station is in service
+    _retuned(peer, node, 0)
+    assert node.estimator.config.absorbers[0].station == pytest.approx(1.2 + 0.005 * 99)
+
+
+def test_a_flood_is_reported(rig):
+    """10,000 rotor speeds sent without letting the node take them: most overflow the
+    queue; /diagnostics says so (WARN, lost inputs counted from the sequence numbers)."""
+    peer, node = rig()
+    peer.speed(W0)
+    peer.spin(0.5)
+    for i in range(10_000):
+        peer.speed(W0)
+    assert peer.spin_until(lambda: any(s[0] == 1 and "cannot keep up" in s[1] for s in peer.statuses(": inputs")),
+                           timeout=10.0)
+    st = [s for s in peer.statuses(": inputs") if "cannot keep up" in s[1]][-1]
+    assert int(st[2]["lost"]) > 5000
+    assert "rotor_speed_rate_hz" in st[2]
+
+
+def test_names_hardware_id_ranges_and_sim_time(rig):
+    peer, node = rig(node_name="est_a", namespace="/rotor1")
+    peer.spin(1.2)
+    names = {n for arr in peer.received["/diagnostics"] for n in (s.name for s in arr.status)}
+    assert {"/rotor1/est_a: inputs", "/rotor1/est_a: estimate", "/rotor1/est_a: node"} <= names
+    hw = {s.hardware_id for arr in peer.received["/diagnostics"] for s in arr.status}
+    assert hw == {"rotor1"}
+    # ranges from the schema's structured rule (the span resolved)
+    from rcl_interfaces.srv import DescribeParameters
+    cli = peer.node.create_client(DescribeParameters, "/rotor1/est_a/describe_parameters")
+    assert cli.wait_for_service(timeout_sec=5.0)
+    fut = cli.call_async(DescribeParameters.Request(
+        names=["absorbers.pendulum.station", "resonance_margin", "frequency_tolerance", "excitation.harmonic"]))
+    assert peer.spin_until(fut.done, timeout=5.0)
+    d = {x.name: x for x in fut.result().descriptors}
+    span = load_config(os.path.join(CONFIG_DIR, "paper_table2_spherical.yaml")).blade.span
+    r = d["absorbers.pendulum.station"].floating_point_range[0]
+    assert (r.from_value, r.to_value) == (0.0, pytest.approx(span))
+    assert d["resonance_margin"].floating_point_range[0].to_value == 1.0
+    assert d["frequency_tolerance"].floating_point_range[0].to_value == 100.0
+    assert d["excitation.harmonic"].integer_range[0].to_value == 64
+    # use_sim_time is rclpy's and settable
+    from rcl_interfaces.srv import SetParameters
+    from rclpy.parameter import Parameter
+    sp = peer.node.create_client(SetParameters, "/rotor1/est_a/set_parameters")
+    assert sp.wait_for_service(timeout_sec=5.0)
+    fut = sp.call_async(SetParameters.Request(parameters=[Parameter("use_sim_time", value=True).to_parameter_msg()]))
+    assert peer.spin_until(fut.done, timeout=5.0)
+    assert fut.result().results[0].successful
+    assert node.get_parameter("use_sim_time").value is True
+
+
+def test_an_unknown_key_refuses_the_start(tmp_path):
+    peer = Peer(tmp_path / "b")
+    try:
+        from rotor_pendulum_ros.core.errors import ConfigError
+        with pytest.raises(ConfigError, match="blade.hub_ofset"):
+            EstimatorNode(context=peer.ctx, cli_args=["--ros-args", "--params-file",
+                                                      os.path.join(CONFIG_DIR, "paper_table2_blade.yaml"),
+                                                      "-p", "blade.hub_ofset:=0.1"])
+    finally:
+        peer.close()
+
+
+def test_natural_frequencies_follow_a_hold(rig):
+    """A run-up 30 -> 37.4 rad/s leaves the last recomputation at some W_l within the
+    0.5 rad/s tolerance below 37.4; the rotor then holds at W_l + 0.3 (inside the
+    tolerance, so no recomputation is due by distance).  Once the speed has held for
+    modes_hold (0.5 s), the frequencies are those of the held speed, as replay computes
+    them from the same stamps."""
+    peer, node = rig()
+    for W in np.arange(30.0, 37.45, 0.1):
+        peer.speed(W)
+        peer.spin(0.01)
+
+    def last_speed():
+        m = peer.received["natural_frequencies"]
+        return m[-1].velocity[0] / m[-1].position[0] if m else 0.0
+    assert peer.spin_until(lambda: last_speed() > 37.4 - 0.5 - 1e-9, timeout=30)
+    peer.spin(1.0)                                  # nothing further is due
+    W_l = last_speed()
+    assert 36.9 - 1e-9 < W_l <= 37.4 + 1e-9
+    held = W_l + 0.3
+    t_end = time.monotonic() + 2.5
+    while time.monotonic() < t_end:
+        peer._stamp += 50_000_000                  # stamps advance with the 50 ms sends
+        peer.speed(held)
+        peer.spin(0.05)
+    assert last_speed() == pytest.approx(held, rel=1e-9)
