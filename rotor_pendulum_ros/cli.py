@@ -56,6 +56,11 @@ def resolve_config(name, node=None):
                       f"({', '.join(sorted(cases))})")
 
 
+def warn(message):
+    """One warning line on stderr (the exit status is unchanged)."""
+    sys.stderr.write(f"rotor-pendulum: warning: {message}\n")
+
+
 def _float_arg(key, strict):
     """argparse type: a finite number > 0 (``strict``) or >= 0, with a one-line error."""
     def conv(text):
@@ -218,7 +223,8 @@ def response_json(res, absorbers):
                             "theta2": _pair(vals.get("theta2", 0j) * (180.0 / math.pi))}
         out["results"].append({"frequency_rad_s": r["frequency_rad_s"],
                                "root_loads": {k: _pair(v) for k, v in r["root_loads"].items()},
-                               "pendulum_angles_deg": angles, "constrained": r["constrained"]})
+                               "pendulum_angles_deg": angles, "constrained": r["constrained"],
+                               "nearest_mode": r["nearest_mode"]})
     return out
 
 
@@ -243,7 +249,18 @@ def cmd_response(args):
     om = _frequencies(args, cfg)
     if cfg.loads.empty:
         raise ConfigError("loads.names", [], "the config has no load case (see the README)")
-    res = response_for(cfg, om, along_span=args.along_span)
+    res = response_for(cfg, om, along_span=args.along_span, resonance_margin=args.resonance_margin)
+    near = res.resonant()
+    if len(near) > 5:
+        warn(f"{len(near)} of {res.frequencies.size} frequencies are within the resonance margin "
+             "of a natural frequency; the first three:")
+    for i in near[:3] if len(near) > 5 else near:
+        n = res.nearest_mode[i]
+        why = ("the undamped response there is unbounded: these numbers are round-off, not a prediction"
+               if n["margin"] < 1e-6 else "the undamped response there hangs on damping the model leaves out")
+        warn(f"response at {res.frequencies[i]:.6g} rad/s is {100 * n['margin']:.3g} % from natural frequency "
+             f"{n['frequency_rad_s']:.6g} rad/s (mode {n['mode']}, {n['label']}), within the resonance margin "
+             f"{100 * args.resonance_margin if args.resonance_margin is not None else 5:.3g} %: {why}")
     if args.plot:
         from dataclasses import replace as _replace
         from .plots import response_plot
@@ -506,6 +523,9 @@ def build_parser():
     r.add_argument("--along-span", action="store_true",
                    help="with --json: the state (w, v, psi, nu, phi, m_x, m_z, m_y, -v_y, -v_z) along the span")
     r.add_argument("--json", action="store_true")
+    r.add_argument("--resonance-margin", type=_float_arg("--resonance-margin", False), metavar="FRACTION",
+                   help="warn when an excitation is within this fraction of a natural frequency "
+                        "(default: the node's resonance_margin, 0.05)")
     r.set_defaults(func=cmd_response)
     t = sub.add_parser("tune", help="tune an absorber's station, length and mass for the load case")
     t.add_argument("config", nargs="?")

@@ -44,3 +44,21 @@ def test_readme_documents_every_config_key():
     from rotor_pendulum_ros.core.config import schema_markdown
     readme = open(os.path.join(ROOT, "README.md"), encoding="utf-8").read()
     assert schema_markdown() in readme
+
+
+def test_readme_documents_every_node_parameter():
+    """... and its node-parameter table is NODE_SCHEMA's (core.config.node_markdown)."""
+    from rotor_pendulum_ros.core.config import node_markdown
+    readme = open(os.path.join(ROOT, "README.md"), encoding="utf-8").read()
+    assert node_markdown() in readme
+
+
+def test_every_test_the_readme_names_exists():
+    """The README's tables cite tests as ``file.py::test_name``: each one exists."""
+    import re
+    readme = open(os.path.join(ROOT, "README.md"), encoding="utf-8").read()
+    cited = re.findall(r"(test_\w+\.py)::(test_\w+)", readme)
+    assert len(cited) > 20
+    for f, name in cited:
+        src = open(os.path.join(ROOT, "test", f), encoding="utf-8").read()
+        assert f"def {name}(" in src, f"{f}::{name}"

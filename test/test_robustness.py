@@ -183,6 +183,61 @@ def test_config_fuzzing_through_the_cli(tmp_path, key, value):
     assert len(p.stderr.strip().splitlines()) == 1 and "Traceback" not in p.stderr
 
 
+def _blade_table(b, n):
+    span = b["span"]
+    for k in list(b):
+        if isinstance(b[k], list):
+            b[k] = [round(i * span / (n - 1), 6) for i in range(n)] if k == "stations" else [b[k][0]] * n
+
+
+HOSTILE = {  # the issue's configs that hung, took gigabytes or gave tracebacks
+    "mass_1e12": (lambda p: p["blade"].update(mass=[1.0e12] * len(p["blade"]["mass"])), "blade.mass"),
+    "max_frequency_1e6": (lambda p: p.update(max_frequency=1.0e6), "max_frequency"),
+    "rotor_speed_1e6": (lambda p: p.update(rotor_speed=1.0e6), "rotor_speed"),
+    "span_1e300": (lambda p: p["blade"].update(span=1.0e300), "blade.span"),
+    "30000_stations": (lambda p: _blade_table(p["blade"], 30000), "blade.stations"),
+    "harmonic_1000": (lambda p: p["excitation"].update(harmonic=1000), "excitation.harmonic"),
+}
+
+
+@pytest.mark.parametrize("case", sorted(HOSTILE))
+@pytest.mark.parametrize("command", ["modes", "response"])
+def test_hostile_configs_are_one_line_quickly(tmp_path, case, command):
+    """Exit 2 with one line naming the key, well inside 30 s (a plausibility rule or the
+    work budget refuses them before any model is built; they used to take > 60 s or
+    > 10 GB)."""
+    params = yaml.safe_load(open(os.path.join(CONFIG_DIR, "paper_table2_spherical.yaml")))
+    mutate, key = HOSTILE[case]
+    mutate(params["/**"]["ros__parameters"])
+    path = tmp_path / "hostile.yaml"
+    path.write_text(yaml.safe_dump(params, width=10 ** 9, default_flow_style=True))
+    t0 = time.monotonic()
+    p = run(command, str(path))
+    assert time.monotonic() - t0 < 30.0
+    assert p.returncode == 2, p.stderr
+    assert len(p.stderr.strip().splitlines()) == 1 and key in p.stderr and "Traceback" not in p.stderr
+
+
+def test_response_at_a_natural_frequency_warns():
+    """Excited at the third natural frequency of the paper blade with its pendulum (from the
+    independent FE model; the two agree to < 1e-5): the result names that mode as nearest,
+    with a margin below that agreement, and the CLI warns on stderr; midway in a gap of
+    more than 40 % between two modes (> 5 % from both) it does not."""
+    from conftest import paper_config
+    from fe_model import FEModel
+    import json
+    cfg = paper_config("paper_table2_spherical")
+    fe = FEModel(cfg.blade, cfg.absorbers, cfg.rotor_speed, n=200).frequencies(450.0)
+    p = run("response", "paper_table2_spherical", "--frequency", repr(float(fe[2])), "--json", check_rc=0)
+    n = json.loads(p.stdout)["results"][0]["nearest_mode"]
+    assert n["mode"] == 3 and n["frequency_rad_s"] == pytest.approx(fe[2], rel=1e-5) and n["margin"] < 1e-5
+    assert n["near"] and "warning" in p.stderr and "natural frequency" in p.stderr
+    gaps = [(fe[i + 1] + fe[i]) / 2 for i in range(len(fe) - 1) if (fe[i + 1] - fe[i]) / fe[i] > 0.4]
+    quiet = gaps[0]
+    p = run("response", "paper_table2_spherical", "--frequency", repr(float(quiet)), "--json", check_rc=0)
+    assert not json.loads(p.stdout)["results"][0]["nearest_mode"]["near"] and "warning" not in p.stderr
+
+
 # -- topic fuzzing ----------------------------------------------------------------------------
 def test_topic_fuzzing_against_the_running_node(tmp_path):
     """10,000 random rotor-speed and load messages (NaN, inf, negative, huge, empty and

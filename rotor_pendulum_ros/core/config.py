@@ -64,7 +64,7 @@ class Key:
             parts.append(f"{'<' if self.hi_open else '<='} {_num(self.hi)}")
         if self.extra:
             parts.append(self.extra)
-        return ", ".join(parts) or "finite"
+        return ", ".join(parts) or ("-" if self.kind.startswith("string") else "finite")
 
     def bounds(self, context=None):
         """(lo, hi) as numbers, references resolved in ``context`` ({key: value})."""
@@ -172,6 +172,17 @@ NODE_KEYS = {k.name for k in NODE_SCHEMA}
 #: Parameters rclpy declares on every node (settable, and found in a ``ros2 param dump``).
 ROS_OWNED = {"use_sim_time", "start_type_description_service"}
 ROS_OWNED_PREFIXES = ("qos_overrides.",)
+
+
+#: Keys a running node may change (a parameter set rebuilds the model); the rest are read-only.
+LIVE_SUFFIXES = (".station", ".length", ".mass")
+LIVE_KEYS = {"excitation.harmonic", "excitation.frequency", "harmonic_load_station", "frequency_tolerance",
+             "modes_hold", "resonance_margin", "max_frequency", "max_rotor_speed", "max_stamp_lead",
+             "modal_timeout"}
+
+
+def is_live(key):
+    return key in LIVE_KEYS or (key.startswith("absorbers.") and key.endswith(LIVE_SUFFIXES))
 
 
 def is_ros_owned(key):
@@ -413,5 +424,18 @@ def schema_markdown():
     return "\n".join(lines)
 
 
+def node_markdown():
+    """The README's table of the node's own parameters."""
+    lines = ["| parameter | type | unit | rule | default | live | meaning |",
+             "|---|---|---|---|---|---|---|"]
+    for k in NODE_SCHEMA:
+        d = "NaN" if isinstance(k.default, float) and k.default != k.default else repr(k.default)
+        lines.append(f"| `{k.name}` | {k.kind} | {k.unit} | {k.rule} | {d} | {'yes' if is_live(k.name) else 'no'} "
+                     f"| {k.doc} |")
+    return "\n".join(lines)
+
+
 if __name__ == "__main__":  # pragma: no cover
     print(schema_markdown())
+    print()
+    print(node_markdown())

@@ -16,7 +16,7 @@ from .config import RotorConfig, config_from_parameters
 from .errors import ConfigError, InputError
 from .loads import LoadCase, PointLoad
 from .model import BladeSystem
-from .modes import ModalResult, modal_analysis, predict_roots
+from .modes import ModalResult, modal_analysis, nearest_modes, predict_roots
 from .interpolant import PiecewiseChebyshev
 from .response import CONSTRAINED_TOL
 
@@ -406,11 +406,9 @@ class Estimator:
 
     def nearest_modes(self, modal, w):
         """Index of the natural frequency of ``modal`` nearest to each excitation ``w``
-        (array) and whether ``w`` lies within ``resonance_margin`` of it (the WARN rule)."""
-        f = modal.frequencies
-        d = np.abs(np.asarray(w, dtype=float)[..., None] - f)
-        k = np.argmin(d, axis=-1)
-        near = np.take_along_axis(d, k[..., None], axis=-1)[..., 0] <= self.settings.resonance_margin * f[k]
+        (array) and whether ``w`` lies within ``resonance_margin`` of it (the WARN rule,
+        :func:`modes.nearest_modes`)."""
+        k, _, near = nearest_modes(modal, w, self.settings.resonance_margin)
         return k, near
 
     def status(self, W, w, constrained, modal=_LAST):

@@ -78,6 +78,17 @@ class ModalResult:
         return [m.label for m in self.modes]
 
 
+def nearest_modes(modal, w, margin):
+    """The resonance rule (node, replay and CLI): for each excitation ``w`` [rad/s] (array)
+    the index of the natural frequency of ``modal`` nearest to it, the relative distance
+    |w - f| / f, and whether that is within ``margin``.  Needs at least one mode."""
+    f = modal.frequencies
+    d = np.abs(np.asarray(w, dtype=float)[..., None] - f)
+    k = np.argmin(d, axis=-1)
+    rel = np.take_along_axis(d, k[..., None], axis=-1)[..., 0] / f[k]
+    return k, rel, rel <= margin
+
+
 def _trapz(y, x):
     return float(np.sum(0.5 * (y[1:] + y[:-1]) * np.diff(x)))
 

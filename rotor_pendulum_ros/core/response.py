@@ -47,6 +47,7 @@ class FrequencyResponse:
     x: np.ndarray | None = None
     states: np.ndarray | None = field(default=None, repr=False)
     rotor_speeds: np.ndarray | None = None
+    nearest_mode: list | None = None     # per frequency: {frequency_rad_s, label, margin, near}
 
     def root_vector(self):
         """(n_omega, 5) complex array in the order m_x, m_z, m_y, v_y, v_z."""
@@ -58,7 +59,12 @@ class FrequencyResponse:
                 "root_loads": {k: complex(v[i]) for k, v in self.root_loads.items()},
                 "pendulum_angles": {a: {n: complex(v[i]) for n, v in d.items()}
                                     for a, d in self.pendulum_angles.items()},
-                "constrained": bool(self.constrained[i])}
+                "constrained": bool(self.constrained[i]),
+                "nearest_mode": None if self.nearest_mode is None else dict(self.nearest_mode[i])}
+
+    def resonant(self):
+        """Indices of the frequencies within the resonance margin of a natural frequency."""
+        return [i for i, n in enumerate(self.nearest_mode or ()) if n and n["near"]]
 
 
 def _check_frequencies(omega):
@@ -118,13 +124,37 @@ def forced_response(system: BladeSystem, loads: LoadCase, omega, along_span=Fals
                              rotor_speeds=Wv)
 
 
-def response_for(config, omega=None, rotor_speed=None, along_span=False):
-    """Response of a config's load case (default frequency: its excitation)."""
+def response_for(config, omega=None, rotor_speed=None, along_span=False, resonance_margin=None):
+    """Response of a config's load case (default frequency: its excitation), each result
+    with its ``nearest_mode``: the natural frequency nearest to it (from a modal analysis
+    of the same system up to 1.05 times the highest excitation), its label, the relative
+    margin |omega - f| / f, and ``near`` when that is within ``resonance_margin``
+    (default: the node parameter's default), the rule of the node's diagnostics."""
     from . import system_for
+    from .config import schema_entry
+    from .modes import modal_analysis
     W = config.rotor_speed if rotor_speed is None else rotor_speed
     if omega is None:
         omega = config.excitation_frequency(W)
     om = _check_frequencies(omega)
     top = max(config.max_frequency, float(np.max(om)) * 1.05)
     system = system_for(config, W, top)
-    return forced_response(system, config.loads, om, along_span=along_span)
+    res = forced_response(system, config.loads, om, along_span=along_span)
+    margin = schema_entry("resonance_margin").default if resonance_margin is None else float(resonance_margin)
+    return with_nearest_modes(res, modal_analysis(system, top), margin)
+
+
+def with_nearest_modes(res, modal, margin):
+    """``res`` with ``nearest_mode`` filled from ``modal`` (see :func:`response_for`)."""
+    from .modes import nearest_modes
+    if not modal.modes:
+        res.nearest_mode = [None] * res.frequencies.size
+        return res
+    k, rel, near = nearest_modes(modal, res.frequencies, margin)
+    res.nearest_mode = []
+    for ki, r, n in zip(k, rel, near):
+        m = modal.modes[int(ki)]
+        res.nearest_mode.append({"frequency_rad_s": float(m.frequency), "mode": int(ki) + 1,
+                                 "label": m.label + ("_PM" if m.pendulum_mode else ""),
+                                 "margin": float(r), "near": bool(n)})
+    return res

@@ -4,9 +4,10 @@ A modal analysis takes tens of milliseconds of mostly Python-level numpy calls (
 for a wide band); in the node's process it would hold the interpreter lock against the
 subscription callbacks and the root-load worker.  ``ModalWorker`` runs it in a
 ``concurrent.futures.ProcessPoolExecutor`` of one spawned process (no ROS imports in it;
-its initializer puts it in its own session and ignores SIGINT and SIGTERM, so that a
-Ctrl-C for the node's process group does not reach it -- the node ends it) and returns
-the result without mode shapes.
+it is spawned with SIGINT and SIGTERM blocked, as multiprocessing starts its resource
+tracker, and its initializer puts it in its own session and ignores them before
+unblocking, so that a Ctrl-C for the node's process group never reaches it, not even
+while it imports -- the node ends it) and returns the result without mode shapes.
 
 Every job can be given up: a newer request supersedes a running one, and each has a time
 limit (``modal_timeout``).  Both go through a shared event that the analysis checks at
@@ -31,12 +32,39 @@ _CACHE = {}
 _STATE = {}
 
 
+_SIGNALS = {signal.SIGINT, signal.SIGTERM}
+
+
+@contextlib.contextmanager
+def _signals_blocked():
+    """SIGINT and SIGTERM blocked in the calling thread while it may spawn the worker: the
+    child inherits the mask through fork and exec, so a signal to the process group while
+    the child imports stays pending there until ``_init`` ignores it.  The node's own
+    signals are not lost: another thread takes them, or they wait until the mask returns."""
+    old = signal.pthread_sigmask(signal.SIG_BLOCK, _SIGNALS)
+    try:
+        yield
+    finally:
+        signal.pthread_sigmask(signal.SIG_SETMASK, old)
+
+
 def _init(cancel_event, pid_value):
+    parent = os.getppid()
     os.setsid()
-    for s in (signal.SIGINT, signal.SIGTERM):
+    for s in _SIGNALS:
         signal.signal(s, signal.SIG_IGN)
+    signal.pthread_sigmask(signal.SIG_UNBLOCK, _SIGNALS)
+    threading.Thread(target=_exit_with, args=(parent,), name="orphan-watch", daemon=True).start()
     _STATE["cancel"] = cancel_event
     pid_value.value = os.getpid()
+
+
+def _exit_with(parent, period=0.5):
+    """End the worker when the node's process is gone (killed with SIGKILL, say): it is in
+    a session of its own and ignores signals, so nothing else would."""
+    while os.getppid() == parent:
+        time.sleep(period)
+    os._exit(0)
 
 
 def _key(params):
@@ -107,7 +135,7 @@ class ModalWorker:
 
     def start(self):
         """Start the process now (a spawned interpreter takes a few hundred ms)."""
-        with self._lock, _without_main_script():
+        with self._lock, _without_main_script(), _signals_blocked():
             if not self._closed:
                 self._executor().submit(os.getpid)
 
@@ -124,7 +152,7 @@ class ModalWorker:
                 raise Cancelled("the node is shutting down")
             pool = self._executor()
             self._cancel.clear()
-            with _without_main_script():
+            with _without_main_script(), _signals_blocked():
                 fut = pool.submit(modal_job, dict(params), float(rotor_speed), float(timeout))
         t_end = time.monotonic() + float(timeout) + self.GRACE
         asked = False

@@ -9,19 +9,8 @@ import math
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
 
 from ..core import _flat, paper
-from ..core.config import NODE_SCHEMA, REQUIRED, SCHEMA, is_ros_owned, schema_entry
+from ..core.config import NODE_SCHEMA, REQUIRED, SCHEMA, is_live, is_ros_owned, schema_entry
 from ..core.errors import ConfigError
-
-#: keys a parameter set may change at run time (they rebuild the model)
-LIVE_SUFFIXES = (".station", ".length", ".mass")
-LIVE_KEYS = {"excitation.harmonic", "excitation.frequency", "harmonic_load_station", "frequency_tolerance",
-             "modes_hold", "resonance_margin", "max_frequency", "max_rotor_speed", "max_stamp_lead",
-             "modal_timeout"}
-
-
-def is_live(key):
-    return key in LIVE_KEYS or (key.startswith("absorbers.") and key.endswith(LIVE_SUFFIXES))
-
 
 def descriptor(entry, read_only, context):
     """A ParameterDescriptor of a schema entry; a numeric range where the rule has one."""
@@ -123,3 +112,4 @@ def core_params(params):
     for k in ("rotor_joint", "frame_id", "diagnostics_period", "record_path", "hardware_id"):
         p.pop(k, None)
     return p
+
