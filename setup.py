@@ -18,6 +18,9 @@ setup(
         ("share/ament_index/resource_index/packages", [f"resource/{PACKAGE}"]),
         (f"share/{PACKAGE}", ["package.xml"]),
         (f"share/{PACKAGE}/config", sorted(glob("config/*.yaml"))),
+        (f"share/{PACKAGE}/launch", sorted(glob("launch/*.launch.xml"))),
+        (f"share/{PACKAGE}/bags", ["bags/README.md"]),
+        (f"share/{PACKAGE}/bags/sample_runup", sorted(glob("bags/sample_runup/*"))),
     ],
     install_requires=["setuptools", "numpy", "scipy", "PyYAML", "matplotlib", "mcap>=1.6,<2", "rosbags>=0.10,<1"],
     extras_require={

@@ -448,8 +448,8 @@ def cmd_demo(args):
     from .core.estimator import Estimator
     from .replay import print_summary, replay
     from .ros.demo import run_demo
-    here = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-    bag = args.bag or os.path.join(here, "bags", "sample_runup")
+    from .share import share_path
+    bag = args.bag or share_path("bags", "sample_runup")
     live, rc, counts = run_demo(bag, args.out, rate=args.rate, config=args.config, force=args.force)
     cfg = resolve_config(args.config, args.node)
     summary = replay(bag, Estimator(cfg), os.path.join(args.out, "replay"), progress=sys.stderr.isatty(),
@@ -557,7 +557,7 @@ def build_parser():
     ri.add_argument("--json", action="store_true")
     ri.set_defaults(func=cmd_reindex)
     d = sub.add_parser("demo", help="the node on the default config, the sample bag played into it, recorded, replayed")
-    d.add_argument("--bag", help="input bag (default: bags/sample_runup)")
+    d.add_argument("--bag", help="input bag (default: the installed bags/sample_runup)")
     d.add_argument("--config", help="params file for the node (default: embedded)")
     d.add_argument("--rate", type=_positive_float("--rate"), default=4.0, help="playback speed-up")
     d.add_argument("--out", default="out/demo", metavar="DIR")
@@ -571,6 +571,18 @@ def build_parser():
     return p
 
 
+#: How to install a module a command needs (the README's dependency table).
+MODULE_HINTS = {
+    "rclpy": "a ROS 2 Jazzy: source /opt/ros/jazzy/setup.bash, or pip install -r requirements/ros-jazzy.txt",
+    "sensor_msgs": "ros-jazzy-common-interfaces (apt or pip)", "geometry_msgs": "ros-jazzy-common-interfaces",
+    "diagnostic_msgs": "ros-jazzy-common-interfaces", "rcl_interfaces": "ros-jazzy-rclpy",
+    "mcap": "pip install 'mcap>=1.6,<2' (requirements/base.txt)",
+    "rosbags": "pip install 'rosbags>=0.10,<1' (requirements/base.txt; rosdep key python3-rosbags-pip)",
+    "matplotlib": "pip install matplotlib or apt install python3-matplotlib",
+    "scipy": "pip install scipy or apt install python3-scipy",
+}
+
+
 def main(argv=None):
     parser = build_parser()
     args = parser.parse_args(argv)
@@ -578,6 +590,11 @@ def main(argv=None):
         return args.func(args)
     except RotorPendulumError as exc:
         sys.stderr.write(f"rotor-pendulum: error: {exc}\n")
+        return EXIT_BAD_INPUT
+    except ModuleNotFoundError as exc:
+        hint = MODULE_HINTS.get((exc.name or "").split(".")[0], "see the README's dependency table")
+        sys.stderr.write(f"rotor-pendulum: error: {args.command} needs the Python module {exc.name!r}, "
+                         f"which is not installed ({hint})\n")
         return EXIT_BAD_INPUT
     except BrokenPipeError:
         return 1

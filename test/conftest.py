@@ -24,3 +24,14 @@ def table1_modes():
         cfg = paper_config(name)
         out[name] = modal_analysis(system_for(cfg), 450.0)
     return out
+
+
+@pytest.fixture(scope="session")
+def colcon_install(tmp_path_factory):
+    """This checkout built with colcon into a temporary install (once per session)."""
+    pytest.importorskip("rclpy")
+    from colcon_install import colcon_build
+    install = colcon_build(tmp_path_factory.mktemp("colcon"))
+    if install is None:
+        pytest.skip("colcon not installed")
+    return install

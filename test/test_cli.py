@@ -136,3 +136,27 @@ def test_shipped_configs_match_generator():
         assert (a.blade.span, a.blade.collective) == (b.blade.span, b.blade.collective)
         assert a.absorbers == b.absorbers and a.rotor_speed == b.rotor_speed
         assert a.loads == b.loads
+
+
+def test_fan_and_modes_label_a_mode_alike():
+    """One labelling rule: at every speed of a fan, each track's label and pendulum flag are
+    those ``modes`` gives at that speed (the 112.2 rad/s mode at 37.7 rad/s is a
+    pendulum-torsion mode in both, though it starts as a flap mode at low speed); at rest
+    no mode is a pendulum mode (the pendulums' own modes are at 0 rad/s, outside the band)."""
+    speeds = [0.0, 37.69911184307752 / 2, 37.69911184307752]
+    fan = json.loads(run("fan", "paper_table2_spherical", "--speeds", f"0:{speeds[-1]!r}:3", "--json",
+                         check_rc=0).stdout)
+    assert fan["rotor_speeds_rad_s"] == pytest.approx(speeds, rel=1e-12)
+    for j, W in enumerate(speeds):
+        modes = json.loads(run("modes", "paper_table2_spherical", "--rotor-speed", repr(W), "--json",
+                               check_rc=0).stdout)["modes"]
+        points = sorted((t["frequencies_rad_s"][j], t["labels"][j], t["pendulum_modes"][j])
+                        for t in fan["modes"] if t["frequencies_rad_s"][j] is not None)
+        assert len(points) == len(modes)
+        for (f, lab, pm), m in zip(points, modes):
+            assert f == pytest.approx(m["frequency_rad_s"], rel=1e-9)
+            assert (lab, pm) == (m["label"], m["pendulum_mode"]), (W, f)
+        if W == 0.0:
+            assert not any(m["pendulum_mode"] for m in modes)
+    at_design = {round(m["frequency_rad_s"], 1): (m["label"], m["pendulum_mode"]) for m in modes}
+    assert at_design[112.2] == ("T", True)

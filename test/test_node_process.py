@@ -2,10 +2,8 @@
 exactly as ros2run does, run as a separate process with a params file and an isolated
 ROS_DOMAIN_ID, stopped with SIGTERM / SIGINT (exit status 0)."""
 import os
-import shutil
 import signal
 import subprocess
-import sys
 
 import pytest
 
@@ -14,47 +12,15 @@ from ros_harness import Peer, domain_id, read_bag, rclpy  # noqa: F401
 from rotor_pendulum_ros.core import load_config, paper
 from rotor_pendulum_ros.core.estimator import Estimator
 
-from conftest import CONFIG_DIR, ROOT
+from colcon_install import PKG, ros2run_resolve
+from conftest import CONFIG_DIR
 
-PKG = "rotor_pendulum_ros"
 NAMES = ("m_x", "m_z", "m_y", "v_y", "v_z")
 
 
-@pytest.fixture(scope="module")
-def install(tmp_path_factory):
-    colcon = shutil.which("colcon", path=os.path.dirname(sys.executable))
-    if colcon is None:
-        pytest.skip("colcon not installed")
-    base = tmp_path_factory.mktemp("colcon")
-    p = subprocess.run([colcon, "--log-base", str(base / "log"), "build", "--base-paths", ROOT,
-                        "--build-base", str(base / "build"), "--install-base", str(base / "install")],
-                       capture_output=True, text=True, timeout=300, cwd=str(base))
-    assert p.returncode == 0, p.stdout + p.stderr
-    return base / "install"
-
-
-def ros2run_resolve(package, executable, prefix_path):
-    """ros2run's rule: get_package_prefix(pkg), walk <prefix>/lib/<pkg> (skipping dot and
-    underscore folders), keep executable files whose name equals ``executable``."""
-    from ament_index_python.packages import get_package_prefix
-    old = os.environ.get("AMENT_PREFIX_PATH")
-    os.environ["AMENT_PREFIX_PATH"] = prefix_path
-    try:
-        prefix = get_package_prefix(package)
-    finally:
-        if old is None:
-            os.environ.pop("AMENT_PREFIX_PATH")
-        else:
-            os.environ["AMENT_PREFIX_PATH"] = old
-    found = []
-    for dirpath, dirnames, filenames in os.walk(os.path.join(prefix, "lib", package)):
-        dirnames[:] = sorted(d for d in dirnames if d[0] not in "._")
-        for f in filenames:
-            path = os.path.join(dirpath, f)
-            if f == executable and os.access(path, os.X_OK):
-                found.append(path)
-    assert len(found) == 1, found
-    return found[0]
+@pytest.fixture
+def install(colcon_install):
+    return colcon_install
 
 
 def start(install, config, offset, extra=()):

@@ -24,16 +24,26 @@ MIN_MAC = 0.3
 class FanResult:
     rotor_speeds: np.ndarray            # (n_speeds,) rad/s
     frequencies: np.ndarray             # (n_tracks, n_speeds) rad/s, NaN where absent
-    labels: list                        # most frequent label along each track
-    pendulum_mode: list                 # track is a pendulum mode at half its speeds or more
+    labels: list                        # summary: the most frequent label along each track
+    pendulum_mode: list                 # summary: a pendulum mode at half its speeds or more
     max_frequency: float
+    point_labels: list = None           # (n_tracks, n_speeds): the label at each speed, None where absent
+    point_pendulum_mode: list = None    # (n_tracks, n_speeds): the flag at each speed, None where absent
 
     def as_dict(self):
+        """Per track: the summary label and flag, and at each speed the frequency, the
+        label and the flag -- the latter exactly what ``modes`` gives at that speed (one
+        labelling rule, that of ``modal_analysis``; a track may change character, e.g. a
+        flap mode becoming a pendulum-torsion mode as Omega rises)."""
         def clean(v):
             return [None if not math.isfinite(x) else float(x) for x in v]
+        n = len(self.labels)
+        pl = self.point_labels or [[None] * self.rotor_speeds.size] * n
+        pp = self.point_pendulum_mode or [[None] * self.rotor_speeds.size] * n
         return {"rotor_speeds_rad_s": [float(s) for s in self.rotor_speeds],
-                "modes": [{"label": lab, "pendulum_mode": bool(pm), "frequencies_rad_s": clean(f)}
-                          for lab, pm, f in zip(self.labels, self.pendulum_mode, self.frequencies)]}
+                "modes": [{"label": lab, "pendulum_mode": bool(pm), "frequencies_rad_s": clean(f),
+                           "labels": list(a), "pendulum_modes": list(b)}
+                          for lab, pm, f, a, b in zip(self.labels, self.pendulum_mode, self.frequencies, pl, pp)]}
 
 
 def fan_diagram(blade, absorbers, rotor_speeds, max_frequency=450.0, progress=None) -> FanResult:
@@ -67,8 +77,11 @@ def fan_diagram(blade, absorbers, rotor_speeds, max_frequency=450.0, progress=No
             tid = assigned[c]
             if tid is None:
                 tid = len(tracks)
-                tracks.append({"f": np.full(speeds.size, np.nan), "labels": [], "pm": []})
+                tracks.append({"f": np.full(speeds.size, np.nan), "labels": [], "pm": [],
+                               "at": [None] * speeds.size, "pm_at": [None] * speeds.size})
             tracks[tid]["f"][i] = m.frequency
+            tracks[tid]["at"][i] = m.label
+            tracks[tid]["pm_at"][i] = bool(m.pendulum_mode)
             tracks[tid]["labels"].append(m.label)
             tracks[tid]["pm"].append(m.pendulum_mode)
             new_active.append(tid)
@@ -82,4 +95,6 @@ def fan_diagram(blade, absorbers, rotor_speeds, max_frequency=450.0, progress=No
     return FanResult(rotor_speeds=speeds, frequencies=freqs[order] if len(order) else freqs,
                      labels=[labels[k] for k in order],
                      pendulum_mode=[2 * sum(tracks[k]["pm"]) >= len(tracks[k]["pm"]) for k in order],
-                     max_frequency=float(max_frequency))
+                     max_frequency=float(max_frequency),
+                     point_labels=[tracks[k]["at"] for k in order],
+                     point_pendulum_mode=[tracks[k]["pm_at"] for k in order])

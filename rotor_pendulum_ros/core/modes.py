@@ -369,13 +369,13 @@ def modal_analysis(system: BladeSystem, max_frequency=None, guesses=None, speed_
     # uncoupled frequency lies in the band, assigned (each mode at most once) to maximise
     # the rod-swing measure
     modes = _distinct(system, modes)
-    top_band = system.max_frequency if max_frequency is None else float(max_frequency)
+    lo_band, top_band = _band(system, max_frequency)
     keys = []
     for a in system.absorbers:
         p1, p2 = a.pendulum_frequencies
         for name in a.absorber.angles:
             wp = p1 if name == "theta1" else p2
-            if wp is not None and wp <= top_band:
+            if wp is not None and lo_band <= wp <= top_band:   # at rest a pendulum's own mode is at 0
                 keys.append((a.name, name))
     if keys and modes:
         score = np.array([[shares_by_angle[id(m)].get(k, 0.0) for m in modes] for k in keys])

@@ -20,7 +20,7 @@ from ..core.config import NODE_NAME
 from ..core.errors import ConfigError, RotorPendulumError
 from ..core.estimator import Estimator
 from .node import EstimatorCore
-from .params import core_params, declare_all, is_live
+from .params import core_params, declare_all, is_live, plain
 
 
 class ManagedEstimatorNode(EstimatorCore, LifecycleNode):
@@ -41,7 +41,7 @@ class ManagedEstimatorNode(EstimatorCore, LifecycleNode):
         if not self._configured:                                 # unconfigured: take anything the schema has
             for prm in params:
                 if prm.name in self._params:
-                    self._params[prm.name] = prm.value
+                    self._params[prm.name] = plain(prm.value)
             return EstimatorCore._on_set_parameters(self, [])
         return EstimatorCore._on_set_parameters(self, params)
 
@@ -52,7 +52,7 @@ class ManagedEstimatorNode(EstimatorCore, LifecycleNode):
     # -- transitions ---------------------------------------------------------------------------
     def on_configure(self, state):
         try:
-            self._params = {name: self.get_parameter(name).value for name in self._params}
+            self._params = {name: plain(self.get_parameter(name).value) for name in self._params}
             self.estimator = Estimator.from_parameters(core_params(self._params), source="parameters")
             self._joint = self.get_parameter("rotor_joint").value
             self._frame = self.get_parameter("frame_id").value

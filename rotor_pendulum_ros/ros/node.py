@@ -45,15 +45,16 @@ from ..core.inputs import InputState
 from ..io.msgdefs import DIAGNOSTIC_ARRAY, JOINT_STATE, WRENCH_STAMPED
 from . import messages as M
 from . import qos as Q
-from .params import core_params, declare_all, is_live
+from .params import core_params, declare_all, is_live, plain
 
 OUTPUT_TOPICS = {"root_loads/real": WRENCH_STAMPED, "root_loads/imag": WRENCH_STAMPED,
                  "pendulum_deflection/real": JOINT_STATE, "pendulum_deflection/imag": JOINT_STATE,
                  "natural_frequencies": JOINT_STATE, "/diagnostics": DIAGNOSTIC_ARRAY}
 INPUT_TOPICS = {"rotor_speed": JOINT_STATE, "harmonic_load": WRENCH_STAMPED,
                 "harmonic_load/quadrature": WRENCH_STAMPED}
-#: seconds after the start at which a node of the same name on the graph refuses this one
-DUPLICATE_CHECK_AT = 1.0
+#: for this long after the start [s] a node of the same name on the graph makes this one
+#: refuse to run (looked for every DUPLICATE_CHECK_PERIOD: discovery takes a moment)
+DUPLICATE_WINDOW, DUPLICATE_CHECK_PERIOD = 2.0, 0.25
 
 
 def _qos(role):
@@ -136,7 +137,7 @@ class EstimatorCore:
                 return self._refuse(f"{prm.name}: unknown parameter")
             if not self._settable(prm.name):
                 return self._refuse(f"{prm.name}: read-only (restart the node to change it)")
-            v = prm.value
+            v = plain(prm.value)
             if isinstance(v, int) and not isinstance(v, bool) and isinstance(self._params[prm.name], float):
                 v = float(v)
             changes[prm.name] = v
@@ -226,7 +227,8 @@ class EstimatorCore:
             self.create_subscription(WrenchStamped, "harmonic_load/quadrature", self._on_quadrature,
                                      _qos("harmonic_load/quadrature"))]
         self._timers = [self.create_timer(self.get_parameter("diagnostics_period").value, self._publish_diagnostics),
-                        self.create_timer(DUPLICATE_CHECK_AT, self._check_duplicate_once)]
+                        self.create_timer(DUPLICATE_CHECK_PERIOD, self._check_duplicate_at_start)]
+        self._started = time.monotonic()
         from .modal_worker import ModalWorker
         self._modal_worker = ModalWorker()
         self._modal_worker.start()
@@ -289,15 +291,15 @@ class EstimatorCore:
             f"{est.settings.harmonic_load_station:.4g} m, excitation {exc}, natural frequencies to "
             f"{cfg.max_frequency:g} rad/s, max_rotor_speed {est.settings.max_rotor_speed:g} rad/s; topics: {topics}")
 
-    def _check_duplicate_once(self):
+    def _check_duplicate_at_start(self):
         self._check_duplicate(refuse=True)
-        if self._timers:
-            t = self._timers.pop()
-            self.destroy_timer(t)
+        if (self._refused or time.monotonic() - self._started > DUPLICATE_WINDOW) and len(self._timers) > 1:
+            self.destroy_timer(self._timers.pop())
 
     def _check_duplicate(self, refuse=False):
-        """Another node of this fully qualified name on the graph: within the first second
-        this node refuses to run (FATAL, non-zero exit); later, an ERROR on diagnostics."""
+        """Another node of this fully qualified name on the graph: within DUPLICATE_WINDOW
+        of the start this node refuses to run (FATAL, non-zero exit); later, an ERROR on
+        diagnostics."""
         try:
             names = self.get_node_names_and_namespaces()
         except Exception:

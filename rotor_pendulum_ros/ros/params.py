@@ -39,6 +39,15 @@ def _coerce(kind, value):
     return value
 
 
+def plain(value):
+    """A parameter value as the core takes it: rclpy gives arrays set through the
+    parameter services as ``array.array`` (declared ones as lists); the core reads lists."""
+    import array
+    if isinstance(value, (array.array, tuple)):
+        return list(value)
+    return value
+
+
 def declare_all(node, live_blade=False):
     """Declare every parameter of the node's configuration; returns {name: value}.
 
@@ -64,7 +73,7 @@ def declare_all(node, live_blade=False):
         except Exception as exc:  # type or range errors of a params file: name the key
             raise ConfigError(key, value, f"cannot be declared as {kind} ({type(exc).__name__}: "
                               f"{str(exc).splitlines()[0][:160] if str(exc) else ''})") from None
-        declared[key] = node.get_parameter(key).value
+        declared[key] = plain(node.get_parameter(key).value)
 
     for entry in SCHEMA:
         if "<name>" in entry.name:

@@ -8,8 +8,10 @@ receive time as log time and the sender's source timestamp as publish time.
   (``Node.resolve_topic_name``: its namespace and the remapping rules of the command line),
   exactly as the node's own publishers and subscriptions are.
 * ``offered_qos_profiles`` are what the publishers on the graph offer
-  (``get_publishers_info_by_topic`` when the topic's first message arrives); a topic that
-  stays silent is recorded with the profile of the QoS table (``ros.qos``).
+  (``get_publishers_info_by_topic`` when the topic's first message arrives): the recording
+  node's own publishers exactly as the QoS table (``ros.qos``) makes them, other nodes'
+  as the graph reports them (reliability, durability; the rmw reports no queue depth, so
+  0 as rosbag2 records it); a topic that stays silent gets the table's profile.
 * The subscription is compatible with every publisher of the table (same reliability and
   durability) with a deep queue, so the recorder does not drop a burst the node takes.
 * The writer finishes a chunk every second (``flush_period``), so a SIGKILL loses at most
@@ -60,9 +62,13 @@ class TopicRecorder:
             return
         msgtype, role = entry
         profiles = []
+        me = (self.node.get_name(), self.node.get_namespace())
         try:
             for info in self.node.get_publishers_info_by_topic(name):
-                p = Q.profile_of_rclpy(info.qos_profile)
+                if (info.node_name, info.node_namespace) == me:
+                    p = Q.offered(role.lstrip("/"))          # our own publisher: exactly the table's
+                else:
+                    p = Q.profile_of_rclpy(info.qos_profile)  # the graph's (depth 0: not reported)
                 if p not in profiles:
                     profiles.append(p)
         except Exception:
