@@ -26,7 +26,7 @@ HERE = os.path.dirname(os.path.abspath(__file__))
 ROOT = os.path.dirname(HERE)
 sys.path.insert(0, ROOT)
 
-from rotor_pendulum_ros.core import BladeSystem, _flat, config_from_parameters, paper, system_for  # noqa: E402
+from rotor_pendulum_ros.core import BladeSystem, flat_parameters, config_from_parameters, paper, system_for  # noqa: E402
 from rotor_pendulum_ros.core.estimator import Estimator  # noqa: E402
 from rotor_pendulum_ros.core.fan import fan_diagram  # noqa: E402
 from rotor_pendulum_ros.core.field import section_matrices  # noqa: E402
@@ -34,7 +34,7 @@ from rotor_pendulum_ros.core.modes import natural_frequencies  # noqa: E402
 
 
 def case(name):
-    return config_from_parameters(_flat(paper.cases()[name]), source=name)
+    return config_from_parameters(flat_parameters(paper.cases()[name]), source=name)
 
 
 def timeit(fn, repeat=7, number=1):

@@ -48,10 +48,10 @@ def resolve_config(name, node=None):
         return default_config()
     if os.path.exists(name):
         return load_config(name, node)
-    from .core import paper, _flat
+    from .core import paper, flat_parameters
     cases = paper.cases()
     if name in cases:
-        return config_from_parameters(_flat(cases[name]), source=f"<shipped {name}>")
+        return config_from_parameters(flat_parameters(cases[name]), source=f"<shipped {name}>")
     raise ConfigError("config", name, "is neither a readable file nor a shipped case "
                       f"({', '.join(sorted(cases))})")
 
@@ -356,13 +356,13 @@ def write_tuned_config(cfg, source, res, out_path, args_node=None):
     """Copy the config's parameters with the tuned absorber into a new params file."""
     import yaml
     from .core.config import load_parameters
-    from .core import paper, _flat
+    from .core import paper, flat_parameters
     if source is None:
-        params = _flat(paper.cases()[paper.DEFAULT_CASE])
+        params = flat_parameters(paper.cases()[paper.DEFAULT_CASE])
     elif os.path.exists(source):
         params = load_parameters(source, args_node)
     else:
-        params = _flat(paper.cases()[source])
+        params = flat_parameters(paper.cases()[source])
     a = res.absorber
     base = f"absorbers.{a.name}"
     params[f"{base}.station"] = a.station

@@ -12,7 +12,7 @@ import os
 
 import numpy as np
 
-from .core import _flat, config_from_parameters, paper, system_for
+from .core import flat_parameters, config_from_parameters, paper, system_for
 from .core.fan import fan_diagram
 from .core.modes import modal_analysis
 from .core.response import response_for
@@ -20,7 +20,7 @@ from . import plots
 
 
 def _case(name):
-    return config_from_parameters(_flat(paper.cases()[name]), source=name)
+    return config_from_parameters(flat_parameters(paper.cases()[name]), source=name)
 
 
 def table1_markdown():

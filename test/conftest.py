@@ -3,7 +3,7 @@ import os
 
 import pytest
 
-from rotor_pendulum_ros.core import config_from_parameters, _flat, system_for
+from rotor_pendulum_ros.core import config_from_parameters, flat_parameters, system_for
 from rotor_pendulum_ros.core import paper
 from rotor_pendulum_ros.core.modes import modal_analysis
 
@@ -13,7 +13,7 @@ CONFIG_DIR = os.path.join(ROOT, "config")
 
 
 def paper_config(name):
-    return config_from_parameters(_flat(paper.cases()[name]), source=name)
+    return config_from_parameters(flat_parameters(paper.cases()[name]), source=name)
 
 
 @pytest.fixture(scope="session")

@@ -126,11 +126,11 @@ def test_core_raises_typed_error_with_the_same_message():
 def test_shipped_configs_match_generator():
     """config/*.yaml are generated from core.paper (the single source of the data)."""
     import numpy as np
-    from rotor_pendulum_ros.core import config_from_parameters, load_config, _flat
+    from rotor_pendulum_ros.core import config_from_parameters, load_config, flat_parameters
     from rotor_pendulum_ros.core.blade import PROPERTY_NAMES
     for name, params in paper.cases().items():
         a = load_config(os.path.join(CONFIG_DIR, f"{name}.yaml"))
-        b = config_from_parameters(_flat(params))
+        b = config_from_parameters(flat_parameters(params))
         for prop in PROPERTY_NAMES + ("stations",):
             np.testing.assert_array_equal(getattr(a.blade, prop), getattr(b.blade, prop))
         assert (a.blade.span, a.blade.collective) == (b.blade.span, b.blade.collective)

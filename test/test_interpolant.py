@@ -7,7 +7,7 @@ segments, whose difference is the discretisation error the interpolant must stay
 import numpy as np
 import pytest
 
-from rotor_pendulum_ros.core import BladeSystem, LoadCase, PointLoad, _flat, config_from_parameters, paper
+from rotor_pendulum_ros.core import BladeSystem, LoadCase, PointLoad, flat_parameters, config_from_parameters, paper
 from rotor_pendulum_ros.core.estimator import Estimator
 from rotor_pendulum_ros.core.interpolant import PiecewiseChebyshev
 from rotor_pendulum_ros.core.response import forced_response
@@ -45,7 +45,7 @@ def test_interpolant_leaves_a_kink_to_the_function():
 
 
 def _config(name, **changes):
-    p = _flat(paper.cases()[name])
+    p = flat_parameters(paper.cases()[name])
     p.update(changes)
     return config_from_parameters(p, source=name)
 

@@ -149,7 +149,6 @@ def test_rapid_retunes_do_not_starve_the_outputs(rig):
     peer.spin(1.0)
     inside = [t for t in times if t0 <= t <= t0 + 2.0]
     gaps = np.diff(inside)
-    print(f"re-tunes: {k}, outputs in 2 s: {len(inside)}, largest gap {gaps.max():.3f} s")
     assert k == 100 and len(inside) > 100 and gaps.max() < 0.5, (len(inside), gaps.max())
     # in the end the last station is in service
     _retuned(peer, node, 0)
@@ -167,7 +166,6 @@ def test_a_flood_is_reported(rig):
     assert peer.spin_until(lambda: any(s[0] == 1 and "cannot keep up" in s[1] for s in peer.statuses(": inputs")),
                            timeout=10.0)
     st = [s for s in peer.statuses(": inputs") if "cannot keep up" in s[1]][-1]
-    print(f"flood: lost {st[2]['lost']}, coalesced {st[2].get('coalesced')}")
     assert int(st[2]["lost"]) > 5000
     assert "rotor_speed_rate_hz" in st[2]
 

@@ -241,9 +241,45 @@ def test_demo_main_job(tmp_path):
     assert m, p.stdout
     total, matched, agree = map(int, m.groups())
     assert total > 100 and matched == total
-    # the rest computed on another interleaving of the two input topics (the comparison is
-    # exact where the node saw the same pair of inputs: test_replay_equals_live_node)
-    assert agree > 0.5 * matched
+    # Each live output that differs from the replay's of its stamp was computed on another
+    # interleaving of the two topics (the executor takes the two subscriptions in its own
+    # order, one message each per turn, so at 12x real time the newest load may meet a
+    # speed some tens of messages old): it must equal, to 1e-6, the estimate of one of the
+    # recorded speeds stamped up to 1 s (of bag time, 83 ms at 12x) before it and one of
+    # the last three loads.
+    est = Estimator(paper_config("paper_table2_spherical"))
+    speeds = sorted((_ns(mm.header.stamp), mm.velocity[0]) for mm in live["/rotor_speed"])
+    loads = sorted((_ns(mm.header.stamp), mm.wrench.force.z) for mm in live["/harmonic_load"])
+    replayed = {_ns(mm.header.stamp): _vec(mm) for mm in rosbags_read(out / "replay" / "bag")["/root_loads/real"]}
+    differing = set()
+    last = {}
+    for mm in live["/root_loads/real"]:
+        st, v = _ns(mm.header.stamp), _vec(mm)
+        last[st] = v
+        if np.max(np.abs(v - replayed[st])) <= 1e-6 * max(np.max(np.abs(replayed[st])), 1e-9):
+            continue
+        differing.add(st)
+        lz = [f for t, f in loads if t <= st][-3:]
+        cand = [W for t, W in speeds if st - 1_000_000_000 <= t <= st]
+
+        def same(W, f):
+            r = est.estimate(W, (0, 0, f)).root_loads
+            ref = np.array([r[k].real for k in ("m_x", "m_y", "m_z", "v_y", "v_z")])
+            return np.max(np.abs(ref - v)) <= 1e-6 * np.max(np.abs(ref))
+        assert any(same(W, f) for W in cand for f in lz), f"live output at {st} ns matches no recent input pair"
+    # the demo's own count: the last output of each stamp (several share the newest stamp
+    # when older speeds arrive after a load)
+    assert sum(1 for st in last if np.max(np.abs(last[st] - replayed[st])) >
+               1e-6 * max(np.max(np.abs(replayed[st])), 1e-9)) == matched - agree
+
+
+def _vec(m):
+    w = m.wrench
+    return np.array([w.torque.x, w.torque.y, w.torque.z, w.force.y, w.force.z])
+
+
+def _ns(stamp):
+    return stamp.sec * 1_000_000_000 + stamp.nanosec
 
 
 def test_replay_of_a_bag_whose_inputs_are_all_rejected(tmp_path):

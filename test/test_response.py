@@ -37,6 +37,43 @@ def test_table2_pendulums_reduce_root_forces():
     assert sph[4].real == pytest.approx(1762.0, rel=0.03)
 
 
+def test_table2_spherical_row_against_fe_and_the_paper():
+    """Paper Table 2, spherical pendulum (real parts m_x, m_z, m_y, v_y, v_z =
+    130, 67, 936, -298, 1762).  (1) All five complex root forces equal the independent FE
+    model's (test/fe_model.py) to 1e-5 of the largest.  (2) m_y and v_z, the large ones,
+    are the paper's within 3 %.  (3) m_x, m_z and v_y are differences of large numbers
+    (paper notes): d m_z / d x_A is about 5,000 N m per metre here, so the paper's values,
+    which the stated station 55 in does not give (82, -49, -397), must come back with the
+    hinge moved by less than the inch the paper rounds it to: the station in
+    [55 in, 56 in] where m_z is the paper's 67 N m gives m_x and v_y within 5 % and m_y,
+    v_z within 4 % of the paper."""
+    import dataclasses
+    from fe_model import FEModel
+    cfg = paper_config("paper_table2_spherical")
+    ours = response_for(cfg).root_vector()[0]
+    L = cfg.loads.point[0]
+    fe = FEModel(cfg.blade, cfg.absorbers, cfg.rotor_speed, n=200).root_loads(
+        cfg.excitation_frequency(), L.station, l_z=L.l_z)
+    ref = np.array([fe[k] for k in ("m_x", "m_z", "m_y", "v_y", "v_z")])
+    assert np.max(np.abs(ours - ref)) <= 1e-5 * np.max(np.abs(ref))
+    paper_row = np.array(paper.TABLE2["paper_table2_spherical"])
+    assert ours[2].real == pytest.approx(paper_row[2], rel=0.03)
+    assert ours[4].real == pytest.approx(paper_row[4], rel=0.03)
+    a = cfg.absorbers[0]
+    inch = 0.0254
+
+    def row(station):
+        c = dataclasses.replace(cfg, absorbers=[dataclasses.replace(a, station=station)])
+        return response_for(c).root_vector()[0].real
+    from scipy.optimize import brentq
+    s_star = brentq(lambda s: row(s)[1] - paper_row[1], a.station, a.station + inch, xtol=1e-7)
+    r = row(s_star)
+    for k in (0, 3):
+        assert r[k] == pytest.approx(paper_row[k], rel=0.05), (k, r[k])
+    for k in (2, 4):
+        assert r[k] == pytest.approx(paper_row[k], rel=0.04), (k, r[k])
+
+
 def uniform(L=5.0, W_twist=0.0):
     return Blade(span=L, hub_offset=0.0, stations=[0.0, L], mass=10.0, ei_flap=1e5,
                  ei_chord=3e6, gj=5e4, mk1_sq=0.05, mk2_sq=0.15, cg_offset=0.0,

@@ -50,18 +50,22 @@ def test_response_at_pendulum_frequency_is_flagged_constrained():
 
 
 def test_tune_beats_the_papers_hand_tuned_design(tmp_path):
-    """Bounds around the paper's Table 2 design (55 in, 5 in, 15 lb); the tuned weighted
-    norm J must not exceed the one of the paper's design evaluated by the same code."""
+    """The README's claim: with bounds 0.5-3 m, 5-30 cm, 3-10 kg the tuner finds a weighted
+    norm J below 0.5 against about 0.74 for the paper's hand-tuned design (55 in, 5 in,
+    15 lb), with all five root-force magnitudes below the bare blade's; and the written
+    config reproduces the tuned root loads."""
     out_cfg = tmp_path / "tuned.yaml"
-    p = run("tune", "paper_table2_spherical", "--absorber", "pendulum", "--station", "0.8:2.5",
-            "--length", "0.06:0.25", "--mass", "4:9", "--write-config", str(out_cfg), "--json",
+    p = run("tune", "paper_table2_spherical", "--absorber", "pendulum", "--station", "0.5:3",
+            "--length", "0.05:0.3", "--mass", "3:10", "--write-config", str(out_cfg), "--json",
             check_rc=0)
     out = json.loads(p.stdout)
-    assert out["objective"] <= out["initial_objective"]
     assert out["initial"] == pytest.approx({"station": 1.397, "length": 0.127, "mass": paper.PENDULUM_MASS})
+    assert out["initial_objective"] == pytest.approx(0.74, abs=0.01)
+    assert out["objective"] < 0.5
     t = out["tuned"]
-    assert 0.8 <= t["station"] <= 2.5 and 0.06 <= t["length"] <= 0.25 and 4 <= t["mass"] <= 9
-    # the written config reproduces the tuned root loads
+    assert 0.5 <= t["station"] <= 3 and 0.05 <= t["length"] <= 0.3 and 3 <= t["mass"] <= 10
+    for k in NAMES:
+        assert abs(complex(*out["root_loads"]["tuned"][k])) < abs(complex(*out["root_loads"]["bare"][k])), k
     r = json.loads(run("response", str(out_cfg), "--json", check_rc=0).stdout)["results"][0]
     for k in NAMES:
         assert r["root_loads"][k] == pytest.approx(out["root_loads"]["tuned"][k], rel=1e-6, abs=1e-6)

@@ -15,7 +15,7 @@ import yaml
 from hypothesis import HealthCheck, given, settings, strategies as st
 
 from rotor_pendulum_ros.core import (Absorber, Blade, BladeSystem, ConfigError, config_from_parameters,
-                                     modal_analysis, paper, _flat)
+                                     modal_analysis, paper, flat_parameters)
 from rotor_pendulum_ros.core.config import schema_entry
 from rotor_pendulum_ros.core.errors import RotorPendulumError
 
@@ -54,32 +54,44 @@ def absorbers(draw, span):
     return out
 
 
+def _first_flap_band(blade, W):
+    """A band sure to hold the first flap mode: twice the Southwell estimate
+    omega^2 = omega_0^2 + K Omega^2 with omega_0 = 3.516 sqrt(EI/m)/R^2 from the stiffest
+    EI and the lightest m of the tables and K = 3 (at least the uniform cantilever's 1.17
+    plus the hub offset's share for e/R <= 0.5)."""
+    w0 = 3.516 * math.sqrt(float(np.max(blade.ei_flap)) / float(np.min(blade.mass))) / blade.span ** 2
+    return 2.0 * math.sqrt(w0 ** 2 + 3.0 * W ** 2) + 10.0
+
+
 @settings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(data=st.data())
 def test_random_valid_blades_give_finite_sorted_frequencies(data):
+    """Valid blades and absorbers: no exception at all, finite sorted distinct frequencies,
+    F/C/T labels, and a flap mode in a band sure to hold the first one."""
     blade = data.draw(blades())
     abs_ = data.draw(absorbers(blade.span))
     W = data.draw(st.floats(min_value=0.0, max_value=50.0))
-    try:
-        res = modal_analysis(BladeSystem(blade, abs_, W, 200.0), 200.0)
-    except RotorPendulumError:
-        return                                  # a typed error is allowed, nothing else
+    top = _first_flap_band(blade, W)
+    res = modal_analysis(BladeSystem(blade, abs_, W, top), top)
     f = res.frequencies
-    assert np.all(np.isfinite(f)) and np.all(np.diff(f) >= 0)
+    assert np.all(np.isfinite(f)) and np.all(np.diff(f) > 0)
     assert all(m.label in "FCT" for m in res.modes)
+    assert any(m.label == "F" for m in res.modes), (top, [(m.frequency, m.label) for m in res.modes])
 
 
 @settings(max_examples=15, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(blade=blades(), W=st.floats(min_value=0.0, max_value=30.0), dW=st.floats(min_value=2.0, max_value=20.0))
 def test_flap_frequency_rises_with_rotor_speed(blade, W, dW):
-    """Centrifugal stiffening: the first flap mode of a blade without absorbers rises."""
+    """Centrifugal stiffening: the first flap mode of a blade without absorbers rises (and
+    is found at both speeds, in a band sure to hold it)."""
     f = []
+    top = _first_flap_band(blade, W + dW)
     for speed in (W, W + dW):
-        res = modal_analysis(BladeSystem(blade, [], speed, 120.0), 120.0)
+        res = modal_analysis(BladeSystem(blade, [], speed, top), top)
         flap = [m.frequency for m in res.modes if m.label == "F"]
-        f.append(flap[0] if flap else None)
-    if f[0] is not None and f[1] is not None:
-        assert f[1] > f[0]
+        assert flap, (speed, top, [(m.frequency, m.label) for m in res.modes])
+        f.append(flap[0])
+    assert f[1] > f[0]
 
 
 BAD_VALUES = {"mass": -1.0, "ei_flap": 0.0, "ei_chord": float("nan"), "gj": float("inf"), "mk1_sq": -0.1}
@@ -113,7 +125,7 @@ def test_random_invalid_absorbers_raise_the_typed_error(station, length):
 
 # -- config fuzzing ---------------------------------------------------------------------------
 def _base():
-    return _flat(paper.cases()["paper_table2_spherical"])
+    return flat_parameters(paper.cases()["paper_table2_spherical"])
 
 
 def mutations(key, value):
@@ -140,10 +152,10 @@ def mutations(key, value):
 
 def test_config_fuzzing_every_key():
     """Each key of the paper config replaced by a wrong type, a missing value, NaN, a
-    negative, an empty table, an unsorted table: a ConfigError naming the key whenever the
-    value breaks the key's rule (SCHEMA), and no other exception ever."""
+    negative, an empty table, an unsorted table: a one-line ConfigError naming that key
+    whenever the value breaks the key's rule (SCHEMA), and no other exception ever."""
     base = _base()
-    tried = failed_as_expected = 0
+    must, refused = [], []
     for key, value in base.items():
         for label, new, must_fail in mutations(key, value):
             p = dict(base)
@@ -151,18 +163,18 @@ def test_config_fuzzing_every_key():
                 p.pop(key)
             else:
                 p[key] = new
-            tried += 1
             try:
                 config_from_parameters(p)
             except ConfigError as exc:
                 msg = str(exc)
                 assert "\n" not in msg
-                related = key.rsplit(".", 1)[0]
-                assert key in msg or related in msg, (key, label, msg)
-                failed_as_expected += 1
+                names = (key, f"{key.rsplit('.', 1)[0]}.names") if label == "missing" else (key,)
+                assert any(n in msg for n in names), (key, label, msg)
+                refused.append((key, label))
                 continue
             assert not must_fail, f"{key} {label}: accepted silently"
-    assert tried > 100 and failed_as_expected > 80
+        must += [(key, label) for label, _, mf in mutations(key, value) if mf]
+    assert set(must) <= set(refused) and len(must) > 100
 
 
 @pytest.mark.parametrize("key,value", [("blade.gj", "abc"), ("blade.stations", [6.604, 0.0]),
@@ -239,6 +251,41 @@ def test_response_at_a_natural_frequency_warns():
 
 
 # -- topic fuzzing ----------------------------------------------------------------------------
+class _InputRules:
+    """The node's input rules as the README states them, written out independently: a
+    JointState needs as many velocities as names and the joint main_rotor, whose velocity
+    must be finite, >= 0 and <= max_rotor_speed; a wrench needs six finite components,
+    |torque.x|, |force.y|, |force.z| <= 1e9, and an accepted rotor speed before it; a
+    stamp older than the newest accepted one of its topic is stale (the stamps here are
+    far behind the node's clock, so the clock rules do not come in)."""
+
+    def __init__(self, max_speed):
+        self.max_speed = max_speed
+        self.newest = {}
+        self.have_speed = False
+        self.rejected = 0
+
+    def _stamp_ok(self, topic, stamp):
+        if topic in self.newest and stamp < self.newest[topic]:
+            return False
+        self.newest[topic] = stamp
+        return True
+
+    def speed(self, names, velocities, stamp):
+        ok = len(names) == len(velocities) and "main_rotor" in names
+        if ok:
+            W = velocities[list(names).index("main_rotor")]
+            ok = math.isfinite(W) and 0.0 <= W <= self.max_speed
+        ok = ok and self._stamp_ok("speed", stamp)
+        self.have_speed |= ok
+        self.rejected += not ok
+
+    def load(self, vals, stamp, quadrature):
+        fx, fy, fz, tx, ty, tz = vals
+        ok = all(math.isfinite(v) for v in vals) and max(abs(tx), abs(fy), abs(fz)) <= 1e9 and self.have_speed
+        ok = ok and self._stamp_ok("quad" if quadrature else "load", stamp)
+        self.rejected += not ok
+
 def test_topic_fuzzing_against_the_running_node(tmp_path):
     """10,000 random rotor-speed and load messages (NaN, inf, negative, huge, empty and
     mismatched arrays, out-of-order stamps): the node stays up, never publishes NaN or inf,
@@ -256,9 +303,18 @@ def test_topic_fuzzing_against_the_running_node(tmp_path):
     specials = [float("nan"), float("inf"), -float("inf"), -1.0, 1e300, -1e-9, 0.0, 37.7, 12.0, 1e6]
     stamp = top = 10**12
     sent = 0
+    oracle = _InputRules(node.estimator.settings.max_rotor_speed)
+    # a valid speed first: which of two topics the executor takes first is its choice, so
+    # "a wrench before any rotor speed" is left to test_node, and the count here is exact
+    first = JointState(name=["main_rotor"], velocity=[30.0])
+    first.header.stamp = time_msg(stamp)
+    oracle.speed(first.name, first.velocity, stamp)
+    peer.pub_speed.publish(first)
+    sent += 1
+    assert peer.spin_until(lambda: node.stats["rotor_speed_in"] == 1, timeout=5.0)
     try:
         for i in range(10_000):
-            stamp += rng.choice([1_000_000, 1_000_000, 1_000_000, -5_000_000])   # some out of order
+            stamp += rng.choice([1_000_000, 1_000_000, 1_000_000, -2_000_000])   # some out of order
             top = max(top, stamp)
             if rng.random() < 0.6:
                 m = JointState()
@@ -267,6 +323,7 @@ def test_topic_fuzzing_against_the_running_node(tmp_path):
                 m.name = rng.sample(["main_rotor", "tail_rotor", "x", ""], k)
                 nv = k if rng.random() < 0.8 else rng.choice([0, k + 1, max(k - 1, 0)])
                 m.velocity = [rng.choice(specials) if rng.random() < 0.5 else rng.uniform(0, 45) for _ in range(nv)]
+                oracle.speed(m.name, m.velocity, max(stamp, 1))
                 peer.pub_speed.publish(m)
             else:
                 m = WrenchStamped()
@@ -274,7 +331,9 @@ def test_topic_fuzzing_against_the_running_node(tmp_path):
                 vals = [rng.choice(specials) if rng.random() < 0.3 else rng.uniform(-3000, 3000) for _ in range(6)]
                 (m.wrench.force.x, m.wrench.force.y, m.wrench.force.z,
                  m.wrench.torque.x, m.wrench.torque.y, m.wrench.torque.z) = vals
-                (peer.pub_quad if rng.random() < 0.2 else peer.pub_load).publish(m)
+                quad = rng.random() < 0.2
+                oracle.load(vals, max(stamp, 1), quad)
+                (peer.pub_quad if quad else peer.pub_load).publish(m)
             sent += 1
             if i % 20 == 19:   # let the node take each burst (best effort drops beyond depth 100)
                 peer.spin_until(lambda: node.stats["rotor_speed_in"] + node.stats["harmonic_load_in"]
@@ -285,7 +344,8 @@ def test_topic_fuzzing_against_the_running_node(tmp_path):
         assert all(t.is_alive() for t in node._threads)
         received = node.stats["rotor_speed_in"] + node.stats["harmonic_load_in"] + node.stats["quadrature_in"]
         assert received == sent
-        assert node.stats["rejected"] > 2000
+        # exactly the rejections the README's input rules predict (an independent reading)
+        assert node.stats["rejected"] == oracle.rejected
         for m in peer.received["root_loads/real"] + peer.received["root_loads/imag"]:
             w = m.wrench
             assert all(math.isfinite(v) for v in (w.force.x, w.force.y, w.force.z, w.torque.x, w.torque.y, w.torque.z))
@@ -301,8 +361,6 @@ def test_topic_fuzzing_against_the_running_node(tmp_path):
         peer.load(l_z=1000.0)
         peer.load(quadrature=True)
         assert peer.spin_until(lambda: peer.outputs() > n, timeout=10.0)
-        print(f"topic fuzz: {sent} sent, {received} received, {node.stats['rejected']} rejected, "
-              f"{node.stats['computations']} computations, node alive")
     finally:
         node.destroy_node()
         peer.close()

@@ -11,12 +11,12 @@ from .loads import PointLoad, DistributedLoad, LoadCase
 from .model import BladeSystem
 from .modes import Mode, ModalResult, modal_analysis
 from .fan import FanResult, fan_diagram
-from .config import RotorConfig, load_config, config_from_parameters, parameters_from_yaml
+from .config import RotorConfig, load_config, config_from_parameters, flat_parameters, parameters_from_yaml
 
 __all__ = ["Cancelled", "ConfigError", "InputError", "RotorPendulumError", "SolverError", "Blade", "Absorber",
            "AbsorberAtStation", "PointLoad", "DistributedLoad", "LoadCase", "BladeSystem",
            "Mode", "ModalResult", "modal_analysis", "FanResult", "fan_diagram", "RotorConfig",
-           "load_config", "config_from_parameters", "parameters_from_yaml", "system_for",
+           "load_config", "config_from_parameters", "flat_parameters", "parameters_from_yaml", "system_for",
            "default_config"]
 
 
@@ -31,14 +31,4 @@ def system_for(config, rotor_speed=None, max_frequency=None):
 def default_config():
     """The embedded default: the paper's Table 2 blade with its spherical pendulum."""
     from .paper import cases, DEFAULT_CASE
-    return config_from_parameters(_flat(cases()[DEFAULT_CASE]), source=f"<embedded {DEFAULT_CASE}>")
-
-
-def _flat(d, prefix=""):
-    out = {}
-    for k, v in d.items():
-        if isinstance(v, dict):
-            out.update(_flat(v, f"{prefix}{k}."))
-        else:
-            out[f"{prefix}{k}"] = v
-    return out
+    return config_from_parameters(flat_parameters(cases()[DEFAULT_CASE]), source=f"<embedded {DEFAULT_CASE}>")

@@ -239,6 +239,18 @@ def load_config(path, node=None) -> RotorConfig:
     return config_from_parameters(load_parameters(path, node), source=os.fspath(path))
 
 
+def flat_parameters(d, prefix=""):
+    """Nested parameters ({'blade': {'span': 6.6}}) as the flat dotted keys a node has
+    ({'blade.span': 6.6})."""
+    out = {}
+    for k, v in d.items():
+        if isinstance(v, dict):
+            out.update(flat_parameters(v, f"{prefix}{k}."))
+        else:
+            out[f"{prefix}{k}"] = v
+    return out
+
+
 # -- typed access ------------------------------------------------------------------------
 class _Params:
     """Typed reads of flat parameters, each checked against its schema entry's range
@@ -397,6 +409,10 @@ def config_from_parameters(params, source="<dict>") -> RotorConfig:
     for key in params:
         if key in P.used or key in NODE_KEYS or is_ros_owned(key):
             continue
+        parts = key.split(".")
+        if len(parts) == 3 and parts[0] in ("absorbers", "loads") and schema_entry(key) is not None:
+            raise ConfigError(key, params[key], f"is not a known key: {parts[1]!r} is not listed in "
+                              f"{parts[0]}.names")
         raise ConfigError(key, params[key], "is not a known key (see the README's table)")
     return RotorConfig(blade=blade, absorbers=absorbers, rotor_speed=rotor_speed,
                        max_frequency=max_frequency, loads=LoadCase(point, dist),

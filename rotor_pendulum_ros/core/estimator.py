@@ -18,7 +18,7 @@ from .loads import LoadCase, PointLoad
 from .model import BladeSystem
 from .modes import ModalResult, modal_analysis, nearest_modes, predict_roots
 from .interpolant import PiecewiseChebyshev
-from .response import CONSTRAINED_TOL
+from .response import ROOT_LOADS, constrained_at, root_loads_of
 
 OK, WARN, ERROR = 0, 1, 2
 _LAST = object()          # status(): "the estimator's last modal result"
@@ -189,8 +189,8 @@ class Estimator:
         cfg = self.config
         key = "excitation.frequency" if cfg.frequency > 0.0 else "excitation.harmonic"
         base = 1.1 * max(cfg.rotor_speed, 1.0)
-        for level in range(int(self.levels(self.settings.max_rotor_speed)[0]) + 1):
-            W = base * 2.0 ** level
+        for rung in range(int(self.rungs(self.settings.max_rotor_speed)[0]) + 1):
+            W = base * 2.0 ** rung
             n = BladeSystem.count_segments(cfg.blade, cfg.absorbers, W, 1.0,
                                            extra_stations=[self.settings.harmonic_load_station],
                                            excitation=self.excitation_line(), budget_key=key)
@@ -228,14 +228,14 @@ class Estimator:
             return (cfg.frequency ** 2, 0.0)
         return (0.0, float(cfg.harmonic) ** 2)
 
-    def levels(self, rotor_speeds):
+    def rungs(self, rotor_speeds):
         """Rung of the design-speed ladder for each rotor speed: 0 up to 1.1 x the
         config's speed, then L for (1.1 x 2^(L-1), 1.1 x 2^L] x the config's speed."""
         W = np.atleast_1d(np.asarray(rotor_speeds, dtype=float))
         base = 1.1 * max(self.config.rotor_speed, 1.0)
         with np.errstate(divide="ignore"):
-            lev = np.ceil(np.log2(np.maximum(W, 1e-300) / base))
-        return np.where(W <= base, 0, lev).astype(int)
+            r = np.ceil(np.log2(np.maximum(W, 1e-300) / base))
+        return np.where(W <= base, 0, r).astype(int)
 
     def system(self, rotor_speed):
         """The blade model for ``rotor_speed``: one model serves every speed up to its
@@ -243,18 +243,18 @@ class Estimator:
         (``BladeSystem(excitation=...)``).  Design speeds are 1.1 x the config's speed
         times a power of two, a function of the speed alone, so that the node and replay
         use the same model for the same input whatever came before."""
-        return self._model(int(self.levels(rotor_speed)[0]))
+        return self._model(int(self.rungs(rotor_speed)[0]))
 
-    def _model(self, level):
-        """The model of rung ``level`` (see :meth:`system`)."""
-        if level not in self._systems:
+    def _model(self, rung):
+        """The model of rung ``rung`` (see :meth:`system`)."""
+        if rung not in self._systems:
             base = 1.1 * max(self.config.rotor_speed, 1.0)
             key = "excitation.frequency" if self.config.frequency > 0.0 else "excitation.harmonic"
-            self._systems[level] = BladeSystem(
-                self.config.blade, self.config.absorbers, base * 2.0 ** level, 1.0,
+            self._systems[rung] = BladeSystem(
+                self.config.blade, self.config.absorbers, base * 2.0 ** rung, 1.0,
                 extra_stations=[self.settings.harmonic_load_station], excitation=self.excitation_line(),
                 budget_key=key)
-        return self._systems[level]
+        return self._systems[rung]
 
     # -- estimates ---------------------------------------------------------------------
     def natural_frequencies(self, rotor_speed, force=False, cancel=None):
@@ -279,7 +279,7 @@ class Estimator:
         """Build what an estimate at ``rotor_speed`` needs (its rung's interpolant) now,
         so that the first estimate there does not pay for it."""
         W = check_rotor_speed(rotor_speed)
-        self.sweep(int(self.levels(min(W, self.settings.max_rotor_speed))[0]))
+        self.sweep(int(self.rungs(min(W, self.settings.max_rotor_speed))[0]))
         return self
 
     def unit_cases(self):
@@ -291,31 +291,31 @@ class Estimator:
                                 LoadCase([PointLoad(st, l_z=1.0, span=span)])]
         return self._unit_cases
 
-    def sweep(self, level):
+    def sweep(self, rung):
         """Chebyshev interpolant of the rung's march arrays (``BladeSystem.sweep_matrices``:
         the root system, its right-hand sides for unit q, l_y, l_z, and the root-load and
         angle rows) over the rotor speeds it serves ((0, design] for rung 0, (design/2,
         design] above), built on first use (``core.interpolant``); after that a rotor speed
         costs a polynomial and a small solve instead of a march."""
-        if level not in self._sweeps:
-            system = self._model(level)
+        if rung not in self._sweeps:
+            system = self._model(rung)
             hi = system.rotor_speed
-            lo = 0.0 if level == 0 else 0.5 * hi
+            lo = 0.0 if rung == 0 else 0.5 * hi
             cases = self.unit_cases()
             k = system.n_unknowns
-            self._sweeps[level] = PiecewiseChebyshev.build(
+            self._sweeps[rung] = PiecewiseChebyshev.build(
                 lambda W: system.sweep_matrices(W, cases), lo, hi, (2 * k, k + 3),
                 degree=SWEEP_DEGREE, octaves=SWEEP_OCTAVES, tol=SWEEP_TOL)
-        return self._sweeps[level]
+        return self._sweeps[rung]
 
-    def unit_solutions(self, speeds, level):
+    def unit_solutions(self, speeds, rung):
         """(n, n_unknowns, 3): unknowns (root forces, pendulum angles) for unit q, l_y,
-        l_z at each rotor speed in ``speeds`` (all on rung ``level``): M w = rhs solved,
+        l_z at each rotor speed in ``speeds`` (all on rung ``rung``): M w = rhs solved,
         the root and angle rows applied to w."""
         W = np.atleast_1d(np.asarray(speeds, dtype=float))
-        system = self._model(level)
+        system = self._model(rung)
         cases = self.unit_cases()
-        A = self.sweep(level)(W, direct=lambda v: system.sweep_matrices(v, cases))
+        A = self.sweep(rung)(W, direct=lambda v: system.sweep_matrices(v, cases))
         k = system.n_unknowns
         M, rhs, root, root_p, ang, ang_p = BladeSystem.unpack_sweep(A, k)
         w = np.linalg.solve(M, rhs)
@@ -329,7 +329,7 @@ class Estimator:
         w = self.excitation_frequency(W)
         if w <= 0.0:
             raise InputError("rotor_speed", W, "is zero: no harmonic excitation at rest")
-        rung = int(self.levels(W)[0])
+        rung = int(self.rungs(W)[0])
         try:
             res = self._superpose(np.array([W]), np.array([[q, ly, lz]], dtype=complex), np.array([w]), rung)
         except np.linalg.LinAlgError as exc:
@@ -344,25 +344,21 @@ class Estimator:
         return Estimate(rotor_speed=W, frequency=w, root_loads=root, pendulum_angles=angles,
                         constrained=constrained, level=level, message=message, values=values)
 
-    def _superpose(self, W, L, w, level):
+    def _superpose(self, W, L, w, rung):
         """Root loads, angles and the constrained flag for speeds ``W`` (one rung) and
         loads ``L`` (n, 3): unit solutions superposed (the response is linear in the load)."""
-        system = self._model(level)
-        U = self.unit_solutions(W, level)
+        system = self._model(rung)
+        U = self.unit_solutions(W, rung)
         u = np.einsum("nkj,nj->nk", U, L)
-        root = {"m_x": u[:, 0], "m_z": u[:, 1], "m_y": u[:, 2], "v_y": -u[:, 3], "v_z": -u[:, 4]}
         angles = {}
-        constrained = np.zeros(W.size, dtype=bool)
         for j, ab in enumerate(system.absorbers):   # the absorbers are the same in every model
             if ab.kind == "mass":
                 continue
             names = dict(zip(ab.absorber.angles, system.angle_columns[j]))
             angles[ab.name] = {n: (u[:, names[n]] if n in names else np.zeros(W.size, complex))
                                for n in ("theta1", "theta2")}
-            scale = np.maximum(W ** 2 * ab.length, 1e-300)
-            for den in ab.angle_denominators(w, W):
-                constrained |= np.abs(den) <= CONSTRAINED_TOL * scale
-        return {"root_loads": root, "pendulum_angles": angles, "constrained": constrained}
+        return {"root_loads": root_loads_of(u), "pendulum_angles": angles,
+                "constrained": constrained_at(system.absorbers, w, W)}
 
     def estimate_many(self, speeds, loads):
         """Vectorised :meth:`estimate` for many inputs (replay): ``speeds`` (n,) rad/s,
@@ -384,17 +380,17 @@ class Estimator:
         w = np.sqrt(np.maximum(a + b * W * W, 0.0))
         valid = w > 0.0
         n = W.size
-        root = {k: np.full(n, np.nan + 0j) for k in ("m_x", "m_z", "m_y", "v_y", "v_z")}
+        root = {k: np.full(n, np.nan + 0j) for k in ROOT_LOADS}
         constrained = np.zeros(n, dtype=bool)
         angles = {}
         idx = np.where(valid)[0]
         if idx.size == 0:
             return {"frequency": w, "root_loads": root, "pendulum_angles": angles, "constrained": constrained,
                     "valid": valid}
-        rung = self.levels(W[idx])
-        for level in np.unique(rung):                        # each model's speeds in one batch
-            sel = idx[rung == level]
-            r = self._superpose(W[sel], L[sel], w[sel], int(level))
+        rungs = self.rungs(W[idx])
+        for rung in np.unique(rungs):                       # each model's speeds in one batch
+            sel = idx[rungs == rung]
+            r = self._superpose(W[sel], L[sel], w[sel], int(rung))
             for k2, v in r["root_loads"].items():
                 root[k2][sel] = v
             for an, d in r["pendulum_angles"].items():

@@ -3,8 +3,8 @@
 A rotor-speed message is a JointState: Omega is the velocity of the joint named
 ``joint``; names and velocities must pair up; Omega finite and >= 0.  A load is a wrench
 (force xyz, torque xyz, all finite) giving the in-phase (or, on the quadrature topic,
-out-of-phase) parts of q = torque.x, l_y = force.y, l_z = force.z; it is rejected before
-any rotor speed.  Until the first wrench the config's point load at the load station, if
+out-of-phase) parts of q = torque.x, l_y = force.y, l_z = force.z, each at most MAX_LOAD
+in magnitude; it is rejected before any rotor speed.  Until the first wrench the config's point load at the load station, if
 there is one, is the load.
 
 Stamps (``now_ns`` is the receiver's clock: the node's clock, sim time included, or a
@@ -27,6 +27,9 @@ from .estimator import check_rotor_speed
 
 #: default largest lead of a stamp over the receiver's clock [ns]
 MAX_STAMP_LEAD_NS = 500_000_000
+#: largest magnitude of a load component taken from a message (the config schema's rule
+#: for load amplitudes): beyond it the wrench is a fault, not a load [N, N m]
+MAX_LOAD = 1e9
 
 
 class InputState:
@@ -82,11 +85,13 @@ class InputState:
         vals = tuple(force) + tuple(torque)
         if len(vals) != 6 or not all(isinstance(v, (int, float)) and math.isfinite(v) for v in vals):
             raise InputError(topic, vals, "all wrench components must be finite")
+        load = (float(torque[0]), float(force[1]), float(force[2]))
+        if max(abs(v) for v in load) > MAX_LOAD:
+            raise InputError(topic, load, f"a load component exceeds {MAX_LOAD:g} (torque.x, force.y, force.z)")
         if self.speed is None:
             raise InputError(topic, "wrench", "arrived before any rotor speed")
         key = self._order(topic, stamp_ns, now_ns)
         self._keys[topic] = key
-        load = (float(torque[0]), float(force[1]), float(force[2]))
         if quadrature:
             self.load_im = (load, int(stamp_ns))
         else:

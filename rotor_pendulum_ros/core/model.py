@@ -355,7 +355,7 @@ class BladeSystem:
         rows = 10 + 2 * p
         S = np.zeros((n, rows, k), dtype=complex)
         P = np.zeros((n, rows, c), dtype=complex)
-        S[:, :5, :5] = np.eye(5)
+        S[:, :5, :5] = np.eye(5)        # free tip: z_f(R) = 0, z_d(R) = the five unknowns w (Y = [I5; 0])
         active = [5]
         load_at = {}
         for ci, case in enumerate(cases):

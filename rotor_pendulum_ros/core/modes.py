@@ -28,7 +28,7 @@ from scipy.optimize import linear_sum_assignment
 
 from .errors import SolverError
 from .model import BladeSystem
-from .roots import _secant, search_band
+from .roots import secant, search_band
 
 #: Cells per rad/s of band for the counted root search (at least MIN_GRID): 4 rad/s
 #: cells, half as tall; the count does not depend on it, only how often an edge needs
@@ -192,7 +192,7 @@ def continue_roots(fun, guesses, lo, top, tol=1e-11, margin=None):
     g = g[(g.real > lo) & (g.real < top)]
     if g.size == 0:
         return None
-    x, ok = _secant(fun, g, g * (1 + 1e-6) + 1e-6, tol, maxiter=40)
+    x, ok = secant(fun, g, g * (1 + 1e-6) + 1e-6, tol, maxiter=40)
     if not np.all(ok):
         return None
     gaps = np.diff(g.real)
@@ -228,7 +228,7 @@ def continue_roots(fun, guesses, lo, top, tol=1e-11, margin=None):
             starts.extend(g[np.where((a_[1:-1] < a_[:-2]) & (a_[1:-1] < a_[2:]))[0] + 1])
         if starts:
             st = np.array(starts, dtype=complex)
-            y, oky = _secant(fun, st, st + 1e-3, tol, maxiter=40)
+            y, oky = secant(fun, st, st + 1e-3, tol, maxiter=40)
             for r, good in zip(y, oky):
                 if not good:
                     return None
@@ -349,8 +349,8 @@ def modal_analysis(system: BladeSystem, max_frequency=None, guesses=None, speed_
         phase = np.conj(big) / abs(big) if abs(big) > 0 else 1.0
         states = states * scale * phase
         u = u * scale * phase
-        shares = {"flap": flap / gm, "chord": chord / gm, "torsion": tors / gm,
-                  "absorbers": absorber / gm}
+        g = gm if gm > 0 else 1.0          # a massless absorber's own mode carries no energy
+        shares = {"flap": flap / g, "chord": chord / g, "torsion": tors / g, "absorbers": absorber / g}
         label = "FCT"[int(np.argmax([flap, chord, tors]))]
         angles = {}
         for j, a in enumerate(system.absorbers):

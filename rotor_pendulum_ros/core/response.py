@@ -67,6 +67,26 @@ class FrequencyResponse:
         return [i for i, n in enumerate(self.nearest_mode or ()) if n and n["near"]]
 
 
+def root_loads_of(u):
+    """The root loads in the paper's sign convention (Table 2) from the unknowns of the
+    solution, whose first five are z_f(0) = (m_x, m_z, m_y, -v_y, -v_z)."""
+    return {"m_x": u[..., 0], "m_z": u[..., 1], "m_y": u[..., 2], "v_y": -u[..., 3], "v_z": -u[..., 4]}
+
+
+def constrained_at(absorbers, om, Wv):
+    """True where the excitation ``om`` is at an uncoupled pendulum frequency of one of the
+    placed ``absorbers`` at rotor speeds ``Wv`` (a_1 or a_2 of eq. 9 below CONSTRAINED_TOL
+    of Omega^2 l): the constrained case of eq. (29)."""
+    constrained = np.zeros(np.shape(om), dtype=bool)
+    for a in absorbers:
+        if a.kind == "mass":
+            continue
+        scale = np.maximum(Wv ** 2 * a.length, 1e-300)
+        for den in a.angle_denominators(om, Wv):
+            constrained |= np.abs(den) <= CONSTRAINED_TOL * scale
+    return constrained
+
+
 def _check_frequencies(omega):
     om = np.atleast_1d(np.asarray(omega, dtype=float))
     if om.size == 0:
@@ -106,15 +126,10 @@ def forced_response(system: BladeSystem, loads: LoadCase, omega, along_span=Fals
                           "the undamped response is unbounded") from None
     if not np.all(np.isfinite(u)):
         raise SolverError("the excitation frequency is a natural frequency of the blade")
-    root = {"m_x": u[:, 0], "m_z": u[:, 1], "m_y": u[:, 2], "v_y": -u[:, 3], "v_z": -u[:, 4]}
-    angles = {}
-    constrained = np.zeros(om.size, dtype=bool)
-    for j, a in enumerate(system.absorbers):
-        cols = system.angle_columns[j]
-        angles[a.name] = {n: u[:, c] for n, c in zip(a.absorber.angles, cols)}
-        scale = np.maximum(Wv ** 2 * a.length, 1e-300)
-        for den in a.angle_denominators(om, Wv):
-            constrained |= np.abs(den) <= CONSTRAINED_TOL * scale
+    root = root_loads_of(u)
+    angles = {a.name: {n: u[:, c] for n, c in zip(a.absorber.angles, system.angle_columns[j])}
+              for j, a in enumerate(system.absorbers)}
+    constrained = constrained_at(system.absorbers, om, Wv)
     x = states = None
     if along_span:
         states = system.states(march, w)[..., 0]

@@ -36,7 +36,7 @@ MAX_PHASE_STEP = math.pi / 3
 MAX_SUBDIVISIONS = 14
 
 
-def _secant(fun, x0, x1, tol, maxiter=60, f0=None, center=None, radius=None):
+def secant(fun, x0, x1, tol, maxiter=60, f0=None, center=None, radius=None):
     """Vectorised complex secant iteration; returns (x, converged).
 
     With ``center`` and ``radius`` an iterate leaving the disc is given up.
@@ -171,7 +171,7 @@ def search_band(fun, lo, hi, n_grid=200, tol=1e-11, delta=None):
     roots = []
     if starts:
         st = np.array(starts, dtype=complex)
-        xs, ok = _secant(fun, st, st + 0.05 * h, tol)
+        xs, ok = secant(fun, st, st + 0.05 * h, tol)
         roots = _accept(xs[ok], lo, hi, delta, [])
     # cells that hold more roots than found (a close pair, a root the secant left): search
     # them again from points inside, the known roots divided out
@@ -190,7 +190,7 @@ def search_band(fun, lo, hi, n_grid=200, tol=1e-11, delta=None):
         frac = np.array([0.2, 0.5, 0.8])
         s0 = (x[short, None] + h * frac[None, :]).ravel().astype(complex)
         s0 = np.concatenate([s0 + 0.3j * delta, s0 - 0.3j * delta])
-        xs, ok = _secant(deflated, s0, s0 + 0.05 * h, tol, maxiter=40)
+        xs, ok = secant(deflated, s0, s0 + 0.05 * h, tol, maxiter=40)
         new = _accept(xs[ok], lo, hi, delta, roots)
         if not new:
             break

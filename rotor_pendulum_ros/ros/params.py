@@ -8,7 +8,7 @@ import math
 
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
 
-from ..core import _flat, paper
+from ..core import flat_parameters, paper
 from ..core.config import NODE_SCHEMA, REQUIRED, SCHEMA, is_live, is_ros_owned, schema_entry
 from ..core.errors import ConfigError
 
@@ -58,7 +58,7 @@ def declare_all(node, live_blade=False):
     """
     overrides = {name: p.value for name, p in getattr(node, "_parameter_overrides", {}).items()}
     user_config = any(k.startswith("blade.") for k in overrides)
-    values = {} if user_config else _flat(paper.cases()[paper.DEFAULT_CASE])
+    values = {} if user_config else flat_parameters(paper.cases()[paper.DEFAULT_CASE])
     values.update(overrides)
     declared = {}
     context = dict(values)
