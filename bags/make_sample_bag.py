@@ -9,6 +9,7 @@ harmonic_load (geometry_msgs/WrenchStamped) at 20 Hz: the in-phase 4/rev tip loa
 l_z = 2224 N (Omega/Omega_f)^2, growing with dynamic pressure.  Deterministic: the same
 bytes every run (fixed stamps from t = 1 s).
 """
+
 import math
 import os
 import sys
@@ -33,7 +34,7 @@ OWN = {"metadata.yaml", "sample_runup_0.mcap"}
 
 
 def main(out):
-    if os.path.isdir(out):                   # replace only a bag this script wrote
+    if os.path.isdir(out):  # replace only a bag this script wrote
         present = set(os.listdir(out))
         if present - OWN:
             sys.exit(f"{out} holds other files ({', '.join(sorted(present - OWN))}): not replaced")
@@ -47,10 +48,18 @@ def main(out):
         for k in range(n + 1):
             t = k / 100.0
             ns = T0 + k * 10_000_000
-            w.write("/rotor_speed", cdr.encode_joint_state(ns, "", ["main_rotor"], [0.0], [omega(t)]), ns)
+            w.write(
+                "/rotor_speed",
+                cdr.encode_joint_state(ns, "", ["main_rotor"], [0.0], [omega(t)]),
+                ns,
+            )
             if k % 5 == 0:
                 lz = L_Z * (omega(t) / OMEGA_F) ** 2
-                w.write("/harmonic_load", cdr.encode_wrench_stamped(ns + 1, "blade_root", (0.0, 0.0, lz)), ns + 1)
+                w.write(
+                    "/harmonic_load",
+                    cdr.encode_wrench_stamped(ns + 1, "blade_root", (0.0, 0.0, lz)),
+                    ns + 1,
+                )
     return out
 
 

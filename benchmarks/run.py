@@ -9,6 +9,7 @@ measured beside a baseline in the same run: the transfer matrix against scipy's 
 numpy workload (1000 batched 10x10 products), so that their ratio holds on a noisy
 machine.  Not part of the test suite's pass/fail.
 """
+
 from __future__ import annotations
 
 import argparse
@@ -26,7 +27,13 @@ HERE = os.path.dirname(os.path.abspath(__file__))
 ROOT = os.path.dirname(HERE)
 sys.path.insert(0, ROOT)
 
-from rotor_pendulum_ros.core import BladeSystem, flat_parameters, config_from_parameters, paper, system_for  # noqa: E402
+from rotor_pendulum_ros.core import (  # noqa: E402
+    BladeSystem,
+    flat_parameters,
+    config_from_parameters,
+    paper,
+    system_for,
+)
 from rotor_pendulum_ros.core.estimator import Estimator  # noqa: E402
 from rotor_pendulum_ros.core.fan import fan_diagram  # noqa: E402
 from rotor_pendulum_ros.core.field import section_matrices  # noqa: E402
@@ -89,17 +96,31 @@ def bench_transfer(ref):
 
     def ivp(rtol):
         from scipy.integrate import solve_ivp
+
         blade = cfg.blade
 
         def rhs(x, y):
-            Ac, AW, Aw = section_matrices(blade, np.array([x]), blade.interval_index(np.array([x])),
-                                          sysm.tension_per_omega2(np.array([x])))
-            A = Ac[0] + sysm.rotor_speed ** 2 * AW[0] + w * w * Aw[0]
+            Ac, AW, Aw = section_matrices(
+                blade,
+                np.array([x]),
+                blade.interval_index(np.array([x])),
+                sysm.tension_per_omega2(np.array([x])),
+            )
+            A = Ac[0] + sysm.rotor_speed**2 * AW[0] + w * w * Aw[0]
             return (A @ y.reshape(10, 10)).ravel()
-        s1 = solve_ivp(rhs, (0.0, a.station), np.eye(10).ravel(), method="DOP853", rtol=rtol, atol=rtol * 1e-3)
+
+        s1 = solve_ivp(
+            rhs, (0.0, a.station), np.eye(10).ravel(), method="DOP853", rtol=rtol, atol=rtol * 1e-3
+        )
         T1 = a.point_matrix(np.array([w]))[0] @ s1.y[:, -1].reshape(10, 10)
-        s2 = solve_ivp(rhs, (a.station, blade.span), np.eye(10).ravel(), method="DOP853", rtol=rtol,
-                       atol=rtol * 1e-3)
+        s2 = solve_ivp(
+            rhs,
+            (a.station, blade.span),
+            np.eye(10).ravel(),
+            method="DOP853",
+            rtol=rtol,
+            atol=rtol * 1e-3,
+        )
         return s2.y[:, -1].reshape(10, 10) @ T1
 
     exact = ivp(1e-13)
@@ -114,11 +135,23 @@ def bench_transfer(ref):
     e_ivp = err(ivp(rtol))
     t_ours = timeit(ours, repeat=9, number=20)
     t_ivp = timeit(lambda: ivp(rtol), repeat=3)
-    row("1 transfer matrix, one frequency (Magnus-6)", t_ours * 1e3, "ms", ">= 100x DOP853",
-        t_ivp / t_ours >= 100, ref, accuracy=e_ours, baseline_ms=t_ivp * 1e3, baseline_accuracy=e_ivp,
-        baseline_rtol=rtol, speedup=t_ivp / t_ours)
-    print(f"    DOP853 at rtol {rtol:.1e}: {t_ivp * 1e3:.1f} ms (accuracy {e_ivp:.1e}); ours "
-          f"{t_ours * 1e3:.3f} ms (accuracy {e_ours:.1e}): {t_ivp / t_ours:.0f}x")
+    row(
+        "1 transfer matrix, one frequency (Magnus-6)",
+        t_ours * 1e3,
+        "ms",
+        ">= 100x DOP853",
+        t_ivp / t_ours >= 100,
+        ref,
+        accuracy=e_ours,
+        baseline_ms=t_ivp * 1e3,
+        baseline_accuracy=e_ivp,
+        baseline_rtol=rtol,
+        speedup=t_ivp / t_ours,
+    )
+    print(
+        f"    DOP853 at rtol {rtol:.1e}: {t_ivp * 1e3:.1f} ms (accuracy {e_ivp:.1e}); ours "
+        f"{t_ours * 1e3:.3f} ms (accuracy {e_ours:.1e}): {t_ivp / t_ours:.0f}x"
+    )
 
 
 # 2, 3, 4 ----------------------------------------------------------------------------------
@@ -126,9 +159,18 @@ def bench_core(ref, quick):
     cfg = case("paper_table1_spherical")
     s = system_for(cfg)
     t = timeit(lambda: natural_frequencies(s, 450.0), repeat=5 if quick else 9)
-    row("2 all natural frequencies < 450 rad/s (Table 1 spherical)", t * 1e3, "ms", "<= 20 ms", t <= 0.020, ref)
+    row(
+        "2 all natural frequencies < 450 rad/s (Table 1 spherical)",
+        t * 1e3,
+        "ms",
+        "<= 20 ms",
+        t <= 0.020,
+        ref,
+    )
     speeds = np.linspace(0.0, 45.0, 60)
-    t = timeit(lambda: fan_diagram(cfg.blade, cfg.absorbers, speeds, 450.0), repeat=1 if quick else 3)
+    t = timeit(
+        lambda: fan_diagram(cfg.blade, cfg.absorbers, speeds, 450.0), repeat=1 if quick else 3
+    )
     row("3 fan diagram, 60 speeds, MAC tracking", t, "s", "<= 1 s", t <= 1.0, ref)
     e = Estimator(case("paper_table2_spherical"))
     W = paper.OMEGA_360RPM
@@ -137,9 +179,17 @@ def bench_core(ref, quick):
 
     def one():
         k[0] += 1
-        e.estimate(W + 1e-9 * k[0], (0, 0, 2224.0))     # a new speed every call: no caching
+        e.estimate(W + 1e-9 * k[0], (0, 0, 2224.0))  # a new speed every call: no caching
+
     t = timeit(one, repeat=9, number=50)
-    row("4 root forces at one (Omega, omega), Table 2 spherical", t * 1e3, "ms", "<= 0.2 ms", t <= 0.0002, ref)
+    row(
+        "4 root forces at one (Omega, omega), Table 2 spherical",
+        t * 1e3,
+        "ms",
+        "<= 0.2 ms",
+        t <= 0.0002,
+        ref,
+    )
     # natural frequencies at a new rotor speed, continued as the node does (0.6 rad/s steps)
     e.natural_frequencies(20.0, force=True)
     ts = []
@@ -148,8 +198,15 @@ def bench_core(ref, quick):
         e.natural_frequencies(20.0 + 0.6 * i, force=True)
         ts.append(time.perf_counter() - t0)
     t = statistics.median(ts)
-    row("4b natural frequencies at a new speed (continued, node)", t * 1e3, "ms", "<= 10 ms", t <= 0.010, ref,
-        max_ms=max(ts) * 1e3)
+    row(
+        "4b natural frequencies at a new speed (continued, node)",
+        t * 1e3,
+        "ms",
+        "<= 10 ms",
+        t <= 0.010,
+        ref,
+        max_ms=max(ts) * 1e3,
+    )
 
 
 # 5, 6 -------------------------------------------------------------------------------------
@@ -188,19 +245,37 @@ def bench_node(ref, quick, soak_seconds):
         proc = node = None
         if node_in_process:
             from rotor_pendulum_ros.ros.node import EstimatorNode
+
             node = EstimatorNode(context=ctx)
             ex.add_node(node)
         else:
             env = dict(os.environ)
-            proc = subprocess.Popen([sys.executable, "-m", "rotor_pendulum_ros.ros.entry"], env=env,
-                                    stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True)
+            proc = subprocess.Popen(
+                [sys.executable, "-m", "rotor_pendulum_ros.ros.entry"],
+                env=env,
+                stdout=subprocess.DEVNULL,
+                stderr=subprocess.DEVNULL,
+                start_new_session=True,
+            )
         ex.add_node(peer)
         got = {}
-        peer.create_subscription(WrenchStamped, "root_loads/real",
-                                 lambda m: got.setdefault(m.header.stamp.sec * 10**9 + m.header.stamp.nanosec,
-                                                          time.perf_counter()), 100)
-        pub = peer.create_publisher(JointState, "rotor_speed", QoSProfile(
-            history=HistoryPolicy.KEEP_LAST, depth=100, reliability=ReliabilityPolicy.BEST_EFFORT))
+        peer.create_subscription(
+            WrenchStamped,
+            "root_loads/real",
+            lambda m: got.setdefault(
+                m.header.stamp.sec * 10**9 + m.header.stamp.nanosec, time.perf_counter()
+            ),
+            100,
+        )
+        pub = peer.create_publisher(
+            JointState,
+            "rotor_speed",
+            QoSProfile(
+                history=HistoryPolicy.KEEP_LAST,
+                depth=100,
+                reliability=ReliabilityPolicy.BEST_EFFORT,
+            ),
+        )
         lat = []
         stamp = 1_000_000_000
         try:
@@ -216,7 +291,7 @@ def bench_node(ref, quick, soak_seconds):
                 deadline = t0 + 2.0
                 while stamp not in got and time.perf_counter() < deadline:
                     ex.spin_once(timeout_sec=0.0005)
-                if stamp in got and i >= 20:          # the first 20 warm up
+                if stamp in got and i >= 20:  # the first 20 warm up
                     lat.append(got[stamp] - t0)
         finally:
             if node is not None:
@@ -232,29 +307,62 @@ def bench_node(ref, quick, soak_seconds):
     for inproc in (True, False):
         lat = latency(inproc, n)
         if lat.size == 0:
-            row(f"5 node latency ({'one process' if inproc else 'two processes'})", float("nan"), "ms",
-                "median <= 2 ms" if inproc else "-", False, ref)
+            row(
+                f"5 node latency ({'one process' if inproc else 'two processes'})",
+                float("nan"),
+                "ms",
+                "median <= 2 ms" if inproc else "-",
+                False,
+                ref,
+            )
             continue
         med, p99 = float(np.median(lat)) * 1e3, float(np.percentile(lat, 99)) * 1e3
-        row(f"5 node latency, median ({'one process' if inproc else 'two processes'})", med, "ms",
-            "<= 2 ms" if inproc else "(reported)", med <= 2.0 if inproc else True, ref, p99_ms=p99, samples=int(lat.size))
-        row(f"5 node latency, p99 ({'one process' if inproc else 'two processes'})", p99, "ms", "(reported)", True, ref)
+        row(
+            f"5 node latency, median ({'one process' if inproc else 'two processes'})",
+            med,
+            "ms",
+            "<= 2 ms" if inproc else "(reported)",
+            med <= 2.0 if inproc else True,
+            ref,
+            p99_ms=p99,
+            samples=int(lat.size),
+        )
+        row(
+            f"5 node latency, p99 ({'one process' if inproc else 'two processes'})",
+            p99,
+            "ms",
+            "(reported)",
+            True,
+            ref,
+        )
 
     # 6: 1 kHz for soak_seconds against the node in its own process
     dom = str(1 + (os.getpid() + 29) % 100)
     env = dict(os.environ, ROS_DOMAIN_ID=dom, ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
     os.environ.update(ROS_DOMAIN_ID=dom, ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
-    proc = subprocess.Popen([sys.executable, "-m", "rotor_pendulum_ros.ros.entry"], env=env,
-                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True)
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "rotor_pendulum_ros.ros.entry"],
+        env=env,
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+        start_new_session=True,
+    )
     ctx = Context()
     rclpy.init(context=ctx)
     peer = rclpy.create_node("bench_stream", context=ctx)
     diag = []
     outs = [0]
     peer.create_subscription(DiagnosticArray, "/diagnostics", diag.append, 10)
-    peer.create_subscription(WrenchStamped, "root_loads/real", lambda m: outs.__setitem__(0, outs[0] + 1), 1000)
-    pub = peer.create_publisher(JointState, "rotor_speed", QoSProfile(
-        history=HistoryPolicy.KEEP_LAST, depth=100, reliability=ReliabilityPolicy.BEST_EFFORT))
+    peer.create_subscription(
+        WrenchStamped, "root_loads/real", lambda m: outs.__setitem__(0, outs[0] + 1), 1000
+    )
+    pub = peer.create_publisher(
+        JointState,
+        "rotor_speed",
+        QoSProfile(
+            history=HistoryPolicy.KEEP_LAST, depth=100, reliability=ReliabilityPolicy.BEST_EFFORT
+        ),
+    )
     ex = SingleThreadedExecutor(context=ctx)
     ex.add_node(peer)
     spin = threading.Event()
@@ -262,6 +370,7 @@ def bench_node(ref, quick, soak_seconds):
     def spinner():
         while not spin.is_set():
             ex.spin_once(timeout_sec=0.01)
+
     th = threading.Thread(target=spinner, daemon=True)
     th.start()
     t_end = time.monotonic() + 20
@@ -278,7 +387,9 @@ def bench_node(ref, quick, soak_seconds):
     W0 = 30.0
     while time.perf_counter() - t0 < soak_seconds:
         el = time.perf_counter() - t0
-        m = JointState(name=["main_rotor"], velocity=[W0 + 7.0 * (0.5 - 0.5 * np.cos(2 * np.pi * el / 20.0))])
+        m = JointState(
+            name=["main_rotor"], velocity=[W0 + 7.0 * (0.5 - 0.5 * np.cos(2 * np.pi * el / 20.0))]
+        )
         pub.publish(m)
         sent += 1
         nxt = t0 + sent * 0.001
@@ -302,15 +413,36 @@ def bench_node(ref, quick, soak_seconds):
     rclpy.try_shutdown(context=ctx)
     rin = int(stats.get("rotor_speed_in", 0))
     comp = int(stats.get("computations", 0))
-    dropped = sent + 30 - rin                       # the 30 warm-up messages are counted by the node too
+    dropped = sent + 30 - rin  # the 30 warm-up messages are counted by the node too
     growth = (rss1 - rss0) / rss0 if rss0 and rss1 else float("nan")
-    row(f"6 node at 1 kHz for {soak_seconds:g} s: inputs dropped", dropped, "msgs", "0 (no backlog)",
-        dropped <= 0.001 * sent, ref, sent=sent, received=rin, computations=comp, outputs_received=outs[0],
-        coalesced=int(stats.get("coalesced", 0)), exit_status=rc)
-    row(f"6 node at 1 kHz for {soak_seconds:g} s: resident memory growth", 100 * growth, "%", "within 5 %",
-        abs(growth) <= 0.05, ref, rss_start_kb=rss0, rss_end_kb=rss1)
-    print(f"    sent {sent}, node received {rin}, computations {comp}, outputs received {outs[0]}, "
-          f"RSS {rss0} -> {rss1} kB, exit {rc}")
+    row(
+        f"6 node at 1 kHz for {soak_seconds:g} s: inputs dropped",
+        dropped,
+        "msgs",
+        "0 (no backlog)",
+        dropped <= 0.001 * sent,
+        ref,
+        sent=sent,
+        received=rin,
+        computations=comp,
+        outputs_received=outs[0],
+        coalesced=int(stats.get("coalesced", 0)),
+        exit_status=rc,
+    )
+    row(
+        f"6 node at 1 kHz for {soak_seconds:g} s: resident memory growth",
+        100 * growth,
+        "%",
+        "within 5 %",
+        abs(growth) <= 0.05,
+        ref,
+        rss_start_kb=rss0,
+        rss_end_kb=rss1,
+    )
+    print(
+        f"    sent {sent}, node received {rin}, computations {comp}, outputs received {outs[0]}, "
+        f"RSS {rss0} -> {rss1} kB, exit {rc}"
+    )
 
 
 # 7 ---------------------------------------------------------------------------------------
@@ -320,6 +452,7 @@ def stand_bag(path, seconds=60.0, rate=1000.0, load_rate=100.0):
     from rotor_pendulum_ros.io import cdr
     from rotor_pendulum_ros.io.bag import BagWriter
     from rotor_pendulum_ros.ros.qos import offered
+
     Wf = paper.OMEGA_360RPM
     t = np.arange(int(seconds * rate) + 1) / rate
     W = Wf * 0.5 * (1.0 - np.cos(np.pi * np.minimum(np.mod(t, 60.0), 20.0) / 20.0))
@@ -329,7 +462,9 @@ def stand_bag(path, seconds=60.0, rate=1000.0, load_rate=100.0):
     lz = 500 * paper.LBF * (W[::step] / Wf) ** 2
     zeros = np.zeros((nl.size, 3))
     speeds = cdr.batch_joint_state(ns, "", ["main_rotor"], np.zeros((t.size, 1)), W[:, None])
-    loads = cdr.batch_wrench_stamped(nl, "blade_root", np.stack([zeros[:, 0], zeros[:, 1], lz], 1), zeros)
+    loads = cdr.batch_wrench_stamped(
+        nl, "blade_root", np.stack([zeros[:, 0], zeros[:, 1], lz], 1), zeros
+    )
     with BagWriter(path, name="stand", flush_period=None, chunk_size=1 << 20) as w:
         w.add_topic("/rotor_speed", "sensor_msgs/msg/JointState", offered("rotor_speed"))
         w.add_topic("/harmonic_load", "geometry_msgs/msg/WrenchStamped", offered("harmonic_load"))
@@ -345,31 +480,57 @@ def stand_bag(path, seconds=60.0, rate=1000.0, load_rate=100.0):
 def bench_replay(ref, quick):
     import tempfile
     from rotor_pendulum_ros.replay import replay
+
     sample = os.path.join(ROOT, "bags", "sample_runup")
     with tempfile.TemporaryDirectory() as d:
         stand, n_stand = stand_bag(os.path.join(d, "stand"), seconds=20.0 if quick else 60.0)
         replay(sample, Estimator(case(paper.DEFAULT_CASE)), os.path.join(d, "warm"), plots=False)
-        for label, bag in (("sample bag, 100 Hz run-up, 30 s", sample),
-                           (f"test-stand bag, 1 kHz, {20 if quick else 60} s", stand)):
-            for modes, tol in (("natural frequencies as the node", None), ("root loads only", 1e9)):
+        for label, bag in (
+            ("sample bag, 100 Hz run-up, 30 s", sample),
+            (f"test-stand bag, 1 kHz, {20 if quick else 60} s", stand),
+        ):
+            for modes, tol in (
+                ("natural frequencies as the node", None),
+                ("root loads only", 1e9),
+            ):
                 out_dir = os.path.join(d, f"out_{len(ROWS)}")
                 t0 = time.perf_counter()
-                s = replay(bag, Estimator(case(paper.DEFAULT_CASE)), out_dir, plots=False,
-                           modes_tolerance=tol)
+                s = replay(
+                    bag,
+                    Estimator(case(paper.DEFAULT_CASE)),
+                    out_dir,
+                    plots=False,
+                    modes_tolerance=tol,
+                )
                 el = time.perf_counter() - t0
                 n = sum(s.messages_read.values())
-                row(f"7 replay throughput, {label} ({modes})", n / el, "msgs/s", ">= 20000/s",
-                    n / el >= 20000, ref, messages=n, seconds=el, computed=s.computed)
+                row(
+                    f"7 replay throughput, {label} ({modes})",
+                    n / el,
+                    "msgs/s",
+                    ">= 20000/s",
+                    n / el >= 20000,
+                    ref,
+                    messages=n,
+                    seconds=el,
+                    computed=s.computed,
+                )
                 print(f"    {n} messages in {el:.3f} s")
 
 
 def main():
-    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap = argparse.ArgumentParser(
+        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
     ap.add_argument("--quick", action="store_true", help="fewer repeats, 10 s stream")
-    ap.add_argument("--soak-seconds", type=float, default=None, help="duration of the 1 kHz stream (60)")
+    ap.add_argument(
+        "--soak-seconds", type=float, default=None, help="duration of the 1 kHz stream (60)"
+    )
     ap.add_argument("--json", default=os.path.join(ROOT, "out", "benchmarks.json"))
     ap.add_argument("--skip-node", action="store_true")
-    ap.add_argument("--node-only", action="store_true", help="only the node figures (5, 6): for the soak")
+    ap.add_argument(
+        "--node-only", action="store_true", help="only the node figures (5, 6): for the soak"
+    )
     args = ap.parse_args()
     soak = args.soak_seconds if args.soak_seconds is not None else (10.0 if args.quick else 60.0)
     ref = reference()
@@ -382,8 +543,18 @@ def main():
         bench_node(ref, args.quick, soak)
     os.makedirs(os.path.dirname(args.json), exist_ok=True)
     with open(args.json, "w") as fh:
-        json.dump({"reference_ms": ref * 1e3, "figures": ROWS, "machine": dict(zip(("sysname", "nodename", "release", "version", "machine"), os.uname())),
-                   "cpu_count": os.cpu_count()}, fh, indent=2)
+        json.dump(
+            {
+                "reference_ms": ref * 1e3,
+                "figures": ROWS,
+                "machine": dict(
+                    zip(("sysname", "nodename", "release", "version", "machine"), os.uname())
+                ),
+                "cpu_count": os.cpu_count(),
+            },
+            fh,
+            indent=2,
+        )
     print(f"written {args.json}")
 
 

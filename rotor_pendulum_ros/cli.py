@@ -15,6 +15,7 @@ CONFIG is a ROS 2 parameters YAML file, or the name of a shipped paper case
 blade with its spherical pendulum) is used.  Bad input: one line on stderr naming the key,
 the value and the rule, exit status 2.
 """
+
 from __future__ import annotations
 
 import argparse
@@ -49,11 +50,15 @@ def resolve_config(name, node=None):
     if os.path.exists(name):
         return load_config(name, node)
     from .core import paper, flat_parameters
+
     cases = paper.cases()
     if name in cases:
         return config_from_parameters(flat_parameters(cases[name]), source=f"<shipped {name}>")
-    raise ConfigError("config", name, "is neither a readable file nor a shipped case "
-                      f"({', '.join(sorted(cases))})")
+    raise ConfigError(
+        "config",
+        name,
+        "is neither a readable file nor a shipped case " f"({', '.join(sorted(cases))})",
+    )
 
 
 def warn(message):
@@ -63,15 +68,21 @@ def warn(message):
 
 def _float_arg(key, strict):
     """argparse type: a finite number > 0 (``strict``) or >= 0, with a one-line error."""
+
     def conv(text):
         try:
             v = float(text)
         except ValueError:
-            raise argparse.ArgumentTypeError(f"{key}: {text!r} is invalid: must be a number") from None
+            raise argparse.ArgumentTypeError(
+                f"{key}: {text!r} is invalid: must be a number"
+            ) from None
         if not math.isfinite(v) or v < 0.0 or (strict and v == 0.0):
             rule = "> 0" if strict else ">= 0"
-            raise argparse.ArgumentTypeError(f"{key}: {text!r} is invalid: must be a finite number {rule}")
+            raise argparse.ArgumentTypeError(
+                f"{key}: {text!r} is invalid: must be a finite number {rule}"
+            )
         return v
+
     return conv
 
 
@@ -92,11 +103,15 @@ def parse_range(text, key="--speeds", min_count=1, allow_zero_start=True):
         start, stop = float(parts[0]), float(parts[1])
         count = int(parts[2])
     except ValueError:
-        raise ConfigError(key, text, "must be START:STOP:COUNT with numbers and an integer count") from None
+        raise ConfigError(
+            key, text, "must be START:STOP:COUNT with numbers and an integer count"
+        ) from None
     if not (math.isfinite(start) and math.isfinite(stop)):
         raise ConfigError(key, text, "START and STOP must be finite")
     if start < 0.0 or (start == 0.0 and not allow_zero_start):
-        raise ConfigError(key, text, "START must be >= 0" if allow_zero_start else "START must be > 0")
+        raise ConfigError(
+            key, text, "START must be >= 0" if allow_zero_start else "START must be > 0"
+        )
     if stop < start:
         raise ConfigError(key, text, "STOP must be >= START")
     if count < min_count:
@@ -109,44 +124,65 @@ def _deg(z):
 
 
 def modes_json(res):
-    out = {"rotor_speed_rad_s": res.rotor_speed, "max_frequency_rad_s": res.max_frequency,
-           "modes": [], "pendulum_frequencies_rad_s": {}}
+    out = {
+        "rotor_speed_rad_s": res.rotor_speed,
+        "max_frequency_rad_s": res.max_frequency,
+        "modes": [],
+        "pendulum_frequencies_rad_s": {},
+    }
     for m in res.modes:
         angles = {}
         for name, vals in m.pendulum_angles.items():
             if not vals:
                 continue
-            angles[name] = {"theta1": _deg(vals.get("theta1", 0j)),
-                            "theta2": _deg(vals.get("theta2", 0j))}
-        out["modes"].append({"frequency_rad_s": m.frequency, "label": m.label,
-                             "pendulum_mode": m.pendulum_mode, "pendulum_angles_deg": angles,
-                             "frequency_imag_rad_s": m.frequency_imag,
-                             "energy_shares": m.energy_shares})
+            angles[name] = {
+                "theta1": _deg(vals.get("theta1", 0j)),
+                "theta2": _deg(vals.get("theta2", 0j)),
+            }
+        out["modes"].append(
+            {
+                "frequency_rad_s": m.frequency,
+                "label": m.label,
+                "pendulum_mode": m.pendulum_mode,
+                "pendulum_angles_deg": angles,
+                "frequency_imag_rad_s": m.frequency_imag,
+                "energy_shares": m.energy_shares,
+            }
+        )
     out["pendulum_frequencies_rad_s"] = {k: dict(v) for k, v in res.pendulum_frequencies.items()}
     return out
 
 
 def print_modes(res, config, stream=sys.stdout):
     W = res.rotor_speed
-    stream.write(f"Natural frequencies below {res.max_frequency:g} rad/s at Omega = {W:.4f} rad/s "
-                 f"({W * 30 / math.pi:.1f} rpm) — {config.source}\n")
-    names = [n for n in (res.modes[0].pendulum_angles if res.modes else {})
-             if res.modes[0].pendulum_angles[n]]
+    stream.write(
+        f"Natural frequencies below {res.max_frequency:g} rad/s at Omega = {W:.4f} rad/s "
+        f"({W * 30 / math.pi:.1f} rpm) — {config.source}\n"
+    )
+    names = [
+        n
+        for n in (res.modes[0].pendulum_angles if res.modes else {})
+        if res.modes[0].pendulum_angles[n]
+    ]
     head = f"{'mode':>4} {'omega rad/s':>12} {'per rev':>8} {'label':>5} {'PM':>3}"
     for n in names:
         head += f" {n + ' th1 deg':>16} {n + ' th2 deg':>16}"
     stream.write(head + "\n")
     for i, m in enumerate(res.modes, 1):
-        line = f"{i:>4} {m.frequency:>12.3f} {m.frequency / W if W > 0 else float('nan'):>8.3f} " \
-               f"{m.label:>5} {'PM' if m.pendulum_mode else '':>3}"
+        line = (
+            f"{i:>4} {m.frequency:>12.3f} {m.frequency / W if W > 0 else float('nan'):>8.3f} "
+            f"{m.label:>5} {'PM' if m.pendulum_mode else '':>3}"
+        )
         for n in names:
             v = m.pendulum_angles[n]
             line += f" {_deg(v.get('theta1', 0j)):>16.3f} {_deg(v.get('theta2', 0j)):>16.3f}"
         stream.write(line + "\n")
     for n, p in res.pendulum_frequencies.items():
         p1 = "-" if p["omega_p1"] is None else f"{p['omega_p1']:.3f}"
-        stream.write(f"uncoupled pendulum frequencies of {n} (eq. 8): omega_p1 = {p1}, "
-                     f"omega_p2 = {p['omega_p2']:.3f} rad/s\n")
+        stream.write(
+            f"uncoupled pendulum frequencies of {n} (eq. 8): omega_p1 = {p1}, "
+            f"omega_p2 = {p['omega_p2']:.3f} rad/s\n"
+        )
     stream.write("Angles: modes scaled to unit generalised mass (1 kg m^2); see README.\n")
 
 
@@ -164,6 +200,7 @@ def _progress_printer(enabled, what):
         if done == total:
             sys.stderr.write("\n")
         sys.stderr.flush()
+
     return show
 
 
@@ -189,16 +226,24 @@ def cmd_fan(args):
     fan = fan_diagram(cfg.blade, cfg.absorbers, speeds, top, progress=progress)
     if args.plot:
         from .plots import fan_plot
+
         fan_plot(fan, args.plot, title=f"Fan diagram — {os.path.basename(str(cfg.source))}")
     if args.json:
         json.dump(fan.as_dict(), sys.stdout)
         sys.stdout.write("\n")
     else:
-        sys.stdout.write(f"Fan diagram, {speeds.size} rotor speeds, frequencies [rad/s] — {cfg.source}\n")
-        sys.stdout.write(f"{'Omega':>9}" + "".join(f" {lab + str(i + 1):>8}" for i, lab in
-                                                  enumerate(fan.labels)) + "\n")
+        sys.stdout.write(
+            f"Fan diagram, {speeds.size} rotor speeds, frequencies [rad/s] — {cfg.source}\n"
+        )
+        sys.stdout.write(
+            f"{'Omega':>9}"
+            + "".join(f" {lab + str(i + 1):>8}" for i, lab in enumerate(fan.labels))
+            + "\n"
+        )
         for j, W in enumerate(speeds):
-            row = "".join(f" {f[j]:>8.2f}" if np.isfinite(f[j]) else f" {'-':>8}" for f in fan.frequencies)
+            row = "".join(
+                f" {f[j]:>8.2f}" if np.isfinite(f[j]) else f" {'-':>8}" for f in fan.frequencies
+            )
             sys.stdout.write(f"{W:>9.3f}{row}\n")
         if args.plot:
             sys.stdout.write(f"plot written to {args.plot}\n")
@@ -219,12 +264,19 @@ def response_json(res, absorbers):
         for name, vals in r["pendulum_angles"].items():
             if kinds.get(name) == "mass":
                 continue
-            angles[name] = {"theta1": _pair(vals.get("theta1", 0j) * (180.0 / math.pi)),
-                            "theta2": _pair(vals.get("theta2", 0j) * (180.0 / math.pi))}
-        out["results"].append({"frequency_rad_s": r["frequency_rad_s"],
-                               "root_loads": {k: _pair(v) for k, v in r["root_loads"].items()},
-                               "pendulum_angles_deg": angles, "constrained": r["constrained"],
-                               "nearest_mode": r["nearest_mode"]})
+            angles[name] = {
+                "theta1": _pair(vals.get("theta1", 0j) * (180.0 / math.pi)),
+                "theta2": _pair(vals.get("theta2", 0j) * (180.0 / math.pi)),
+            }
+        out["results"].append(
+            {
+                "frequency_rad_s": r["frequency_rad_s"],
+                "root_loads": {k: _pair(v) for k, v in r["root_loads"].items()},
+                "pendulum_angles_deg": angles,
+                "constrained": r["constrained"],
+                "nearest_mode": r["nearest_mode"],
+            }
+        )
     return out
 
 
@@ -245,6 +297,7 @@ def _frequencies(args, cfg):
 
 def cmd_response(args):
     from .core.response import response_for, ROOT_LOADS
+
     cfg = resolve_config(args.config, args.node)
     om = _frequencies(args, cfg)
     if cfg.loads.empty:
@@ -252,45 +305,73 @@ def cmd_response(args):
     res = response_for(cfg, om, along_span=args.along_span, resonance_margin=args.resonance_margin)
     near = res.resonant()
     if len(near) > 5:
-        warn(f"{len(near)} of {res.frequencies.size} frequencies are within the resonance margin "
-             "of a natural frequency; the first three:")
+        warn(
+            f"{len(near)} of {res.frequencies.size} frequencies are within the resonance margin "
+            "of a natural frequency; the first three:"
+        )
     for i in near[:3] if len(near) > 5 else near:
         n = res.nearest_mode[i]
-        why = ("the undamped response there is unbounded: these numbers are round-off, not a prediction"
-               if n["margin"] < 1e-6 else "the undamped response there hangs on damping the model leaves out")
-        warn(f"response at {res.frequencies[i]:.6g} rad/s is {100 * n['margin']:.3g} % from natural frequency "
-             f"{n['frequency_rad_s']:.6g} rad/s (mode {n['mode']}, {n['label']}), within the resonance margin "
-             f"{100 * args.resonance_margin if args.resonance_margin is not None else 5:.3g} %: {why}")
+        why = (
+            "the undamped response there is unbounded: these numbers are round-off, not a "
+            "prediction"
+            if n["margin"] < 1e-6
+            else "the undamped response there hangs on damping the model leaves out"
+        )
+        warn(
+            f"response at {res.frequencies[i]:.6g} rad/s is {100 * n['margin']:.3g} % from "
+            "natural frequency "
+            f"{n['frequency_rad_s']:.6g} rad/s (mode {n['mode']}, {n['label']}), within the "
+            "resonance margin "
+            f"{100 * args.resonance_margin if args.resonance_margin is not None else 5:.3g} "
+            f"%: {why}"
+        )
     if args.plot:
         from dataclasses import replace as _replace
         from .plots import response_plot
+
         bare = response_for(_replace(cfg, absorbers=[]), om) if cfg.absorbers else None
-        response_plot(res, args.plot, bare=bare, title=f"Root loads — {os.path.basename(str(cfg.source))}")
+        response_plot(
+            res, args.plot, bare=bare, title=f"Root loads — {os.path.basename(str(cfg.source))}"
+        )
     if args.json:
         out = response_json(res, cfg.absorbers)
         if args.along_span:
             from .core.field import STATE_NAMES
+
             for i, r in enumerate(out["results"]):
-                r["along_span"] = {"x_m": [float(x) for x in res.x],
-                                   "states": {nm: [_pair(v) for v in res.states[i][:, j]]
-                                              for j, nm in enumerate(STATE_NAMES)}}
+                r["along_span"] = {
+                    "x_m": [float(x) for x in res.x],
+                    "states": {
+                        nm: [_pair(v) for v in res.states[i][:, j]]
+                        for j, nm in enumerate(STATE_NAMES)
+                    },
+                }
         json.dump(out, sys.stdout)
         sys.stdout.write("\n")
         return 0
     W = res.rotor_speed
-    sys.stdout.write(f"Root loads at Omega = {W:.4f} rad/s — {cfg.source} (paper sign convention; "
-                     "N m for m_*, N for v_*)\n")
-    head = f"{'omega rad/s':>12} {'per rev':>7} " + " ".join(f"{k + ' re':>10} {k + ' im':>10}" for k in ROOT_LOADS)
+    sys.stdout.write(
+        f"Root loads at Omega = {W:.4f} rad/s — {cfg.source} (paper sign convention; "
+        "N m for m_*, N for v_*)\n"
+    )
+    head = f"{'omega rad/s':>12} {'per rev':>7} " + " ".join(
+        f"{k + ' re':>10} {k + ' im':>10}" for k in ROOT_LOADS
+    )
     sys.stdout.write(head + "\n")
     for i, w in enumerate(res.frequencies):
-        vals = " ".join(f"{res.root_loads[k][i].real:>10.2f} {res.root_loads[k][i].imag:>10.2f}" for k in ROOT_LOADS)
+        vals = " ".join(
+            f"{res.root_loads[k][i].real:>10.2f} {res.root_loads[k][i].imag:>10.2f}"
+            for k in ROOT_LOADS
+        )
         flag = "  constrained (omega = omega_p)" if res.constrained[i] else ""
         sys.stdout.write(f"{w:>12.4f} {w / W if W > 0 else float('nan'):>7.3f} {vals}{flag}\n")
     if res.frequencies.size == 1:
         for name, vals in res.pendulum_angles.items():
             for ang, v in vals.items():
-                sys.stdout.write(f"{name} {ang}* = {abs(v[0]) * 180 / math.pi:.4f} deg, phase "
-                                 f"{math.degrees(math.atan2(v[0].imag, v[0].real)):.2f} deg\n")
+                sys.stdout.write(
+                    f"{name} {ang}* = {abs(v[0]) * 180 / math.pi:.4f} deg, phase "
+                    f"{math.degrees(math.atan2(v[0].imag, v[0].real)):.2f} deg\n"
+                )
     if args.plot:
         sys.stdout.write(f"plot written to {args.plot}\n")
     return 0
@@ -311,36 +392,66 @@ def _bounds(text, key):
 def cmd_tune(args):
     from .core.response import ROOT_LOADS
     from .core.tuning import tune_absorber
+
     cfg = resolve_config(args.config, args.node)
-    res = tune_absorber(cfg, args.absorber, station=_bounds(args.station, "--station"),
-                        length=_bounds(args.length, "--length"), mass=_bounds(args.mass, "--mass"))
+    res = tune_absorber(
+        cfg,
+        args.absorber,
+        station=_bounds(args.station, "--station"),
+        length=_bounds(args.length, "--length"),
+        mass=_bounds(args.mass, "--mass"),
+    )
     a, a0 = res.absorber, res.initial_absorber
     if args.write_config:
         write_tuned_config(cfg, args.config, res, args.write_config, args.node)
     if args.json:
-        out = {"absorber": a.name, "frequency_rad_s": res.frequency, "rotor_speed_rad_s": res.rotor_speed,
-               "tuned": {"station": a.station, "length": a.length, "mass": a.mass},
-               "initial": {"station": a0.station, "length": a0.length, "mass": a0.mass},
-               "objective": res.objective, "initial_objective": res.initial_objective,
-               "root_loads": {"bare": {k: _pair(v) for k, v in zip(ROOT_LOADS, res.bare)},
-                              "initial": {k: _pair(v) for k, v in zip(ROOT_LOADS, res.initial)},
-                              "tuned": {k: _pair(v) for k, v in zip(ROOT_LOADS, res.tuned)}},
-               "reduction": dict(zip(ROOT_LOADS, map(float, res.reductions))),
-               "pendulum_frequencies_rad_s": dict(zip(("omega_p1", "omega_p2"), res.pendulum_frequencies)),
-               "detuning_rad_s": dict(zip(("omega_p1", "omega_p2"), res.detuning)),
-               "evaluations": res.evaluations, "seconds": res.seconds}
+        out = {
+            "absorber": a.name,
+            "frequency_rad_s": res.frequency,
+            "rotor_speed_rad_s": res.rotor_speed,
+            "tuned": {"station": a.station, "length": a.length, "mass": a.mass},
+            "initial": {"station": a0.station, "length": a0.length, "mass": a0.mass},
+            "objective": res.objective,
+            "initial_objective": res.initial_objective,
+            "root_loads": {
+                "bare": {k: _pair(v) for k, v in zip(ROOT_LOADS, res.bare)},
+                "initial": {k: _pair(v) for k, v in zip(ROOT_LOADS, res.initial)},
+                "tuned": {k: _pair(v) for k, v in zip(ROOT_LOADS, res.tuned)},
+            },
+            "reduction": dict(zip(ROOT_LOADS, map(float, res.reductions))),
+            "pendulum_frequencies_rad_s": dict(
+                zip(("omega_p1", "omega_p2"), res.pendulum_frequencies)
+            ),
+            "detuning_rad_s": dict(zip(("omega_p1", "omega_p2"), res.detuning)),
+            "evaluations": res.evaluations,
+            "seconds": res.seconds,
+        }
         if args.write_config:
             out["written"] = args.write_config
         json.dump(out, sys.stdout)
         sys.stdout.write("\n")
         return 0
     o = sys.stdout
-    o.write(f"Tuning {a.name} ({a.kind}) at omega = {res.frequency:.4f} rad/s, Omega = {res.rotor_speed:.4f} rad/s\n")
+    o.write(
+        f"Tuning {a.name} ({a.kind}) at omega = {res.frequency:.4f} rad/s, Omega = "
+        f"{res.rotor_speed:.4f} rad/s\n"
+    )
     o.write(f"{'':>10} {'station m':>10} {'length m':>10} {'mass kg':>10} {'J':>8}\n")
-    o.write(f"{'config':>10} {a0.station:>10.4f} {a0.length:>10.4f} {a0.mass:>10.4f} {res.initial_objective:>8.4f}\n")
-    o.write(f"{'tuned':>10} {a.station:>10.4f} {a.length:>10.4f} {a.mass:>10.4f} {res.objective:>8.4f}\n")
-    o.write("J = weighted norm of the root forces relative to the blade without the absorber (1 = no change)\n")
-    o.write(f"{'root load':>10} {'|bare|':>10} {'|config|':>10} {'|tuned|':>10} {'reduction':>10}\n")
+    o.write(
+        f"{'config':>10} {a0.station:>10.4f} {a0.length:>10.4f} {a0.mass:>10.4f} "
+        f"{res.initial_objective:>8.4f}\n"
+    )
+    o.write(
+        f"{'tuned':>10} {a.station:>10.4f} {a.length:>10.4f} {a.mass:>10.4f} "
+        f"{res.objective:>8.4f}\n"
+    )
+    o.write(
+        "J = weighted norm of the root forces relative to the blade without the absorber (1 = "
+        "no change)\n"
+    )
+    o.write(
+        f"{'root load':>10} {'|bare|':>10} {'|config|':>10} {'|tuned|':>10} {'reduction':>10}\n"
+    )
     for k, b, i, t, r in zip(ROOT_LOADS, res.bare, res.initial, res.tuned, res.reductions):
         o.write(f"{k:>10} {abs(b):>10.2f} {abs(i):>10.2f} {abs(t):>10.2f} {100 * r:>9.1f}%\n")
     for nm, p, d in zip(("omega_p1", "omega_p2"), res.pendulum_frequencies, res.detuning):
@@ -357,6 +468,7 @@ def write_tuned_config(cfg, source, res, out_path, args_node=None):
     import yaml
     from .core.config import load_parameters
     from .core import paper, flat_parameters
+
     if source is None:
         params = flat_parameters(paper.cases()[paper.DEFAULT_CASE])
     elif os.path.exists(source):
@@ -378,21 +490,36 @@ def write_tuned_config(cfg, source, res, out_path, args_node=None):
         d[parts[-1]] = val.tolist() if hasattr(val, "tolist") else val
     try:
         with open(out_path, "w", encoding="utf-8") as fh:
-            fh.write(f"# tuned by rotor-pendulum tune --absorber {a.name}: J {res.initial_objective:.4f} -> "
-                     f"{res.objective:.4f}\n")
-            yaml.safe_dump({"/**": {"ros__parameters": nested}}, fh, sort_keys=False, default_flow_style=None)
+            fh.write(
+                f"# tuned by rotor-pendulum tune --absorber {a.name}: J "
+                f"{res.initial_objective:.4f} -> "
+                f"{res.objective:.4f}\n"
+            )
+            yaml.safe_dump(
+                {"/**": {"ros__parameters": nested}}, fh, sort_keys=False, default_flow_style=None
+            )
     except OSError as exc:
-        raise ConfigError("--write-config", out_path, f"cannot be written ({exc.strerror})") from None
+        raise ConfigError(
+            "--write-config", out_path, f"cannot be written ({exc.strerror})"
+        ) from None
 
 
 def _topic_map(items):
     out = {}
     for it in items or []:
         if "=" not in it:
-            raise ConfigError("--topics", it, "must be ROLE=TOPIC with ROLE rotor_speed, harmonic_load or quadrature")
+            raise ConfigError(
+                "--topics",
+                it,
+                "must be ROLE=TOPIC with ROLE rotor_speed, harmonic_load or quadrature",
+            )
         role, topic = it.split("=", 1)
         if role not in ("rotor_speed", "harmonic_load", "quadrature") or not topic:
-            raise ConfigError("--topics", it, "must be ROLE=TOPIC with ROLE rotor_speed, harmonic_load or quadrature")
+            raise ConfigError(
+                "--topics",
+                it,
+                "must be ROLE=TOPIC with ROLE rotor_speed, harmonic_load or quadrature",
+            )
         out[role] = topic
     return out
 
@@ -400,11 +527,20 @@ def _topic_map(items):
 def cmd_replay(args):
     from .core.estimator import Estimator
     from .replay import print_summary, replay
+
     cfg = resolve_config(args.config, args.node)
     est = Estimator(cfg)
-    summary = replay(args.input, est, args.out, topics=_topic_map(args.topics), joint=args.joint,
-                     progress=(not args.json) and sys.stderr.isatty(), plots=not args.no_plots,
-                     modes_tolerance=args.modes_tolerance, force=args.force)
+    summary = replay(
+        args.input,
+        est,
+        args.out,
+        topics=_topic_map(args.topics),
+        joint=args.joint,
+        progress=(not args.json) and sys.stderr.isatty(),
+        plots=not args.no_plots,
+        modes_tolerance=args.modes_tolerance,
+        force=args.force,
+    )
     if args.json:
         json.dump(summary.as_dict(), sys.stdout)
         sys.stdout.write("\n")
@@ -431,6 +567,7 @@ def compare_live_and_replay(live_bag, replay_bag, rtol=1e-6):
                 d = decode_wrench_stamped(m.data)
                 out[d["stamp"]] = d["force"] + d["torque"]
         return out
+
     a, b = table(live_bag), table(replay_bag)
     n = agree = 0
     for st, va in a.items():
@@ -449,30 +586,47 @@ def cmd_demo(args):
     from .replay import print_summary, replay
     from .ros.demo import run_demo
     from .share import share_path
+
     bag = args.bag or share_path("bags", "sample_runup")
-    live, rc, counts = run_demo(bag, args.out, rate=args.rate, config=args.config, force=args.force)
+    live, rc, counts = run_demo(
+        bag, args.out, rate=args.rate, config=args.config, force=args.force
+    )
     cfg = resolve_config(args.config, args.node)
-    summary = replay(bag, Estimator(cfg), os.path.join(args.out, "replay"), progress=sys.stderr.isatty(),
-                     force=args.force)
+    summary = replay(
+        bag,
+        Estimator(cfg),
+        os.path.join(args.out, "replay"),
+        progress=sys.stderr.isatty(),
+        force=args.force,
+    )
     print_summary(summary)
     n, total, agree = compare_live_and_replay(live, summary.files["bag"])
-    sys.stdout.write(f"live node vs replay: {total} live outputs, {n} with a replay output of the same stamp, "
-                     f"{agree} of them equal to 1e-6 (the rest computed on another interleaving of the "
-                     f"two input topics)\n")
-    sys.stdout.write(f"results: live recording {live}; replay {os.path.join(args.out, 'replay')} "
-                     f"(replay.csv, root_loads.png, campbell.png, bag/)\n")
+    sys.stdout.write(
+        f"live node vs replay: {total} live outputs, {n} with a replay output of the same stamp, "
+        f"{agree} of them equal to 1e-6 (the rest computed on another interleaving of the "
+        f"two input topics)\n"
+    )
+    sys.stdout.write(
+        f"results: live recording {live}; replay {os.path.join(args.out, 'replay')} "
+        f"(replay.csv, root_loads.png, campbell.png, bag/)\n"
+    )
     return 0 if rc == 0 else 1
 
 
 def cmd_reindex(args):
     from .reindex import reindex
+
     rep = reindex(args.bag, force=args.force)
     if args.json:
         json.dump(rep, sys.stdout)
         sys.stdout.write("\n")
         return 0
     for f in rep["files"]:
-        state = "intact, kept as it is" if f["intact"] else f"recovered {f['messages']} message(s) into {f['written']}"
+        state = (
+            "intact, kept as it is"
+            if f["intact"]
+            else f"recovered {f['messages']} message(s) into {f['written']}"
+        )
         sys.stdout.write(f"{f['input']}: {state}\n")
     for w in rep["warnings"]:
         sys.stdout.write(f"  WARNING: {w}\n")
@@ -482,6 +636,7 @@ def cmd_reindex(args):
 
 def cmd_report(args):
     from .report import write_report
+
     cfg = resolve_config(args.config, args.node)
     files = write_report(cfg, args.out, source=os.path.basename(str(cfg.source)))
     if args.json:
@@ -494,11 +649,18 @@ def cmd_report(args):
 
 
 def build_parser():
-    p = _Parser(prog="rotor-pendulum", description="Rotor blades with pendulum absorbers "
-                "(Murthy & Hammond 1981): natural modes, fan diagrams, forced response.")
-    p.add_argument("--node", default=None, metavar="NAME",
-                   help="read a params file's sections for this node (fully qualified name; default "
-                        "/rotor_vibration_estimator), as rclpy would")
+    p = _Parser(
+        prog="rotor-pendulum",
+        description="Rotor blades with pendulum absorbers "
+        "(Murthy & Hammond 1981): natural modes, fan diagrams, forced response.",
+    )
+    p.add_argument(
+        "--node",
+        default=None,
+        metavar="NAME",
+        help="read a params file's sections for this node (fully qualified name; default "
+        "/rotor_vibration_estimator), as rclpy would",
+    )
     sub = p.add_subparsers(dest="command", required=True, parser_class=_Parser)
     m = sub.add_parser("modes", help="natural frequencies, labels and pendulum angles")
     m.add_argument("config", nargs="?", help="ROS 2 parameters YAML or a shipped case name")
@@ -508,7 +670,9 @@ def build_parser():
     m.set_defaults(func=cmd_modes)
     f = sub.add_parser("fan", help="fan (Campbell) diagram over rotor speed")
     f.add_argument("config", nargs="?")
-    f.add_argument("--speeds", required=True, metavar="START:STOP:COUNT", help="rotor speeds [rad/s]")
+    f.add_argument(
+        "--speeds", required=True, metavar="START:STOP:COUNT", help="rotor speeds [rad/s]"
+    )
     f.add_argument("--max-frequency", type=_positive_float("--max-frequency"), metavar="RAD_S")
     f.add_argument("--plot", metavar="PNG")
     f.add_argument("--json", action="store_true")
@@ -517,17 +681,29 @@ def build_parser():
     r.add_argument("config", nargs="?")
     g = r.add_mutually_exclusive_group()
     g.add_argument("--frequency", type=_positive_float("--frequency"), metavar="RAD_S")
-    g.add_argument("--harmonic", type=_positive_float("--harmonic"), metavar="N", help="omega = N Omega")
+    g.add_argument(
+        "--harmonic", type=_positive_float("--harmonic"), metavar="N", help="omega = N Omega"
+    )
     g.add_argument("--frequencies", metavar="START:STOP:COUNT", help="a sweep [rad/s]")
     r.add_argument("--plot", metavar="PNG")
-    r.add_argument("--along-span", action="store_true",
-                   help="with --json: the state (w, v, psi, nu, phi, m_x, m_z, m_y, -v_y, -v_z) along the span")
+    r.add_argument(
+        "--along-span",
+        action="store_true",
+        help="with --json: the state (w, v, psi, nu, phi, m_x, m_z, m_y, -v_y, -v_z) along "
+        "the span",
+    )
     r.add_argument("--json", action="store_true")
-    r.add_argument("--resonance-margin", type=_float_arg("--resonance-margin", False), metavar="FRACTION",
-                   help="warn when an excitation is within this fraction of a natural frequency "
-                        "(default: the node's resonance_margin, 0.05)")
+    r.add_argument(
+        "--resonance-margin",
+        type=_float_arg("--resonance-margin", False),
+        metavar="FRACTION",
+        help="warn when an excitation is within this fraction of a natural frequency "
+        "(default: the node's resonance_margin, 0.05)",
+    )
     r.set_defaults(func=cmd_response)
-    t = sub.add_parser("tune", help="tune an absorber's station, length and mass for the load case")
+    t = sub.add_parser(
+        "tune", help="tune an absorber's station, length and mass for the load case"
+    )
     t.add_argument("config", nargs="?")
     t.add_argument("--absorber", required=True, metavar="NAME")
     t.add_argument("--station", metavar="MIN:MAX", help="station bounds [m]")
@@ -536,32 +712,56 @@ def build_parser():
     t.add_argument("--write-config", metavar="OUT.yaml")
     t.add_argument("--json", action="store_true")
     t.set_defaults(func=cmd_tune)
-    rp = sub.add_parser("replay", help="run a bag through the estimator: outputs bag, CSV, plots, summary")
+    rp = sub.add_parser(
+        "replay", help="run a bag through the estimator: outputs bag, CSV, plots, summary"
+    )
     rp.add_argument("input", metavar="IN", help="rosbag2 folder (metadata.yaml) or a bare .mcap")
     rp.add_argument("--config", help="config (default: the embedded Table 2 spherical case)")
     rp.add_argument("--out", required=True, metavar="OUTDIR")
-    rp.add_argument("--topics", nargs="*", metavar="ROLE=TOPIC",
-                    help="input topics, e.g. rotor_speed=/heli/rotor harmonic_load=/heli/load")
+    rp.add_argument(
+        "--topics",
+        nargs="*",
+        metavar="ROLE=TOPIC",
+        help="input topics, e.g. rotor_speed=/heli/rotor harmonic_load=/heli/load",
+    )
     rp.add_argument("--joint", default="main_rotor", help="JointState joint carrying Omega")
     rp.add_argument("--no-plots", action="store_true")
-    rp.add_argument("--modes-tolerance", type=_positive_float("--modes-tolerance"), metavar="RAD_S",
-                    help="recompute natural frequencies after Omega moved this much (default: as the node, 0.5)")
-    rp.add_argument("--force", action="store_true",
-                    help="replace replay's own earlier outputs in OUTDIR (never anything else)")
+    rp.add_argument(
+        "--modes-tolerance",
+        type=_positive_float("--modes-tolerance"),
+        metavar="RAD_S",
+        help="recompute natural frequencies after Omega moved this much (default: as the "
+        "node, 0.5)",
+    )
+    rp.add_argument(
+        "--force",
+        action="store_true",
+        help="replace replay's own earlier outputs in OUTDIR (never anything else)",
+    )
     rp.add_argument("--json", action="store_true")
     rp.set_defaults(func=cmd_replay)
-    ri = sub.add_parser("reindex", help="make a cut or damaged recording readable: finalised MCAP + metadata.yaml")
+    ri = sub.add_parser(
+        "reindex", help="make a cut or damaged recording readable: finalised MCAP + metadata.yaml"
+    )
     ri.add_argument("bag", metavar="BAG_DIR", help="rosbag2 folder (or one .mcap file)")
-    ri.add_argument("--force", action="store_true",
-                    help="write metadata.yaml even if one exists (the old one is kept as metadata.yaml.orig)")
+    ri.add_argument(
+        "--force",
+        action="store_true",
+        help="write metadata.yaml even if one exists (the old one is kept as metadata.yaml.orig)",
+    )
     ri.add_argument("--json", action="store_true")
     ri.set_defaults(func=cmd_reindex)
-    d = sub.add_parser("demo", help="the node on the default config, the sample bag played into it, recorded, replayed")
+    d = sub.add_parser(
+        "demo",
+        help="the node on the default config, the sample bag played into it, recorded, replayed",
+    )
     d.add_argument("--bag", help="input bag (default: the installed bags/sample_runup)")
     d.add_argument("--config", help="params file for the node (default: embedded)")
     d.add_argument("--rate", type=_positive_float("--rate"), default=4.0, help="playback speed-up")
     d.add_argument("--out", default="out/demo", metavar="DIR")
-    d.add_argument("--force", action="store_true", help="replace the demo's own earlier outputs in DIR")
+    d.add_argument(
+        "--force", action="store_true", help="replace the demo's own earlier outputs in DIR"
+    )
     d.set_defaults(func=cmd_demo)
     rep = sub.add_parser("report", help="paper reproduction tables (Markdown) and figures")
     rep.add_argument("config", nargs="?")
@@ -573,11 +773,15 @@ def build_parser():
 
 #: How to install a module a command needs (the README's dependency table).
 MODULE_HINTS = {
-    "rclpy": "a ROS 2 Jazzy: source /opt/ros/jazzy/setup.bash, or pip install -r requirements/ros-jazzy.txt",
-    "sensor_msgs": "ros-jazzy-common-interfaces (apt or pip)", "geometry_msgs": "ros-jazzy-common-interfaces",
-    "diagnostic_msgs": "ros-jazzy-common-interfaces", "rcl_interfaces": "ros-jazzy-rclpy",
+    "rclpy": ("a ROS 2 Jazzy: source /opt/ros/jazzy/setup.bash, or pip install -r "
+              "requirements/ros-jazzy.txt"),
+    "sensor_msgs": "ros-jazzy-common-interfaces (apt or pip)",
+    "geometry_msgs": "ros-jazzy-common-interfaces",
+    "diagnostic_msgs": "ros-jazzy-common-interfaces",
+    "rcl_interfaces": "ros-jazzy-rclpy",
     "mcap": "pip install 'mcap>=1.6,<2' (requirements/base.txt)",
-    "rosbags": "pip install 'rosbags>=0.10,<1' (requirements/base.txt; rosdep key python3-rosbags-pip)",
+    "rosbags": ("pip install 'rosbags>=0.10,<1' (requirements/base.txt; rosdep key "
+                "python3-rosbags-pip)"),
     "matplotlib": "pip install matplotlib or apt install python3-matplotlib",
     "scipy": "pip install scipy or apt install python3-scipy",
 }
@@ -592,9 +796,13 @@ def main(argv=None):
         sys.stderr.write(f"rotor-pendulum: error: {exc}\n")
         return EXIT_BAD_INPUT
     except ModuleNotFoundError as exc:
-        hint = MODULE_HINTS.get((exc.name or "").split(".")[0], "see the README's dependency table")
-        sys.stderr.write(f"rotor-pendulum: error: {args.command} needs the Python module {exc.name!r}, "
-                         f"which is not installed ({hint})\n")
+        hint = MODULE_HINTS.get(
+            (exc.name or "").split(".")[0], "see the README's dependency table"
+        )
+        sys.stderr.write(
+            f"rotor-pendulum: error: {args.command} needs the Python module {exc.name!r}, "
+            f"which is not installed ({hint})\n"
+        )
         return EXIT_BAD_INPUT
     except BrokenPipeError:
         return 1

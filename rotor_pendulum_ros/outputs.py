@@ -15,6 +15,7 @@ Topic contract (SI units, REP-103):
 ``/diagnostics`` (diagnostic_msgs/DiagnosticArray): ``<node>: inputs`` and ``<node>:
     estimate`` statuses; levels 0 OK, 1 WARN, 2 ERROR; values as text (floats to 6 digits).
 """
+
 from __future__ import annotations
 
 import numpy as np
@@ -41,8 +42,11 @@ def deflection_names(angles):
 
 def deflection_parts(angles, part):
     """(n, len(names)) positions [rad] of the pendulum angles in ``deflection_names`` order."""
-    cols = [np.atleast_1d(part(np.asarray(d.get(nm, 0j), dtype=complex)))
-            for d in angles.values() for nm in ("theta1", "theta2")]
+    cols = [
+        np.atleast_1d(part(np.asarray(d.get(nm, 0j), dtype=complex)))
+        for d in angles.values()
+        for nm in ("theta1", "theta2")
+    ]
     if not cols:
         return np.zeros((0, 0))
     n = max(c.size for c in cols)
@@ -62,5 +66,12 @@ def mode_fields(modal):
 
 def status(name, level, message, values, hardware_id):
     """One diagnostic status as a dict (level int, name, message, hardware_id, values text)."""
-    return {"level": int(level), "name": str(name), "message": str(message), "hardware_id": str(hardware_id),
-            "values": {str(k): (f"{v:.6g}" if isinstance(v, float) else str(v)) for k, v in values.items()}}
+    return {
+        "level": int(level),
+        "name": str(name),
+        "message": str(message),
+        "hardware_id": str(hardware_id),
+        "values": {
+            str(k): (f"{v:.6g}" if isinstance(v, float) else str(v)) for k, v in values.items()
+        },
+    }

@@ -1,4 +1,5 @@
 """PNG figures (matplotlib, Agg backend: no display needed)."""
+
 from __future__ import annotations
 
 import numpy as np
@@ -6,8 +7,10 @@ import numpy as np
 
 def _pyplot():
     import matplotlib
+
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+
     return plt
 
 
@@ -49,9 +52,13 @@ def fan_plot(fan, path, title="Fan diagram", per_rev=range(1, 9), operating_poin
     return path
 
 
-ROOT_LABELS = {"m_x": "m_x torsion [N m]", "m_z": "m_z in-plane bending [N m]",
-               "m_y": "m_y out-of-plane bending [N m]", "v_y": "v_y in-plane shear [N]",
-               "v_z": "v_z out-of-plane shear [N]"}
+ROOT_LABELS = {
+    "m_x": "m_x torsion [N m]",
+    "m_z": "m_z in-plane bending [N m]",
+    "m_y": "m_y out-of-plane bending [N m]",
+    "v_y": "v_y in-plane shear [N]",
+    "v_z": "v_z out-of-plane shear [N]",
+}
 
 
 def response_plot(res, path, bare=None, title="Root loads", natural=None):
@@ -60,10 +67,18 @@ def response_plot(res, path, bare=None, title="Root loads", natural=None):
     fig, axes = plt.subplots(5, 1, figsize=(8, 11), dpi=110, sharex=True)
     w = res.frequencies
     for ax, key in zip(axes, ROOT_LABELS):
-        ax.semilogy(w, np.abs(res.root_loads[key]), color="tab:blue", lw=1.5, label="with absorbers")
+        ax.semilogy(
+            w, np.abs(res.root_loads[key]), color="tab:blue", lw=1.5, label="with absorbers"
+        )
         if bare is not None:
-            ax.semilogy(bare.frequencies, np.abs(bare.root_loads[key]), color="0.5", lw=1.0,
-                        ls="--", label="blade alone")
+            ax.semilogy(
+                bare.frequencies,
+                np.abs(bare.root_loads[key]),
+                color="0.5",
+                lw=1.0,
+                ls="--",
+                label="blade alone",
+            )
         if res.rotor_speed > 0:
             for n in range(1, int(w.max() / res.rotor_speed) + 1):
                 if w.min() <= n * res.rotor_speed <= w.max():
@@ -88,8 +103,12 @@ def replay_plot(t, W, mags, path):
     axes[0].plot(t, W, color="k", lw=1.2)
     axes[0].set_ylabel("Ω [rad/s]")
     for i, (ax, key) in enumerate(zip(axes[1:], ROOT_LABELS)):
-        ax.semilogy(t, np.maximum(mags[:, ("m_x", "m_z", "m_y", "v_y", "v_z").index(key)], 1e-12),
-                    color="tab:blue", lw=1.0)
+        ax.semilogy(
+            t,
+            np.maximum(mags[:, ("m_x", "m_z", "m_y", "v_y", "v_z").index(key)], 1e-12),
+            color="tab:blue",
+            lw=1.0,
+        )
         ax.set_ylabel(f"|{ROOT_LABELS[key]}|", fontsize=7)
         ax.grid(alpha=0.3)
     axes[0].grid(alpha=0.3)
@@ -105,19 +124,27 @@ def campbell_operating_plot(estimator, W, w, path, count=16):
     """Campbell diagram over the bag's speed range with its operating points (Omega, omega)
     and the excitation line omega(Omega)."""
     from .core.fan import fan_diagram
+
     W, w = np.asarray(W, dtype=float), np.asarray(w, dtype=float)
     cfg = estimator.config
     top = max(cfg.max_frequency, 1.1 * float(w.max()))
     hi = max(float(W.max()), 1e-3)
     fan = fan_diagram(cfg.blade, cfg.absorbers, np.linspace(0.0, hi * 1.05, count), top)
-    return fan_plot(fan, path, title="Campbell diagram with the bag's operating points",
-                    operating_points=(W, w))
+    return fan_plot(
+        fan,
+        path,
+        title="Campbell diagram with the bag's operating points",
+        operating_points=(W, w),
+    )
 
 
-def determinant_plot(system, path, lo=1.0, hi=None, n=1500, title="Frequency determinant (Fig. 4)"):
+def determinant_plot(
+    system, path, lo=1.0, hi=None, n=1500, title="Frequency determinant (Fig. 4)"
+):
     """The paper's det T_ff(R) (poles at the pendulum frequencies, marked) and the pole-free
     function whose roots are the natural frequencies, as sign(f) log10(1 + |f|/scale)."""
     from .core.modes import natural_frequencies
+
     plt = _pyplot()
     hi = system.max_frequency if hi is None else hi
     w = np.linspace(lo, hi, n)
@@ -142,8 +169,13 @@ def determinant_plot(system, path, lo=1.0, hi=None, n=1500, title="Frequency det
                 for ax in axes:
                     ax.axvline(wp, color="tab:orange", ls="--", lw=1.0)
                 y0, y1 = axes[0].get_ylim()
-                axes[0].text(wp, y1 - (0.08 + 0.08 * k) * (y1 - y0), f" {name} (pole)", color="tab:orange",
-                             fontsize=8)
+                axes[0].text(
+                    wp,
+                    y1 - (0.08 + 0.08 * k) * (y1 - y0),
+                    f" {name} (pole)",
+                    color="tab:orange",
+                    fontsize=8,
+                )
                 k += 1
     roots = natural_frequencies(system, hi).real
     for ax in axes:

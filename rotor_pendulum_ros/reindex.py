@@ -11,12 +11,20 @@ Nothing of the user's is deleted or overwritten: the damaged files stay as they 
 existing ``metadata.yaml`` is replaced only with ``force``, and then kept as
 ``metadata.yaml.orig``.
 """
+
 from __future__ import annotations
 
 import os
 
-from .io.bag import BagError, BagReader, McapFileWriter, _qos_of_metadata, bag_files, rosbag2_metadata, \
-    write_metadata
+from .io.bag import (
+    BagError,
+    BagReader,
+    McapFileWriter,
+    _qos_of_metadata,
+    bag_files,
+    rosbag2_metadata,
+    write_metadata,
+)
 from .io.msgdefs import type_hash
 
 RECOVERED = ".recovered.mcap"
@@ -30,8 +38,11 @@ def _folder_and_files(path):
         if os.path.lexists(meta):
             files = bag_files(folder, [])
         else:
-            files = sorted(os.path.join(folder, f) for f in os.listdir(folder)
-                           if f.endswith(".mcap") and not f.endswith(RECOVERED))
+            files = sorted(
+                os.path.join(folder, f)
+                for f in os.listdir(folder)
+                if f.endswith(".mcap") and not f.endswith(RECOVERED)
+            )
     elif os.path.isfile(path):
         folder, files = os.path.dirname(os.path.abspath(path)), [path]
     else:
@@ -48,8 +59,10 @@ def reindex(path, force=False):
     meta = os.path.join(folder, "metadata.yaml")
     if os.path.lexists(meta):
         if not force:
-            raise BagError(f"{meta} exists: the bag is indexed already; --force writes a new one "
-                           "(the old one kept as metadata.yaml.orig)")
+            raise BagError(
+                f"{meta} exists: the bag is indexed already; --force writes a new one "
+                "(the old one kept as metadata.yaml.orig)"
+            )
         if os.path.lexists(meta + ".orig"):
             raise BagError(f"{meta}.orig exists: move it away first (reindex never overwrites it)")
     report = {"bag": folder, "files": [], "warnings": [], "metadata": meta, "messages": 0}
@@ -58,8 +71,13 @@ def reindex(path, force=False):
         reader = BagReader(path_in)
         reader.scan()
         damaged = bool(reader.skipped) or not reader.indexed.get(path_in, False)
-        entry = {"input": path_in, "intact": not damaged, "written": None, "messages": 0,
-                 "skipped": [str(s) for s in reader.skipped]}
+        entry = {
+            "input": path_in,
+            "intact": not damaged,
+            "written": None,
+            "messages": 0,
+            "skipped": [str(s) for s in reader.skipped],
+        }
         if reader.readable == 0:
             report["warnings"].extend(reader.warnings)
             entry["intact"] = False
@@ -73,7 +91,9 @@ def reindex(path, force=False):
             if os.path.lexists(target):
                 if not force:
                     reader.close()
-                    raise BagError(f"{target} exists: --force replaces it (reindex wrote it before)")
+                    raise BagError(
+                        f"{target} exists: --force replaces it (reindex wrote it before)"
+                    )
                 os.remove(target)
             writer = McapFileWriter(target, flush_period=None)
             entry["written"] = target
@@ -84,11 +104,18 @@ def reindex(path, force=False):
                 if writer is not None:
                     if not writer.has_topic(m.topic):
                         sch = m.schema
-                        writer.add_topic(m.topic, m.msgtype, None,
-                                         schema=(sch.encoding, sch.data) if sch is not None else ("", b""),
-                                         message_encoding=m.encoding, metadata=dict(m.channel.metadata))
+                        writer.add_topic(
+                            m.topic,
+                            m.msgtype,
+                            None,
+                            schema=(sch.encoding, sch.data) if sch is not None else ("", b""),
+                            message_encoding=m.encoding,
+                            metadata=dict(m.channel.metadata),
+                        )
                     writer.write(m.topic, m.data, m.log_time, m.publish_time, m.sequence)
-                t = topics.setdefault(m.topic, [m.msgtype, _qos_of_metadata(m.channel.metadata), 0])
+                t = topics.setdefault(
+                    m.topic, [m.msgtype, _qos_of_metadata(m.channel.metadata), 0]
+                )
                 t[2] += 1
                 count += 1
                 t0 = m.log_time if t0 is None else min(t0, m.log_time)
@@ -107,8 +134,10 @@ def reindex(path, force=False):
         listed.append((os.path.relpath(out, folder), t0 or 0, t1 or 0, count))
     if not listed:
         raise BagError(f"{folder}: nothing could be read ({'; '.join(report['warnings'][:2])})")
-    info = rosbag2_metadata(listed, [(name, mt, qos, n, type_hash(mt) if mt else "")
-                                     for name, (mt, qos, n) in topics.items()])
+    info = rosbag2_metadata(
+        listed,
+        [(name, mt, qos, n, type_hash(mt) if mt else "") for name, (mt, qos, n) in topics.items()],
+    )
     if os.path.lexists(meta):
         os.rename(meta, meta + ".orig")
     write_metadata(folder, info)

@@ -19,6 +19,7 @@ Output safety: OUTDIR may not hold the input; replay writes only its own files (
 ``replay.csv``, ``summary.json``, ``root_loads.png``, ``campbell.png``), never over files that
 exist unless ``force``, and then only over its own earlier outputs.
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass, field
@@ -40,9 +41,16 @@ from .io.msgdefs import DIAGNOSTIC_ARRAY, JOINT_STATE, WRENCH_STAMPED
 from .ros.qos import offered
 
 #: input roles and their default topic names (relative; a bag's leading slash is ignored)
-DEFAULT_TOPICS = {"rotor_speed": "rotor_speed", "harmonic_load": "harmonic_load",
-                  "quadrature": "harmonic_load/quadrature"}
-ROLE_TYPES = {"rotor_speed": JOINT_STATE, "harmonic_load": WRENCH_STAMPED, "quadrature": WRENCH_STAMPED}
+DEFAULT_TOPICS = {
+    "rotor_speed": "rotor_speed",
+    "harmonic_load": "harmonic_load",
+    "quadrature": "harmonic_load/quadrature",
+}
+ROLE_TYPES = {
+    "rotor_speed": JOINT_STATE,
+    "harmonic_load": WRENCH_STAMPED,
+    "quadrature": WRENCH_STAMPED,
+}
 NODE = "/rotor_vibration_estimator"
 #: files replay writes in OUTDIR (and nothing else)
 OUTPUT_FILES = ("replay.csv", "summary.json", "root_loads.png", "campbell.png")
@@ -66,8 +74,10 @@ def prepare_output(inp, out_dir, force=False):
     own earlier outputs (only those).  Raises ReplayError with one line otherwise."""
     out_dir = os.fspath(out_dir)
     if _inside(inp, out_dir):
-        raise ReplayError(f"--out {out_dir} holds the input {os.fspath(inp)}: replay never writes where its "
-                          "input is; choose another folder")
+        raise ReplayError(
+            f"--out {out_dir} holds the input {os.fspath(inp)}: replay never writes where its "
+            "input is; choose another folder"
+        )
     if os.path.lexists(out_dir) and not os.path.isdir(out_dir):
         raise ReplayError(f"--out {out_dir} exists and is not a folder")
     bag = os.path.join(out_dir, "bag")
@@ -77,13 +87,17 @@ def prepare_output(inp, out_dir, force=False):
     if not present:
         return
     if not force:
-        raise ReplayError(f"{out_dir} already holds {', '.join(present)}: replay never overwrites; "
-                          "use --force to replace replay's own earlier outputs, or another --out")
+        raise ReplayError(
+            f"{out_dir} already holds {', '.join(present)}: replay never overwrites; "
+            "use --force to replace replay's own earlier outputs, or another --out"
+        )
     if os.path.lexists(bag):
         foreign = sorted(set(os.listdir(bag)) - set(BAG_FILES)) if os.path.isdir(bag) else ["bag"]
         if foreign:
-            raise ReplayError(f"{bag} holds files replay did not write ({', '.join(foreign[:5])}): "
-                              "not replaced even with --force")
+            raise ReplayError(
+                f"{bag} holds files replay did not write ({', '.join(foreign[:5])}): "
+                "not replaced even with --force"
+            )
     for f in OUTPUT_FILES:
         p = os.path.join(out_dir, f)
         if os.path.lexists(p) and not os.path.isfile(p):
@@ -117,7 +131,11 @@ def resolve_topics(channels, requested=None):
             out[role] = present[name][0]
             continue
         kind = ROLE_TYPES[role]
-        cands = [t for t, (full, mt) in present.items() if mt == kind and t not in {v.lstrip("/") for v in out.values()}]
+        cands = [
+            t
+            for t, (full, mt) in present.items()
+            if mt == kind and t not in {v.lstrip("/") for v in out.values()}
+        ]
         if role == "quadrature":
             cands = [t for t in cands if t.endswith("harmonic_load/quadrature")]
         elif role == "harmonic_load":
@@ -126,12 +144,18 @@ def resolve_topics(channels, requested=None):
             out[role] = present[cands[0]][0]
         elif len(cands) > 1:
             listing = ", ".join(f"{present[t][0]} ({present[t][1]})" for t in sorted(present))
-            raise ReplayError(f"the bag has {len(cands)} {kind} topics for {role} ({', '.join(sorted(cands))}); "
-                              f"topics present: {listing}; choose with --topics {role}=TOPIC")
+            raise ReplayError(
+                f"the bag has {len(cands)} {kind} topics for {role} ({', '.join(sorted(cands))}); "
+                f"topics present: {listing}; choose with --topics {role}=TOPIC"
+            )
     if "rotor_speed" not in out:
-        listing = ", ".join(f"{full} ({mt or '?'})" for full, mt in sorted(present.values())) or "none"
-        raise ReplayError(f"no rotor-speed topic ({JOINT_STATE}) in the bag; topics present: {listing}; "
-                          "choose with --topics rotor_speed=TOPIC")
+        listing = (
+            ", ".join(f"{full} ({mt or '?'})" for full, mt in sorted(present.values())) or "none"
+        )
+        raise ReplayError(
+            f"no rotor-speed topic ({JOINT_STATE}) in the bag; topics present: {listing}; "
+            "choose with --topics rotor_speed=TOPIC"
+        )
     return out
 
 
@@ -170,6 +194,7 @@ def _progress(enabled):
         if final:
             sys.stderr.write("\n")
         sys.stderr.flush()
+
     return show
 
 
@@ -206,10 +231,16 @@ class _Outputs:
         self.hardware_id = hardware_id
         self.bag_dir = os.path.join(out_dir, "bag")
         self.bag = BagWriter(self.bag_dir, name="replay", flush_period=None, chunk_size=1 << 20)
-        self.topics = {"natural_frequencies": JOINT_STATE, "root_loads/real": WRENCH_STAMPED,
-                       "root_loads/imag": WRENCH_STAMPED, "/diagnostics": DIAGNOSTIC_ARRAY}
+        self.topics = {
+            "natural_frequencies": JOINT_STATE,
+            "root_loads/real": WRENCH_STAMPED,
+            "root_loads/imag": WRENCH_STAMPED,
+            "/diagnostics": DIAGNOSTIC_ARRAY,
+        }
         if angle_names:
-            self.topics.update({"pendulum_deflection/real": JOINT_STATE, "pendulum_deflection/imag": JOINT_STATE})
+            self.topics.update(
+                {"pendulum_deflection/real": JOINT_STATE, "pendulum_deflection/imag": JOINT_STATE}
+            )
         for role, mt in self.topics.items():
             self.bag.add_topic("/" + role.lstrip("/"), mt, offered(role))
         self.angle_names = angle_names
@@ -230,8 +261,11 @@ class _Outputs:
 
     def modes(self, log_ns, stamp_ns, modal):
         names, pos, vel = outputs.mode_fields(modal)
-        self.bag.write("/natural_frequencies", cdr.encode_joint_state(stamp_ns, self.frame_id, names, pos, vel),
-                       log_ns)
+        self.bag.write(
+            "/natural_frequencies",
+            cdr.encode_joint_state(stamp_ns, self.frame_id, names, pos, vel),
+            log_ns,
+        )
 
     def rows(self, T, NS, W, w, root, angles, constrained, levels, statuses):
         """One batch of outputs (arrays over the batch's computed rows)."""
@@ -243,17 +277,30 @@ class _Outputs:
         payload = {}
         for part, tag in ((np.real, "real"), (np.imag, "imag")):
             force, torque = outputs.root_load_parts(root, part)
-            payload[f"/root_loads/{tag}"] = cdr.batch_wrench_stamped(NS, self.frame_id, force, torque)
+            payload[f"/root_loads/{tag}"] = cdr.batch_wrench_stamped(
+                NS, self.frame_id, force, torque
+            )
             if self.angle_names:
                 payload[f"/pendulum_deflection/{tag}"] = cdr.batch_joint_state(
-                    NS, self.frame_id, [f"{a}/{nm}" for a, nm in self.angle_names], part(angles))
-        order = [k for k in ("/root_loads/real", "/root_loads/imag", "/pendulum_deflection/real",
-                             "/pendulum_deflection/imag") if k in payload]
+                    NS, self.frame_id, [f"{a}/{nm}" for a, nm in self.angle_names], part(angles)
+                )
+        order = [
+            k
+            for k in (
+                "/root_loads/real",
+                "/root_loads/imag",
+                "/pendulum_deflection/real",
+                "/pendulum_deflection/imag",
+            )
+            if k in payload
+        ]
         cuts = [0] + [j for j, _ in statuses] + [n]
         diag = dict(statuses)
-        for a, b in zip(cuts[:-1], cuts[1:]):      # the diagnostics in their place among the rows
+        for a, b in zip(cuts[:-1], cuts[1:]):  # the diagnostics in their place among the rows
             if a in diag:
-                self.bag.write("/diagnostics", cdr.encode_diagnostic_array(int(NS[a]), diag[a]), int(T[a]))
+                self.bag.write(
+                    "/diagnostics", cdr.encode_diagnostic_array(int(NS[a]), diag[a]), int(T[a])
+                )
             if b > a:
                 self.bag.write_rows(order, [payload[k][a:b] for k in order], T[a:b])
         # CSV
@@ -290,9 +337,21 @@ class _Outputs:
             os.rmdir(self.bag_dir)
 
 
-def replay(inp, estimator: Estimator, out_dir, topics=None, joint="main_rotor", progress=False,
-           plots=True, frame_id="blade_root", modes_tolerance=None, force=False, batch=8192,
-           node=NODE, hardware_id=None):
+def replay(
+    inp,
+    estimator: Estimator,
+    out_dir,
+    topics=None,
+    joint="main_rotor",
+    progress=False,
+    plots=True,
+    frame_id="blade_root",
+    modes_tolerance=None,
+    force=False,
+    batch=8192,
+    node=NODE,
+    hardware_id=None,
+):
     """Run a bag through ``estimator``; write OUTDIR/{bag/, replay.csv, *.png, summary.json}.
 
     Natural frequencies are recomputed, as in the node, whenever Omega has moved by more
@@ -305,8 +364,10 @@ def replay(inp, estimator: Estimator, out_dir, topics=None, joint="main_rotor", 
     t_start = time.perf_counter()
     out_dir = os.fspath(out_dir)
     if os.path.lexists(inp) and _inside(inp, out_dir):
-        raise ReplayError(f"--out {out_dir} holds the input {os.fspath(inp)}: replay never writes where its "
-                          "input is; choose another folder")
+        raise ReplayError(
+            f"--out {out_dir} holds the input {os.fspath(inp)}: replay never writes where its "
+            "input is; choose another folder"
+        )
     try:
         reader = BagReader(inp)
         reader.scan()
@@ -317,14 +378,18 @@ def replay(inp, estimator: Estimator, out_dir, topics=None, joint="main_rotor", 
     channels = reader.channels()
     if not channels and reader.skipped:
         reader.close()
-        raise ReplayError("nothing could be read: " + "; ".join(str(s) for s in reader.skipped[:3]))
+        raise ReplayError(
+            "nothing could be read: " + "; ".join(str(s) for s in reader.skipped[:3])
+        )
     names = resolve_topics(channels, topics)
     role_of = {t.lstrip("/"): r for r, t in names.items()}
     reader.topics = set(role_of)
     warnings = []
     for t, (mt, enc) in channels.items():
         if t.lstrip("/") in role_of and enc != "cdr":
-            warnings.append(f"topic {t} has message encoding {enc!r}, not cdr: its messages are rejected")
+            warnings.append(
+                f"topic {t} has message encoding {enc!r}, not cdr: its messages are rejected"
+            )
     prepare_output(inp, out_dir, force)
     try:
         os.makedirs(out_dir, exist_ok=True)
@@ -334,7 +399,9 @@ def replay(inp, estimator: Estimator, out_dir, topics=None, joint="main_rotor", 
     state = InputState(joint)
     rejections = {}
     est_cfg = estimator.config
-    angle_names = [(a.name, nm) for a in est_cfg.absorbers if a.kind != "mass" for nm in ("theta1", "theta2")]
+    angle_names = [
+        (a.name, nm) for a in est_cfg.absorbers if a.kind != "mass" for nm in ("theta1", "theta2")
+    ]
     out = _Outputs(out_dir, estimator, frame_id, angle_names, node, hardware_id)
     sched = {"last": None, "modal": None}
     read_count = 0
@@ -355,7 +422,9 @@ def replay(inp, estimator: Estimator, out_dir, topics=None, joint="main_rotor", 
         est = estimator.estimate_many(W, L)
         valid = est["valid"]
         if np.any(~valid):
-            rejections["rotor_speed(at rest)"] = rejections.get("rotor_speed(at rest)", 0) + int(np.sum(~valid))
+            rejections["rotor_speed(at rest)"] = rejections.get("rotor_speed(at rest)", 0) + int(
+                np.sum(~valid)
+            )
         # natural frequencies when Omega moved by more than the tolerance (the node's rule)
         seg_modal, seg_start = [], []
         for k, Wi in enumerate(W.tolist()):
@@ -373,17 +442,36 @@ def replay(inp, estimator: Estimator, out_dir, topics=None, joint="main_rotor", 
         root = {nm: est["root_loads"][nm][ok] for nm in ROOT_LOADS}
         w = est["frequency"][ok]
         constrained = est["constrained"][ok]
-        ang = (np.stack([est["pendulum_angles"][a][nm][ok] for a, nm in angle_names], axis=1)
-               if angle_names else np.zeros((ok.size, 0), complex))
+        ang = (
+            np.stack([est["pendulum_angles"][a][nm][ok] for a, nm in angle_names], axis=1)
+            if angle_names
+            else np.zeros((ok.size, 0), complex)
+        )
         levels = _levels(estimator, seg_modal, seg, W[ok], w, constrained)
         statuses = []
-        for j, t in enumerate(T[ok].tolist()):      # one diagnostics message a second, as the node
+        for j, t in enumerate(T[ok].tolist()):  # one diagnostics message a second, as the node
             if out.last_diag is None or t - out.last_diag >= 1_000_000_000:
                 mres = seg_modal[seg[j]] if seg[j] >= 0 else None
-                level, message, values = estimator.status(float(W[ok[j]]), float(w[j]), bool(constrained[j]), mres)
-                statuses.append((j, [
-                    outputs.status(f"{node}: inputs", OK, "replay", {"computed": out.computed + j + 1}, hardware_id),
-                    outputs.status(f"{node}: estimate", level, message, values, hardware_id)]))
+                level, message, values = estimator.status(
+                    float(W[ok[j]]), float(w[j]), bool(constrained[j]), mres
+                )
+                statuses.append(
+                    (
+                        j,
+                        [
+                            outputs.status(
+                                f"{node}: inputs",
+                                OK,
+                                "replay",
+                                {"computed": out.computed + j + 1},
+                                hardware_id,
+                            ),
+                            outputs.status(
+                                f"{node}: estimate", level, message, values, hardware_id
+                            ),
+                        ],
+                    )
+                )
                 out.last_diag = t
         out.rows(T[ok], NS[ok], W[ok], w, root, ang, constrained, levels, statuses)
 
@@ -399,11 +487,18 @@ def replay(inp, estimator: Estimator, out_dir, topics=None, joint="main_rotor", 
                     raise InputError(m.topic, m.msgtype, f"must be {ROLE_TYPES[role]}")
                 if role == "rotor_speed":
                     js = cdr.decode_joint_state(m.data)
-                    state.on_rotor_speed(js["name"], js["velocity"], js["stamp"] or t, estimator, now_ns=t)
+                    state.on_rotor_speed(
+                        js["name"], js["velocity"], js["stamp"] or t, estimator, now_ns=t
+                    )
                 else:
                     ws = cdr.decode_wrench_stamped(m.data)
-                    state.on_load(ws["force"], ws["torque"], ws["stamp"] or t, quadrature=(role == "quadrature"),
-                                  now_ns=t)
+                    state.on_load(
+                        ws["force"],
+                        ws["torque"],
+                        ws["stamp"] or t,
+                        quadrature=(role == "quadrature"),
+                        now_ns=t,
+                    )
             except (InputError, cdr.CdrError) as exc:
                 reject(str(exc).split(":", 1)[0])
                 continue
@@ -428,25 +523,45 @@ def replay(inp, estimator: Estimator, out_dir, topics=None, joint="main_rotor", 
     out.close()
     if read_count == 0 and reader.skipped:
         out.remove()
-        raise ReplayError("nothing could be read: " + "; ".join(str(s) for s in reader.skipped[:3]))
+        raise ReplayError(
+            "nothing could be read: " + "; ".join(str(s) for s in reader.skipped[:3])
+        )
     warnings = reader.warnings + warnings
     if state.clock_resets:
-        warnings.append(f"the log time went back {state.clock_resets} time(s): the stamp ordering was restarted")
+        warnings.append(
+            f"the log time went back {state.clock_resets} time(s): the stamp ordering was "
+            "restarted"
+        )
     files = {"bag": out.bag_dir, "csv": out.csv_path}
     if plots and out.computed:
         from .plots import campbell_operating_plot, replay_plot
+
         t, W, w, mags = out.envelope.arrays()
         files["root_loads_png"] = replay_plot(t, W, mags, os.path.join(out_dir, "root_loads.png"))
-        files["campbell_png"] = campbell_operating_plot(estimator, W, w, os.path.join(out_dir, "campbell.png"))
+        files["campbell_png"] = campbell_operating_plot(
+            estimator, W, w, os.path.join(out_dir, "campbell.png")
+        )
     elapsed = time.perf_counter() - t_start
     summary = ReplaySummary(
-        input=os.fspath(inp), output=out_dir, topics=names, messages_read=dict(reader.counts),
-        computed=out.computed, rejected=sum(rejections.values()), rejections=rejections,
-        peak_root_loads=out.peaks, seconds=elapsed,
-        throughput_msgs_per_s=(read_count / elapsed if elapsed > 0 else 0.0), duplicates=reader.duplicates,
-        warnings=warnings, files=files,
-        error=(f"{len(reader.skipped)} damaged byte range(s) skipped, first: {reader.skipped[0]}"
-               if reader.skipped else None))
+        input=os.fspath(inp),
+        output=out_dir,
+        topics=names,
+        messages_read=dict(reader.counts),
+        computed=out.computed,
+        rejected=sum(rejections.values()),
+        rejections=rejections,
+        peak_root_loads=out.peaks,
+        seconds=elapsed,
+        throughput_msgs_per_s=(read_count / elapsed if elapsed > 0 else 0.0),
+        duplicates=reader.duplicates,
+        warnings=warnings,
+        files=files,
+        error=(
+            f"{len(reader.skipped)} damaged byte range(s) skipped, first: {reader.skipped[0]}"
+            if reader.skipped
+            else None
+        ),
+    )
     with open(os.path.join(out_dir, "summary.json"), "x", encoding="utf-8") as fh:
         json.dump(summary.as_dict(), fh, indent=2)
     return summary
@@ -459,7 +574,7 @@ def _levels(estimator, modal_results, seg, W, w, constrained):
         sel = np.where(seg == i)[0]
         if sel.size and mres is not None and mres.modes:
             level[sel[estimator.nearest_modes(mres, w[sel])[1]]] = WARN
-    for j in np.where(constrained & (level == OK))[0]:      # at a pendulum frequency (rare)
+    for j in np.where(constrained & (level == OK))[0]:  # at a pendulum frequency (rare)
         mres = modal_results[seg[j]] if seg[j] >= 0 else None
         level[j] = estimator.status(float(W[j]), float(w[j]), True, mres)[0]
     return level
@@ -469,9 +584,14 @@ def print_summary(s, stream=sys.stdout):
     o = stream
     o.write(f"replay of {s.input} -> {s.output}\n")
     o.write(f"  topics: {', '.join(f'{k} = {v}' for k, v in s.topics.items())}\n")
-    o.write(f"  messages read: {', '.join(f'{k} {v}' for k, v in s.messages_read.items()) or 'none'}\n")
-    o.write(f"  computed: {s.computed}; rejected: {s.rejected}"
-            + (f" ({', '.join(f'{k}: {v}' for k, v in s.rejections.items())})" if s.rejections else "") + "\n")
+    o.write(
+        f"  messages read: {', '.join(f'{k} {v}' for k, v in s.messages_read.items()) or 'none'}\n"
+    )
+    o.write(
+        f"  computed: {s.computed}; rejected: {s.rejected}"
+        + (f" ({', '.join(f'{k}: {v}' for k, v in s.rejections.items())})" if s.rejections else "")
+        + "\n"
+    )
     for k, v in s.peak_root_loads.items():
         if v["time_s"] is not None:
             unit = "N m" if k.startswith("m") else "N"

@@ -5,6 +5,7 @@ Table 2 (root forces of the three rows) -- paper, ours, difference -- and the fi
 CONFIG: Campbell diagram, frequency-determinant plot (the paper's Fig. 4: poles marked),
 frequency response of the five root forces with and without the absorbers.
 """
+
 from __future__ import annotations
 
 from dataclasses import replace
@@ -27,35 +28,53 @@ def table1_markdown():
     lines = ["## Table 1: natural frequencies at 360 rpm [rad/s]", ""]
     for name, (expected, labels, pm) in paper.TABLE1.items():
         res = modal_analysis(system_for(_case(name)), 450.0)
-        lines += [f"### {name}", "", "| mode | paper | label | ours | label | PM | difference |",
-                  "|---|---|---|---|---|---|---|"]
+        lines += [
+            f"### {name}",
+            "",
+            "| mode | paper | label | ours | label | PM | difference |",
+            "|---|---|---|---|---|---|---|",
+        ]
         for i, m in enumerate(res.modes):
             p = expected[i] if i < len(expected) else float("nan")
             lab = labels[i] if i < len(labels) else "-"
             diff = 100.0 * (m.frequency - p) / p
-            lines.append(f"| {i + 1} | {p:.2f} | {lab} | {m.frequency:.2f} | {m.label} | "
-                         f"{'PM' if m.pendulum_mode else ''} | {diff:+.2f} % |")
+            lines.append(
+                f"| {i + 1} | {p:.2f} | {lab} | {m.frequency:.2f} | {m.label} | "
+                f"{'PM' if m.pendulum_mode else ''} | {diff:+.2f} % |"
+            )
         for a, v in res.pendulum_frequencies.items():
             p1 = "-" if v["omega_p1"] is None else f"{v['omega_p1']:.2f}"
             lines.append("")
-            lines.append(f"uncoupled pendulum frequencies (eq. 8): omega_p1 = {p1}, omega_p2 = "
-                         f"{v['omega_p2']:.2f} rad/s (paper: 124.08, 129.68)")
+            lines.append(
+                f"uncoupled pendulum frequencies (eq. 8): omega_p1 = {p1}, omega_p2 = "
+                f"{v['omega_p2']:.2f} rad/s (paper: 124.08, 129.68)"
+            )
         lines.append("")
     return "\n".join(lines)
 
 
 def table2_markdown():
-    lines = ["## Table 2: root forces, 4/rev tip load l_z = 2224 N, real parts", "",
-             "| case | | m_x N m | m_z N m | m_y N m | v_y N | v_z N |", "|---|---|---|---|---|---|---|"]
+    lines = [
+        "## Table 2: root forces, 4/rev tip load l_z = 2224 N, real parts",
+        "",
+        "| case | | m_x N m | m_z N m | m_y N m | v_y N | v_z N |",
+        "|---|---|---|---|---|---|---|",
+    ]
     for name, ref in paper.TABLE2.items():
         ours = response_for(_case(name)).root_vector()[0]
         lines.append(f"| {name} | paper | " + " | ".join(f"{v:.1f}" for v in ref) + " |")
         lines.append("| | ours | " + " | ".join(f"{v.real:.1f}" for v in ours) + " |")
         lines.append("| | ours, magnitude | " + " | ".join(f"{abs(v):.1f}" for v in ours) + " |")
-        lines.append("| | difference | " + " | ".join(
-            f"{100 * (o.real - r) / abs(r):+.1f} %" for o, r in zip(ours, ref)) + " |")
-    lines += ["", "The blade row reproduces to 0.3 %; the pendulum rows are differences of large "
-              "numbers (see the README)."]
+        lines.append(
+            "| | difference | "
+            + " | ".join(f"{100 * (o.real - r) / abs(r):+.1f} %" for o, r in zip(ours, ref))
+            + " |"
+        )
+    lines += [
+        "",
+        "The blade row reproduces to 0.3 %; the pendulum rows are differences of large "
+        "numbers (see the README).",
+    ]
     return "\n".join(lines)
 
 
@@ -65,18 +84,33 @@ def write_report(config, out_dir, source="config"):
     W = config.rotor_speed
     top = config.max_frequency
     fan = fan_diagram(config.blade, config.absorbers, np.linspace(0.0, max(1.2 * W, 1.0), 25), top)
-    files["campbell"] = plots.fan_plot(fan, os.path.join(out_dir, "campbell.png"),
-                                       title=f"Fan diagram — {source}")
-    files["determinant"] = plots.determinant_plot(system_for(config), os.path.join(out_dir, "determinant.png"),
-                                                  title=f"Frequency determinant (Fig. 4) — {source}")
+    files["campbell"] = plots.fan_plot(
+        fan, os.path.join(out_dir, "campbell.png"), title=f"Fan diagram — {source}"
+    )
+    files["determinant"] = plots.determinant_plot(
+        system_for(config),
+        os.path.join(out_dir, "determinant.png"),
+        title=f"Frequency determinant (Fig. 4) — {source}",
+    )
     if not config.loads.empty:
         w = np.linspace(max(0.05 * top, 1.0), top, 1200)
         res = response_for(config, w)
         bare = response_for(replace(config, absorbers=[]), w) if config.absorbers else None
-        files["frequency_response"] = plots.response_plot(res, os.path.join(out_dir, "frequency_response.png"),
-                                                          bare=bare, title=f"Root loads — {source}")
-    md = ["# rotor_pendulum_ros: reproduction of Murthy & Hammond (1981)", "",
-          table1_markdown(), table2_markdown(), "", "## Figures", ""]
+        files["frequency_response"] = plots.response_plot(
+            res,
+            os.path.join(out_dir, "frequency_response.png"),
+            bare=bare,
+            title=f"Root loads — {source}",
+        )
+    md = [
+        "# rotor_pendulum_ros: reproduction of Murthy & Hammond (1981)",
+        "",
+        table1_markdown(),
+        table2_markdown(),
+        "",
+        "## Figures",
+        "",
+    ]
     for k, v in files.items():
         md.append(f"![{k}]({os.path.basename(v)})")
     path = os.path.join(out_dir, "report.md")

@@ -1,6 +1,7 @@
 """Where the package's shared files (sample bag, configs, launch files) are: the source
 tree, a colcon install (``<prefix>/share/rotor_pendulum_ros``, found through the ament
 index or beside the installed Python package), or a pip install (``sys.prefix/share``)."""
+
 from __future__ import annotations
 
 import os
@@ -16,16 +17,24 @@ def share_dirs():
     """Candidate share directories, most specific first."""
     out = []
     src = os.path.dirname(_HERE)
-    if os.path.isfile(os.path.join(src, "package.xml")) and os.path.isfile(os.path.join(src, "setup.py")):
-        out.append(src)                                           # a source checkout
+    if os.path.isfile(os.path.join(src, "package.xml")) and os.path.isfile(
+        os.path.join(src, "setup.py")
+    ):
+        out.append(src)  # a source checkout
     # <prefix>/lib/python3.X/site-packages/rotor_pendulum_ros -> <prefix>/share/rotor_pendulum_ros
     prefix = os.path.abspath(os.path.join(_HERE, "..", "..", "..", ".."))
     out.append(os.path.join(prefix, "share", PACKAGE))
     try:
         from ament_index_python.packages import PackageNotFoundError, get_package_share_directory
+
         try:
             out.append(get_package_share_directory(PACKAGE))
-        except (PackageNotFoundError, ValueError, LookupError, OSError):   # OSError: no AMENT_PREFIX_PATH
+        except (
+            PackageNotFoundError,
+            ValueError,
+            LookupError,
+            OSError,
+        ):  # OSError: no AMENT_PREFIX_PATH
             pass
     except ImportError:
         pass

@@ -3,6 +3,7 @@ executables resolved through the ament index exactly as ``ros2 run`` does, start
 processes with their own ROS_DOMAIN_ID and localhost-only discovery; and the subset of
 the ROS 2 XML launch front end our launch files use (the launch package has no wheel
 here), expanded into the processes ``ros2 launch`` would start."""
+
 from __future__ import annotations
 
 import os
@@ -25,9 +26,24 @@ def colcon_build(base):
     colcon = shutil.which("colcon", path=os.path.dirname(sys.executable))
     if colcon is None:
         return None
-    p = subprocess.run([colcon, "--log-base", str(base / "log"), "build", "--base-paths", ROOT,
-                        "--build-base", str(base / "build"), "--install-base", str(base / "install")],
-                       capture_output=True, text=True, timeout=300, cwd=str(base))
+    p = subprocess.run(
+        [
+            colcon,
+            "--log-base",
+            str(base / "log"),
+            "build",
+            "--base-paths",
+            ROOT,
+            "--build-base",
+            str(base / "build"),
+            "--install-base",
+            str(base / "install"),
+        ],
+        capture_output=True,
+        text=True,
+        timeout=300,
+        cwd=str(base),
+    )
     assert p.returncode == 0, p.stdout + p.stderr
     return base / "install"
 
@@ -36,6 +52,7 @@ def ros2run_resolve(package, executable, prefix_path):
     """ros2run's rule: get_package_prefix(pkg), walk <prefix>/lib/<pkg> (skipping dot and
     underscore folders), keep executable files whose name equals ``executable``."""
     from ament_index_python.packages import get_package_prefix
+
     old = os.environ.get("AMENT_PREFIX_PATH")
     os.environ["AMENT_PREFIX_PATH"] = prefix_path
     try:
@@ -58,6 +75,7 @@ def ros2run_resolve(package, executable, prefix_path):
 
 def share_dir(install):
     from ament_index_python.packages import get_package_share_directory
+
     old = os.environ.get("AMENT_PREFIX_PATH")
     os.environ["AMENT_PREFIX_PATH"] = str(install / PKG)
     try:
@@ -72,11 +90,20 @@ def share_dir(install):
 def env_for(install, domain_id):
     """The environment ``source install/setup.bash`` gives, with an isolated domain."""
     env = dict(os.environ)
-    env.update({"AMENT_PREFIX_PATH": str(install / PKG),
-                "PYTHONPATH": os.pathsep.join([str(install / PKG / "lib" / "python3.11" / "site-packages"),
-                                               env.get("PYTHONPATH", "")]),
-                "ROS_DOMAIN_ID": str(domain_id), "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST",
-                "PYTHONUNBUFFERED": "1"})
+    env.update(
+        {
+            "AMENT_PREFIX_PATH": str(install / PKG),
+            "PYTHONPATH": os.pathsep.join(
+                [
+                    str(install / PKG / "lib" / "python3.11" / "site-packages"),
+                    env.get("PYTHONPATH", ""),
+                ]
+            ),
+            "ROS_DOMAIN_ID": str(domain_id),
+            "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST",
+            "PYTHONUNBUFFERED": "1",
+        }
+    )
     return env
 
 
@@ -84,8 +111,13 @@ def ros2_run(install, executable, ros_args, domain_id, stderr_path):
     """``ros2 run rotor_pendulum_ros <executable> --ros-args ...`` as a process."""
     exe = ros2run_resolve(PKG, executable, str(install / PKG))
     err = open(stderr_path, "w+")
-    proc = subprocess.Popen([exe, "--ros-args", *ros_args], env=env_for(install, domain_id),
-                            stdout=subprocess.DEVNULL, stderr=err, start_new_session=True)
+    proc = subprocess.Popen(
+        [exe, "--ros-args", *ros_args],
+        env=env_for(install, domain_id),
+        stdout=subprocess.DEVNULL,
+        stderr=err,
+        start_new_session=True,
+    )
     proc.err = err
     return proc
 
@@ -109,6 +141,7 @@ def _subst(text, configs, install):
         if name != PKG:
             raise LaunchError(f"$(find-pkg-share {name}): only {PKG} is in the install")
         return share_dir(install)
+
     return _SUB.sub(one, text or "")
 
 
@@ -137,22 +170,28 @@ def _walk(elem, install, configs, ns, path):
                 configs[name] = _subst(child.get("default"), configs, install)
         elif tag == "push-ros-namespace":
             ns.append(_subst(child.get("namespace"), configs, install).strip("/"))
-        elif tag == "group":                       # scoped: configs and namespace restored after
+        elif tag == "group":  # scoped: configs and namespace restored after
             nodes += _walk(child, install, dict(configs), list(ns), path)
         elif tag == "include":
             file = _subst(child.get("file"), configs, install)
             if not os.path.isfile(file):
                 raise LaunchError(f"{path}: included {file} does not exist")
-            inc = dict(configs)                    # includes are not scoped (ROS 2)
+            inc = dict(configs)  # includes are not scoped (ROS 2)
             for a in child:
                 if a.tag != "arg":
                     raise LaunchError(f"{path}: <{a.tag}> inside <include>")
                 inc[a.get("name")] = _subst(a.get("value"), configs, install)
             nodes += _walk(ET.parse(file).getroot(), install, inc, list(ns), file)
         elif tag == "node":
-            n = {"package": child.get("pkg"), "executable": child.get("exec"),
-                 "name": _subst(child.get("name"), configs, install),
-                 "namespace": "/" + "/".join(p for p in ns if p), "params_files": [], "params": {}, "remaps": []}
+            n = {
+                "package": child.get("pkg"),
+                "executable": child.get("exec"),
+                "name": _subst(child.get("name"), configs, install),
+                "namespace": "/" + "/".join(p for p in ns if p),
+                "params_files": [],
+                "params": {},
+                "remaps": [],
+            }
             for sub in child:
                 if sub.tag == "param" and sub.get("from") is not None:
                     f = _subst(sub.get("from"), configs, install)
@@ -162,10 +201,16 @@ def _walk(elem, install, configs, ns, path):
                 elif sub.tag == "param":
                     raw = _subst(sub.get("value"), configs, install)
                     val = yaml.safe_load(raw) if raw != "" else ""
-                    n["params"][sub.get("name")] = raw if val is None else val   # launch_ros's typing
+                    n["params"][sub.get("name")] = (
+                        raw if val is None else val
+                    )  # launch_ros's typing
                 elif sub.tag == "remap":
-                    n["remaps"].append((_subst(sub.get("from"), configs, install),
-                                        _subst(sub.get("to"), configs, install)))
+                    n["remaps"].append(
+                        (
+                            _subst(sub.get("from"), configs, install),
+                            _subst(sub.get("to"), configs, install),
+                        )
+                    )
                 else:
                     raise LaunchError(f"{path}: <{sub.tag}> inside <node>")
             nodes.append(n)

@@ -1,4 +1,5 @@
 """Shared fixtures: the paper's cases, built once per session."""
+
 import os
 
 import pytest
@@ -31,6 +32,7 @@ def colcon_install(tmp_path_factory):
     """This checkout built with colcon into a temporary install (once per session)."""
     pytest.importorskip("rclpy")
     from colcon_install import colcon_build
+
     install = colcon_build(tmp_path_factory.mktemp("colcon"))
     if install is None:
         pytest.skip("colcon not installed")

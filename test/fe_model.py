@@ -21,15 +21,15 @@ mass moments about the mass centre (mk2 + m e^2 about the elastic axis), and T(x
 centrifugal tension integrated here from the mass table (plus M Omega^2 x_mass of every
 absorber outboard).
 """
+
 from __future__ import annotations
 
 import math
 
 import numpy as np
-import scipy.linalg
 
 GAUSS = np.polynomial.legendre.leggauss(6)
-NDOF = 6                       # per node: w, w', v, v', phi, phi'
+NDOF = 6  # per node: w, w', v, v', phi, phi'
 
 
 def _interp(stations, vals, x):
@@ -45,13 +45,19 @@ class FEModel:
         self.absorbers = list(absorbers)
         R = blade.span
         t = np.arange(n + 1) / n
-        x = set((R * t).tolist()) | {a.station for a in self.absorbers} | {float(s) for s in stations}
+        x = (
+            set((R * t).tolist())
+            | {a.station for a in self.absorbers}
+            | {float(s) for s in stations}
+        )
         x |= set(blade.stations.tolist())
         self.x = np.array(sorted(x))
         self.nn = self.x.size
         # phi' jumps where a point torque acts (an absorber): a second phi' dof there, for
         # the element to the right of the node
-        self.kinks = sorted({int(np.argmin(np.abs(self.x - a.station))) for a in self.absorbers} - {self.nn - 1})
+        self.kinks = sorted(
+            {int(np.argmin(np.abs(self.x - a.station))) for a in self.absorbers} - {self.nn - 1}
+        )
         self.extra = {node: self.nn * NDOF + i for i, node in enumerate(self.kinks)}
         self.ndof = self.nn * NDOF + len(self.kinks)
         self._tables()
@@ -90,7 +96,7 @@ class FEModel:
                     rA, yA, zA, th01 = self._absorber_state(a)
                     tot += a.mass * (rA + a.length * math.cos(th01))
             out[i] = tot
-        return self.W ** 2 * out
+        return self.W**2 * out
 
     # -- blade matrices -------------------------------------------------------------------
     def _assemble(self):
@@ -106,17 +112,33 @@ class FEModel:
             xs = x0 + h * xi
             wq = 0.5 * h * wg
             # Hermite cubics and derivatives at the points: (4, nq)
-            H = np.array([1 - 3 * xi ** 2 + 2 * xi ** 3, h * (xi - 2 * xi ** 2 + xi ** 3), 3 * xi ** 2 - 2 * xi ** 3,
-                          h * (-xi ** 2 + xi ** 3)])
-            H1 = np.array([-6 * xi + 6 * xi ** 2, h * (1 - 4 * xi + 3 * xi ** 2), 6 * xi - 6 * xi ** 2,
-                           h * (-2 * xi + 3 * xi ** 2)]) / h
-            H2 = np.array([-6 + 12 * xi, h * (-4 + 6 * xi), 6 - 12 * xi, h * (-2 + 6 * xi)]) / h ** 2
+            H = np.array(
+                [
+                    1 - 3 * xi**2 + 2 * xi**3,
+                    h * (xi - 2 * xi**2 + xi**3),
+                    3 * xi**2 - 2 * xi**3,
+                    h * (-(xi**2) + xi**3),
+                ]
+            )
+            H1 = (
+                np.array(
+                    [
+                        -6 * xi + 6 * xi**2,
+                        h * (1 - 4 * xi + 3 * xi**2),
+                        6 * xi - 6 * xi**2,
+                        h * (-2 * xi + 3 * xi**2),
+                    ]
+                )
+                / h
+            )
+            H2 = np.array([-6 + 12 * xi, h * (-4 + 6 * xi), 6 - 12 * xi, h * (-2 + 6 * xi)]) / h**2
             idx = {"w": [0, 1, 6, 7], "v": [2, 3, 8, 9], "p": [4, 5, 10, 11]}
 
             def field(name, D):
                 out = np.zeros((12, xs.size))
                 out[idx[name]] = D
                 return out
+
             w0, w1, w2 = field("w", H), field("w", H1), field("w", H2)
             v0, v1, v2 = field("v", H), field("v", H1), field("v", H2)
             p0, p1 = field("p", H), field("p", H1)
@@ -124,28 +146,40 @@ class FEModel:
             ei1, ei2, gj = self.prop("ei_flap", xs), self.prop("ei_chord", xs), self.prop("gj", xs)
             e_ = self.prop("cg_offset", xs)
             mk1 = self.prop("mk1_sq", xs)
-            mk2 = self.prop("mk2_sq", xs) + m * e_ ** 2
+            mk2 = self.prop("mk2_sq", xs) + m * e_**2
             beta = b.collective + self.prop("pretwist", xs)
             sb, cb = np.sin(beta), np.cos(beta)
-            a_ = ei1 * sb ** 2 + ei2 * cb ** 2
+            a_ = ei1 * sb**2 + ei2 * cb**2
             b_ = (ei2 - ei1) * sb * cb
-            c_ = ei1 * cb ** 2 + ei2 * sb ** 2
+            c_ = ei1 * cb**2 + ei2 * sb**2
             r = b.hub_offset + xs
             T = self.tension(xs)
 
-            def quad(A, B, coef):          # int coef A B^T (symmetrised by the caller)
+            def quad(A, B, coef):  # int coef A B^T (symmetrised by the caller)
                 return (A * (coef * wq)) @ B.T
-            Ke = (quad(w2, w2, c_) + quad(v2, w2, b_) + quad(w2, v2, b_) + quad(v2, v2, a_)
-                  + quad(w1, w1, T) + quad(v1, v1, T) - quad(v0, v0, W ** 2 * m) + quad(p1, p1, gj)
-                  + quad(p0, p0, W ** 2 * (mk2 - mk1) * np.cos(2 * beta)))
-            for A, B, coef in ((p0, w1, W ** 2 * m * r * e_ * cb), (p0, v1, -W ** 2 * m * r * e_ * sb),
-                               (p0, v0, W ** 2 * m * e_ * sb)):
+
+            Ke = (
+                quad(w2, w2, c_)
+                + quad(v2, w2, b_)
+                + quad(w2, v2, b_)
+                + quad(v2, v2, a_)
+                + quad(w1, w1, T)
+                + quad(v1, v1, T)
+                - quad(v0, v0, W**2 * m)
+                + quad(p1, p1, gj)
+                + quad(p0, p0, W**2 * (mk2 - mk1) * np.cos(2 * beta))
+            )
+            for A, B, coef in (
+                (p0, w1, W**2 * m * r * e_ * cb),
+                (p0, v1, -(W**2) * m * r * e_ * sb),
+                (p0, v0, W**2 * m * e_ * sb),
+            ):
                 Ke += quad(A, B, coef) + quad(B, A, coef)
             Me = quad(w0, w0, m) + quad(v0, v0, m) + quad(p0, p0, mk1 + mk2)
             for A, B, coef in ((p0, w0, m * e_ * cb), (p0, v0, -m * e_ * sb)):
                 Me += quad(A, B, coef) + quad(B, A, coef)
             dofs = list(range(e * NDOF, e * NDOF + 12))
-            if e in self.extra:                      # this element's left phi' is the right-side one
+            if e in self.extra:  # this element's left phi' is the right-side one
                 dofs[5] = self.extra[e]
             ix = np.ix_(dofs, dofs)
             K[ix] += Ke
@@ -158,15 +192,19 @@ class FEModel:
         and angles (theta1, theta2) -- the nonlinear kinematics, complex q allowed."""
         rA, yA, zA, th01 = self._absorber_state(a)
         w, psi, v, nu, phi, t1, t2 = q
-        l = a.length
+        l = a.length  # noqa: E741  (the paper's pendulum length)
         if a.kind == "simple":
-            t1 = -nu                          # the rod turns with the section's lag slope
+            t1 = -nu  # the rod turns with the section's lag slope
         if a.kind == "mass":
             l, t1, t2 = 0.0, 0.0 * t1, 0.0 * t2
         T1, T2 = th01 + t1, 0.5 * math.pi + t2
-        return np.array([rA - yA * nu - zA * psi + l * np.cos(T1) * np.sin(T2),
-                         yA + v - zA * phi - l * np.sin(T1) * np.sin(T2),
-                         zA + w + yA * phi - l * np.cos(T2)])
+        return np.array(
+            [
+                rA - yA * nu - zA * psi + l * np.cos(T1) * np.sin(T2),
+                yA + v - zA * phi - l * np.sin(T1) * np.sin(T2),
+                zA + w + yA * phi - l * np.cos(T2),
+            ]
+        )
 
     def _jacobian(self, f, n=7, h=1e-30):
         """Complex-step derivatives of f (R^7 -> R^3) at 0: (3, 7), exact to round-off."""
@@ -185,25 +223,34 @@ class FEModel:
             rA, yA, zA, th01 = self._absorber_state(a)
             p0 = self._mass_position(a, np.zeros(7, dtype=complex)).real
             Jp = self._jacobian(lambda q: self._mass_position(a, q))
-            s0 = np.array([rA, 0.0, 0.0])                       # shear centre, undeformed
+            s0 = np.array([rA, 0.0, 0.0])  # shear centre, undeformed
             Js = np.zeros((3, 7))
-            Js[1, 2] = Js[2, 0] = 1.0                           # it moves with (0, v, w)
+            Js[1, 2] = Js[2, 0] = 1.0  # it moves with (0, v, w)
             hinge0 = np.array([rA - 0.0, yA, zA])
-            Jh = self._jacobian(lambda q: np.array([rA - yA * q[3] - zA * q[1], yA + q[2] - zA * q[4],
-                                                     zA + q[0] + yA * q[4]], dtype=complex))
+            Jh = self._jacobian(
+                lambda q: np.array(
+                    [rA - yA * q[3] - zA * q[1], yA + q[2] - zA * q[4], zA + q[0] + yA * q[4]],
+                    dtype=complex,
+                )
+            )
             zhat = np.array([0.0, 0.0, 1.0])
-            cross = lambda u, v: np.cross(u, v, axis=0)
+
+            def cross(u, v):
+                return np.cross(u, v, axis=0)
             # harmonic linearisation: dp = Jp q; a = -w^2 dp + 2 i w W z x dp + W^2 z x (z x dp)
-            Za = -omega ** 2 * Jp + 2j * omega * W * cross(zhat[:, None], Jp) \
-                + W ** 2 * cross(zhat[:, None], cross(zhat[:, None], Jp))
-            a0 = W ** 2 * cross(zhat, cross(zhat, p0))
+            Za = (
+                -(omega**2) * Jp
+                + 2j * omega * W * cross(zhat[:, None], Jp)
+                + W**2 * cross(zhat[:, None], cross(zhat[:, None], Jp))
+            )
+            a0 = W**2 * cross(zhat, cross(zhat, p0))
             F0 = -a.mass * a0
-            dF = -a.mass * Za                                  # (3, 7)
+            dF = -a.mass * Za  # (3, 7)
             R0 = p0 - s0
             dR = Jp - Js
             dM = cross(R0[:, None], dF) + cross(dR, F0[:, None])
             # virtual work on the blade: F_y dv + F_z dw + M_x dphi - M_y dw' + M_z dv'
-            Q = np.zeros((5, 7), dtype=complex)                 # rows w, w', v, v', phi
+            Q = np.zeros((5, 7), dtype=complex)  # rows w, w', v, v', phi
             Q[0] = dF[2]
             Q[1] = -dM[1]
             Q[2] = dF[1]
@@ -232,7 +279,7 @@ class FEModel:
         """Z(omega) on (free blade dofs, angles): -(K - omega^2 M) + absorber forces, so that
         Z q = -f for a load f (the blade's equation K q - omega^2 M q = Q_abs + f)."""
         Z0, Z1, Z2 = self.coefficients()
-        return Z0 + omega * Z1 + omega ** 2 * Z2
+        return Z0 + omega * Z1 + omega**2 * Z2
 
     def _absorber_part(self, omega):
         """The absorbers' part of Z(omega) (their forces on the blade and their equations)."""
@@ -243,7 +290,7 @@ class FEModel:
         col = nb
         for a, Q, E in self.absorber_matrices(omega):
             node = int(np.argmin(np.abs(self.x - a.station)))
-            bd = [node * NDOF + k for k in (0, 1, 2, 3, 4)]      # w, w', v, v', phi
+            bd = [node * NDOF + k for k in (0, 1, 2, 3, 4)]  # w, w', v, v', phi
             na = E.shape[0]
             ang = {"spherical": [5, 6], "simple": [6], "mass": []}[a.kind]
             rows = [pos.get(d) for d in bd]
@@ -291,12 +338,13 @@ class FEModel:
         beyond the band's top, so that none in it is missed."""
         import scipy.sparse as sp
         import scipy.sparse.linalg as spl
+
         Z0, Z1, Z2 = self.coefficients()
         lo = max(1e-3 * top, 1e-2) if lo is None else lo
         max_imag = 1.0 if max_imag is None else max_imag
         sigma = -0.5 * lo
-        d = 1.0 / np.sqrt(np.abs(np.diag(Z0)) + top ** 2 * np.abs(np.diag(Z2)) + 1e-300)
-        P0 = sp.csc_matrix(d[:, None] * (Z0 + sigma * Z1 + sigma ** 2 * Z2) * d[None, :])
+        d = 1.0 / np.sqrt(np.abs(np.diag(Z0)) + top**2 * np.abs(np.diag(Z2)) + 1e-300)
+        P0 = sp.csc_matrix(d[:, None] * (Z0 + sigma * Z1 + sigma**2 * Z2) * d[None, :])
         P1 = sp.csr_matrix(d[:, None] * (Z1 + 2 * sigma * Z2) * d[None, :])
         P2 = sp.csr_matrix(d[:, None] * Z2 * d[None, :])
         n = P0.shape[0]
@@ -305,6 +353,7 @@ class FEModel:
         def mv(v):
             x, y = v[:n], v[n:]
             return np.concatenate([y, -lu.solve(P2 @ x + P1 @ y)])
+
         J = spl.LinearOperator((2 * n, 2 * n), matvec=mv, dtype=complex)
         k = 24
         while True:
@@ -319,7 +368,11 @@ class FEModel:
             if not any(abs(r - o) <= 1e-9 * max(abs(r), 1.0) for o in out):
                 out.append(r)
         out = np.array(out)
-        sel = out[(out.real >= lo) & (out.real <= top) & (np.abs(out.imag) <= max_imag)] if out.size else out
+        sel = (
+            out[(out.real >= lo) & (out.real <= top) & (np.abs(out.imag) <= max_imag)]
+            if out.size
+            else out
+        )
         return np.sort(sel.real)
 
     def refine(self, w0, tol=1e-13):
@@ -335,8 +388,9 @@ class FEModel:
             Z = Z0 + w * Z1 + w * w * Z2
             try:
                 return 1.0 / (e @ np.linalg.solve(Z, e))
-            except np.linalg.LinAlgError:           # exactly singular: w is the eigenvalue
+            except np.linalg.LinAlgError:  # exactly singular: w is the eigenvalue
                 return 0.0
+
         x0, x1 = complex(w0), complex(w0) * (1 + 1e-7) + 1e-7
         f0, f1 = g(x0), g(x1)
         if f0 == 0.0:
@@ -365,8 +419,8 @@ class FEModel:
         rhs = np.concatenate([-f[free], np.zeros(nang)])
         sol = np.linalg.solve(Z, rhs)
         full = np.zeros(self.ndof, dtype=complex)
-        full[free] = sol[:len(free)]
+        full[free] = sol[: len(free)]
         # reactions on the root dofs: (K - w^2 M) q - f - Q_abs (the absorbers are not at the root)
-        r = (self.Kb - omega ** 2 * self.Mb)[:5] @ full - f[:5]
+        r = (self.Kb - omega**2 * self.Mb)[:5] @ full - f[:5]
         # r = (w, w', v, v', phi) reactions of the support on the blade
         return {"m_x": -r[4], "m_z": -r[3], "m_y": -r[1], "v_y": -r[2], "v_z": -r[0]}

@@ -5,6 +5,7 @@ DDS isolation: each harness sets its own ROS_DOMAIN_ID (from the process id) and
 in-process tests, ROS_AUTOMATIC_DISCOVERY_RANGE=OFF (nodes of the same process still talk);
 cross-process tests use LOCALHOST.
 """
+
 from __future__ import annotations
 
 import os
@@ -24,20 +25,30 @@ from sensor_msgs.msg import JointState  # noqa: E402
 from rotor_pendulum_ros.ros.messages import level_of  # noqa: E402
 from bagread import read_bag  # noqa: E402,F401
 
-SENSOR = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100, reliability=ReliabilityPolicy.BEST_EFFORT)
-RELIABLE = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000, reliability=ReliabilityPolicy.RELIABLE)
-LATCHED = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1, reliability=ReliabilityPolicy.RELIABLE,
-                     durability=DurabilityPolicy.TRANSIENT_LOCAL)
+SENSOR = QoSProfile(
+    history=HistoryPolicy.KEEP_LAST, depth=100, reliability=ReliabilityPolicy.BEST_EFFORT
+)
+RELIABLE = QoSProfile(
+    history=HistoryPolicy.KEEP_LAST, depth=1000, reliability=ReliabilityPolicy.RELIABLE
+)
+LATCHED = QoSProfile(
+    history=HistoryPolicy.KEEP_LAST,
+    depth=1,
+    reliability=ReliabilityPolicy.RELIABLE,
+    durability=DurabilityPolicy.TRANSIENT_LOCAL,
+)
 
-TOPICS = {"rotor_speed": "sensor_msgs/msg/JointState",
-          "harmonic_load": "geometry_msgs/msg/WrenchStamped",
-          "harmonic_load/quadrature": "geometry_msgs/msg/WrenchStamped",
-          "root_loads/real": "geometry_msgs/msg/WrenchStamped",
-          "root_loads/imag": "geometry_msgs/msg/WrenchStamped",
-          "pendulum_deflection/real": "sensor_msgs/msg/JointState",
-          "pendulum_deflection/imag": "sensor_msgs/msg/JointState",
-          "natural_frequencies": "sensor_msgs/msg/JointState",
-          "/diagnostics": "diagnostic_msgs/msg/DiagnosticArray"}
+TOPICS = {
+    "rotor_speed": "sensor_msgs/msg/JointState",
+    "harmonic_load": "geometry_msgs/msg/WrenchStamped",
+    "harmonic_load/quadrature": "geometry_msgs/msg/WrenchStamped",
+    "root_loads/real": "geometry_msgs/msg/WrenchStamped",
+    "root_loads/imag": "geometry_msgs/msg/WrenchStamped",
+    "pendulum_deflection/real": "sensor_msgs/msg/JointState",
+    "pendulum_deflection/imag": "sensor_msgs/msg/JointState",
+    "natural_frequencies": "sensor_msgs/msg/JointState",
+    "/diagnostics": "diagnostic_msgs/msg/DiagnosticArray",
+}
 
 
 def domain_id(offset=0):
@@ -55,6 +66,7 @@ class Peer:
 
     def __init__(self, bag_dir, discovery="OFF", offset=0, extra_nodes=()):
         from rotor_pendulum_ros.ros.recorder import TopicRecorder
+
         isolate(discovery, offset)
         self.ctx = Context()
         rclpy.init(context=self.ctx)
@@ -63,17 +75,32 @@ class Peer:
         self.executor.add_node(self.node)
         for n in extra_nodes:
             self.executor.add_node(n)
-        self.received = {t: [] for t in ("root_loads/real", "root_loads/imag", "pendulum_deflection/real",
-                                         "pendulum_deflection/imag", "natural_frequencies", "/diagnostics")}
+        self.received = {
+            t: []
+            for t in (
+                "root_loads/real",
+                "root_loads/imag",
+                "pendulum_deflection/real",
+                "pendulum_deflection/imag",
+                "natural_frequencies",
+                "/diagnostics",
+            )
+        }
         for t in ("root_loads/real", "root_loads/imag"):
             self.node.create_subscription(WrenchStamped, t, self._keep(t), RELIABLE)
         for t in ("pendulum_deflection/real", "pendulum_deflection/imag"):
             self.node.create_subscription(JointState, t, self._keep(t), RELIABLE)
-        self.node.create_subscription(JointState, "natural_frequencies", self._keep("natural_frequencies"), LATCHED)
-        self.node.create_subscription(DiagnosticArray, "/diagnostics", self._keep("/diagnostics"), RELIABLE)
+        self.node.create_subscription(
+            JointState, "natural_frequencies", self._keep("natural_frequencies"), LATCHED
+        )
+        self.node.create_subscription(
+            DiagnosticArray, "/diagnostics", self._keep("/diagnostics"), RELIABLE
+        )
         self.pub_speed = self.node.create_publisher(JointState, "rotor_speed", SENSOR)
         self.pub_load = self.node.create_publisher(WrenchStamped, "harmonic_load", SENSOR)
-        self.pub_quad = self.node.create_publisher(WrenchStamped, "harmonic_load/quadrature", SENSOR)
+        self.pub_quad = self.node.create_publisher(
+            WrenchStamped, "harmonic_load/quadrature", SENSOR
+        )
         self.recorder = TopicRecorder(self.node, str(bag_dir), TOPICS)
         self._stamp = 1_000_000_000
 
@@ -102,6 +129,7 @@ class Peer:
 
     def speed(self, W, joint="main_rotor", names=None, velocities=None):
         from rotor_pendulum_ros.ros.messages import time_msg
+
         m = JointState()
         m.header.stamp = time_msg(self.next_stamp())
         m.name = names if names is not None else [joint]
@@ -111,13 +139,24 @@ class Peer:
 
     def load(self, q=0.0, l_y=0.0, l_z=0.0, quadrature=False, raw=None):
         from rotor_pendulum_ros.ros.messages import time_msg
+
         m = WrenchStamped()
         m.header.stamp = time_msg(self.next_stamp())
         if raw is not None:
-            (m.wrench.force.x, m.wrench.force.y, m.wrench.force.z,
-             m.wrench.torque.x, m.wrench.torque.y, m.wrench.torque.z) = raw
+            (
+                m.wrench.force.x,
+                m.wrench.force.y,
+                m.wrench.force.z,
+                m.wrench.torque.x,
+                m.wrench.torque.y,
+                m.wrench.torque.z,
+            ) = raw
         else:
-            m.wrench.torque.x, m.wrench.force.y, m.wrench.force.z = float(q), float(l_y), float(l_z)
+            m.wrench.torque.x, m.wrench.force.y, m.wrench.force.z = (
+                float(q),
+                float(l_y),
+                float(l_z),
+            )
         (self.pub_quad if quadrature else self.pub_load).publish(m)
         return m
 
@@ -130,16 +169,25 @@ class Peer:
                 if m.header.stamp.sec * 10**9 + m.header.stamp.nanosec == want:
                     return True
             return False
+
         assert self.spin_until(done, timeout=timeout), "no output for the newest input"
-        r = [m for m in self.received["root_loads/real"]
-             if m.header.stamp.sec * 10**9 + m.header.stamp.nanosec == want][-1]
-        i = [m for m in self.received["root_loads/imag"]
-             if m.header.stamp.sec * 10**9 + m.header.stamp.nanosec == want][-1]
-        return {"m_x": complex(r.wrench.torque.x, i.wrench.torque.x),
-                "m_y": complex(r.wrench.torque.y, i.wrench.torque.y),
-                "m_z": complex(r.wrench.torque.z, i.wrench.torque.z),
-                "v_y": complex(r.wrench.force.y, i.wrench.force.y),
-                "v_z": complex(r.wrench.force.z, i.wrench.force.z)}
+        r = [
+            m
+            for m in self.received["root_loads/real"]
+            if m.header.stamp.sec * 10**9 + m.header.stamp.nanosec == want
+        ][-1]
+        i = [
+            m
+            for m in self.received["root_loads/imag"]
+            if m.header.stamp.sec * 10**9 + m.header.stamp.nanosec == want
+        ][-1]
+        return {
+            "m_x": complex(r.wrench.torque.x, i.wrench.torque.x),
+            "m_y": complex(r.wrench.torque.y, i.wrench.torque.y),
+            "m_z": complex(r.wrench.torque.z, i.wrench.torque.z),
+            "v_y": complex(r.wrench.force.y, i.wrench.force.y),
+            "v_z": complex(r.wrench.force.z, i.wrench.force.z),
+        }
 
     def outputs(self):
         """Number of complete (real and imaginary) root-load outputs received."""
@@ -147,15 +195,19 @@ class Peer:
 
     def last_root(self):
         """The newest complete root-load output (its real and imaginary messages)."""
-        self.spin_until(lambda: len(self.received["root_loads/imag"]) >= len(self.received["root_loads/real"]),
-                        timeout=2.0)
+        self.spin_until(
+            lambda: len(self.received["root_loads/imag"]) >= len(self.received["root_loads/real"]),
+            timeout=2.0,
+        )
         k = self.outputs() - 1
         r, i = self.received["root_loads/real"][k], self.received["root_loads/imag"][k]
-        return {"m_x": complex(r.wrench.torque.x, i.wrench.torque.x),
-                "m_y": complex(r.wrench.torque.y, i.wrench.torque.y),
-                "m_z": complex(r.wrench.torque.z, i.wrench.torque.z),
-                "v_y": complex(r.wrench.force.y, i.wrench.force.y),
-                "v_z": complex(r.wrench.force.z, i.wrench.force.z)}
+        return {
+            "m_x": complex(r.wrench.torque.x, i.wrench.torque.x),
+            "m_y": complex(r.wrench.torque.y, i.wrench.torque.y),
+            "m_z": complex(r.wrench.torque.z, i.wrench.torque.z),
+            "v_y": complex(r.wrench.force.y, i.wrench.force.y),
+            "v_z": complex(r.wrench.force.z, i.wrench.force.z),
+        }
 
     def statuses(self, name_part):
         out = []
@@ -170,5 +222,3 @@ class Peer:
         self.executor.shutdown()
         self.node.destroy_node()
         rclpy.try_shutdown(context=self.ctx)
-
-

@@ -2,6 +2,7 @@
 survives damage.  The damaged bags are written by ``mcap.writer.Writer`` itself (small
 chunks), then damaged byte-wise; expected counts come from the library's own index of the
 undamaged file, not from our reader."""
+
 import json
 import os
 import signal
@@ -27,20 +28,40 @@ from bagread import read_bag as rosbags_read
 T0 = 1_000_000_000
 
 
-def _library_file(path, n=400, chunk_size=1024, compression="zstd", twice=False, prefix="", encoding="cdr",
-                  speeds=None):
+def _library_file(
+    path,
+    n=400,
+    chunk_size=1024,
+    compression="zstd",
+    twice=False,
+    prefix="",
+    encoding="cdr",
+    speeds=None,
+):
     """An MCAP written by the mcap library: n rotor speeds (10 ms apart) and a load every
     fourth; ``twice`` writes every message twice."""
     from mcap.writer import CompressionType, Writer
-    comp = {"zstd": CompressionType.ZSTD, "lz4": CompressionType.LZ4, "": CompressionType.NONE}[compression]
+
+    comp = {"zstd": CompressionType.ZSTD, "lz4": CompressionType.LZ4, "": CompressionType.NONE}[
+        compression
+    ]
     with open(path, "wb") as fh:
         w = Writer(fh, chunk_size=chunk_size, compression=comp)
         w.start(profile="ros2")
-        sj = w.register_schema(name=JOINT_STATE, encoding="ros2msg", data=message_definition(JOINT_STATE).encode())
-        sw = w.register_schema(name=WRENCH_STAMPED, encoding="ros2msg",
-                               data=message_definition(WRENCH_STAMPED).encode())
-        cj = w.register_channel(topic=f"{prefix}/rotor_speed", message_encoding=encoding, schema_id=sj)
-        cw = w.register_channel(topic=f"{prefix}/harmonic_load", message_encoding=encoding, schema_id=sw)
+        sj = w.register_schema(
+            name=JOINT_STATE, encoding="ros2msg", data=message_definition(JOINT_STATE).encode()
+        )
+        sw = w.register_schema(
+            name=WRENCH_STAMPED,
+            encoding="ros2msg",
+            data=message_definition(WRENCH_STAMPED).encode(),
+        )
+        cj = w.register_channel(
+            topic=f"{prefix}/rotor_speed", message_encoding=encoding, schema_id=sj
+        )
+        cw = w.register_channel(
+            topic=f"{prefix}/harmonic_load", message_encoding=encoding, schema_id=sw
+        )
         for k in range(n):
             t = T0 + k * 10_000_000
             W = 30.0 + 0.01 * k if speeds is None else speeds[k]
@@ -49,7 +70,9 @@ def _library_file(path, n=400, chunk_size=1024, compression="zstd", twice=False,
                 msgs.append((cw, cdr.encode_wrench_stamped(t + 1, "", (0.0, 50.0, 2000.0)), t + 1))
             for _ in range(2 if twice else 1):
                 for cid, data, tt in msgs:
-                    w.add_message(channel_id=cid, log_time=tt, publish_time=tt, data=data, sequence=k)
+                    w.add_message(
+                        channel_id=cid, log_time=tt, publish_time=tt, data=data, sequence=k
+                    )
         w.finish()
     return path
 
@@ -61,13 +84,16 @@ def _library_chunks(path):
     from mcap.records import Chunk, Message
     from mcap.stream_reader import StreamReader
     import io
+
     data = open(path, "rb").read()
     with open(path, "rb") as fh:
         summary = make_reader(fh).get_summary()
     out = []
     for ci in sorted(summary.chunk_indexes, key=lambda c: c.chunk_start_offset):
-        raw = data[ci.chunk_start_offset:ci.chunk_start_offset + ci.chunk_length]
-        chunk = next(iter(StreamReader(io.BytesIO(raw), skip_magic=True, emit_chunks=True).records))
+        raw = data[ci.chunk_start_offset: ci.chunk_start_offset + ci.chunk_length]
+        chunk = next(
+            iter(StreamReader(io.BytesIO(raw), skip_magic=True, emit_chunks=True).records)
+        )
         assert isinstance(chunk, Chunk)
         out.append((ci, sum(isinstance(r, Message) for r in breakup_chunk(chunk))))
     return out
@@ -85,14 +111,19 @@ def test_writer_output_read_by_validating_readers(tmp_path):
     readers of the mcap library, mcap_ros2's decoder and rosbags all read every message."""
     from mcap.reader import NonSeekingReader, SeekingReader
     from mcap_ros2.decoder import DecoderFactory
+
     n = 3000
     with BagWriter(tmp_path / "b", name="b", chunk_size=8192, flush_period=None) as w:
         w.add_topic("/rotor_speed", JOINT_STATE, offered("rotor_speed"))
         w.add_topic("/root_loads/real", WRENCH_STAMPED, offered("root_loads/real"))
         for k in range(n):
             t = T0 + k
-            w.write("/rotor_speed", cdr.encode_joint_state(t, "", ["main_rotor"], [0.0], [k * 0.01]), t)
-            w.write("/root_loads/real", cdr.encode_wrench_stamped(t, "blade_root", (0.0, k, 2.0)), t)
+            w.write(
+                "/rotor_speed", cdr.encode_joint_state(t, "", ["main_rotor"], [0.0], [k * 0.01]), t
+            )
+            w.write(
+                "/root_loads/real", cdr.encode_wrench_stamped(t, "blade_root", (0.0, k, 2.0)), t
+            )
     path = tmp_path / "b" / "b_0.mcap"
     for Reader in (SeekingReader, NonSeekingReader):
         with open(path, "rb") as fh:
@@ -101,13 +132,18 @@ def test_writer_output_read_by_validating_readers(tmp_path):
     with open(path, "rb") as fh:
         r = SeekingReader(fh, decoder_factories=[DecoderFactory()])
         first = next(r.iter_decoded_messages(topics=["/root_loads/real"]))
-        assert first.decoded_message.header.frame_id == "blade_root" and first.decoded_message.wrench.force.z == 2.0
+        assert (
+            first.decoded_message.header.frame_id == "blade_root"
+            and first.decoded_message.wrench.force.z == 2.0
+        )
         summ = r.get_summary()
         assert summ.statistics.message_count == 2 * n and len(summ.chunk_indexes) > 3
     bag = rosbags_read(tmp_path / "b")
     assert len(bag["/rotor_speed"]) == n and bag["/root_loads/real"][-1].wrench.force.y == n - 1
     meta = (tmp_path / "b" / "metadata.yaml").read_text()
-    assert "RIHS01_" in meta and "depth: 10" in meta and "best_effort" in meta   # the QoS table's profiles
+    assert (
+        "RIHS01_" in meta and "depth: 10" in meta and "best_effort" in meta
+    )  # the QoS table's profiles
 
 
 @pytest.mark.parametrize("compression", ["zstd", "lz4", ""])
@@ -125,7 +161,7 @@ def test_flipped_crc_bit_loses_only_that_chunk(tmp_path):
     chunks = _library_chunks(src)
     ci0, n0 = chunks[0]
     data = bytearray(open(src, "rb").read())
-    data[ci0.chunk_start_offset + 9 + 24] ^= 0x01           # a bit of chunk 0's uncompressed CRC
+    data[ci0.chunk_start_offset + 9 + 24] ^= 0x01  # a bit of chunk 0's uncompressed CRC
     bad = tmp_path / "bad.mcap"
     bad.write_bytes(bytes(data))
     n, r = _count(bad)
@@ -136,7 +172,10 @@ def test_flipped_crc_bit_loses_only_that_chunk(tmp_path):
     p = run("replay", str(bad), "--out", str(tmp_path / "o"), "--json", "--no-plots", check_rc=0)
     out = json.loads(p.stdout)
     assert sum(out["messages_read"].values()) == 500 - n0
-    assert any(f"bytes {ci0.chunk_start_offset}-" in w and f"{n0} message(s) lost" in w for w in out["warnings"])
+    assert any(
+        f"bytes {ci0.chunk_start_offset}-" in w and f"{n0} message(s) lost" in w
+        for w in out["warnings"]
+    )
 
 
 def test_zeroed_chunk_loses_only_that_chunk(tmp_path):
@@ -144,7 +183,7 @@ def test_zeroed_chunk_loses_only_that_chunk(tmp_path):
     chunks = _library_chunks(src)
     ci, nk = chunks[len(chunks) // 2]
     data = bytearray(open(src, "rb").read())
-    data[ci.chunk_start_offset:ci.chunk_start_offset + ci.chunk_length] = bytes(ci.chunk_length)
+    data[ci.chunk_start_offset: ci.chunk_start_offset + ci.chunk_length] = bytes(ci.chunk_length)
     bad = tmp_path / "bad.mcap"
     bad.write_bytes(bytes(data))
     n, r = _count(bad)
@@ -160,7 +199,7 @@ def test_zero_filled_region_is_never_taken_for_records(tmp_path):
     ci, _ = chunks[3]
     cj, nj = chunks[6]
     data = open(src, "rb").read()
-    a = cj.chunk_start_offset + cj.chunk_length - 120       # inside the compressed records
+    a = cj.chunk_start_offset + cj.chunk_length - 120  # inside the compressed records
     data = data[:a] + bytes(90) + data[a + 90:]
     b = ci.chunk_start_offset + ci.chunk_length + ci.message_index_length
     data = data[:b] + bytes(900) + data[b:]
@@ -169,7 +208,9 @@ def test_zero_filled_region_is_never_taken_for_records(tmp_path):
     n, r = _count(bad)
     assert n == 500 - nj
     reasons = [s.reason for s in r.skipped]
-    assert any("zero-filled" in x for x in reasons) and any("chunk cannot be read" in x for x in reasons)
+    assert any("zero-filled" in x for x in reasons) and any(
+        "chunk cannot be read" in x for x in reasons
+    )
     inserted = [s for s in r.skipped if s.start == b]
     assert inserted and inserted[0].end == b + 900
 
@@ -179,7 +220,7 @@ def test_duplicates_are_read_once_and_counted(tmp_path):
     chunks = _library_chunks(src)
     ci, nk = chunks[2]
     data = open(src, "rb").read()
-    seg = data[ci.chunk_start_offset:ci.chunk_start_offset + ci.chunk_length]
+    seg = data[ci.chunk_start_offset: ci.chunk_start_offset + ci.chunk_length]
     at = ci.chunk_start_offset + ci.chunk_length + ci.message_index_length
     dup = tmp_path / "dup.mcap"
     dup.write_bytes(data[:at] + seg + data[at:])
@@ -193,8 +234,11 @@ def test_duplicates_are_read_once_and_counted(tmp_path):
     folder.mkdir()
     _library_file(folder / "x.mcap")
     (folder / "metadata.yaml").write_text(
-        "rosbag2_bagfile_information:\n  version: 9\n  relative_file_paths: [x.mcap, x.mcap]\n")
-    s = replay(folder, Estimator(paper_config("paper_table2_spherical")), tmp_path / "o", plots=False)
+        "rosbag2_bagfile_information:\n  version: 9\n  relative_file_paths: [x.mcap, x.mcap]\n"
+    )
+    s = replay(
+        folder, Estimator(paper_config("paper_table2_spherical")), tmp_path / "o", plots=False
+    )
     assert s.computed == 500 and any("listed more than once" in w for w in s.warnings)
 
 
@@ -205,10 +249,15 @@ def test_every_file_of_a_bag_is_read(tmp_path):
     (folder / "a_0.mcap").write_bytes(b"\x89MCAP0\r\n" + b"\xff" * 500)
     _library_file(folder / "a_1.mcap")
     (folder / "metadata.yaml").write_text(
-        "rosbag2_bagfile_information:\n  version: 9\n  relative_file_paths: [a_0.mcap, a_1.mcap]\n")
-    p = run("replay", str(folder), "--out", str(tmp_path / "o"), "--json", "--no-plots", check_rc=0)
+        "rosbag2_bagfile_information:\n  version: 9\n  relative_file_paths: [a_0.mcap, a_1.mcap]\n"
+    )
+    p = run(
+        "replay", str(folder), "--out", str(tmp_path / "o"), "--json", "--no-plots", check_rc=0
+    )
     out = json.loads(p.stdout)
-    assert sum(out["messages_read"].values()) == 500 and any("a_0.mcap: bytes 8-" in w for w in out["warnings"])
+    assert sum(out["messages_read"].values()) == 500 and any(
+        "a_0.mcap: bytes 8-" in w for w in out["warnings"]
+    )
 
 
 def test_foreign_encoding_fifo_and_bad_metadata_are_one_line(tmp_path):
@@ -224,8 +273,12 @@ def test_foreign_encoding_fifo_and_bad_metadata_are_one_line(tmp_path):
     folder = tmp_path / "bag"
     folder.mkdir()
     _library_file(folder / "x.mcap")
-    for text in ("rosbag2_bagfile_information: [\n  - {", "a: &x [*x, *x]\n", "- " * 3000 + "x\n",
-                 "rosbag2_bagfile_information:\n  relative_file_paths: [../../etc/passwd]\n"):
+    for text in (
+        "rosbag2_bagfile_information: [\n  - {",
+        "a: &x [*x, *x]\n",
+        "- " * 3000 + "x\n",
+        "rosbag2_bagfile_information:\n  relative_file_paths: [../../etc/passwd]\n",
+    ):
         (folder / "metadata.yaml").write_text(text)
         p = run("replay", str(folder), "--out", str(tmp_path / "o3"))
         assert p.returncode == 2 and "metadata.yaml" in p.stderr, p.stderr
@@ -240,7 +293,11 @@ def test_replay_never_deletes_or_overwrites(tmp_path):
     src = _library_file(inside / "x.mcap")
     before = src.read_bytes()
     p = run("replay", str(src), "--out", str(out))
-    assert p.returncode == 2 and "holds the input" in p.stderr and len(p.stderr.strip().splitlines()) == 1
+    assert (
+        p.returncode == 2
+        and "holds the input" in p.stderr
+        and len(p.stderr.strip().splitlines()) == 1
+    )
     assert src.read_bytes() == before and sorted(os.listdir(inside)) == ["x.mcap"]
     # a second run over replay's own outputs: refused without --force, replaced with it
     good = _library_file(tmp_path / "in.mcap")
@@ -251,7 +308,7 @@ def test_replay_never_deletes_or_overwrites(tmp_path):
     p = run("replay", str(good), "--out", str(o2))
     assert p.returncode == 2 and "never overwrites" in p.stderr
     run("replay", str(good), "--out", str(o2), "--force", "--no-plots", check_rc=0)
-    assert keep.read_text() == "mine"                     # not replay's: untouched
+    assert keep.read_text() == "mine"  # not replay's: untouched
     (o2 / "bag" / "mine.txt").write_text("x")
     p = run("replay", str(good), "--out", str(o2), "--force")
     assert p.returncode == 2 and "did not write" in p.stderr and (o2 / "bag" / "mine.txt").exists()
@@ -260,17 +317,24 @@ def test_replay_never_deletes_or_overwrites(tmp_path):
 def test_far_future_stamp_does_not_freeze_the_speed(tmp_path):
     """One rotor speed stamped 2^31 - 1 s: rejected as a fault; every later speed taken."""
     from mcap.writer import Writer
+
     path = tmp_path / "f.mcap"
     with open(path, "wb") as fh:
         w = Writer(fh, chunk_size=1024)
         w.start(profile="ros2")
-        sid = w.register_schema(name=JOINT_STATE, encoding="ros2msg", data=message_definition(JOINT_STATE).encode())
+        sid = w.register_schema(
+            name=JOINT_STATE, encoding="ros2msg", data=message_definition(JOINT_STATE).encode()
+        )
         cid = w.register_channel(topic="/rotor_speed", message_encoding="cdr", schema_id=sid)
         for k in range(100):
             t = T0 + k * 10_000_000
-            stamp = (2 ** 31 - 1) * 1_000_000_000 if k == 10 else t
-            w.add_message(channel_id=cid, log_time=t, publish_time=t,
-                          data=cdr.encode_joint_state(stamp, "", ["main_rotor"], [0.0], [30.0 + k * 0.01]))
+            stamp = (2**31 - 1) * 1_000_000_000 if k == 10 else t
+            w.add_message(
+                channel_id=cid,
+                log_time=t,
+                publish_time=t,
+                data=cdr.encode_joint_state(stamp, "", ["main_rotor"], [0.0], [30.0 + k * 0.01]),
+            )
         w.finish()
     cfg = paper_config("paper_table2_spherical")
     s = replay(path, Estimator(cfg), tmp_path / "o", plots=False)
@@ -281,24 +345,48 @@ def test_namespaced_bag_found_by_type(tmp_path):
     cfg = paper_config("paper_table2_spherical")
     p = _library_file(tmp_path / "ns.mcap", prefix="/rotor1")
     s = replay(p, Estimator(cfg), tmp_path / "o", plots=False)
-    assert s.topics == {"rotor_speed": "/rotor1/rotor_speed", "harmonic_load": "/rotor1/harmonic_load"}
+    assert s.topics == {
+        "rotor_speed": "/rotor1/rotor_speed",
+        "harmonic_load": "/rotor1/harmonic_load",
+    }
     assert s.computed == 500
     # two blades in one bag: the roles are ambiguous; the error names the topics and --topics
     from mcap.writer import Writer
+
     two = tmp_path / "two.mcap"
     with open(two, "wb") as fh:
         w = Writer(fh)
         w.start(profile="ros2")
-        sid = w.register_schema(name=JOINT_STATE, encoding="ros2msg", data=message_definition(JOINT_STATE).encode())
+        sid = w.register_schema(
+            name=JOINT_STATE, encoding="ros2msg", data=message_definition(JOINT_STATE).encode()
+        )
         for ns in ("/rotor1", "/rotor2"):
-            c = w.register_channel(topic=f"{ns}/rotor_speed", message_encoding="cdr", schema_id=sid)
-            w.add_message(channel_id=c, log_time=T0, publish_time=T0,
-                          data=cdr.encode_joint_state(T0, "", ["main_rotor"], [0.0], [30.0]))
+            c = w.register_channel(
+                topic=f"{ns}/rotor_speed", message_encoding="cdr", schema_id=sid
+            )
+            w.add_message(
+                channel_id=c,
+                log_time=T0,
+                publish_time=T0,
+                data=cdr.encode_joint_state(T0, "", ["main_rotor"], [0.0], [30.0]),
+            )
         w.finish()
     p = run("replay", str(two), "--out", str(tmp_path / "o2"))
-    assert p.returncode == 2 and "/rotor1/rotor_speed" in p.stderr and "--topics rotor_speed=" in p.stderr
-    run("replay", str(two), "--out", str(tmp_path / "o3"), "--topics", "rotor_speed=/rotor2/rotor_speed",
-        "--no-plots", check_rc=0)
+    assert (
+        p.returncode == 2
+        and "/rotor1/rotor_speed" in p.stderr
+        and "--topics rotor_speed=" in p.stderr
+    )
+    run(
+        "replay",
+        str(two),
+        "--out",
+        str(tmp_path / "o3"),
+        "--topics",
+        "rotor_speed=/rotor2/rotor_speed",
+        "--no-plots",
+        check_rc=0,
+    )
 
 
 KILLED_WRITER = textwrap.dedent("""
@@ -311,7 +399,8 @@ KILLED_WRITER = textwrap.dedent("""
     k = 0
     while True:
         t = 1_000_000_000 + k * 1_000_000
-        w.write("/rotor_speed", cdr.encode_joint_state(t, "", ["main_rotor"], [0.0], [k * 1e-3]), t)
+        msg = cdr.encode_joint_state(t, "", ["main_rotor"], [0.0], [k * 1e-3])
+        w.write("/rotor_speed", msg, t)
         k += 1
         if k % 100 == 0:
             print(k, flush=True)
@@ -324,8 +413,12 @@ def test_killed_recording_is_reindexed_for_standard_tools(tmp_path):
     file and metadata.yaml that rosbags reads, with every message up to the last flush
     (0.2 s here) before the kill."""
     bag = tmp_path / "rec"
-    proc = subprocess.Popen([sys.executable, "-c", KILLED_WRITER, str(bag)], stdout=subprocess.PIPE, text=True,
-                            cwd=ROOT)
+    proc = subprocess.Popen(
+        [sys.executable, "-c", KILLED_WRITER, str(bag)],
+        stdout=subprocess.PIPE,
+        text=True,
+        cwd=ROOT,
+    )
     written = 0
     t_end = time.monotonic() + 2.0
     while time.monotonic() < t_end:
@@ -335,17 +428,17 @@ def test_killed_recording_is_reindexed_for_standard_tools(tmp_path):
     assert not (bag / "metadata.yaml").exists()
     original = (bag / "rec_0.mcap").read_bytes()
     with pytest.raises(Exception):
-        rosbags_read(bag)                          # what a standard tool makes of it
+        rosbags_read(bag)  # what a standard tool makes of it
     p = run("reindex", str(bag), "--json", check_rc=0)
     rep = json.loads(p.stdout)
-    assert (bag / "rec_0.mcap").read_bytes() == original        # the user's file untouched
+    assert (bag / "rec_0.mcap").read_bytes() == original  # the user's file untouched
     msgs = rosbags_read(bag)["/rotor_speed"]
     # at ~1 kHz a flush period of 0.2 s holds ~200 messages (4x margin for a busy machine)
     assert written - 800 <= len(msgs) and len(msgs) == rep["messages"]
     v = [m.velocity[0] for m in msgs]
     assert v == sorted(v) and v[0] == 0.0
     p = run("reindex", str(bag))
-    assert p.returncode == 2 and "exists" in p.stderr                # never over the new metadata
+    assert p.returncode == 2 and "exists" in p.stderr  # never over the new metadata
 
 
 def test_cdr_decoders_on_hostile_bytes():
@@ -354,6 +447,7 @@ def test_cdr_decoders_on_hostile_bytes():
     rosbags' serialiser decode to their fields."""
     import random
     from rosbags.typesys import Stores, get_typestore
+
     ts = get_typestore(Stores.ROS2_JAZZY)
     JS = ts.types[JOINT_STATE]
     Header = ts.types["std_msgs/msg/Header"]
@@ -362,25 +456,43 @@ def test_cdr_decoders_on_hostile_bytes():
     for _ in range(300):
         k = rng.randrange(0, 4)
         names = ["".join(rng.choice("ab_/") for _ in range(rng.randrange(0, 9))) for _ in range(k)]
-        vals = [np.array([rng.uniform(-1e6, 1e6) for _ in range(rng.randrange(0, 4))]) for _ in range(3)]
-        msg = JS(header=Header(stamp=Time(sec=rng.randrange(0, 2 ** 31), nanosec=rng.randrange(0, 10 ** 9)),
-                               frame_id=rng.choice(["", "hub", "blade_root"])), name=names,
-                 position=vals[0], velocity=vals[1], effort=vals[2])
+        vals = [
+            np.array([rng.uniform(-1e6, 1e6) for _ in range(rng.randrange(0, 4))])
+            for _ in range(3)
+        ]
+        msg = JS(
+            header=Header(
+                stamp=Time(sec=rng.randrange(0, 2**31), nanosec=rng.randrange(0, 10**9)),
+                frame_id=rng.choice(["", "hub", "blade_root"]),
+            ),
+            name=names,
+            position=vals[0],
+            velocity=vals[1],
+            effort=vals[2],
+        )
         raw = bytes(ts.serialize_cdr(msg, JOINT_STATE))
         d = cdr.decode_joint_state(raw)
-        assert d["name"] == names and d["velocity"] == list(vals[1]) and d["frame_id"] == msg.header.frame_id
+        assert (
+            d["name"] == names
+            and d["velocity"] == list(vals[1])
+            and d["frame_id"] == msg.header.frame_id
+        )
         for _ in range(10):
             bad = bytearray(raw)
             how = rng.random()
             if how < 0.4:
-                bad = bad[:rng.randrange(0, len(bad))]
+                bad = bad[: rng.randrange(0, len(bad))]
             elif how < 0.8:
                 for _ in range(rng.randrange(1, 4)):
                     bad[rng.randrange(0, len(bad))] = rng.randrange(256)
-            else:                          # a count of 2^32 - 1 where a length is
+            else:  # a count of 2^32 - 1 where a length is
                 p = rng.randrange(4, max(5, len(bad) - 4))
-                bad[p:p + 4] = b"\xff\xff\xff\xff"
-            for dec in (cdr.decode_joint_state, cdr.decode_wrench_stamped, cdr.decode_diagnostic_array):
+                bad[p: p + 4] = b"\xff\xff\xff\xff"
+            for dec in (
+                cdr.decode_joint_state,
+                cdr.decode_wrench_stamped,
+                cdr.decode_diagnostic_array,
+            ):
                 try:
                     dec(bytes(bad))
                 except cdr.CdrError:

@@ -2,6 +2,7 @@
 
 Run through a subprocess, as other tools use it.
 """
+
 import json
 import os
 import subprocess
@@ -16,8 +17,13 @@ from conftest import CONFIG_DIR, ROOT
 
 
 def run(*args, check_rc=None):
-    p = subprocess.run([sys.executable, "-m", "rotor_pendulum_ros", *args], cwd=ROOT,
-                       capture_output=True, text=True, timeout=300)
+    p = subprocess.run(
+        [sys.executable, "-m", "rotor_pendulum_ros", *args],
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
     if check_rc is not None:
         assert p.returncode == check_rc, p.stderr
     return p
@@ -43,28 +49,46 @@ def test_modes_json_contract():
 
 
 def test_modes_options_and_table():
-    p = run("modes", "paper_table1_blade", "--rotor-speed", "0", "--max-frequency", "100",
-            "--json", check_rc=0)
+    p = run(
+        "modes",
+        "paper_table1_blade",
+        "--rotor-speed",
+        "0",
+        "--max-frequency",
+        "100",
+        "--json",
+        check_rc=0,
+    )
     out = json.loads(p.stdout)
     assert out["rotor_speed_rad_s"] == 0.0
     assert all(m["frequency_rad_s"] <= 100.0 for m in out["modes"])
     assert out["pendulum_frequencies_rad_s"] == {}
-    p = run("modes", check_rc=0)          # embedded default: Table 2 spherical case
+    p = run("modes", check_rc=0)  # embedded default: Table 2 spherical case
     assert "paper_table2_spherical" in p.stdout and "PM" in p.stdout
     assert "warning" not in p.stderr
 
 
 def test_fan_json_and_plot(tmp_path):
     png = tmp_path / "fan.png"
-    p = run("fan", "paper_table1_blade", "--speeds", "0:40:5", "--max-frequency", "150",
-            "--plot", str(png), "--json", check_rc=0)
+    p = run(
+        "fan",
+        "paper_table1_blade",
+        "--speeds",
+        "0:40:5",
+        "--max-frequency",
+        "150",
+        "--plot",
+        str(png),
+        "--json",
+        check_rc=0,
+    )
     out = json.loads(p.stdout)
     assert out["rotor_speeds_rad_s"] == pytest.approx([0, 10, 20, 30, 40])
     assert png.stat().st_size > 10_000 and png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     flap1 = out["modes"][0]
     assert flap1["label"] == "F"
     f = flap1["frequencies_rad_s"]
-    assert all(b > a for a, b in zip(f, f[1:]))     # centrifugal stiffening
+    assert all(b > a for a, b in zip(f, f[1:]))  # centrifugal stiffening
     for m in out["modes"]:
         assert len(m["frequencies_rad_s"]) == 5
 
@@ -83,14 +107,20 @@ BAD = {
     "wrong_type": (lambda b: b["blade"].__setitem__("span", "long"), "blade.span"),
     "zero_stiffness": (lambda b: b["blade"].__setitem__("ei_flap", [0.0, 0.0]), "blade.ei_flap"),
     "negative_mass": (lambda b: b["blade"].__setitem__("mass", [-1.0, 10.0]), "blade.mass"),
-    "outside": (lambda b: b["absorbers"]["pendulum"].__setitem__("station", 7.5),
-                "absorbers.pendulum.station"),
-    "length": (lambda b: b["absorbers"]["pendulum"].__setitem__("length", 0.0),
-               "absorbers.pendulum.length"),
+    "outside": (
+        lambda b: b["absorbers"]["pendulum"].__setitem__("station", 7.5),
+        "absorbers.pendulum.station",
+    ),
+    "length": (
+        lambda b: b["absorbers"]["pendulum"].__setitem__("length", 0.0),
+        "absorbers.pendulum.length",
+    ),
     "negative_speed": (lambda b: b.__setitem__("rotor_speed", -3.0), "rotor_speed"),
     "nan": (lambda b: b["blade"].__setitem__("gj", [float("nan"), 1.0]), "blade.gj"),
-    "kind": (lambda b: b["absorbers"]["pendulum"].__setitem__("type", "bifilar"),
-             "absorbers.pendulum.type"),
+    "kind": (
+        lambda b: b["absorbers"]["pendulum"].__setitem__("type", "bifilar"),
+        "absorbers.pendulum.type",
+    ),
     "unknown": (lambda b: b["blade"].__setitem__("ei_flp", [1.0, 1.0]), "blade.ei_flp"),
 }
 
@@ -107,11 +137,13 @@ def test_bad_config_one_line_exit_2(tmp_path, case):
 
 
 def test_bad_command_line_exit_2(tmp_path):
-    for args in (["modes", "paper_table1_blade", "--rotor-speed", "-1"],
-                 ["modes", "paper_table1_blade", "--max-frequency", "nan"],
-                 ["fan", "paper_table1_blade", "--speeds", "10:5:3"],
-                 ["fan", "paper_table1_blade", "--speeds", "a:b"],
-                 ["modes", str(tmp_path / "missing.yaml")]):
+    for args in (
+        ["modes", "paper_table1_blade", "--rotor-speed", "-1"],
+        ["modes", "paper_table1_blade", "--max-frequency", "nan"],
+        ["fan", "paper_table1_blade", "--speeds", "10:5:3"],
+        ["fan", "paper_table1_blade", "--speeds", "a:b"],
+        ["modes", str(tmp_path / "missing.yaml")],
+    ):
         p = run(*args)
         assert p.returncode == 2, args
         assert len(p.stderr.strip().splitlines()) == 1 and "Traceback" not in p.stderr
@@ -119,6 +151,7 @@ def test_bad_command_line_exit_2(tmp_path):
 
 def test_core_raises_typed_error_with_the_same_message():
     from rotor_pendulum_ros.core import Absorber, ConfigError
+
     with pytest.raises(ConfigError, match=r"absorbers\.p\.length: 0\.0 is invalid: must be > 0"):
         Absorber("p", "spherical", 1.0, 1.0, 0.0)
 
@@ -128,6 +161,7 @@ def test_shipped_configs_match_generator():
     import numpy as np
     from rotor_pendulum_ros.core import config_from_parameters, load_config, flat_parameters
     from rotor_pendulum_ros.core.blade import PROPERTY_NAMES
+
     for name, params in paper.cases().items():
         a = load_config(os.path.join(CONFIG_DIR, f"{name}.yaml"))
         b = config_from_parameters(flat_parameters(params))
@@ -144,14 +178,28 @@ def test_fan_and_modes_label_a_mode_alike():
     pendulum-torsion mode in both, though it starts as a flap mode at low speed); at rest
     no mode is a pendulum mode (the pendulums' own modes are at 0 rad/s, outside the band)."""
     speeds = [0.0, 37.69911184307752 / 2, 37.69911184307752]
-    fan = json.loads(run("fan", "paper_table2_spherical", "--speeds", f"0:{speeds[-1]!r}:3", "--json",
-                         check_rc=0).stdout)
+    fan = json.loads(
+        run(
+            "fan",
+            "paper_table2_spherical",
+            "--speeds",
+            f"0:{speeds[-1]!r}:3",
+            "--json",
+            check_rc=0,
+        ).stdout
+    )
     assert fan["rotor_speeds_rad_s"] == pytest.approx(speeds, rel=1e-12)
     for j, W in enumerate(speeds):
-        modes = json.loads(run("modes", "paper_table2_spherical", "--rotor-speed", repr(W), "--json",
-                               check_rc=0).stdout)["modes"]
-        points = sorted((t["frequencies_rad_s"][j], t["labels"][j], t["pendulum_modes"][j])
-                        for t in fan["modes"] if t["frequencies_rad_s"][j] is not None)
+        modes = json.loads(
+            run(
+                "modes", "paper_table2_spherical", "--rotor-speed", repr(W), "--json", check_rc=0
+            ).stdout
+        )["modes"]
+        points = sorted(
+            (t["frequencies_rad_s"][j], t["labels"][j], t["pendulum_modes"][j])
+            for t in fan["modes"]
+            if t["frequencies_rad_s"][j] is not None
+        )
         assert len(points) == len(modes)
         for (f, lab, pm), m in zip(points, modes):
             assert f == pytest.approx(m["frequency_rad_s"], rel=1e-9)

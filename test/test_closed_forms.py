@@ -1,4 +1,5 @@
 """Closed forms and published benchmarks for the blade field and the absorbers."""
+
 import math
 
 import numpy as np
@@ -10,11 +11,23 @@ from rotor_pendulum_ros.core import Absorber, Blade, BladeSystem, modal_analysis
 BL = [1.875104068711961, 4.694091132974175, 7.854757438237613, 10.99554073487547]
 
 
-def uniform_blade(L=5.0, m=10.0, ei1=1e5, ei2=3e6, gj=5e4, mk1=0.05, mk2=0.15, e=0.0,
-                  twist=0.0, collective=0.0):
-    return Blade(span=L, hub_offset=0.0, stations=[0.0, L], mass=m, ei_flap=ei1, ei_chord=ei2,
-                 gj=gj, mk1_sq=mk1, mk2_sq=mk2, cg_offset=e, pretwist=[0.0, twist],
-                 collective=collective)
+def uniform_blade(
+    L=5.0, m=10.0, ei1=1e5, ei2=3e6, gj=5e4, mk1=0.05, mk2=0.15, e=0.0, twist=0.0, collective=0.0
+):
+    return Blade(
+        span=L,
+        hub_offset=0.0,
+        stations=[0.0, L],
+        mass=m,
+        ei_flap=ei1,
+        ei_chord=ei2,
+        gj=gj,
+        mk1_sq=mk1,
+        mk2_sq=mk2,
+        cg_offset=e,
+        pretwist=[0.0, twist],
+        collective=collective,
+    )
 
 
 def freqs(blade, absorbers=(), W=0.0, top=450.0):
@@ -28,10 +41,12 @@ def test_non_rotating_cantilever_flap_chord_torsion():
     L, m, ei1, ei2, gj, ip = 5.0, 10.0, 1e5, 3e6, 5e4, 0.2
     b = uniform_blade(L, m, ei1, ei2, gj, 0.05, 0.15)
     res = freqs(b)
-    flap = [x * x * math.sqrt(ei1 / (m * L ** 4)) for x in BL]
-    chord = [x * x * math.sqrt(ei2 / (m * L ** 4)) for x in BL]
+    flap = [x * x * math.sqrt(ei1 / (m * L**4)) for x in BL]
+    chord = [x * x * math.sqrt(ei2 / (m * L**4)) for x in BL]
     tors = [(2 * n - 1) * math.pi / (2 * L) * math.sqrt(gj / ip) for n in (1, 2, 3)]
-    expected = sorted([(f, "F") for f in flap] + [(f, "C") for f in chord] + [(f, "T") for f in tors])
+    expected = sorted(
+        [(f, "F") for f in flap] + [(f, "C") for f in chord] + [(f, "T") for f in tors]
+    )
     expected = [e for e in expected if e[0] < 450.0]
     assert len(res.modes) == len(expected)
     for mode, (f, lab) in zip(res.modes, expected):
@@ -44,7 +59,7 @@ def test_rotating_uniform_beam_benchmark():
     speed Omega sqrt(m L^4/EI) = 12: flap frequencies 13.1702, 37.6031, 79.6145 in units of
     sqrt(EI/m L^4) (published to 6 digits, so 1e-5)."""
     L, m, ei = 5.0, 10.0, 1e5
-    unit = math.sqrt(ei / (m * L ** 4))
+    unit = math.sqrt(ei / (m * L**4))
     W = 12.0 * unit
     b = uniform_blade(L, m, ei, 1e9, 1e9, 0.0, 0.0)
     res = freqs(b, W=W, top=85.0 * unit)
@@ -62,7 +77,7 @@ def test_lag_equals_flap_minus_omega_squared():
     flap = [mo.frequency for mo in b.modes if mo.label == "F"]
     assert len(lag) >= 2
     for k, f in enumerate(lag):
-        assert f == pytest.approx(math.sqrt(flap[k] ** 2 - W ** 2), rel=1e-6)
+        assert f == pytest.approx(math.sqrt(flap[k] ** 2 - W**2), rel=1e-6)
 
 
 def test_rotating_torsion_propeller_moment():
@@ -75,7 +90,7 @@ def test_rotating_torsion_propeller_moment():
     ip = mk1 + mk2
     for n, f in zip((1, 2, 3), tors):
         w0 = (2 * n - 1) * math.pi / (2 * L) * math.sqrt(gj / ip)
-        assert f == pytest.approx(math.sqrt(w0 ** 2 + W ** 2 * (mk2 - mk1) / ip), rel=1e-6)
+        assert f == pytest.approx(math.sqrt(w0**2 + W**2 * (mk2 - mk1) / ip), rel=1e-6)
 
 
 def test_pendulum_frequencies_eq8_with_offsets():
@@ -120,19 +135,34 @@ def test_stepped_shaft_torsion_closed_form():
     """A step in the tables (a station listed twice): a clamped-free shaft of two uniform
     parts has tan(k1 L1) tan(k2 L2) = GJ1 k1 / (GJ2 k2), k_i = omega sqrt(I_i / GJ_i)."""
     from scipy.optimize import brentq
+
     L1, L2, gj1, gj2, i1, i2 = 2.0, 3.0, 8e4, 3e4, 0.3, 0.1
-    b = Blade(span=L1 + L2, hub_offset=0.0, stations=[0.0, L1, L1, L1 + L2], mass=[10.0] * 4,
-              ei_flap=[1e9] * 4, ei_chord=[1e10] * 4, gj=[gj1, gj1, gj2, gj2],
-              mk1_sq=[0.0, 0.0, 0.0, 0.0], mk2_sq=[i1, i1, i2, i2], cg_offset=[0.0] * 4,
-              pretwist=[0.0] * 4)
+    b = Blade(
+        span=L1 + L2,
+        hub_offset=0.0,
+        stations=[0.0, L1, L1, L1 + L2],
+        mass=[10.0] * 4,
+        ei_flap=[1e9] * 4,
+        ei_chord=[1e10] * 4,
+        gj=[gj1, gj1, gj2, gj2],
+        mk1_sq=[0.0, 0.0, 0.0, 0.0],
+        mk2_sq=[i1, i1, i2, i2],
+        cg_offset=[0.0] * 4,
+        pretwist=[0.0] * 4,
+    )
     res = freqs(b, top=700.0)
     tors = [m.frequency for m in res.modes if m.label == "T"]
 
     def g(w):
         k1, k2 = w * math.sqrt(i1 / gj1), w * math.sqrt(i2 / gj2)
-        return math.sin(k1 * L1) * math.sin(k2 * L2) * gj2 * k2 - gj1 * k1 * math.cos(k1 * L1) * math.cos(k2 * L2)
+        return math.sin(k1 * L1) * math.sin(k2 * L2) * gj2 * k2 - gj1 * k1 * math.cos(
+            k1 * L1
+        ) * math.cos(k2 * L2)
+
     grid = np.linspace(1.0, 700.0, 20000)
     vals = [g(w) for w in grid]
-    exact = [brentq(g, a, c) for a, c, fa, fc in zip(grid, grid[1:], vals, vals[1:]) if fa * fc < 0]
+    exact = [
+        brentq(g, a, c) for a, c, fa, fc in zip(grid, grid[1:], vals, vals[1:]) if fa * fc < 0
+    ]
     assert len(tors) == len(exact) >= 2
     np.testing.assert_allclose(tors, exact, rtol=1e-6)

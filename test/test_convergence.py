@@ -1,4 +1,5 @@
 """Accuracy of the Magnus field integration."""
+
 import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
@@ -10,13 +11,15 @@ from rotor_pendulum_ros.core.modes import natural_frequencies
 from conftest import paper_config
 
 
-@pytest.mark.parametrize("name", ["paper_table1_spherical", "paper_table2_spherical",
-                                  "paper_table1_blade"])
+@pytest.mark.parametrize(
+    "name", ["paper_table1_spherical", "paper_table2_spherical", "paper_table1_blade"]
+)
 def test_doubling_segments_changes_no_frequency_by_1e6(name):
     cfg = paper_config(name)
     base = natural_frequencies(system_for(cfg, max_frequency=450.0))
-    fine = natural_frequencies(BladeSystem(cfg.blade, cfg.absorbers, cfg.rotor_speed, 450.0,
-                                           refinement=2.0))
+    fine = natural_frequencies(
+        BladeSystem(cfg.blade, cfg.absorbers, cfg.rotor_speed, 450.0, refinement=2.0)
+    )
     assert base.size == fine.size
     np.testing.assert_allclose(base.real, fine.real, rtol=1e-6)
 
@@ -35,6 +38,7 @@ def test_transfer_matrix_matches_dop853_with_sixth_order():
         """Root-to-tip product of the Magnus steps: each step's exponent is the negated
         backward one the march uses (the method is time-symmetric)."""
         import scipy.linalg
+
         sysm = BladeSystem(cfg.blade, [], cfg.rotor_speed, 450.0, refinement=refinement)
         T = np.eye(10)
         for X in sysm.segments.exponents(np.array([w * w]))[0]:
@@ -45,13 +49,18 @@ def test_transfer_matrix_matches_dop853_with_sixth_order():
     T2, _ = magnus_T(2.0)
 
     def rhs(x, y):
-        Ac, AW, Aw = section_matrices(blade, np.array([x]), blade.interval_index(np.array([x])),
-                                      sysm.tension_per_omega2(np.array([x])))
-        A = Ac[0] + sysm.rotor_speed ** 2 * AW[0] + w * w * Aw[0]
+        Ac, AW, Aw = section_matrices(
+            blade,
+            np.array([x]),
+            blade.interval_index(np.array([x])),
+            sysm.tension_per_omega2(np.array([x])),
+        )
+        A = Ac[0] + sysm.rotor_speed**2 * AW[0] + w * w * Aw[0]
         return (A @ y.reshape(10, 10)).ravel()
 
-    sol = solve_ivp(rhs, (0.0, blade.span), np.eye(10).ravel(), method="DOP853",
-                    rtol=1e-12, atol=1e-14)
+    sol = solve_ivp(
+        rhs, (0.0, blade.span), np.eye(10).ravel(), method="DOP853", rtol=1e-12, atol=1e-14
+    )
     ref = sol.y[:, -1].reshape(10, 10)
     # compare column by column relative to each column's size (columns mix units)
     e1 = np.max(np.linalg.norm(T1 - ref, axis=0) / np.linalg.norm(ref, axis=0))

@@ -4,6 +4,7 @@ installed and resolvable, a four-bladed rotor of namespaced instances, a namespa
 renamed and remapped node that records its names and QoS as they are on the graph, a
 ``ros2 param dump`` loaded back, the lifecycle variant driven through its services, and
 the main job from the install."""
+
 import os
 import signal
 import subprocess
@@ -14,14 +15,21 @@ import numpy as np
 import pytest
 import yaml
 
-from ros_harness import Peer, RELIABLE, SENSOR, domain_id, rclpy  # noqa: F401  (skips without rclpy)
+from ros_harness import Peer, RELIABLE, SENSOR, domain_id, rclpy  # noqa: F401  (skips)
 
 from rotor_pendulum_ros.core import default_config, paper
 from rotor_pendulum_ros.core.estimator import Estimator
 from rotor_pendulum_ros.ros import qos as Q
 
-from colcon_install import (PKG, env_for, expand_launch, node_command, ros2_run, ros2run_resolve,
-                            share_dir)
+from colcon_install import (
+    PKG,
+    env_for,
+    expand_launch,
+    node_command,
+    ros2_run,
+    ros2run_resolve,
+    share_dir,
+)
 
 NAMES = ("m_x", "m_z", "m_y", "v_y", "v_z")
 W0 = paper.OMEGA_360RPM
@@ -69,6 +77,7 @@ class Client:
     def speed(self, topic, W):
         from sensor_msgs.msg import JointState
         from rotor_pendulum_ros.ros.messages import time_msg
+
         self._stamp += 1_000_000
         m = JointState(name=["main_rotor"], velocity=[float(W)])
         m.header.stamp = time_msg(self._stamp)
@@ -77,6 +86,7 @@ class Client:
     def load(self, topic, l_z):
         from geometry_msgs.msg import WrenchStamped
         from rotor_pendulum_ros.ros.messages import time_msg
+
         self._stamp += 1_000_000
         m = WrenchStamped()
         m.header.stamp = time_msg(self._stamp)
@@ -102,9 +112,13 @@ class Client:
 
 def _root(real, imag):
     r, i = real.wrench, imag.wrench
-    return {"m_x": complex(r.torque.x, i.torque.x), "m_y": complex(r.torque.y, i.torque.y),
-            "m_z": complex(r.torque.z, i.torque.z), "v_y": complex(r.force.y, i.force.y),
-            "v_z": complex(r.force.z, i.force.z)}
+    return {
+        "m_x": complex(r.torque.x, i.torque.x),
+        "m_y": complex(r.torque.y, i.torque.y),
+        "m_z": complex(r.torque.z, i.torque.z),
+        "v_y": complex(r.force.y, i.force.y),
+        "v_z": complex(r.force.z, i.force.z),
+    }
 
 
 # -- launch files ---------------------------------------------------------------------------
@@ -125,7 +139,9 @@ def test_launch_files_are_installed_and_resolve(colcon_install):
     assert len(one) == 1 and one[0]["namespace"] == "/blade1"
     assert one[0]["params_files"] == [os.path.join(share, "config", "paper_table2_spherical.yaml")]
     assert one[0]["params"] == {"record_path": "", "use_sim_time": False}
-    rotor = expand_launch(os.path.join(share, "launch", "rotor.launch.xml"), colcon_install, {"rotor": "heli"})
+    rotor = expand_launch(
+        os.path.join(share, "launch", "rotor.launch.xml"), colcon_install, {"rotor": "heli"}
+    )
     assert [n["namespace"] for n in rotor] == [f"/heli/blade{k}" for k in range(1, 5)]
     assert all(n["remaps"] == [("rotor_speed", "/heli/rotor_speed")] for n in rotor)
 
@@ -136,17 +152,25 @@ def test_a_four_bladed_rotor_from_the_launch_file(colcon_install, tmp_path):
     its own namespace, with diagnostics named by its fully qualified name."""
     offset = 70
     share = share_dir(colcon_install)
-    nodes = expand_launch(os.path.join(share, "launch", "rotor.launch.xml"), colcon_install, {"rotor": "heli"})
+    nodes = expand_launch(
+        os.path.join(share, "launch", "rotor.launch.xml"), colcon_install, {"rotor": "heli"}
+    )
     procs = []
     for k, n in enumerate(nodes):
         err = open(tmp_path / f"blade{k + 1}.err", "w+")
-        p = subprocess.Popen(node_command(n, colcon_install), env=env_for(colcon_install, domain_id(offset)),
-                             stdout=subprocess.DEVNULL, stderr=err, start_new_session=True)
+        p = subprocess.Popen(
+            node_command(n, colcon_install),
+            env=env_for(colcon_install, domain_id(offset)),
+            stdout=subprocess.DEVNULL,
+            stderr=err,
+            start_new_session=True,
+        )
         p.err = err
         procs.append(p)
     c = Client(tmp_path, offset)
     from geometry_msgs.msg import WrenchStamped
     from diagnostic_msgs.msg import DiagnosticArray
+
     try:
         for k in range(1, 5):
             c.sub(f"/heli/blade{k}/root_loads/real", WrenchStamped)
@@ -156,6 +180,7 @@ def test_a_four_bladed_rotor_from_the_launch_file(colcon_install, tmp_path):
 
         def all_answered():
             return all(c.got[f"/heli/blade{k}/root_loads/imag"] for k in loads)
+
         t_end = time.monotonic() + 60
         while not all_answered() and time.monotonic() < t_end:
             c.speed("/heli/rotor_speed", W0)
@@ -168,12 +193,18 @@ def test_a_four_bladed_rotor_from_the_launch_file(colcon_install, tmp_path):
         c.spin(0.5)
         est = Estimator(default_config())
         for k, lz in loads.items():
-            got = _root(c.got[f"/heli/blade{k}/root_loads/real"][-1], c.got[f"/heli/blade{k}/root_loads/imag"][-1])
+            got = _root(
+                c.got[f"/heli/blade{k}/root_loads/real"][-1],
+                c.got[f"/heli/blade{k}/root_loads/imag"][-1],
+            )
             ref = est.estimate(W0, (0.0, 0.0, lz)).root_loads
             for name in NAMES:
                 assert got[name] == pytest.approx(ref[name], rel=1e-12), (k, name)
-        assert c.spin_until(lambda: {s.name for a in c.got["/diagnostics"] for s in a.status} >=
-                            {f"/heli/blade{k}/rotor_vibration_estimator: inputs" for k in loads}, timeout=10)
+        assert c.spin_until(
+            lambda: {s.name for a in c.got["/diagnostics"] for s in a.status}
+            >= {f"/heli/blade{k}/rotor_vibration_estimator: inputs" for k in loads},
+            timeout=10,
+        )
         hw = {s.hardware_id for a in c.got["/diagnostics"] for s in a.status}
         assert hw == {f"heli/blade{k}" for k in loads}
     finally:
@@ -186,13 +217,26 @@ def test_a_four_bladed_rotor_from_the_launch_file(colcon_install, tmp_path):
 def test_a_remapped_namespaced_node_records_the_graph_names_and_qos(colcon_install, tmp_path):
     offset = 71
     bag = tmp_path / "node_bag"
-    proc = ros2_run(colcon_install, "estimator", ["-r", "__ns:=/rotor1", "-r", "__node:=est_a",
-                                                 "-r", "rotor_speed:=/heli/rotor_speed",
-                                                 "-p", f"record_path:={bag}"], domain_id(offset),
-                    tmp_path / "node.err")
+    proc = ros2_run(
+        colcon_install,
+        "estimator",
+        [
+            "-r",
+            "__ns:=/rotor1",
+            "-r",
+            "__node:=est_a",
+            "-r",
+            "rotor_speed:=/heli/rotor_speed",
+            "-p",
+            f"record_path:={bag}",
+        ],
+        domain_id(offset),
+        tmp_path / "node.err",
+    )
     c = Client(tmp_path, offset)
     from geometry_msgs.msg import WrenchStamped
     from diagnostic_msgs.msg import DiagnosticArray
+
     try:
         c.sub("/rotor1/root_loads/imag", WrenchStamped)
         c.sub("/diagnostics", DiagnosticArray)
@@ -203,22 +247,41 @@ def test_a_remapped_namespaced_node_records_the_graph_names_and_qos(colcon_insta
             c.spin(0.2)
             assert proc.poll() is None, _text(proc)
         assert c.got["/rotor1/root_loads/imag"]
-        assert c.spin_until(lambda: any(s.name == "/rotor1/est_a: inputs" for a in c.got["/diagnostics"]
-                                        for s in a.status), timeout=5)
+        assert c.spin_until(
+            lambda: any(
+                s.name == "/rotor1/est_a: inputs" for a in c.got["/diagnostics"] for s in a.status
+            ),
+            timeout=5,
+        )
         assert {s.hardware_id for a in c.got["/diagnostics"] for s in a.status} == {"rotor1"}
-        graph = {t: [Q.profile_of_rclpy(i.qos_profile) for i in c.node.get_publishers_info_by_topic(t)
-                     if i.node_name == "est_a"]
-                 for t in ("/rotor1/root_loads/real", "/rotor1/natural_frequencies", "/diagnostics")}
-        c.spin(1.5)                                  # a finished chunk
+        graph = {
+            t: [
+                Q.profile_of_rclpy(i.qos_profile)
+                for i in c.node.get_publishers_info_by_topic(t)
+                if i.node_name == "est_a"
+            ]
+            for t in ("/rotor1/root_loads/real", "/rotor1/natural_frequencies", "/diagnostics")
+        }
+        c.spin(1.5)  # a finished chunk
     finally:
         (rc,) = _stop(proc)
         c.close()
     assert rc == 0, _text(proc)
     meta = yaml.safe_load((bag / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
-    topics = {t["topic_metadata"]["name"]: t["topic_metadata"] for t in meta["topics_with_message_count"]}
-    assert set(topics) == {"/heli/rotor_speed", "/rotor1/harmonic_load", "/rotor1/harmonic_load/quadrature",
-                           "/rotor1/root_loads/real", "/rotor1/root_loads/imag", "/rotor1/pendulum_deflection/real",
-                           "/rotor1/pendulum_deflection/imag", "/rotor1/natural_frequencies", "/diagnostics"}
+    topics = {
+        t["topic_metadata"]["name"]: t["topic_metadata"] for t in meta["topics_with_message_count"]
+    }
+    assert set(topics) == {
+        "/heli/rotor_speed",
+        "/rotor1/harmonic_load",
+        "/rotor1/harmonic_load/quadrature",
+        "/rotor1/root_loads/real",
+        "/rotor1/root_loads/imag",
+        "/rotor1/pendulum_deflection/real",
+        "/rotor1/pendulum_deflection/imag",
+        "/rotor1/natural_frequencies",
+        "/diagnostics",
+    }
     for t, seen in graph.items():
         (offered,) = topics[t]["offered_qos_profiles"]
         assert seen, t
@@ -237,8 +300,13 @@ def _dump(c, fqn):
     node's fully qualified name."""
     from rcl_interfaces.srv import GetParameters, ListParameters
     from rclpy.parameter import parameter_value_to_python
-    names = sorted(c.call(ListParameters, f"{fqn}/list_parameters", ListParameters.Request()).result.names)
-    values = c.call(GetParameters, f"{fqn}/get_parameters", GetParameters.Request(names=names)).values
+
+    names = sorted(
+        c.call(ListParameters, f"{fqn}/list_parameters", ListParameters.Request()).result.names
+    )
+    values = c.call(
+        GetParameters, f"{fqn}/get_parameters", GetParameters.Request(names=names)
+    ).values
     out = {}
     for n, v in zip(names, values):
         v = parameter_value_to_python(v)
@@ -248,7 +316,9 @@ def _dump(c, fqn):
         for p in parts[:-1]:
             d = d.setdefault(p, {})
         d[parts[-1]] = v
-    return {fqn: {"ros__parameters": out}}, dict(zip(names, (parameter_value_to_python(v) for v in values)))
+    return {fqn: {"ros__parameters": out}}, dict(
+        zip(names, (parameter_value_to_python(v) for v in values))
+    )
 
 
 def test_a_parameter_dump_loads_back_without_a_word(colcon_install, tmp_path):
@@ -265,9 +335,13 @@ def test_a_parameter_dump_loads_back_without_a_word(colcon_install, tmp_path):
         path = tmp_path / "est_a.yaml"
         path.write_text(yaml.dump(dump, default_flow_style=False))
         assert _stop(first) == [0], _text(first)
-        second = ros2_run(colcon_install, "estimator", ["-r", "__ns:=/rotor1", "-r", "__node:=est_a",
-                                                        "--params-file", str(path)], domain_id(offset),
-                          tmp_path / "second.err")
+        second = ros2_run(
+            colcon_install,
+            "estimator",
+            ["-r", "__ns:=/rotor1", "-r", "__node:=est_a", "--params-file", str(path)],
+            domain_id(offset),
+            tmp_path / "second.err",
+        )
         try:
             _, after = _dump(c, "/rotor1/est_a")
         finally:
@@ -277,13 +351,16 @@ def test_a_parameter_dump_loads_back_without_a_word(colcon_install, tmp_path):
     assert codes == [0]
     text = _text(second)
     assert "topics:" in text
-    assert not [ln for ln in text.splitlines() if "WARN" in ln or "ERROR" in ln or "FATAL" in ln], text
+    assert not [
+        ln for ln in text.splitlines() if "WARN" in ln or "ERROR" in ln or "FATAL" in ln
+    ], text
     for k, v in before.items():
         if isinstance(v, float) and v != v:
             assert after[k] != after[k], k
         else:
-            assert (list(after[k]) if not isinstance(v, (str, bool, int, float)) else after[k]) == \
-                (list(v) if not isinstance(v, (str, bool, int, float)) else v), k
+            assert (
+                list(after[k]) if not isinstance(v, (str, bool, int, float)) else after[k]
+            ) == (list(v) if not isinstance(v, (str, bool, int, float)) else v), k
 
 
 # -- the lifecycle variant ----------------------------------------------------------------------
@@ -297,22 +374,39 @@ def test_the_managed_node_through_the_lifecycle_services(colcon_install, tmp_pat
     from lifecycle_msgs.srv import ChangeState, GetState
     from rcl_interfaces.srv import SetParameters
     from rclpy.parameter import Parameter
+
     offset = 73
-    proc = ros2_run(colcon_install, "managed_estimator", ["-r", "__node:=est_m"], domain_id(offset),
-                    tmp_path / "managed.err")
+    proc = ros2_run(
+        colcon_install,
+        "managed_estimator",
+        ["-r", "__node:=est_m"],
+        domain_id(offset),
+        tmp_path / "managed.err",
+    )
     c = Client(tmp_path, offset)
     cfg = default_config()
 
     def state():
-        return c.call(GetState, "/est_m/get_state", GetState.Request(), timeout=30).current_state.id
+        return c.call(
+            GetState, "/est_m/get_state", GetState.Request(), timeout=30
+        ).current_state.id
 
     def change(tid):
-        return c.call(ChangeState, "/est_m/change_state",
-                      ChangeState.Request(transition=Transition(id=tid))).success
+        return c.call(
+            ChangeState, "/est_m/change_state", ChangeState.Request(transition=Transition(id=tid))
+        ).success
 
     def set_params(**kw):
-        r = c.call(SetParameters, "/est_m/set_parameters", SetParameters.Request(
-            parameters=[Parameter(k.replace("__", "."), value=v).to_parameter_msg() for k, v in kw.items()]))
+        r = c.call(
+            SetParameters,
+            "/est_m/set_parameters",
+            SetParameters.Request(
+                parameters=[
+                    Parameter(k.replace("__", "."), value=v).to_parameter_msg()
+                    for k, v in kw.items()
+                ]
+            ),
+        )
         assert all(x.successful for x in r.results), [x.reason for x in r.results]
 
     def answers(timeout):
@@ -325,13 +419,14 @@ def test_the_managed_node_through_the_lifecycle_services(colcon_install, tmp_pat
             if len(c.got["/root_loads/imag"]) > n:
                 return True
         return False
+
     try:
         c.sub("/root_loads/real", WrenchStamped)
         c.sub("/root_loads/imag", WrenchStamped)
         assert state() == State.PRIMARY_STATE_UNCONFIGURED
         assert not answers(1.0)
         stations = list(cfg.blade.stations)
-        set_params(blade__stations=list(reversed(stations)))          # not from 0 to the span
+        set_params(blade__stations=list(reversed(stations)))  # not from 0 to the span
         assert not change(Transition.TRANSITION_CONFIGURE)
         assert state() == State.PRIMARY_STATE_UNCONFIGURED
         assert "configure failed" in _text(proc) and "blade.stations" in _text(proc)
@@ -347,16 +442,19 @@ def test_the_managed_node_through_the_lifecycle_services(colcon_install, tmp_pat
         assert change(Transition.TRANSITION_DEACTIVATE) and state() == State.PRIMARY_STATE_INACTIVE
         c.spin(0.3)
         assert not answers(1.0)
-        assert change(Transition.TRANSITION_CLEANUP) and state() == State.PRIMARY_STATE_UNCONFIGURED
+        assert (
+            change(Transition.TRANSITION_CLEANUP) and state() == State.PRIMARY_STATE_UNCONFIGURED
+        )
         set_params(blade__gj=[2.0 * g for g in cfg.blade.gj])
         assert change(Transition.TRANSITION_CONFIGURE) and change(Transition.TRANSITION_ACTIVATE)
         assert answers(20.0)
         got = _root(c.got["/root_loads/real"][-1], c.got["/root_loads/imag"][-1])
         from dataclasses import replace
+
         stiff = replace(cfg, blade=replace(cfg.blade, gj=2.0 * np.asarray(cfg.blade.gj)))
         ref2 = Estimator(stiff).estimate(W0, (0.0, 0.0, 1500.0)).root_loads
         assert all(got[k] == pytest.approx(ref2[k], rel=1e-12) for k in NAMES)
-        assert abs(ref2["m_x"] - ref["m_x"]) > 1e-3 * abs(ref["m_x"])     # the change shows
+        assert abs(ref2["m_x"] - ref["m_x"]) > 1e-3 * abs(ref["m_x"])  # the change shows
         assert change(Transition.TRANSITION_DEACTIVATE)
         assert change(Transition.TRANSITION_INACTIVE_SHUTDOWN)
         assert state() == State.PRIMARY_STATE_FINALIZED
@@ -371,8 +469,14 @@ def test_the_main_job_runs_from_the_install(colcon_install, tmp_path):
     """``rotor-pendulum demo`` as installed: the sample bag comes from the install's share."""
     exe = ros2run_resolve(PKG, "rotor-pendulum", str(colcon_install / PKG))
     env = env_for(colcon_install, domain_id(74))
-    p = subprocess.run([sys.executable, exe, "demo", "--out", str(tmp_path / "demo")], env=env, cwd=str(tmp_path),
-                       capture_output=True, text=True, timeout=300)
+    p = subprocess.run(
+        [sys.executable, exe, "demo", "--out", str(tmp_path / "demo")],
+        env=env,
+        cwd=str(tmp_path),
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
     assert p.returncode == 0, p.stderr[-2000:]
     assert os.path.join(share_dir(colcon_install), "bags", "sample_runup") in p.stdout + p.stderr
     assert (tmp_path / "demo" / "replay" / "replay.csv").is_file()

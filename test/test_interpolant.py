@@ -4,10 +4,18 @@ Expected values come from closed forms (the generic interpolant) and from the tr
 solution itself (``forced_response`` on the same model, and on a model with twice the
 segments, whose difference is the discretisation error the interpolant must stay below).
 """
+
 import numpy as np
 import pytest
 
-from rotor_pendulum_ros.core import BladeSystem, LoadCase, PointLoad, flat_parameters, config_from_parameters, paper
+from rotor_pendulum_ros.core import (
+    BladeSystem,
+    LoadCase,
+    PointLoad,
+    flat_parameters,
+    config_from_parameters,
+    paper,
+)
 from rotor_pendulum_ros.core.estimator import Estimator
 from rotor_pendulum_ros.core.interpolant import PiecewiseChebyshev
 from rotor_pendulum_ros.core.response import forced_response
@@ -18,11 +26,14 @@ NAMES = ("m_x", "m_z", "m_y", "v_y", "v_z")
 def test_interpolant_of_entire_functions_is_at_round_off():
     """exp, cos and a polynomial with a removable 0/0 at x = 0 (sin x / x): closed forms;
     1e-12 relative to each entry's size (the acceptance tolerance)."""
+
     def f(x):
         with np.errstate(invalid="ignore", divide="ignore"):
             sinc = np.where(x == 0.0, 1.0, np.sin(x) / np.where(x == 0.0, 1.0, x))
-        return np.stack([np.exp(2j * x), np.cos(3 * x) + 1j * x ** 3, sinc + 0j, 1e-6 * x ** 2 + 0j],
-                        axis=1).reshape(-1, 2, 2)
+        return np.stack(
+            [np.exp(2j * x), np.cos(3 * x) + 1j * x**3, sinc + 0j, 1e-6 * x**2 + 0j], axis=1
+        ).reshape(-1, 2, 2)
+
     P = PiecewiseChebyshev.build(f, 0.0, 5.0, (2, 2), degree=16, octaves=4)
     assert P.covered
     x = np.concatenate([[0.0, 1e-3, 5.0], np.random.default_rng(0).uniform(0, 5, 200)])
@@ -35,7 +46,9 @@ def test_interpolant_of_entire_functions_is_at_round_off():
 def test_interpolant_leaves_a_kink_to_the_function():
     """|x - 1| is not analytic: the pieces next to the kink cannot meet the tolerance
     and are left to the function, which ``__call__`` then evaluates (exactly)."""
-    f = lambda x: np.abs(x - 1.0 / 3.0)[:, None, None] + 0j
+
+    def f(x):
+        return np.abs(x - 1.0 / 3.0)[:, None, None] + 0j
     P = PiecewiseChebyshev.build(f, 0.0, 1.0, (1, 1), degree=8, octaves=0, max_depth=3)
     assert not P.covered
     x = np.linspace(0.0, 1.0, 101)
@@ -54,18 +67,30 @@ CASES = {
     "spherical": _config("paper_table2_spherical"),
     "simple": _config("paper_table2_simple"),
     # offsets, a cg offset, a mass absorber and 3/rev: not the paper's geometry
-    "offsets": _config("paper_table2_spherical", **{
-        "absorbers.pendulum.eta": 0.05, "absorbers.pendulum.zeta": 0.15, "blade.cg_offset": [0.02, -0.01],
-        "blade.hub_offset": 0.3, "excitation.harmonic": 3,
-        "absorbers.names": ["pendulum", "tipmass"], "absorbers.tipmass.type": "mass",
-        "absorbers.tipmass.mass": 2.0, "absorbers.tipmass.station": 5.5, "absorbers.tipmass.length": 0.0}),
+    "offsets": _config(
+        "paper_table2_spherical",
+        **{
+            "absorbers.pendulum.eta": 0.05,
+            "absorbers.pendulum.zeta": 0.15,
+            "blade.cg_offset": [0.02, -0.01],
+            "blade.hub_offset": 0.3,
+            "excitation.harmonic": 3,
+            "absorbers.names": ["pendulum", "tipmass"],
+            "absorbers.tipmass.type": "mass",
+            "absorbers.tipmass.mass": 2.0,
+            "absorbers.tipmass.station": 5.5,
+            "absorbers.tipmass.length": 0.0,
+        },
+    ),
     "fixed_frequency": _config("paper_table2_simple", **{"excitation.frequency": 120.0}),
 }
 
 
 def _direct(est, system, W, load):
     st, span = est.settings.harmonic_load_station, est.config.blade.span
-    r = forced_response(system, LoadCase([PointLoad(st, q=load[0], l_y=load[1], l_z=load[2], span=span)]), W)
+    r = forced_response(
+        system, LoadCase([PointLoad(st, q=load[0], l_y=load[1], l_z=load[2], span=span)]), W
+    )
     return np.stack([r.root_loads[k] for k in NAMES], axis=1)
 
 
@@ -85,26 +110,39 @@ def test_estimates_equal_the_transfer_solution(name):
     est = Estimator(cfg)
     system = est.system(cfg.rotor_speed)
     hi = system.rotor_speed
-    W = np.concatenate([np.geomspace(1e-3, hi, 100), np.random.default_rng(1).uniform(0.0, hi, 100)])
+    W = np.concatenate(
+        [np.geomspace(1e-3, hi, 100), np.random.default_rng(1).uniform(0.0, hi, 100)]
+    )
     if cfg.frequency > 0.0:
-        W = np.concatenate([[0.0], W])        # a fixed frequency is excited at rest too
+        W = np.concatenate([[0.0], W])  # a fixed frequency is excited at rest too
     load = (30.0 + 5j, -200.0, 2224.0)
     got = est.estimate_many(W, np.tile(load, (W.size, 1)))
     got = np.stack([got["root_loads"][k] for k in NAMES], axis=1)
     ref = _direct(est, system, W, load)
     scale = np.abs(ref).max(axis=1, keepdims=True)
     err = np.abs(got - ref) / scale
-    assert est.sweep(0).covered           # the fast path served every point
+    assert est.sweep(0).covered  # the fast path served every point
     assert err.max() < 1e-7, f"{name}: interpolant vs transfer {err.max():.2e}"
-    fine = BladeSystem(cfg.blade, cfg.absorbers, hi, 1.0, extra_stations=[est.settings.harmonic_load_station],
-                       excitation=est.excitation_line(), refinement=2.0)
+    fine = BladeSystem(
+        cfg.blade,
+        cfg.absorbers,
+        hi,
+        1.0,
+        extra_stations=[est.settings.harmonic_load_station],
+        excitation=est.excitation_line(),
+        refinement=2.0,
+    )
     disc = np.abs(_direct(est, fine, W, load) - ref) / scale
     assert np.median(err) < 0.1 * np.median(disc)
-    print(f"{name}: interpolant {err.max():.1e} (median {np.median(err):.1e}), "
-          f"discretisation {disc.max():.1e} (median {np.median(disc):.1e}), {est.sweep(0).summary()}")
+    print(
+        f"{name}: interpolant {err.max():.1e} (median {np.median(err):.1e}), "
+        f"discretisation {disc.max():.1e} (median {np.median(disc):.1e}), {est.sweep(0).summary()}"
+    )
     # one estimate at a time is the same computation
     one = est.estimate(float(W[7]), load)
-    np.testing.assert_allclose([one.root_loads[k] for k in NAMES], got[7], rtol=1e-12, atol=1e-12 * scale[7, 0])
+    np.testing.assert_allclose(
+        [one.root_loads[k] for k in NAMES], got[7], rtol=1e-12, atol=1e-12 * scale[7, 0]
+    )
 
 
 def test_estimate_at_the_pendulum_frequency_is_the_constrained_solution():
@@ -120,7 +158,9 @@ def test_estimate_at_the_pendulum_frequency_is_the_constrained_solution():
     fixed = Estimator(_config("paper_table2_spherical", **{"excitation.frequency": float(wp1)}))
     e = fixed.estimate(cfg.rotor_speed, (0.0, 0.0, 2224.0))
     assert e.constrained
-    ref = _direct(fixed, fixed.system(cfg.rotor_speed), np.array([cfg.rotor_speed]), (0.0, 0.0, 2224.0))[0]
+    ref = _direct(
+        fixed, fixed.system(cfg.rotor_speed), np.array([cfg.rotor_speed]), (0.0, 0.0, 2224.0)
+    )[0]
     got = np.array([e.root_loads[k] for k in NAMES])
     assert np.all(np.isfinite(got))
     assert np.max(np.abs(got - ref)) < 1e-7 * np.max(np.abs(ref))
@@ -130,6 +170,14 @@ def _refinement_spread(cfg, W):
     """Largest difference of the root loads between models with 2 and 4 x the segments
     (fixed rotor speed W, excitation 4 W), relative to the largest root load."""
     lc = LoadCase([PointLoad(cfg.blade.span, l_z=2224.0, span=cfg.blade.span)])
-    out = [forced_response(BladeSystem(cfg.blade, cfg.absorbers, W, 4 * W, extra_stations=[cfg.blade.span],
-                                       refinement=r), lc, [4 * W]).root_vector()[0] for r in (2.0, 4.0)]
+    out = [
+        forced_response(
+            BladeSystem(
+                cfg.blade, cfg.absorbers, W, 4 * W, extra_stations=[cfg.blade.span], refinement=r
+            ),
+            lc,
+            [4 * W],
+        ).root_vector()[0]
+        for r in (2.0, 4.0)
+    ]
     return np.max(np.abs(out[0] - out[1])) / np.max(np.abs(out[1]))

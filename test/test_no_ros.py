@@ -1,6 +1,7 @@
 """Replay on a laptop without ROS: a fresh venv made from requirements/base.txt alone plus the
 package (no rclpy, no message packages): replay, reindex and the analyses work, their
 outputs are read by rosbags there, and a failure is one line with exit status 2."""
+
 import os
 import shutil
 import subprocess
@@ -15,35 +16,66 @@ from conftest import ROOT
 def bare_venv(tmp_path_factory):
     base = tmp_path_factory.mktemp("bare")
     src = base / "src"
-    shutil.copytree(ROOT, src, ignore=shutil.ignore_patterns(".venv", ".git", "build", "install", "log", "out",
-                                                             "*.egg-info", "__pycache__", ".pytest_cache"))
+    shutil.copytree(
+        ROOT,
+        src,
+        ignore=shutil.ignore_patterns(
+            ".venv",
+            ".git",
+            "build",
+            "install",
+            "log",
+            "out",
+            "*.egg-info",
+            "__pycache__",
+            ".pytest_cache",
+        ),
+    )
     venv = base / "venv"
     subprocess.run([sys.executable, "-m", "venv", str(venv)], check=True, timeout=300)
     py = str(venv / "bin" / "python")
     env = _clean_env()
     for args in (["-r", str(src / "requirements" / "base.txt")], ["--no-deps", str(src)]):
-        p = subprocess.run([py, "-m", "pip", "install", "-q", "--disable-pip-version-check", *args],
-                           capture_output=True, text=True, timeout=900, env=env)
+        p = subprocess.run(
+            [py, "-m", "pip", "install", "-q", "--disable-pip-version-check", *args],
+            capture_output=True,
+            text=True,
+            timeout=900,
+            env=env,
+        )
         if p.returncode != 0:
             pytest.fail(p.stdout[-2000:] + p.stderr[-2000:])
     return venv
 
 
 def _clean_env():
-    env = {k: v for k, v in os.environ.items()
-           if k not in ("PYTHONPATH", "AMENT_PREFIX_PATH", "VIRTUAL_ENV", "LD_LIBRARY_PATH")}
+    env = {
+        k: v
+        for k, v in os.environ.items()
+        if k not in ("PYTHONPATH", "AMENT_PREFIX_PATH", "VIRTUAL_ENV", "LD_LIBRARY_PATH")
+    }
     env["PYTHONNOUSERSITE"] = "1"
     return env
 
 
 def _run(venv, *args, cwd):
-    return subprocess.run([str(venv / "bin" / "rotor-pendulum"), *args], capture_output=True, text=True,
-                          timeout=600, env=_clean_env(), cwd=str(cwd))
+    return subprocess.run(
+        [str(venv / "bin" / "rotor-pendulum"), *args],
+        capture_output=True,
+        text=True,
+        timeout=600,
+        env=_clean_env(),
+        cwd=str(cwd),
+    )
 
 
 def test_the_bare_venv_has_no_ros(bare_venv):
-    p = subprocess.run([str(bare_venv / "bin" / "python"), "-c", "import rclpy"], capture_output=True, text=True,
-                       env=_clean_env())
+    p = subprocess.run(
+        [str(bare_venv / "bin" / "python"), "-c", "import rclpy"],
+        capture_output=True,
+        text=True,
+        env=_clean_env(),
+    )
     assert p.returncode != 0 and "No module named 'rclpy'" in p.stderr
 
 
@@ -55,10 +87,16 @@ def test_replay_and_reindex_without_ros(bare_venv, tmp_path):
     csv = (tmp_path / "out" / "replay.csv").read_text().splitlines()
     assert csv[0].startswith("stamp_ns,time_s") and len(csv) > 1000
     # the outputs bag, read by rosbags in the same bare venv
-    code = ("import sys; from rosbags.rosbag2 import Reader\n"
-            "with Reader(sys.argv[1]) as r: print(sum(1 for _ in r.messages()))")
-    q = subprocess.run([str(bare_venv / "bin" / "python"), "-c", code, str(tmp_path / "out" / "bag")],
-                       capture_output=True, text=True, env=_clean_env())
+    code = (
+        "import sys; from rosbags.rosbag2 import Reader\n"
+        "with Reader(sys.argv[1]) as r: print(sum(1 for _ in r.messages()))"
+    )
+    q = subprocess.run(
+        [str(bare_venv / "bin" / "python"), "-c", code, str(tmp_path / "out" / "bag")],
+        capture_output=True,
+        text=True,
+        env=_clean_env(),
+    )
     assert q.returncode == 0 and int(q.stdout) > 1000, q.stderr
     # reindex of a copy whose metadata.yaml is gone (as after a SIGKILL)
     cut = tmp_path / "cut"
@@ -75,6 +113,14 @@ def test_analyses_without_ros_and_one_line_failures(bare_venv, tmp_path):
     junk = tmp_path / "junk.mcap"
     junk.write_bytes(b"not an mcap file at all")
     p = _run(bare_venv, "replay", str(junk), "--out", str(tmp_path / "o"), cwd=tmp_path)
-    assert p.returncode == 2 and len(p.stderr.strip().splitlines()) == 1 and "Traceback" not in p.stderr, p.stderr
-    d = _run(bare_venv, "demo", "--out", str(tmp_path / "d"), cwd=tmp_path)      # needs ROS: says which module
-    assert d.returncode == 2 and "rclpy" in d.stderr and len(d.stderr.strip().splitlines()) == 1, d.stderr
+    assert (
+        p.returncode == 2
+        and len(p.stderr.strip().splitlines()) == 1
+        and "Traceback" not in p.stderr
+    ), p.stderr
+    d = _run(
+        bare_venv, "demo", "--out", str(tmp_path / "d"), cwd=tmp_path
+    )  # needs ROS: says which module
+    assert (
+        d.returncode == 2 and "rclpy" in d.stderr and len(d.stderr.strip().splitlines()) == 1
+    ), d.stderr

@@ -3,6 +3,7 @@
 Every test records its input and output topics to an MCAP bag and reads it back with the
 independent `rosbags` reader (``ros_harness``).
 """
+
 import math
 import os
 
@@ -41,8 +42,11 @@ def rig(tmp_path):
     for peer, node in made:
         node.destroy_node()
         # let the recorder's own subscriptions take what the peer's already took
-        peer.spin_until(lambda: peer.recorder.counts["/root_loads/real"]
-                        >= len(peer.received["root_loads/real"]), timeout=3.0)
+        peer.spin_until(
+            lambda: peer.recorder.counts["/root_loads/real"]
+            >= len(peer.received["root_loads/real"]),
+            timeout=3.0,
+        )
         peer.close()
         bag = read_bag(tmp_path / "bag")
         # the recording holds what the test received, message for message
@@ -51,7 +55,10 @@ def rig(tmp_path):
         assert len(rec) == len(got)
         for a, b in zip(rec, got):
             assert (a.wrench.torque.x, a.wrench.force.z) == (b.wrench.torque.x, b.wrench.force.z)
-            assert (a.header.stamp.sec, a.header.stamp.nanosec) == (b.header.stamp.sec, b.header.stamp.nanosec)
+            assert (a.header.stamp.sec, a.header.stamp.nanosec) == (
+                b.header.stamp.sec,
+                b.header.stamp.nanosec,
+            )
         assert len(bag.get("/rotor_speed", [])) >= 1
 
 
@@ -68,9 +75,11 @@ def test_root_loads_equal_core_and_paper_table2(rig):
     assert peer.spin_until(lambda: len(peer.received["root_loads/real"]) >= 2)
     got = peer.last_root()
     ref = estimate_for("paper_table2_blade.yaml", W, (0.0, 0.0, TIP_LOAD))
-    for k in NAMES:   # the node is a thin adapter: same numbers as the core, to the bit
+    for k in NAMES:  # the node is a thin adapter: same numbers as the core, to the bit
         assert got[k] == ref.root_loads[k]
-    np.testing.assert_allclose([got[k].real for k in NAMES], paper.TABLE2["paper_table2_blade"], rtol=1e-2)
+    np.testing.assert_allclose(
+        [got[k].real for k in NAMES], paper.TABLE2["paper_table2_blade"], rtol=1e-2
+    )
     out = peer.received["root_loads/real"][-1]
     assert out.header.frame_id == "blade_root" and out.wrench.force.x == 0.0
     # stamped with the newest input's stamp (the load, published last)
@@ -81,8 +90,10 @@ def test_spherical_pendulum_outputs_and_latched_frequencies(rig):
     peer, node = rig("paper_table2_spherical.yaml")
     W = paper.OMEGA_360RPM
     peer.speed(W)
-    assert peer.spin_until(lambda: peer.received["natural_frequencies"]
-                           and peer.received["pendulum_deflection/real"], timeout=30.0)
+    assert peer.spin_until(
+        lambda: peer.received["natural_frequencies"] and peer.received["pendulum_deflection/real"],
+        timeout=30.0,
+    )
     # before any wrench the config's load case (tip, 2224 N) is used
     ref = estimate_for("paper_table2_spherical.yaml", W, (0.0, 0.0, TIP_LOAD))
     got = peer.last_root()
@@ -94,16 +105,19 @@ def test_spherical_pendulum_outputs_and_latched_frequencies(rig):
     nf = peer.received["natural_frequencies"][-1]
     # the core's modal analysis of the same config at the same speed (the node adapts it)
     from rotor_pendulum_ros.core import modal_analysis, system_for
-    ref_modes = modal_analysis(system_for(load_config(os.path.join(CONFIG_DIR, "paper_table2_spherical.yaml")),
-                                          W), 450.0)
+
+    ref_modes = modal_analysis(
+        system_for(load_config(os.path.join(CONFIG_DIR, "paper_table2_spherical.yaml")), W), 450.0
+    )
     assert [n.split("_")[1] for n in nf.name] == ref_modes.labels
     assert [n.endswith("_PM") for n in nf.name] == [m.pendulum_mode for m in ref_modes.modes]
-    assert sum(n.endswith("_PM") for n in nf.name) == 2          # one per pendulum angle
+    assert sum(n.endswith("_PM") for n in nf.name) == 2  # one per pendulum angle
     np.testing.assert_allclose(nf.velocity, ref_modes.frequencies, rtol=1e-9)
     assert nf.position[0] == pytest.approx(nf.velocity[0] / W)
     # a late subscriber still gets the latest (transient local)
     from sensor_msgs.msg import JointState
     from ros_harness import LATCHED
+
     late = []
     peer.node.create_subscription(JointState, "natural_frequencies", late.append, LATCHED)
     assert peer.spin_until(lambda: late, timeout=5.0)
@@ -114,9 +128,12 @@ def _set(peer, name, value):
     """Set a parameter through the node's parameter service, as `ros2 param set` does."""
     from rcl_interfaces.srv import SetParameters
     from rclpy.parameter import Parameter
+
     cli = peer.node.create_client(SetParameters, "/rotor_vibration_estimator/set_parameters")
     assert cli.wait_for_service(timeout_sec=5.0)
-    fut = cli.call_async(SetParameters.Request(parameters=[Parameter(name, value=value).to_parameter_msg()]))
+    fut = cli.call_async(
+        SetParameters.Request(parameters=[Parameter(name, value=value).to_parameter_msg()])
+    )
     assert peer.spin_until(fut.done, timeout=5.0)
     peer.node.destroy_client(cli)
     return fut.result().results[0]
@@ -125,9 +142,11 @@ def _set(peer, name, value):
 def _retuned(peer, node, generation, timeout=10.0):
     """Wait until a re-tuned model is in service: /diagnostics' node status reports a
     newer generation (the set itself only validates; the model is built beside the old)."""
+
     def done():
         st = peer.statuses(": node")
         return bool(st) and int(st[-1][2]["generation"]) > generation and st[-1][1] == "running"
+
     assert peer.spin_until(done, timeout=timeout), "the re-tuned model did not come into service"
 
 
@@ -141,10 +160,11 @@ def test_live_retuning_and_rejected_parameters(rig):
     r = _set(peer, "absorbers.pendulum.station", 2.0)
     assert r.successful
     _retuned(peer, node, 0)
-    peer.speed(W)                     # a new input after the swap: its output uses the new model
+    peer.speed(W)  # a new input after the swap: its output uses the new model
     after = peer.output_for_newest()
     cfg = load_config(os.path.join(CONFIG_DIR, "paper_table2_spherical.yaml"))
     from dataclasses import replace
+
     cfg.absorbers = [replace(cfg.absorbers[0], station=2.0)]
     ref = Estimator(cfg).estimate(W, (0.0, 0.0, TIP_LOAD))
     assert after["m_y"] != before["m_y"]
@@ -167,20 +187,23 @@ def test_live_retuning_and_rejected_parameters(rig):
     got = peer.output_for_newest()
     cfg.harmonic = 3
     from rotor_pendulum_ros.core.estimator import Settings
+
     ref3 = Estimator(cfg, Settings(5.0, max_rotor_speed=2 * W)).estimate(W, (0.0, 0.0, TIP_LOAD))
     assert got["v_z"] == pytest.approx(ref3.root_loads["v_z"], rel=1e-9)
 
 
 BAD_SPEEDS = [
-    dict(W=float("nan")), dict(W=float("inf")), dict(W=-10.0),
-    dict(W=30.0, joint="tail_rotor"),                                   # no rotor joint
-    dict(W=0.0, names=["main_rotor", "x"], velocities=[30.0]),          # mismatched arrays
+    dict(W=float("nan")),
+    dict(W=float("inf")),
+    dict(W=-10.0),
+    dict(W=30.0, joint="tail_rotor"),  # no rotor joint
+    dict(W=0.0, names=["main_rotor", "x"], velocities=[30.0]),  # mismatched arrays
 ]
 
 
 def test_bad_messages_survived_and_reported(rig):
     peer, node = rig("paper_table2_blade.yaml")
-    peer.load(l_z=100.0)                          # a wrench before any rotor speed
+    peer.load(l_z=100.0)  # a wrench before any rotor speed
     assert peer.spin_until(lambda: node.stats["rejected"] >= 1)
     for kw in BAD_SPEEDS:
         peer.speed(**kw)
@@ -190,16 +213,26 @@ def test_bad_messages_survived_and_reported(rig):
     assert errors and "rejected" in errors[-1][1]
     peer.speed(paper.OMEGA_360RPM)
     peer.spin(0.05)
-    peer.load(raw=(0.0, 0.0, float("nan"), 0.0, 0.0, 0.0))    # NaN wrench
+    peer.load(raw=(0.0, 0.0, float("nan"), 0.0, 0.0, 0.0))  # NaN wrench
     peer.load(l_z=TIP_LOAD)
-    assert peer.spin_until(lambda: peer.received["root_loads/real"] and node.stats["rejected"] >= 7)
+    assert peer.spin_until(
+        lambda: peer.received["root_loads/real"] and node.stats["rejected"] >= 7
+    )
     # /diagnostics counts them (the periodic array catches up with a throttled burst)
-    assert peer.spin_until(lambda: int(peer.statuses("inputs")[-1][2]["rejected"]) >= 7, timeout=3.0)
+    assert peer.spin_until(
+        lambda: int(peer.statuses("inputs")[-1][2]["rejected"]) >= 7, timeout=3.0
+    )
     reasons = peer.statuses("inputs")[-1][2]
     assert any(k.startswith("rejected[rotor_speed") for k in reasons)
     assert any(k.startswith("rejected[harmonic_load") for k in reasons)
     for m in peer.received["root_loads/real"] + peer.received["root_loads/imag"]:
-        vals = (m.wrench.force.y, m.wrench.force.z, m.wrench.torque.x, m.wrench.torque.y, m.wrench.torque.z)
+        vals = (
+            m.wrench.force.y,
+            m.wrench.force.z,
+            m.wrench.torque.x,
+            m.wrench.torque.y,
+            m.wrench.torque.z,
+        )
         assert all(math.isfinite(v) for v in vals)
     assert peer.last_root()["v_z"].real == pytest.approx(3256.0, rel=1e-2)
 
@@ -214,19 +247,23 @@ def test_diagnostics_warn_at_pendulum_frequency_and_near_resonance(rig):
     assert _set(peer, "excitation.frequency", wp2).successful
     _retuned(peer, node, g)
     peer.speed(W)
-    assert peer.spin_until(lambda: any(s[0] == 1 and "constrained" in s[1] for s in peer.statuses("estimate")),
-                           timeout=10.0)
+    assert peer.spin_until(
+        lambda: any(s[0] == 1 and "constrained" in s[1] for s in peer.statuses("estimate")),
+        timeout=10.0,
+    )
     assert peer.received["root_loads/real"]
     nf = peer.received["natural_frequencies"][-1]
-    w6 = nf.velocity[5]                              # mode 6 (T)
+    w6 = nf.velocity[5]  # mode 6 (T)
     g = node._generation
     assert _set(peer, "excitation.frequency", w6 * 1.01).successful
     _retuned(peer, node, g)
     peer.speed(W)
     assert peer.spin_until(lambda: node.estimator.modal is not None, timeout=30.0)
     peer.speed(W)
-    ok = peer.spin_until(lambda: any(s[0] == 1 and "mode 6 (T)" in s[1] for s in peer.statuses("estimate")),
-                         timeout=10.0)
+    ok = peer.spin_until(
+        lambda: any(s[0] == 1 and "mode 6 (T)" in s[1] for s in peer.statuses("estimate")),
+        timeout=10.0,
+    )
     assert ok, peer.statuses("estimate")[-3:]
     warn = [s for s in peer.statuses("estimate") if "mode 6" in s[1]][-1]
     assert float(warn[2]["excitation_rad_s"]) == pytest.approx(w6 * 1.01, rel=1e-5)

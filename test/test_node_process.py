@@ -1,6 +1,7 @@
 """The node as `ros2 run` starts it: built with colcon, resolved through the ament index
 exactly as ros2run does, run as a separate process with a params file and an isolated
 ROS_DOMAIN_ID, stopped with SIGTERM / SIGINT (exit status 0)."""
+
 import os
 import signal
 import subprocess
@@ -27,19 +28,34 @@ def start(install, config, offset, extra=()):
     prefix = str(install / PKG)
     exe = ros2run_resolve(PKG, "estimator", prefix)
     env = dict(os.environ)
-    env.update({"AMENT_PREFIX_PATH": prefix,
-                "PYTHONPATH": os.pathsep.join([str(install / PKG / "lib" / "python3.11" / "site-packages"),
-                                               env.get("PYTHONPATH", "")]),
-                "ROS_DOMAIN_ID": str(domain_id(offset)), "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST"})
+    env.update(
+        {
+            "AMENT_PREFIX_PATH": prefix,
+            "PYTHONPATH": os.pathsep.join(
+                [
+                    str(install / PKG / "lib" / "python3.11" / "site-packages"),
+                    env.get("PYTHONPATH", ""),
+                ]
+            ),
+            "ROS_DOMAIN_ID": str(domain_id(offset)),
+            "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST",
+        }
+    )
     args = [exe, "--ros-args", "--params-file", os.path.join(CONFIG_DIR, config), *extra]
-    return subprocess.Popen(args, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-                            start_new_session=True), exe
+    return (
+        subprocess.Popen(
+            args, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, start_new_session=True
+        ),
+        exe,
+    )
 
 
 def talk(peer, proc, W, load):
     """Publish until the node's outputs arrive (discovery takes a few hundred ms)."""
+
     def got():
         return peer.outputs() >= 1
+
     for _ in range(100):
         peer.speed(W)
         peer.load(l_z=load)
@@ -54,18 +70,27 @@ def test_ros2run_resolved_node_in_its_own_process(install, tmp_path, sig):
     offset = 17 + int(sig)
     peer = Peer(tmp_path / "bag", discovery="LOCALHOST", offset=offset)
     node_bag = tmp_path / "node_bag"
-    proc, exe = start(install, "paper_table2_blade.yaml", offset, ["-p", f"record_path:={node_bag}"])
+    proc, exe = start(
+        install, "paper_table2_blade.yaml", offset, ["-p", f"record_path:={node_bag}"]
+    )
     assert exe.startswith(str(install)) and exe.endswith(os.path.join("lib", PKG, "estimator"))
     try:
         W, load = paper.OMEGA_360RPM, 500.0 * paper.LBF
         assert talk(peer, proc, W, load)
         got = peer.last_root()
-        ref = Estimator(load_config(os.path.join(CONFIG_DIR, "paper_table2_blade.yaml"))).estimate(W, (0, 0, load))
+        ref = Estimator(load_config(os.path.join(CONFIG_DIR, "paper_table2_blade.yaml"))).estimate(
+            W, (0, 0, load)
+        )
         for k in NAMES:
             assert got[k] == pytest.approx(ref.root_loads[k], rel=1e-12)
-        assert [got[k].real for k in NAMES] == pytest.approx(paper.TABLE2["paper_table2_blade"], rel=1e-2)
-        peer.spin_until(lambda: peer.recorder.counts["/root_loads/real"] >= len(peer.received["root_loads/real"]),
-                        timeout=2.0)
+        assert [got[k].real for k in NAMES] == pytest.approx(
+            paper.TABLE2["paper_table2_blade"], rel=1e-2
+        )
+        peer.spin_until(
+            lambda: peer.recorder.counts["/root_loads/real"]
+            >= len(peer.received["root_loads/real"]),
+            timeout=2.0,
+        )
     finally:
         os.killpg(proc.pid, sig)
         try:
@@ -79,7 +104,9 @@ def test_ros2run_resolved_node_in_its_own_process(install, tmp_path, sig):
     assert "Traceback" not in err, err
     # the test's recording equals what it received; the node's own recording survived the signal
     rec = read_bag(tmp_path / "bag")["/root_loads/real"]
-    assert [m.wrench.force.z for m in rec] == [m.wrench.force.z for m in peer.received["root_loads/real"]]
+    assert [m.wrench.force.z for m in rec] == [
+        m.wrench.force.z for m in peer.received["root_loads/real"]
+    ]
     own = read_bag(node_bag)
     assert len(own["/root_loads/real"]) >= 1 and len(own["/rotor_speed"]) >= 1
     assert (node_bag / "metadata.yaml").exists()

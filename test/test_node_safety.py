@@ -1,6 +1,7 @@
 """The node against what an attacker or an integrator does to it, in one process (private
 Context, launch-free): stamps ahead of the clock, parameter values that used to disable
 it, rapid re-tunes, floods, rejected parameters, names and ranges, sim time, a hold."""
+
 import os
 import time
 
@@ -33,6 +34,7 @@ def rig(tmp_path):
         peer.add_node(node)
         made.append((peer, node))
         return peer, node
+
     yield make
     for peer, node in made:
         node.destroy_node()
@@ -46,15 +48,18 @@ def test_a_far_future_stamp_is_a_fault_and_freezes_nothing(rig):
     peer.output_for_newest()
     from rotor_pendulum_ros.ros.messages import time_msg
     from sensor_msgs.msg import JointState
+
     m = JointState(name=["main_rotor"], velocity=[20.0])
-    m.header.stamp = time_msg((2 ** 31 - 1) * 10 ** 9)
+    m.header.stamp = time_msg((2**31 - 1) * 10**9)
     before = node.stats["rejected"]
     peer.pub_speed.publish(m)
     assert peer.spin_until(lambda: node.stats["rejected"] > before)
     assert "ahead of the clock" in node._last_rejection
-    peer.speed(35.0)                                   # the next ordinary stamp is taken
+    peer.speed(35.0)  # the next ordinary stamp is taken
     out = peer.output_for_newest()
-    ref = Estimator(load_config(os.path.join(CONFIG_DIR, "paper_table2_spherical.yaml"))).estimate(35.0, (0, 0, TIP))
+    ref = Estimator(load_config(os.path.join(CONFIG_DIR, "paper_table2_spherical.yaml"))).estimate(
+        35.0, (0, 0, TIP)
+    )
     assert out["v_z"] == ref.root_loads["v_z"]
 
 
@@ -63,26 +68,35 @@ def test_stamps_are_checked_against_sim_time(rig):
     one at it is taken."""
     from rosgraph_msgs.msg import Clock
     from builtin_interfaces.msg import Time
+
     peer, node = rig(params={"use_sim_time": "true"})
     clock = peer.node.create_publisher(Clock, "/clock", 10)
-    assert peer.spin_until(lambda: (clock.publish(Clock(clock=Time(sec=100))) or
-                                    node.get_clock().now().nanoseconds == 100 * 10 ** 9), timeout=10.0)
-    peer._stamp = 100 * 10 ** 9 - 10 ** 7
+    assert peer.spin_until(
+        lambda: (
+            clock.publish(Clock(clock=Time(sec=100)))
+            or node.get_clock().now().nanoseconds == 100 * 10**9
+        ),
+        timeout=10.0,
+    )
+    peer._stamp = 100 * 10**9 - 10**7
     peer.speed(30.0)
     peer.load(l_z=TIP)
     peer.output_for_newest()
     before = node.stats["rejected"]
-    peer._stamp = 110 * 10 ** 9
+    peer._stamp = 110 * 10**9
     peer.speed(31.0)
     assert peer.spin_until(lambda: node.stats["rejected"] > before)
     assert "ahead of the clock" in node._last_rejection
 
 
-@pytest.mark.parametrize("name,value,rule", [
-    ("excitation.frequency", 1e12, "Max: 100000"),           # the advertised range (rclpy refuses)
-    ("excitation.harmonic", 1000, "Max: 64"),
-    ("max_frequency", 5e4, "work budget"),                    # in range, but beyond the budget (ours)
-])
+@pytest.mark.parametrize(
+    "name,value,rule",
+    [
+        ("excitation.frequency", 1e12, "Max: 100000"),  # the advertised range (rclpy refuses)
+        ("excitation.harmonic", 1000, "Max: 64"),
+        ("max_frequency", 5e4, "work budget"),  # in range, but beyond the budget (ours)
+    ],
+)
 def test_parameter_values_that_used_to_disable_it_are_refused(rig, name, value, rule):
     peer, node = rig()
     peer.speed(W0)
@@ -91,11 +105,14 @@ def test_parameter_values_that_used_to_disable_it_are_refused(rig, name, value, 
     r = _set(peer, name, value)
     assert not r.successful and rule in r.reason and name in r.reason
     peer.speed(W0)
-    assert peer.output_for_newest()                    # still answering, the old model
+    assert peer.output_for_newest()  # still answering, the old model
     if rule == "work budget":
         # a refused parameter is not an input rejection: the inputs status stays OK
-        assert peer.spin_until(lambda: peer.statuses(": node")
-                               and int(peer.statuses(": node")[-1][2]["parameters_rejected"]) >= 1, timeout=5.0)
+        assert peer.spin_until(
+            lambda: peer.statuses(": node")
+            and int(peer.statuses(": node")[-1][2]["parameters_rejected"]) >= 1,
+            timeout=5.0,
+        )
         assert peer.statuses(": inputs")[-1][0] == 0
 
 
@@ -116,8 +133,11 @@ def test_a_long_modal_computation_is_superseded(rig):
     _retuned(peer, node, g)
     n = len(peer.received["natural_frequencies"])
     peer.speed(W0 + 2.0)
-    assert peer.spin_until(lambda: len(peer.received["natural_frequencies"]) > n
-                           and max(peer.received["natural_frequencies"][-1].velocity) <= 450.0, timeout=15.0)
+    assert peer.spin_until(
+        lambda: len(peer.received["natural_frequencies"]) > n
+        and max(peer.received["natural_frequencies"][-1].velocity) <= 450.0,
+        timeout=15.0,
+    )
     assert time.monotonic() - t0 < 15.0
     assert node.stats["modal_abandoned"] >= 1
 
@@ -131,19 +151,29 @@ def test_rapid_retunes_do_not_starve_the_outputs(rig):
     peer.output_for_newest()
     from rcl_interfaces.srv import SetParameters
     from rclpy.parameter import Parameter
+
     cli = peer.node.create_client(SetParameters, "/rotor_vibration_estimator/set_parameters")
     assert cli.wait_for_service(timeout_sec=5.0)
     times = []
-    peer.node.create_subscription(type(peer.received["root_loads/real"][0]), "root_loads/real",
-                                  lambda m: times.append(time.monotonic()), 100)
+    peer.node.create_subscription(
+        type(peer.received["root_loads/real"][0]),
+        "root_loads/real",
+        lambda m: times.append(time.monotonic()),
+        100,
+    )
     t0 = time.monotonic()
     k = 0
     while time.monotonic() - t0 < 2.0:
         peer.speed(W0)
         if k < 100 and time.monotonic() - t0 > 0.02 * k:
             st = 1.2 + 0.005 * k
-            cli.call_async(SetParameters.Request(
-                parameters=[Parameter("absorbers.pendulum.station", value=st).to_parameter_msg()]))
+            cli.call_async(
+                SetParameters.Request(
+                    parameters=[
+                        Parameter("absorbers.pendulum.station", value=st).to_parameter_msg()
+                    ]
+                )
+            )
             k += 1
         peer.spin(0.003)
     peer.spin(1.0)
@@ -163,8 +193,10 @@ def test_a_flood_is_reported(rig):
     peer.spin(0.5)
     for i in range(10_000):
         peer.speed(W0)
-    assert peer.spin_until(lambda: any(s[0] == 1 and "cannot keep up" in s[1] for s in peer.statuses(": inputs")),
-                           timeout=10.0)
+    assert peer.spin_until(
+        lambda: any(s[0] == 1 and "cannot keep up" in s[1] for s in peer.statuses(": inputs")),
+        timeout=10.0,
+    )
     st = [s for s in peer.statuses(": inputs") if "cannot keep up" in s[1]][-1]
     assert int(st[2]["lost"]) > 5000
     assert "rotor_speed_rate_hz" in st[2]
@@ -179,10 +211,19 @@ def test_names_hardware_id_ranges_and_sim_time(rig):
     assert hw == {"rotor1"}
     # ranges from the schema's structured rule (the span resolved)
     from rcl_interfaces.srv import DescribeParameters
+
     cli = peer.node.create_client(DescribeParameters, "/rotor1/est_a/describe_parameters")
     assert cli.wait_for_service(timeout_sec=5.0)
-    fut = cli.call_async(DescribeParameters.Request(
-        names=["absorbers.pendulum.station", "resonance_margin", "frequency_tolerance", "excitation.harmonic"]))
+    fut = cli.call_async(
+        DescribeParameters.Request(
+            names=[
+                "absorbers.pendulum.station",
+                "resonance_margin",
+                "frequency_tolerance",
+                "excitation.harmonic",
+            ]
+        )
+    )
     assert peer.spin_until(fut.done, timeout=5.0)
     d = {x.name: x for x in fut.result().descriptors}
     span = load_config(os.path.join(CONFIG_DIR, "paper_table2_spherical.yaml")).blade.span
@@ -194,9 +235,14 @@ def test_names_hardware_id_ranges_and_sim_time(rig):
     # use_sim_time is rclpy's and settable
     from rcl_interfaces.srv import SetParameters
     from rclpy.parameter import Parameter
+
     sp = peer.node.create_client(SetParameters, "/rotor1/est_a/set_parameters")
     assert sp.wait_for_service(timeout_sec=5.0)
-    fut = sp.call_async(SetParameters.Request(parameters=[Parameter("use_sim_time", value=True).to_parameter_msg()]))
+    fut = sp.call_async(
+        SetParameters.Request(
+            parameters=[Parameter("use_sim_time", value=True).to_parameter_msg()]
+        )
+    )
     assert peer.spin_until(fut.done, timeout=5.0)
     assert fut.result().results[0].successful
     assert node.get_parameter("use_sim_time").value is True
@@ -206,10 +252,18 @@ def test_an_unknown_key_refuses_the_start(tmp_path):
     peer = Peer(tmp_path / "b")
     try:
         from rotor_pendulum_ros.core.errors import ConfigError
+
         with pytest.raises(ConfigError, match="blade.hub_ofset"):
-            EstimatorNode(context=peer.ctx, cli_args=["--ros-args", "--params-file",
-                                                      os.path.join(CONFIG_DIR, "paper_table2_blade.yaml"),
-                                                      "-p", "blade.hub_ofset:=0.1"])
+            EstimatorNode(
+                context=peer.ctx,
+                cli_args=[
+                    "--ros-args",
+                    "--params-file",
+                    os.path.join(CONFIG_DIR, "paper_table2_blade.yaml"),
+                    "-p",
+                    "blade.hub_ofset:=0.1",
+                ],
+            )
     finally:
         peer.close()
 
@@ -228,14 +282,15 @@ def test_natural_frequencies_follow_a_hold(rig):
     def last_speed():
         m = peer.received["natural_frequencies"]
         return m[-1].velocity[0] / m[-1].position[0] if m else 0.0
+
     assert peer.spin_until(lambda: last_speed() > 37.4 - 0.5 - 1e-9, timeout=30)
-    peer.spin(1.0)                                  # nothing further is due
+    peer.spin(1.0)  # nothing further is due
     W_l = last_speed()
     assert 36.9 - 1e-9 < W_l <= 37.4 + 1e-9
     held = W_l + 0.3
     t_end = time.monotonic() + 2.5
     while time.monotonic() < t_end:
-        peer._stamp += 50_000_000                  # stamps advance with the 50 ms sends
+        peer._stamp += 50_000_000  # stamps advance with the 50 ms sends
         peer.speed(held)
         peer.spin(0.05)
     assert last_speed() == pytest.approx(held, rel=1e-9)

@@ -7,6 +7,7 @@ itself converged to about 1e-5: 160 against 320 elements differ by up to 7e-6 on
 blade at 200 rad/s, measured), none missing or spurious (equal counts); root loads within
 1e-3 of the FE's largest; convergence of our own discretisation 1e-7 at 200 rad/s.
 """
+
 import dataclasses
 import json
 
@@ -28,14 +29,25 @@ NAMES = ("m_x", "m_z", "m_y", "v_y", "v_z")
 def scaled(cfg, factor):
     """The config with every stiffness times ``factor`` (a stiff and a soft blade)."""
     b = cfg.blade
-    nb = Blade(span=b.span, hub_offset=b.hub_offset, stations=b.stations, mass=b.mass,
-               ei_flap=b.ei_flap * factor, ei_chord=b.ei_chord * factor, gj=b.gj * factor, mk1_sq=b.mk1_sq,
-               mk2_sq=b.mk2_sq, cg_offset=b.cg_offset, pretwist=b.pretwist, collective=b.collective)
+    nb = Blade(
+        span=b.span,
+        hub_offset=b.hub_offset,
+        stations=b.stations,
+        mass=b.mass,
+        ei_flap=b.ei_flap * factor,
+        ei_chord=b.ei_chord * factor,
+        gj=b.gj * factor,
+        mk1_sq=b.mk1_sq,
+        mk2_sq=b.mk2_sq,
+        cg_offset=b.cg_offset,
+        pretwist=b.pretwist,
+        collective=b.collective,
+    )
     return dataclasses.replace(cfg, blade=nb)
 
 
 def blades():
-    base = paper_config("paper_table2_spherical")      # with its pendulum and hinge offsets
+    base = paper_config("paper_table2_spherical")  # with its pendulum and hinge offsets
     return {"paper": base, "stiff": scaled(base, 10.0), "soft": scaled(base, 0.1)}
 
 
@@ -51,7 +63,7 @@ def test_natural_frequencies_against_fe(blade, W):
     ours = res.frequencies
     assert len(ours) == len(fe), f"{blade} at {W}: {np.round(ours, 3)} vs FE {np.round(fe, 3)}"
     np.testing.assert_allclose(ours, fe, rtol=1e-4)
-    assert np.all(np.diff(ours) > 0)                     # no mode twice
+    assert np.all(np.diff(ours) > 0)  # no mode twice
 
 
 @pytest.mark.parametrize("blade", ["paper", "soft"])
@@ -72,19 +84,25 @@ def test_no_mode_appears_at_a_vanishing_rotor_speed():
     np.testing.assert_allclose(a, b, rtol=1e-12)
 
 
-@pytest.mark.parametrize("name", ["paper_table2_blade", "paper_table2_spherical", "paper_table2_simple"])
+@pytest.mark.parametrize(
+    "name", ["paper_table2_blade", "paper_table2_spherical", "paper_table2_simple"]
+)
 def test_root_loads_at_100_rad_s_against_fe(name):
     """The 4/rev tip load at 100 rad/s (2.7 times the design speed): the five root loads
     within 1e-3 of the FE forced response's largest (measured 2e-5 and below)."""
     cfg = paper_config(name)
     W = 100.0
     w = 4 * W
-    ours = forced_response(BladeSystem(cfg.blade, cfg.absorbers, W, 1.05 * w, extra_stations=cfg.loads.stations()),
-                           cfg.loads, [w])
+    ours = forced_response(
+        BladeSystem(cfg.blade, cfg.absorbers, W, 1.05 * w, extra_stations=cfg.loads.stations()),
+        cfg.loads,
+        [w],
+    )
     ours = np.array([ours.root_loads[k][0] for k in NAMES])
     ld = cfg.loads.point[0]
     fe = FEModel(cfg.blade, cfg.absorbers, W, n=200, stations=cfg.loads.stations()).root_loads(
-        w, ld.station, q=ld.q, l_y=ld.l_y, l_z=ld.l_z)
+        w, ld.station, q=ld.q, l_y=ld.l_y, l_z=ld.l_z
+    )
     fe = np.array([fe[k] for k in NAMES])
     assert np.max(np.abs(ours - fe)) < 1e-3 * np.max(np.abs(fe))
 
@@ -94,8 +112,19 @@ def test_fe_root_load_convention_from_statics():
     v_z = F and m_y = F R (a positive moment is EI times a positive curvature), F_y gives
     v_y = F and m_z = F R, a tip torque q gives m_x = q -- as our transfer solution does."""
     L, F = 5.0, 1000.0
-    b = Blade(span=L, hub_offset=0.0, stations=[0.0, L], mass=10.0, ei_flap=1e5, ei_chord=3e6, gj=5e4,
-              mk1_sq=0.05, mk2_sq=0.15, cg_offset=0.0, pretwist=[0.0, 0.0])
+    b = Blade(
+        span=L,
+        hub_offset=0.0,
+        stations=[0.0, L],
+        mass=10.0,
+        ei_flap=1e5,
+        ei_chord=3e6,
+        gj=5e4,
+        mk1_sq=0.05,
+        mk2_sq=0.15,
+        cg_offset=0.0,
+        pretwist=[0.0, 0.0],
+    )
     fe = FEModel(b, [], 0.0, n=20)
     s = BladeSystem(b, [], 0.0, 100.0, extra_stations=[L])
     for load in ({"l_z": F}, {"l_y": F}, {"q": F}):
@@ -106,20 +135,33 @@ def test_fe_root_load_convention_from_statics():
     assert fe.root_loads(1e-4, L, l_z=F)["m_y"].real == pytest.approx(F * L, rel=1e-6)
 
 
-@pytest.mark.parametrize("name", ["paper_table1_blade", "paper_table1_spherical", "paper_table2_spherical"])
+@pytest.mark.parametrize(
+    "name", ["paper_table1_blade", "paper_table1_spherical", "paper_table2_spherical"]
+)
 def test_doubling_the_segments_at_200_rad_s(name):
     """Our own discretisation: twice the segments move no frequency below 450 rad/s by
     more than 1e-7 at 200 rad/s (5.3 times the design speed)."""
     cfg = paper_config(name)
     f1 = natural_frequencies(BladeSystem(cfg.blade, cfg.absorbers, 200.0, 450.0)).real
-    f2 = natural_frequencies(BladeSystem(cfg.blade, cfg.absorbers, 200.0, 450.0, refinement=2.0)).real
+    f2 = natural_frequencies(
+        BladeSystem(cfg.blade, cfg.absorbers, 200.0, 450.0, refinement=2.0)
+    ).real
     assert len(f1) == len(f2)
     assert np.max(np.abs(f2 - f1) / f1) < 1e-7
 
 
 def test_the_command_line_at_500_rad_s():
     """13 times the design speed: exit 0, no warning, the FE's modes."""
-    p = run("modes", "paper_table1_blade", "--rotor-speed", "500", "--max-frequency", "800", "--json", check_rc=0)
+    p = run(
+        "modes",
+        "paper_table1_blade",
+        "--rotor-speed",
+        "500",
+        "--max-frequency",
+        "800",
+        "--json",
+        check_rc=0,
+    )
     assert "warning" not in p.stderr.lower() and "Traceback" not in p.stderr
     out = json.loads(p.stdout)
     ours = np.array([m["frequency_rad_s"] for m in out["modes"]])
@@ -133,6 +175,7 @@ def test_estimates_at_six_times_the_design_speed():
     """The node's estimator up to 6 x the design speed (max_rotor_speed raised): root loads
     equal the forced response of the same model and, within 1e-3, the FE's."""
     from rotor_pendulum_ros.core.estimator import Estimator, Settings
+
     cfg = paper_config("paper_table2_spherical")
     est = Estimator(cfg, Settings(cfg.blade.span, max_rotor_speed=6.5 * cfg.rotor_speed))
     ld = cfg.loads.point[0]
@@ -140,6 +183,7 @@ def test_estimates_at_six_times_the_design_speed():
         e = est.estimate(W, (ld.q, ld.l_y, ld.l_z))
         ours = np.array([e.root_loads[k] for k in NAMES])
         fe = FEModel(cfg.blade, cfg.absorbers, W, n=200, stations=[cfg.blade.span]).root_loads(
-            4 * W, ld.station, q=ld.q, l_y=ld.l_y, l_z=ld.l_z)
+            4 * W, ld.station, q=ld.q, l_y=ld.l_y, l_z=ld.l_z
+        )
         fe = np.array([fe[k] for k in NAMES])
         assert np.max(np.abs(ours - fe)) < 1e-3 * np.max(np.abs(fe)), W

@@ -1,4 +1,5 @@
 """Package skeleton: colcon sees an ament_python package; the core is ROS-free."""
+
 import os
 import shutil
 import subprocess
@@ -19,22 +20,31 @@ def test_package_xml_format3_with_exec_depends():
     assert root.find("export/build_type").text == "ament_python"
 
 
-def test_colcon_lists_ros_ament_python():
+def test_colcon_lists_ros_ament_python(tmp_path):
+    """colcon sees an ament_python package (its log goes to a temporary folder, not into
+    the checkout)."""
     colcon = shutil.which("colcon", path=os.path.dirname(sys.executable)) or shutil.which("colcon")
     if colcon is None:
         pytest.skip("colcon not installed")
-    p = subprocess.run([colcon, "list", "--base-paths", ROOT], capture_output=True, text=True,
-                       timeout=120, cwd=ROOT)
+    p = subprocess.run(
+        [colcon, "--log-base", str(tmp_path / "log"), "list", "--base-paths", ROOT],
+        capture_output=True,
+        text=True,
+        timeout=120,
+        cwd=str(tmp_path),
+    )
     assert p.returncode == 0, p.stderr
     line = [ln for ln in p.stdout.splitlines() if ln.startswith("rotor_pendulum_ros")]
     assert line and "(ros.ament_python)" in line[0], p.stdout
 
 
 def test_core_imports_no_ros():
-    code = ("import sys, rotor_pendulum_ros.core, rotor_pendulum_ros.cli; "
-            "bad = [m for m in sys.modules if m.split('.')[0] in "
-            "('rclpy', 'rosidl_runtime_py', 'sensor_msgs', 'geometry_msgs')]; "
-            "print(bad); sys.exit(1 if bad else 0)")
+    code = (
+        "import sys, rotor_pendulum_ros.core, rotor_pendulum_ros.cli; "
+        "bad = [m for m in sys.modules if m.split('.')[0] in "
+        "('rclpy', 'rosidl_runtime_py', 'sensor_msgs', 'geometry_msgs')]; "
+        "print(bad); sys.exit(1 if bad else 0)"
+    )
     p = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=ROOT)
     assert p.returncode == 0, p.stdout + p.stderr
 
@@ -42,6 +52,7 @@ def test_core_imports_no_ros():
 def test_readme_documents_every_config_key():
     """The README's key table is the schema's (regenerate with core.config.schema_markdown)."""
     from rotor_pendulum_ros.core.config import schema_markdown
+
     readme = open(os.path.join(ROOT, "README.md"), encoding="utf-8").read()
     assert schema_markdown() in readme
 
@@ -49,6 +60,7 @@ def test_readme_documents_every_config_key():
 def test_readme_documents_every_node_parameter():
     """... and its node-parameter table is NODE_SCHEMA's (core.config.node_markdown)."""
     from rotor_pendulum_ros.core.config import node_markdown
+
     readme = open(os.path.join(ROOT, "README.md"), encoding="utf-8").read()
     assert node_markdown() in readme
 
@@ -56,6 +68,7 @@ def test_readme_documents_every_node_parameter():
 def test_every_test_the_readme_names_exists():
     """The README's tables cite tests as ``file.py::test_name``: each one exists."""
     import re
+
     readme = open(os.path.join(ROOT, "README.md"), encoding="utf-8").read()
     cited = re.findall(r"(test_\w+\.py)::(test_\w+)", readme)
     assert len(cited) > 20

@@ -1,6 +1,7 @@
 """A parameter file means one thing to the command line and to the node: our reader
 (``core.paramfile``) against rcl's parser as rclpy hands its values to a node, on the same
 files; and hostile files are refused in one line, quickly."""
+
 import os
 import time
 
@@ -50,6 +51,7 @@ def rclpy_overrides(path, name="mynode", namespace=None):
     """What rcl and rclpy make of a params file for a node: {name: value}."""
     rclpy = pytest.importorskip("rclpy")
     from rclpy.context import Context
+
     os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "OFF"
     ctx = Context()
     rclpy.init(context=ctx, args=["--ros-args", "--params-file", str(path)])
@@ -82,11 +84,14 @@ def test_scalars_typed_as_rcl_types_them(tmp_path):
     assert ours["octal"] == 8 and ours["eight"] == 8.0 and ours["overflow"] == "1e400"
 
 
-@pytest.mark.parametrize("sections,expect", [
-    ("/**:\n  ros__parameters:\n    x: 1\nmynode:\n  ros__parameters:\n    x: 2\n", 2),
-    ("mynode:\n  ros__parameters:\n    x: 2\n/**:\n  ros__parameters:\n    x: 1\n", 1),
-    ("/mynode:\n  ros__parameters:\n    x: 3\nother:\n  ros__parameters:\n    x: 4\n", 3),
-])
+@pytest.mark.parametrize(
+    "sections,expect",
+    [
+        ("/**:\n  ros__parameters:\n    x: 1\nmynode:\n  ros__parameters:\n    x: 2\n", 2),
+        ("mynode:\n  ros__parameters:\n    x: 2\n/**:\n  ros__parameters:\n    x: 1\n", 1),
+        ("/mynode:\n  ros__parameters:\n    x: 3\nother:\n  ros__parameters:\n    x: 4\n", 3),
+    ],
+)
 def test_section_precedence_as_rclpy(tmp_path, sections, expect):
     """Every matching section applies in file order, a later one overriding: rclpy's rule
     (the node's own section does not always win over /**)."""
@@ -96,9 +101,11 @@ def test_section_precedence_as_rclpy(tmp_path, sections, expect):
 
 
 def test_namespaced_and_wildcard_sections(tmp_path):
-    text = ("rotor1:\n  est_a:\n    ros__parameters:\n      x: 1\n"
-            "/*/est_a:\n  ros__parameters:\n    y: 2\n"
-            "/**/est_b:\n  ros__parameters:\n    z: 3\n")
+    text = (
+        "rotor1:\n  est_a:\n    ros__parameters:\n      x: 1\n"
+        "/*/est_a:\n  ros__parameters:\n    y: 2\n"
+        "/**/est_b:\n  ros__parameters:\n    z: 3\n"
+    )
     f = tmp_path / "n.yaml"
     f.write_text(text)
     for name, ns in (("est_a", "/rotor1"), ("est_b", "/rotor1"), ("est_b", "/deep/er")):
@@ -108,31 +115,43 @@ def test_namespaced_and_wildcard_sections(tmp_path):
         parameters_for(text, "/rotor_vibration_estimator")
 
 
-@pytest.mark.parametrize("text,rule", [
-    ("/**:\n  ros__parameters:\n    a: [1, 2.0]\n", "one type"),
-    ("/**:\n  ros__parameters:\n    a: &x 1\n    b: *x\n", "aliases"),
-    ("/**:\n  ros__parameters:\n    a:\n", "no value"),
-])
+@pytest.mark.parametrize(
+    "text,rule",
+    [
+        ("/**:\n  ros__parameters:\n    a: [1, 2.0]\n", "one type"),
+        ("/**:\n  ros__parameters:\n    a: &x 1\n    b: *x\n", "aliases"),
+        ("/**:\n  ros__parameters:\n    a:\n", "no value"),
+    ],
+)
 def test_files_rcl_refuses_are_refused(tmp_path, text, rule):
     f = tmp_path / "bad.yaml"
     f.write_text(text)
     with pytest.raises(ConfigError, match=rule):
         parameters_for(text, "/mynode")
-    rclpy = pytest.importorskip("rclpy")
+    pytest.importorskip("rclpy")
     with pytest.raises(Exception):
         rclpy_overrides(f)
 
 
 HOSTILE = {
-    "billion_laughs": "/**:\n  ros__parameters:\n    a: &a [x, x, x, x, x, x, x, x, x]\n" + "".join(
-        f"    {chr(98 + i)}: &{chr(98 + i)} [" + ", ".join([f"*{chr(97 + i)}"] * 9) + "]\n" for i in range(9)),
-    "mapping_bomb": "/**:\n  ros__parameters:\n    m0: &m0 {a: 1, b: 1}\n" + "".join(
-        f"    m{i}: &m{i} {{<<: *m{i - 1}, x{i}: *m{i - 1}, y{i}: *m{i - 1}}}\n" for i in range(1, 30)),
-    "deep": "/**:\n  ros__parameters:\n" + "".join("  " * (i + 2) + f"k{i}:\n" for i in range(2000))
-            + "  " * 2002 + "v: 1\n",
+    "billion_laughs": "/**:\n  ros__parameters:\n    a: &a [x, x, x, x, x, x, x, x, x]\n"
+    + "".join(
+        f"    {chr(98 + i)}: &{chr(98 + i)} [" + ", ".join([f"*{chr(97 + i)}"] * 9) + "]\n"
+        for i in range(9)
+    ),
+    "mapping_bomb": "/**:\n  ros__parameters:\n    m0: &m0 {a: 1, b: 1}\n"
+    + "".join(
+        f"    m{i}: &m{i} {{<<: *m{i - 1}, x{i}: *m{i - 1}, y{i}: *m{i - 1}}}\n"
+        for i in range(1, 30)
+    ),
+    "deep": "/**:\n  ros__parameters:\n"
+    + "".join("  " * (i + 2) + f"k{i}:\n" for i in range(2000))
+    + "  " * 2002
+    + "v: 1\n",
     "digits": "/**:\n  ros__parameters:\n    rotor_speed: " + "9" * 5000 + "\n",
-    "digits_4000": open(os.path.join(CONFIG_DIR, "paper_table2_spherical.yaml")).read().replace(
-        "rotor_speed: ", "rotor_speed: " + "9" * 4000 + "#", 1),
+    "digits_4000": open(os.path.join(CONFIG_DIR, "paper_table2_spherical.yaml"))
+    .read()
+    .replace("rotor_speed: ", "rotor_speed: " + "9" * 4000 + "#", 1),
     "flow_deep": "/**:\n  ros__parameters:\n    a: " + "[" * 2000 + "]" * 2000 + "\n",
 }
 

@@ -7,6 +7,7 @@ with the corrections of the reading notes (d2, d4, d5 re-derived with the right 
 sign; d3 is the print's second "d2", which a hand derivation of P72 confirms).  Agreement
 to round-off (1e-10 relative) shows the assembly and the algebra are the same physics.
 """
+
 import math
 
 import numpy as np
@@ -15,20 +16,20 @@ import pytest
 from rotor_pendulum_ros.core import Absorber, Blade, BladeSystem
 
 
-def closed_form_P(M, l, xA, yA, zA, c1, s1, w, W):
+def closed_form_P(M, l, xA, yA, zA, c1, s1, w, W):  # noqa: E741  (the paper's symbols)
     w2, W2 = w * w, W * W
     a1 = w2 * l - W2 * (c1 * xA - s1 * yA)
     a2 = W2 * l - a1
     s = w2 + W2
-    d1 = s - (l / a1) * (s * s * c1 ** 2 + 4 * w2 * W2 * s1 ** 2)
+    d1 = s - (l / a1) * (s * s * c1**2 + 4 * w2 * W2 * s1**2)
     d2 = (w2 - W2) ** 2 * l * c1 * s1 / a1 - 2j * w * W * (s * l / a1 - 1)
-    d3 = -(w2 - W2) ** 2 * l * c1 * s1 / a1 - 2j * w * W * (s * l / a1 - 1)
-    d4 = -(w2 * yA + W2 * l * s1) + yA * l * (s * s * s1 ** 2 + 4 * w2 * W2 * c1 ** 2) / a1
-    d5 = zA * (-s + l * (s * s * s1 ** 2 + 4 * w2 * W2 * c1 ** 2) / a1)
+    d3 = -((w2 - W2) ** 2) * l * c1 * s1 / a1 - 2j * w * W * (s * l / a1 - 1)
+    d4 = -(w2 * yA + W2 * l * s1) + yA * l * (s * s * s1**2 + 4 * w2 * W2 * c1**2) / a1
+    d5 = zA * (-s + l * (s * s * s1**2 + 4 * w2 * W2 * c1**2) / a1)
     P = np.eye(10, dtype=complex)
     P[5, 0] = -M * w2 * yA * (1 + w2 * l / a2)
     P[5, 1] = M * zA * d1
-    P[5, 2] = M * zA ** 2 * d2
+    P[5, 2] = M * zA**2 * d2
     P[5, 3] = M * yA * zA * d2
     P[5, 4] = yA * P[5, 0] - zA * P[5, 1] - M * W2 * yA * (l * s1 - yA)
     P[6, 1] = M * yA * d3
@@ -49,9 +50,20 @@ def closed_form_P(M, l, xA, yA, zA, c1, s1, w, W):
 
 
 def blade():
-    return Blade(span=6.604, hub_offset=0.3, stations=[0.0, 6.604], mass=10.34, ei_flap=8.6e4,
-                 ei_chord=2.87e6, gj=5.7e4, mk1_sq=0.004, mk2_sq=0.178, cg_offset=-0.015,
-                 pretwist=[0.0, math.radians(-10)], collective=math.radians(12))
+    return Blade(
+        span=6.604,
+        hub_offset=0.3,
+        stations=[0.0, 6.604],
+        mass=10.34,
+        ei_flap=8.6e4,
+        ei_chord=2.87e6,
+        gj=5.7e4,
+        mk1_sq=0.004,
+        mk2_sq=0.178,
+        cg_offset=-0.015,
+        pretwist=[0.0, math.radians(-10)],
+        collective=math.radians(12),
+    )
 
 
 @pytest.mark.parametrize("eta,zeta", [(0.0, 0.0), (0.0, 0.2032), (0.06, -0.1), (-0.08, 0.15)])
@@ -73,9 +85,19 @@ def test_no_offsets_no_coriolis_coupling():
     """y_A = z_A = 0, Theta01 = 0: the printed and derived forms coincide (notes) and P is
     real: only P10,1, P92 and the in-plane/out-of-plane pendulum terms remain."""
     W, w = 37.699, 150.0
-    b = Blade(span=6.604, hub_offset=0.0, stations=[0.0, 6.604], mass=10.34, ei_flap=8.6e4,
-              ei_chord=2.87e6, gj=5.7e4, mk1_sq=0.004, mk2_sq=0.178, cg_offset=-0.015,
-              pretwist=[0.0, 0.0])
+    b = Blade(
+        span=6.604,
+        hub_offset=0.0,
+        stations=[0.0, 6.604],
+        mass=10.34,
+        ei_flap=8.6e4,
+        ei_chord=2.87e6,
+        gj=5.7e4,
+        mk1_sq=0.004,
+        mk2_sq=0.178,
+        cg_offset=-0.015,
+        pretwist=[0.0, 0.0],
+    )
     a = BladeSystem(b, [Absorber("p", "spherical", 1.651, 6.8, 0.1524)], W, 400.0).absorbers[0]
     P = a.point_matrix(np.array([w]))[0]
     assert np.max(np.abs(P.imag)) == 0.0
@@ -83,7 +105,9 @@ def test_no_offsets_no_coriolis_coupling():
     a1 = w * w * l - W * W * xA
     a2 = W * W * l - a1
     assert P[9, 0].real == pytest.approx(6.8 * w * w * (1 + w * w * l / a2), rel=1e-12)
-    assert P[8, 1].real == pytest.approx(6.8 * ((w * w + W * W) - l * (w * w + W * W) ** 2 / a1), rel=1e-12)
+    assert P[8, 1].real == pytest.approx(
+        6.8 * ((w * w + W * W) - l * (w * w + W * W) ** 2 / a1), rel=1e-12
+    )
     off = P[5:, :5].copy()
     off[4, 0] = off[3, 1] = 0.0
     # the arm-to-mass moments cancel the rod's moment only to round-off

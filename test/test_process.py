@@ -2,6 +2,7 @@
 start exits 0 without a traceback; a second node of the same fully qualified name on the
 graph refuses to run (exit 3) while the first goes on; a refused configuration is one
 FATAL line and exit 2."""
+
 import os
 import signal
 import subprocess
@@ -19,14 +20,23 @@ ENTRY = [sys.executable, "-m", "rotor_pendulum_ros.ros.entry"]
 
 
 def _env(offset):
-    return dict(os.environ, ROS_DOMAIN_ID=str(domain_id(offset)), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST",
-                PYTHONUNBUFFERED="1")
+    return dict(
+        os.environ,
+        ROS_DOMAIN_ID=str(domain_id(offset)),
+        ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST",
+        PYTHONUNBUFFERED="1",
+    )
 
 
 def _start(tmp_path, tag, offset, *ros_args):
     err = open(tmp_path / f"{tag}.err", "w+")
-    proc = subprocess.Popen(ENTRY + ["--ros-args", *ros_args], env=_env(offset), stdout=subprocess.DEVNULL,
-                            stderr=err, start_new_session=True)
+    proc = subprocess.Popen(
+        ENTRY + ["--ros-args", *ros_args],
+        env=_env(offset),
+        stdout=subprocess.DEVNULL,
+        stderr=err,
+        start_new_session=True,
+    )
     return proc, err
 
 
@@ -49,8 +59,16 @@ def _wait_for(err, text, timeout):
 # numpy (< 0.5 s here), while the node builds its model and spawns the modal worker, and
 # once it spins.  The interpreter's own start (about 30 ms, before any line of ours runs)
 # is the one window no Python program can cover; the first delay is after it.
-DELAYS = [(signal.SIGINT, 0.08), (signal.SIGTERM, 0.15), (signal.SIGINT, 0.3), (signal.SIGTERM, 0.45),
-          (signal.SIGINT, 0.7), (signal.SIGTERM, 1.0), (signal.SIGINT, 1.5), (signal.SIGTERM, 3.0)]
+DELAYS = [
+    (signal.SIGINT, 0.08),
+    (signal.SIGTERM, 0.15),
+    (signal.SIGINT, 0.3),
+    (signal.SIGTERM, 0.45),
+    (signal.SIGINT, 0.7),
+    (signal.SIGTERM, 1.0),
+    (signal.SIGINT, 1.5),
+    (signal.SIGTERM, 3.0),
+]
 
 
 @pytest.mark.parametrize("sig,delay", DELAYS, ids=[f"{s.name}@{d}s" for s, d in DELAYS])
@@ -67,8 +85,9 @@ def test_a_signal_at_any_moment_of_the_start_exits_0(tmp_path, sig, delay):
     text = _text(err)
     assert rc == 0, text
     assert "Traceback" not in text and "KeyboardInterrupt" not in text, text
-    if (tmp_path / "bag").exists():                  # a recording begun is a finished file
+    if (tmp_path / "bag").exists():  # a recording begun is a finished file
         from bagread import read_bag
+
         read_bag(tmp_path / "bag")
 
 
@@ -77,14 +96,14 @@ def test_a_second_node_of_the_same_name_refuses_to_run(tmp_path):
     second = None
     try:
         assert _wait_for(err1, "topics:", 30), _text(err1)
-        time.sleep(3.0)                               # the first is past its own check (2 s)
+        time.sleep(3.0)  # the first is past its own check (2 s)
         second, err2 = _start(tmp_path, "second", 61)
         rc = second.wait(timeout=30)
         text = _text(err2)
         assert rc == 3, text
         assert "another node named /rotor_vibration_estimator is on the graph" in text
         assert "FATAL" in text and "Traceback" not in text
-        assert first.poll() is None                   # the first goes on
+        assert first.poll() is None  # the first goes on
     finally:
         for p in (first, second):
             if p is not None and p.poll() is None:
@@ -94,9 +113,20 @@ def test_a_second_node_of_the_same_name_refuses_to_run(tmp_path):
 
 
 def test_a_refused_configuration_is_one_fatal_line_and_exit_2(tmp_path):
-    p = subprocess.run(ENTRY + ["--ros-args", "--params-file", os.path.join(CONFIG_DIR, "paper_table2_blade.yaml"),
-                                "-p", "blade.hub_ofset:=0.1"], env=_env(62), capture_output=True, text=True,
-                       timeout=60)
+    p = subprocess.run(
+        ENTRY
+        + [
+            "--ros-args",
+            "--params-file",
+            os.path.join(CONFIG_DIR, "paper_table2_blade.yaml"),
+            "-p",
+            "blade.hub_ofset:=0.1",
+        ],
+        env=_env(62),
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
     assert p.returncode == 2, p.stderr
     lines = [ln for ln in p.stderr.splitlines() if ln.strip()]
     assert len(lines) == 1 and "FATAL" in lines[0] and "blade.hub_ofset" in lines[0], p.stderr

@@ -1,5 +1,6 @@
 """Replay, sample bag, CDR codec: readable by independent readers, equal to the live node,
 robust to truncated and foreign files."""
+
 import json
 import os
 import subprocess
@@ -17,9 +18,9 @@ from rotor_pendulum_ros.ros.qos import offered
 
 BEST_EFFORT = offered("rotor_speed")
 
-from conftest import ROOT, paper_config
-from test_cli import run
-from bagread import read_bag as rosbags_read
+from conftest import ROOT, paper_config  # noqa: E402  (test-folder modules)
+from test_cli import run  # noqa: E402
+from bagread import read_bag as rosbags_read  # noqa: E402
 
 SAMPLE = os.path.join(ROOT, "bags", "sample_runup")
 
@@ -31,12 +32,15 @@ def test_sample_bag_small_readable_and_regenerable(tmp_path):
     msgs = rosbags_read(SAMPLE)
     speeds = [m.velocity[0] for m in msgs["/rotor_speed"]]
     assert speeds[0] == 0.0 and speeds[-1] == pytest.approx(paper.OMEGA_360RPM)
-    assert all(b >= a for a, b in zip(speeds, speeds[1:]))               # a run-up and a hold
+    assert all(b >= a for a, b in zip(speeds, speeds[1:]))  # a run-up and a hold
     assert msgs["/harmonic_load"][-1].wrench.force.z == pytest.approx(500 * paper.LBF)
     # the committed script regenerates the same messages
     out = tmp_path / "regen"
-    subprocess.run([sys.executable, os.path.join(ROOT, "bags", "make_sample_bag.py"), str(out)], check=True,
-                   capture_output=True)
+    subprocess.run(
+        [sys.executable, os.path.join(ROOT, "bags", "make_sample_bag.py"), str(out)],
+        check=True,
+        capture_output=True,
+    )
     a = list(BagReader(SAMPLE).messages())
     b = list(BagReader(out).messages())
     assert [(m.log_time, m.topic, m.data) for m in a] == [(m.log_time, m.topic, m.data) for m in b]
@@ -46,26 +50,37 @@ def test_cdr_codec_against_rosbags_and_rclpy():
     """Our encoder's bytes are what rosbags and rclpy decode; our decoder reads bytes that
     rclpy/FastDDS produced on the wire (recorded by the node tests' recorder)."""
     from rosbags.typesys import Stores, get_typestore
+
     ts = get_typestore(Stores.ROS2_JAZZY)
-    b = cdr.encode_joint_state(1_234_567_890_123, "blade_root", ["a/theta1", "b"], [1.5, -2.0], [3.0, 4.0], [])
+    b = cdr.encode_joint_state(
+        1_234_567_890_123, "blade_root", ["a/theta1", "b"], [1.5, -2.0], [3.0, 4.0], []
+    )
     m = ts.deserialize_cdr(b, "sensor_msgs/msg/JointState")
     assert list(m.name) == ["a/theta1", "b"] and list(m.position) == [1.5, -2.0]
-    assert (m.header.stamp.sec, m.header.stamp.nanosec, m.header.frame_id) == (1234, 567_890_123, "blade_root")
+    assert (m.header.stamp.sec, m.header.stamp.nanosec, m.header.frame_id) == (
+        1234,
+        567_890_123,
+        "blade_root",
+    )
     w = cdr.encode_wrench_stamped(5, "x", (1.0, 2.0, 3.0), (4.0, 5.0, 6.0))
     mw = ts.deserialize_cdr(w, "geometry_msgs/msg/WrenchStamped")
     assert (mw.wrench.force.z, mw.wrench.torque.x) == (3.0, 4.0)
-    d = cdr.encode_diagnostic_array(7, [{"level": 1, "name": "n", "message": "m", "values": {"k": "v"}}])
+    d = cdr.encode_diagnostic_array(
+        7, [{"level": 1, "name": "n", "message": "m", "values": {"k": "v"}}]
+    )
     md = ts.deserialize_cdr(d, "diagnostic_msgs/msg/DiagnosticArray")
     assert md.status[0].level == 1 and md.status[0].values[0].value == "v"
     assert cdr.decode_diagnostic_array(d)["status"][0]["values"] == {"k": "v"}
     rclpy = pytest.importorskip("rclpy")
     from rclpy.serialization import deserialize_message
     from sensor_msgs.msg import JointState
+
     r = deserialize_message(b, JointState)
     assert list(r.velocity) == [3.0, 4.0] and r.header.frame_id == "blade_root"
     # wire bytes (a raw subscription of a real publisher)
     from rclpy.context import Context
     from rclpy.executors import SingleThreadedExecutor
+
     os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "OFF"
     ctx = Context()
     rclpy.init(context=ctx)
@@ -86,7 +101,9 @@ def test_cdr_codec_against_rosbags_and_rclpy():
         dec = cdr.decode_joint_state(got[0])
         assert dec["name"] == ["main_rotor", "x"] and dec["velocity"] == [37.7, 1.0]
         assert dec["position"] == [0.5, 0.25] and dec["frame_id"] == "hub"
-        assert cdr.encode_joint_state(0, "hub", ["main_rotor", "x"], [0.5, 0.25], [37.7, 1.0]) == bytes(got[0])
+        assert cdr.encode_joint_state(
+            0, "hub", ["main_rotor", "x"], [0.5, 0.25], [37.7, 1.0]
+        ) == bytes(got[0])
     finally:
         rclpy.try_shutdown(context=ctx)
 
@@ -100,7 +117,7 @@ def test_replay_sample_bag_outputs(tmp_path):
     assert s["peak_root_loads"]["v_z"]["abs"] > 0
     for key in ("root_loads_png", "campbell_png", "csv", "bag"):
         assert os.path.exists(s["files"][key])
-    out = rosbags_read(s["files"]["bag"])                  # independent reader
+    out = rosbags_read(s["files"]["bag"])  # independent reader
     assert len(out["/root_loads/real"]) == 3600 and len(out["/pendulum_deflection/imag"]) == 3600
     # the node's rule, applied here to the bag's speeds: recompute when Omega moved more
     # than 0.5 rad/s from the last computation (the two speeds at rest give no output)
@@ -113,17 +130,23 @@ def test_replay_sample_bag_outputs(tmp_path):
     # mcap_ros2's decoder reads it too (it parses our ros2msg schemas)
     from mcap.reader import make_reader
     from mcap_ros2.decoder import DecoderFactory
+
     with open(os.path.join(s["files"]["bag"], "replay_0.mcap"), "rb") as fh:
         r = make_reader(fh, decoder_factories=[DecoderFactory()])
         first = next(r.iter_decoded_messages(topics=["/root_loads/real"]))
         assert first.decoded_message.header.frame_id == "blade_root"
     # the hold at 360 rpm with the 4/rev tip load: the node's Table 2 spherical numbers
-    est = Estimator(paper_config("paper_table2_spherical")).estimate(paper.OMEGA_360RPM, (0, 0, 500 * paper.LBF))
+    est = Estimator(paper_config("paper_table2_spherical")).estimate(
+        paper.OMEGA_360RPM, (0, 0, 500 * paper.LBF)
+    )
     last = out["/root_loads/real"][-1]
     assert last.wrench.force.z == pytest.approx(est.root_loads["v_z"].real, rel=1e-9)
     import csv
+
     rows = list(csv.DictReader(open(s["files"]["csv"])))
-    assert len(rows) == 3600 and float(rows[-1]["rotor_speed_rad_s"]) == pytest.approx(paper.OMEGA_360RPM)
+    assert len(rows) == 3600 and float(rows[-1]["rotor_speed_rad_s"]) == pytest.approx(
+        paper.OMEGA_360RPM
+    )
     # nanoseconds kept: every row has its own stamp; seconds counted from the first output
     stamps = [int(r["stamp_ns"]) for r in rows]
     assert len(set(stamps)) == 3600 and stamps == sorted(stamps)
@@ -144,8 +167,11 @@ def _short_bag(path, n=40):
             w.write("/rotor_speed", cdr.encode_joint_state(t, "", ["main_rotor"], [0.0], [W]), t)
             if k % 4 == 1:
                 t += 1
-                w.write("/harmonic_load", cdr.encode_wrench_stamped(t, "", (0.0, 100.0 * k, 2000.0),
-                                                                     (10.0, 0.0, 0.0)), t)
+                w.write(
+                    "/harmonic_load",
+                    cdr.encode_wrench_stamped(t, "", (0.0, 100.0 * k, 2000.0), (10.0, 0.0, 0.0)),
+                    t,
+                )
     return path
 
 
@@ -154,18 +180,28 @@ def test_replay_equals_live_node(tmp_path):
     pytest.importorskip("rclpy")
     from ros_harness import Peer
     from rotor_pendulum_ros.ros.node import EstimatorNode
+
     bag = _short_bag(tmp_path / "in")
-    s = replay(bag, Estimator(paper_config("paper_table2_spherical")), tmp_path / "rep", plots=False)
+    s = replay(
+        bag, Estimator(paper_config("paper_table2_spherical")), tmp_path / "rep", plots=False
+    )
     rep = rosbags_read(s.files["bag"])["/root_loads/real"]
     rep_i = rosbags_read(s.files["bag"])["/root_loads/imag"]
     peer = Peer(tmp_path / "live")
-    node = EstimatorNode(context=peer.ctx, cli_args=["--ros-args", "--params-file",
-                                                     os.path.join(ROOT, "config", "paper_table2_spherical.yaml")])
+    node = EstimatorNode(
+        context=peer.ctx,
+        cli_args=[
+            "--ros-args",
+            "--params-file",
+            os.path.join(ROOT, "config", "paper_table2_spherical.yaml"),
+        ],
+    )
     peer.add_node(node)
     try:
         from rclpy.serialization import deserialize_message
         from geometry_msgs.msg import WrenchStamped
         from sensor_msgs.msg import JointState
+
         for m in BagReader(bag).messages():
             before = peer.outputs()
             speed = m.topic == "/rotor_speed"
@@ -176,11 +212,30 @@ def test_replay_equals_live_node(tmp_path):
         live_i = peer.received["root_loads/imag"]
         assert len(live) == len(rep) == 50
         for a, b, ai, bi in zip(live, rep, live_i, rep_i):
-            assert (a.header.stamp.sec, a.header.stamp.nanosec) == (b.header.stamp.sec, b.header.stamp.nanosec)
-            va = np.array([a.wrench.torque.x, a.wrench.torque.y, a.wrench.torque.z, a.wrench.force.y,
-                           a.wrench.force.z, ai.wrench.force.z])
-            vb = np.array([b.wrench.torque.x, b.wrench.torque.y, b.wrench.torque.z, b.wrench.force.y,
-                           b.wrench.force.z, bi.wrench.force.z])
+            assert (a.header.stamp.sec, a.header.stamp.nanosec) == (
+                b.header.stamp.sec,
+                b.header.stamp.nanosec,
+            )
+            va = np.array(
+                [
+                    a.wrench.torque.x,
+                    a.wrench.torque.y,
+                    a.wrench.torque.z,
+                    a.wrench.force.y,
+                    a.wrench.force.z,
+                    ai.wrench.force.z,
+                ]
+            )
+            vb = np.array(
+                [
+                    b.wrench.torque.x,
+                    b.wrench.torque.y,
+                    b.wrench.torque.z,
+                    b.wrench.force.y,
+                    b.wrench.force.z,
+                    bi.wrench.force.z,
+                ]
+            )
             # replay superposes unit-load solutions: equal to round-off
             np.testing.assert_allclose(va, vb, rtol=1e-9, atol=1e-9 * np.abs(vb).max())
     finally:
@@ -199,7 +254,7 @@ def test_truncated_bag_keeps_results_and_names_the_offset(tmp_path, fraction):
     s = json.loads(p.stdout)
     assert s["error"] and "cut.mcap" in s["error"] and "skipped" in s["error"]
     assert any("cut.mcap: bytes" in w for w in s["warnings"])
-    assert 0 < s["computed"] <= 3600           # cut in the summary section: all data is there
+    assert 0 < s["computed"] <= 3600  # cut in the summary section: all data is there
     assert os.path.exists(os.path.join(s["files"]["bag"], "metadata.yaml"))
     assert len(rosbags_read(s["files"]["bag"])["/root_loads/real"]) == s["computed"]
 
@@ -215,7 +270,9 @@ def test_not_a_bag_exit_2(tmp_path):
 
 
 def test_report_tables_and_figures(tmp_path):
-    p = run("report", "paper_table2_spherical", "--out", str(tmp_path / "rep"), "--json", check_rc=0)
+    p = run(
+        "report", "paper_table2_spherical", "--out", str(tmp_path / "rep"), "--json", check_rc=0
+    )
     files = json.loads(p.stdout)
     text = open(files["report"]).read()
     assert "Table 1" in text and "Table 2" in text and "| 1 | 40.04 | F | 40.04 | F |" in text
@@ -227,9 +284,14 @@ def test_demo_main_job(tmp_path):
     """The README's main job: node on the default, sample bag over DDS, recording, replay."""
     pytest.importorskip("rclpy")
     out = tmp_path / "demo"
-    p = subprocess.run([sys.executable, "-m", "rotor_pendulum_ros", "demo", "--rate", "12", "--out", str(out)],
-                       capture_output=True, text=True, timeout=300, cwd=ROOT,
-                       env=dict(os.environ, ROS_DOMAIN_ID=str(1 + (os.getpid() + 61) % 100)))
+    p = subprocess.run(
+        [sys.executable, "-m", "rotor_pendulum_ros", "demo", "--rate", "12", "--out", str(out)],
+        capture_output=True,
+        text=True,
+        timeout=300,
+        cwd=ROOT,
+        env=dict(os.environ, ROS_DOMAIN_ID=str(1 + (os.getpid() + 61) % 100)),
+    )
     assert p.returncode == 0, p.stdout + p.stderr
     assert "node stopped with exit status 0" in p.stdout
     live = rosbags_read(out / "live_bag")
@@ -237,7 +299,11 @@ def test_demo_main_job(tmp_path):
     for f in ("replay.csv", "root_loads.png", "campbell.png", "summary.json"):
         assert (out / "replay" / f).exists()
     import re
-    m = re.search(r"(\d+) live outputs, (\d+) with a replay output of the same stamp, (\d+) of them equal", p.stdout)
+
+    m = re.search(
+        r"(\d+) live outputs, (\d+) with a replay output of the same stamp, (\d+) of them equal",
+        p.stdout,
+    )
     assert m, p.stdout
     total, matched, agree = map(int, m.groups())
     assert total > 100 and matched == total
@@ -250,7 +316,10 @@ def test_demo_main_job(tmp_path):
     est = Estimator(paper_config("paper_table2_spherical"))
     speeds = sorted((_ns(mm.header.stamp), mm.velocity[0]) for mm in live["/rotor_speed"])
     loads = sorted((_ns(mm.header.stamp), mm.wrench.force.z) for mm in live["/harmonic_load"])
-    replayed = {_ns(mm.header.stamp): _vec(mm) for mm in rosbags_read(out / "replay" / "bag")["/root_loads/real"]}
+    replayed = {
+        _ns(mm.header.stamp): _vec(mm)
+        for mm in rosbags_read(out / "replay" / "bag")["/root_loads/real"]
+    }
     differing = set()
     last = {}
     for mm in live["/root_loads/real"]:
@@ -266,11 +335,21 @@ def test_demo_main_job(tmp_path):
             r = est.estimate(W, (0, 0, f)).root_loads
             ref = np.array([r[k].real for k in ("m_x", "m_y", "m_z", "v_y", "v_z")])
             return np.max(np.abs(ref - v)) <= 1e-6 * np.max(np.abs(ref))
-        assert any(same(W, f) for W in cand for f in lz), f"live output at {st} ns matches no recent input pair"
+
+        assert any(
+            same(W, f) for W in cand for f in lz
+        ), f"live output at {st} ns matches no recent input pair"
     # the demo's own count: the last output of each stamp (several share the newest stamp
     # when older speeds arrive after a load)
-    assert sum(1 for st in last if np.max(np.abs(last[st] - replayed[st])) >
-               1e-6 * max(np.max(np.abs(replayed[st])), 1e-9)) == matched - agree
+    assert (
+        sum(
+            1
+            for st in last
+            if np.max(np.abs(last[st] - replayed[st]))
+            > 1e-6 * max(np.max(np.abs(replayed[st])), 1e-9)
+        )
+        == matched - agree
+    )
 
 
 def _vec(m):
@@ -290,12 +369,21 @@ def test_replay_of_a_bag_whose_inputs_are_all_rejected(tmp_path):
         w.add_topic("/harmonic_load", "geometry_msgs/msg/WrenchStamped", BEST_EFFORT)
         for k in range(5):
             t = 1_000_000_000 + k * 10_000_000
-            w.write("/rotor_speed", cdr.encode_joint_state(t, "", ["main_rotor"], [0.0], [-1.0 - k]), t)
+            w.write(
+                "/rotor_speed", cdr.encode_joint_state(t, "", ["main_rotor"], [0.0], [-1.0 - k]), t
+            )
             if k < 2:
-                w.write("/harmonic_load", cdr.encode_wrench_stamped(t + 1, "", (0.0, 0.0, 1.0)), t + 1)
-    s = replay(tmp_path / "in", Estimator(paper_config("paper_table2_spherical")), tmp_path / "out", plots=False)
+                w.write(
+                    "/harmonic_load", cdr.encode_wrench_stamped(t + 1, "", (0.0, 0.0, 1.0)), t + 1
+                )
+    s = replay(
+        tmp_path / "in",
+        Estimator(paper_config("paper_table2_spherical")),
+        tmp_path / "out",
+        plots=False,
+    )
     assert s.computed == 0 and s.rejected == 7 and s.error is None
     assert set(s.rejections) == {"rotor_speed", "harmonic_load"}
     out = rosbags_read(s.files["bag"])
     assert not out.get("/root_loads/real")
-    assert open(s.files["csv"]).read().count("\n") == 1          # the header only
+    assert open(s.files["csv"]).read().count("\n") == 1  # the header only

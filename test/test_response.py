@@ -1,9 +1,19 @@
 """Forced harmonic response: Table 2, closed forms, the pendulum-resonance case."""
+
 import numpy as np
 import pytest
 
-from rotor_pendulum_ros.core import (Absorber, Blade, BladeSystem, ConfigError, DistributedLoad,
-                                     LoadCase, PointLoad, paper, system_for)
+from rotor_pendulum_ros.core import (
+    Absorber,
+    Blade,
+    BladeSystem,
+    ConfigError,
+    DistributedLoad,
+    LoadCase,
+    PointLoad,
+    paper,
+    system_for,
+)
 from rotor_pendulum_ros.core.modes import natural_frequencies
 from rotor_pendulum_ros.core.response import forced_response, response_for
 
@@ -49,11 +59,13 @@ def test_table2_spherical_row_against_fe_and_the_paper():
     v_z within 4 % of the paper."""
     import dataclasses
     from fe_model import FEModel
+
     cfg = paper_config("paper_table2_spherical")
     ours = response_for(cfg).root_vector()[0]
     L = cfg.loads.point[0]
     fe = FEModel(cfg.blade, cfg.absorbers, cfg.rotor_speed, n=200).root_loads(
-        cfg.excitation_frequency(), L.station, l_z=L.l_z)
+        cfg.excitation_frequency(), L.station, l_z=L.l_z
+    )
     ref = np.array([fe[k] for k in ("m_x", "m_z", "m_y", "v_y", "v_z")])
     assert np.max(np.abs(ours - ref)) <= 1e-5 * np.max(np.abs(ref))
     paper_row = np.array(paper.TABLE2["paper_table2_spherical"])
@@ -65,7 +77,9 @@ def test_table2_spherical_row_against_fe_and_the_paper():
     def row(station):
         c = dataclasses.replace(cfg, absorbers=[dataclasses.replace(a, station=station)])
         return response_for(c).root_vector()[0].real
+
     from scipy.optimize import brentq
+
     s_star = brentq(lambda s: row(s)[1] - paper_row[1], a.station, a.station + inch, xtol=1e-7)
     r = row(s_star)
     for k in (0, 3):
@@ -75,17 +89,28 @@ def test_table2_spherical_row_against_fe_and_the_paper():
 
 
 def uniform(L=5.0, W_twist=0.0):
-    return Blade(span=L, hub_offset=0.0, stations=[0.0, L], mass=10.0, ei_flap=1e5,
-                 ei_chord=3e6, gj=5e4, mk1_sq=0.05, mk2_sq=0.15, cg_offset=0.0,
-                 pretwist=[0.0, W_twist])
+    return Blade(
+        span=L,
+        hub_offset=0.0,
+        stations=[0.0, L],
+        mass=10.0,
+        ei_flap=1e5,
+        ei_chord=3e6,
+        gj=5e4,
+        mk1_sq=0.05,
+        mk2_sq=0.15,
+        cg_offset=0.0,
+        pretwist=[0.0, W_twist],
+    )
 
 
 def test_static_limit_tip_force():
     """Non-rotating, omega -> 0: a tip force F gives root shear F and root moment F R."""
     L, F = 5.0, 1000.0
     s = BladeSystem(uniform(L), [], 0.0, 100.0, extra_stations=[L])
-    r = forced_response(s, [PointLoad(L, l_z=F), PointLoad(L, l_y=2 * F), PointLoad(L, q=0.3 * F)],
-                        [1e-4])
+    r = forced_response(
+        s, [PointLoad(L, l_z=F), PointLoad(L, l_y=2 * F), PointLoad(L, q=0.3 * F)], [1e-4]
+    )
     v = {k: r.root_loads[k][0] for k in NAMES}
     assert v["v_z"] == pytest.approx(F, rel=1e-6)
     assert v["m_y"] == pytest.approx(F * L, rel=1e-6)
@@ -106,8 +131,13 @@ def test_zero_mass_absorber_changes_nothing_and_superposition():
     rb = forced_response(base, loads_b, [w]).root_vector()
     rab = forced_response(base, both, [w]).root_vector()
     np.testing.assert_allclose(rab, ra + rb, rtol=1e-10, atol=1e-9 * np.abs(rab).max())
-    zero = BladeSystem(cfg.blade, [Absorber("m", "mass", 2.0, 0.0, eta=0.1, zeta=0.2)], W, 450.0,
-                       extra_stations=[3.0, 6.604])
+    zero = BladeSystem(
+        cfg.blade,
+        [Absorber("m", "mass", 2.0, 0.0, eta=0.1, zeta=0.2)],
+        W,
+        450.0,
+        extra_stations=[3.0, 6.604],
+    )
     np.testing.assert_allclose(forced_response(zero, both, [w]).root_vector(), rab, rtol=1e-9)
 
 
@@ -115,8 +145,10 @@ def test_response_grows_without_bound_at_a_natural_frequency():
     cfg = paper_config("paper_table2_blade")
     s = system_for(cfg)
     wn = natural_frequencies(s)[2].real
-    mags = [np.abs(forced_response(s, cfg.loads, [wn * (1 + d)]).root_vector()).max()
-            for d in (1e-2, 1e-3, 1e-4, 1e-5)]
+    mags = [
+        np.abs(forced_response(s, cfg.loads, [wn * (1 + d)]).root_vector()).max()
+        for d in (1e-2, 1e-3, 1e-4, 1e-5)
+    ]
     # undamped: |F| ~ 1/|omega - omega_n|
     for a, b in zip(mags, mags[1:]):
         assert b / a == pytest.approx(10.0, rel=0.1)
@@ -127,7 +159,7 @@ def regular_response(system, loads, w):
     eq. (28) for z_f(0)."""
     om = np.array([w])
     # forward segment propagators: the inverses of the march's backward ones
-    props = np.linalg.inv(system.segments.propagators(om ** 2, balanced=False)[0])
+    props = np.linalg.inv(system.segments.propagators(om**2, balanced=False)[0])
     T = np.eye(10, dtype=complex)
     c = np.zeros(10, dtype=complex)
     ev = {}
@@ -173,7 +205,9 @@ def test_excitation_at_pendulum_frequency_is_the_limit(which):
         w = wp * (1 + d)
         ours = forced_response(s, cfg.loads, [w]).root_vector()[0]
         reg_w = regular_response(s, cfg.loads, w)
-        assert np.linalg.norm(ours - reg_w) < (1e-8 if abs(d) >= 1e-3 else 1e-7) * np.linalg.norm(reg_w)
+        assert np.linalg.norm(ours - reg_w) < (1e-8 if abs(d) >= 1e-3 else 1e-7) * np.linalg.norm(
+            reg_w
+        )
     reg = {d: regular_response(s, cfg.loads, wp + d * eps) for d in (-2, -1, 1, 2)}
     ours = forced_response(s, cfg.loads, [wp + d * eps for d in (-2, -1, 1, 2)]).root_vector()
     for i, d in enumerate((-2, -1, 1, 2)):
@@ -201,12 +235,17 @@ def test_distributed_load_against_lumped_and_uniform_closed_form():
     assert r.root_loads["m_y"][0] == pytest.approx(p * L * L / 2, rel=1e-6)
     cfg = paper_config("paper_table2_spherical")
     a, b, F = 4.0, 4.002, 1000.0
-    patch = DistributedLoad(stations=[a, b], q=[0, 0], l_y=[F / (b - a)] * 2,
-                            l_z=[-0.5 * F / (b - a)] * 2, span=6.604)
+    patch = DistributedLoad(
+        stations=[a, b], q=[0, 0], l_y=[F / (b - a)] * 2, l_z=[-0.5 * F / (b - a)] * 2, span=6.604
+    )
     sd = system_for(cfg)
-    sd = BladeSystem(cfg.blade, cfg.absorbers, cfg.rotor_speed, 450.0, extra_stations=[a, b, 4.001])
+    sd = BladeSystem(
+        cfg.blade, cfg.absorbers, cfg.rotor_speed, 450.0, extra_stations=[a, b, 4.001]
+    )
     rd = forced_response(sd, LoadCase([], [patch]), [150.0]).root_vector()[0]
-    rp = forced_response(sd, LoadCase([PointLoad(4.001, l_y=F, l_z=-0.5 * F)]), [150.0]).root_vector()[0]
+    rp = forced_response(
+        sd, LoadCase([PointLoad(4.001, l_y=F, l_z=-0.5 * F)]), [150.0]
+    ).root_vector()[0]
     np.testing.assert_allclose(rd, rp, rtol=1e-5, atol=1e-5 * np.abs(rp).max())
 
 
@@ -216,7 +255,9 @@ def test_loads_inboard_and_outboard_of_the_absorber():
     s = BladeSystem(cfg.blade, cfg.absorbers, cfg.rotor_speed, 450.0, extra_stations=[0.8, 5.0])
     r_in = forced_response(s, [PointLoad(0.8, l_z=100.0)], [150.0]).root_vector()
     r_out = forced_response(s, [PointLoad(5.0, l_z=100.0)], [150.0]).root_vector()
-    r_both = forced_response(s, [PointLoad(0.8, l_z=100.0), PointLoad(5.0, l_z=100.0)], [150.0]).root_vector()
+    r_both = forced_response(
+        s, [PointLoad(0.8, l_z=100.0), PointLoad(5.0, l_z=100.0)], [150.0]
+    ).root_vector()
     np.testing.assert_allclose(r_both, r_in + r_out, rtol=1e-9, atol=1e-9 * np.abs(r_both).max())
 
 

@@ -1,5 +1,6 @@
 """Robustness: property-based core tests, config fuzzing, topic fuzzing against the node,
 signals while recording, unwritable output."""
+
 import math
 import os
 import random
@@ -14,10 +15,17 @@ import pytest
 import yaml
 from hypothesis import HealthCheck, given, settings, strategies as st
 
-from rotor_pendulum_ros.core import (Absorber, Blade, BladeSystem, ConfigError, config_from_parameters,
-                                     modal_analysis, paper, flat_parameters)
+from rotor_pendulum_ros.core import (
+    Absorber,
+    Blade,
+    BladeSystem,
+    ConfigError,
+    config_from_parameters,
+    modal_analysis,
+    paper,
+    flat_parameters,
+)
 from rotor_pendulum_ros.core.config import schema_entry
-from rotor_pendulum_ros.core.errors import RotorPendulumError
 
 from conftest import CONFIG_DIR
 from test_cli import run
@@ -29,16 +37,35 @@ pos = st.floats(min_value=0.1, max_value=10.0)
 def blades(draw):
     span = draw(st.floats(min_value=2.0, max_value=8.0))
     n = draw(st.integers(min_value=2, max_value=4))
-    inner = sorted(draw(st.lists(st.floats(min_value=0.05, max_value=0.95), min_size=n - 2, max_size=n - 2,
-                                 unique=True)))
+    inner = sorted(
+        draw(
+            st.lists(
+                st.floats(min_value=0.05, max_value=0.95),
+                min_size=n - 2,
+                max_size=n - 2,
+                unique=True,
+            )
+        )
+    )
     stations = [0.0] + [span * f for f in inner] + [span]
 
     def table(lo, hi):
         return [draw(st.floats(min_value=lo, max_value=hi)) for _ in stations]
-    return Blade(span=span, hub_offset=draw(st.floats(min_value=0.0, max_value=1.0)), stations=stations,
-                 mass=table(3.0, 20.0), ei_flap=table(3e4, 3e5), ei_chord=table(3e5, 5e6), gj=table(2e4, 2e5),
-                 mk1_sq=table(0.0, 0.02), mk2_sq=table(0.05, 0.4), cg_offset=table(-0.03, 0.03),
-                 pretwist=table(-0.25, 0.05), collective=math.radians(draw(st.floats(min_value=0, max_value=12))))
+
+    return Blade(
+        span=span,
+        hub_offset=draw(st.floats(min_value=0.0, max_value=1.0)),
+        stations=stations,
+        mass=table(3.0, 20.0),
+        ei_flap=table(3e4, 3e5),
+        ei_chord=table(3e5, 5e6),
+        gj=table(2e4, 2e5),
+        mk1_sq=table(0.0, 0.02),
+        mk2_sq=table(0.05, 0.4),
+        cg_offset=table(-0.03, 0.03),
+        pretwist=table(-0.25, 0.05),
+        collective=math.radians(draw(st.floats(min_value=0, max_value=12))),
+    )
 
 
 @st.composite
@@ -46,11 +73,17 @@ def absorbers(draw, span):
     out = []
     for i in range(draw(st.integers(min_value=0, max_value=2))):
         kind = draw(st.sampled_from(["spherical", "simple", "mass"]))
-        out.append(Absorber(f"a{i}", kind, draw(st.floats(min_value=0.1 * span, max_value=span)),
-                            draw(st.floats(min_value=0.0, max_value=8.0)),
-                            draw(st.floats(min_value=0.05, max_value=0.3)) if kind != "mass" else 0.0,
-                            eta=draw(st.floats(min_value=-0.1, max_value=0.1)),
-                            zeta=draw(st.floats(min_value=-0.25, max_value=0.25))))
+        out.append(
+            Absorber(
+                f"a{i}",
+                kind,
+                draw(st.floats(min_value=0.1 * span, max_value=span)),
+                draw(st.floats(min_value=0.0, max_value=8.0)),
+                draw(st.floats(min_value=0.05, max_value=0.3)) if kind != "mass" else 0.0,
+                eta=draw(st.floats(min_value=-0.1, max_value=0.1)),
+                zeta=draw(st.floats(min_value=-0.25, max_value=0.25)),
+            )
+        )
     return out
 
 
@@ -59,8 +92,10 @@ def _first_flap_band(blade, W):
     omega^2 = omega_0^2 + K Omega^2 with omega_0 = 3.516 sqrt(EI/m)/R^2 from the stiffest
     EI and the lightest m of the tables and K = 3 (at least the uniform cantilever's 1.17
     plus the hub offset's share for e/R <= 0.5)."""
-    w0 = 3.516 * math.sqrt(float(np.max(blade.ei_flap)) / float(np.min(blade.mass))) / blade.span ** 2
-    return 2.0 * math.sqrt(w0 ** 2 + 3.0 * W ** 2) + 10.0
+    w0 = (
+        3.516 * math.sqrt(float(np.max(blade.ei_flap)) / float(np.min(blade.mass))) / blade.span**2
+    )
+    return 2.0 * math.sqrt(w0**2 + 3.0 * W**2) + 10.0
 
 
 @settings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.too_slow])
@@ -76,11 +111,18 @@ def test_random_valid_blades_give_finite_sorted_frequencies(data):
     f = res.frequencies
     assert np.all(np.isfinite(f)) and np.all(np.diff(f) > 0)
     assert all(m.label in "FCT" for m in res.modes)
-    assert any(m.label == "F" for m in res.modes), (top, [(m.frequency, m.label) for m in res.modes])
+    assert any(m.label == "F" for m in res.modes), (
+        top,
+        [(m.frequency, m.label) for m in res.modes],
+    )
 
 
 @settings(max_examples=15, deadline=None, suppress_health_check=[HealthCheck.too_slow])
-@given(blade=blades(), W=st.floats(min_value=0.0, max_value=30.0), dW=st.floats(min_value=2.0, max_value=20.0))
+@given(
+    blade=blades(),
+    W=st.floats(min_value=0.0, max_value=30.0),
+    dW=st.floats(min_value=2.0, max_value=20.0),
+)
 def test_flap_frequency_rises_with_rotor_speed(blade, W, dW):
     """Centrifugal stiffening: the first flap mode of a blade without absorbers rises (and
     is found at both speeds, in a band sure to hold it)."""
@@ -94,15 +136,31 @@ def test_flap_frequency_rises_with_rotor_speed(blade, W, dW):
     assert f[1] > f[0]
 
 
-BAD_VALUES = {"mass": -1.0, "ei_flap": 0.0, "ei_chord": float("nan"), "gj": float("inf"), "mk1_sq": -0.1}
+BAD_VALUES = {
+    "mass": -1.0,
+    "ei_flap": 0.0,
+    "ei_chord": float("nan"),
+    "gj": float("inf"),
+    "mk1_sq": -0.1,
+}
 
 
 @settings(max_examples=40, deadline=None)
 @given(field=st.sampled_from(sorted(BAD_VALUES)), where=st.integers(min_value=0, max_value=1))
 def test_random_invalid_blades_raise_the_typed_error_naming_the_field(field, where):
-    kw = dict(span=5.0, hub_offset=0.0, stations=[0.0, 5.0], mass=[10.0, 10.0], ei_flap=[1e5, 1e5],
-              ei_chord=[1e6, 1e6], gj=[5e4, 5e4], mk1_sq=[0.01, 0.01], mk2_sq=[0.1, 0.1], cg_offset=[0.0, 0.0],
-              pretwist=[0.0, 0.0])
+    kw = dict(
+        span=5.0,
+        hub_offset=0.0,
+        stations=[0.0, 5.0],
+        mass=[10.0, 10.0],
+        ei_flap=[1e5, 1e5],
+        ei_chord=[1e6, 1e6],
+        gj=[5e4, 5e4],
+        mk1_sq=[0.01, 0.01],
+        mk2_sq=[0.1, 0.1],
+        cg_offset=[0.0, 0.0],
+        pretwist=[0.0, 0.0],
+    )
     vals = list(kw[field])
     vals[where] = BAD_VALUES[field]
     kw[field] = vals
@@ -112,11 +170,24 @@ def test_random_invalid_blades_raise_the_typed_error_naming_the_field(field, whe
 
 
 @settings(max_examples=30, deadline=None)
-@given(station=st.one_of(st.floats(max_value=0.0), st.floats(min_value=5.0001, max_value=1e6)),
-       length=st.floats(max_value=0.0))
+@given(
+    station=st.one_of(st.floats(max_value=0.0), st.floats(min_value=5.0001, max_value=1e6)),
+    length=st.floats(max_value=0.0),
+)
 def test_random_invalid_absorbers_raise_the_typed_error(station, length):
-    b = Blade(span=5.0, hub_offset=0.0, stations=[0.0, 5.0], mass=10.0, ei_flap=1e5, ei_chord=1e6, gj=5e4,
-              mk1_sq=0.01, mk2_sq=0.1, cg_offset=0.0, pretwist=[0.0, 0.0])
+    b = Blade(
+        span=5.0,
+        hub_offset=0.0,
+        stations=[0.0, 5.0],
+        mass=10.0,
+        ei_flap=1e5,
+        ei_chord=1e6,
+        gj=5e4,
+        mk1_sq=0.01,
+        mk2_sq=0.1,
+        cg_offset=0.0,
+        pretwist=[0.0, 0.0],
+    )
     with pytest.raises(ConfigError, match="absorbers.p.length"):
         Absorber("p", "simple", 1.0, 1.0, length)
     with pytest.raises(ConfigError, match="absorbers.p.station"):
@@ -131,6 +202,7 @@ def _base():
 def mutations(key, value):
     """(label, new value or DELETE, must_fail) for one key."""
     from rotor_pendulum_ros.core.config import REQUIRED
+
     entry = schema_entry(key)
     required = entry is not None and entry.default is REQUIRED
     out = [("missing", "DELETE", required), ("nan", float("nan"), True)]
@@ -177,9 +249,17 @@ def test_config_fuzzing_every_key():
     assert set(must) <= set(refused) and len(must) > 100
 
 
-@pytest.mark.parametrize("key,value", [("blade.gj", "abc"), ("blade.stations", [6.604, 0.0]),
-                                       ("absorbers.pendulum.mass", float("nan")), ("rotor_speed", None),
-                                       ("loads.tip.l_z", -1.0), ("blade.mass", [])])
+@pytest.mark.parametrize(
+    "key,value",
+    [
+        ("blade.gj", "abc"),
+        ("blade.stations", [6.604, 0.0]),
+        ("absorbers.pendulum.mass", float("nan")),
+        ("rotor_speed", None),
+        ("loads.tip.l_z", -1.0),
+        ("blade.mass", []),
+    ],
+)
 def test_config_fuzzing_through_the_cli(tmp_path, key, value):
     params = yaml.safe_load(open(os.path.join(CONFIG_DIR, "paper_table2_spherical.yaml")))
     body = params["/**"]["ros__parameters"]
@@ -199,11 +279,18 @@ def _blade_table(b, n):
     span = b["span"]
     for k in list(b):
         if isinstance(b[k], list):
-            b[k] = [round(i * span / (n - 1), 6) for i in range(n)] if k == "stations" else [b[k][0]] * n
+            b[k] = (
+                [round(i * span / (n - 1), 6) for i in range(n)]
+                if k == "stations"
+                else [b[k][0]] * n
+            )
 
 
 HOSTILE = {  # the issue's configs that hung, took gigabytes or gave tracebacks
-    "mass_1e12": (lambda p: p["blade"].update(mass=[1.0e12] * len(p["blade"]["mass"])), "blade.mass"),
+    "mass_1e12": (
+        lambda p: p["blade"].update(mass=[1.0e12] * len(p["blade"]["mass"])),
+        "blade.mass",
+    ),
     "max_frequency_1e6": (lambda p: p.update(max_frequency=1.0e6), "max_frequency"),
     "rotor_speed_1e6": (lambda p: p.update(rotor_speed=1.0e6), "rotor_speed"),
     "span_1e300": (lambda p: p["blade"].update(span=1.0e300), "blade.span"),
@@ -222,12 +309,14 @@ def test_hostile_configs_are_one_line_quickly(tmp_path, case, command):
     mutate, key = HOSTILE[case]
     mutate(params["/**"]["ros__parameters"])
     path = tmp_path / "hostile.yaml"
-    path.write_text(yaml.safe_dump(params, width=10 ** 9, default_flow_style=True))
+    path.write_text(yaml.safe_dump(params, width=10**9, default_flow_style=True))
     t0 = time.monotonic()
     p = run(command, str(path))
     assert time.monotonic() - t0 < 30.0
     assert p.returncode == 2, p.stderr
-    assert len(p.stderr.strip().splitlines()) == 1 and key in p.stderr and "Traceback" not in p.stderr
+    assert (
+        len(p.stderr.strip().splitlines()) == 1 and key in p.stderr and "Traceback" not in p.stderr
+    )
 
 
 def test_response_at_a_natural_frequency_warns():
@@ -238,16 +327,40 @@ def test_response_at_a_natural_frequency_warns():
     from conftest import paper_config
     from fe_model import FEModel
     import json
+
     cfg = paper_config("paper_table2_spherical")
     fe = FEModel(cfg.blade, cfg.absorbers, cfg.rotor_speed, n=200).frequencies(450.0)
-    p = run("response", "paper_table2_spherical", "--frequency", repr(float(fe[2])), "--json", check_rc=0)
+    p = run(
+        "response",
+        "paper_table2_spherical",
+        "--frequency",
+        repr(float(fe[2])),
+        "--json",
+        check_rc=0,
+    )
     n = json.loads(p.stdout)["results"][0]["nearest_mode"]
-    assert n["mode"] == 3 and n["frequency_rad_s"] == pytest.approx(fe[2], rel=1e-5) and n["margin"] < 1e-5
+    assert (
+        n["mode"] == 3
+        and n["frequency_rad_s"] == pytest.approx(fe[2], rel=1e-5)
+        and n["margin"] < 1e-5
+    )
     assert n["near"] and "warning" in p.stderr and "natural frequency" in p.stderr
-    gaps = [(fe[i + 1] + fe[i]) / 2 for i in range(len(fe) - 1) if (fe[i + 1] - fe[i]) / fe[i] > 0.4]
+    gaps = [
+        (fe[i + 1] + fe[i]) / 2 for i in range(len(fe) - 1) if (fe[i + 1] - fe[i]) / fe[i] > 0.4
+    ]
     quiet = gaps[0]
-    p = run("response", "paper_table2_spherical", "--frequency", repr(float(quiet)), "--json", check_rc=0)
-    assert not json.loads(p.stdout)["results"][0]["nearest_mode"]["near"] and "warning" not in p.stderr
+    p = run(
+        "response",
+        "paper_table2_spherical",
+        "--frequency",
+        repr(float(quiet)),
+        "--json",
+        check_rc=0,
+    )
+    assert (
+        not json.loads(p.stdout)["results"][0]["nearest_mode"]["near"]
+        and "warning" not in p.stderr
+    )
 
 
 # -- topic fuzzing ----------------------------------------------------------------------------
@@ -282,9 +395,14 @@ class _InputRules:
 
     def load(self, vals, stamp, quadrature):
         fx, fy, fz, tx, ty, tz = vals
-        ok = all(math.isfinite(v) for v in vals) and max(abs(tx), abs(fy), abs(fz)) <= 1e9 and self.have_speed
+        ok = (
+            all(math.isfinite(v) for v in vals)
+            and max(abs(tx), abs(fy), abs(fz)) <= 1e9
+            and self.have_speed
+        )
         ok = ok and self._stamp_ok("quad" if quadrature else "load", stamp)
         self.rejected += not ok
+
 
 def test_topic_fuzzing_against_the_running_node(tmp_path):
     """10,000 random rotor-speed and load messages (NaN, inf, negative, huge, empty and
@@ -296,11 +414,23 @@ def test_topic_fuzzing_against_the_running_node(tmp_path):
     from sensor_msgs.msg import JointState
     from rotor_pendulum_ros.ros.messages import time_msg
     from rotor_pendulum_ros.ros.node import EstimatorNode
+
     peer = Peer(tmp_path / "bag")
     node = EstimatorNode(context=peer.ctx)
     peer.add_node(node)
     rng = random.Random(7)
-    specials = [float("nan"), float("inf"), -float("inf"), -1.0, 1e300, -1e-9, 0.0, 37.7, 12.0, 1e6]
+    specials = [
+        float("nan"),
+        float("inf"),
+        -float("inf"),
+        -1.0,
+        1e300,
+        -1e-9,
+        0.0,
+        37.7,
+        12.0,
+        1e6,
+    ]
     stamp = top = 10**12
     sent = 0
     oracle = _InputRules(node.estimator.settings.max_rotor_speed)
@@ -314,7 +444,7 @@ def test_topic_fuzzing_against_the_running_node(tmp_path):
     assert peer.spin_until(lambda: node.stats["rotor_speed_in"] == 1, timeout=5.0)
     try:
         for i in range(10_000):
-            stamp += rng.choice([1_000_000, 1_000_000, 1_000_000, -2_000_000])   # some out of order
+            stamp += rng.choice([1_000_000, 1_000_000, 1_000_000, -2_000_000])  # some out of order
             top = max(top, stamp)
             if rng.random() < 0.6:
                 m = JointState()
@@ -322,37 +452,68 @@ def test_topic_fuzzing_against_the_running_node(tmp_path):
                 k = rng.choice([0, 1, 1, 1, 2, 3])
                 m.name = rng.sample(["main_rotor", "tail_rotor", "x", ""], k)
                 nv = k if rng.random() < 0.8 else rng.choice([0, k + 1, max(k - 1, 0)])
-                m.velocity = [rng.choice(specials) if rng.random() < 0.5 else rng.uniform(0, 45) for _ in range(nv)]
+                m.velocity = [
+                    rng.choice(specials) if rng.random() < 0.5 else rng.uniform(0, 45)
+                    for _ in range(nv)
+                ]
                 oracle.speed(m.name, m.velocity, max(stamp, 1))
                 peer.pub_speed.publish(m)
             else:
                 m = WrenchStamped()
                 m.header.stamp = time_msg(max(stamp, 1))
-                vals = [rng.choice(specials) if rng.random() < 0.3 else rng.uniform(-3000, 3000) for _ in range(6)]
-                (m.wrench.force.x, m.wrench.force.y, m.wrench.force.z,
-                 m.wrench.torque.x, m.wrench.torque.y, m.wrench.torque.z) = vals
+                vals = [
+                    rng.choice(specials) if rng.random() < 0.3 else rng.uniform(-3000, 3000)
+                    for _ in range(6)
+                ]
+                (
+                    m.wrench.force.x,
+                    m.wrench.force.y,
+                    m.wrench.force.z,
+                    m.wrench.torque.x,
+                    m.wrench.torque.y,
+                    m.wrench.torque.z,
+                ) = vals
                 quad = rng.random() < 0.2
                 oracle.load(vals, max(stamp, 1), quad)
                 (peer.pub_quad if quad else peer.pub_load).publish(m)
             sent += 1
-            if i % 20 == 19:   # let the node take each burst (best effort drops beyond depth 100)
-                peer.spin_until(lambda: node.stats["rotor_speed_in"] + node.stats["harmonic_load_in"]
-                                + node.stats["quadrature_in"] >= sent, timeout=5.0)
-        peer.spin_until(lambda: node.stats["rotor_speed_in"] + node.stats["harmonic_load_in"]
-                        + node.stats["quadrature_in"] >= sent, timeout=20.0)
+            if i % 20 == 19:  # let the node take each burst (best effort drops beyond depth 100)
+                peer.spin_until(
+                    lambda: node.stats["rotor_speed_in"]
+                    + node.stats["harmonic_load_in"]
+                    + node.stats["quadrature_in"]
+                    >= sent,
+                    timeout=5.0,
+                )
+        peer.spin_until(
+            lambda: node.stats["rotor_speed_in"]
+            + node.stats["harmonic_load_in"]
+            + node.stats["quadrature_in"]
+            >= sent,
+            timeout=20.0,
+        )
         peer.spin(1.5)
         assert all(t.is_alive() for t in node._threads)
-        received = node.stats["rotor_speed_in"] + node.stats["harmonic_load_in"] + node.stats["quadrature_in"]
+        received = (
+            node.stats["rotor_speed_in"]
+            + node.stats["harmonic_load_in"]
+            + node.stats["quadrature_in"]
+        )
         assert received == sent
         # exactly the rejections the README's input rules predict (an independent reading)
         assert node.stats["rejected"] == oracle.rejected
         for m in peer.received["root_loads/real"] + peer.received["root_loads/imag"]:
             w = m.wrench
-            assert all(math.isfinite(v) for v in (w.force.x, w.force.y, w.force.z, w.torque.x, w.torque.y, w.torque.z))
+            assert all(
+                math.isfinite(v)
+                for v in (w.force.x, w.force.y, w.force.z, w.torque.x, w.torque.y, w.torque.z)
+            )
         for m in peer.received["pendulum_deflection/real"]:
             assert all(math.isfinite(v) for v in m.position)
-        assert peer.spin_until(lambda: int(peer.statuses("inputs")[-1][2]["rejected"]) == node.stats["rejected"],
-                               timeout=5.0)
+        assert peer.spin_until(
+            lambda: int(peer.statuses("inputs")[-1][2]["rejected"]) == node.stats["rejected"],
+            timeout=5.0,
+        )
         # and it still answers a good message (stamped after everything sent: the input
         # rules reject a stamp older than the newest accepted one of its topic)
         n = peer.outputs()
@@ -371,20 +532,34 @@ def test_topic_fuzzing_against_the_running_node(tmp_path):
 def test_signal_while_recording_leaves_a_complete_bag(tmp_path, sig):
     pytest.importorskip("rclpy")
     from ros_harness import Peer, domain_id, read_bag
+
     offset = 40 + int(sig)
     peer = Peer(tmp_path / "peer_bag", discovery="LOCALHOST", offset=offset)
     bag = tmp_path / "node_bag"
-    env = dict(os.environ, ROS_DOMAIN_ID=str(domain_id(offset)), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
-    proc = subprocess.Popen([sys.executable, "-m", "rotor_pendulum_ros.ros.entry", "--ros-args", "-p",
-                             f"record_path:={bag}"], env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-                            start_new_session=True)
+    env = dict(
+        os.environ, ROS_DOMAIN_ID=str(domain_id(offset)), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST"
+    )
+    proc = subprocess.Popen(
+        [
+            sys.executable,
+            "-m",
+            "rotor_pendulum_ros.ros.entry",
+            "--ros-args",
+            "-p",
+            f"record_path:={bag}",
+        ],
+        env=env,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        start_new_session=True,
+    )
     try:
         t_end = time.monotonic() + 20
         while peer.node.count_subscribers("rotor_speed") < 2 and time.monotonic() < t_end:
             peer.spin(0.05)
         t0 = time.monotonic()
         k = 0
-        while time.monotonic() - t0 < 2.0:            # about 2 kHz
+        while time.monotonic() - t0 < 2.0:  # about 2 kHz
             peer.speed(30.0 + (k % 100) * 0.01)
             k += 1
             if k % 10 == 0:
@@ -398,7 +573,7 @@ def test_signal_while_recording_leaves_a_complete_bag(tmp_path, sig):
     m = re.search(r"recording closed: (\S+): (.*)", err)
     assert m, err
     counts = {a: int(b) for a, b in (x.rsplit(" ", 1) for x in m.group(2).split(", "))}
-    msgs = read_bag(bag)                              # rosbags reads it whole
+    msgs = read_bag(bag)  # rosbags reads it whole
     for topic, n in counts.items():
         assert len(msgs.get(topic, [])) == n, topic
     assert counts["/rotor_speed"] > 1000
@@ -408,15 +583,37 @@ def test_unwritable_record_path_is_a_clear_error_at_start(tmp_path):
     pytest.importorskip("rclpy")
     ro = tmp_path / "ro"
     ro.mkdir()
-    (ro / "x").write_text("occupied")                 # not empty: the writer refuses it
-    p = subprocess.run([sys.executable, "-m", "rotor_pendulum_ros.ros.entry", "--ros-args", "-p",
-                        f"record_path:={ro}"], capture_output=True, text=True, timeout=60,
-                       env=dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE="OFF"))
+    (ro / "x").write_text("occupied")  # not empty: the writer refuses it
+    p = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "rotor_pendulum_ros.ros.entry",
+            "--ros-args",
+            "-p",
+            f"record_path:={ro}",
+        ],
+        capture_output=True,
+        text=True,
+        timeout=60,
+        env=dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE="OFF"),
+    )
     assert p.returncode == 2
     line = [ln for ln in p.stderr.splitlines() if "FATAL" in ln]
     assert len(line) == 1 and "record_path" in line[0] and str(ro) in line[0]
     assert "Traceback" not in p.stderr
-    p = subprocess.run([sys.executable, "-m", "rotor_pendulum_ros.ros.entry", "--ros-args", "-p",
-                        "record_path:=/proc/no_such_dir/bag"], capture_output=True, text=True, timeout=60,
-                       env=dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE="OFF"))
+    p = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "rotor_pendulum_ros.ros.entry",
+            "--ros-args",
+            "-p",
+            "record_path:=/proc/no_such_dir/bag",
+        ],
+        capture_output=True,
+        text=True,
+        timeout=60,
+        env=dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE="OFF"),
+    )
     assert p.returncode == 2 and "record_path" in p.stderr and "Traceback" not in p.stderr

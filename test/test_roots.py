@@ -1,4 +1,5 @@
 """Root search: close pairs, no poles reported (Fig. 4), complex roots with offsets."""
+
 import numpy as np
 
 from rotor_pendulum_ros.core import Absorber, BladeSystem, modal_analysis, system_for
@@ -11,7 +12,9 @@ def test_polynomial_with_close_and_double_roots():
     """Known roots, two of them 1e-4 apart (far below the 1.0 grid step, no sign change
     between grid points) and one complex pair member just off the axis."""
     roots = np.array([3.0, 10.0, 10.0001, 17.5 + 1e-3j, 31.0])
-    f = lambda z: np.prod(z[:, None] - roots[None, :], axis=1) * np.exp(0.1 * z)
+
+    def f(z):
+        return np.prod(z[:, None] - roots[None, :], axis=1) * np.exp(0.1 * z)
     found = find_roots(f, 0.5, 40.0, n_grid=40)
     np.testing.assert_allclose(np.sort_complex(found), np.sort_complex(roots), rtol=1e-9)
 
@@ -22,8 +25,10 @@ def test_close_pairs_of_two_nearly_identical_pendulums():
     eight blade modes.  As M -> 0 each root tends to an omega_p (test_closed_forms), so
     at M = 1 g they lie within 0.01 rad/s of them."""
     cfg = paper_config("paper_table1_blade")
-    ab = [Absorber("a", "spherical", 1.60, 0.001, 0.15, zeta=0.1),
-          Absorber("b", "spherical", 1.60001, 0.001, 0.15, zeta=0.1)]
+    ab = [
+        Absorber("a", "spherical", 1.60, 0.001, 0.15, zeta=0.1),
+        Absorber("b", "spherical", 1.60001, 0.001, 0.15, zeta=0.1),
+    ]
     s = BladeSystem(cfg.blade, ab, cfg.rotor_speed, 450.0)
     res = modal_analysis(s)
     assert len(res.modes) == 12
@@ -44,9 +49,9 @@ def test_no_pole_reported_as_root():
     for wp in (p1, p2):
         assert min(abs(res.frequencies - wp)) > 0.5
         raw = s.paper_determinant(np.array([wp - 1e-4, wp + 1e-4])).real
-        assert raw[0] * raw[1] < 0                        # sign change without a root
+        assert raw[0] * raw[1] < 0  # sign change without a root
         far = s.paper_determinant(np.array([wp - 0.5])).real
-        assert abs(raw[0]) > 100 * abs(far[0])            # ... because it blows up
+        assert abs(raw[0]) > 100 * abs(far[0])  # ... because it blows up
         ours = s.determinant(np.array([wp - 1e-4, wp + 1e-4]))
         assert ours.real[0] * ours.real[1] > 0 and np.all(np.abs(ours) > 0)
 
@@ -68,19 +73,26 @@ def test_continuation_catches_roots_entering_the_band():
     Tolerance 1e-8: near the band's top the determinant's round-off moves a root by up to
     ~2e-9 relative (measured), so two searches from different starts agree to that."""
     from rotor_pendulum_ros.core.modes import natural_frequencies, predict_roots
+
     cfg = paper_config("paper_table2_spherical")
     speeds = np.concatenate([np.arange(0.0, 75.1, 2.5), np.arange(72.5, -0.1, -2.5)])
     history = []
     for W in speeds:
         s = BladeSystem(cfg.blade, cfg.absorbers, float(W), 150.0)
-        cont = natural_frequencies(s, 150.0, guesses=predict_roots(history[-2:], W),
-                                   speed_step=(W - history[-1][0]) if history else None)
+        cont = natural_frequencies(
+            s,
+            150.0,
+            guesses=predict_roots(history[-2:], W),
+            speed_step=(W - history[-1][0]) if history else None,
+        )
         full = natural_frequencies(s, 150.0)
         history.append((W, cont))
-        assert len(cont) == len(full), f"Omega={W}: {np.round(cont.real, 2)} vs {np.round(full.real, 2)}"
+        assert len(cont) == len(
+            full
+        ), f"Omega={W}: {np.round(cont.real, 2)} vs {np.round(full.real, 2)}"
         np.testing.assert_allclose(np.sort(cont.real), np.sort(full.real), rtol=1e-8)
     counts = [len(h[1]) for h in history]
-    assert max(counts) > min(counts)          # roots did cross the band's top
+    assert max(counts) > min(counts)  # roots did cross the band's top
 
 
 def test_interpolated_propagators_equal_the_exponentials():

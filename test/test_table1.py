@@ -5,6 +5,7 @@ Expected numbers are the paper's (rotor_pendulum_ros.core.paper.TABLE1).  Tolera
 columns sit 0.5-0.9 % off with the absorber at the stated station (the paper's program
 seems to have snapped it to a grid station), so 1 %.
 """
+
 import numpy as np
 import pytest
 
@@ -63,7 +64,9 @@ def test_absorbers_shift_neighbouring_modes(table1_modes):
     """Paper observation 4: the spherical pendulum lowers the blade modes below its
     uncoupled frequencies and raises those above."""
     blade = table1_modes["paper_table1_blade"].frequencies
-    sph = [m.frequency for m in table1_modes["paper_table1_spherical"].modes if not m.pendulum_mode]
-    assert sph[2] < blade[2]          # mode 3 (F) below omega_p: lowered
-    assert sph[3] > blade[3]          # mode 4 (T) above: raised
-    assert sph[4] > blade[4]          # mode 5 (F) above: raised
+    sph = [
+        m.frequency for m in table1_modes["paper_table1_spherical"].modes if not m.pendulum_mode
+    ]
+    assert sph[2] < blade[2]  # mode 3 (F) below omega_p: lowered
+    assert sph[3] > blade[3]  # mode 4 (T) above: raised
+    assert sph[4] > blade[4]  # mode 5 (F) above: raised

@@ -4,6 +4,7 @@ Murthy & Hammond, "Vibration Analysis of Rotor Blades with Pendulum Absorbers" (
 transfer matrices of a rotating blade with coupled flap/lag/torsion, point relations of
 spherical and simple pendulums and concentrated masses, natural modes, fan diagrams.
 """
+
 from .errors import Cancelled, ConfigError, InputError, RotorPendulumError, SolverError
 from .blade import Blade
 from .absorbers import Absorber, AbsorberAtStation
@@ -11,24 +12,55 @@ from .loads import PointLoad, DistributedLoad, LoadCase
 from .model import BladeSystem
 from .modes import Mode, ModalResult, modal_analysis
 from .fan import FanResult, fan_diagram
-from .config import RotorConfig, load_config, config_from_parameters, flat_parameters, parameters_from_yaml
+from .config import (
+    RotorConfig,
+    load_config,
+    config_from_parameters,
+    flat_parameters,
+    parameters_from_yaml,
+)
 
-__all__ = ["Cancelled", "ConfigError", "InputError", "RotorPendulumError", "SolverError", "Blade", "Absorber",
-           "AbsorberAtStation", "PointLoad", "DistributedLoad", "LoadCase", "BladeSystem",
-           "Mode", "ModalResult", "modal_analysis", "FanResult", "fan_diagram", "RotorConfig",
-           "load_config", "config_from_parameters", "flat_parameters", "parameters_from_yaml", "system_for",
-           "default_config"]
+__all__ = [
+    "Cancelled",
+    "ConfigError",
+    "InputError",
+    "RotorPendulumError",
+    "SolverError",
+    "Blade",
+    "Absorber",
+    "AbsorberAtStation",
+    "PointLoad",
+    "DistributedLoad",
+    "LoadCase",
+    "BladeSystem",
+    "Mode",
+    "ModalResult",
+    "modal_analysis",
+    "FanResult",
+    "fan_diagram",
+    "RotorConfig",
+    "load_config",
+    "config_from_parameters",
+    "flat_parameters",
+    "parameters_from_yaml",
+    "system_for",
+    "default_config",
+]
 
 
 def system_for(config, rotor_speed=None, max_frequency=None):
     """The :class:`BladeSystem` of a config at its (or the given) rotor speed."""
     W = config.rotor_speed if rotor_speed is None else rotor_speed
     top = config.max_frequency if max_frequency is None else max_frequency
-    return BladeSystem(config.blade, config.absorbers, W, top,
-                       extra_stations=config.loads.stations())
+    return BladeSystem(
+        config.blade, config.absorbers, W, top, extra_stations=config.loads.stations()
+    )
 
 
 def default_config():
     """The embedded default: the paper's Table 2 blade with its spherical pendulum."""
     from .paper import cases, DEFAULT_CASE
-    return config_from_parameters(flat_parameters(cases()[DEFAULT_CASE]), source=f"<embedded {DEFAULT_CASE}>")
+
+    return config_from_parameters(
+        flat_parameters(cases()[DEFAULT_CASE]), source=f"<embedded {DEFAULT_CASE}>"
+    )

@@ -36,6 +36,7 @@ Keeping the angles as unknowns (rather than dividing by a1, a2 of eq. 9) gives a
 relation that stays regular at the uncoupled pendulum frequencies; eliminating them
 gives the paper's point matrix [P] of eq. (15) (:meth:`AbsorberAtStation.point_matrix`).
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass
@@ -75,8 +76,11 @@ class Absorber:
     def __post_init__(self):
         key = f"absorbers.{self.name}"
         if not isinstance(self.name, str) or not self.name or "/" in self.name:
-            raise ConfigError("absorbers.names", self.name,
-                              "an absorber name must be a non-empty string without '/'")
+            raise ConfigError(
+                "absorbers.names",
+                self.name,
+                "an absorber name must be a non-empty string without '/'",
+            )
         if self.kind not in KINDS:
             raise ConfigError(f"{key}.type", self.kind, f"must be one of {', '.join(KINDS)}")
         for attr in ("station", "mass", "length", "eta", "zeta"):
@@ -123,8 +127,11 @@ class AbsorberAtStation:
     def __init__(self, absorber: Absorber, blade, rotor_speed: float):
         a = absorber
         if not 0.0 < a.station <= blade.span:
-            raise ConfigError(f"absorbers.{a.name}.station", a.station,
-                              f"must lie on the blade, 0 < x <= {blade.span} m")
+            raise ConfigError(
+                f"absorbers.{a.name}.station",
+                a.station,
+                f"must lie on the blade, 0 < x <= {blade.span} m",
+            )
         self.absorber = a
         self.name = a.name
         self.kind = a.kind
@@ -140,7 +147,7 @@ class AbsorberAtStation:
         self.theta01 = math.atan2(-self.y, self.radius)
         self.c1 = math.cos(self.theta01)
         self.s1 = math.sin(self.theta01)
-        l = self.length
+        l = self.length  # noqa: E741  (the paper's pendulum length l)
         # steady position of the mass (rotating frame)
         self.x0 = self.radius + l * self.c1
         self.y0 = self.y - l * self.s1
@@ -151,7 +158,7 @@ class AbsorberAtStation:
     @property
     def steady_radial_force(self) -> float:
         """F_x0 = M Omega^2 (x_A + l c1): the tension added inboard (eq. 19) [N]."""
-        return self.mass * self.rotor_speed ** 2 * self.x0
+        return self.mass * self.rotor_speed**2 * self.x0
 
     @property
     def pendulum_frequencies(self):
@@ -166,7 +173,7 @@ class AbsorberAtStation:
         """
         if self.kind == "mass":
             return (None, None)
-        W, l = float(rotor_speed), self.length
+        W, l = float(rotor_speed), self.length  # noqa: E741
         base = self.radius * self.c1 - self.y * self.s1
         p1 = W * math.sqrt(max(base, 0.0) / l)
         p2 = W * math.sqrt(max(base + l, 0.0) / l)
@@ -177,7 +184,7 @@ class AbsorberAtStation:
         for theta1 and a2 = W^2 l - a1 for theta2 (sign as in eq. 9)."""
         w2 = np.asarray(omega) ** 2
         W = self.rotor_speed if rotor_speed is None else np.asarray(rotor_speed)
-        W2, l = W ** 2, self.length
+        W2, l = W**2, self.length  # noqa: E741
         base = self.radius * self.c1 - self.y * self.s1
         a1 = w2 * l - W2 * base
         a2 = W2 * l - a1
@@ -199,19 +206,20 @@ class AbsorberAtStation:
         """
         om = np.atleast_1d(np.asarray(omega, dtype=complex))
         n = om.size
-        W = np.broadcast_to(np.asarray(self.rotor_speed if rotor_speed is None else rotor_speed,
-                                       dtype=float), (n,))
-        w2 = om ** 2
-        M, l = self.mass, self.length
+        W = np.broadcast_to(
+            np.asarray(self.rotor_speed if rotor_speed is None else rotor_speed, dtype=float), (n,)
+        )
+        w2 = om**2
+        M, l = self.mass, self.length  # noqa: E741
         yA, zA, c1, s1 = self.y, self.z, self.c1, self.s1
         na = self.n_angles
         ncol = 5 + na
         # displacement of the mass (3 x ncol): columns w v psi nu phi | angles
         dp = np.zeros((3, ncol))
-        dp[0, 2], dp[0, 3] = -zA, -yA          # x: -y_A nu - z_A psi
-        dp[1, 1], dp[1, 4] = 1.0, -zA          # y: v - z_A phi
-        dp[2, 0], dp[2, 4] = 1.0, yA           # z: w + y_A phi
-        drho = np.zeros((3, ncol))             # rod perturbation (mass minus hinge)
+        dp[0, 2], dp[0, 3] = -zA, -yA  # x: -y_A nu - z_A psi
+        dp[1, 1], dp[1, 4] = 1.0, -zA  # y: v - z_A phi
+        dp[2, 0], dp[2, 4] = 1.0, yA  # z: w + y_A phi
+        drho = np.zeros((3, ncol))  # rod perturbation (mass minus hinge)
         for j, name in enumerate(self.absorber.angles):
             if name == "theta1":
                 drho[:, 5 + j] = (-l * s1, -l * c1, 0.0)
@@ -228,26 +236,26 @@ class AbsorberAtStation:
         G[:, 0, 1] = -2j * om * W
         G[:, 1, 0] = 2j * om * W
         G[:, 2, 2] = -w2
-        da = G @ dp                                            # (n, 3, ncol)
-        a0 = -(W * W)[:, None] * np.array([self.x0, self.y0, 0.0])[None, :]   # (n, 3)
+        da = G @ dp  # (n, 3, ncol)
+        a0 = -(W * W)[:, None] * np.array([self.x0, self.y0, 0.0])[None, :]  # (n, 3)
         F0 = -M * a0
         dF = -M * da
         # arm from the deformed shear centre to the mass
         R0 = np.array([self.x0 - self.radius, self.y0, self.z0])
         dR = dp.copy()
-        dR[1, 1] -= 1.0                                        # minus shear-centre motion (0, v, w)
+        dR[1, 1] -= 1.0  # minus shear-centre motion (0, v, w)
         dR[2, 0] -= 1.0
-        dM = _skew(R0) @ dF - _skew_batch(F0) @ dR              # R0 x dF + dR x F0
+        dM = _skew(R0) @ dF - _skew_batch(F0) @ dR  # R0 x dF + dR x F0
         jump = np.empty((n, 5, ncol), dtype=complex)
-        jump[:, 0] = -dM[:, 0]                                 # m_x
-        jump[:, 1] = -dM[:, 2]                                 # m_z
-        jump[:, 2] = dM[:, 1]                                  # m_y
-        jump[:, 3] = dF[:, 1]                                  # -v_y
-        jump[:, 4] = dF[:, 2]                                  # -v_z
+        jump[:, 0] = -dM[:, 0]  # m_x
+        jump[:, 1] = -dM[:, 2]  # m_z
+        jump[:, 2] = dM[:, 1]  # m_y
+        jump[:, 3] = dF[:, 1]  # -v_y
+        jump[:, 4] = dF[:, 2]  # -v_z
         Bz, Bt = jump[:, :, :5], jump[:, :, 5:]
         # pendulum equations: n . (rho0 x da + drho x a0) = 0
         rho0 = np.array([l * c1, -l * s1, 0.0])
-        mom = _skew(rho0) @ da - _skew_batch(a0) @ drho          # rho0 x da + drho x a0
+        mom = _skew(rho0) @ da - _skew_batch(a0) @ drho  # rho0 x da + drho x a0
         rows = []
         for name in self.absorber.angles:
             axis = np.array([0.0, 0.0, 1.0]) if name == "theta1" else np.array([s1, c1, 0.0])

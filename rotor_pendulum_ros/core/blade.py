@@ -10,6 +10,7 @@ with the pretwist tabulated like the other properties (the paper's blade: 0 at t
 -10 deg at the tip).  The radii of gyration are taken about the section mass centre, so
 the torsional inertia about the elastic axis is m (k_m1^2 + k_m2^2 + e^2).
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass, field
@@ -20,8 +21,7 @@ import numpy as np
 from .errors import ConfigError
 
 #: The spanwise property tables of a blade, in the order of :class:`Blade` fields.
-PROPERTY_NAMES = ("mass", "ei_flap", "ei_chord", "gj", "mk1_sq", "mk2_sq",
-                  "cg_offset", "pretwist")
+PROPERTY_NAMES = ("mass", "ei_flap", "ei_chord", "gj", "mk1_sq", "mk2_sq", "cg_offset", "pretwist")
 #: Properties that must be strictly positive everywhere.
 POSITIVE = ("mass", "ei_flap", "ei_chord", "gj")
 #: Properties that must be non-negative everywhere.
@@ -83,22 +83,26 @@ class Blade:
         _finite("blade.collective", self.collective)
         st = np.asarray(self.stations, dtype=float)
         if st.ndim != 1 or st.size < 2:
-            raise ConfigError("blade.stations", list(np.atleast_1d(st)),
-                              "needs at least two stations")
+            raise ConfigError(
+                "blade.stations", list(np.atleast_1d(st)), "needs at least two stations"
+            )
         if not np.all(np.isfinite(st)):
             raise ConfigError("blade.stations", st.tolist(), "must be finite")
         if abs(st[0]) > 1e-12 or abs(st[-1] - span) > 1e-9 * span:
-            raise ConfigError("blade.stations", st.tolist(),
-                              f"must run from 0 to the span {span} m")
+            raise ConfigError(
+                "blade.stations", st.tolist(), f"must run from 0 to the span {span} m"
+            )
         if np.any(np.diff(st) < 0.0):
             raise ConfigError("blade.stations", st.tolist(), "must be non-decreasing")
         for k in range(st.size - 2):
             if st[k] == st[k + 1] == st[k + 2]:
-                raise ConfigError("blade.stations", st.tolist(),
-                                  "a station may appear at most twice (a step)")
+                raise ConfigError(
+                    "blade.stations", st.tolist(), "a station may appear at most twice (a step)"
+                )
         if st[0] == st[1] or st[-1] == st[-2]:
-            raise ConfigError("blade.stations", st.tolist(),
-                              "the root and tip stations may not be repeated")
+            raise ConfigError(
+                "blade.stations", st.tolist(), "the root and tip stations may not be repeated"
+            )
         object.__setattr__(self, "span", span)
         object.__setattr__(self, "hub_offset", hub)
         object.__setattr__(self, "collective", float(self.collective))
@@ -109,8 +113,9 @@ class Blade:
                 arr = np.full(st.size, float(arr))
             key = f"blade.{name}"
             if arr.shape != st.shape:
-                raise ConfigError(key, np.atleast_1d(arr).tolist(),
-                                  f"needs one value per station ({st.size})")
+                raise ConfigError(
+                    key, np.atleast_1d(arr).tolist(), f"needs one value per station ({st.size})"
+                )
             if not np.all(np.isfinite(arr)):
                 raise ConfigError(key, arr.tolist(), "must be finite")
             if name in POSITIVE and np.any(arr <= 0.0):
@@ -165,7 +170,11 @@ class Blade:
             if len(cache) > 64:
                 cache.clear()
             m = self.value("mass", x)
-            ip = self.value("mk1_sq", x) + self.value("mk2_sq", x) + m * self.value("cg_offset", x) ** 2
+            ip = (
+                self.value("mk1_sq", x)
+                + self.value("mk2_sq", x)
+                + m * self.value("cg_offset", x) ** 2
+            )
             cache[key] = (m, ip)
         return cache[key]
 
@@ -195,7 +204,8 @@ class Blade:
         c0 = m[k] - slope * st[k]
 
         def f(s):
-            return c0 * (rs * s + 0.5 * s * s) + slope * (0.5 * rs * s * s + s ** 3 / 3.0)
+            return c0 * (rs * s + 0.5 * s * s) + slope * (0.5 * rs * s * s + s**3 / 3.0)
+
         return np.where(step, 0.0, f(np.asarray(b, dtype=float)) - f(np.asarray(a, dtype=float)))
 
     def centrifugal_integral(self, x):

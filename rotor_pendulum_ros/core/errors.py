@@ -21,7 +21,7 @@ def brief(value, limit=120):
     else:
         try:
             text = repr(value)
-        except Exception:               # a value whose repr fails or is too deep
+        except Exception:  # a value whose repr fails or is too deep
             text = f"<{type(value).__name__}>"
     text = text.replace("\n", " ")
     return text if len(text) <= limit else text[:limit] + "..."

@@ -5,6 +5,7 @@ model of the last rotor speed, and turns (rotor speed, harmonic load) into root 
 pendulum deflections and a status.  The node and ``replay`` call the same methods, so
 given the same inputs they publish the same numbers.
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass, field
@@ -21,7 +22,7 @@ from .interpolant import PiecewiseChebyshev
 from .response import ROOT_LOADS, constrained_at, root_loads_of
 
 OK, WARN, ERROR = 0, 1, 2
-_LAST = object()          # status(): "the estimator's last modal result"
+_LAST = object()  # status(): "the estimator's last modal result"
 #: Largest work of a natural-frequency computation: segments times the samples of the
 #: counted search (about 2 s of a 2-core machine).
 MODAL_WORK_BUDGET = 1_000_000
@@ -58,9 +59,17 @@ class Settings:
 
     def validate(self, span):
         from .config import schema_entry
+
         context = {"blade.span": span}
-        for name in ("harmonic_load_station", "frequency_tolerance", "resonance_margin", "max_rotor_speed",
-                     "modes_hold", "max_stamp_lead", "modal_timeout"):
+        for name in (
+            "harmonic_load_station",
+            "frequency_tolerance",
+            "resonance_margin",
+            "max_rotor_speed",
+            "modes_hold",
+            "max_stamp_lead",
+            "modal_timeout",
+        ):
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
                 raise ConfigError(name, v, "must be a finite number")
@@ -80,8 +89,8 @@ class ModalSchedule:
     def __init__(self, tolerance, hold):
         self.tolerance = float(tolerance)
         self.hold_ns = int(round(float(hold) * 1e9))
-        self.last = None          # speed of the last computation
-        self._ref = None          # (speed, stamp) where the current hold began
+        self.last = None  # speed of the last computation
+        self._ref = None  # (speed, stamp) where the current hold began
 
     def due(self, W, stamp_ns):
         W, t = float(W), int(stamp_ns)
@@ -103,8 +112,8 @@ class Estimate:
 
     rotor_speed: float
     frequency: float
-    root_loads: dict                 # name -> complex (paper sign convention)
-    pendulum_angles: dict            # absorber -> {angle: complex} [rad]; all pendulums
+    root_loads: dict  # name -> complex (paper sign convention)
+    pendulum_angles: dict  # absorber -> {angle: complex} [rad]; all pendulums
     constrained: bool
     level: int
     message: str
@@ -149,9 +158,12 @@ class Estimator:
 
     def __init__(self, config: RotorConfig, settings: Settings | None = None):
         self.config = config
-        self.settings = (settings or Settings(default_load_station(config),
-                                              max_rotor_speed=default_max_rotor_speed(config))
-                         ).validate(config.blade.span)
+        self.settings = (
+            settings
+            or Settings(
+                default_load_station(config), max_rotor_speed=default_max_rotor_speed(config)
+            )
+        ).validate(config.blade.span)
         self._systems = {}
         self._sweeps = {}
         self._unit_cases = None
@@ -167,15 +179,18 @@ class Estimator:
 
         def unset(v):
             return v is None or (isinstance(v, float) and math.isnan(v))
+
         st = params.get("harmonic_load_station")
         mx = params.get("max_rotor_speed")
-        settings = Settings(harmonic_load_station=default_load_station(cfg) if unset(st) else st,
-                            frequency_tolerance=params.get("frequency_tolerance", 0.5),
-                            resonance_margin=params.get("resonance_margin", 0.05),
-                            max_rotor_speed=default_max_rotor_speed(cfg) if unset(mx) else mx,
-                            modes_hold=params.get("modes_hold", 0.5),
-                            max_stamp_lead=params.get("max_stamp_lead", 0.5),
-                            modal_timeout=params.get("modal_timeout", 30.0))
+        settings = Settings(
+            harmonic_load_station=default_load_station(cfg) if unset(st) else st,
+            frequency_tolerance=params.get("frequency_tolerance", 0.5),
+            resonance_margin=params.get("resonance_margin", 0.05),
+            max_rotor_speed=default_max_rotor_speed(cfg) if unset(mx) else mx,
+            modes_hold=params.get("modes_hold", 0.5),
+            max_stamp_lead=params.get("max_stamp_lead", 0.5),
+            modal_timeout=params.get("modal_timeout", 30.0),
+        )
         return cls(cfg, settings)
 
     def check_budget(self):
@@ -186,26 +201,46 @@ class Estimator:
         ``max_rotor_speed`` (segments times the counted search's samples)."""
         from .model import BudgetError
         from .modes import search_samples
+
         cfg = self.config
         key = "excitation.frequency" if cfg.frequency > 0.0 else "excitation.harmonic"
         base = 1.1 * max(cfg.rotor_speed, 1.0)
         for rung in range(int(self.rungs(self.settings.max_rotor_speed)[0]) + 1):
-            W = base * 2.0 ** rung
-            n = BladeSystem.count_segments(cfg.blade, cfg.absorbers, W, 1.0,
-                                           extra_stations=[self.settings.harmonic_load_station],
-                                           excitation=self.excitation_line(), budget_key=key)
+            W = base * 2.0**rung
+            n = BladeSystem.count_segments(
+                cfg.blade,
+                cfg.absorbers,
+                W,
+                1.0,
+                extra_stations=[self.settings.harmonic_load_station],
+                excitation=self.excitation_line(),
+                budget_key=key,
+            )
             if n * SWEEP_SAMPLES > SWEEP_WORK_BUDGET:
-                raise BudgetError(key, getattr(cfg, key.split(".")[1]),
-                                  f"the estimate's model up to Omega = {W:g} rad/s needs {n} segments, "
-                                  f"{n * SWEEP_SAMPLES:.3g} segment evaluations to interpolate; the work budget is "
-                                  f"{SWEEP_WORK_BUDGET:.3g}")
-        n = BladeSystem.count_segments(cfg.blade, cfg.absorbers, self.settings.max_rotor_speed, cfg.max_frequency,
-                                       budget_key="max_frequency")
+                raise BudgetError(
+                    key,
+                    getattr(cfg, key.split(".")[1]),
+                    f"the estimate's model up to Omega = {W:g} rad/s needs {n} segments, "
+                    f"{n * SWEEP_SAMPLES:.3g} segment evaluations to interpolate; the work "
+                    "budget is "
+                    f"{SWEEP_WORK_BUDGET:.3g}",
+                )
+        n = BladeSystem.count_segments(
+            cfg.blade,
+            cfg.absorbers,
+            self.settings.max_rotor_speed,
+            cfg.max_frequency,
+            budget_key="max_frequency",
+        )
         work = n * search_samples(cfg.max_frequency)
         if work > MODAL_WORK_BUDGET:
-            raise BudgetError("max_frequency", cfg.max_frequency,
-                              f"natural frequencies to it at Omega = {self.settings.max_rotor_speed:g} rad/s would "
-                              f"take {work:.3g} segment evaluations; the work budget is {MODAL_WORK_BUDGET:.3g}")
+            raise BudgetError(
+                "max_frequency",
+                cfg.max_frequency,
+                f"natural frequencies to it at Omega = {self.settings.max_rotor_speed:g} "
+                "rad/s would "
+                f"take {work:.3g} segment evaluations; the work budget is {MODAL_WORK_BUDGET:.3g}",
+            )
 
     def schedule(self):
         """A fresh :class:`ModalSchedule` with this estimator's tolerance and hold."""
@@ -215,7 +250,11 @@ class Estimator:
         """A rotor speed from a message: finite, >= 0 and <= max_rotor_speed."""
         W = check_rotor_speed(value)
         if W > self.settings.max_rotor_speed:
-            raise InputError("rotor_speed", W, f"exceeds max_rotor_speed ({self.settings.max_rotor_speed:g} rad/s)")
+            raise InputError(
+                "rotor_speed",
+                W,
+                f"exceeds max_rotor_speed ({self.settings.max_rotor_speed:g} rad/s)",
+            )
         return W
 
     def excitation_frequency(self, rotor_speed):
@@ -225,7 +264,7 @@ class Estimator:
         """(a, b) of omega^2 = a + b Omega^2 for the configured excitation."""
         cfg = self.config
         if cfg.frequency > 0.0:
-            return (cfg.frequency ** 2, 0.0)
+            return (cfg.frequency**2, 0.0)
         return (0.0, float(cfg.harmonic) ** 2)
 
     def rungs(self, rotor_speeds):
@@ -251,9 +290,14 @@ class Estimator:
             base = 1.1 * max(self.config.rotor_speed, 1.0)
             key = "excitation.frequency" if self.config.frequency > 0.0 else "excitation.harmonic"
             self._systems[rung] = BladeSystem(
-                self.config.blade, self.config.absorbers, base * 2.0 ** rung, 1.0,
-                extra_stations=[self.settings.harmonic_load_station], excitation=self.excitation_line(),
-                budget_key=key)
+                self.config.blade,
+                self.config.absorbers,
+                base * 2.0**rung,
+                1.0,
+                extra_stations=[self.settings.harmonic_load_station],
+                excitation=self.excitation_line(),
+                budget_key=key,
+            )
         return self._systems[rung]
 
     # -- estimates ---------------------------------------------------------------------
@@ -263,14 +307,22 @@ class Estimator:
         ``cancel``: a callable raising ``Cancelled`` to give up (checked at every march).
         Returns (result, recomputed)."""
         W = check_rotor_speed(rotor_speed)
-        if (not force and self.modal is not None and self._modal_speed is not None
-                and abs(W - self._modal_speed) <= self.settings.frequency_tolerance):
+        if (
+            not force
+            and self.modal is not None
+            and self._modal_speed is not None
+            and abs(W - self._modal_speed) <= self.settings.frequency_tolerance
+        ):
             return self.modal, False
         s = BladeSystem(self.config.blade, self.config.absorbers, W, self.config.max_frequency)
         s.cancel = cancel
         hist = [h for h in self._modal_history if abs(W - h[0]) <= 5.0]
-        self.modal = modal_analysis(s, self.config.max_frequency, guesses=predict_roots(hist, W),
-                                    speed_step=(W - hist[-1][0]) if hist else None)
+        self.modal = modal_analysis(
+            s,
+            self.config.max_frequency,
+            guesses=predict_roots(hist, W),
+            speed_step=(W - hist[-1][0]) if hist else None,
+        )
         self._modal_history = (self._modal_history + [(W, self.modal.roots)])[-3:]
         self._modal_speed = W
         return self.modal, True
@@ -286,9 +338,11 @@ class Estimator:
         """The three unit load cases (q, l_y, l_z = 1) at the load station (made once)."""
         if self._unit_cases is None:
             st, span = self.settings.harmonic_load_station, self.config.blade.span
-            self._unit_cases = [LoadCase([PointLoad(st, q=1.0, span=span)]),
-                                LoadCase([PointLoad(st, l_y=1.0, span=span)]),
-                                LoadCase([PointLoad(st, l_z=1.0, span=span)])]
+            self._unit_cases = [
+                LoadCase([PointLoad(st, q=1.0, span=span)]),
+                LoadCase([PointLoad(st, l_y=1.0, span=span)]),
+                LoadCase([PointLoad(st, l_z=1.0, span=span)]),
+            ]
         return self._unit_cases
 
     def sweep(self, rung):
@@ -304,8 +358,14 @@ class Estimator:
             cases = self.unit_cases()
             k = system.n_unknowns
             self._sweeps[rung] = PiecewiseChebyshev.build(
-                lambda W: system.sweep_matrices(W, cases), lo, hi, (2 * k, k + 3),
-                degree=SWEEP_DEGREE, octaves=SWEEP_OCTAVES, tol=SWEEP_TOL)
+                lambda W: system.sweep_matrices(W, cases),
+                lo,
+                hi,
+                (2 * k, k + 3),
+                degree=SWEEP_DEGREE,
+                octaves=SWEEP_OCTAVES,
+                tol=SWEEP_TOL,
+            )
         return self._sweeps[rung]
 
     def unit_solutions(self, speeds, rung):
@@ -331,18 +391,30 @@ class Estimator:
             raise InputError("rotor_speed", W, "is zero: no harmonic excitation at rest")
         rung = int(self.rungs(W)[0])
         try:
-            res = self._superpose(np.array([W]), np.array([[q, ly, lz]], dtype=complex), np.array([w]), rung)
+            res = self._superpose(
+                np.array([W]), np.array([[q, ly, lz]], dtype=complex), np.array([w]), rung
+            )
         except np.linalg.LinAlgError as exc:
             raise InputError("excitation", w, f"cannot be solved: {exc}") from None
         root = {k: complex(v[0]) for k, v in res["root_loads"].items()}
         for k, v in root.items():
             if not (math.isfinite(v.real) and math.isfinite(v.imag)):
                 raise InputError("harmonic_load", (q, ly, lz), f"gives a non-finite {k}")
-        angles = {a: {n: complex(v[0]) for n, v in d.items()} for a, d in res["pendulum_angles"].items()}
+        angles = {
+            a: {n: complex(v[0]) for n, v in d.items()} for a, d in res["pendulum_angles"].items()
+        }
         constrained = bool(res["constrained"][0])
         level, message, values = self.status(W, w, constrained)
-        return Estimate(rotor_speed=W, frequency=w, root_loads=root, pendulum_angles=angles,
-                        constrained=constrained, level=level, message=message, values=values)
+        return Estimate(
+            rotor_speed=W,
+            frequency=w,
+            root_loads=root,
+            pendulum_angles=angles,
+            constrained=constrained,
+            level=level,
+            message=message,
+            values=values,
+        )
 
     def _superpose(self, W, L, w, rung):
         """Root loads, angles and the constrained flag for speeds ``W`` (one rung) and
@@ -351,14 +423,19 @@ class Estimator:
         U = self.unit_solutions(W, rung)
         u = np.einsum("nkj,nj->nk", U, L)
         angles = {}
-        for j, ab in enumerate(system.absorbers):   # the absorbers are the same in every model
+        for j, ab in enumerate(system.absorbers):  # the absorbers are the same in every model
             if ab.kind == "mass":
                 continue
             names = dict(zip(ab.absorber.angles, system.angle_columns[j]))
-            angles[ab.name] = {n: (u[:, names[n]] if n in names else np.zeros(W.size, complex))
-                               for n in ("theta1", "theta2")}
-        return {"root_loads": root_loads_of(u), "pendulum_angles": angles,
-                "constrained": constrained_at(system.absorbers, w, W)}
+            angles[ab.name] = {
+                n: (u[:, names[n]] if n in names else np.zeros(W.size, complex))
+                for n in ("theta1", "theta2")
+            }
+        return {
+            "root_loads": root_loads_of(u),
+            "pendulum_angles": angles,
+            "constrained": constrained_at(system.absorbers, w, W),
+        }
 
     def estimate_many(self, speeds, loads):
         """Vectorised :meth:`estimate` for many inputs (replay): ``speeds`` (n,) rad/s,
@@ -385,10 +462,15 @@ class Estimator:
         angles = {}
         idx = np.where(valid)[0]
         if idx.size == 0:
-            return {"frequency": w, "root_loads": root, "pendulum_angles": angles, "constrained": constrained,
-                    "valid": valid}
+            return {
+                "frequency": w,
+                "root_loads": root,
+                "pendulum_angles": angles,
+                "constrained": constrained,
+                "valid": valid,
+            }
         rungs = self.rungs(W[idx])
-        for rung in np.unique(rungs):                       # each model's speeds in one batch
+        for rung in np.unique(rungs):  # each model's speeds in one batch
             sel = idx[rungs == rung]
             r = self._superpose(W[sel], L[sel], w[sel], int(rung))
             for k2, v in r["root_loads"].items():
@@ -397,8 +479,13 @@ class Estimator:
                 for nm, v in d.items():
                     angles.setdefault(an, {}).setdefault(nm, np.full(n, np.nan + 0j))[sel] = v
             constrained[sel] = r["constrained"]
-        return {"frequency": w, "root_loads": root, "pendulum_angles": angles,
-                "constrained": constrained, "valid": valid}
+        return {
+            "frequency": w,
+            "root_loads": root,
+            "pendulum_angles": angles,
+            "constrained": constrained,
+            "valid": valid,
+        }
 
     def nearest_modes(self, modal, w):
         """Index of the natural frequency of ``modal`` nearest to each excitation ``w``
@@ -418,17 +505,26 @@ class Estimator:
                 for name, wp in zip(("omega_p1", "omega_p2"), a.pendulum_frequencies_at(W)):
                     if wp is not None and abs(w - wp) <= 1e-6 * wp:
                         level = WARN
-                        message = (f"excitation {w:.3f} rad/s at the uncoupled frequency {name} of "
-                                   f"{a.name} (constrained case, eq. 29)")
+                        message = (
+                            f"excitation {w:.3f} rad/s at the uncoupled frequency {name} of "
+                            f"{a.name} (constrained case, eq. 29)"
+                        )
         if modal is not None and modal.modes:
             k, near = self.nearest_modes(modal, w)
             m = modal.modes[int(k)]
             tag = f"mode {int(k) + 1} ({m.label}{', PM' if m.pendulum_mode else ''})"
-            values.update({"nearest_mode": tag, "nearest_mode_frequency_rad_s": m.frequency,
-                           "nearest_mode_margin": abs(w - m.frequency) / m.frequency,
-                           "modes_rotor_speed_rad_s": modal.rotor_speed})
+            values.update(
+                {
+                    "nearest_mode": tag,
+                    "nearest_mode_frequency_rad_s": m.frequency,
+                    "nearest_mode_margin": abs(w - m.frequency) / m.frequency,
+                    "modes_rotor_speed_rad_s": modal.rotor_speed,
+                }
+            )
             if near and level == OK:
                 level = WARN
-                message = (f"excitation {w:.3f} rad/s within {100 * self.settings.resonance_margin:g} % "
-                           f"of {tag} at {m.frequency:.3f} rad/s")
+                message = (
+                    f"excitation {w:.3f} rad/s within {100 * self.settings.resonance_margin:g} % "
+                    f"of {tag} at {m.frequency:.3f} rad/s"
+                )
         return level, message, values

@@ -5,6 +5,7 @@ their kinetic-energy-weighted shapes on a fixed spanwise grid (w, v, phi and the
 pendulum swings), with a small penalty on the frequency jump, solved as an assignment
 problem; a mode without a partner starts or ends a track.
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass
@@ -22,42 +23,61 @@ MIN_MAC = 0.3
 
 @dataclass
 class FanResult:
-    rotor_speeds: np.ndarray            # (n_speeds,) rad/s
-    frequencies: np.ndarray             # (n_tracks, n_speeds) rad/s, NaN where absent
-    labels: list                        # summary: the most frequent label along each track
-    pendulum_mode: list                 # summary: a pendulum mode at half its speeds or more
+    rotor_speeds: np.ndarray  # (n_speeds,) rad/s
+    frequencies: np.ndarray  # (n_tracks, n_speeds) rad/s, NaN where absent
+    labels: list  # summary: the most frequent label along each track
+    pendulum_mode: list  # summary: a pendulum mode at half its speeds or more
     max_frequency: float
-    point_labels: list = None           # (n_tracks, n_speeds): the label at each speed, None where absent
-    point_pendulum_mode: list = None    # (n_tracks, n_speeds): the flag at each speed, None where absent
+    point_labels: list = None  # (n_tracks, n_speeds): the label at each speed, None where absent
+    point_pendulum_mode: list = (
+        None  # (n_tracks, n_speeds): the flag at each speed, None where absent
+    )
 
     def as_dict(self):
         """Per track: the summary label and flag, and at each speed the frequency, the
         label and the flag -- the latter exactly what ``modes`` gives at that speed (one
         labelling rule, that of ``modal_analysis``; a track may change character, e.g. a
         flap mode becoming a pendulum-torsion mode as Omega rises)."""
+
         def clean(v):
             return [None if not math.isfinite(x) else float(x) for x in v]
+
         n = len(self.labels)
         pl = self.point_labels or [[None] * self.rotor_speeds.size] * n
         pp = self.point_pendulum_mode or [[None] * self.rotor_speeds.size] * n
-        return {"rotor_speeds_rad_s": [float(s) for s in self.rotor_speeds],
-                "modes": [{"label": lab, "pendulum_mode": bool(pm), "frequencies_rad_s": clean(f),
-                           "labels": list(a), "pendulum_modes": list(b)}
-                          for lab, pm, f, a, b in zip(self.labels, self.pendulum_mode, self.frequencies, pl, pp)]}
+        return {
+            "rotor_speeds_rad_s": [float(s) for s in self.rotor_speeds],
+            "modes": [
+                {
+                    "label": lab,
+                    "pendulum_mode": bool(pm),
+                    "frequencies_rad_s": clean(f),
+                    "labels": list(a),
+                    "pendulum_modes": list(b),
+                }
+                for lab, pm, f, a, b in zip(
+                    self.labels, self.pendulum_mode, self.frequencies, pl, pp
+                )
+            ],
+        }
 
 
 def fan_diagram(blade, absorbers, rotor_speeds, max_frequency=450.0, progress=None) -> FanResult:
     """Natural frequencies below ``max_frequency`` at each rotor speed, tracked."""
     speeds = np.asarray(rotor_speeds, dtype=float)
     grid = np.linspace(0.0, blade.span, 41)
-    tracks = []          # list of dict: {index_at_speed: (freq, label, pm)}, last signature
-    active = []          # track ids alive at the previous speed
+    tracks = []  # list of dict: {index_at_speed: (freq, label, pm)}, last signature
+    active = []  # track ids alive at the previous speed
     prev_sig = []
     history = []
     for i, W in enumerate(speeds):
         system = BladeSystem(blade, absorbers, W, max_frequency)
-        res = modal_analysis(system, max_frequency, guesses=predict_roots(history[-3:], W),
-                             speed_step=(W - history[-1][0]) if history else None)
+        res = modal_analysis(
+            system,
+            max_frequency,
+            guesses=predict_roots(history[-3:], W),
+            speed_step=(W - history[-1][0]) if history else None,
+        )
         history.append((W, res.roots))
         sigs = [_signature(system, m, grid) for m in res.modes]
         assigned = [None] * len(res.modes)
@@ -77,8 +97,15 @@ def fan_diagram(blade, absorbers, rotor_speeds, max_frequency=450.0, progress=No
             tid = assigned[c]
             if tid is None:
                 tid = len(tracks)
-                tracks.append({"f": np.full(speeds.size, np.nan), "labels": [], "pm": [],
-                               "at": [None] * speeds.size, "pm_at": [None] * speeds.size})
+                tracks.append(
+                    {
+                        "f": np.full(speeds.size, np.nan),
+                        "labels": [],
+                        "pm": [],
+                        "at": [None] * speeds.size,
+                        "pm_at": [None] * speeds.size,
+                    }
+                )
             tracks[tid]["f"][i] = m.frequency
             tracks[tid]["at"][i] = m.label
             tracks[tid]["pm_at"][i] = bool(m.pendulum_mode)
@@ -92,9 +119,12 @@ def fan_diagram(blade, absorbers, rotor_speeds, max_frequency=450.0, progress=No
     freqs = np.array([t["f"] for t in tracks]) if tracks else np.zeros((0, speeds.size))
     labels = [max(set(t["labels"]), key=t["labels"].count) for t in tracks]
     order = np.argsort([np.nanmin(f) if np.any(np.isfinite(f)) else np.inf for f in freqs])
-    return FanResult(rotor_speeds=speeds, frequencies=freqs[order] if len(order) else freqs,
-                     labels=[labels[k] for k in order],
-                     pendulum_mode=[2 * sum(tracks[k]["pm"]) >= len(tracks[k]["pm"]) for k in order],
-                     max_frequency=float(max_frequency),
-                     point_labels=[tracks[k]["at"] for k in order],
-                     point_pendulum_mode=[tracks[k]["pm_at"] for k in order])
+    return FanResult(
+        rotor_speeds=speeds,
+        frequencies=freqs[order] if len(order) else freqs,
+        labels=[labels[k] for k in order],
+        pendulum_mode=[2 * sum(tracks[k]["pm"]) >= len(tracks[k]["pm"]) for k in order],
+        max_frequency=float(max_frequency),
+        point_labels=[tracks[k]["at"] for k in order],
+        point_pendulum_mode=[tracks[k]["pm_at"] for k in order],
+    )

@@ -8,13 +8,15 @@ A(x) is the Appendix's matrix with the corrections of the reading notes
 (A13 = A24 = A79 = A8,10 = 1, A56 = 1/GJ, A47 = (EI1 cos^2 + EI2 sin^2)/D,
 A10,5 = -A61) and is linear in Omega^2 and omega^2:
 ``A = Ac(x) + Omega^2 AW(x) + omega^2 Aw(x)`` (the tension is Omega^2 times a function of
-x, and the pendulum's steady angle does not depend on Omega).  The centrifugal tension is eq. (18)/(19):
-T(x) = Omega^2 int_x^R m r ds plus M Omega^2 (x_A + l c1) for every absorber outboard.
+x, and the pendulum's steady angle does not depend on Omega).  The centrifugal tension is
+eq. (18)/(19): T(x) = Omega^2 int_x^R m r ds plus M Omega^2 (x_A + l c1) for every absorber
+outboard.
 
 Each segment is advanced by the sixth-order Magnus integrator with three Gauss-Legendre
 nodes (Blanes, Casas, Oteo & Ros, Phys. Rep. 470 (2009), eq. 4.28); the exponentials of
 all segments and all frequencies are taken in one batched call.
 """
+
 from __future__ import annotations
 
 import numpy as np
@@ -53,12 +55,13 @@ def section_matrices(blade, x, interval, tau):
     gj = prop("gj")
     e = prop("cg_offset")
     mk1 = prop("mk1_sq")
-    mk2 = prop("mk2_sq") + m * e * e           # about the elastic axis (notes)
+    mk2 = prop("mk2_sq") + m * e * e  # about the elastic axis (notes)
     beta = blade.collective + prop("pretwist")
     r = blade.radius(x)
     sb, cb = np.sin(beta), np.cos(beta)
-    D = (ei1 * cb ** 2 + ei2 * sb ** 2) * (ei1 * sb ** 2 + ei2 * cb ** 2) \
-        - (ei2 - ei1) ** 2 * cb ** 2 * sb ** 2
+    D = (ei1 * cb**2 + ei2 * sb**2) * (ei1 * sb**2 + ei2 * cb**2) - (
+        ei2 - ei1
+    ) ** 2 * cb**2 * sb**2
     Ac = np.zeros((n, 10, 10))
     AW = np.zeros((n, 10, 10))
     Aw = np.zeros((n, 10, 10))
@@ -68,16 +71,16 @@ def section_matrices(blade, x, interval, tau):
     Ac[:, MY, NVZ] = 1.0
     a37 = -(ei2 - ei1) * sb * cb / D
     Ac[:, PSI, MZ] = a37
-    Ac[:, PSI, MY] = (ei1 * sb ** 2 + ei2 * cb ** 2) / D
-    Ac[:, NU, MZ] = (ei1 * cb ** 2 + ei2 * sb ** 2) / D
+    Ac[:, PSI, MY] = (ei1 * sb**2 + ei2 * cb**2) / D
+    Ac[:, NU, MZ] = (ei1 * cb**2 + ei2 * sb**2) / D
     Ac[:, NU, MY] = a37
     Ac[:, PHI, MX] = 1.0 / gj
     # torsion row (A61..A65)
     Aw[:, MX, W] = -m * e * cb
     AW[:, MX, V] = m * e * sb
     Aw[:, MX, V] = m * e * sb
-    a63 = m * r * e * cb                       # A63 / Omega^2
-    a64 = -m * r * e * sb                      # A64 / Omega^2
+    a63 = m * r * e * cb  # A63 / Omega^2
+    a64 = -m * r * e * sb  # A64 / Omega^2
     AW[:, MX, PSI] = a63
     AW[:, MX, NU] = a64
     AW[:, MX, PHI] = (mk2 - mk1) * np.cos(2.0 * beta)
@@ -112,10 +115,12 @@ def local_wavenumber(blade, x, interval, rotor_speed, tension, omega_max, reduce
     ei = np.minimum(prop("ei_flap"), prop("ei_chord"))
     ip = prop("mk1_sq") + prop("mk2_sq") + m * prop("cg_offset") ** 2
     gj = prop("gj")
-    w2 = omega_max ** 2 + rotor_speed ** 2
+    w2 = omega_max**2 + rotor_speed**2
     kb = (w2 * m / ei) ** 0.25
     kt = np.sqrt(np.abs(tension) / ei)
-    kq = np.sqrt(w2 * ip / gj) + np.sqrt(rotor_speed ** 2 * np.abs(prop("mk2_sq") - prop("mk1_sq")) / gj)
+    kq = np.sqrt(w2 * ip / gj) + np.sqrt(
+        rotor_speed**2 * np.abs(prop("mk2_sq") - prop("mk1_sq")) / gj
+    )
     k = np.maximum(np.maximum(kb, kt), kq)
     return np.max(k) if reduce else k
 
@@ -146,8 +151,21 @@ class FieldSegments:
     otherwise: the stabilized march orthonormalises in them.
     """
 
-    def __init__(self, blade, edges, interval, tau_fn, line, kappa=None, starts=None, ends=None,
-                 s_ref=None, scale=None, s_range=None, reverse=False):
+    def __init__(
+        self,
+        blade,
+        edges,
+        interval,
+        tau_fn,
+        line,
+        kappa=None,
+        starts=None,
+        ends=None,
+        s_ref=None,
+        scale=None,
+        s_range=None,
+        reverse=False,
+    ):
         self.blade = blade
         self.reverse = bool(reverse)
         self.s_range = None if s_range is None else (float(s_range[0]), float(s_range[1]))
@@ -164,7 +182,7 @@ class FieldSegments:
         self.interval = np.asarray(interval, dtype=int)
         h = np.asarray(ends, dtype=float) - self.starts
         self.h = h
-        xs = self.starts[:, None] + h[:, None] * _GAUSS3[None, :]      # (nseg, 3)
+        xs = self.starts[:, None] + h[:, None] * _GAUSS3[None, :]  # (nseg, 3)
         ks = np.repeat(self.interval, 3)
         Ac, AW, Aw = section_matrices(blade, xs.ravel(), ks, tau_fn(xs.ravel()))
         al, be, ga, de = self.line
@@ -196,8 +214,11 @@ class FieldSegments:
         """
         h = self.h[:, None, None]
 
-        def gauss(c):     # polynomial [const, omega^2] of sum_i c_i A(node_i)
-            return [h * np.einsum("i,sijk->sjk", c, self.A0), h * np.einsum("i,sijk->sjk", c, self.A2)]
+        def gauss(c):  # polynomial [const, omega^2] of sum_i c_i A(node_i)
+            return [
+                h * np.einsum("i,sijk->sjk", c, self.A0),
+                h * np.einsum("i,sijk->sjk", c, self.A2),
+            ]
 
         r15 = np.sqrt(15.0) / 3.0
         a1 = gauss(np.array([0.0, 1.0, 0.0]))
@@ -282,19 +303,34 @@ class FieldSegments:
             return self._direct(sv)
         if self._interpolant is None:
             from .interpolant import PiecewiseChebyshev
+
             n = self.count
             self._interpolant = PiecewiseChebyshev.build(
                 lambda x: self._direct(x).reshape(x.size, n * 10, 10),
-                lo, hi, (n * 10, 10), degree=PROPAGATOR_DEGREE, octaves=0, max_depth=2, rows=n * 10)
+                lo,
+                hi,
+                (n * 10, 10),
+                degree=PROPAGATOR_DEGREE,
+                octaves=0,
+                max_depth=2,
+                rows=n * 10,
+            )
         P = self._interpolant
-        direct = lambda x: self._direct(x).reshape(x.size, -1, 10)
-        if inside.all():                                   # the usual case: no copy
+
+        def direct(x):
+            return self._direct(x).reshape(x.size, -1, 10)
+        if inside.all():  # the usual case: no copy
             return P(sv, direct=direct).reshape(sv.size, self.count, 10, 10)
-        out = np.empty((sv.size, self.count, 10, 10), dtype=complex if np.iscomplexobj(sv) else float)
+        out = np.empty(
+            (sv.size, self.count, 10, 10), dtype=complex if np.iscomplexobj(sv) else float
+        )
         idx = np.where(inside)[0]
         vals = P(sv[idx], direct=direct)
-        out[idx] = vals.reshape(idx.size, self.count, 10, 10) if np.iscomplexobj(out) else \
-            vals.real.reshape(idx.size, self.count, 10, 10)
+        out[idx] = (
+            vals.reshape(idx.size, self.count, 10, 10)
+            if np.iscomplexobj(out)
+            else vals.real.reshape(idx.size, self.count, 10, 10)
+        )
         rest = np.where(~inside)[0]
         if rest.size:
             out[rest] = self._direct(sv[rest])
@@ -323,7 +359,8 @@ def _balance(coefficients, s_ref):
     would cost the exponential a higher Pade degree and squarings.
     """
     import scipy.linalg
-    powers = np.array([s_ref ** k for k in range(coefficients.shape[0])])
+
+    powers = np.array([s_ref**k for k in range(coefficients.shape[0])])
     X = np.tensordot(powers, coefficients, axes=(0, 0))
     rep = np.abs(X).max(axis=0)
     _, (sc, _) = scipy.linalg.matrix_balance(rep, permute=False, separate=True)
@@ -333,14 +370,22 @@ def _balance(coefficients, s_ref):
 # Pade approximants of exp (Higham 2005, "The scaling and squaring method for the matrix
 # exponential revisited", SIAM J. Matrix Anal. Appl. 26, 1179-1193): degree m is accurate
 # to double precision for ||X||_1 <= theta_m.
-_THETA = ((3, 1.495585217958292e-2), (5, 2.539398330063230e-1), (7, 9.504178996162932e-1),
-          (9, 2.097847961257068), (13, 5.371920351148152))
+_THETA = (
+    (3, 1.495585217958292e-2),
+    (5, 2.539398330063230e-1),
+    (7, 9.504178996162932e-1),
+    (9, 2.097847961257068),
+    (13, 5.371920351148152),
+)
 
 
 def _pade_coefficients(m):
     from math import factorial
-    return [factorial(2 * m - k) * factorial(m) / (factorial(2 * m) * factorial(k) * factorial(m - k))
-            for k in range(m + 1)]
+
+    return [
+        factorial(2 * m - k) * factorial(m) / (factorial(2 * m) * factorial(k) * factorial(m - k))
+        for k in range(m + 1)
+    ]
 
 
 _PADE = {m: _pade_coefficients(m) for m, _ in _THETA}
@@ -363,16 +408,27 @@ def expm_batched(X):
     else:
         m = 13
         s = max(0, int(np.ceil(np.log2(nmax / _THETA[-1][1]))))
-        X = X / (2.0 ** s)
+        X = X / (2.0**s)
     b = _PADE[m]
     ident = np.eye(n, dtype=X.dtype)
     X2 = X @ X
     if m == 13:
         X4 = X2 @ X2
         X6 = X4 @ X2
-        U = X @ (X6 @ (b[13] * X6 + b[11] * X4 + b[9] * X2)
-                 + b[7] * X6 + b[5] * X4 + b[3] * X2 + b[1] * ident)
-        V = X6 @ (b[12] * X6 + b[10] * X4 + b[8] * X2) + b[6] * X6 + b[4] * X4 + b[2] * X2 + b[0] * ident
+        U = X @ (
+            X6 @ (b[13] * X6 + b[11] * X4 + b[9] * X2)
+            + b[7] * X6
+            + b[5] * X4
+            + b[3] * X2
+            + b[1] * ident
+        )
+        V = (
+            X6 @ (b[12] * X6 + b[10] * X4 + b[8] * X2)
+            + b[6] * X6
+            + b[4] * X4
+            + b[2] * X2
+            + b[0] * ident
+        )
     else:
         # accumulate in place (Python's sum() of arrays makes a temporary per term)
         Uo = b[3] * X2

@@ -4,8 +4,8 @@ A rotor-speed message is a JointState: Omega is the velocity of the joint named
 ``joint``; names and velocities must pair up; Omega finite and >= 0.  A load is a wrench
 (force xyz, torque xyz, all finite) giving the in-phase (or, on the quadrature topic,
 out-of-phase) parts of q = torque.x, l_y = force.y, l_z = force.z, each at most MAX_LOAD
-in magnitude; it is rejected before any rotor speed.  Until the first wrench the config's point load at the load station, if
-there is one, is the load.
+in magnitude; it is rejected before any rotor speed.  Until the first wrench the config's
+point load at the load station, if there is one, is the load.
 
 Stamps (``now_ns`` is the receiver's clock: the node's clock, sim time included, or a
 bag record's log time; 0 means "no clock yet" and disables the clock rules):
@@ -18,6 +18,7 @@ bag record's log time; 0 means "no clock yet" and disables the clock rules):
 * when the clock itself jumps back by more than ``max_lead_ns`` (a simulation reset, a
   bag played again) the ordering starts afresh.
 """
+
 from __future__ import annotations
 
 import math
@@ -38,10 +39,10 @@ class InputState:
     def __init__(self, joint="main_rotor", max_lead_ns=MAX_STAMP_LEAD_NS):
         self.joint = joint
         self.max_lead_ns = int(max_lead_ns)
-        self.speed = None            # (Omega, stamp_ns)
-        self.load_re = None          # ((q, l_y, l_z), stamp_ns)
+        self.speed = None  # (Omega, stamp_ns)
+        self.load_re = None  # ((q, l_y, l_z), stamp_ns)
         self.load_im = ((0.0, 0.0, 0.0), 0)
-        self._keys = {}              # topic -> ordering key of its newest accepted stamp
+        self._keys = {}  # topic -> ordering key of its newest accepted stamp
         self.clock_resets = 0
 
     def _order(self, topic, stamp_ns, now_ns):
@@ -52,25 +53,33 @@ class InputState:
         if now_ns > 0:
             lead = stamp_ns - now_ns
             if lead > self.max_lead_ns:
-                raise InputError(topic, f"stamp {stamp_ns} ns",
-                                 f"is {lead * 1e-9:.3g} s ahead of the clock ({now_ns} ns); more than "
-                                 f"{self.max_lead_ns * 1e-9:g} s ahead is a fault")
+                raise InputError(
+                    topic,
+                    f"stamp {stamp_ns} ns",
+                    f"is {lead * 1e-9:.3g} s ahead of the clock ({now_ns} ns); more than "
+                    f"{self.max_lead_ns * 1e-9:g} s ahead is a fault",
+                )
             if last is not None and now_ns + self.max_lead_ns < last:
-                self._keys.clear()                   # the clock went back: start afresh
+                self._keys.clear()  # the clock went back: start afresh
                 self.clock_resets += 1
                 last = None
             key = min(stamp_ns, now_ns)
         else:
             key = stamp_ns
         if last is not None and stamp_ns < last:
-            raise InputError(topic, f"stamp {stamp_ns} ns", f"older than the newest accepted ({last} ns)")
+            raise InputError(
+                topic, f"stamp {stamp_ns} ns", f"older than the newest accepted ({last} ns)"
+            )
         return key
 
     def on_rotor_speed(self, names, velocities, stamp_ns, estimator=None, now_ns=0):
         names = list(names)
         if len(velocities) != len(names):
-            raise InputError("rotor_speed", f"{len(names)} names, {len(velocities)} velocities",
-                             "name and velocity arrays must have the same length")
+            raise InputError(
+                "rotor_speed",
+                f"{len(names)} names, {len(velocities)} velocities",
+                "name and velocity arrays must have the same length",
+            )
         if self.joint not in names:
             raise InputError("rotor_speed", names[:5], f"has no joint named {self.joint!r}")
         v = float(velocities[names.index(self.joint)])
@@ -83,11 +92,15 @@ class InputState:
     def on_load(self, force, torque, stamp_ns, quadrature=False, now_ns=0):
         topic = "harmonic_load/quadrature" if quadrature else "harmonic_load"
         vals = tuple(force) + tuple(torque)
-        if len(vals) != 6 or not all(isinstance(v, (int, float)) and math.isfinite(v) for v in vals):
+        if len(vals) != 6 or not all(
+            isinstance(v, (int, float)) and math.isfinite(v) for v in vals
+        ):
             raise InputError(topic, vals, "all wrench components must be finite")
         load = (float(torque[0]), float(force[1]), float(force[2]))
         if max(abs(v) for v in load) > MAX_LOAD:
-            raise InputError(topic, load, f"a load component exceeds {MAX_LOAD:g} (torque.x, force.y, force.z)")
+            raise InputError(
+                topic, load, f"a load component exceeds {MAX_LOAD:g} (torque.x, force.y, force.z)"
+            )
         if self.speed is None:
             raise InputError(topic, "wrench", "arrived before any rotor speed")
         key = self._order(topic, stamp_ns, now_ns)

@@ -18,6 +18,7 @@ fails is halved, up to ``max_depth`` times; a piece that still fails is marked
 ``direct`` and callers evaluate the function itself there.  Accepted pieces are refitted
 on all 2 degree - 1 samples (more accurate than the checked interpolant).
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass, field
@@ -30,8 +31,8 @@ import numpy as np
 class Piece:
     lo: float
     hi: float
-    coeffs: np.ndarray | None         # (degree, n_entries) complex, or None (direct)
-    error: float                      # measured relative error at the check points
+    coeffs: np.ndarray | None  # (degree, n_entries) complex, or None (direct)
+    error: float  # measured relative error at the check points
 
     @property
     def direct(self):
@@ -72,8 +73,8 @@ class PiecewiseChebyshev:
             cuts.append(c)
         cuts.append(lo)
         work = [(a, b, 0) for a, b in zip(cuts[-1:0:-1], cuts[-2::-1])]
-        nodes = np.cos(np.pi * (np.arange(degree) + 0.5) / degree)[::-1]         # (degree,)
-        mids = np.cos(np.pi * np.arange(1, degree) / degree)[::-1]               # between them
+        nodes = np.cos(np.pi * (np.arange(degree) + 0.5) / degree)[::-1]  # (degree,)
+        mids = np.cos(np.pi * np.arange(1, degree) / degree)[::-1]  # between them
         E = int(np.prod(shape))
         # coefficients from samples: the interpolant at the first-kind nodes (discrete
         # orthogonality), and the least-squares fit of degree 2 degree - 2 on nodes + mids
@@ -89,7 +90,7 @@ class PiecewiseChebyshev:
             self.evaluations += xs.size
             nxt = []
             for j, (a, b, depth) in enumerate(work):
-                v = vals[j * (2 * degree - 1):(j + 1) * (2 * degree - 1)]
+                v = vals[j * (2 * degree - 1): (j + 1) * (2 * degree - 1)]
                 vn, vm = v[:degree], v[degree:]
                 c = fit @ vn
                 pm = _chebval(mids, c)
@@ -121,7 +122,7 @@ class PiecewiseChebyshev:
         x = np.atleast_1d(np.asarray(x))
         if not np.iscomplexobj(x):
             x = x.astype(float)
-        if len(self.pieces) == 1 and not self.pieces[0].direct:      # one piece: no bookkeeping
+        if len(self.pieces) == 1 and not self.pieces[0].direct:  # one piece: no bookkeeping
             p = self.pieces[0]
             t = (2.0 * x - (p.lo + p.hi)) / (p.hi - p.lo)
             return _chebval(t, p.coeffs).reshape((x.size,) + self.shape)
@@ -142,9 +143,12 @@ class PiecewiseChebyshev:
 
     def summary(self):
         ok = [p for p in self.pieces if not p.direct]
-        return {"pieces": len(self.pieces), "direct_pieces": len(self.pieces) - len(ok),
-                "evaluations": self.evaluations,
-                "max_check_error": max((p.error for p in ok), default=math.nan)}
+        return {
+            "pieces": len(self.pieces),
+            "direct_pieces": len(self.pieces) - len(ok),
+            "evaluations": self.evaluations,
+            "max_check_error": max((p.error for p in ok), default=math.nan),
+        }
 
 
 def _to(a, b, t):
@@ -162,9 +166,9 @@ def _chebval(t, c):
     for j in range(2, m):
         B[:, j] = 2.0 * t * B[:, j - 1] - B[:, j - 2]
     if np.iscomplexobj(c) and not np.iscomplexobj(B):
-        cr = np.ascontiguousarray(c).view(float)          # (m, 2E) interleaved re/im
+        cr = np.ascontiguousarray(c).view(float)  # (m, 2E) interleaved re/im
         return (B @ cr).view(complex)
-    if np.iscomplexobj(B) and not np.iscomplexobj(c):     # two real products, no upcast copy of c
+    if np.iscomplexobj(B) and not np.iscomplexobj(c):  # two real products, no upcast copy of c
         out = np.empty((B.shape[0], c.shape[1]), dtype=complex)
         out.real = B.real @ c
         out.imag = B.imag @ c
@@ -175,7 +179,7 @@ def _chebval(t, c):
 def _relative_error(p, v, allv, shape, rows):
     """max over entries of |p - v| / scale; scale = the entry's max over the piece,
     floored at 1e-3 of the largest entry of its row on the piece."""
-    mag = np.abs(allv).max(axis=0)                                   # (E,)
+    mag = np.abs(allv).max(axis=0)  # (E,)
     r = shape[0] if rows is None else rows
     rowmax = mag.reshape(r, -1).max(axis=1, keepdims=True)
     scale = np.maximum(mag.reshape(r, -1), 1e-3 * rowmax).ravel()

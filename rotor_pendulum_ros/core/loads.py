@@ -3,6 +3,7 @@
 Amplitudes are complex (in phase + i quadrature) at the excitation frequency.  The load
 vector {f} of eq. (23) has f6 = -q, f9 = l_y, f10 = l_z.
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass, field
@@ -37,11 +38,16 @@ class PointLoad:
     def __post_init__(self):
         key = f"loads.{self.name}"
         st = self.station
-        if isinstance(st, bool) or not isinstance(st, (int, float, np.floating)) or not math.isfinite(st):
+        if (
+            isinstance(st, bool)
+            or not isinstance(st, (int, float, np.floating))
+            or not math.isfinite(st)
+        ):
             raise ConfigError(f"{key}.station", st, "must be a finite number")
         if st < 0.0 or (self.span is not None and st > self.span * (1 + 1e-12)):
-            raise ConfigError(f"{key}.station", st,
-                              f"must lie on the blade, 0 <= x <= {self.span} m")
+            raise ConfigError(
+                f"{key}.station", st, f"must lie on the blade, 0 <= x <= {self.span} m"
+            )
         object.__setattr__(self, "station", float(st))
         for c in ("q", "l_y", "l_z"):
             object.__setattr__(self, c, _check_amplitude(f"{key}.{c}", getattr(self, c)))
@@ -79,13 +85,16 @@ class DistributedLoad:
         if np.any(np.diff(st) < 0):
             raise ConfigError(f"{key}.stations", st.tolist(), "must be non-decreasing")
         if st[0] < 0.0 or (self.span is not None and st[-1] > self.span * (1 + 1e-12)):
-            raise ConfigError(f"{key}.stations", st.tolist(),
-                              f"must lie on the blade, 0 <= x <= {self.span} m")
+            raise ConfigError(
+                f"{key}.stations", st.tolist(), f"must lie on the blade, 0 <= x <= {self.span} m"
+            )
         object.__setattr__(self, "stations", st)
         for c in ("q", "l_y", "l_z"):
             arr = np.asarray(getattr(self, c), dtype=complex).ravel()
             if arr.shape != st.shape:
-                raise ConfigError(f"{key}.{c}", arr.tolist(), f"needs one value per station ({st.size})")
+                raise ConfigError(
+                    f"{key}.{c}", arr.tolist(), f"needs one value per station ({st.size})"
+                )
             if not np.all(np.isfinite(arr)):
                 raise ConfigError(f"{key}.{c}", arr.tolist(), "must be finite")
             object.__setattr__(self, c, arr)

@@ -35,6 +35,7 @@ det R: the same zeros, the same signs of its real and imaginary parts, no poles,
 by one, continuous in omega -- and well conditioned however large the growth.  The forced
 response uses the same march (one column per load case).
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass, field
@@ -88,9 +89,13 @@ class March:
     def unknowns(self, w):
         """u = (z_f(0), angles) for coordinates ``w`` (n, k) or (n, k, c)."""
         if w.ndim == 2:
-            return np.concatenate([np.einsum("nij,nj->ni", self.root, w),
-                                   np.einsum("nij,nj->ni", self.angles, w)], axis=1)
-        return np.concatenate([self.root @ w + self.root_p, self.angles @ w + self.angles_p], axis=1)
+            return np.concatenate(
+                [np.einsum("nij,nj->ni", self.root, w), np.einsum("nij,nj->ni", self.angles, w)],
+                axis=1,
+            )
+        return np.concatenate(
+            [self.root @ w + self.root_p, self.angles @ w + self.angles_p], axis=1
+        )
 
 
 class BladeSystem:
@@ -121,10 +126,22 @@ class BladeSystem:
         self.__init__(*args, **kwargs)
         return self.segment_count
 
-    def __init__(self, blade, absorbers=(), rotor_speed=0.0, max_frequency=500.0,
-                 extra_stations=(), refinement=1.0, excitation=None, budget_key=None):
-        if isinstance(rotor_speed, bool) or not isinstance(rotor_speed, (int, float, np.floating)) \
-                or not math.isfinite(rotor_speed):
+    def __init__(
+        self,
+        blade,
+        absorbers=(),
+        rotor_speed=0.0,
+        max_frequency=500.0,
+        extra_stations=(),
+        refinement=1.0,
+        excitation=None,
+        budget_key=None,
+    ):
+        if (
+            isinstance(rotor_speed, bool)
+            or not isinstance(rotor_speed, (int, float, np.floating))
+            or not math.isfinite(rotor_speed)
+        ):
             raise ConfigError("rotor_speed", rotor_speed, "must be a finite number")
         if rotor_speed < 0.0:
             raise ConfigError("rotor_speed", rotor_speed, "must be >= 0 rad/s")
@@ -135,10 +152,14 @@ class BladeSystem:
         #: a callable raising ``errors.Cancelled`` to give up a long computation (checked at
         #: every march: a modal analysis makes tens of them)
         self.cancel = None
-        self.excitation = None if excitation is None else (float(excitation[0]), float(excitation[1]))
+        self.excitation = (
+            None if excitation is None else (float(excitation[0]), float(excitation[1]))
+        )
         if self.excitation is not None:
             a, b = self.excitation
-            max_frequency = max(float(max_frequency), math.sqrt(max(a + b * self.rotor_speed ** 2, 0.0)))
+            max_frequency = max(
+                float(max_frequency), math.sqrt(max(a + b * self.rotor_speed**2, 0.0))
+            )
         self.max_frequency = float(max_frequency)
         self.budget_key = budget_key
         absorbers = list(absorbers)
@@ -156,9 +177,14 @@ class BladeSystem:
         self.n_unknowns = col
         for s in extra_stations:
             if not (0.0 <= s <= blade.span):
-                raise ConfigError("load.station", s, f"must lie on the blade, 0 <= x <= {blade.span} m")
-        cuts = set(blade.breakpoints.tolist()) | {a.station for a in self.absorbers} \
+                raise ConfigError(
+                    "load.station", s, f"must lie on the blade, 0 <= x <= {blade.span} m"
+                )
+        cuts = (
+            set(blade.breakpoints.tolist())
+            | {a.station for a in self.absorbers}
             | {float(s) for s in extra_stations}
+        )
         cuts = np.array(sorted(cuts))
         self._build_segments(cuts, refinement)
 
@@ -185,10 +211,22 @@ class BladeSystem:
         a, b = a[keep], b[keep]
         k = blade.interval_index(0.5 * (a + b))
         probe = a[:, None] + (b - a)[:, None] * np.linspace(0.0, 1.0, 17)[None, :]
-        kap = local_wavenumber(blade, probe.ravel(), np.repeat(k, 17), self.rotor_speed,
-                               self.tension(probe.ravel()), self.max_frequency, reduce=False).reshape(probe.shape)
-        cum = np.concatenate([np.zeros((a.size, 1)),
-                              np.cumsum(0.5 * (kap[:, 1:] + kap[:, :-1]) * np.diff(probe, axis=1), axis=1)], axis=1)
+        kap = local_wavenumber(
+            blade,
+            probe.ravel(),
+            np.repeat(k, 17),
+            self.rotor_speed,
+            self.tension(probe.ravel()),
+            self.max_frequency,
+            reduce=False,
+        ).reshape(probe.shape)
+        cum = np.concatenate(
+            [
+                np.zeros((a.size, 1)),
+                np.cumsum(0.5 * (kap[:, 1:] + kap[:, :-1]) * np.diff(probe, axis=1), axis=1),
+            ],
+            axis=1,
+        )
         counts = np.maximum(MIN_SEGMENTS_PER_PIECE, np.ceil(cum[:, -1] / STEP_PER_WAVENUMBER))
         return a, b, k, probe, kap, cum, np.ceil(counts * refinement)
 
@@ -213,13 +251,21 @@ class BladeSystem:
         interval = np.repeat(k, counts)
         kappa_max = max(1.0 / blade.span, float(kap.max()) if kap.size else 0.0)
         if self.excitation is None:
-            self.line = (self.rotor_speed ** 2, 0.0, 0.0, 1.0)
+            self.line = (self.rotor_speed**2, 0.0, 0.0, 1.0)
         else:
             self.line = (0.0, self.excitation[0], 1.0, self.excitation[1])
-        s_ref = self.max_frequency ** 2 if self.excitation is None else self.rotor_speed ** 2
-        self.segments = FieldSegments(blade, self.edges, interval, self.tension_per_omega2,
-                                      self.line, kappa=kappa_max, s_ref=max(s_ref, 1e-12),
-                                      s_range=(0.0, max(s_ref, 1e-12)), reverse=True)
+        s_ref = self.max_frequency**2 if self.excitation is None else self.rotor_speed**2
+        self.segments = FieldSegments(
+            blade,
+            self.edges,
+            interval,
+            self.tension_per_omega2,
+            self.line,
+            kappa=kappa_max,
+            s_ref=max(s_ref, 1e-12),
+            s_range=(0.0, max(s_ref, 1e-12)),
+            reverse=True,
+        )
         # which absorbers act at which edge; the stack's rows of each absorber
         self._edge_index = {}
         p = self.n_unknowns - 5
@@ -232,7 +278,7 @@ class BladeSystem:
             off += ab.n_angles
         self._qr_after = self._qr_schedule(kappa_max)
         # pendulum equations scaled by a constant (polynomial in omega and Omega)
-        W2 = max(self.rotor_speed ** 2, self.max_frequency ** 2, 1e-300)
+        W2 = max(self.rotor_speed**2, self.max_frequency**2, 1e-300)
         self._row_scale = [1.0 / (max(ab.length, 1e-300) * W2) for ab in self.absorbers]
 
     def _qr_schedule(self, kappa_max):
@@ -244,7 +290,7 @@ class BladeSystem:
         x = self.segments.nodes[:, 1]
         ei = np.minimum(b.value("ei_flap", x), b.value("ei_chord", x))
         t = np.abs(self.tension(x)) / (2.0 * ei)
-        ke = np.sqrt(t + np.sqrt(t * t + b.value("mass", x) * self.max_frequency ** 2 / ei))
+        ke = np.sqrt(t + np.sqrt(t * t + b.value("mass", x) * self.max_frequency**2 / ei))
         g = ke * self.segments.h
         out, acc = set(), 0.0
         for s in range(self.segments.count - 1, -1, -1):
@@ -265,12 +311,19 @@ class BladeSystem:
                 key = "excitation"
             else:
                 key = "max_frequency"
-        value = {"blade.stations": f"{pieces} table intervals",
-                 "max_frequency": self.max_frequency, "rotor_speed": self.rotor_speed}.get(
-            key, f"{self.max_frequency:g} rad/s at Omega = {self.rotor_speed:g} rad/s")
-        raise BudgetError(key, value, f"the model would need {int(total)} Magnus segments (band to "
-                          f"{self.max_frequency:g} rad/s at Omega = {self.rotor_speed:g} rad/s); the work budget "
-                          f"is {MAX_SEGMENTS}")
+        value = {
+            "blade.stations": f"{pieces} table intervals",
+            "max_frequency": self.max_frequency,
+            "rotor_speed": self.rotor_speed,
+        }.get(key, f"{self.max_frequency:g} rad/s at Omega = {self.rotor_speed:g} rad/s")
+        raise BudgetError(
+            key,
+            value,
+            f"the model would need {int(total)} Magnus segments (band to "
+            f"{self.max_frequency:g} rad/s at Omega = {self.rotor_speed:g} rad/s); the work "
+            "budget "
+            f"is {MAX_SEGMENTS}",
+        )
 
     def points(self, values):
         """(s, omega, Omega) of sweep values: frequencies, or rotor speeds with an excitation."""
@@ -287,8 +340,11 @@ class BladeSystem:
         """Index of the segment edge at ``station`` (nearest; ``exact`` demands a cut)."""
         e = int(np.argmin(np.abs(self.edges - station)))
         if exact and abs(self.edges[e] - station) > 1e-9 * self.blade.span:
-            raise ConfigError("load.station", station,
-                              "is not a cut of this model: build it with extra_stations=[...]")
+            raise ConfigError(
+                "load.station",
+                station,
+                "is not a cut of this model: build it with extra_stations=[...]",
+            )
         return e
 
     def _distributed_terms(self, sv, distributed):
@@ -299,7 +355,7 @@ class BladeSystem:
         if not distributed:
             return None
         seg = self.segments
-        nodes = seg.nodes                                          # (nseg, 3)
+        nodes = seg.nodes  # (nseg, 3)
         f = np.zeros((seg.count, 3, 10), dtype=complex)
         for d in distributed:
             f += d.density(nodes.ravel()).reshape(seg.count, 3, 10)
@@ -313,9 +369,19 @@ class BladeSystem:
         if cache is None or cache[0] != key:
             starts = np.repeat(self.edges[:-1][active], 3)
             ends = nodes[active].ravel()
-            sub = FieldSegments(self.blade, None, np.repeat(seg.interval[active], 3),
-                                self.tension_per_omega2, self.line, kappa=seg.kappa,
-                                starts=starts, ends=ends, scale=seg.scale, s_range=seg.s_range, reverse=True)
+            sub = FieldSegments(
+                self.blade,
+                None,
+                np.repeat(seg.interval[active], 3),
+                self.tension_per_omega2,
+                self.line,
+                kappa=seg.kappa,
+                starts=starts,
+                ends=ends,
+                scale=seg.scale,
+                s_range=seg.s_range,
+                reverse=True,
+            )
             self._dist_cache = cache = (key, sub, distributed)
         sub = cache[1]
         phi = sub.propagators(sv).reshape(sv.size, active.size, 3, 10, 10)
@@ -338,9 +404,14 @@ class BladeSystem:
         v = np.atleast_1d(np.asarray(values))
         chunk = max(1, int(self.MARCH_BYTES // (self.segments.count * 1600)))
         if v.size > chunk and not record:
-            parts = [self._march(v[i:i + chunk], cases, False) for i in range(0, v.size, chunk)]
-            return March(*(np.concatenate([getattr(p, f) for p in parts]) for f in
-                           ("M", "rhs", "root", "root_p", "angles", "angles_p")), None)
+            parts = [self._march(v[i: i + chunk], cases, False) for i in range(0, v.size, chunk)]
+            return March(
+                *(
+                    np.concatenate([getattr(p, f) for p in parts])
+                    for f in ("M", "rhs", "root", "root_p", "angles", "angles_p")
+                ),
+                None,
+            )
         return self._march(v, cases, record)
 
     def _march(self, values, cases, record):
@@ -355,19 +426,33 @@ class BladeSystem:
         rows = 10 + 2 * p
         S = np.zeros((n, rows, k), dtype=complex)
         P = np.zeros((n, rows, c), dtype=complex)
-        S[:, :5, :5] = np.eye(5)        # free tip: z_f(R) = 0, z_d(R) = the five unknowns w (Y = [I5; 0])
+        S[:, :5, :5] = np.eye(
+            5
+        )  # free tip: z_f(R) = 0, z_d(R) = the five unknowns w (Y = [I5; 0])
         active = [5]
         load_at = {}
         for ci, case in enumerate(cases):
             for ld in case.point:
-                load_at.setdefault(self.edge_of(ld.station, exact=True), []).append((ci, ld.vector() / D))
+                load_at.setdefault(self.edge_of(ld.station, exact=True), []).append(
+                    (ci, ld.vector() / D)
+                )
         blocks = []
         for j, a in enumerate(self.absorbers):
             Bz, Bt, Ez, Et = a.blocks(om, Wv, row_scale=self._row_scale[j])
-            blocks.append((Bz * (1.0 / Df)[:, None] * Dd[None, :], Bt * (1.0 / Df)[:, None], Ez * Dd[None, :], Et))
+            blocks.append(
+                (
+                    Bz * (1.0 / Df)[:, None] * Dd[None, :],
+                    Bt * (1.0 / Df)[:, None],
+                    Ez * Dd[None, :],
+                    Et,
+                )
+            )
         props = self.segments.propagators(sv)
-        dist = {ci: self._distributed_terms(sv, case.distributed)
-                for ci, case in enumerate(cases) if case.distributed}
+        dist = {
+            ci: self._distributed_terms(sv, case.distributed)
+            for ci, case in enumerate(cases)
+            if case.distributed
+        }
         records = [] if record else None
 
         def events(e):
@@ -378,11 +463,11 @@ class BladeSystem:
                 zd, pd = S[:, :5, :a0], P[:, :5, :]
                 r0, o0 = self._rows[j]
                 if kj:
-                    S[:, r0:r0 + kj, :a0] = Ez @ zd
-                    S[:, r0:r0 + kj, a0:a0 + kj] = Et
-                    P[:, r0:r0 + kj, :] = Ez @ pd
-                    S[:, o0:o0 + kj, a0:a0 + kj] = np.eye(kj)
-                    S[:, 5:10, a0:a0 + kj] = -Bt
+                    S[:, r0: r0 + kj, :a0] = Ez @ zd
+                    S[:, r0: r0 + kj, a0: a0 + kj] = Et
+                    P[:, r0: r0 + kj, :] = Ez @ pd
+                    S[:, o0: o0 + kj, a0: a0 + kj] = np.eye(kj)
+                    S[:, 5:10, a0: a0 + kj] = -Bt
                 S[:, 5:10, :a0] -= Bz @ zd
                 P[:, 5:10, :] -= Bz @ pd
                 active[0] = a0 + kj
@@ -392,9 +477,14 @@ class BladeSystem:
         nseg = self.segments.count
         events(nseg)
         if record:
-            records.append(("edge", nseg, active[0], S[:, :10, :active[0]].copy(), P[:, :10, :].copy()))
-        steps = self._steps(props, n, set(load_at)) if not (record or dist) else \
-            [(s, props[:, s]) for s in range(nseg - 1, -1, -1)]
+            records.append(
+                ("edge", nseg, active[0], S[:, :10, : active[0]].copy(), P[:, :10, :].copy())
+            )
+        steps = (
+            self._steps(props, n, set(load_at))
+            if not (record or dist)
+            else [(s, props[:, s]) for s in range(nseg - 1, -1, -1)]
+        )
         for s, T in steps:
             a0 = active[0]
             S[:, :10, :a0] = T @ S[:, :10, :a0]
@@ -408,7 +498,9 @@ class BladeSystem:
                 if record:
                     records.append(("qr", R, coeff))
             if record:
-                records.append(("edge", s, active[0], S[:, :10, :active[0]].copy(), P[:, :10, :].copy()))
+                records.append(
+                    ("edge", s, active[0], S[:, :10, : active[0]].copy(), P[:, :10, :].copy())
+                )
         p_rows = list(range(10, 10 + p))
         M = np.concatenate([S[:, :5, :], S[:, p_rows, :]], axis=1)
         rhs = -np.concatenate([P[:, :5, :], P[:, p_rows, :]], axis=1)
@@ -435,12 +527,12 @@ class BladeSystem:
             groups, end = [], nseg
             for s in range(nseg - 1, -1, -1):
                 if s in stops:
-                    groups.append((s, end))       # segments s .. end-1, applied end-1 first
+                    groups.append((s, end))  # segments s .. end-1, applied end-1 first
                     end = s
             L = max(e - b for b, e in groups)
             idx = np.full((len(groups), L), nseg, dtype=int)
             for g, (b, e) in enumerate(groups):
-                idx[g, :e - b] = np.arange(b, e)
+                idx[g, : e - b] = np.arange(b, e)
             cache[stops] = groups = (groups, idx)
         groups, idx = groups
         eye = np.broadcast_to(np.eye(10, dtype=props.dtype), (n, 1, 10, 10))
@@ -491,17 +583,30 @@ class BladeSystem:
         [angles, angles_p]], smooth in Omega (the factorisations are unique with a
         positive diagonal): what ``Estimator.sweep`` interpolates."""
         if self.excitation is None:
-            raise ConfigError("excitation", None, "sweep_matrices needs a model swept over rotor speed")
+            raise ConfigError(
+                "excitation", None, "sweep_matrices needs a model swept over rotor speed"
+            )
         m = self.march(np.atleast_1d(np.asarray(speeds, dtype=float)), cases)
-        return np.concatenate([np.concatenate([m.M, m.rhs], axis=2),
-                               np.concatenate([m.root, m.root_p], axis=2),
-                               np.concatenate([m.angles, m.angles_p], axis=2)], axis=1)
+        return np.concatenate(
+            [
+                np.concatenate([m.M, m.rhs], axis=2),
+                np.concatenate([m.root, m.root_p], axis=2),
+                np.concatenate([m.angles, m.angles_p], axis=2),
+            ],
+            axis=1,
+        )
 
     @staticmethod
     def unpack_sweep(A, k):
         """Split :meth:`sweep_matrices` rows back into (M, rhs, root, root_p, angles, angles_p)."""
-        return (A[:, :k, :k], A[:, :k, k:], A[:, k:k + 5, :k], A[:, k:k + 5, k:], A[:, k + 5:, :k],
-                A[:, k + 5:, k:])
+        return (
+            A[:, :k, :k],
+            A[:, :k, k:],
+            A[:, k: k + 5, :k],
+            A[:, k: k + 5, k:],
+            A[:, k + 5:, :k],
+            A[:, k + 5:, k:],
+        )
 
     def paper_determinant(self, omega):
         """The paper's frequency determinant det T_ff(R) with [T] = T2 [P] T1 (eqs. 20-22),

@@ -15,9 +15,11 @@ Labels follow the paper's footnotes: F (predominantly flapwise bending, largest 
 kinetic energy in w), C (chordwise bending, v), T (torsion, phi).  A mode is flagged as a
 pendulum mode (the paper's PM) when it is assigned to one of the free pendulum angles
 whose uncoupled frequency lies in the band (one mode per angle, each mode at most once,
-maximising the total score), the score being how much the rod's swing |l theta|^2 weighs against the blade's mean-square
-displacement (a measure that does not depend on the absorber mass, so it holds as M -> 0).
+maximising the total score), the score being how much the rod's swing |l theta|^2 weighs
+against the blade's mean-square displacement (a measure that does not depend on the absorber
+mass, so it holds as M -> 0).
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass, field
@@ -99,8 +101,9 @@ def _band(system, max_frequency, min_frequency=None):
     return lo, top
 
 
-def natural_frequencies(system: BladeSystem, max_frequency=None, min_frequency=None, guesses=None,
-                        speed_step=None):
+def natural_frequencies(
+    system: BladeSystem, max_frequency=None, min_frequency=None, guesses=None, speed_step=None
+):
     """Complex roots of the frequency determinant with real part in the band.
 
     With ``guesses`` (the roots of a nearby rotor speed, for fans and replays) the roots
@@ -110,10 +113,12 @@ def natural_frequencies(system: BladeSystem, max_frequency=None, min_frequency=N
     root is looked for (``entry_margin``).
     """
     lo, top = _band(system, max_frequency, min_frequency)
-    fun = lambda z: system.determinant(z)
+    fun = system.determinant
     roots = None
     if guesses is not None and len(guesses):
-        roots = continue_roots(fun, np.asarray(guesses), lo, top, margin=entry_margin(speed_step, lo, top))
+        roots = continue_roots(
+            fun, np.asarray(guesses), lo, top, margin=entry_margin(speed_step, lo, top)
+        )
     if roots is None:
         roots = counted_roots(fun, lo, top).roots
     return roots
@@ -135,8 +140,10 @@ def counted_roots(fun, lo, top):
         if res.complete:
             return res
         n_grid = 2 * n_grid + 1
-    raise SolverError(f"natural frequencies in [{lo:g}, {top:g}] rad/s: the argument principle counts "
-                      f"{res.counted} but {res.roots.size} were found")
+    raise SolverError(
+        f"natural frequencies in [{lo:g}, {top:g}] rad/s: the argument principle counts "
+        f"{res.counted} but {res.roots.size} were found"
+    )
 
 
 def predict_roots(history, rotor_speed):
@@ -212,14 +219,16 @@ def continue_roots(fun, guesses, lo, top, tol=1e-11, margin=None):
     grids = []
     for a, b in ((lo, min(top, lo + m)), (max(lo, top - m), top)):
         if b > a:
-            grids.append(np.linspace(a, b, max(8, int(math.ceil(EDGE_SCAN_PER_RAD_S * (b - a))) + 2)))
+            grids.append(
+                np.linspace(a, b, max(8, int(math.ceil(EDGE_SCAN_PER_RAD_S * (b - a))) + 2))
+            )
     if grids:
         pts = np.concatenate(grids)
         f = fun(pts.astype(complex))
         starts = []
         off = 0
         for g in grids:
-            fg = f[off:off + g.size]
+            fg = f[off: off + g.size]
             off += g.size
             for part in (fg.real, fg.imag):
                 sg = np.sign(part)
@@ -298,7 +307,7 @@ def shape_signature(system, mode, grid):
 
 def mac(a, b):
     """Modal assurance criterion |a^H b|^2 / (|a|^2 |b|^2) of two signatures."""
-    den = (np.vdot(a, a).real * np.vdot(b, b).real)
+    den = np.vdot(a, a).real * np.vdot(b, b).real
     return abs(np.vdot(a, b)) ** 2 / den if den > 0 else 0.0
 
 
@@ -316,14 +325,19 @@ def _distinct(system, modes):
     keep = [modes[0]]
     for m in modes[1:]:
         prev = keep[-1]
-        if abs(m.frequency - prev.frequency) <= DUPLICATE_GAP * max(abs(m.frequency), 1.0) and \
-                mac(shape_signature(system, m, grid), shape_signature(system, prev, grid)) > DUPLICATE_MAC:
+        if (
+            abs(m.frequency - prev.frequency) <= DUPLICATE_GAP * max(abs(m.frequency), 1.0)
+            and mac(shape_signature(system, m, grid), shape_signature(system, prev, grid))
+            > DUPLICATE_MAC
+        ):
             continue
         keep.append(m)
     return keep
 
 
-def modal_analysis(system: BladeSystem, max_frequency=None, guesses=None, speed_step=None) -> ModalResult:
+def modal_analysis(
+    system: BladeSystem, max_frequency=None, guesses=None, speed_step=None
+) -> ModalResult:
     """Natural frequencies, shapes, labels and pendulum angles in the band.
 
     ``guesses``: roots at a nearby rotor speed (``speed_step`` rad/s away) to continue
@@ -338,7 +352,9 @@ def modal_analysis(system: BladeSystem, max_frequency=None, guesses=None, speed_
         states, u, s = all_states[i], all_u[i], all_s[i]
         if s[-1] > 1e-6 * s[0] and s[-1] > 0:
             # not a clean root: the determinant vanished without a null vector
-            raise SolverError(f"root {r:.6g} rad/s has no null vector (s_min/s_max={s[-1]/s[0]:.2e})")
+            raise SolverError(
+                f"root {r:.6g} rad/s has no null vector (s_min/s_max={s[-1]/s[0]:.2e})"
+            )
         flap, chord, tors, absorber, angle_energy = _energy(system, x, states, u)
         gm = flap + chord + tors + absorber
         blade_mass = system.blade.total_mass
@@ -349,8 +365,13 @@ def modal_analysis(system: BladeSystem, max_frequency=None, guesses=None, speed_
         phase = np.conj(big) / abs(big) if abs(big) > 0 else 1.0
         states = states * scale * phase
         u = u * scale * phase
-        g = gm if gm > 0 else 1.0          # a massless absorber's own mode carries no energy
-        shares = {"flap": flap / g, "chord": chord / g, "torsion": tors / g, "absorbers": absorber / g}
+        g = gm if gm > 0 else 1.0  # a massless absorber's own mode carries no energy
+        shares = {
+            "flap": flap / g,
+            "chord": chord / g,
+            "torsion": tors / g,
+            "absorbers": absorber / g,
+        }
         label = "FCT"[int(np.argmax([flap, chord, tors]))]
         angles = {}
         for j, a in enumerate(system.absorbers):
@@ -359,11 +380,19 @@ def modal_analysis(system: BladeSystem, max_frequency=None, guesses=None, speed_
         # mass-independent measure of how much of the mode is the rod's swing:
         # |l theta|^2 against the blade's mean-square displacement
         msq = (flap + chord + tors) / blade_mass
-        mode = Mode(frequency=float(r.real), frequency_imag=float(r.imag), label=label,
-                    pendulum_mode=False, energy_shares=shares, pendulum_angles=angles,
-                    x=x.copy(), shape=states)
-        shares_by_angle[id(mode)] = {key: (e / (e + msq) if e + msq > 0 else 0.0)
-                                     for key, e in angle_energy.items()}
+        mode = Mode(
+            frequency=float(r.real),
+            frequency_imag=float(r.imag),
+            label=label,
+            pendulum_mode=False,
+            energy_shares=shares,
+            pendulum_angles=angles,
+            x=x.copy(),
+            shape=states,
+        )
+        shares_by_angle[id(mode)] = {
+            key: (e / (e + msq) if e + msq > 0 else 0.0) for key, e in angle_energy.items()
+        }
         modes.append(mode)
     # a root found twice is one mode; then the paper's PM: one mode per free angle whose
     # uncoupled frequency lies in the band, assigned (each mode at most once) to maximise
@@ -375,7 +404,9 @@ def modal_analysis(system: BladeSystem, max_frequency=None, guesses=None, speed_
         p1, p2 = a.pendulum_frequencies
         for name in a.absorber.angles:
             wp = p1 if name == "theta1" else p2
-            if wp is not None and lo_band <= wp <= top_band:   # at rest a pendulum's own mode is at 0
+            if (
+                wp is not None and lo_band <= wp <= top_band
+            ):  # at rest a pendulum's own mode is at 0
                 keys.append((a.name, name))
     if keys and modes:
         score = np.array([[shares_by_angle[id(m)].get(k, 0.0) for m in modes] for k in keys])
@@ -388,6 +419,10 @@ def modal_analysis(system: BladeSystem, max_frequency=None, guesses=None, speed_
         if a.kind != "mass":
             pend[a.name] = {"omega_p1": p1, "omega_p2": p2}
     top = system.max_frequency if max_frequency is None else float(max_frequency)
-    return ModalResult(rotor_speed=system.rotor_speed, max_frequency=top, modes=modes,
-                       pendulum_frequencies=pend,
-                       roots=np.array([complex(m.frequency, m.frequency_imag) for m in modes]))
+    return ModalResult(
+        rotor_speed=system.rotor_speed,
+        max_frequency=top,
+        modes=modes,
+        pendulum_frequencies=pend,
+        roots=np.array([complex(m.frequency, m.frequency_imag) for m in modes]),
+    )

@@ -23,6 +23,7 @@ rules, so that a file means one thing to both (tested on the same files through 
 Hostile files are bounded before anything is built: size, nesting depth, number and length
 of scalars; a non-UTF-8 byte names its offset.  Every problem is one ConfigError line.
 """
+
 from __future__ import annotations
 
 import math
@@ -45,7 +46,7 @@ for _s in ("", "+", "-"):
     for _v in (".inf", ".Inf", ".INF"):
         _YAML_FLOATS[_s + _v] = -math.inf if _s == "-" else math.inf
 _WS = " \t\n\v\f\r"
-_INT_MIN, _INT_MAX = -(2 ** 63), 2 ** 63 - 1
+_INT_MIN, _INT_MAX = -(2**63), 2**63 - 1
 _DEC = re.compile(r"[+-]?(?:\d+\.?\d*|\.\d+)(?:[eE][+-]?\d+)?")
 _HEX = re.compile(r"[+-]?0[xX](?:[0-9a-fA-F]+\.?[0-9a-fA-F]*|\.[0-9a-fA-F]+)(?:[pP][+-]?\d+)?")
 _SPECIAL = re.compile(r"[+-]?(?:inf(?:inity)?|nan(?:\([0-9A-Za-z_]*\))?)", re.IGNORECASE)
@@ -153,20 +154,28 @@ def parse(text, source="<string>"):
     first appearance (sections of the same name merged, a later key overriding)."""
     if isinstance(text, (bytes, bytearray)):
         if len(text) > MAX_BYTES:
-            raise ConfigError(source, f"{len(text)} bytes", f"is larger than a parameter file may be ({MAX_BYTES})")
+            raise ConfigError(
+                source,
+                f"{len(text)} bytes",
+                f"is larger than a parameter file may be ({MAX_BYTES})",
+            )
         try:
             text = bytes(text).decode("utf-8")
         except UnicodeDecodeError as exc:
             raise ConfigError(source, f"byte {exc.start}", "is not UTF-8 text") from None
     elif len(text) > MAX_BYTES:
-        raise ConfigError(source, f"{len(text)} characters", f"is larger than a parameter file may be ({MAX_BYTES})")
+        raise ConfigError(
+            source,
+            f"{len(text)} characters",
+            f"is larger than a parameter file may be ({MAX_BYTES})",
+        )
     loader = getattr(yaml, "CSafeLoader", yaml.SafeLoader)
     sections = {}
     order = []
     # the parse state: a stack of ("map", key-pending, path) / ("seq", values) frames
     stack = []
-    node_path = []        # node-name keys above ros__parameters
-    in_params = None      # the parameter dict being filled
+    node_path = []  # node-name keys above ros__parameters
+    in_params = None  # the parameter dict being filled
     param_path = []
     scalars = 0
     key = None
@@ -174,70 +183,113 @@ def parse(text, source="<string>"):
     try:
         for ev in yaml.parse(text, Loader=loader):
             if isinstance(ev, yaml.AliasEvent):
-                raise ConfigError(source, f"alias *{ev.anchor}{_mark(ev)}",
-                                  "YAML aliases are not supported in ROS 2 parameter files")
-            if isinstance(ev, (yaml.StreamStartEvent, yaml.StreamEndEvent, yaml.DocumentStartEvent,
-                               yaml.DocumentEndEvent)):
+                raise ConfigError(
+                    source,
+                    f"alias *{ev.anchor}{_mark(ev)}",
+                    "YAML aliases are not supported in ROS 2 parameter files",
+                )
+            if isinstance(
+                ev,
+                (
+                    yaml.StreamStartEvent,
+                    yaml.StreamEndEvent,
+                    yaml.DocumentStartEvent,
+                    yaml.DocumentEndEvent,
+                ),
+            ):
                 continue
             if isinstance(ev, yaml.ScalarEvent):
                 scalars += 1
                 if scalars > MAX_SCALARS:
-                    raise ConfigError(source, f"more than {MAX_SCALARS} values", "is too large for a parameter file")
+                    raise ConfigError(
+                        source,
+                        f"more than {MAX_SCALARS} values",
+                        "is too large for a parameter file",
+                    )
                 if len(ev.value) > MAX_SCALAR_CHARS:
-                    raise ConfigError(source, f"a value of {len(ev.value)} characters{_mark(ev)}",
-                                      f"values may have at most {MAX_SCALAR_CHARS}")
+                    raise ConfigError(
+                        source,
+                        f"a value of {len(ev.value)} characters{_mark(ev)}",
+                        f"values may have at most {MAX_SCALAR_CHARS}",
+                    )
                 if seq is not None:
                     seq.append(rcl_scalar(ev.value, ev.style, ev.tag))
                     continue
                 if not stack:
-                    raise ConfigError(source, ev.value[:40], "must be a ROS 2 parameters file: "
-                                      "'<node>: {ros__parameters: ...}'")
+                    raise ConfigError(
+                        source,
+                        ev.value[:40],
+                        "must be a ROS 2 parameters file: " "'<node>: {ros__parameters: ...}'",
+                    )
                 if key is None:
                     if not ev.value:
-                        raise ConfigError(source, f"an empty key{_mark(ev)}", "keys must not be empty")
+                        raise ConfigError(
+                            source, f"an empty key{_mark(ev)}", "keys must not be empty"
+                        )
                     key = ev.value
                     continue
                 # a value
                 if in_params is None:
-                    raise ConfigError(source, f"{key}{_mark(ev)}", f"a value before '{PARAMS_KEY}'")
+                    raise ConfigError(
+                        source, f"{key}{_mark(ev)}", f"a value before '{PARAMS_KEY}'"
+                    )
                 if not ev.value and ev.style not in ("'", '"'):
                     raise ConfigError(".".join(param_path + [key]), "", f"has no value{_mark(ev)}")
                 in_params[".".join(param_path + [key])] = rcl_scalar(ev.value, ev.style, ev.tag)
                 key = None
             elif isinstance(ev, yaml.SequenceStartEvent):
                 if seq is not None:
-                    raise ConfigError(".".join(param_path + [str(key)]), f"a nested sequence{_mark(ev)}",
-                                      "sequences hold scalars only")
+                    raise ConfigError(
+                        ".".join(param_path + [str(key)]),
+                        f"a nested sequence{_mark(ev)}",
+                        "sequences hold scalars only",
+                    )
                 if key is None or in_params is None:
-                    raise ConfigError(source, f"a sequence{_mark(ev)}", "sequences can only be parameter values")
+                    raise ConfigError(
+                        source, f"a sequence{_mark(ev)}", "sequences can only be parameter values"
+                    )
                 seq = []
             elif isinstance(ev, yaml.SequenceEndEvent):
                 name = ".".join(param_path + [key])
                 kinds = {type(v) for v in seq}
                 if len(kinds) > 1:
-                    raise ConfigError(name, seq[:8], "a sequence must hold values of one type "
-                                      "(write 2.0, not 2, among doubles)")
+                    raise ConfigError(
+                        name,
+                        seq[:8],
+                        "a sequence must hold values of one type "
+                        "(write 2.0, not 2, among doubles)",
+                    )
                 in_params[name] = seq if seq else None
                 seq = None
                 key = None
             elif isinstance(ev, yaml.MappingStartEvent):
                 if seq is not None:
-                    raise ConfigError(".".join(param_path + [str(key)]), f"a mapping in a sequence{_mark(ev)}",
-                                      "sequences hold scalars only")
+                    raise ConfigError(
+                        ".".join(param_path + [str(key)]),
+                        f"a mapping in a sequence{_mark(ev)}",
+                        "sequences hold scalars only",
+                    )
                 if len(stack) >= MAX_DEPTH:
-                    raise ConfigError(source, f"nesting deeper than {MAX_DEPTH}{_mark(ev)}",
-                                      "is too deep for a parameter file")
+                    raise ConfigError(
+                        source,
+                        f"nesting deeper than {MAX_DEPTH}{_mark(ev)}",
+                        "is too deep for a parameter file",
+                    )
                 if not stack:
                     stack.append(None)
                     continue
                 if key is None:
-                    raise ConfigError(source, f"a mapping as a key{_mark(ev)}", "keys must be scalars")
+                    raise ConfigError(
+                        source, f"a mapping as a key{_mark(ev)}", "keys must be scalars"
+                    )
                 if in_params is not None:
                     param_path.append(key)
                     stack.append("param")
                 elif key == PARAMS_KEY:
                     if not node_path:
-                        raise ConfigError(source, f"{PARAMS_KEY}{_mark(ev)}", "needs a node name above it")
+                        raise ConfigError(
+                            source, f"{PARAMS_KEY}{_mark(ev)}", "needs a node name above it"
+                        )
                     name = "/".join(node_path)
                     if name not in sections:
                         sections[name] = {}
@@ -261,10 +313,15 @@ def parse(text, source="<string>"):
     except yaml.YAMLError as exc:
         mark = getattr(exc, "problem_mark", None)
         where = f" at line {mark.line + 1}" if mark is not None else ""
-        raise ConfigError(source, "<yaml>", f"is not valid YAML{where}: {getattr(exc, 'problem', '') or ''}".rstrip(": ")) \
-            from None
+        raise ConfigError(
+            source,
+            "<yaml>",
+            f"is not valid YAML{where}: {getattr(exc, 'problem', '') or ''}".rstrip(": "),
+        ) from None
     if not sections:
-        raise ConfigError(source, "<no section>", f"needs a '/**:' or '<node name>:' entry with '{PARAMS_KEY}'")
+        raise ConfigError(
+            source, "<no section>", f"needs a '/**:' or '<node name>:' entry with '{PARAMS_KEY}'"
+        )
     return [(name, sections[name]) for name in order]
 
 
@@ -281,6 +338,10 @@ def parameters_for(text, node_fqn, source="<string>"):
             out.update(params)
     if not matched:
         names = ", ".join(n if n.startswith("/") else "/" + n for n, _ in sections[:8])
-        raise ConfigError(source, node_fqn, f"has no section for this node (sections: {names}); "
-                          "use '/**:' or the node's name, or --node NAME")
+        raise ConfigError(
+            source,
+            node_fqn,
+            f"has no section for this node (sections: {names}); "
+            "use '/**:' or the node's name, or --node NAME",
+        )
     return out

@@ -15,6 +15,7 @@ amplitude is the unknown reaction.  The solution is continuous through omega_p.
 Sign convention of the results: the paper's Table 2 -- the state holds -v_y, -v_z; the
 results give m_x, m_z, m_y, v_y, v_z.
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass, field
@@ -47,7 +48,7 @@ class FrequencyResponse:
     x: np.ndarray | None = None
     states: np.ndarray | None = field(default=None, repr=False)
     rotor_speeds: np.ndarray | None = None
-    nearest_mode: list | None = None     # per frequency: {frequency_rad_s, label, margin, near}
+    nearest_mode: list | None = None  # per frequency: {frequency_rad_s, label, margin, near}
 
     def root_vector(self):
         """(n_omega, 5) complex array in the order m_x, m_z, m_y, v_y, v_z."""
@@ -55,12 +56,16 @@ class FrequencyResponse:
 
     def at(self, i):
         """The i-th frequency as plain Python values (for messages and JSON)."""
-        return {"frequency_rad_s": float(self.frequencies[i]),
-                "root_loads": {k: complex(v[i]) for k, v in self.root_loads.items()},
-                "pendulum_angles": {a: {n: complex(v[i]) for n, v in d.items()}
-                                    for a, d in self.pendulum_angles.items()},
-                "constrained": bool(self.constrained[i]),
-                "nearest_mode": None if self.nearest_mode is None else dict(self.nearest_mode[i])}
+        return {
+            "frequency_rad_s": float(self.frequencies[i]),
+            "root_loads": {k: complex(v[i]) for k, v in self.root_loads.items()},
+            "pendulum_angles": {
+                a: {n: complex(v[i]) for n, v in d.items()}
+                for a, d in self.pendulum_angles.items()
+            },
+            "constrained": bool(self.constrained[i]),
+            "nearest_mode": None if self.nearest_mode is None else dict(self.nearest_mode[i]),
+        }
 
     def resonant(self):
         """Indices of the frequencies within the resonance margin of a natural frequency."""
@@ -70,7 +75,13 @@ class FrequencyResponse:
 def root_loads_of(u):
     """The root loads in the paper's sign convention (Table 2) from the unknowns of the
     solution, whose first five are z_f(0) = (m_x, m_z, m_y, -v_y, -v_z)."""
-    return {"m_x": u[..., 0], "m_z": u[..., 1], "m_y": u[..., 2], "v_y": -u[..., 3], "v_z": -u[..., 4]}
+    return {
+        "m_x": u[..., 0],
+        "m_z": u[..., 1],
+        "m_y": u[..., 2],
+        "v_y": -u[..., 3],
+        "v_z": -u[..., 4],
+    }
 
 
 def constrained_at(absorbers, om, Wv):
@@ -81,7 +92,7 @@ def constrained_at(absorbers, om, Wv):
     for a in absorbers:
         if a.kind == "mass":
             continue
-        scale = np.maximum(Wv ** 2 * a.length, 1e-300)
+        scale = np.maximum(Wv**2 * a.length, 1e-300)
         for den in a.angle_denominators(om, Wv):
             constrained |= np.abs(den) <= CONSTRAINED_TOL * scale
     return constrained
@@ -122,21 +133,32 @@ def forced_response(system: BladeSystem, loads: LoadCase, omega, along_span=Fals
         u = march.unknowns(w)[..., 0]
     except np.linalg.LinAlgError:
         # exactly at a natural frequency the undamped response is unbounded
-        raise SolverError("the excitation frequency is a natural frequency of the blade: "
-                          "the undamped response is unbounded") from None
+        raise SolverError(
+            "the excitation frequency is a natural frequency of the blade: "
+            "the undamped response is unbounded"
+        ) from None
     if not np.all(np.isfinite(u)):
         raise SolverError("the excitation frequency is a natural frequency of the blade")
     root = root_loads_of(u)
-    angles = {a.name: {n: u[:, c] for n, c in zip(a.absorber.angles, system.angle_columns[j])}
-              for j, a in enumerate(system.absorbers)}
+    angles = {
+        a.name: {n: u[:, c] for n, c in zip(a.absorber.angles, system.angle_columns[j])}
+        for j, a in enumerate(system.absorbers)
+    }
     constrained = constrained_at(system.absorbers, om, Wv)
     x = states = None
     if along_span:
         states = system.states(march, w)[..., 0]
         x = system.edges.copy()
-    return FrequencyResponse(rotor_speed=float(Wv[0]), frequencies=om, root_loads=root,
-                             pendulum_angles=angles, constrained=constrained, x=x, states=states,
-                             rotor_speeds=Wv)
+    return FrequencyResponse(
+        rotor_speed=float(Wv[0]),
+        frequencies=om,
+        root_loads=root,
+        pendulum_angles=angles,
+        constrained=constrained,
+        x=x,
+        states=states,
+        rotor_speeds=Wv,
+    )
 
 
 def response_for(config, omega=None, rotor_speed=None, along_span=False, resonance_margin=None):
@@ -148,6 +170,7 @@ def response_for(config, omega=None, rotor_speed=None, along_span=False, resonan
     from . import system_for
     from .config import schema_entry
     from .modes import modal_analysis
+
     W = config.rotor_speed if rotor_speed is None else rotor_speed
     if omega is None:
         omega = config.excitation_frequency(W)
@@ -155,13 +178,18 @@ def response_for(config, omega=None, rotor_speed=None, along_span=False, resonan
     top = max(config.max_frequency, float(np.max(om)) * 1.05)
     system = system_for(config, W, top)
     res = forced_response(system, config.loads, om, along_span=along_span)
-    margin = schema_entry("resonance_margin").default if resonance_margin is None else float(resonance_margin)
+    margin = (
+        schema_entry("resonance_margin").default
+        if resonance_margin is None
+        else float(resonance_margin)
+    )
     return with_nearest_modes(res, modal_analysis(system, top), margin)
 
 
 def with_nearest_modes(res, modal, margin):
     """``res`` with ``nearest_mode`` filled from ``modal`` (see :func:`response_for`)."""
     from .modes import nearest_modes
+
     if not modal.modes:
         res.nearest_mode = [None] * res.frequencies.size
         return res
@@ -169,7 +197,13 @@ def with_nearest_modes(res, modal, margin):
     res.nearest_mode = []
     for ki, r, n in zip(k, rel, near):
         m = modal.modes[int(ki)]
-        res.nearest_mode.append({"frequency_rad_s": float(m.frequency), "mode": int(ki) + 1,
-                                 "label": m.label + ("_PM" if m.pendulum_mode else ""),
-                                 "margin": float(r), "near": bool(n)})
+        res.nearest_mode.append(
+            {
+                "frequency_rad_s": float(m.frequency),
+                "mode": int(ki) + 1,
+                "label": m.label + ("_PM" if m.pendulum_mode else ""),
+                "margin": float(r),
+                "near": bool(n),
+            }
+        )
     return res

@@ -24,6 +24,7 @@ Roots with |Im| > delta are outside the contour and neither counted nor reported
 bounds the imaginary parts the caller accepts (hinge offsets give about 1e-4 to 3e-2
 rad/s; structural damping more).
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass, field
@@ -118,9 +119,9 @@ class BandSearch:
     """Roots of a band and their count."""
 
     roots: np.ndarray
-    counted: int                      # zeros inside the contour (argument principle)
-    complete: bool                    # every cell's count matched by roots found in it
-    cells: np.ndarray = field(repr=False, default=None)   # cell edges x_0 .. x_n
+    counted: int  # zeros inside the contour (argument principle)
+    complete: bool  # every cell's count matched by roots found in it
+    cells: np.ndarray = field(repr=False, default=None)  # cell edges x_0 .. x_n
     windings: np.ndarray = field(repr=False, default=None)
 
 
@@ -133,14 +134,17 @@ def search_band(fun, lo, hi, n_grid=200, tol=1e-11, delta=None):
     n = x.size
     zb, zm, zt = x - 1j * delta, x.astype(complex), x + 1j * delta
     F = fun(np.concatenate([zb, zm, zt]))
-    fb, fm, ft = F[:n], F[n:2 * n], F[2 * n:]
+    fb, fm, ft = F[:n], F[n: 2 * n], F[2 * n:]
     # edges: bottom i (zb_i -> zb_i+1), top i (zt_i -> zt_i+1), vertical j in two halves
-    inc, rel = phase_increments(fun, np.concatenate([zb[:-1], zt[:-1], zb, zm]),
-                                np.concatenate([zb[1:], zt[1:], zm, zt]),
-                                np.concatenate([fb[:-1], ft[:-1], fb, fm]),
-                                np.concatenate([fb[1:], ft[1:], fm, ft]))
-    bottom, top = inc[:n - 1], inc[n - 1:2 * (n - 1)]
-    vert = inc[2 * (n - 1):2 * (n - 1) + n] + inc[2 * (n - 1) + n:]
+    inc, rel = phase_increments(
+        fun,
+        np.concatenate([zb[:-1], zt[:-1], zb, zm]),
+        np.concatenate([zb[1:], zt[1:], zm, zt]),
+        np.concatenate([fb[:-1], ft[:-1], fb, fm]),
+        np.concatenate([fb[1:], ft[1:], fm, ft]),
+    )
+    bottom, top = inc[: n - 1], inc[n - 1: 2 * (n - 1)]
+    vert = inc[2 * (n - 1): 2 * (n - 1) + n] + inc[2 * (n - 1) + n:]
     wind = (bottom + vert[1:] - top - vert[:-1]) / (2 * math.pi)
     windings = np.round(wind).astype(int)
     counted = int(windings.sum())
@@ -153,6 +157,7 @@ def search_band(fun, lo, hi, n_grid=200, tol=1e-11, delta=None):
     def add(k, z0, f0, rank):
         if 0 <= k < n - 1 and windings[k] > 0:
             cand.setdefault(k, []).append((rank, complex(z0), complex(f0)))
+
     for part in (fm.real, fm.imag):
         sg = np.sign(part)
         for i in np.where(sg[1:] * sg[:-1] < 0)[0]:
@@ -167,7 +172,7 @@ def search_band(fun, lo, hi, n_grid=200, tol=1e-11, delta=None):
     starts = []
     for k, lst in cand.items():
         lst.sort(key=lambda t: t[0])
-        starts.extend(z for _, z, _ in lst[:windings[k] + 1])
+        starts.extend(z for _, z, _ in lst[: windings[k] + 1])
     roots = []
     if starts:
         st = np.array(starts, dtype=complex)
@@ -176,7 +181,11 @@ def search_band(fun, lo, hi, n_grid=200, tol=1e-11, delta=None):
     # cells that hold more roots than found (a close pair, a root the secant left): search
     # them again from points inside, the known roots divided out
     for _ in range(4):
-        found = np.histogram(np.array([r.real for r in roots]), bins=x)[0] if roots else np.zeros(n - 1, int)
+        found = (
+            np.histogram(np.array([r.real for r in roots]), bins=x)[0]
+            if roots
+            else np.zeros(n - 1, int)
+        )
         short = np.where(windings > found)[0]
         if short.size == 0:
             break
@@ -187,6 +196,7 @@ def search_band(fun, lo, hi, n_grid=200, tol=1e-11, delta=None):
             for r in known:
                 out = out / (z - r)
             return out
+
         frac = np.array([0.2, 0.5, 0.8])
         s0 = (x[short, None] + h * frac[None, :]).ravel().astype(complex)
         s0 = np.concatenate([s0 + 0.3j * delta, s0 - 0.3j * delta])

@@ -12,6 +12,7 @@ Sobol sample plus the design in the config, so the result is never worse than th
 config's design).  The objective has sharp ridges where a natural frequency crosses the
 excitation, hence the multiple starts.
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass, replace
@@ -31,16 +32,16 @@ PARAMS = ("station", "length", "mass")
 
 @dataclass
 class TuningResult:
-    absorber: object                 # tuned Absorber
-    initial_absorber: object         # the config's design
-    frequency: float                 # excitation [rad/s]
+    absorber: object  # tuned Absorber
+    initial_absorber: object  # the config's design
+    frequency: float  # excitation [rad/s]
     rotor_speed: float
-    objective: float                 # J at the optimum
-    initial_objective: float         # J of the config's design
-    bare: np.ndarray                 # root forces without the absorber (5 complex)
-    initial: np.ndarray              # root forces of the config's design
-    tuned: np.ndarray                # root forces of the tuned design
-    pendulum_frequencies: tuple      # (omega_p1, omega_p2) of the tuned design
+    objective: float  # J at the optimum
+    initial_objective: float  # J of the config's design
+    bare: np.ndarray  # root forces without the absorber (5 complex)
+    initial: np.ndarray  # root forces of the config's design
+    tuned: np.ndarray  # root forces of the tuned design
+    pendulum_frequencies: tuple  # (omega_p1, omega_p2) of the tuned design
     evaluations: int
     seconds: float
     bounds: dict
@@ -71,8 +72,19 @@ def _check_bounds(key, lo_hi, lower_limit, upper_limit):
     return float(lo), float(hi)
 
 
-def tune_absorber(config, name, station=None, length=None, mass=None, weights=None,
-                  starts=8, seed=1, rotor_speed=None, frequency=None, max_evaluations=400):
+def tune_absorber(
+    config,
+    name,
+    station=None,
+    length=None,
+    mass=None,
+    weights=None,
+    starts=8,
+    seed=1,
+    rotor_speed=None,
+    frequency=None,
+    max_evaluations=400,
+):
     """Tune absorber ``name`` of ``config`` for its load case (see module docstring).
 
     ``station``, ``length``, ``mass`` are (min, max) bounds; a parameter without bounds
@@ -81,7 +93,9 @@ def tune_absorber(config, name, station=None, length=None, mass=None, weights=No
     t0 = time.perf_counter()
     names = [a.name for a in config.absorbers]
     if name not in names:
-        raise ConfigError("--absorber", name, f"is not an absorber of the config ({', '.join(names) or 'none'})")
+        raise ConfigError(
+            "--absorber", name, f"is not an absorber of the config ({', '.join(names) or 'none'})"
+        )
     if config.loads.empty:
         raise ConfigError("loads.names", [], "tuning needs a load case")
     idx = names.index(name)
@@ -92,12 +106,16 @@ def tune_absorber(config, name, station=None, length=None, mass=None, weights=No
         bounds["station"] = _check_bounds("--station", station, (0.0, True), span)
     if length is not None:
         if ab0.kind == "mass":
-            raise ConfigError("--length", f"{length[0]}:{length[1]}", "a concentrated mass has no length")
+            raise ConfigError(
+                "--length", f"{length[0]}:{length[1]}", "a concentrated mass has no length"
+            )
         bounds["length"] = _check_bounds("--length", length, (0.0, True), None)
     if mass is not None:
         bounds["mass"] = _check_bounds("--mass", mass, (0.0, False), None)
     if not bounds:
-        raise ConfigError("--station/--length/--mass", None, "give bounds for at least one parameter")
+        raise ConfigError(
+            "--station/--length/--mass", None, "give bounds for at least one parameter"
+        )
     W = config.rotor_speed if rotor_speed is None else rotor_speed
     w = config.excitation_frequency(W) if frequency is None else frequency
     others = [a for k, a in enumerate(config.absorbers) if k != idx]
@@ -132,7 +150,7 @@ def tune_absorber(config, name, station=None, length=None, mass=None, weights=No
             F = roots_for(others[:idx] + [design(u)] + others[idx:])
             val = J(F)
         except RotorPendulumError:
-            val = 1e6                   # exactly at a natural frequency: unbounded
+            val = 1e6  # exactly at a natural frequency: unbounded
         if not math.isfinite(val):
             val = 1e6
         if val < best["J"]:
@@ -147,13 +165,31 @@ def tune_absorber(config, name, station=None, length=None, mass=None, weights=No
     per_start = max(20, max_evaluations // len(starts_u))
     values = [objective(u) for u in starts_u]
     for k in np.argsort(values)[: max(2, starts // 2 + 1)]:
-        minimize(objective, starts_u[k], method="Powell", bounds=[(0.0, 1.0)] * len(keys),
-                 options={"maxfev": per_start, "xtol": 1e-4, "ftol": 1e-6})
+        minimize(
+            objective,
+            starts_u[k],
+            method="Powell",
+            bounds=[(0.0, 1.0)] * len(keys),
+            options={"maxfev": per_start, "xtol": 1e-4, "ftol": 1e-6},
+        )
     tuned_ab = design(best["x"])
     tuned = roots_for(others[:idx] + [tuned_ab] + others[idx:])
-    sys_t = BladeSystem(config.blade, others[:idx] + [tuned_ab] + others[idx:], W, top, extra_stations=cuts)
+    sys_t = BladeSystem(
+        config.blade, others[:idx] + [tuned_ab] + others[idx:], W, top, extra_stations=cuts
+    )
     pf = sys_t.absorbers[idx].pendulum_frequencies
-    return TuningResult(absorber=tuned_ab, initial_absorber=ab0, frequency=float(w), rotor_speed=float(W),
-                        objective=J(tuned), initial_objective=J0, bare=bare, initial=initial, tuned=tuned,
-                        pendulum_frequencies=pf, evaluations=count[0],
-                        seconds=time.perf_counter() - t0, bounds=bounds)
+    return TuningResult(
+        absorber=tuned_ab,
+        initial_absorber=ab0,
+        frequency=float(w),
+        rotor_speed=float(W),
+        objective=J(tuned),
+        initial_objective=J0,
+        bare=bare,
+        initial=initial,
+        tuned=tuned,
+        pendulum_frequencies=pf,
+        evaluations=count[0],
+        seconds=time.perf_counter() - t0,
+        bounds=bounds,
+    )

@@ -25,6 +25,7 @@ the bag and yields its messages in log-time order, reading past damage:
 
 Memory is bounded by the chunks that overlap in time (one or two), not by the bag's length.
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass, field
@@ -54,7 +55,7 @@ MAX_CHUNK_BYTES = 256 * 1024 * 1024
 #: metadata.yaml larger than this is refused (a rosbag2 metadata file is a few KiB)
 MAX_METADATA_BYTES = 4 * 1024 * 1024
 _REC = struct.Struct("<BQ")
-_CHUNK_HEAD = struct.Struct("<QQQII")      # start, end, uncompressed size, crc, compression length
+_CHUNK_HEAD = struct.Struct("<QQQII")  # start, end, uncompressed size, crc, compression length
 
 
 class BagError(RotorPendulumError):
@@ -70,14 +71,31 @@ def dump_yaml(obj):
 def qos_profiles(profiles):
     """rosbag2 v9 ``offered_qos_profiles`` (a list of dicts) of profile dicts with
     history, depth, reliability and durability (``ros.qos``), through rosbags."""
-    from rosbags.interfaces import Qos, QosDurability, QosHistory, QosLiveliness, QosReliability, QosTime
+    from rosbags.interfaces import (
+        Qos,
+        QosDurability,
+        QosHistory,
+        QosLiveliness,
+        QosReliability,
+        QosTime,
+    )
     from rosbags.rosbag2.metadata import dump_qos_v9
+
     zero = QosTime(sec=0, nsec=0)
-    qos = [Qos(history=QosHistory[p["history"].upper()], depth=int(p["depth"]),
-               reliability=QosReliability[p["reliability"].upper()],
-               durability=QosDurability[p["durability"].upper()], deadline=zero, lifespan=zero,
-               liveliness=QosLiveliness.AUTOMATIC, liveliness_lease_duration=zero,
-               avoid_ros_namespace_conventions=False) for p in profiles]
+    qos = [
+        Qos(
+            history=QosHistory[p["history"].upper()],
+            depth=int(p["depth"]),
+            reliability=QosReliability[p["reliability"].upper()],
+            durability=QosDurability[p["durability"].upper()],
+            deadline=zero,
+            lifespan=zero,
+            liveliness=QosLiveliness.AUTOMATIC,
+            liveliness_lease_duration=zero,
+            avoid_ros_namespace_conventions=False,
+        )
+        for p in profiles
+    ]
     return dump_qos_v9(qos)
 
 
@@ -91,19 +109,39 @@ def rosbag2_metadata(files, topics):
     t1 = max((f[2] for f in files if f[3]), default=t0)
     total = sum(f[3] for f in files)
     return {
-        "version": 9, "storage_identifier": "mcap",
-        "duration": {"nanoseconds": max(0, t1 - t0)}, "starting_time": {"nanoseconds_since_epoch": t0},
+        "version": 9,
+        "storage_identifier": "mcap",
+        "duration": {"nanoseconds": max(0, t1 - t0)},
+        "starting_time": {"nanoseconds_since_epoch": t0},
         "message_count": total,
         "topics_with_message_count": [
-            {"topic_metadata": {"name": name, "type": mt, "serialization_format": "cdr",
-                                "offered_qos_profiles": qos, "type_description_hash": h},
-             "message_count": count} for name, mt, qos, count, h in topics],
-        "compression_format": "", "compression_mode": "",
+            {
+                "topic_metadata": {
+                    "name": name,
+                    "type": mt,
+                    "serialization_format": "cdr",
+                    "offered_qos_profiles": qos,
+                    "type_description_hash": h,
+                },
+                "message_count": count,
+            }
+            for name, mt, qos, count, h in topics
+        ],
+        "compression_format": "",
+        "compression_mode": "",
         "relative_file_paths": [f[0] for f in files],
-        "files": [{"path": f[0], "starting_time": {"nanoseconds_since_epoch": f[1] if f[3] else t0},
-                   "duration": {"nanoseconds": max(0, f[2] - f[1]) if f[3] else 0}, "message_count": f[3]}
-                  for f in files],
-        "custom_data": None, "ros_distro": "jazzy"}
+        "files": [
+            {
+                "path": f[0],
+                "starting_time": {"nanoseconds_since_epoch": f[1] if f[3] else t0},
+                "duration": {"nanoseconds": max(0, f[2] - f[1]) if f[3] else 0},
+                "message_count": f[3],
+            }
+            for f in files
+        ],
+        "custom_data": None,
+        "ros_distro": "jazzy",
+    }
 
 
 def write_metadata(directory, info):
@@ -128,12 +166,15 @@ class McapFileWriter:
 
     def __init__(self, path, compression="zstd", chunk_size=256 * 1024, flush_period=1.0):
         from mcap.writer import CompressionType, Writer
+
         self.path = os.fspath(path)
         try:
             self._fh = open(self.path, "xb")
         except OSError as exc:
             raise BagError(f"cannot write {self.path}: {exc.strerror}") from None
-        comp = {"zstd": CompressionType.ZSTD, "lz4": CompressionType.LZ4}.get(compression, CompressionType.NONE)
+        comp = {"zstd": CompressionType.ZSTD, "lz4": CompressionType.LZ4}.get(
+            compression, CompressionType.NONE
+        )
         try:
             self._writer = Writer(self._fh, chunk_size=chunk_size, compression=comp)
             self._writer.start(profile="ros2", library="rotor_pendulum_ros")
@@ -144,7 +185,7 @@ class McapFileWriter:
         self.error = None
         self._lock = threading.Lock()
         self._schemas = {}
-        self._channels = {}          # topic -> (id, type, qos list)
+        self._channels = {}  # topic -> (id, type, qos list)
         self._counts = {}
         self._t0 = None
         self._t1 = None
@@ -152,8 +193,9 @@ class McapFileWriter:
         self.closed = False
         self._stop = threading.Event()
         if flush_period:
-            threading.Thread(target=self._flush_loop, args=(float(flush_period),), name="bag-flush",
-                             daemon=True).start()
+            threading.Thread(
+                target=self._flush_loop, args=(float(flush_period),), name="bag-flush", daemon=True
+            ).start()
 
     def add_topic(self, topic, msgtype, qos, schema=None, message_encoding="cdr", metadata=None):
         """Register ``topic`` of type ``pkg/msg/Type`` offered with ``qos`` (a profile dict
@@ -165,15 +207,23 @@ class McapFileWriter:
                 return self._channels[topic][0]
             key = (msgtype,) + (tuple(schema) if schema else ())
             if key not in self._schemas:
-                enc, data = schema if schema else ("ros2msg", message_definition(msgtype).encode("utf-8"))
-                self._schemas[key] = self._writer.register_schema(name=msgtype, encoding=enc, data=data)
+                enc, data = (
+                    schema if schema else ("ros2msg", message_definition(msgtype).encode("utf-8"))
+                )
+                self._schemas[key] = self._writer.register_schema(
+                    name=msgtype, encoding=enc, data=data
+                )
             if metadata is None:
                 qos_list = qos_profiles(qos if isinstance(qos, (list, tuple)) else [qos])
                 metadata = {"offered_qos_profiles": dump_yaml(qos_list)}
             else:
                 qos_list = _qos_of_metadata(metadata)
-            cid = self._writer.register_channel(topic=topic, message_encoding=message_encoding,
-                                                schema_id=self._schemas[key], metadata=dict(metadata))
+            cid = self._writer.register_channel(
+                topic=topic,
+                message_encoding=message_encoding,
+                schema_id=self._schemas[key],
+                metadata=dict(metadata),
+            )
             self._channels[topic] = (cid, msgtype, qos_list)
             self._counts[topic] = 0
             return cid
@@ -191,10 +241,14 @@ class McapFileWriter:
             cid = self._channels[topic][0]
             seq = self._counts[topic] if sequence is None else sequence
             try:
-                self._writer.add_message(channel_id=cid, log_time=t, data=bytes(data),
-                                         publish_time=t if publish_time_ns is None else int(publish_time_ns),
-                                         sequence=seq & 0xFFFFFFFF)
-            except OSError as exc:            # disk full: stop recording, keep the caller alive
+                self._writer.add_message(
+                    channel_id=cid,
+                    log_time=t,
+                    data=bytes(data),
+                    publish_time=t if publish_time_ns is None else int(publish_time_ns),
+                    sequence=seq & 0xFFFFFFFF,
+                )
+            except OSError as exc:  # disk full: stop recording, keep the caller alive
                 self.error = f"writing {self.path} failed: {exc.strerror}"
                 return False
             self._counts[topic] += 1
@@ -221,8 +275,13 @@ class McapFileWriter:
             try:
                 for j, t in enumerate(times):
                     for i, cid in enumerate(ids):
-                        add(channel_id=cid, log_time=t, data=bytes(payloads[i][j]), publish_time=t,
-                            sequence=(seqs[i] + j) & 0xFFFFFFFF)
+                        add(
+                            channel_id=cid,
+                            log_time=t,
+                            data=bytes(payloads[i][j]),
+                            publish_time=t,
+                            sequence=(seqs[i] + j) & 0xFFFFFFFF,
+                        )
             except OSError as exc:
                 self.error = f"writing {self.path} failed: {exc.strerror}"
                 return False
@@ -257,12 +316,19 @@ class McapFileWriter:
     def file_info(self):
         """(basename, first log time, last log time, messages) for rosbag2 metadata."""
         t0 = self._t0 or 0
-        return (os.path.basename(self.path), t0, self._t1 if self._t1 is not None else t0,
-                sum(self._counts.values()))
+        return (
+            os.path.basename(self.path),
+            t0,
+            self._t1 if self._t1 is not None else t0,
+            sum(self._counts.values()),
+        )
 
     def topic_info(self):
         """(topic, type, offered QoS, messages, type hash) per topic, for rosbag2 metadata."""
-        return [(topic, mt, qos, self._counts[topic], type_hash(mt)) for topic, (_, mt, qos) in self._channels.items()]
+        return [
+            (topic, mt, qos, self._counts[topic], type_hash(mt))
+            for topic, (_, mt, qos) in self._channels.items()
+        ]
 
     def close(self, info=None):
         """Finish the file (summary, statistics; ``info``: a rosbag2 metadata record)."""
@@ -299,17 +365,25 @@ class BagWriter(McapFileWriter):
     ``metadata.yaml`` when it is closed.  The folder must not exist or be empty: a bag is
     never written over anything."""
 
-    def __init__(self, directory, name=None, compression="zstd", chunk_size=256 * 1024, flush_period=1.0):
+    def __init__(
+        self, directory, name=None, compression="zstd", chunk_size=256 * 1024, flush_period=1.0
+    ):
         self.directory = os.fspath(directory)
-        if os.path.lexists(self.directory) and (not os.path.isdir(self.directory) or os.listdir(self.directory)):
-            raise BagError(f"bag folder {self.directory} exists and is not empty: a bag is never overwritten")
+        if os.path.lexists(self.directory) and (
+            not os.path.isdir(self.directory) or os.listdir(self.directory)
+        ):
+            raise BagError(
+                f"bag folder {self.directory} exists and is not empty: a bag is never overwritten"
+            )
         try:
             os.makedirs(self.directory, exist_ok=True)
         except OSError as exc:
             raise BagError(f"cannot write a bag at {self.directory}: {exc.strerror}") from None
         base = name or os.path.basename(os.path.normpath(self.directory)) or "bag"
         self.filename = f"{base}_0.mcap"
-        super().__init__(os.path.join(self.directory, self.filename), compression, chunk_size, flush_period)
+        super().__init__(
+            os.path.join(self.directory, self.filename), compression, chunk_size, flush_period
+        )
 
     def metadata(self):
         return rosbag2_metadata([self.file_info()], self.topic_info())
@@ -323,7 +397,9 @@ class BagWriter(McapFileWriter):
             try:
                 write_metadata(self.directory, info)
             except OSError as exc:
-                self.error = self.error or f"writing {self.directory}/metadata.yaml failed: {exc.strerror}"
+                self.error = (
+                    self.error or f"writing {self.directory}/metadata.yaml failed: {exc.strerror}"
+                )
 
     def __enter__(self):
         return self
@@ -342,11 +418,12 @@ class Skipped:
     start: int
     end: int
     reason: str
-    messages: int | None = None       # messages lost, where a message index tells
+    messages: int | None = None  # messages lost, where a message index tells
 
     def __str__(self):
         lost = "an unknown number of" if self.messages is None else str(self.messages)
-        return f"{self.file}: bytes {self.start}-{self.end} skipped ({self.reason}); {lost} message(s) lost"
+        return (f"{self.file}: bytes {self.start}-{self.end} skipped ({self.reason}); {lost} "
+                "message(s) lost")
 
 
 @dataclass
@@ -368,8 +445,8 @@ class BagMessage:
 @dataclass
 class _ChunkRef:
     file: int
-    start: int                # offset of the record (its opcode byte)
-    end: int                  # offset after the record
+    start: int  # offset of the record (its opcode byte)
+    end: int  # offset after the record
     t0: int
     t1: int
     messages: int | None = None
@@ -384,17 +461,22 @@ class _File:
         self.mm = None
         self.schemas = {}
         self.channels = {}
-        self.pending = {}         # channel id -> [BagMessage] seen before the channel was defined
+        self.pending = {}  # channel id -> [BagMessage] seen before the channel was defined
         self.complete = False
         self.summary_chunks = []  # chunk start offsets from a valid summary
-        self.summary_index = {}   # chunk start offset -> its message index offsets
+        self.summary_index = {}  # chunk start offset -> its message index offsets
 
 
 def _stream_records(raw):
     """The records of ``raw`` (whole records, no magic), parsed by the mcap library."""
     from mcap.stream_reader import StreamReader
-    return StreamReader(io.BytesIO(raw), skip_magic=True, emit_chunks=True,
-                        record_size_limit=MAX_CHUNK_BYTES + 1024).records
+
+    return StreamReader(
+        io.BytesIO(raw),
+        skip_magic=True,
+        emit_chunks=True,
+        record_size_limit=MAX_CHUNK_BYTES + 1024,
+    ).records
 
 
 def _first_record(raw):
@@ -439,8 +521,10 @@ def _listed_files(meta):
         if not stat.S_ISREG(st.st_mode):
             raise BagError(f"{meta}: not a regular file")
         if st.st_size > MAX_METADATA_BYTES:
-            raise BagError(f"{meta}: {st.st_size} bytes is too large for rosbag2 metadata "
-                           f"(limit {MAX_METADATA_BYTES})")
+            raise BagError(
+                f"{meta}: {st.st_size} bytes is too large for rosbag2 metadata "
+                f"(limit {MAX_METADATA_BYTES})"
+            )
         with open(meta, "rb") as fh:
             text = fh.read().decode("utf-8")
         for ev in yaml.parse(text, Loader=getattr(yaml, "CSafeLoader", yaml.SafeLoader)):
@@ -454,11 +538,17 @@ def _listed_files(meta):
     except (yaml.YAMLError, RecursionError, OSError, ValueError) as exc:
         mark = getattr(exc, "problem_mark", None)
         where = f" at line {mark.line + 1}" if mark is not None else ""
-        raise BagError(f"{meta}: cannot be read as rosbag2 metadata ({type(exc).__name__}{where})") from None
+        raise BagError(
+            f"{meta}: cannot be read as rosbag2 metadata ({type(exc).__name__}{where})"
+        ) from None
     rel = info.get("rosbag2_bagfile_information") if isinstance(info, dict) else None
     rel = rel.get("relative_file_paths") if isinstance(rel, dict) else None
-    if not isinstance(rel, list) or not all(isinstance(r, str) and r and "\0" not in r for r in rel):
-        raise BagError(f"{meta}: has no list of strings 'rosbag2_bagfile_information.relative_file_paths'")
+    if not isinstance(rel, list) or not all(
+        isinstance(r, str) and r and "\0" not in r for r in rel
+    ):
+        raise BagError(
+            f"{meta}: has no list of strings 'rosbag2_bagfile_information.relative_file_paths'"
+        )
     out = []
     for r in rel:
         if os.path.isabs(r) or ".." in r.replace("\\", "/").split("/"):
@@ -487,8 +577,8 @@ class BagReader:
         self._files = []
         self._refs = []
         self._scanned = False
-        self.readable = 0         # files whose magic was right
-        self.indexed = {}         # path -> True if the file is finished with a valid summary
+        self.readable = 0  # files whose magic was right
+        self.indexed = {}  # path -> True if the file is finished with a valid summary
 
     # -- scanning ---------------------------------------------------------------------------
     def _warn(self, text):
@@ -541,21 +631,27 @@ class BagReader:
             return
         if ln != 20 or s_start == 0 or not 8 <= s_start < foot:
             return
-        if crc and zlib.crc32(mm[s_start:foot + 1 + 8 + 16]) != crc:
+        if crc and zlib.crc32(mm[s_start: foot + 1 + 8 + 16]) != crc:
             self._warn(f"{f.path}: the summary's CRC does not match: its index is not used")
             return
         try:
             from mcap.records import Channel, ChunkIndex, Schema
+
             for rec in _stream_records(bytes(mm[s_start:n])):
                 if isinstance(rec, ChunkIndex):
                     f.summary_chunks.append(int(rec.chunk_start_offset))
-                    f.summary_index[int(rec.chunk_start_offset)] = list(rec.message_index_offsets.values())
+                    f.summary_index[int(rec.chunk_start_offset)] = list(
+                        rec.message_index_offsets.values()
+                    )
                 elif isinstance(rec, Schema):
                     f.schemas[rec.id] = rec
                 elif isinstance(rec, Channel):
                     f.channels[rec.id] = rec
         except Exception as exc:
-            self._warn(f"{f.path}: the summary cannot be parsed ({type(exc).__name__}): its index is not used")
+            self._warn(
+                f"{f.path}: the summary cannot be parsed ({type(exc).__name__}): its index is "
+                "not used"
+            )
             f.summary_chunks = []
             f.summary_index = {}
         f.summary_chunks.sort()
@@ -587,7 +683,7 @@ class BagReader:
         if t0 > t1 or usize > MAX_CHUNK_BYTES or clen > 8:
             return None
         q = p + 9 + _CHUNK_HEAD.size
-        comp = bytes(mm[q:q + clen])
+        comp = bytes(mm[q: q + clen])
         try:
             if comp.decode("ascii") not in COMPRESSIONS:
                 return None
@@ -602,7 +698,8 @@ class BagReader:
         """Decompress and check the CRC of a chunk found by resynchronisation."""
         try:
             from mcap.stream_reader import breakup_chunk
-            breakup_chunk(_first_record(bytes(f.mm[ref.start:ref.end])), validate_crc=True)
+
+            breakup_chunk(_first_record(bytes(f.mm[ref.start: ref.end])), validate_crc=True)
             return True
         except Exception:
             return False
@@ -635,16 +732,21 @@ class BagReader:
         loose = []
         while p < n:
             if n - p < 9:
-                self._skip(f, p, n, "the file ends inside a record header (a recording cut short?)")
+                self._skip(
+                    f, p, n, "the file ends inside a record header (a recording cut short?)"
+                )
                 break
             op, ln = _REC.unpack_from(mm, p)
             end = p + 9 + ln
             ref = None
             bad = None
             if op not in VALID_OPCODES:
-                bad = f"opcode 0x{op:02x} is not an MCAP record" + (" (zero-filled bytes)" if op == 0 else "")
+                bad = f"opcode 0x{op:02x} is not an MCAP record" + (
+                    " (zero-filled bytes)" if op == 0 else ""
+                )
             elif end > n:
-                bad = f"a record (opcode 0x{op:02x}) of {ln} bytes runs past the end of the file ({n} bytes)"
+                bad = (f"a record (opcode 0x{op:02x}) of {ln} bytes runs past the end of the "
+                       f"file ({n} bytes)")
             elif op == OP_CHUNK:
                 ref = self._chunk_ref(f, p, ln)
                 if ref is None:
@@ -676,30 +778,51 @@ class BagReader:
                     data_end = True
                 elif op == OP_FOOTER:
                     f.complete = True
-                    if bytes(mm[end:end + 8]) != MAGIC:
+                    if bytes(mm[end: end + 8]) != MAGIC:
                         self._warn(f"{f.path}: no closing magic after the footer")
                     break
             p = end
         if not f.complete and not any(s.file == f.path for s in self.skipped):
-            self._warn(f"{f.path}: the file ends without a footer (a recording cut short): "
-                       "every complete chunk is read")
+            self._warn(
+                f"{f.path}: the file ends without a footer (a recording cut short): "
+                "every complete chunk is read"
+            )
         if loose:
             self._loose_refs(f, loose)
 
     def _loose_refs(self, f, loose):
         """Top-level Message records (an unchunked file), as refs of up to 4096 records."""
         for k in range(0, len(loose), 4096):
-            part = loose[k:k + 4096]
-            times = [struct.unpack_from("<Q", f.mm, a + 9 + 2 + 4)[0] for a, _ in part if _ - a >= 9 + 22]
-            self._refs.append(_ChunkRef(f.index, part[0][0], part[-1][1], min(times, default=0),
-                                        max(times, default=0), len(part), loose=part))
+            part = loose[k: k + 4096]
+            times = [
+                struct.unpack_from("<Q", f.mm, a + 9 + 2 + 4)[0]
+                for a, _ in part
+                if _ - a >= 9 + 22
+            ]
+            self._refs.append(
+                _ChunkRef(
+                    f.index,
+                    part[0][0],
+                    part[-1][1],
+                    min(times, default=0),
+                    max(times, default=0),
+                    len(part),
+                    loose=part,
+                )
+            )
 
     def _define(self, f, p, end):
         from mcap.records import Channel, Schema
+
         try:
             rec = _first_record(bytes(f.mm[p:end]))
         except Exception as exc:
-            self._skip(f, p, end, f"a schema or channel record that cannot be parsed ({type(exc).__name__})")
+            self._skip(
+                f,
+                p,
+                end,
+                f"a schema or channel record that cannot be parsed ({type(exc).__name__})",
+            )
             return
         if isinstance(rec, Schema):
             f.schemas[rec.id] = rec
@@ -717,6 +840,7 @@ class BagReader:
                 out[ch.topic] = (self._type_of(f, ch), ch.message_encoding)
         if not out:
             from mcap.records import Channel, Schema
+
             files = {f.index: f for f in self._files}
             for ref in self._refs[:8]:
                 f = files[ref.file]
@@ -740,15 +864,21 @@ class BagReader:
             if ref.loose is not None:
                 return [_first_record(bytes(f.mm[a:b])) for a, b in ref.loose]
             from mcap.stream_reader import breakup_chunk
-            return breakup_chunk(_first_record(bytes(f.mm[ref.start:ref.end])), validate_crc=True)
+
+            return breakup_chunk(
+                _first_record(bytes(f.mm[ref.start: ref.end])), validate_crc=True
+            )
         except Exception as exc:
             if not quiet:
                 reason = str(exc) if "crc" in str(exc).lower() else f"{type(exc).__name__}: {exc}"
-                self._skip(f, ref.start, ref.end, f"chunk cannot be read: {reason[:200]}", ref.messages)
+                self._skip(
+                    f, ref.start, ref.end, f"chunk cannot be read: {reason[:200]}", ref.messages
+                )
             return []
 
     def _decode(self, f, ref):
         from mcap.records import Channel, Message, Schema
+
         out = []
         for rec in self._records(f, ref):
             if isinstance(rec, Message):
@@ -773,9 +903,17 @@ class BagReader:
         if self.topics is not None and ch.topic.lstrip("/") not in self.topics:
             return None
         schema = f.schemas.get(ch.schema_id)
-        return BagMessage(int(rec.log_time), int(rec.publish_time), int(rec.sequence), ch.topic,
-                          schema.name if schema is not None else "", ch.message_encoding, bytes(rec.data),
-                          ch, schema)
+        return BagMessage(
+            int(rec.log_time),
+            int(rec.publish_time),
+            int(rec.sequence),
+            ch.topic,
+            schema.name if schema is not None else "",
+            ch.message_encoding,
+            bytes(rec.data),
+            ch,
+            schema,
+        )
 
     def messages(self):
         """Every readable message on the selected topics, in log-time order, duplicates
@@ -790,7 +928,9 @@ class BagReader:
         while i < len(refs) or heap:
             if not heap:
                 # the usual case: a chunk that no later chunk overlaps goes out in order directly
-                batch = sorted(self._decode(files[refs[i].file], refs[i]), key=lambda m: m.log_time)
+                batch = sorted(
+                    self._decode(files[refs[i].file], refs[i]), key=lambda m: m.log_time
+                )
                 i += 1
                 if batch and (i == len(refs) or refs[i].t0 > batch[-1].log_time):
                     for m in batch:
@@ -827,12 +967,17 @@ class BagReader:
             yield m
         for f in self._files:
             for cid, early in f.pending.items():
-                self._warn(f"{f.path}: {len(early)} message(s) on channel {cid}, whose definition was not "
-                           "found (in a damaged region?), could not be read")
+                self._warn(
+                    f"{f.path}: {len(early)} message(s) on channel {cid}, whose definition "
+                    "was not "
+                    "found (in a damaged region?), could not be read"
+                )
             f.pending = {}
         if self.duplicates:
-            self._warn(f"{self.duplicates} duplicate message(s) (same topic, times, sequence and bytes) "
-                       "were read once")
+            self._warn(
+                f"{self.duplicates} duplicate message(s) (same topic, times, sequence and bytes) "
+                "were read once"
+            )
 
     def close(self):
         for f in self._files:

@@ -12,6 +12,7 @@ hostile bytes give a :class:`CdrError` naming the type and the byte, never a hug
 allocation.  The batch encoders (``batch_*``) write many messages of one layout as rows of
 a numpy array, byte-equal to the one-message encoders.
 """
+
 from __future__ import annotations
 
 import struct
@@ -28,7 +29,7 @@ class CdrError(ValueError):
 class _Writer:
     def __init__(self):
         self.buf = bytearray()
-        self.slots = []          # byte offsets (in the finished message) of every float64
+        self.slots = []  # byte offsets (in the finished message) of every float64
 
     def align(self, n):
         pad = (-len(self.buf)) % n
@@ -100,8 +101,10 @@ class _Reader:
         """A sequence length, checked against the bytes left (``size`` per element)."""
         n = self.u32()
         if n * size > self.n - self.p:
-            raise CdrError(f"{self.what}: sequence of {n} elements at byte {self.p + 4} "
-                           f"does not fit in {self.n + 4} bytes")
+            raise CdrError(
+                f"{self.what}: sequence of {n} elements at byte {self.p + 4} "
+                f"does not fit in {self.n + 4} bytes"
+            )
         return n
 
     def u8(self):
@@ -147,7 +150,7 @@ class _Reader:
             return ""
         if self.d[self.p + n - 1] != 0:
             raise CdrError(f"{self.what}: string at byte {self.p + 4} is not NUL-terminated")
-        s = bytes(self.d[self.p:self.p + n - 1]).decode("utf-8", errors="replace")
+        s = bytes(self.d[self.p: self.p + n - 1]).decode("utf-8", errors="replace")
         self.p += n
         return s
 
@@ -163,7 +166,7 @@ class _Reader:
 
 
 _I32, _U32, _F64 = struct.Struct("<i"), struct.Struct("<I"), struct.Struct("<d")
-_HEAD = struct.Struct("<iII")              # stamp sec, nanosec, frame_id length
+_HEAD = struct.Struct("<iII")  # stamp sec, nanosec, frame_id length
 _SIX = struct.Struct("<6d")
 
 
@@ -192,8 +195,10 @@ def decode_joint_state(data):
             raise CdrError(f"{what}: header stamp nanosec {nsec} is not below 1e9")
         p = 16
         if p + k > end or (k and d[p + k - 1] != 0):
-            raise CdrError(f"{what}: frame_id at byte {p} runs past the end or is not NUL-terminated")
-        frame = bytes(d[p:p + k - 1]).decode("utf-8", errors="replace") if k else ""
+            raise CdrError(
+                f"{what}: frame_id at byte {p} runs past the end or is not NUL-terminated"
+            )
+        frame = bytes(d[p: p + k - 1]).decode("utf-8", errors="replace") if k else ""
         p += k
         p += (-(p - 4)) % 4
         (cnt,) = _U32.unpack_from(d, p)
@@ -206,8 +211,10 @@ def decode_joint_state(data):
             (k,) = _U32.unpack_from(d, p)
             p += 4
             if p + k > end or (k and d[p + k - 1] != 0):
-                raise CdrError(f"{what}: name at byte {p} runs past the end or is not NUL-terminated")
-            names.append(bytes(d[p:p + k - 1]).decode("utf-8", errors="replace") if k else "")
+                raise CdrError(
+                    f"{what}: name at byte {p} runs past the end or is not NUL-terminated"
+                )
+            names.append(bytes(d[p: p + k - 1]).decode("utf-8", errors="replace") if k else "")
             p += k
         arrays = []
         for _ in range(3):
@@ -224,8 +231,14 @@ def decode_joint_state(data):
                 arrays.append([])
     except struct.error:
         raise CdrError(f"{what}: truncated ({end} bytes)") from None
-    return {"stamp": sec * 1_000_000_000 + nsec, "frame_id": frame, "name": names, "position": arrays[0],
-            "velocity": arrays[1], "effort": arrays[2]}
+    return {
+        "stamp": sec * 1_000_000_000 + nsec,
+        "frame_id": frame,
+        "name": names,
+        "position": arrays[0],
+        "velocity": arrays[1],
+        "effort": arrays[2],
+    }
 
 
 # -- geometry_msgs/msg/WrenchStamped -------------------------------------------------------
@@ -248,14 +261,21 @@ def decode_wrench_stamped(data):
             raise CdrError(f"{what}: header stamp nanosec {nsec} is not below 1e9")
         p = 16
         if p + k > len(d) or (k and d[p + k - 1] != 0):
-            raise CdrError(f"{what}: frame_id at byte {p} runs past the end or is not NUL-terminated")
-        frame = bytes(d[p:p + k - 1]).decode("utf-8", errors="replace") if k else ""
+            raise CdrError(
+                f"{what}: frame_id at byte {p} runs past the end or is not NUL-terminated"
+            )
+        frame = bytes(d[p: p + k - 1]).decode("utf-8", errors="replace") if k else ""
         p += k
         p += (-(p - 4)) % 8
         v = _SIX.unpack_from(d, p)
     except struct.error:
         raise CdrError(f"{what}: truncated ({len(d)} bytes)") from None
-    return {"stamp": sec * 1_000_000_000 + nsec, "frame_id": frame, "force": v[:3], "torque": v[3:]}
+    return {
+        "stamp": sec * 1_000_000_000 + nsec,
+        "frame_id": frame,
+        "force": v[:3],
+        "torque": v[3:],
+    }
 
 
 # -- diagnostic_msgs/msg/DiagnosticArray ---------------------------------------------------
@@ -288,7 +308,9 @@ def decode_diagnostic_array(data):
         for _ in range(r.u32()):
             k = r.string()
             vals[k] = r.string()
-        out.append({"level": level, "name": name, "message": message, "hardware_id": hw, "values": vals})
+        out.append(
+            {"level": level, "name": name, "message": message, "hardware_id": hw, "values": vals}
+        )
     return {"stamp": stamp, "frame_id": frame, "status": out}
 
 
@@ -300,9 +322,12 @@ def _batch(template, stamps, values):
     n = len(stamps)
     out = np.empty((n, len(msg)), dtype=np.uint8)
     out[:] = np.frombuffer(msg, dtype=np.uint8)
-    fields = {"names": ["sec", "nsec"] + [f"v{i}" for i in range(len(template.slots))],
-              "formats": ["<i4", "<u4"] + ["<f8"] * len(template.slots),
-              "offsets": [4, 8] + list(template.slots), "itemsize": len(msg)}
+    fields = {
+        "names": ["sec", "nsec"] + [f"v{i}" for i in range(len(template.slots))],
+        "formats": ["<i4", "<u4"] + ["<f8"] * len(template.slots),
+        "offsets": [4, 8] + list(template.slots),
+        "itemsize": len(msg),
+    }
     view = out.view(np.dtype(fields)).reshape(n)
     st = np.asarray(stamps, dtype=np.int64)
     view["sec"] = st // 1_000_000_000
@@ -320,7 +345,9 @@ def batch_wrench_stamped(stamps, frame_id, force, torque):
     w.header(0, frame_id)
     for _ in range(6):
         w.f64(0.0)
-    return _batch(w, stamps, np.concatenate([np.asarray(force, float), np.asarray(torque, float)], axis=1))
+    return _batch(
+        w, stamps, np.concatenate([np.asarray(force, float), np.asarray(torque, float)], axis=1)
+    )
 
 
 def batch_joint_state(stamps, frame_id, names, position, velocity=None):

@@ -6,6 +6,7 @@ dependency once, each after a line of 80 ``=`` and ``MSG: pkg/Type`` -- the layo
 stores in an MCAP schema (encoding ``ros2msg``) -- and ``hash_rihs01`` the
 ``type_description_hash`` rosbag2 writes to ``metadata.yaml``.
 """
+
 from __future__ import annotations
 
 import functools
@@ -26,8 +27,10 @@ def _store():
     try:
         from rosbags.typesys import Stores, get_typestore
     except ImportError:
-        raise MessageTypeError("the Python package 'rosbags' is needed for message definitions "
-                               "(pip install rosbags)") from None
+        raise MessageTypeError(
+            "the Python package 'rosbags' is needed for message definitions "
+            "(pip install rosbags)"
+        ) from None
     return get_typestore(Stores.ROS2_JAZZY)
 
 
@@ -37,8 +40,10 @@ def message_definition(msgtype):
     try:
         text, _ = _store().generate_msgdef(msgtype, ros_version=2)
     except Exception as exc:  # rosbags raises its own error types for unknown names
-        raise MessageTypeError(f"no message definition for {msgtype!r} in the ROS 2 Jazzy type store "
-                               f"({type(exc).__name__})") from None
+        raise MessageTypeError(
+            f"no message definition for {msgtype!r} in the ROS 2 Jazzy type store "
+            f"({type(exc).__name__})"
+        ) from None
     return text
 
 

@@ -12,6 +12,7 @@ its outputs recorded, then the replay analysis of the same bag for comparison.
 4. stop the node with SIGINT (it exits 0), then replay the bag offline into ``DIR/replay``
    (outputs bag, CSV, plots) and print where everything is.
 """
+
 from __future__ import annotations
 
 import os
@@ -22,11 +23,16 @@ import time
 
 from ..io.bag import BagReader
 
-TOPICS = {"rotor_speed": "sensor_msgs/msg/JointState", "harmonic_load": "geometry_msgs/msg/WrenchStamped",
-          "root_loads/real": "geometry_msgs/msg/WrenchStamped", "root_loads/imag": "geometry_msgs/msg/WrenchStamped",
-          "pendulum_deflection/real": "sensor_msgs/msg/JointState",
-          "pendulum_deflection/imag": "sensor_msgs/msg/JointState",
-          "natural_frequencies": "sensor_msgs/msg/JointState", "/diagnostics": "diagnostic_msgs/msg/DiagnosticArray"}
+TOPICS = {
+    "rotor_speed": "sensor_msgs/msg/JointState",
+    "harmonic_load": "geometry_msgs/msg/WrenchStamped",
+    "root_loads/real": "geometry_msgs/msg/WrenchStamped",
+    "root_loads/imag": "geometry_msgs/msg/WrenchStamped",
+    "pendulum_deflection/real": "sensor_msgs/msg/JointState",
+    "pendulum_deflection/imag": "sensor_msgs/msg/JointState",
+    "natural_frequencies": "sensor_msgs/msg/JointState",
+    "/diagnostics": "diagnostic_msgs/msg/DiagnosticArray",
+}
 
 
 def run_demo(bag, out, rate=4.0, config=None, stream=sys.stdout, force=False):
@@ -48,18 +54,26 @@ def run_demo(bag, out, rate=4.0, config=None, stream=sys.stdout, force=False):
     cmd = [sys.executable, "-m", "rotor_pendulum_ros.ros.entry"]
     if config:
         cmd += ["--ros-args", "--params-file", config]
-    node = subprocess.Popen(cmd, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
-                            start_new_session=True)
+    node = subprocess.Popen(
+        cmd, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, start_new_session=True
+    )
     with BagReader(bag, {"rotor_speed", "harmonic_load"}) as reader:
         msgs = [(m.log_time, m.topic.lstrip("/"), m.msgtype, m.data) for m in reader.messages()]
-    stream.write(f"node started (pid {node.pid}, ROS_DOMAIN_ID {domain}); playing {len(msgs)} messages "
-                 f"from {bag} at {rate:g}x\n")
+    stream.write(
+        f"node started (pid {node.pid}, ROS_DOMAIN_ID {domain}); playing {len(msgs)} messages "
+        f"from {bag} at {rate:g}x\n"
+    )
     ctx = Context()
     rclpy.init(context=ctx)
     peer = rclpy.create_node("rotor_pendulum_player", context=ctx)
-    pubs = {"rotor_speed": peer.create_publisher(JointState, "rotor_speed", Q.rclpy_profile(Q.offered("rotor_speed"))),
-            "harmonic_load": peer.create_publisher(WrenchStamped, "harmonic_load",
-                                                   Q.rclpy_profile(Q.offered("harmonic_load")))}
+    pubs = {
+        "rotor_speed": peer.create_publisher(
+            JointState, "rotor_speed", Q.rclpy_profile(Q.offered("rotor_speed"))
+        ),
+        "harmonic_load": peer.create_publisher(
+            WrenchStamped, "harmonic_load", Q.rclpy_profile(Q.offered("harmonic_load"))
+        ),
+    }
     rec = TopicRecorder(peer, live, TOPICS)
     ex = SingleThreadedExecutor(context=ctx)
     ex.add_node(peer)
@@ -68,9 +82,13 @@ def run_demo(bag, out, rate=4.0, config=None, stream=sys.stdout, force=False):
         # publishers and our recorder sees its publishers (best effort and volatile
         # outputs sent before that are lost)
         def ready():
-            return (peer.count_subscribers("rotor_speed") >= 2 and peer.count_subscribers("harmonic_load") >= 2
-                    and peer.count_publishers("root_loads/real") >= 1
-                    and peer.count_publishers("natural_frequencies") >= 1)
+            return (
+                peer.count_subscribers("rotor_speed") >= 2
+                and peer.count_subscribers("harmonic_load") >= 2
+                and peer.count_publishers("root_loads/real") >= 1
+                and peer.count_publishers("natural_frequencies") >= 1
+            )
+
         t_end = time.monotonic() + 30.0
         while time.monotonic() < t_end and not ready():
             ex.spin_once(timeout_sec=0.05)
@@ -88,7 +106,7 @@ def run_demo(bag, out, rate=4.0, config=None, stream=sys.stdout, force=False):
                 if now >= due:
                     break
                 ex.spin_once(timeout_sec=min(0.005, due - now))
-            pubs[topic].publish(data)            # the recorded CDR bytes, as they were
+            pubs[topic].publish(data)  # the recorded CDR bytes, as they were
         t_end = time.monotonic() + 2.0
         while time.monotonic() < t_end:
             ex.spin_once(timeout_sec=0.02)
@@ -104,8 +122,11 @@ def run_demo(bag, out, rate=4.0, config=None, stream=sys.stdout, force=False):
         peer.destroy_node()
         rclpy.try_shutdown(context=ctx)
     counts = rec.counts
-    stream.write(f"node stopped with exit status {rc}; recorded to {live}: "
-                 + ", ".join(f"{k} {v}" for k, v in counts.items()) + "\n")
+    stream.write(
+        f"node stopped with exit status {rc}; recorded to {live}: "
+        + ", ".join(f"{k} {v}" for k, v in counts.items())
+        + "\n"
+    )
     return live, rc, counts
 
 
@@ -113,16 +134,21 @@ def _clear_own_bag(path, force):
     """Make room for the live recording: refuse an existing folder unless ``force``, and
     then remove only a recording this command made (metadata.yaml + live_bag_0.mcap)."""
     from ..replay import ReplayError
+
     if not os.path.lexists(path):
         return
     if not force:
-        raise ReplayError(f"{path} exists: the demo never overwrites; use --force to replace the demo's own "
-                          "earlier recording, or another --out")
+        raise ReplayError(
+            f"{path} exists: the demo never overwrites; use --force to replace the demo's own "
+            "earlier recording, or another --out"
+        )
     own = {"metadata.yaml", "live_bag_0.mcap"}
     present = set(os.listdir(path)) if os.path.isdir(path) else {"?"}
     if present - own:
-        raise ReplayError(f"{path} holds files the demo did not write ({', '.join(sorted(present - own)[:5])}): "
-                          "not replaced even with --force")
+        raise ReplayError(
+            f"{path} holds files the demo did not write ({', '.join(sorted(present - own)[:5])}): "
+            "not replaced even with --force"
+        )
     for f in present:
         os.remove(os.path.join(path, f))
     os.rmdir(path)

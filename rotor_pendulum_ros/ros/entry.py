@@ -9,6 +9,7 @@ down in that order (rclpy's own handlers would invalidate the context under a ru
 spin).  A configuration the node refuses (an unknown key, a rule broken) is one FATAL
 line and exit status 2; a node of the same name already on the graph, exit status 3.
 """
+
 import signal
 import sys
 import threading
@@ -35,6 +36,7 @@ def run(node_factory, args=None, lifecycle=False):
     from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
     from rclpy.signals import SignalHandlerOptions
     from ..core.errors import ConfigError
+
     if _STOP.is_set():
         return 0
     rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
@@ -55,13 +57,15 @@ def run(node_factory, args=None, lifecycle=False):
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except ConfigError:
-        code = EXIT_CONFIG              # the node has logged the one FATAL line naming the key
+        code = EXIT_CONFIG  # the node has logged the one FATAL line naming the key
     finally:
         if node is not None:
             try:
                 node.destroy_node()
             except Exception as exc:  # a signal during shutdown must not turn into a traceback
-                sys.stderr.write(f"rotor_vibration_estimator: shutdown: {type(exc).__name__}: {exc}\n")
+                sys.stderr.write(
+                    f"rotor_vibration_estimator: shutdown: {type(exc).__name__}: {exc}\n"
+                )
         rclpy.try_shutdown()
     return code
 
@@ -72,6 +76,7 @@ def estimator(args=None):
     if _STOP.is_set():
         return 0
     from .node import EstimatorNode
+
     return run(EstimatorNode, args)
 
 
@@ -81,6 +86,7 @@ def managed_estimator(args=None):
     if _STOP.is_set():
         return 0
     from .lifecycle import ManagedEstimatorNode
+
     return run(ManagedEstimatorNode, args, lifecycle=True)
 
 

@@ -12,6 +12,7 @@ it can change between configure cycles without a restart):
 Driven through the standard lifecycle services (``<node>/change_state``, ``get_state``), as
 ``ros2 lifecycle set <node> configure`` calls them.
 """
+
 from __future__ import annotations
 
 from rclpy.lifecycle import LifecycleNode, TransitionCallbackReturn
@@ -31,14 +32,16 @@ class ManagedEstimatorNode(EstimatorCore, LifecycleNode):
         self._init_state()
         self._refused = False
         self._configured = False
-        self._params = declare_all(self, live_blade=True)       # declared once, settable while unconfigured
+        self._params = declare_all(
+            self, live_blade=True
+        )  # declared once, settable while unconfigured
         self.add_on_set_parameters_callback(self._on_set_parameters)
 
     def _settable(self, name):
         return is_live(name) or not self._configured
 
     def _on_set_parameters(self, params):
-        if not self._configured:                                 # unconfigured: take anything the schema has
+        if not self._configured:  # unconfigured: take anything the schema has
             for prm in params:
                 if prm.name in self._params:
                     self._params[prm.name] = plain(prm.value)
@@ -47,28 +50,38 @@ class ManagedEstimatorNode(EstimatorCore, LifecycleNode):
 
     def _create_publisher(self, msg, topic):
         from .node import _qos
+
         return self.create_lifecycle_publisher(msg, topic, _qos(topic))
 
     # -- transitions ---------------------------------------------------------------------------
     def on_configure(self, state):
         try:
             self._params = {name: plain(self.get_parameter(name).value) for name in self._params}
-            self.estimator = Estimator.from_parameters(core_params(self._params), source="parameters")
+            self.estimator = Estimator.from_parameters(
+                core_params(self._params), source="parameters"
+            )
             self._joint = self.get_parameter("rotor_joint").value
             self._frame = self.get_parameter("frame_id").value
             hw = self.get_parameter("hardware_id").value
             ns = self.get_namespace()
-            self._hardware_id = hw or (ns.strip("/") if ns != "/" else "") or self.estimator.config.blade.name
+            self._hardware_id = (
+                hw or (ns.strip("/") if ns != "/" else "") or self.estimator.config.blade.name
+            )
             self._fqn = self.get_fully_qualified_name()
             from ..core.inputs import InputState
-            self.inputs = InputState(self._joint, max_lead_ns=int(self.estimator.settings.max_stamp_lead * 1e9))
+
+            self.inputs = InputState(
+                self._joint, max_lead_ns=int(self.estimator.settings.max_stamp_lead * 1e9)
+            )
             self._schedule = self.estimator.schedule()
         except RotorPendulumError as exc:
             self.get_logger().error(f"configure failed: {exc}")
             return TransitionCallbackReturn.FAILURE
         self._configured = True
-        self.get_logger().info(f"configured: {len(self.estimator.config.absorbers)} absorber(s), "
-                               f"{self.estimator._model(0).segments.count} segments")
+        self.get_logger().info(
+            f"configured: {len(self.estimator.config.absorbers)} absorber(s), "
+            f"{self.estimator._model(0).segments.count} segments"
+        )
         return TransitionCallbackReturn.SUCCESS
 
     def on_activate(self, state):

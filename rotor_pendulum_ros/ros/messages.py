@@ -1,6 +1,7 @@
 """ROS messages of the estimator's outputs, filled from the plain values of
 :mod:`rotor_pendulum_ros.outputs` (the topic contract is documented there); replay encodes
 the same values as CDR."""
+
 from __future__ import annotations
 
 import numpy as np
@@ -10,10 +11,13 @@ from geometry_msgs.msg import WrenchStamped
 from sensor_msgs.msg import JointState
 
 from .. import outputs
-from ..io.msgdefs import DIAGNOSTIC_ARRAY, JOINT_STATE, WRENCH_STAMPED  # noqa: F401  (names of the types)
 
-LEVEL_BYTES = {0: DiagnosticStatus.OK, 1: DiagnosticStatus.WARN, 2: DiagnosticStatus.ERROR,
-               3: DiagnosticStatus.STALE}
+LEVEL_BYTES = {
+    0: DiagnosticStatus.OK,
+    1: DiagnosticStatus.WARN,
+    2: DiagnosticStatus.ERROR,
+    3: DiagnosticStatus.STALE,
+}
 
 
 def stamp_ns(stamp):
@@ -33,8 +37,8 @@ def root_load_wrenches(est, frame_id, stamp):
         m = WrenchStamped()
         m.header.stamp = stamp
         m.header.frame_id = frame_id
-        (m.wrench.force.x, m.wrench.force.y, m.wrench.force.z) = map(float, force[0])
-        (m.wrench.torque.x, m.wrench.torque.y, m.wrench.torque.z) = map(float, torque[0])
+        m.wrench.force.x, m.wrench.force.y, m.wrench.force.z = map(float, force[0])
+        m.wrench.torque.x, m.wrench.torque.y, m.wrench.torque.z = map(float, torque[0])
         out.append(m)
     return tuple(out)
 
@@ -48,7 +52,9 @@ def deflection_states(est, frame_id, stamp):
         m.header.stamp = stamp
         m.header.frame_id = frame_id
         m.name = names
-        m.position = [float(v) for v in outputs.deflection_parts(est.pendulum_angles, part).ravel()]
+        m.position = [
+            float(v) for v in outputs.deflection_parts(est.pendulum_angles, part).ravel()
+        ]
         out.append(m)
     return tuple(out)
 

@@ -15,6 +15,7 @@ every march (``BladeSystem.cancel``), so the worker is free again within one mar
 that does not stop within a grace period after that has its process killed and the pool
 is made anew.
 """
+
 from __future__ import annotations
 
 import concurrent.futures as cf
@@ -75,6 +76,7 @@ def modal_job(params, rotor_speed, timeout):
     """The modal result at ``rotor_speed`` without shapes (runs in the worker)."""
     from ..core.errors import Cancelled
     from ..core.estimator import Estimator
+
     event = _STATE.get("cancel")
     deadline = time.monotonic() + float(timeout)
 
@@ -83,6 +85,7 @@ def modal_job(params, rotor_speed, timeout):
             raise Cancelled("superseded by a newer request")
         if time.monotonic() > deadline:
             raise Cancelled(f"took longer than modal_timeout ({timeout:g} s)")
+
     key = _key(params)
     est = _CACHE.get(key)
     if est is None:
@@ -129,8 +132,12 @@ class ModalWorker:
     def _executor(self):
         if self._pool is None:
             self._cancel.clear()
-            self._pool = cf.ProcessPoolExecutor(max_workers=1, mp_context=self._ctx, initializer=_init,
-                                                initargs=(self._cancel, self._pid))
+            self._pool = cf.ProcessPoolExecutor(
+                max_workers=1,
+                mp_context=self._ctx,
+                initializer=_init,
+                initargs=(self._cancel, self._pid),
+            )
         return self._pool
 
     def start(self):
@@ -147,6 +154,7 @@ class ModalWorker:
         """Natural frequencies at ``rotor_speed``; raises ``Cancelled`` when ``newer()``
         turns true or the time limit passes, RuntimeError if the worker died."""
         from ..core.errors import Cancelled
+
         with self._lock:
             if self._closed:
                 raise Cancelled("the node is shutting down")
@@ -192,7 +200,9 @@ class ModalWorker:
         pool = self._pool
         if pool is None:
             return
-        t = threading.Thread(target=pool.shutdown, kwargs={"wait": True, "cancel_futures": True}, daemon=True)
+        t = threading.Thread(
+            target=pool.shutdown, kwargs={"wait": True, "cancel_futures": True}, daemon=True
+        )
         t.start()
         t.join(self.GRACE)
         if t.is_alive():

@@ -24,9 +24,9 @@ Run it with ``ros2 run rotor_pendulum_ros estimator --ros-args --params-file X.y
 (without a params file it runs the embedded default, the paper's Table 2 case).  The
 managed (lifecycle) variant is ``ros.lifecycle`` (executable ``managed_estimator``).
 """
+
 from __future__ import annotations
 
-import math
 import sys
 import threading
 import time
@@ -47,11 +47,19 @@ from . import messages as M
 from . import qos as Q
 from .params import core_params, declare_all, is_live, plain
 
-OUTPUT_TOPICS = {"root_loads/real": WRENCH_STAMPED, "root_loads/imag": WRENCH_STAMPED,
-                 "pendulum_deflection/real": JOINT_STATE, "pendulum_deflection/imag": JOINT_STATE,
-                 "natural_frequencies": JOINT_STATE, "/diagnostics": DIAGNOSTIC_ARRAY}
-INPUT_TOPICS = {"rotor_speed": JOINT_STATE, "harmonic_load": WRENCH_STAMPED,
-                "harmonic_load/quadrature": WRENCH_STAMPED}
+OUTPUT_TOPICS = {
+    "root_loads/real": WRENCH_STAMPED,
+    "root_loads/imag": WRENCH_STAMPED,
+    "pendulum_deflection/real": JOINT_STATE,
+    "pendulum_deflection/imag": JOINT_STATE,
+    "natural_frequencies": JOINT_STATE,
+    "/diagnostics": DIAGNOSTIC_ARRAY,
+}
+INPUT_TOPICS = {
+    "rotor_speed": JOINT_STATE,
+    "harmonic_load": WRENCH_STAMPED,
+    "harmonic_load/quadrature": WRENCH_STAMPED,
+}
 #: for this long after the start [s] a node of the same name on the graph makes this one
 #: refuse to run (looked for every DUPLICATE_CHECK_PERIOD: discovery takes a moment)
 DUPLICATE_WINDOW, DUPLICATE_CHECK_PERIOD = 2.0, 0.25
@@ -91,9 +99,20 @@ class EstimatorCore:
         self._wake = threading.Condition(self._lock)
         self._stop = False
         self._active = False
-        self.stats = {"rotor_speed_in": 0, "harmonic_load_in": 0, "quadrature_in": 0, "rejected": 0,
-                      "computations": 0, "outputs": 0, "coalesced": 0, "lost": 0, "modal_computations": 0,
-                      "modal_abandoned": 0, "parameters_rejected": 0, "retunes": 0}
+        self.stats = {
+            "rotor_speed_in": 0,
+            "harmonic_load_in": 0,
+            "quadrature_in": 0,
+            "rejected": 0,
+            "computations": 0,
+            "outputs": 0,
+            "coalesced": 0,
+            "lost": 0,
+            "modal_computations": 0,
+            "modal_abandoned": 0,
+            "parameters_rejected": 0,
+            "retunes": 0,
+        }
         self._period = dict(self.stats)
         self._period_t = time.monotonic()
         self._reasons = {}
@@ -105,7 +124,7 @@ class EstimatorCore:
         self._modal_request = None
         self._generation = 0
         self._status = (OK, "waiting for rotor speed", {})
-        self._pending = None              # newest accepted parameters awaiting their model
+        self._pending = None  # newest accepted parameters awaiting their model
         self._building = False
         self._build_wake = threading.Event()
         self._duplicate = None
@@ -123,22 +142,30 @@ class EstimatorCore:
         self._frame = self.get_parameter("frame_id").value
         hw = self.get_parameter("hardware_id").value
         ns = self.get_namespace()
-        self._hardware_id = hw or (ns.strip("/") if ns != "/" else "") or self.estimator.config.blade.name
+        self._hardware_id = (
+            hw or (ns.strip("/") if ns != "/" else "") or self.estimator.config.blade.name
+        )
         self._fqn = self.get_fully_qualified_name()
-        self.inputs = InputState(self._joint, max_lead_ns=int(self.estimator.settings.max_stamp_lead * 1e9))
+        self.inputs = InputState(
+            self._joint, max_lead_ns=int(self.estimator.settings.max_stamp_lead * 1e9)
+        )
         self._schedule = self.estimator.schedule()
 
     def _on_set_parameters(self, params):
         changes = {}
         for prm in params:
             if is_ros_owned(prm.name):
-                continue                                   # rclpy's own (use_sim_time ...)
+                continue  # rclpy's own (use_sim_time ...)
             if prm.name not in self._params:
                 return self._refuse(f"{prm.name}: unknown parameter")
             if not self._settable(prm.name):
                 return self._refuse(f"{prm.name}: read-only (restart the node to change it)")
             v = plain(prm.value)
-            if isinstance(v, int) and not isinstance(v, bool) and isinstance(self._params[prm.name], float):
+            if (
+                isinstance(v, int)
+                and not isinstance(v, bool)
+                and isinstance(self._params[prm.name], float)
+            ):
                 v = float(v)
             changes[prm.name] = v
         if not changes:
@@ -155,8 +182,10 @@ class EstimatorCore:
             self._pending = new
             self.stats["retunes"] += 1
         self._build_wake.set()
-        self.get_logger().info(f"re-tune accepted ({', '.join(f'{k}={v}' for k, v in changes.items())}); "
-                               "building its model beside the running one")
+        self.get_logger().info(
+            f"re-tune accepted ({', '.join(f'{k}={v}' for k, v in changes.items())}); "
+            "building its model beside the running one"
+        )
         return SetParametersResult(successful=True)
 
     def _settable(self, name):
@@ -189,7 +218,7 @@ class EstimatorCore:
                 continue
             with self._publish_lock, self._lock:
                 self._building = False
-                if self._pending is not None:              # superseded while building
+                if self._pending is not None:  # superseded while building
                     self._build_wake.set()
                     continue
                 new.modal = None
@@ -210,31 +239,53 @@ class EstimatorCore:
     def _start_io(self):
         """Publishers, subscriptions, timers, recorder and workers."""
         self._stop = False
-        self.pub_root = {p: self._create_publisher(WrenchStamped, f"root_loads/{p}") for p in ("real", "imag")}
-        self.pub_defl = {p: self._create_publisher(JointState, f"pendulum_deflection/{p}") for p in ("real", "imag")}
+        self.pub_root = {
+            p: self._create_publisher(WrenchStamped, f"root_loads/{p}") for p in ("real", "imag")
+        }
+        self.pub_defl = {
+            p: self._create_publisher(JointState, f"pendulum_deflection/{p}")
+            for p in ("real", "imag")
+        }
         self.pub_modes = self._create_publisher(JointState, "natural_frequencies")
         self.pub_diag = self._create_publisher(DiagnosticArray, "/diagnostics")
         path = self.get_parameter("record_path").value
         if path:
             from .recorder import TopicRecorder
+
             try:
                 self.recorder = TopicRecorder(self, path, {**INPUT_TOPICS, **OUTPUT_TOPICS})
             except RotorPendulumError as exc:
                 raise ConfigError("record_path", path, str(exc)) from None
         self._subs = [
-            self.create_subscription(JointState, "rotor_speed", self._on_rotor_speed, _qos("rotor_speed")),
-            self.create_subscription(WrenchStamped, "harmonic_load", self._on_load, _qos("harmonic_load")),
-            self.create_subscription(WrenchStamped, "harmonic_load/quadrature", self._on_quadrature,
-                                     _qos("harmonic_load/quadrature"))]
-        self._timers = [self.create_timer(self.get_parameter("diagnostics_period").value, self._publish_diagnostics),
-                        self.create_timer(DUPLICATE_CHECK_PERIOD, self._check_duplicate_at_start)]
+            self.create_subscription(
+                JointState, "rotor_speed", self._on_rotor_speed, _qos("rotor_speed")
+            ),
+            self.create_subscription(
+                WrenchStamped, "harmonic_load", self._on_load, _qos("harmonic_load")
+            ),
+            self.create_subscription(
+                WrenchStamped,
+                "harmonic_load/quadrature",
+                self._on_quadrature,
+                _qos("harmonic_load/quadrature"),
+            ),
+        ]
+        self._timers = [
+            self.create_timer(
+                self.get_parameter("diagnostics_period").value, self._publish_diagnostics
+            ),
+            self.create_timer(DUPLICATE_CHECK_PERIOD, self._check_duplicate_at_start),
+        ]
         self._started = time.monotonic()
         from .modal_worker import ModalWorker
+
         self._modal_worker = ModalWorker()
         self._modal_worker.start()
-        self._threads = [threading.Thread(target=self._estimate_loop, name="estimate", daemon=True),
-                         threading.Thread(target=self._modal_loop, name="modes", daemon=True),
-                         threading.Thread(target=self._build_loop, name="retune", daemon=True)]
+        self._threads = [
+            threading.Thread(target=self._estimate_loop, name="estimate", daemon=True),
+            threading.Thread(target=self._modal_loop, name="modes", daemon=True),
+            threading.Thread(target=self._build_loop, name="retune", daemon=True),
+        ]
         for t in self._threads:
             t.start()
         self._active = True
@@ -260,15 +311,20 @@ class EstimatorCore:
         if self.recorder is not None:
             self.recorder.close()
             counts = self.recorder.counts
-            msg = f"recording closed: {self.recorder.path}: " + ", ".join(f"{k} {v}" for k, v in counts.items())
+            msg = f"recording closed: {self.recorder.path}: " + ", ".join(
+                f"{k} {v}" for k, v in counts.items()
+            )
             if self.recorder.writer.error:
                 msg += f" (incomplete: {self.recorder.writer.error})"
             sys.stderr.write(msg + "\n")
             self.recorder = None
 
     def _destroy_publishers(self):
-        for p in list(getattr(self, "pub_root", {}).values()) + list(getattr(self, "pub_defl", {}).values()) + \
-                [getattr(self, "pub_modes", None), getattr(self, "pub_diag", None)]:
+        for p in (
+            list(getattr(self, "pub_root", {}).values())
+            + list(getattr(self, "pub_defl", {}).values())
+            + [getattr(self, "pub_modes", None), getattr(self, "pub_diag", None)]
+        ):
             if p is not None:
                 try:
                     self.destroy_publisher(p)
@@ -279,21 +335,33 @@ class EstimatorCore:
     def _startup_log(self):
         est = self.estimator
         cfg = est.config
-        src = "embedded default (paper_table2_spherical)" if not any(
-            k.startswith("blade.") for k in getattr(self, "_parameter_overrides", {})) else "parameters (params file / -p)"
-        topics = ", ".join(f"{t} -> {self.resolve_topic_name(t)}" for t in (*INPUT_TOPICS, *OUTPUT_TOPICS))
+        src = (
+            "embedded default (paper_table2_spherical)"
+            if not any(k.startswith("blade.") for k in getattr(self, "_parameter_overrides", {}))
+            else "parameters (params file / -p)"
+        )
+        topics = ", ".join(
+            f"{t} -> {self.resolve_topic_name(t)}" for t in (*INPUT_TOPICS, *OUTPUT_TOPICS)
+        )
         m = est._model(0)
         exc = f"{cfg.frequency:g} rad/s" if cfg.frequency > 0 else f"{cfg.harmonic}/rev"
         self.get_logger().info(
-            f"{self._fqn}: config {src}; joint {self._joint!r}; frame {self._frame!r}; hardware_id "
-            f"{self._hardware_id!r}; record_path {self.get_parameter('record_path').value or '(none)'}; model: "
+            f"{self._fqn}: config {src}; joint {self._joint!r}; frame {self._frame!r}; "
+            "hardware_id "
+            f"{self._hardware_id!r}; record_path "
+            f"{self.get_parameter('record_path').value or '(none)'}; model: "
             f"{m.segments.count} segments, {len(cfg.absorbers)} absorber(s), load at "
-            f"{est.settings.harmonic_load_station:.4g} m, excitation {exc}, natural frequencies to "
-            f"{cfg.max_frequency:g} rad/s, max_rotor_speed {est.settings.max_rotor_speed:g} rad/s; topics: {topics}")
+            f"{est.settings.harmonic_load_station:.4g} m, excitation {exc}, natural "
+            "frequencies to "
+            f"{cfg.max_frequency:g} rad/s, max_rotor_speed {est.settings.max_rotor_speed:g} "
+            f"rad/s; topics: {topics}"
+        )
 
     def _check_duplicate_at_start(self):
         self._check_duplicate(refuse=True)
-        if (self._refused or time.monotonic() - self._started > DUPLICATE_WINDOW) and len(self._timers) > 1:
+        if (self._refused or time.monotonic() - self._started > DUPLICATE_WINDOW) and len(
+            self._timers
+        ) > 1:
             self.destroy_timer(self._timers.pop())
 
     def _check_duplicate(self, refuse=False):
@@ -306,10 +374,13 @@ class EstimatorCore:
             return
         me = (self.get_name(), self.get_namespace())
         if sum(1 for n in names if n == me) > 1:
-            self._duplicate = f"another node named {self._fqn} is on the graph: each input would be answered twice"
+            self._duplicate = (f"another node named {self._fqn} is on the graph: each input "
+                               "would be answered twice")
             if refuse:
-                self.get_logger().fatal(f"{self._duplicate}; refusing to run (give each instance its own name "
-                                        "or namespace)")
+                self.get_logger().fatal(
+                    f"{self._duplicate}; refusing to run (give each instance its own name "
+                    "or namespace)"
+                )
                 self._refused = True
 
     # -- inputs ------------------------------------------------------------------------------
@@ -339,12 +410,14 @@ class EstimatorCore:
                 self.stats["rotor_speed_in"] += 1
                 if info:
                     self._gaps["rotor_speed"].take(info.get("publication_sequence_number"))
-                W = self.inputs.on_rotor_speed(msg.name, msg.velocity, ns, self.estimator, now_ns=now)
+                W = self.inputs.on_rotor_speed(
+                    msg.name, msg.velocity, ns, self.estimator, now_ns=now
+                )
                 if self._dirty:
                     self.stats["coalesced"] += 1
                 self._dirty = True
                 if self._schedule.due(W, ns):
-                    self._schedule.done(W, ns)              # requested: not asked again for this speed
+                    self._schedule.done(W, ns)  # requested: not asked again for this speed
                     self._modal_request = self.inputs.speed
                 self._wake.notify_all()
         except InputError as exc:
@@ -403,7 +476,11 @@ class EstimatorCore:
                 est = estimator.estimate(W, load)
             except InputError as exc:
                 with self._lock:
-                    self._status = (WARN if W == 0.0 else ERROR, str(exc), {"rotor_speed_rad_s": W})
+                    self._status = (
+                        WARN if W == 0.0 else ERROR,
+                        str(exc),
+                        {"rotor_speed_rad_s": W},
+                    )
                 if W != 0.0:
                     self._reject(str(exc))
                 continue
@@ -420,12 +497,16 @@ class EstimatorCore:
                     stale = generation != self._generation
                 if stale:
                     continue
-                for pub, msg in zip((self.pub_root["real"], self.pub_root["imag"]),
-                                    M.root_load_wrenches(est, self._frame, stamp)):
+                for pub, msg in zip(
+                    (self.pub_root["real"], self.pub_root["imag"]),
+                    M.root_load_wrenches(est, self._frame, stamp),
+                ):
                     self._publish(pub, msg)
                 if est.pendulum_angles:
-                    for pub, msg in zip((self.pub_defl["real"], self.pub_defl["imag"]),
-                                        M.deflection_states(est, self._frame, stamp)):
+                    for pub, msg in zip(
+                        (self.pub_defl["real"], self.pub_defl["imag"]),
+                        M.deflection_states(est, self._frame, stamp),
+                    ):
                         self._publish(pub, msg)
             with self._lock:
                 self.stats["outputs"] += 1
@@ -449,22 +530,32 @@ class EstimatorCore:
                 params = core_params(self._params)
                 generation = self._generation
             try:
-                modal = self._modal_worker.compute(params, W, estimator.settings.modal_timeout,
-                                                   newer=lambda: self._modal_request is not None or self._stop)
+                modal = self._modal_worker.compute(
+                    params,
+                    W,
+                    estimator.settings.modal_timeout,
+                    newer=lambda: self._modal_request is not None or self._stop,
+                )
             except Cancelled as exc:
                 with self._lock:
                     self.stats["modal_abandoned"] += 1
                     if "modal_timeout" in str(exc) or "restarted" in str(exc):
-                        self._status = (WARN, f"natural frequencies at {W:.4g} rad/s abandoned: {exc}",
-                                        dict(self._status[2]))
+                        self._status = (
+                            WARN,
+                            f"natural frequencies at {W:.4g} rad/s abandoned: {exc}",
+                            dict(self._status[2]),
+                        )
                 continue
             except Exception as exc:
                 if self._stop:
                     return
                 with self._lock:
                     self.stats["modal_abandoned"] += 1
-                    self._status = (WARN, f"natural frequencies at {W:.4g} rad/s failed: {exc}",
-                                    dict(self._status[2]))
+                    self._status = (
+                        WARN,
+                        f"natural frequencies at {W:.4g} rad/s failed: {exc}",
+                        dict(self._status[2]),
+                    )
                 continue
             with self._lock:
                 if generation != self._generation:
@@ -472,7 +563,9 @@ class EstimatorCore:
                     continue
                 estimator.modal = modal
                 self.stats["modal_computations"] += 1
-            self._publish(self.pub_modes, M.natural_frequency_state(modal, self._frame, M.time_msg(ns)))
+            self._publish(
+                self.pub_modes, M.natural_frequency_state(modal, self._frame, M.time_msg(ns))
+            )
 
     # -- diagnostics -------------------------------------------------------------------------
     def _publish_diagnostics(self):
@@ -494,29 +587,57 @@ class EstimatorCore:
             delta = {k: stats[k] - self._period.get(k, 0) for k in stats}
             self._period, self._period_t = dict(stats), now
             building = self._pending is not None or self._building
-        rates = {f"{k[:-3]}_rate_hz": delta[k] / dt for k in ("rotor_speed_in", "harmonic_load_in", "quadrature_in")}
+        rates = {
+            f"{k[:-3]}_rate_hz": delta[k] / dt
+            for k in ("rotor_speed_in", "harmonic_load_in", "quadrature_in")
+        }
         taken = delta["rotor_speed_in"] + delta["harmonic_load_in"] + delta["quadrature_in"]
         in_level, in_msg = OK, "inputs OK"
         if delta["lost"] > 0:
             frac = delta["lost"] / max(delta["lost"] + taken, 1)
-            in_level, in_msg = WARN, (f"cannot keep up: {delta['lost']} input(s) lost before the node took them "
-                                      f"({100 * frac:.0f} % over {dt:.1f} s)")
+            in_level, in_msg = WARN, (
+                f"cannot keep up: {delta['lost']} input(s) lost before the node took them "
+                f"({100 * frac:.0f} % over {dt:.1f} s)"
+            )
         if recent:
             in_level, in_msg = ERROR, f"rejected {recent} input(s): {last}"
         inputs = outputs.status(
-            f"{self._fqn}: inputs", in_level, in_msg,
-            {**{k: v for k, v in stats.items() if k not in ("parameters_rejected", "retunes")}, **rates,
-             "coalesced_recent": delta["coalesced"], "lost_recent": delta["lost"], "rejected_recent": recent,
-             "last_rejection": last, **{f"rejected[{k}]": v for k, v in reasons.items()}}, self._hardware_id)
-        estimate = outputs.status(f"{self._fqn}: estimate", level, message, values, self._hardware_id)
+            f"{self._fqn}: inputs",
+            in_level,
+            in_msg,
+            {
+                **{k: v for k, v in stats.items() if k not in ("parameters_rejected", "retunes")},
+                **rates,
+                "coalesced_recent": delta["coalesced"],
+                "lost_recent": delta["lost"],
+                "rejected_recent": recent,
+                "last_rejection": last,
+                **{f"rejected[{k}]": v for k, v in reasons.items()},
+            },
+            self._hardware_id,
+        )
+        estimate = outputs.status(
+            f"{self._fqn}: estimate", level, message, values, self._hardware_id
+        )
         node_level = ERROR if self._duplicate else OK
         node_msg = self._duplicate or ("re-tuned model building" if building else "running")
-        node = outputs.status(f"{self._fqn}: node", node_level, node_msg,
-                              {"parameters_rejected": stats["parameters_rejected"], "retunes": stats["retunes"],
-                               "last_parameter_rejection": self._last_parameter_rejection,
-                               "modal_abandoned": stats["modal_abandoned"], "generation": self._generation},
-                              self._hardware_id)
-        self._publish(self.pub_diag, M.diagnostic_array([inputs, estimate, node], self.get_clock().now().to_msg()))
+        node = outputs.status(
+            f"{self._fqn}: node",
+            node_level,
+            node_msg,
+            {
+                "parameters_rejected": stats["parameters_rejected"],
+                "retunes": stats["retunes"],
+                "last_parameter_rejection": self._last_parameter_rejection,
+                "modal_abandoned": stats["modal_abandoned"],
+                "generation": self._generation,
+            },
+            self._hardware_id,
+        )
+        self._publish(
+            self.pub_diag,
+            M.diagnostic_array([inputs, estimate, node], self.get_clock().now().to_msg()),
+        )
 
 
 class EstimatorNode(EstimatorCore, Node):
@@ -547,6 +668,7 @@ class EstimatorNode(EstimatorCore, Node):
 def main(args=None):
     """``ros2 run rotor_pendulum_ros estimator``: see ``ros.entry``."""
     from .entry import run
+
     return run(EstimatorNode, args)
 
 

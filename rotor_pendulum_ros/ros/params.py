@@ -2,6 +2,7 @@
 ``NODE_SCHEMA``): every key with a descriptor whose description carries the unit and the
 rule, and whose range comes from the rule's structured bounds (a reference such as
 ``blade.span`` resolved from the values being declared)."""
+
 from __future__ import annotations
 
 import math
@@ -12,20 +13,31 @@ from ..core import flat_parameters, paper
 from ..core.config import NODE_SCHEMA, REQUIRED, SCHEMA, is_live, is_ros_owned, schema_entry
 from ..core.errors import ConfigError
 
+
 def descriptor(entry, read_only, context):
     """A ParameterDescriptor of a schema entry; a numeric range where the rule has one."""
-    d = ParameterDescriptor(description=f"{entry.doc} [{entry.unit}] ({entry.rule})", read_only=read_only,
-                            dynamic_typing=False)
+    d = ParameterDescriptor(
+        description=f"{entry.doc} [{entry.unit}] ({entry.rule})",
+        read_only=read_only,
+        dynamic_typing=False,
+    )
     if entry.kind in ("double", "int") and entry.lo is not None and "NaN" not in entry.extra:
         lo, hi = entry.bounds(context)
         if lo is not None:
             if entry.kind == "double":
-                d.floating_point_range = [FloatingPointRange(from_value=float(lo),
-                                                             to_value=float(hi if hi is not None else 1e300),
-                                                             step=0.0)]
+                d.floating_point_range = [
+                    FloatingPointRange(
+                        from_value=float(lo),
+                        to_value=float(hi if hi is not None else 1e300),
+                        step=0.0,
+                    )
+                ]
             else:
-                d.integer_range = [IntegerRange(from_value=int(lo), to_value=int(hi if hi is not None else 2 ** 62),
-                                                step=1)]
+                d.integer_range = [
+                    IntegerRange(
+                        from_value=int(lo), to_value=int(hi if hi is not None else 2**62), step=1
+                    )
+                ]
     return d
 
 
@@ -43,6 +55,7 @@ def plain(value):
     """A parameter value as the core takes it: rclpy gives arrays set through the
     parameter services as ``array.array`` (declared ones as lists); the core reads lists."""
     import array
+
     if isinstance(value, (array.array, tuple)):
         return list(value)
     return value
@@ -69,10 +82,16 @@ def declare_all(node, live_blade=False):
             return
         ro = not (is_live(key) or (live_blade and entry not in NODE_SCHEMA))
         try:
-            node.declare_parameter(key, value, descriptor(entry, ro, context), ignore_override=True)
+            node.declare_parameter(
+                key, value, descriptor(entry, ro, context), ignore_override=True
+            )
         except Exception as exc:  # type or range errors of a params file: name the key
-            raise ConfigError(key, value, f"cannot be declared as {kind} ({type(exc).__name__}: "
-                              f"{str(exc).splitlines()[0][:160] if str(exc) else ''})") from None
+            raise ConfigError(
+                key,
+                value,
+                f"cannot be declared as {kind} ({type(exc).__name__}: "
+                f"{str(exc).splitlines()[0][:160] if str(exc) else ''})",
+            ) from None
         declared[key] = plain(node.get_parameter(key).value)
 
     for entry in SCHEMA:
@@ -105,8 +124,12 @@ def declare_all(node, live_blade=False):
         declare(entry.name, entry.kind, values.get(entry.name, entry.default), entry)
     unknown = sorted(k for k in overrides if k not in declared and not is_ros_owned(k))
     if unknown:
-        raise ConfigError(unknown[0], overrides[unknown[0]], "is not a known key (see the README's table)"
-                          + (f"; {len(unknown) - 1} more unknown" if len(unknown) > 1 else ""))
+        raise ConfigError(
+            unknown[0],
+            overrides[unknown[0]],
+            "is not a known key (see the README's table)"
+            + (f"; {len(unknown) - 1} more unknown" if len(unknown) > 1 else ""),
+        )
     return declared
 
 
@@ -121,4 +144,3 @@ def core_params(params):
     for k in ("rotor_joint", "frame_id", "diagnostics_period", "record_path", "hardware_id"):
         p.pop(k, None)
     return p
-

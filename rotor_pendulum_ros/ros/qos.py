@@ -10,15 +10,29 @@ reliable with a short queue (a consumer wants the newest estimate, not a backlog
 natural frequencies are latched (transient local, depth 1) so a late subscriber gets the
 current set.
 """
+
 from __future__ import annotations
 
 #: profile name -> history, depth, reliability, durability (rosbag2's spelling)
 PROFILES = {
-    "sensor_input": {"history": "keep_last", "depth": 100, "reliability": "best_effort",
-                     "durability": "volatile"},
-    "output": {"history": "keep_last", "depth": 10, "reliability": "reliable", "durability": "volatile"},
-    "latched": {"history": "keep_last", "depth": 1, "reliability": "reliable",
-                "durability": "transient_local"},
+    "sensor_input": {
+        "history": "keep_last",
+        "depth": 100,
+        "reliability": "best_effort",
+        "durability": "volatile",
+    },
+    "output": {
+        "history": "keep_last",
+        "depth": 10,
+        "reliability": "reliable",
+        "durability": "volatile",
+    },
+    "latched": {
+        "history": "keep_last",
+        "depth": 1,
+        "reliability": "reliable",
+        "durability": "transient_local",
+    },
 }
 
 #: topic (relative to the node's namespace, or absolute) -> profile name
@@ -44,19 +58,38 @@ def offered(role):
 def rclpy_profile(profile, depth=None):
     """An rclpy ``QoSProfile`` of a profile dict (optionally with another queue depth)."""
     from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+
     return QoSProfile(
-        history=HistoryPolicy.KEEP_LAST if profile["history"] == "keep_last" else HistoryPolicy.KEEP_ALL,
+        history=(
+            HistoryPolicy.KEEP_LAST
+            if profile["history"] == "keep_last"
+            else HistoryPolicy.KEEP_ALL
+        ),
         depth=int(profile["depth"] if depth is None else depth),
-        reliability=(ReliabilityPolicy.RELIABLE if profile["reliability"] == "reliable"
-                     else ReliabilityPolicy.BEST_EFFORT),
-        durability=(DurabilityPolicy.TRANSIENT_LOCAL if profile["durability"] == "transient_local"
-                    else DurabilityPolicy.VOLATILE))
+        reliability=(
+            ReliabilityPolicy.RELIABLE
+            if profile["reliability"] == "reliable"
+            else ReliabilityPolicy.BEST_EFFORT
+        ),
+        durability=(
+            DurabilityPolicy.TRANSIENT_LOCAL
+            if profile["durability"] == "transient_local"
+            else DurabilityPolicy.VOLATILE
+        ),
+    )
 
 
 def profile_of_rclpy(qos):
     """The profile dict of an rclpy ``QoSProfile`` (what a publisher on the graph offers)."""
     from rclpy.qos import DurabilityPolicy, HistoryPolicy, ReliabilityPolicy
-    return {"history": "keep_last" if qos.history == HistoryPolicy.KEEP_LAST else "keep_all",
-            "depth": int(qos.depth),
-            "reliability": "reliable" if qos.reliability == ReliabilityPolicy.RELIABLE else "best_effort",
-            "durability": "transient_local" if qos.durability == DurabilityPolicy.TRANSIENT_LOCAL else "volatile"}
+
+    return {
+        "history": "keep_last" if qos.history == HistoryPolicy.KEEP_LAST else "keep_all",
+        "depth": int(qos.depth),
+        "reliability": (
+            "reliable" if qos.reliability == ReliabilityPolicy.RELIABLE else "best_effort"
+        ),
+        "durability": (
+            "transient_local" if qos.durability == DurabilityPolicy.TRANSIENT_LOCAL else "volatile"
+        ),
+    }

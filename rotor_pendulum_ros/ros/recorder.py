@@ -18,6 +18,7 @@ receive time as log time and the sender's source timestamp as publish time.
   the last second of messages; ``close()`` finishes the file and is also called from an
   ``atexit`` hook.
 """
+
 from __future__ import annotations
 
 import atexit
@@ -42,16 +43,21 @@ class TopicRecorder:
         self.writer = BagWriter(path, flush_period=flush_period)
         self._subs = []
         self._lock = threading.Lock()
-        self._pending = {}            # resolved name -> (msgtype, role): not registered yet
-        self.names = {}               # role -> resolved name
+        self._pending = {}  # resolved name -> (msgtype, role): not registered yet
+        self.names = {}  # role -> resolved name
         for role, msgtype in topics.items():
             name = node.resolve_topic_name(role)
             self.names[role] = name
             self._pending[name] = (msgtype, role)
             profile = Q.offered(role.lstrip("/"))
-            sub_qos = Q.rclpy_profile(profile, depth=10 if profile["durability"] == "transient_local" else 1000)
-            self._subs.append(node.create_subscription(
-                message_class(msgtype), role, self._callback(name), sub_qos, raw=True))
+            sub_qos = Q.rclpy_profile(
+                profile, depth=10 if profile["durability"] == "transient_local" else 1000
+            )
+            self._subs.append(
+                node.create_subscription(
+                    message_class(msgtype), role, self._callback(name), sub_qos, raw=True
+                )
+            )
         atexit.register(self.close)
 
     def _register(self, name):
@@ -66,7 +72,7 @@ class TopicRecorder:
         try:
             for info in self.node.get_publishers_info_by_topic(name):
                 if (info.node_name, info.node_namespace) == me:
-                    p = Q.offered(role.lstrip("/"))          # our own publisher: exactly the table's
+                    p = Q.offered(role.lstrip("/"))  # our own publisher: exactly the table's
                 else:
                     p = Q.profile_of_rclpy(info.qos_profile)  # the graph's (depth 0: not reported)
                 if p not in profiles:
@@ -79,8 +85,13 @@ class TopicRecorder:
         def cb(data, info):
             if not self.writer.has_topic(name):
                 self._register(name)
-            self.writer.write(name, data, log_time_ns=info.get("received_timestamp") or None,
-                              publish_time_ns=info.get("source_timestamp") or None)
+            self.writer.write(
+                name,
+                data,
+                log_time_ns=info.get("received_timestamp") or None,
+                publish_time_ns=info.get("source_timestamp") or None,
+            )
+
         return cb
 
     @property
