@@ -37,3 +37,39 @@ def colcon_install(tmp_path_factory):
     if install is None:
         pytest.skip("colcon not installed")
     return install
+
+
+# -- the validation matrix -------------------------------------------------------------------
+_VALIDATION = []
+
+
+@pytest.fixture
+def validation(request):
+    """``validation(case, source, tolerance, worst)``: assert ``worst <= tolerance`` and keep
+    the row for VALIDATION.md (``tools/validation.py`` runs the tests with
+    RPR_VALIDATION_JSON set and writes the table from the rows)."""
+
+    def record(case, source, tolerance, worst, measure="relative"):
+        worst = float(worst)
+        _VALIDATION.append(
+            {
+                "case": case,
+                "source": source,
+                "tolerance": float(tolerance),
+                "worst": worst,
+                "measure": measure,
+                "test": request.node.nodeid,
+            }
+        )
+        assert worst <= tolerance, f"{case}: worst {worst:.3g} > tolerance {tolerance:.3g}"
+
+    return record
+
+
+def pytest_sessionfinish(session, exitstatus):
+    out = os.environ.get("RPR_VALIDATION_JSON")
+    if out:
+        import json
+
+        with open(out, "w") as fh:
+            json.dump({"exitstatus": int(exitstatus), "rows": _VALIDATION}, fh, indent=1)

@@ -35,7 +35,7 @@ def freqs(blade, absorbers=(), W=0.0, top=450.0):
     return res
 
 
-def test_non_rotating_cantilever_flap_chord_torsion():
+def test_non_rotating_cantilever_flap_chord_torsion(validation):
     """Euler-Bernoulli cantilever (bL)^2 sqrt(EI/m L^4) and uniform shaft (2n-1) pi/2L
     sqrt(GJ/I); the field is exact up to the Magnus error, so 1e-6 relative."""
     L, m, ei1, ei2, gj, ip = 5.0, 10.0, 1e5, 3e6, 5e4, 0.2
@@ -49,12 +49,17 @@ def test_non_rotating_cantilever_flap_chord_torsion():
     )
     expected = [e for e in expected if e[0] < 450.0]
     assert len(res.modes) == len(expected)
+    validation(
+        "non-rotating uniform cantilever: flap, chord, torsion frequencies",
+        "closed form (Euler-Bernoulli, uniform shaft)",
+        1e-6,
+        max(abs(mode.frequency / f - 1) for mode, (f, _) in zip(res.modes, expected)),
+    )
     for mode, (f, lab) in zip(res.modes, expected):
-        assert mode.frequency == pytest.approx(f, rel=1e-6)
         assert mode.label == lab
 
 
-def test_rotating_uniform_beam_benchmark():
+def test_rotating_uniform_beam_benchmark(validation):
     """Hodges & Rutkowski (AIAA J. 19, 1981), rotating uniform cantilever, dimensionless
     speed Omega sqrt(m L^4/EI) = 12: flap frequencies 13.1702, 37.6031, 79.6145 in units of
     sqrt(EI/m L^4) (published to 6 digits, so 1e-5)."""
@@ -64,10 +69,16 @@ def test_rotating_uniform_beam_benchmark():
     b = uniform_blade(L, m, ei, 1e9, 1e9, 0.0, 0.0)
     res = freqs(b, W=W, top=85.0 * unit)
     flap = [mo.frequency / unit for mo in res.modes if mo.label == "F"]
-    np.testing.assert_allclose(flap, [13.1702, 37.6031, 79.6145], rtol=1e-5)
+    assert len(flap) == 3
+    validation(
+        "rotating uniform cantilever, speed 12: first three flap frequencies",
+        "Hodges & Rutkowski 1981 (6 digits)",
+        1e-5,
+        np.max(np.abs(np.array(flap) / [13.1702, 37.6031, 79.6145] - 1)),
+    )
 
 
-def test_lag_equals_flap_minus_omega_squared():
+def test_lag_equals_flap_minus_omega_squared(validation):
     """Uniform untwisted blade without offsets: the lag equation is the flap equation
     with omega^2 + Omega^2 in place of omega^2, so w_lag^2 = w_flap(EI_chord)^2 - Omega^2."""
     W = 30.0
@@ -76,11 +87,15 @@ def test_lag_equals_flap_minus_omega_squared():
     lag = [mo.frequency for mo in a.modes if mo.label == "C"]
     flap = [mo.frequency for mo in b.modes if mo.label == "F"]
     assert len(lag) >= 2
-    for k, f in enumerate(lag):
-        assert f == pytest.approx(math.sqrt(flap[k] ** 2 - W**2), rel=1e-6)
+    validation(
+        "rotating uniform blade: lag = flap frequency with omega^2 - Omega^2",
+        "closed-form identity of the equations",
+        1e-6,
+        max(abs(f / math.sqrt(flap[k] ** 2 - W**2) - 1) for k, f in enumerate(lag)),
+    )
 
 
-def test_rotating_torsion_propeller_moment():
+def test_rotating_torsion_propeller_moment(validation):
     """Uniform untwisted shaft: GJ phi'' + (omega^2 I - Omega^2 (mk2 - mk1)) phi = 0, so
     w^2 = w0^2 + Omega^2 (mk2 - mk1)/I (A65 with cos 2 beta = 1)."""
     L, gj, mk1, mk2, W = 5.0, 5e4, 0.05, 0.15, 40.0
@@ -88,9 +103,17 @@ def test_rotating_torsion_propeller_moment():
     res = freqs(b, W=W, top=500.0)
     tors = [mo.frequency for mo in res.modes if mo.label == "T"]
     ip = mk1 + mk2
+    assert len(tors) == 2  # the third, at 786 rad/s, is above the band
+    worst = 0.0
     for n, f in zip((1, 2, 3), tors):
         w0 = (2 * n - 1) * math.pi / (2 * L) * math.sqrt(gj / ip)
-        assert f == pytest.approx(math.sqrt(w0**2 + W**2 * (mk2 - mk1) / ip), rel=1e-6)
+        worst = max(worst, abs(f / math.sqrt(w0**2 + W**2 * (mk2 - mk1) / ip) - 1))
+    validation(
+        "rotating uniform shaft: torsion with the propeller moment",
+        "closed form (A65)",
+        1e-6,
+        worst,
+    )
 
 
 def test_pendulum_frequencies_eq8_with_offsets():
@@ -115,7 +138,7 @@ def test_pendulum_frequencies_eq8_with_offsets():
 
 
 @pytest.mark.parametrize("kind", ["spherical", "simple", "mass"])
-def test_vanishing_absorber_mass(kind):
+def test_vanishing_absorber_mass(kind, validation):
     """M = 0: the blade's frequencies are unchanged and the only new roots are the
     uncoupled pendulum frequencies (a decoupled pendulum); 1e-7 relative."""
     b = uniform_blade(ei1=1e5, ei2=5e5, e=-0.02, collective=0.1, twist=-0.17)
@@ -126,12 +149,18 @@ def test_vanishing_absorber_mass(kind):
     p1, p2 = BladeSystem(b, [ab], W, 300.0).absorbers[0].pendulum_frequencies
     extra = [p for p in (p1, p2) if p is not None]
     expected = sorted(list(bare.frequencies) + extra)
-    np.testing.assert_allclose(res.frequencies, expected, rtol=1e-7)
+    assert len(res.frequencies) == len(expected)
+    validation(
+        f"{kind} absorber of zero mass: blade modes unchanged plus omega_p",
+        "limit (decoupled pendulum, eq. 8)",
+        1e-7,
+        np.max(np.abs(res.frequencies / np.array(expected) - 1)),
+    )
     pm = [m.frequency for m in res.modes if m.pendulum_mode]
     np.testing.assert_allclose(pm, sorted(extra), rtol=1e-7)
 
 
-def test_stepped_shaft_torsion_closed_form():
+def test_stepped_shaft_torsion_closed_form(validation):
     """A step in the tables (a station listed twice): a clamped-free shaft of two uniform
     parts has tan(k1 L1) tan(k2 L2) = GJ1 k1 / (GJ2 k2), k_i = omega sqrt(I_i / GJ_i)."""
     from scipy.optimize import brentq
@@ -165,4 +194,9 @@ def test_stepped_shaft_torsion_closed_form():
         brentq(g, a, c) for a, c, fa, fc in zip(grid, grid[1:], vals, vals[1:]) if fa * fc < 0
     ]
     assert len(tors) == len(exact) >= 2
-    np.testing.assert_allclose(tors, exact, rtol=1e-6)
+    validation(
+        "stepped shaft (a station listed twice): torsion frequencies",
+        "closed form (transcendental equation)",
+        1e-6,
+        np.max(np.abs(np.array(tors) / np.array(exact) - 1)),
+    )

@@ -14,17 +14,22 @@ from conftest import paper_config
 @pytest.mark.parametrize(
     "name", ["paper_table1_spherical", "paper_table2_spherical", "paper_table1_blade"]
 )
-def test_doubling_segments_changes_no_frequency_by_1e6(name):
+def test_doubling_segments_changes_no_frequency_by_1e6(name, validation):
     cfg = paper_config(name)
     base = natural_frequencies(system_for(cfg, max_frequency=450.0))
     fine = natural_frequencies(
         BladeSystem(cfg.blade, cfg.absorbers, cfg.rotor_speed, 450.0, refinement=2.0)
     )
     assert base.size == fine.size
-    np.testing.assert_allclose(base.real, fine.real, rtol=1e-6)
+    validation(
+        f"{name}: frequencies at the design speed, segments doubled",
+        "own refinement (discretisation error)",
+        1e-6,
+        np.max(np.abs(fine.real / base.real - 1)),
+    )
 
 
-def test_transfer_matrix_matches_dop853_with_sixth_order():
+def test_transfer_matrix_matches_dop853_with_sixth_order(validation):
     """T(R) of the twisted blade at 300 rad/s against an independent integration of
     T' = A T with scipy's DOP853 at rtol 1e-12 (different method, same A(x)).  The
     default segmentation is tuned for frequencies (1e-6); its transfer matrix is good to
@@ -65,6 +70,12 @@ def test_transfer_matrix_matches_dop853_with_sixth_order():
     # compare column by column relative to each column's size (columns mix units)
     e1 = np.max(np.linalg.norm(T1 - ref, axis=0) / np.linalg.norm(ref, axis=0))
     e2 = np.max(np.linalg.norm(T2 - ref, axis=0) / np.linalg.norm(ref, axis=0))
-    assert e1 < 1e-5
+    validation(
+        "transfer matrix of the twisted blade at 300 rad/s (Magnus-6, default steps)",
+        "independent integration (scipy DOP853, rtol 1e-12)",
+        1e-5,
+        e1,
+        "relative, per column",
+    )
     assert e2 < 2e-7
     assert 30.0 < e1 / e2 < 130.0

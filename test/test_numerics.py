@@ -56,23 +56,35 @@ BLADES = blades()
 
 @pytest.mark.parametrize("blade", sorted(BLADES))
 @pytest.mark.parametrize("W", [0.0, 37.7, 90.0, 150.0, 200.0])
-def test_natural_frequencies_against_fe(blade, W):
+def test_natural_frequencies_against_fe(blade, W, validation):
+    """Every natural frequency below 450 rad/s, as many as the FE finds; 1e-4 (the 200
+    Hermite elements' own discretisation error at the top of the band)."""
     cfg = BLADES[blade]
     res = modal_analysis(BladeSystem(cfg.blade, cfg.absorbers, W, 450.0), 450.0)
     fe = FEModel(cfg.blade, cfg.absorbers, W, n=200).frequencies(450.0)
     ours = res.frequencies
     assert len(ours) == len(fe), f"{blade} at {W}: {np.round(ours, 3)} vs FE {np.round(fe, 3)}"
-    np.testing.assert_allclose(ours, fe, rtol=1e-4)
+    validation(
+        f"{blade} blade + spherical pendulum at Omega = {W:g} rad/s: all frequencies < 450",
+        "independent FE model (200 Hermite elements)",
+        1e-4,
+        np.max(np.abs(ours / fe - 1)),
+    )
     assert np.all(np.diff(ours) > 0)  # no mode twice
 
 
 @pytest.mark.parametrize("blade", ["paper", "soft"])
-def test_a_2000_rad_s_band_against_fe(blade):
+def test_a_2000_rad_s_band_against_fe(blade, validation):
     cfg = BLADES[blade]
     res = modal_analysis(BladeSystem(cfg.blade, cfg.absorbers, 37.7, 2000.0), 2000.0)
     fe = FEModel(cfg.blade, cfg.absorbers, 37.7, n=200).frequencies(2000.0)
     assert len(res.modes) == len(fe) > 20
-    np.testing.assert_allclose(res.frequencies, fe, rtol=1e-4)
+    validation(
+        f"{blade} blade + pendulum at 360 rpm: all {len(fe)} frequencies < 2000 rad/s",
+        "independent FE model (200 Hermite elements)",
+        1e-4,
+        np.max(np.abs(res.frequencies / fe - 1)),
+    )
 
 
 def test_no_mode_appears_at_a_vanishing_rotor_speed():
@@ -87,7 +99,7 @@ def test_no_mode_appears_at_a_vanishing_rotor_speed():
 @pytest.mark.parametrize(
     "name", ["paper_table2_blade", "paper_table2_spherical", "paper_table2_simple"]
 )
-def test_root_loads_at_100_rad_s_against_fe(name):
+def test_root_loads_at_100_rad_s_against_fe(name, validation):
     """The 4/rev tip load at 100 rad/s (2.7 times the design speed): the five root loads
     within 1e-3 of the FE forced response's largest (measured 2e-5 and below)."""
     cfg = paper_config(name)
@@ -104,7 +116,13 @@ def test_root_loads_at_100_rad_s_against_fe(name):
         w, ld.station, q=ld.q, l_y=ld.l_y, l_z=ld.l_z
     )
     fe = np.array([fe[k] for k in NAMES])
-    assert np.max(np.abs(ours - fe)) < 1e-3 * np.max(np.abs(fe))
+    validation(
+        f"{name}: five root loads at Omega = 100 rad/s, 4/rev",
+        "independent FE model",
+        1e-3,
+        np.max(np.abs(ours - fe)) / np.max(np.abs(fe)),
+        "relative to the largest",
+    )
 
 
 def test_fe_root_load_convention_from_statics():
@@ -138,7 +156,7 @@ def test_fe_root_load_convention_from_statics():
 @pytest.mark.parametrize(
     "name", ["paper_table1_blade", "paper_table1_spherical", "paper_table2_spherical"]
 )
-def test_doubling_the_segments_at_200_rad_s(name):
+def test_doubling_the_segments_at_200_rad_s(name, validation):
     """Our own discretisation: twice the segments move no frequency below 450 rad/s by
     more than 1e-7 at 200 rad/s (5.3 times the design speed)."""
     cfg = paper_config(name)
@@ -147,7 +165,12 @@ def test_doubling_the_segments_at_200_rad_s(name):
         BladeSystem(cfg.blade, cfg.absorbers, 200.0, 450.0, refinement=2.0)
     ).real
     assert len(f1) == len(f2)
-    assert np.max(np.abs(f2 - f1) / f1) < 1e-7
+    validation(
+        f"{name}: frequencies at Omega = 200 rad/s, segments doubled",
+        "own refinement (discretisation error)",
+        1e-7,
+        np.max(np.abs(f2 - f1) / f1),
+    )
 
 
 def test_the_command_line_at_500_rad_s():
@@ -171,7 +194,7 @@ def test_the_command_line_at_500_rad_s():
     np.testing.assert_allclose(ours, fe, rtol=1e-4)
 
 
-def test_estimates_at_six_times_the_design_speed():
+def test_estimates_at_six_times_the_design_speed(validation):
     """The node's estimator up to 6 x the design speed (max_rotor_speed raised): root loads
     equal the forced response of the same model and, within 1e-3, the FE's."""
     from rotor_pendulum_ros.core.estimator import Estimator, Settings
@@ -179,6 +202,7 @@ def test_estimates_at_six_times_the_design_speed():
     cfg = paper_config("paper_table2_spherical")
     est = Estimator(cfg, Settings(cfg.blade.span, max_rotor_speed=6.5 * cfg.rotor_speed))
     ld = cfg.loads.point[0]
+    worst = 0.0
     for W in (2.0 * cfg.rotor_speed, 4.0 * cfg.rotor_speed, 6.0 * cfg.rotor_speed):
         e = est.estimate(W, (ld.q, ld.l_y, ld.l_z))
         ours = np.array([e.root_loads[k] for k in NAMES])
@@ -186,4 +210,11 @@ def test_estimates_at_six_times_the_design_speed():
             4 * W, ld.station, q=ld.q, l_y=ld.l_y, l_z=ld.l_z
         )
         fe = np.array([fe[k] for k in NAMES])
-        assert np.max(np.abs(ours - fe)) < 1e-3 * np.max(np.abs(fe)), W
+        worst = max(worst, np.max(np.abs(ours - fe)) / np.max(np.abs(fe)))
+    validation(
+        "node estimator at 2, 4, 6 x the design speed: five root loads",
+        "independent FE model",
+        1e-3,
+        worst,
+        "relative to the largest",
+    )

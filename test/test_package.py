@@ -75,3 +75,18 @@ def test_every_test_the_readme_names_exists():
     for f, name in cited:
         src = open(os.path.join(ROOT, "test", f), encoding="utf-8").read()
         assert f"def {name}(" in src, f"{f}::{name}"
+
+
+def test_validation_matrix_rows_name_existing_tests():
+    """VALIDATION.md is written by tools/validation.py from test results: every row names a
+    test that exists, and the paper's tables are in it."""
+    import re
+
+    text = open(os.path.join(ROOT, "VALIDATION.md"), encoding="utf-8").read()
+    rows = [ln for ln in text.splitlines() if ln.startswith("| ") and "`test/" in ln]
+    assert len(rows) > 40
+    for ln in rows:
+        f, name = re.search(r"`test/(test_\w+\.py)::(test_\w+)", ln).groups()
+        src = open(os.path.join(ROOT, "test", f), encoding="utf-8").read()
+        assert f"def {name}(" in src, ln
+    assert any("Table 1" in r for r in rows) and any("Table 2" in r for r in rows)

@@ -68,14 +68,20 @@ def blade():
 
 @pytest.mark.parametrize("eta,zeta", [(0.0, 0.0), (0.0, 0.2032), (0.06, -0.1), (-0.08, 0.15)])
 @pytest.mark.parametrize("w", [20.0, 97.0, 150.7965, 333.0])
-def test_spherical_point_matrix_matches_closed_form(eta, zeta, w):
+def test_spherical_point_matrix_matches_closed_form(eta, zeta, w, validation):
     W = 37.699
     ab = Absorber("p", "spherical", 1.397, 6.8, 0.127, eta=eta, zeta=zeta)
     a = BladeSystem(blade(), [ab], W, 400.0).absorbers[0]
     P = a.point_matrix(np.array([w]))[0]
     ref = closed_form_P(6.8, 0.127, a.radius, a.y, a.z, a.c1, a.s1, w, W)
     scale = np.max(np.abs(ref[5:, :5]))
-    np.testing.assert_allclose(P, ref, rtol=0, atol=1e-10 * scale)
+    validation(
+        f"spherical point matrix, offsets ({eta:g}, {zeta:g}) m, omega = {w:g} rad/s",
+        "closed form (eqs. 10-15 with the notes' corrections)",
+        1e-10,
+        np.max(np.abs(P - ref)) / scale,
+        "relative to the largest entry",
+    )
     # the displacement rows are identity and the force columns untouched (eq. 15)
     np.testing.assert_array_equal(P[:5], np.eye(10)[:5])
     np.testing.assert_array_equal(P[:, 5:], np.eye(10)[:, 5:])

@@ -22,12 +22,17 @@ from conftest import paper_config
 NAMES = ("m_x", "m_z", "m_y", "v_y", "v_z")
 
 
-def test_table2_blade_without_pendulum_within_1_percent():
+def test_table2_blade_without_pendulum_within_1_percent(validation):
     """Paper Table 2, row 1 (real parts): the notes reproduce it to 0.5 %; 1 % asked."""
     r = response_for(paper_config("paper_table2_blade"))
     assert r.frequencies[0] == pytest.approx(4 * paper.OMEGA_360RPM)
     ours = r.root_vector()[0].real
-    np.testing.assert_allclose(ours, paper.TABLE2["paper_table2_blade"], rtol=1e-2)
+    validation(
+        "Table 2, blade alone: five root forces at 4/rev",
+        "paper Table 2",
+        1e-2,
+        np.max(np.abs(ours / np.array(paper.TABLE2["paper_table2_blade"]) - 1)),
+    )
     # no absorber, no Coriolis coupling: the response is in phase
     assert np.max(np.abs(r.root_vector()[0].imag)) < 1e-9 * np.max(np.abs(ours))
 
@@ -47,7 +52,7 @@ def test_table2_pendulums_reduce_root_forces():
     assert sph[4].real == pytest.approx(1762.0, rel=0.03)
 
 
-def test_table2_spherical_row_against_fe_and_the_paper():
+def test_table2_spherical_row_against_fe_and_the_paper(validation):
     """Paper Table 2, spherical pendulum (real parts m_x, m_z, m_y, v_y, v_z =
     130, 67, 936, -298, 1762).  (1) All five complex root forces equal the independent FE
     model's (test/fe_model.py) to 1e-5 of the largest.  (2) m_y and v_z, the large ones,
@@ -67,10 +72,20 @@ def test_table2_spherical_row_against_fe_and_the_paper():
         cfg.excitation_frequency(), L.station, l_z=L.l_z
     )
     ref = np.array([fe[k] for k in ("m_x", "m_z", "m_y", "v_y", "v_z")])
-    assert np.max(np.abs(ours - ref)) <= 1e-5 * np.max(np.abs(ref))
+    validation(
+        "Table 2, spherical pendulum: five complex root forces",
+        "independent FE model " "(test/fe_model.py)",
+        1e-5,
+        np.max(np.abs(ours - ref)) / np.max(np.abs(ref)),
+        "relative to the largest",
+    )
     paper_row = np.array(paper.TABLE2["paper_table2_spherical"])
-    assert ours[2].real == pytest.approx(paper_row[2], rel=0.03)
-    assert ours[4].real == pytest.approx(paper_row[4], rel=0.03)
+    validation(
+        "Table 2, spherical pendulum: m_y, v_z",
+        "paper Table 2",
+        0.03,
+        max(abs(ours[k].real / paper_row[k] - 1) for k in (2, 4)),
+    )
     a = cfg.absorbers[0]
     inch = 0.0254
 
@@ -82,8 +97,12 @@ def test_table2_spherical_row_against_fe_and_the_paper():
 
     s_star = brentq(lambda s: row(s)[1] - paper_row[1], a.station, a.station + inch, xtol=1e-7)
     r = row(s_star)
-    for k in (0, 3):
-        assert r[k] == pytest.approx(paper_row[k], rel=0.05), (k, r[k])
+    validation(
+        "Table 2, spherical pendulum: m_x, v_y with the hinge < 1 in outboard " "(m_z matched)",
+        "paper Table 2",
+        0.05,
+        max(abs(r[k] / paper_row[k] - 1) for k in (0, 3)),
+    )
     for k in (2, 4):
         assert r[k] == pytest.approx(paper_row[k], rel=0.04), (k, r[k])
 

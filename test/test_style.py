@@ -7,7 +7,7 @@ import pytest
 
 from conftest import ROOT
 
-PATHS = ["rotor_pendulum_ros", "test", "benchmarks", "bags", "setup.py"]
+PATHS = ["rotor_pendulum_ros", "test", "benchmarks", "bags", "tools", "setup.py"]
 
 
 def test_flake8():

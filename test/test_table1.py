@@ -14,27 +14,44 @@ from rotor_pendulum_ros.core import paper
 ABSORBER_COLUMNS = ["paper_table1_mass", "paper_table1_simple", "paper_table1_spherical"]
 
 
-def test_blade_alone_within_005_percent(table1_modes):
+def test_blade_alone_within_005_percent(table1_modes, validation):
     res = table1_modes["paper_table1_blade"]
     expected, labels, _ = paper.TABLE1["paper_table1_blade"]
     assert len(res.modes) == len(expected) == 8
-    np.testing.assert_allclose(res.frequencies, expected, rtol=5e-4)
+    validation(
+        "Table 1, blade alone: 8 natural frequencies at 360 rpm",
+        "paper Table 1",
+        5e-4,
+        np.max(np.abs(res.frequencies / np.array(expected) - 1)),
+    )
     assert "".join(res.labels) == labels == "FCFTFCFT"
     assert not any(m.pendulum_mode for m in res.modes)
 
 
 @pytest.mark.parametrize("name", ABSORBER_COLUMNS)
-def test_absorber_columns_within_1_percent(table1_modes, name):
+def test_absorber_columns_within_1_percent(table1_modes, name, validation):
     res = table1_modes[name]
     expected, labels, pm = paper.TABLE1[name]
     assert len(res.modes) == len(expected)
-    np.testing.assert_allclose(res.frequencies, expected, rtol=1e-2)
+    validation(
+        f"Table 1, {name.split('_')[-1]} absorber at 65 in: natural frequencies",
+        "paper Table 1 (absorber placement: see notes)",
+        1e-2,
+        np.max(np.abs(res.frequencies / np.array(expected) - 1)),
+    )
     assert "".join(res.labels) == labels
     assert [i for i, m in enumerate(res.modes) if m.pendulum_mode] == pm
 
 
-def test_pendulum_frequencies_of_footnote(table1_modes):
+def test_pendulum_frequencies_of_footnote(table1_modes, validation):
     p = table1_modes["paper_table1_spherical"].pendulum_frequencies["pendulum"]
+    validation(
+        "Table 1 footnote: uncoupled pendulum frequencies omega_p1, omega_p2",
+        "paper Table 1 footnote b (2 decimals)",
+        0.006,
+        max(abs(p["omega_p1"] - 124.08), abs(p["omega_p2"] - 129.68)),
+        "absolute rad/s",
+    )
     # footnote b prints two decimals
     assert p["omega_p1"] == pytest.approx(124.08, abs=0.006)
     assert p["omega_p2"] == pytest.approx(129.68, abs=0.006)
