@@ -13,6 +13,7 @@ machine.  Not part of the test suite's pass/fail.
 from __future__ import annotations
 
 import argparse
+import math
 import json
 import os
 import statistics
@@ -21,11 +22,14 @@ import sys
 import threading
 import time
 
-import numpy as np
-
 HERE = os.path.dirname(os.path.abspath(__file__))
 ROOT = os.path.dirname(HERE)
 sys.path.insert(0, ROOT)
+from rotor_pendulum_ros.blas import single_threaded  # noqa: E402
+
+single_threaded()  # as the executables run (before numpy loads)
+
+import numpy as np  # noqa: E402
 
 from rotor_pendulum_ros.core import (  # noqa: E402
     BladeSystem,
@@ -491,7 +495,7 @@ def bench_replay(ref, quick):
         ):
             for modes, tol in (
                 ("natural frequencies as the node", None),
-                ("root loads only", 1e9),
+                ("root loads only", math.inf),
             ):
                 out_dir = os.path.join(d, f"out_{len(ROWS)}")
                 t0 = time.perf_counter()

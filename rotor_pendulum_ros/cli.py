@@ -25,12 +25,23 @@ import os
 import sys
 import time
 
-import numpy as np
+from .blas import single_threaded
 
-from .core import ConfigError, RotorPendulumError, default_config, load_config, system_for
-from .core.config import config_from_parameters
-from .core.fan import fan_diagram
-from .core.modes import modal_analysis
+single_threaded()  # before numpy loads (see rotor_pendulum_ros.blas)
+
+# the rest after it (E402)
+import numpy as np  # noqa: E402
+
+from .core import (  # noqa: E402
+    ConfigError,
+    RotorPendulumError,
+    default_config,
+    load_config,
+    system_for,
+)
+from .core.config import config_from_parameters  # noqa: E402
+from .core.fan import fan_diagram  # noqa: E402
+from .core.modes import modal_analysis  # noqa: E402
 
 EXIT_BAD_INPUT = 2
 

@@ -32,12 +32,13 @@ import numpy as np
 
 from . import outputs
 from .core.errors import InputError, RotorPendulumError
-from .core.estimator import OK, WARN, Estimator
+from .core.estimator import OK, WARN, Estimator, ModalSchedule
 from .core.inputs import InputState
 from .core.response import ROOT_LOADS
 from .io import cdr
 from .io.bag import BagError, BagReader, BagWriter
 from .io.msgdefs import DIAGNOSTIC_ARRAY, JOINT_STATE, WRENCH_STAMPED
+from .modal_chain import ModalChain
 from .ros.qos import offered
 
 #: input roles and their default topic names (relative; a bag's leading slash is ignored)
@@ -337,6 +338,11 @@ class _Outputs:
             os.rmdir(self.bag_dir)
 
 
+#: batches of outputs a replay keeps while their natural frequencies are computed in the
+#: worker process (about 1 MB each)
+QUEUE_BATCHES = 16
+
+
 def replay(
     inp,
     estimator: Estimator,
@@ -351,15 +357,19 @@ def replay(
     batch=8192,
     node=NODE,
     hardware_id=None,
+    parallel="auto",
 ):
     """Run a bag through ``estimator``; write OUTDIR/{bag/, replay.csv, *.png, summary.json}.
 
-    Natural frequencies are recomputed, as in the node, whenever Omega has moved by more
-    than ``modes_tolerance`` (default: the estimator's ``frequency_tolerance``).  Returns a
+    Natural frequencies are recomputed by the node's rule (``Estimator.schedule``: Omega
+    moved by more than ``modes_tolerance``, default the estimator's
+    ``frequency_tolerance``, or held for ``modes_hold``), at the rotor-speed messages, as
+    the node does; ``math.inf`` computes them once.  ``parallel``: compute them in a
+    second process while this one estimates and writes (``modal_chain``; "auto": on a
+    machine with two cores or more, for bags of 20,000 input messages or more).  Returns a
     :class:`ReplaySummary`; raises ReplayError (one line) when nothing can be read or the
     output folder is unsafe.
     """
-    tol = estimator.settings.frequency_tolerance if modes_tolerance is None else modes_tolerance
     hardware_id = hardware_id or estimator.config.blade.name
     t_start = time.perf_counter()
     out_dir = os.fspath(out_dir)
@@ -403,42 +413,56 @@ def replay(
         (a.name, nm) for a in est_cfg.absorbers if a.kind != "mass" for nm in ("theta1", "theta2")
     ]
     out = _Outputs(out_dir, estimator, frame_id, angle_names, node, hardware_id)
-    sched = {"last": None, "modal": None}
+    schedule = (
+        estimator.schedule()
+        if modes_tolerance is None
+        else ModalSchedule(modes_tolerance, estimator.settings.modes_hold)
+    )
+    if parallel == "auto":
+        parallel = (os.cpu_count() or 1) >= 2 and reader.message_estimate(set(role_of)) >= 20000
+    chain = ModalChain(estimator, parallel=bool(parallel))
+    current = {"modal": None}  # the natural frequencies in force before the batch
     read_count = 0
-    pend = {"T": [], "W": [], "L": [], "NS": []}
+    pend = {"T": [], "W": [], "L": [], "NS": [], "REQ": []}
+    queued = []  # batches whose natural frequencies are being computed
 
     def reject(key):
         rejections[key] = rejections.get(key, 0) + 1
 
     def flush():
-        if not pend["T"]:
+        """Estimate the pending rows and hand their natural frequencies to the chain; write
+        the batch before (its frequencies have been computed meanwhile)."""
+        if pend["T"] or pend["REQ"]:
+            T = np.array(pend["T"], dtype=np.int64)
+            W = np.array(pend["W"], dtype=float)
+            L = np.array(pend["L"], dtype=complex).reshape(-1, 3)
+            NS = np.array(pend["NS"], dtype=np.int64)
+            reqs = list(pend["REQ"])
+            for v in pend.values():
+                v.clear()
+            est = estimator.estimate_many(W, L) if T.size else None
+            queued.append((T, W, NS, est, reqs))
+        # write what is ready; wait only when the worker is QUEUE_BATCHES behind
+        while queued and (len(queued) > QUEUE_BATCHES or all(r[4].done() for r in queued[0][4])):
+            finish(*queued.pop(0))
+
+    def finish(T, W, NS, est, reqs):
+        results = [r[4].result()[0] for r in reqs]
+        for (_, _, t_log, ns, _), mres in zip(reqs, results):
+            out.modes(t_log, ns, mres)
+        seg_modal = [current["modal"]] + results
+        seg_start = np.array([0] + [r[0] for r in reqs])
+        if results:
+            current["modal"] = results[-1]
+        if est is None:
             return
-        T = np.array(pend["T"], dtype=np.int64)
-        W = np.array(pend["W"], dtype=float)
-        L = np.array(pend["L"], dtype=complex).reshape(-1, 3)
-        NS = np.array(pend["NS"], dtype=np.int64)
-        for v in pend.values():
-            v.clear()
-        est = estimator.estimate_many(W, L)
         valid = est["valid"]
         if np.any(~valid):
             rejections["rotor_speed(at rest)"] = rejections.get("rotor_speed(at rest)", 0) + int(
                 np.sum(~valid)
             )
-        # natural frequencies when Omega moved by more than the tolerance (the node's rule)
-        seg_modal, seg_start = [], []
-        for k, Wi in enumerate(W.tolist()):
-            if sched["last"] is None or abs(Wi - sched["last"]) > tol:
-                mres, _ = estimator.natural_frequencies(Wi, force=True)
-                sched["last"], sched["modal"] = Wi, mres
-                out.modes(int(T[k]), int(NS[k]), mres)
-                seg_modal.append(mres)
-                seg_start.append(k)
-            elif not seg_start:
-                seg_modal.append(sched["modal"])
-                seg_start.append(0)
         ok = np.where(valid)[0]
-        seg = np.searchsorted(np.array(seg_start), ok, side="right") - 1
+        seg = np.searchsorted(seg_start, ok, side="right") - 1
         root = {nm: est["root_loads"][nm][ok] for nm in ROOT_LOADS}
         w = est["frequency"][ok]
         constrained = est["constrained"][ok]
@@ -451,7 +475,7 @@ def replay(
         statuses = []
         for j, t in enumerate(T[ok].tolist()):  # one diagnostics message a second, as the node
             if out.last_diag is None or t - out.last_diag >= 1_000_000_000:
-                mres = seg_modal[seg[j]] if seg[j] >= 0 else None
+                mres = seg_modal[seg[j]]
                 level, message, values = estimator.status(
                     float(W[ok[j]]), float(w[j]), bool(constrained[j]), mres
                 )
@@ -487,9 +511,11 @@ def replay(
                     raise InputError(m.topic, m.msgtype, f"must be {ROLE_TYPES[role]}")
                 if role == "rotor_speed":
                     js = cdr.decode_joint_state(m.data)
-                    state.on_rotor_speed(
-                        js["name"], js["velocity"], js["stamp"] or t, estimator, now_ns=t
-                    )
+                    ns = js["stamp"] or t
+                    Wm = state.on_rotor_speed(js["name"], js["velocity"], ns, estimator, now_ns=t)
+                    if schedule.due(Wm, ns):  # the node's rule, at the speed message
+                        schedule.done(Wm, ns)
+                        pend["REQ"].append((len(pend["T"]), Wm, t, ns, chain.submit([Wm])))
                 else:
                     ws = cdr.decode_wrench_stamped(m.data)
                     state.on_load(
@@ -513,12 +539,15 @@ def replay(
             if read_count % 5000 == 0:
                 show(read_count, "replay")
         flush()
+        while queued:
+            finish(*queued.pop(0))
         show(read_count, "replay", final=True)
     except BaseException:
         out.csv.close()
         out.bag.close()
         raise
     finally:
+        chain.close()
         reader.close()
     out.close()
     if read_count == 0 and reader.skipped:

@@ -119,13 +119,21 @@ def test_replay_sample_bag_outputs(tmp_path):
         assert os.path.exists(s["files"][key])
     out = rosbags_read(s["files"]["bag"])  # independent reader
     assert len(out["/root_loads/real"]) == 3600 and len(out["/pendulum_deflection/imag"]) == 3600
-    # the node's rule, applied here to the bag's speeds: recompute when Omega moved more
-    # than 0.5 rad/s from the last computation (the two speeds at rest give no output)
-    speeds = [m.velocity[0] for m in rosbags_read(SAMPLE)["/rotor_speed"]][2:]
-    expected, last = 0, None
-    for W in speeds:
+    # the node's rule (README), applied here to the bag's speed messages, at rest too:
+    # recompute when Omega moved more than frequency_tolerance (0.5 rad/s) from the last
+    # computation, or once it has stayed within a tenth of that for modes_hold (0.5 s of
+    # stamps) at a speed other than the last computation's
+    expected, last, ref = 0, None, None
+    for m in rosbags_read(SAMPLE)["/rotor_speed"]:
+        W, t = m.velocity[0], m.header.stamp.sec * 10**9 + m.header.stamp.nanosec
         if last is None or abs(W - last) > 0.5:
-            expected, last = expected + 1, W
+            due = True
+        elif ref is None or abs(W - ref[0]) > 0.05 or t < ref[1]:
+            ref, due = (W, t), False
+        else:
+            due = t - ref[1] >= 500_000_000 and abs(W - last) > 1e-9 * max(W, 1.0)
+        if due:
+            expected, last, ref = expected + 1, W, (W, t)
     assert len(out["/natural_frequencies"]) == expected
     # mcap_ros2's decoder reads it too (it parses our ros2msg schemas)
     from mcap.reader import make_reader
@@ -387,3 +395,23 @@ def test_replay_of_a_bag_whose_inputs_are_all_rejected(tmp_path):
     out = rosbags_read(s.files["bag"])
     assert not out.get("/root_loads/real")
     assert open(s.files["csv"]).read().count("\n") == 1  # the header only
+
+
+def test_parallel_replay_equals_in_process(tmp_path):
+    """The natural frequencies computed in the worker process (modal_chain) give the same
+    outputs as in-process: the CSV byte for byte, the bag message for message, the
+    frequencies to 1e-12 relative (the worker's BLAS runs single-threaded, the test
+    process's may not: sums reordered, roundoff at 1e-15 relative, nothing else)."""
+    outs = {}
+    for par in (False, True):
+        s = replay(SAMPLE, Estimator(paper_config("paper_table2_spherical")), tmp_path / str(par),
+                   plots=False, parallel=par)
+        outs[par] = (open(s.files["csv"]).read(), rosbags_read(s.files["bag"]))
+    assert outs[False][0] == outs[True][0]
+    a, b = outs[False][1], outs[True][1]
+    assert set(a) == set(b)
+    for topic in a:
+        assert len(a[topic]) == len(b[topic]), topic
+    for ma, mb in zip(a["/natural_frequencies"], b["/natural_frequencies"]):
+        assert list(ma.name) == list(mb.name)
+        assert np.allclose(ma.velocity, mb.velocity, rtol=1e-12, atol=0)

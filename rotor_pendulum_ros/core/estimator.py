@@ -96,6 +96,8 @@ class ModalSchedule:
         W, t = float(W), int(stamp_ns)
         if self.last is None or abs(W - self.last) > self.tolerance:
             return True
+        if not math.isfinite(self.tolerance):  # an infinite tolerance: once, never again
+            return False
         if self._ref is None or abs(W - self._ref[0]) > 0.1 * self.tolerance or t < self._ref[1]:
             self._ref = (W, t)
             return False

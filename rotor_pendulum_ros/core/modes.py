@@ -30,7 +30,7 @@ from scipy.optimize import linear_sum_assignment
 
 from .errors import SolverError
 from .model import BladeSystem
-from .roots import secant, search_band
+from .roots import count_roots, secant, search_band
 
 #: Cells per rad/s of band for the counted root search (at least MIN_GRID): 4 rad/s
 #: cells, half as tall; the count does not depend on it, only how often an edge needs
@@ -131,12 +131,15 @@ def search_samples(top, lo=None):
     return 3 * max(MIN_GRID, int(math.ceil(GRID_PER_RAD_S * (top - lo))))
 
 
-def counted_roots(fun, lo, top):
+def counted_roots(fun, lo, top, min_grid=MIN_GRID):
     """The band's roots by the counted search (``roots.search_band``); a count the roots
     found do not match is searched again on a grid twice as fine, then a SolverError."""
-    n_grid = max(MIN_GRID, int(math.ceil(GRID_PER_RAD_S * (top - lo))))
+    n_grid = max(min_grid, int(math.ceil(GRID_PER_RAD_S * (top - lo))))
     for attempt in range(3):
-        res = search_band(fun, lo, top, n_grid=n_grid)
+        # the contour's half height: half a cell, but at most twice the band's start, so
+        # that roots at 0 (a pendulum at rest) stay well outside its first cell
+        delta = min(0.5 * (top - lo) / (n_grid - 1), 2.0 * lo)
+        res = search_band(fun, lo, top, n_grid=n_grid, delta=delta)
         if res.complete:
             return res
         n_grid = 2 * n_grid + 1
@@ -144,6 +147,32 @@ def counted_roots(fun, lo, top):
         f"natural frequencies in [{lo:g}, {top:g}] rad/s: the argument principle counts "
         f"{res.counted} but {res.roots.size} were found"
     )
+
+
+#: cells of a window searched again by the counted search when the continuation cannot
+#: vouch for the roots in it (at least this many, GRID_PER_RAD_S otherwise)
+WINDOW_GRID = 24
+
+
+def _recount(fun, roots, windows, lo, top):
+    """``roots`` with those inside each window (a, b) replaced by the window's counted
+    search; None if the windows cover most of the band (the full scan is as cheap)."""
+    merged = []
+    for a, b in sorted((max(lo, a), min(top, b)) for a, b in windows):
+        if merged and a <= merged[-1][1]:
+            merged[-1] = (merged[-1][0], max(merged[-1][1], b))
+        else:
+            merged.append((a, b))
+    if sum(b - a for a, b in merged) > 0.5 * (top - lo):
+        return None
+    keep = [r for r in roots if not any(a <= r.real <= b for a, b in merged)]
+    for a, b in merged:
+        try:
+            keep.extend(counted_roots(fun, a, b, min_grid=WINDOW_GRID).roots)
+        except SolverError:
+            return None  # the whole band's search decides
+
+    return np.array(sorted(keep, key=lambda z: z.real), dtype=complex)
 
 
 def predict_roots(history, rotor_speed):
@@ -188,62 +217,81 @@ def entry_margin(speed_step, lo, top):
 def continue_roots(fun, guesses, lo, top, tol=1e-11, margin=None):
     """Refine predicted roots; None when the prediction is not safe to use.
 
-    Safe means: every guess converges, to a root closer to it than a quarter of the
-    distance to its neighbouring guesses, no two to the same root; and the parts of the
-    band within ``margin`` of its ends hold no further root (a root can only enter the band
-    at its ends: inside, roots move continuously with the rotor speed).
-    Entering roots are looked for within ``margin`` of the ends (default: a fifth of the
-    band, at least 10 rad/s): a step of the continuation moves a root by much less.
+    A refined root is trusted when its guess converged to it, it lies closer to the guess
+    than a quarter of the distance to the neighbouring guesses and no other guess reached
+    it.  Where roots are not trusted (a veering pair, roots crowding at the start of a
+    run-up) the stretch between their trusted neighbours (midway to them) is searched
+    again by the counted search, and so is an end of the band within ``margin`` where a
+    root may have entered (a root can only enter the band at its ends: inside, roots move
+    continuously with the rotor speed).  None (the caller scans the whole band) when
+    those windows would cover half the band or more.  Entering roots are looked for
+    within ``margin`` of the ends (default: a fifth of the band, at least 10 rad/s): a
+    step of the continuation moves a root by much less.
     """
     g = np.sort_complex(np.asarray(guesses, dtype=complex))
     g = g[(g.real > lo) & (g.real < top)]
     if g.size == 0:
         return None
     x, ok = secant(fun, g, g * (1 + 1e-6) + 1e-6, tol, maxiter=40)
-    if not np.all(ok):
-        return None
     gaps = np.diff(g.real)
     room = np.minimum(np.concatenate([[np.inf], gaps]), np.concatenate([gaps, [np.inf]]))
-    if np.any(np.abs(x - g) > 0.25 * room):
-        return None
-    x = np.sort_complex(x)
-    if np.any(np.abs(np.diff(x)) <= 1e-7 * np.abs(x[1:])):
-        return None
-    if np.any(x.real < lo) or np.any(x.real > top):
-        return None
-    # the band's ends: a coarse scan of [lo, lo + m] and [top - m, top] in one evaluation
-    # (all of it, known roots or not: an entering root can overtake the lowest known one,
-    # as the pendulum modes do, rising from 0 like Omega, at the start of a run-up); any
-    # sign change or dip there that is not a known root sends us back to the full scan
+    good = ok & (np.abs(x - g) <= 0.25 * room) & (x.real >= lo) & (x.real <= top)
+    for i in range(g.size):  # two guesses on one root: neither is trusted
+        if good[i]:
+            same = good & (np.abs(x - x[i]) <= 1e-7 * np.abs(x[i]))
+            if same.sum() > 1:
+                good[same] = False
+    windows = []
+    first = good.copy()
+
+    def at(k):  # where root k is: refined if it was trusted, else its guess
+        return x[k].real if first[k] else g[k].real
+
+    i = 0
+    while i < g.size:  # each run of untrusted roots, with its trusted neighbours, to midway
+        if first[i]:  # between them and the next trusted roots (clear of every known root)
+            i += 1
+            continue
+        j = i
+        while j + 1 < g.size and not first[j + 1]:
+            j += 1
+        lo_i, hi_j = i - 1, j + 1  # the neighbours join the window and are found again
+        if lo_i >= 0:
+            good[lo_i] = False
+        if hi_j < g.size:
+            good[hi_j] = False
+        a = 0.5 * (at(lo_i - 1) + at(lo_i)) if lo_i >= 1 else lo
+        b = 0.5 * (at(hi_j) + at(hi_j + 1)) if hi_j + 1 < g.size else top
+        windows.append((a, b))
+        i = hi_j + 1
+    trusted = [complex(v) for v in x[good]]
+    # the band's ends: the argument principle counts the roots within ``m`` of each end
+    # (all of them, known or not: an entering root can overtake the lowest known one, as
+    # the pendulum modes do, rising from 0 like Omega, at the start of a run-up); a count
+    # that is not the trusted roots' there makes that end a window
     m = max(10.0, 0.2 * (top - lo)) if margin is None else margin
-    grids = []
-    for a, b in ((lo, min(top, lo + m)), (max(lo, top - m), top)):
-        if b > a:
-            grids.append(
-                np.linspace(a, b, max(8, int(math.ceil(EDGE_SCAN_PER_RAD_S * (b - a))) + 2))
-            )
-    if grids:
-        pts = np.concatenate(grids)
-        f = fun(pts.astype(complex))
-        starts = []
-        off = 0
-        for g in grids:
-            fg = f[off: off + g.size]
-            off += g.size
-            for part in (fg.real, fg.imag):
-                sg = np.sign(part)
-                starts.extend(g[np.where(sg[1:] * sg[:-1] < 0)[0]])
-            a_ = np.abs(fg)
-            starts.extend(g[np.where((a_[1:-1] < a_[:-2]) & (a_[1:-1] < a_[2:]))[0] + 1])
-        if starts:
-            st = np.array(starts, dtype=complex)
-            y, oky = secant(fun, st, st + 1e-3, tol, maxiter=40)
-            for r, good in zip(y, oky):
-                if not good:
-                    return None
-                if lo <= r.real <= top and min(abs(r - x)) > 1e-6 * max(abs(r), 1.0):
-                    return None
-    return x
+    known = np.array(trusted, dtype=complex)
+    for a, b, inner in ((lo, min(top, lo + m), 1), (max(lo, top - m), top, 0)):
+        if b <= a or any(wa <= a and b <= wb for wa, wb in windows):
+            continue
+        # keep the inner edge of the contour clear of a known root (midway to the next)
+        edge = b if inner else a
+        near = known[np.abs(known.real - edge) < 0.05 * m] if known.size else known
+        if near.size:
+            others = np.sort(known.real)
+            k = int(np.searchsorted(others, near[0].real))
+            nb = others[k + 1] if inner and k + 1 < others.size else (others[k - 1] if k else lo)
+            edge = 0.5 * (near[0].real + nb)
+            a, b = (a, max(edge, a + 0.5 * m)) if inner else (min(edge, b - 0.5 * m), b)
+        cells = max(8, int(math.ceil(EDGE_SCAN_PER_RAD_S * (b - a))))
+        delta = min(0.5 * (b - a) / cells, 2.0 * lo)
+        inside = int(np.sum((known.real >= a) & (known.real <= b) & (np.abs(known.imag) < delta)))
+        n, reliable = count_roots(fun, a, b, cells + 1, delta)
+        if not reliable or n != inside:
+            windows.append((a, b))
+    if not windows:
+        return np.sort_complex(x)
+    return _recount(fun, trusted, windows, lo, top)
 
 
 def mode_shape(system: BladeSystem, root):

@@ -114,6 +114,28 @@ def phase_increments(fun, za, zb, fa, fb):
     return total, reliable
 
 
+def count_roots(fun, lo, hi, n_grid, delta):
+    """(count, reliable): the zeros of ``fun`` inside [lo, hi] x [-delta, delta] by the
+    argument principle alone (``search_band``'s contour, without looking for them)."""
+    x = np.linspace(lo, hi, max(int(n_grid), 2))
+    n = x.size
+    zb, zm, zt = x - 1j * delta, x.astype(complex), x + 1j * delta
+    # the outer contour only: bottom and top lines, the two vertical ends (in halves)
+    za = np.concatenate([zb[:-1], zt[:-1], zb[[0, -1]], zm[[0, -1]]])
+    zz = np.concatenate([zb[1:], zt[1:], zm[[0, -1]], zt[[0, -1]]])
+    F = fun(np.concatenate([zb, zt, zm[[0, -1]]]))
+    fb, ft, fm = F[:n], F[n: 2 * n], F[2 * n:]
+    fa = np.concatenate([fb[:-1], ft[:-1], fb[[0, -1]], fm])
+    fz = np.concatenate([fb[1:], ft[1:], fm, ft[[0, -1]]])
+    inc, rel = phase_increments(fun, za, zz, fa, fz)
+    m = n - 1
+    bottom, top = inc[:m].sum(), inc[m: 2 * m].sum()
+    left, right = inc[2 * m] + inc[2 * m + 2], inc[2 * m + 1] + inc[2 * m + 3]
+    wind = (bottom + right - top - left) / (2 * math.pi)
+    count = int(round(wind))
+    return count, bool(np.all(rel)) and abs(wind - count) < 0.1
+
+
 @dataclass
 class BandSearch:
     """Roots of a band and their count."""

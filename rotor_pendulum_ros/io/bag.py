@@ -619,6 +619,17 @@ class BagReader:
         self._refs.sort(key=lambda r: (r.t0, r.file, r.start))
         return self
 
+    def message_estimate(self, topics=None):
+        """About how many messages the bag holds (all topics): counted from the summaries'
+        message indexes where the files have them, else a file's bytes / 64.  For
+        decisions only (replay's parallelism), never for a result."""
+        self.scan()
+        total = 0
+        for f in self._files:
+            n = self._lost_in(f, 0, f.size)
+            total += n if n is not None else f.size // 64
+        return total
+
     def _read_summary(self, f):
         """Chunk offsets and channels of a valid summary (footer, magic and CRC intact)."""
         mm, n = f.mm, f.size

@@ -25,6 +25,9 @@ def _on_signal(signum, frame):
 def _install():
     for s in (signal.SIGINT, signal.SIGTERM):
         signal.signal(s, _on_signal)
+    from ..blas import single_threaded
+
+    single_threaded()  # one BLAS thread: the node, its modal worker (rotor_pendulum_ros.blas)
 
 
 def run(node_factory, args=None, lifecycle=False):

@@ -23,11 +23,12 @@ import contextlib
 import multiprocessing
 import os
 import signal
-import sys
 import threading
 import time
 
 import numpy as np
+
+from ..modal_chain import without_main_script as _without_main_script
 
 _CACHE = {}
 _STATE = {}
@@ -96,23 +97,6 @@ def modal_job(params, rotor_speed, timeout):
         m.x = np.zeros(0)
         m.shape = np.zeros((0, 10))
     return modal
-
-
-@contextlib.contextmanager
-def _without_main_script():
-    """Start spawned processes without re-running the parent's main script: multiprocessing
-    imports a main module given by file path in the child, which would start a second node
-    if a user's script creates one at module level (a ``-m`` module, or ``ros2 run``'s
-    guarded entry, is safe).  The child needs nothing from it: the job is this module's."""
-    main = sys.modules.get("__main__")
-    path = getattr(main, "__file__", None) if getattr(main, "__spec__", None) is None else None
-    if path is not None:
-        del main.__file__
-    try:
-        yield
-    finally:
-        if path is not None:
-            main.__file__ = path
 
 
 class ModalWorker:
