@@ -522,6 +522,58 @@ def bench_replay(ref, quick):
                 print(f"    {n} messages in {el:.3f} s")
 
 
+_PEAK_RSS = (
+    "import resource, sys, time\n"
+    "from rotor_pendulum_ros.blas import single_threaded\n"
+    "single_threaded()\n"
+    "from rotor_pendulum_ros.core import config_from_parameters, flat_parameters, paper\n"
+    "from rotor_pendulum_ros.core.estimator import Estimator\n"
+    "from rotor_pendulum_ros.replay import replay\n"
+    "cfg = config_from_parameters(flat_parameters(paper.cases()[paper.DEFAULT_CASE]))\n"
+    "t = time.perf_counter()\n"
+    "s = replay(sys.argv[1], Estimator(cfg), sys.argv[2], plots=True)\n"
+    "el = time.perf_counter() - t\n"
+    "print(sum(s.messages_read.values()), el, s.computed,\n"
+    "      resource.getrusage(resource.RUSAGE_SELF).ru_maxrss)\n"
+)
+
+
+def bench_replay_memory(ref, quick):
+    """Peak RSS of a replay (its own process, plots on) of a long stand bag against one a
+    tenth as long: streaming means the ratio stays near 1, not 10."""
+    import tempfile
+
+    long_s = 182.0 if quick else 910.0  # 1,000 Hz speeds + 100 Hz loads: 1.1 k msgs/s
+    with tempfile.TemporaryDirectory() as d:
+        got = {}
+        for secs in (long_s / 10.0, long_s):
+            bag, n = stand_bag(os.path.join(d, f"stand_{int(secs)}"), seconds=secs)
+            out = subprocess.run(
+                [sys.executable, "-c", _PEAK_RSS, bag, bag + "_out"],
+                capture_output=True,
+                text=True,
+                cwd=ROOT,
+                check=True,
+            )
+            msgs, el, computed, rss_kb = out.stdout.split()
+            got[secs] = (int(msgs), float(el), int(rss_kb))
+            mb = int(rss_kb) / 1024
+            print(f"    {int(msgs)} messages in {float(el):.1f} s, peak RSS {mb:.1f} MB")
+        (n0, _, r0), (n1, el1, r1) = got[long_s / 10.0], got[long_s]
+        ratio = r1 / r0
+        row(
+            f"8 replay memory, {n1:,} vs {n0:,} messages (peak RSS ratio)",
+            ratio,
+            "x",
+            "<= 1.5x",
+            ratio <= 1.5,
+            ref,
+            peak_rss_short_kb=r0,
+            peak_rss_long_kb=r1,
+            long_msgs_per_s=n1 / el1,
+        )
+
+
 def main():
     ap = argparse.ArgumentParser(
         description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
@@ -543,6 +595,7 @@ def main():
         bench_transfer(ref)
         bench_core(ref, args.quick)
         bench_replay(ref, args.quick)
+        bench_replay_memory(ref, args.quick)
     if not args.skip_node:
         bench_node(ref, args.quick, soak)
     os.makedirs(os.path.dirname(args.json), exist_ok=True)

@@ -134,10 +134,6 @@ def test_estimates_equal_the_transfer_solution(name):
     )
     disc = np.abs(_direct(est, fine, W, load) - ref) / scale
     assert np.median(err) < 0.1 * np.median(disc)
-    print(
-        f"{name}: interpolant {err.max():.1e} (median {np.median(err):.1e}), "
-        f"discretisation {disc.max():.1e} (median {np.median(disc):.1e}), {est.sweep(0).summary()}"
-    )
     # one estimate at a time is the same computation
     one = est.estimate(float(W[7]), load)
     np.testing.assert_allclose(

@@ -218,3 +218,63 @@ def test_estimates_at_six_times_the_design_speed(validation):
         worst,
         "relative to the largest",
     )
+
+
+def test_node_natural_frequencies_from_the_speed_family(validation):
+    """The estimator's natural frequencies come from a speed family (``core.family``: one
+    segmentation per rung, propagators interpolated in Omega^2): at rest, at the design
+    speed, at rung edges and at 4 x the design speed, every frequency below 450 rad/s as
+    many as and within 1e-4 of the FE (its own discretisation), and within 1e-7 of the
+    speed's own model (the two segmentations' discretisation errors, each below 1e-7 at
+    200 rad/s by the doubling test)."""
+    from rotor_pendulum_ros.core.estimator import Estimator, Settings
+
+    cfg = paper_config("paper_table2_spherical")
+    W0 = cfg.rotor_speed
+    est = Estimator(cfg, Settings(cfg.blade.span, max_rotor_speed=6.5 * W0))
+    worst_fe = worst_own = 0.0
+    for W in (0.0, 12.0, W0, 1.1 * W0, 1.6 * W0, 4.0 * W0):
+        ours = est.natural_frequencies(W, force=True)[0].frequencies
+        own = modal_analysis(BladeSystem(cfg.blade, cfg.absorbers, W, 450.0), 450.0).frequencies
+        fe = FEModel(cfg.blade, cfg.absorbers, W, n=200).frequencies(450.0)
+        assert len(ours) == len(fe) == len(own), (W, ours, own, fe)
+        worst_fe = max(worst_fe, np.max(np.abs(ours / fe - 1)))
+        worst_own = max(worst_own, np.max(np.abs(ours / own - 1)))
+    fams = [f for f in est._families.values() if f is not None]
+    assert len(fams) >= 3 and all(f.usable for f in fams)  # rungs 0, 1 and 2 (or more)
+    validation(
+        "node natural frequencies (speed family) at 0 to 4 x the design speed",
+        "independent FE model (200 Hermite elements)",
+        1e-4,
+        worst_fe,
+    )
+    assert worst_own <= 1e-7, worst_own
+
+
+def test_a_family_that_fails_its_check_is_not_used(monkeypatch):
+    """A speed family whose Omega^2 interpolant misses its tolerance (made impossible
+    here) is not used: the estimator builds each speed's own model, whose frequencies it
+    then reports exactly (the same computation)."""
+    from rotor_pendulum_ros.core import family
+    from rotor_pendulum_ros.core.estimator import Estimator
+
+    monkeypatch.setattr(family, "SPEED_TOL", 0.0)
+    cfg = paper_config("paper_table2_spherical")
+    est = Estimator(cfg)
+    ours = est.natural_frequencies(30.0, force=True)[0].frequencies
+    assert est._families == {0: None}
+    own = modal_analysis(BladeSystem(cfg.blade, cfg.absorbers, 30.0, 450.0), 450.0).frequencies
+    np.testing.assert_allclose(ours, own, rtol=1e-12)
+
+
+def test_a_family_too_large_for_its_memory_budget_is_not_built(monkeypatch):
+    """Beyond FAMILY_BYTES (a blade tabulated at hundreds of stations) no family is
+    sampled: the estimator goes on with each speed's own model."""
+    from rotor_pendulum_ros.core import family
+    from rotor_pendulum_ros.core.estimator import Estimator
+
+    monkeypatch.setattr(family, "FAMILY_BYTES", 1024)
+    cfg = paper_config("paper_table2_spherical")
+    est = Estimator(cfg)
+    assert len(est.natural_frequencies(30.0, force=True)[0].frequencies) > 5
+    assert est._families == {0: None}

@@ -16,7 +16,8 @@ import numpy as np
 from .config import RotorConfig, config_from_parameters
 from .errors import ConfigError, InputError
 from .loads import LoadCase, PointLoad
-from .model import BladeSystem
+from .family import SpeedFamily
+from .model import BladeSystem, BudgetError
 from .modes import ModalResult, modal_analysis, nearest_modes, predict_roots
 from .interpolant import PiecewiseChebyshev
 from .response import ROOT_LOADS, constrained_at, root_loads_of
@@ -167,6 +168,7 @@ class Estimator:
             )
         ).validate(config.blade.span)
         self._systems = {}
+        self._families = {}
         self._sweeps = {}
         self._unit_cases = None
         self.modal: ModalResult | None = None
@@ -316,7 +318,7 @@ class Estimator:
             and abs(W - self._modal_speed) <= self.settings.frequency_tolerance
         ):
             return self.modal, False
-        s = BladeSystem(self.config.blade, self.config.absorbers, W, self.config.max_frequency)
+        s = self._modal_model(W, cancel)
         s.cancel = cancel
         hist = [h for h in self._modal_history if abs(W - h[0]) <= 5.0]
         self.modal = modal_analysis(
@@ -328,6 +330,31 @@ class Estimator:
         self._modal_history = (self._modal_history + [(W, self.modal.roots)])[-3:]
         self._modal_speed = W
         return self.modal, True
+
+    def _modal_model(self, W, cancel=None):
+        """The modal model at ``W``: from the speed family of W's rung (``core.family``:
+        built once, then a model at a new speed costs a small product), or the speed's own
+        model where the family cannot serve (its checks failed, or the top speed's model
+        exceeds the work budget)."""
+        r = int(self.rungs(W)[0])
+        if r not in self._families:
+            top = 1.1 * max(self.config.rotor_speed, 1.0) * 2.0**r
+            try:
+                fam = SpeedFamily(
+                    self.config.blade,
+                    self.config.absorbers,
+                    top,
+                    self.config.max_frequency,
+                    cancel=cancel,
+                )
+            except BudgetError:
+                fam = None
+            self._families[r] = fam if fam is not None and fam.usable else None
+        fam = self._families[r]
+        if fam is None:
+            cfg = self.config
+            return BladeSystem(cfg.blade, cfg.absorbers, W, cfg.max_frequency)
+        return fam.at(W)
 
     def prepare(self, rotor_speed):
         """Build what an estimate at ``rotor_speed`` needs (its rung's interpolant) now,

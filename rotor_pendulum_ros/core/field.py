@@ -19,6 +19,8 @@ all segments and all frequencies are taken in one batched call.
 
 from __future__ import annotations
 
+import copy
+
 import numpy as np
 
 # Gauss-Legendre nodes on [0, 1]
@@ -185,18 +187,43 @@ class FieldSegments:
         xs = self.starts[:, None] + h[:, None] * _GAUSS3[None, :]  # (nseg, 3)
         ks = np.repeat(self.interval, 3)
         Ac, AW, Aw = section_matrices(blade, xs.ravel(), ks, tau_fn(xs.ravel()))
-        al, be, ga, de = self.line
-        self.A0 = (Ac + al * AW + be * Aw).reshape(h.size, 3, 10, 10)
-        self.A2 = (ga * AW + de * Aw).reshape(h.size, 3, 10, 10)
+        self._parts = tuple(M.reshape(h.size, 3, 10, 10) for M in (Ac, AW, Aw))
+        self._set_line(self.line)
         self.nodes = xs
-        # Omega^[6] is a polynomial of degree 5 in s; keep its balanced coefficients
-        raw = np.array(self._exponent_polynomial())
-        if self.reverse:
-            raw = -raw
         if self._scale is None and s_ref is not None:
-            self._scale = _balance(raw, s_ref)
-        d = self.scale
-        self.coefficients = raw * (1.0 / d)[None, None, :, None] * d[None, None, None, :]
+            self._scale = _balance(self._raw_polynomial(), s_ref)
+
+    def _set_line(self, line):
+        """A = B0 + s B1 along ``line`` at the Gauss nodes (the exponent made when needed)."""
+        Ac, AW, Aw = self._parts
+        al, be, ga, de = self.line = tuple(float(v) for v in line)
+        self.A0 = Ac + al * AW + be * Aw
+        self.A2 = ga * AW + de * Aw
+        self._coefficients = None
+
+    def on_line(self, line, interpolant=None):
+        """The same segments (edges, balancing) evaluated along another ``line``, e.g. at
+        another rotor speed: no section properties recomputed; ``interpolant``: the
+        propagators' interpolant over ``s_range`` if the caller has it
+        (``core.family``)."""
+        new = copy.copy(self)
+        new._set_line(line)
+        new._interpolant = interpolant
+        return new
+
+    def _raw_polynomial(self):
+        raw = np.array(self._exponent_polynomial())
+        return -raw if self.reverse else raw
+
+    @property
+    def coefficients(self):
+        """Balanced coefficients P_k of Omega^[6](s) = sum_k s^k P_k (a polynomial of
+        degree 5 in s; made on first use)."""
+        if self._coefficients is None:
+            d = self.scale
+            raw = self._raw_polynomial()
+            self._coefficients = raw * (1.0 / d)[None, None, :, None] * d[None, None, None, :]
+        return self._coefficients
 
     @property
     def count(self):
@@ -281,9 +308,9 @@ class FieldSegments:
     def _interpolated(self, sv):
         """The propagators from the per-segment Chebyshev interpolant in s over
         ``s_range`` where it applies (s within 5e-2 of the range's half width of the real
-        axis: the series of an entire function converges in every Bernstein ellipse, and
-        this close to the segment its error grows by less than (1.06)^10 = 1.8), the Pade
-        exponential elsewhere.
+        axis, its real part at most 1e-3 of it past the ends: the series of an entire
+        function converges in every Bernstein ellipse, and this close to the segment its
+        error grows by less than (1.06)^10 = 1.8), the Pade exponential elsewhere.
 
         Each segment's propagator exp(h A(s)) is an entire function of s with
         ||h A|| of order one (the step rule), so about ten Chebyshev terms reproduce it to
@@ -291,12 +318,15 @@ class FieldSegments:
         range it cannot meet is left to the exponential).  A sweep then costs one small
         matrix product per point instead of ~19 exponentials.
         """
-        if self.s_range is None or sv.size < 2:
+        if self.s_range is None or (sv.size < 2 and self._interpolant is None):
             return self._direct(sv)
         lo, hi = self.s_range
         half = 0.5 * (hi - lo)
         re = sv.real
-        inside = (re >= lo) & (re <= hi)
+        # a little past the range's ends too (1e-3 of its half width: a contour's corner
+        # at the band's start has Re omega^2 < 0), where the series' error grows by less
+        # than (1.046)^10 = 1.6
+        inside = (re >= lo - 1e-3 * half) & (re <= hi + 1e-3 * half)
         if np.iscomplexobj(sv):
             inside &= np.abs(sv.imag) <= 5e-2 * half
         if not np.any(inside):

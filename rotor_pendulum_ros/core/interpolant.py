@@ -22,6 +22,7 @@ on all 2 degree - 1 samples (more accurate than the checked interpolant).
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+import functools
 import math
 
 import numpy as np
@@ -73,16 +74,8 @@ class PiecewiseChebyshev:
             cuts.append(c)
         cuts.append(lo)
         work = [(a, b, 0) for a, b in zip(cuts[-1:0:-1], cuts[-2::-1])]
-        nodes = np.cos(np.pi * (np.arange(degree) + 0.5) / degree)[::-1]  # (degree,)
-        mids = np.cos(np.pi * np.arange(1, degree) / degree)[::-1]  # between them
+        nodes, mids, fit, refit = chebyshev_matrices(degree)
         E = int(np.prod(shape))
-        # coefficients from samples: the interpolant at the first-kind nodes (discrete
-        # orthogonality), and the least-squares fit of degree 2 degree - 2 on nodes + mids
-        # (which interpolates: 2 degree - 1 points); both as fixed matrices
-        fit = np.polynomial.chebyshev.chebvander(nodes, degree - 1).T * (2.0 / degree)
-        fit[0] *= 0.5
-        allx = np.concatenate([nodes, mids])
-        refit = np.linalg.inv(np.polynomial.chebyshev.chebvander(allx, 2 * degree - 2))
         while work:
             # evaluate every pending piece in one batch
             xs = np.concatenate([_to(a, b, np.concatenate([nodes, mids])) for a, b, _ in work])
@@ -149,6 +142,29 @@ class PiecewiseChebyshev:
             "evaluations": self.evaluations,
             "max_check_error": max((p.error for p in ok), default=math.nan),
         }
+
+
+@functools.lru_cache(maxsize=None)
+def chebyshev_matrices(degree):
+    """(nodes, mids, fit, refit) of a piece on [-1, 1]: the ``degree`` first-kind
+    Chebyshev points, the ``degree - 1`` midpoints between them, the matrix giving the
+    interpolant's coefficients from the values at the nodes (discrete orthogonality) and
+    the one giving the degree 2 degree - 2 interpolant's from the values at nodes + mids."""
+    nodes = np.cos(np.pi * (np.arange(degree) + 0.5) / degree)[::-1]
+    mids = np.cos(np.pi * np.arange(1, degree) / degree)[::-1]
+    fit = np.polynomial.chebyshev.chebvander(nodes, degree - 1).T * (2.0 / degree)
+    fit[0] *= 0.5
+    allx = np.concatenate([nodes, mids])
+    refit = np.linalg.inv(np.polynomial.chebyshev.chebvander(allx, 2 * degree - 2))
+    return nodes, mids, fit, refit
+
+
+def check_error(values, degree, shape, rows=None):
+    """The acceptance measure of a piece from its values at nodes + mids (2 degree - 1,
+    flattened entries): the ``degree``-point interpolant against the mids."""
+    nodes, mids, fit, _ = chebyshev_matrices(degree)
+    c = fit @ values[:degree]
+    return _relative_error(_chebval(mids, c), values[degree:], values, shape, rows)
 
 
 def _to(a, b, t):

@@ -30,7 +30,7 @@ from scipy.optimize import linear_sum_assignment
 
 from .errors import SolverError
 from .model import BladeSystem
-from .roots import count_roots, secant, search_band
+from .roots import contour_points, count_roots, secant, search_band
 
 #: Cells per rad/s of band for the counted root search (at least MIN_GRID): 4 rad/s
 #: cells, half as tall; the count does not depend on it, only how often an edge needs
@@ -89,10 +89,6 @@ def nearest_modes(modal, w, margin):
     k = np.argmin(d, axis=-1)
     rel = np.take_along_axis(d, k[..., None], axis=-1)[..., 0] / f[k]
     return k, rel, rel <= margin
-
-
-def _trapz(y, x):
-    return float(np.sum(0.5 * (y[1:] + y[:-1]) * np.diff(x)))
 
 
 def _band(system, max_frequency, min_frequency=None):
@@ -214,7 +210,7 @@ def entry_margin(speed_step, lo, top):
     return min(max(10.0, MAX_ROOT_SLOPE * abs(speed_step)), top - lo)
 
 
-def continue_roots(fun, guesses, lo, top, tol=1e-11, margin=None):
+def continue_roots(fun, guesses, lo, top, tol=1e-8, margin=None):
     """Refine predicted roots; None when the prediction is not safe to use.
 
     A refined root is trusted when its guess converged to it, it lies closer to the guess
@@ -232,7 +228,36 @@ def continue_roots(fun, guesses, lo, top, tol=1e-11, margin=None):
     g = g[(g.real > lo) & (g.real < top)]
     if g.size == 0:
         return None
-    x, ok = secant(fun, g, g * (1 + 1e-6) + 1e-6, tol, maxiter=40)
+    # the band's ends: the argument principle counts the roots within ``m`` of each end
+    # (all of them, known or not: an entering root can overtake the lowest known one, as
+    # the pendulum modes do, rising from 0 like Omega, at the start of a run-up).  The
+    # contours are placed from the guesses (an inner edge midway between the guess
+    # nearest to it and the next, clear of both roots) and sampled in the same call as
+    # the secant's two starting points
+    m = max(10.0, 0.2 * (top - lo)) if margin is None else margin
+    ends = []
+    for a, b, inner in ((lo, min(top, lo + m), 1), (max(lo, top - m), top, 0)):
+        if b <= a:
+            continue
+        edge = b if inner else a
+        near = g[np.abs(g.real - edge) < 0.05 * m]
+        if near.size:
+            others = np.sort(g.real)
+            k = int(np.searchsorted(others, near[0].real))
+            nb = others[k + 1] if inner and k + 1 < others.size else (others[k - 1] if k else lo)
+            edge = 0.5 * (near[0].real + nb)
+            a, b = (a, max(edge, a + 0.5 * m)) if inner else (min(edge, b - 0.5 * m), b)
+        cells = max(8, int(math.ceil(EDGE_SCAN_PER_RAD_S * (b - a))))
+        delta = min(0.5 * (b - a) / cells, 2.0 * lo)
+        ends.append((a, b, cells + 1, delta))
+    g1 = g * (1 + 1e-6) + 1e-6
+    pts = [contour_points(*e) for e in ends]
+    F = fun(np.concatenate([g, g1] + pts))
+    x, ok = secant(fun, g, g1, tol, maxiter=40, f0=F[: g.size], f1=F[g.size: 2 * g.size])
+    at_ends, pos = [], 2 * g.size
+    for e, z in zip(ends, pts):
+        at_ends.append((e, F[pos: pos + z.size]))
+        pos += z.size
     gaps = np.diff(g.real)
     room = np.minimum(np.concatenate([[np.inf], gaps]), np.concatenate([gaps, [np.inf]]))
     good = ok & (np.abs(x - g) <= 0.25 * room) & (x.real >= lo) & (x.real <= top)
@@ -265,28 +290,13 @@ def continue_roots(fun, guesses, lo, top, tol=1e-11, margin=None):
         windows.append((a, b))
         i = hi_j + 1
     trusted = [complex(v) for v in x[good]]
-    # the band's ends: the argument principle counts the roots within ``m`` of each end
-    # (all of them, known or not: an entering root can overtake the lowest known one, as
-    # the pendulum modes do, rising from 0 like Omega, at the start of a run-up); a count
-    # that is not the trusted roots' there makes that end a window
-    m = max(10.0, 0.2 * (top - lo)) if margin is None else margin
+    # a count at an end that is not the trusted roots' there makes that end a window
     known = np.array(trusted, dtype=complex)
-    for a, b, inner in ((lo, min(top, lo + m), 1), (max(lo, top - m), top, 0)):
-        if b <= a or any(wa <= a and b <= wb for wa, wb in windows):
+    for (a, b, n_grid, delta), vals in at_ends:
+        if any(wa <= a and b <= wb for wa, wb in windows):
             continue
-        # keep the inner edge of the contour clear of a known root (midway to the next)
-        edge = b if inner else a
-        near = known[np.abs(known.real - edge) < 0.05 * m] if known.size else known
-        if near.size:
-            others = np.sort(known.real)
-            k = int(np.searchsorted(others, near[0].real))
-            nb = others[k + 1] if inner and k + 1 < others.size else (others[k - 1] if k else lo)
-            edge = 0.5 * (near[0].real + nb)
-            a, b = (a, max(edge, a + 0.5 * m)) if inner else (min(edge, b - 0.5 * m), b)
-        cells = max(8, int(math.ceil(EDGE_SCAN_PER_RAD_S * (b - a))))
-        delta = min(0.5 * (b - a) / cells, 2.0 * lo)
         inside = int(np.sum((known.real >= a) & (known.real <= b) & (np.abs(known.imag) < delta)))
-        n, reliable = count_roots(fun, a, b, cells + 1, delta)
+        n, reliable = count_roots(fun, a, b, n_grid, delta, values=vals)
         if not reliable or n != inside:
             windows.append((a, b))
     if not windows:
@@ -310,12 +320,24 @@ def mode_shapes(system: BladeSystem, roots):
     return system.states(m, w), m.unknowns(w), s
 
 
-def _energy(system, x, states, u):
-    blade = system.blade
-    m, ip = blade.inertia_weights(x)
-    flap = _trapz(m * np.abs(states[:, 0]) ** 2, x)
-    chord = _trapz(m * np.abs(states[:, 1]) ** 2, x)
-    tors = _trapz(ip * np.abs(states[:, 4]) ** 2, x)
+def _blade_energies(system, x, states):
+    """Kinetic-energy integrals of flap, lag and torsion of modes ``states`` (n, edges,
+    10) over the span (trapezoidal rule on the edges): three arrays (n,)."""
+    m, ip = system.blade.inertia_weights(x)
+    h = 0.5 * np.diff(x)
+
+    def integral(y):
+        return np.sum((y[:, 1:] + y[:, :-1]) * h, axis=1)
+
+    return (
+        integral(m * np.abs(states[:, :, 0]) ** 2),
+        integral(m * np.abs(states[:, :, 1]) ** 2),
+        integral(ip * np.abs(states[:, :, 4]) ** 2),
+    )
+
+
+def _absorber_energy(system, states, u):
+    """The absorbers' kinetic-energy measure of one mode and each free angle's |l theta|^2."""
     absorber = 0.0
     angle_energy = {}
     for j, a in enumerate(system.absorbers):
@@ -333,7 +355,7 @@ def _energy(system, x, states, u):
                 dz = dz + a.length * t
             angle_energy[(a.name, name)] = abs(a.length * t) ** 2
         absorber += a.mass * (abs(dx) ** 2 + abs(dy) ** 2 + abs(dz) ** 2)
-    return flap, chord, tors, absorber, angle_energy
+    return absorber, angle_energy
 
 
 def shape_signature(system, mode, grid):
@@ -396,6 +418,7 @@ def modal_analysis(
     modes = []
     shares_by_angle = {}
     all_states, all_u, all_s = mode_shapes(system, roots) if len(roots) else (None, None, None)
+    energies = _blade_energies(system, x, all_states) if len(roots) else None
     for i, r in enumerate(roots):
         states, u, s = all_states[i], all_u[i], all_s[i]
         if s[-1] > 1e-6 * s[0] and s[-1] > 0:
@@ -403,7 +426,8 @@ def modal_analysis(
             raise SolverError(
                 f"root {r:.6g} rad/s has no null vector (s_min/s_max={s[-1]/s[0]:.2e})"
             )
-        flap, chord, tors, absorber, angle_energy = _energy(system, x, states, u)
+        flap, chord, tors = (float(e[i]) for e in energies)
+        absorber, angle_energy = _absorber_energy(system, states, u)
         gm = flap + chord + tors + absorber
         blade_mass = system.blade.total_mass
         tiny = 1e-24 * blade_mass * float(np.sum(np.abs(u) ** 2))

@@ -37,15 +37,17 @@ MAX_PHASE_STEP = math.pi / 3
 MAX_SUBDIVISIONS = 14
 
 
-def secant(fun, x0, x1, tol, maxiter=60, f0=None, center=None, radius=None):
+def secant(fun, x0, x1, tol, maxiter=60, f0=None, center=None, radius=None, f1=None):
     """Vectorised complex secant iteration; returns (x, converged).
 
-    With ``center`` and ``radius`` an iterate leaving the disc is given up.
+    ``f0``, ``f1``: fun at x0 and x1 when the caller has them (evaluated with other
+    points in one call).  With ``center`` and ``radius`` an iterate leaving the disc is
+    given up.
     """
     x0 = np.asarray(x0, dtype=complex).copy()
     x1 = np.asarray(x1, dtype=complex).copy()
     f0 = fun(x0) if f0 is None else np.asarray(f0, dtype=complex).copy()
-    f1 = fun(x1)
+    f1 = fun(x1) if f1 is None else np.asarray(f1, dtype=complex).copy()
     done = np.zeros(x0.shape, dtype=bool)
     ok = np.zeros(x0.shape, dtype=bool)
     prev = np.full(x0.shape, np.inf)
@@ -114,16 +116,27 @@ def phase_increments(fun, za, zb, fa, fb):
     return total, reliable
 
 
-def count_roots(fun, lo, hi, n_grid, delta):
+def contour_points(lo, hi, n_grid, delta):
+    """The samples of :func:`count_roots`' contour (for evaluating them with other points
+    in one call and passing the values back)."""
+    x = np.linspace(lo, hi, max(int(n_grid), 2))
+    return np.concatenate([x - 1j * delta, x + 1j * delta, x[[0, -1]].astype(complex)])
+
+
+def count_roots(fun, lo, hi, n_grid, delta, values=None):
     """(count, reliable): the zeros of ``fun`` inside [lo, hi] x [-delta, delta] by the
-    argument principle alone (``search_band``'s contour, without looking for them)."""
+    argument principle alone (``search_band``'s contour, without looking for them).
+    ``values``: fun at :func:`contour_points` (same arguments) if already evaluated."""
     x = np.linspace(lo, hi, max(int(n_grid), 2))
     n = x.size
     zb, zm, zt = x - 1j * delta, x.astype(complex), x + 1j * delta
     # the outer contour only: bottom and top lines, the two vertical ends (in halves)
     za = np.concatenate([zb[:-1], zt[:-1], zb[[0, -1]], zm[[0, -1]]])
     zz = np.concatenate([zb[1:], zt[1:], zm[[0, -1]], zt[[0, -1]]])
-    F = fun(np.concatenate([zb, zt, zm[[0, -1]]]))
+    if values is None:
+        F = fun(np.concatenate([zb, zt, zm[[0, -1]]]))
+    else:
+        F = np.asarray(values, dtype=complex)
     fb, ft, fm = F[:n], F[n: 2 * n], F[2 * n:]
     fa = np.concatenate([fb[:-1], ft[:-1], fb[[0, -1]], fm])
     fz = np.concatenate([fb[1:], ft[1:], fm, ft[[0, -1]]])
