@@ -157,6 +157,7 @@ def modes_json(res):
                 "pendulum_mode": m.pendulum_mode,
                 "pendulum_angles_deg": angles,
                 "frequency_imag_rad_s": m.frequency_imag,
+                "damping_ratio": m.damping_ratio,
                 "energy_shares": m.energy_shares,
             }
         )

@@ -11,7 +11,8 @@ Topic contract (SI units, REP-103):
     is 0: its rod is locked in-plane).
 ``natural_frequencies`` (sensor_msgs/JointState): one entry per mode below
     ``max_frequency``, sorted: name ``mode<k>_<F|C|T>`` with ``_PM`` for a pendulum mode,
-    velocity = natural frequency [rad/s], position = frequency per rev omega/Omega (0 at rest).
+    velocity = natural frequency [rad/s], position = frequency per rev omega/Omega (0 at rest),
+    effort = damping ratio zeta = Im omega / |omega| (positive: the mode decays).
 ``/diagnostics`` (diagnostic_msgs/DiagnosticArray): ``<node>: inputs`` and ``<node>:
     estimate`` statuses; levels 0 OK, 1 WARN, 2 ERROR; values as text (floats to 6 digits).
 """
@@ -54,14 +55,16 @@ def deflection_parts(angles, part):
 
 
 def mode_fields(modal):
-    """(names, positions per rev, velocities rad/s) of a modal result's natural frequencies."""
+    """(names, positions per rev, velocities rad/s, efforts = damping ratios) of a modal
+    result's natural frequencies."""
     W = modal.rotor_speed
-    names, pos, vel = [], [], []
+    names, pos, vel, eff = [], [], [], []
     for k, m in enumerate(modal.modes, 1):
         names.append(f"mode{k}_{m.label}{'_PM' if m.pendulum_mode else ''}")
         vel.append(float(m.frequency))
         pos.append(float(m.frequency / W) if W > 0 else 0.0)
-    return names, pos, vel
+        eff.append(float(m.damping_ratio))
+    return names, pos, vel, eff
 
 
 def status(name, level, message, values, hardware_id):

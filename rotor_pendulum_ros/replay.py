@@ -261,10 +261,10 @@ class _Outputs:
         self.last_diag = None
 
     def modes(self, log_ns, stamp_ns, modal):
-        names, pos, vel = outputs.mode_fields(modal)
+        names, pos, vel, eff = outputs.mode_fields(modal)
         self.bag.write(
             "/natural_frequencies",
-            cdr.encode_joint_state(stamp_ns, self.frame_id, names, pos, vel),
+            cdr.encode_joint_state(stamp_ns, self.frame_id, names, pos, vel, eff),
             log_ns,
         )
 

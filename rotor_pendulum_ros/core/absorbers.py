@@ -63,6 +63,9 @@ class Absorber:
         length: pendulum length l [m], > 0 for pendulums (ignored for ``mass``).
         eta: chordwise hinge offset eta_A from the elastic axis [m].
         zeta: hinge offset zeta_A normal to the chord [m] (paper Table 2: 20.32 cm).
+        hinge_damping: viscous damping c of each free pendulum angle about its hinge
+            [N m s/rad], >= 0: the hinge moment gains -c theta' (i omega c theta in the
+            harmonic equations), so that no excitation frequency is singular.
     """
 
     name: str
@@ -72,6 +75,7 @@ class Absorber:
     length: float = 0.0
     eta: float = 0.0
     zeta: float = 0.0
+    hinge_damping: float = 0.0
 
     def __post_init__(self):
         key = f"absorbers.{self.name}"
@@ -83,7 +87,7 @@ class Absorber:
             )
         if self.kind not in KINDS:
             raise ConfigError(f"{key}.type", self.kind, f"must be one of {', '.join(KINDS)}")
-        for attr in ("station", "mass", "length", "eta", "zeta"):
+        for attr in ("station", "mass", "length", "eta", "zeta", "hinge_damping"):
             val = getattr(self, attr)
             if isinstance(val, bool) or not isinstance(val, (int, float, np.floating, np.integer)):
                 raise ConfigError(f"{key}.{attr}", val, "must be a number")
@@ -92,6 +96,10 @@ class Absorber:
             object.__setattr__(self, attr, float(val))
         if self.mass < 0.0:
             raise ConfigError(f"{key}.mass", self.mass, "must be >= 0 kg")
+        if self.hinge_damping < 0.0:
+            raise ConfigError(
+                f"{key}.hinge_damping", self.hinge_damping, "must be >= 0 N m s/rad"
+            )
         if self.kind != "mass" and self.length <= 0.0:
             raise ConfigError(f"{key}.length", self.length, "must be > 0 m for a pendulum")
         if self.kind == "mass":
@@ -257,9 +265,25 @@ class AbsorberAtStation:
         rho0 = np.array([l * c1, -l * s1, 0.0])
         mom = _skew(rho0) @ da - _skew_batch(a0) @ drho  # rho0 x da + drho x a0
         rows = []
-        for name in self.absorber.angles:
+        c = self.absorber.hinge_damping
+        for j, name in enumerate(self.absorber.angles):
             axis = np.array([0.0, 0.0, 1.0]) if name == "theta1" else np.array([s1, c1, 0.0])
-            rows.append(np.einsum("i,nij->nj", axis, mom))
+            row = np.einsum("i,nij->nj", axis, mom)
+            if c > 0.0:
+                # the damper resists the rod's rotation relative to the blade section:
+                # both angles turn the rod about -axis (drho = -theta axis x rho0) and the
+                # section turns by r_s = (phi, -psi, nu), so the relative angle is
+                # theta + axis . r_s (theta1 + nu; theta2 + s1 phi - c1 psi); the row is
+                # the rod's moment equation per unit mass, -(k - omega^2 I) theta / M,
+                # which gains -i omega c theta_rel / M
+                k = 1j * om * c / max(M, 1e-300)
+                row[:, 5 + j] -= k
+                if name == "theta1":
+                    row[:, 3] -= k
+                else:
+                    row[:, 4] -= k * s1
+                    row[:, 2] += k * c1
+            rows.append(row)
         if rows:
             if row_scale is None:
                 scale = 1.0 / (max(l, 1e-300) * np.maximum(W * W, np.abs(w2)).clip(min=1e-300))

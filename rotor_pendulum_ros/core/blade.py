@@ -56,6 +56,9 @@ class Blade:
             (positive along the chordwise axis eta).
         pretwist: built-in twist [rad], added to ``collective``.
         collective: root collective pitch [rad].
+        loss_factor: hysteretic structural damping g over ``stations`` (or one number),
+            >= 0: EI_1, EI_2 and GJ act as (1 + i g) times their value in the harmonic
+            equations (centrifugal stiffening is not damped).
     """
 
     span: float
@@ -70,6 +73,7 @@ class Blade:
     cg_offset: np.ndarray
     pretwist: np.ndarray
     collective: float = 0.0
+    loss_factor: np.ndarray = 0.0
     name: str = "blade"
     _cum: np.ndarray = field(init=False, repr=False, compare=False)
 
@@ -124,8 +128,26 @@ class Blade:
                 raise ConfigError(key, arr.tolist(), "must be >= 0 at every station")
             arr.setflags(write=False)
             object.__setattr__(self, name, arr)
+        g = np.asarray(self.loss_factor, dtype=float)
+        if g.ndim == 0:
+            g = np.full(st.size, float(g))
+        if g.shape != st.shape:
+            raise ConfigError(
+                "blade.loss_factor",
+                np.atleast_1d(g).tolist(),
+                f"needs one value per station ({st.size}) or one for all",
+            )
+        if not np.all(np.isfinite(g)) or np.any(g < 0.0):
+            raise ConfigError("blade.loss_factor", g.tolist(), "must be finite and >= 0")
+        g.setflags(write=False)
+        object.__setattr__(self, "loss_factor", g)
         st.setflags(write=False)
         object.__setattr__(self, "_cum", self._centrifugal_cumulative())
+
+    @property
+    def damped(self) -> bool:
+        """True if any station has structural damping (complex stiffnesses)."""
+        return bool(np.any(self.loss_factor > 0.0))
 
     # -- interpolation -------------------------------------------------------------
     @property

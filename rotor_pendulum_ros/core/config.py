@@ -174,6 +174,16 @@ SCHEMA = (
         ),
         Key("blade.collective_deg", "double", "deg", "root collective pitch", 0.0, -90.0, 90.0),
         Key(
+            "blade.loss_factor",
+            "double or double[]",
+            "-",
+            "structural loss factor g: EI_1, EI_2, GJ act as (1 + i g) times their value",
+            0.0,
+            0.0,
+            1.0,
+            extra="one number, or one value per station",
+        ),
+        Key(
             "blade.stations",
             "double[]",
             "m",
@@ -246,6 +256,15 @@ SCHEMA = (
             0.0,
             -10.0,
             10.0,
+        ),
+        Key(
+            "absorbers.<name>.hinge_damping",
+            "double",
+            "N m s/rad",
+            "viscous damping c of each free pendulum angle about its hinge",
+            0.0,
+            0.0,
+            1e6,
         ),
         Key(
             "excitation.harmonic",
@@ -680,6 +699,7 @@ def config_from_parameters(params, source="<dict>") -> RotorConfig:
         cg_offset=arrays["cg_offset"],
         pretwist=np.radians(arrays["pretwist_deg"]),
         collective=math.radians(P.double("blade.collective_deg", 0.0)),
+        loss_factor=P.table("blade.loss_factor", stations.size),
     )
     absorbers = []
     for name in P.strings("absorbers.names", []):
@@ -700,6 +720,7 @@ def config_from_parameters(params, source="<dict>") -> RotorConfig:
                 length=length,
                 eta=P.double(f"{base}.eta", 0.0),
                 zeta=P.double(f"{base}.zeta", 0.0),
+                hinge_damping=P.double(f"{base}.hinge_damping", 0.0),
             )
         )
     harmonic = P.integer("excitation.harmonic", 4)

@@ -59,13 +59,14 @@ class SpeedFamily:
         nodes, mids, _, self._refit = chebyshev_matrices(deg)
         x = _to(lo, hi, np.concatenate([nodes, mids]))  # the omega^2 samples
         n = seg.count
+        damped = blade.damped
         self._shape = (n * 10, 10)
         self.usable = False
-        if (2 * SPEED_DEGREE - 1) * x.size * n * 100 * 8 > FAMILY_BYTES:
+        if (2 * SPEED_DEGREE - 1) * x.size * n * 100 * (16 if damped else 8) > FAMILY_BYTES:
             return
 
         def values(W2):
-            out = np.empty((W2.size, x.size, n * 10, 10))
+            out = np.empty((W2.size, x.size, n * 10, 10), dtype=complex if damped else float)
             for i, w2 in enumerate(W2):
                 if cancel is not None:
                     cancel()

@@ -32,6 +32,7 @@ class FanResult:
     point_pendulum_mode: list = (
         None  # (n_tracks, n_speeds): the flag at each speed, None where absent
     )
+    damping_ratios: np.ndarray = None  # (n_tracks, n_speeds): zeta, NaN where absent
 
     def as_dict(self):
         """Per track: the summary label and flag, and at each speed the frequency, the
@@ -45,6 +46,9 @@ class FanResult:
         n = len(self.labels)
         pl = self.point_labels or [[None] * self.rotor_speeds.size] * n
         pp = self.point_pendulum_mode or [[None] * self.rotor_speeds.size] * n
+        zr = self.damping_ratios
+        if zr is None:
+            zr = np.full((n, self.rotor_speeds.size), np.nan)
         return {
             "rotor_speeds_rad_s": [float(s) for s in self.rotor_speeds],
             "modes": [
@@ -52,11 +56,12 @@ class FanResult:
                     "label": lab,
                     "pendulum_mode": bool(pm),
                     "frequencies_rad_s": clean(f),
+                    "damping_ratios": clean(z),
                     "labels": list(a),
                     "pendulum_modes": list(b),
                 }
-                for lab, pm, f, a, b in zip(
-                    self.labels, self.pendulum_mode, self.frequencies, pl, pp
+                for lab, pm, f, z, a, b in zip(
+                    self.labels, self.pendulum_mode, self.frequencies, zr, pl, pp
                 )
             ],
         }
@@ -100,6 +105,7 @@ def fan_diagram(blade, absorbers, rotor_speeds, max_frequency=450.0, progress=No
                 tracks.append(
                     {
                         "f": np.full(speeds.size, np.nan),
+                        "z": np.full(speeds.size, np.nan),
                         "labels": [],
                         "pm": [],
                         "at": [None] * speeds.size,
@@ -107,6 +113,7 @@ def fan_diagram(blade, absorbers, rotor_speeds, max_frequency=450.0, progress=No
                     }
                 )
             tracks[tid]["f"][i] = m.frequency
+            tracks[tid]["z"][i] = m.damping_ratio
             tracks[tid]["at"][i] = m.label
             tracks[tid]["pm_at"][i] = bool(m.pendulum_mode)
             tracks[tid]["labels"].append(m.label)
@@ -127,4 +134,7 @@ def fan_diagram(blade, absorbers, rotor_speeds, max_frequency=450.0, progress=No
         max_frequency=float(max_frequency),
         point_labels=[tracks[k]["at"] for k in order],
         point_pendulum_mode=[tracks[k]["pm_at"] for k in order],
+        damping_ratios=(
+            np.array([tracks[k]["z"] for k in order]) if len(order) else freqs.copy()
+        ),
     )

@@ -55,6 +55,10 @@ def section_matrices(blade, x, interval, tau):
     ei1 = prop("ei_flap")
     ei2 = prop("ei_chord")
     gj = prop("gj")
+    damped = blade.damped
+    if damped:  # hysteretic damping: complex moduli (1 + i g), tension terms untouched
+        cplx = 1.0 + 1j * prop("loss_factor")
+        ei1, ei2, gj = ei1 * cplx, ei2 * cplx, gj * cplx
     e = prop("cg_offset")
     mk1 = prop("mk1_sq")
     mk2 = prop("mk2_sq") + m * e * e  # about the elastic axis (notes)
@@ -64,7 +68,7 @@ def section_matrices(blade, x, interval, tau):
     D = (ei1 * cb**2 + ei2 * sb**2) * (ei1 * sb**2 + ei2 * cb**2) - (
         ei2 - ei1
     ) ** 2 * cb**2 * sb**2
-    Ac = np.zeros((n, 10, 10))
+    Ac = np.zeros((n, 10, 10), dtype=complex if damped else float)
     AW = np.zeros((n, 10, 10))
     Aw = np.zeros((n, 10, 10))
     Ac[:, W, PSI] = 1.0
@@ -289,7 +293,8 @@ class FieldSegments:
         """exp(Omega^[6]) of every segment at sweep values ``s``: (n, nseg, 10, 10), in
         balanced coordinates (``balanced=False``: physical units, D P D^-1).
 
-        Real values give real propagators.  ``exact``: always the Pade exponential (no
+        Real values give real propagators (complex ones with structural damping).
+        ``exact``: always the Pade exponential (no
         interpolant; for checks).
         """
         sv = np.atleast_1d(np.asarray(s))
@@ -307,10 +312,12 @@ class FieldSegments:
 
     def _interpolated(self, sv):
         """The propagators from the per-segment Chebyshev interpolant in s over
-        ``s_range`` where it applies (s within 5e-2 of the range's half width of the real
-        axis, its real part at most 1e-3 of it past the ends: the series of an entire
-        function converges in every Bernstein ellipse, and this close to the segment its
-        error grows by less than (1.06)^10 = 1.8), the Pade exponential elsewhere.
+        ``s_range`` where it applies (s within 0.15 of the range's half width of the real
+        axis -- damped roots and their contours lie off it -- and its real part at most
+        1e-3 of it past the ends: the series of an entire function converges in every
+        Bernstein ellipse, and this close to the segment its error grows by less than
+        (1.16)^10 = 4.4 over the 1e-12 the interpolant was checked to), the Pade
+        exponential elsewhere.
 
         Each segment's propagator exp(h A(s)) is an entire function of s with
         ||h A|| of order one (the step rule), so about ten Chebyshev terms reproduce it to
@@ -328,7 +335,7 @@ class FieldSegments:
         # than (1.046)^10 = 1.6
         inside = (re >= lo - 1e-3 * half) & (re <= hi + 1e-3 * half)
         if np.iscomplexobj(sv):
-            inside &= np.abs(sv.imag) <= 5e-2 * half
+            inside &= np.abs(sv.imag) <= 0.15 * half
         if not np.any(inside):
             return self._direct(sv)
         if self._interpolant is None:
@@ -351,9 +358,8 @@ class FieldSegments:
             return self._direct(x).reshape(x.size, -1, 10)
         if inside.all():  # the usual case: no copy
             return P(sv, direct=direct).reshape(sv.size, self.count, 10, 10)
-        out = np.empty(
-            (sv.size, self.count, 10, 10), dtype=complex if np.iscomplexobj(sv) else float
-        )
+        cplx = np.iscomplexobj(sv) or np.iscomplexobj(self.A0)  # complex points or moduli
+        out = np.empty((sv.size, self.count, 10, 10), dtype=complex if cplx else float)
         idx = np.where(inside)[0]
         vals = P(sv[idx], direct=direct)
         out[idx] = (

@@ -281,6 +281,25 @@ class BladeSystem:
         W2 = max(self.rotor_speed**2, self.max_frequency**2, 1e-300)
         self._row_scale = [1.0 / (max(ab.length, 1e-300) * W2) for ab in self.absorbers]
 
+    #: the contour's half height over the largest imaginary part a damped root may have
+    DAMPED_MARGIN = 1.5
+
+    def damping_height(self, top):
+        """Half height [rad/s] of the root search's contour that holds every damped root
+        of the band to ``top``: DAMPED_MARGIN times the larger of sin(atan(g)/2) top
+        (structural damping g: omega^2 = omega_0^2 (1 + i g) for a purely elastic mode,
+        less with centrifugal stiffness) and c / (2 M l^2) (a hinge damper: the
+        uncoupled pendulum's roots i c/(2 M l^2) +- sqrt(omega_p^2 - (c/(2 M l^2))^2)),
+        at most half the band; 0 without damping.  Roots further from the real axis (a
+        pendulum damped past about critical) are not reported."""
+        g = float(np.max(self.blade.loss_factor)) if self.blade.damped else 0.0
+        im = math.sin(0.5 * math.atan(g)) * top
+        for a in self.absorbers:
+            c = a.absorber.hinge_damping
+            if c > 0.0 and a.n_angles and a.mass > 0.0:
+                im = max(im, c / (2.0 * a.mass * a.length**2))
+        return min(self.DAMPED_MARGIN * im, 0.5 * top) if im > 0.0 else 0.0
+
     def _qr_schedule(self, kappa_max):
         """Segments after which the march orthonormalises: where the growth of the fastest
         evanescent solution, exp(int k_e dx) with k_e^2 = t + sqrt(t^2 + m omega^2/EI),

@@ -46,7 +46,8 @@ class Mode:
     """One natural mode.
 
     frequency: natural frequency [rad/s] (real part of the complex root);
-    frequency_imag: imaginary part of the root [rad/s] (zero without hinge offsets);
+    frequency_imag: imaginary part of the root [rad/s] (zero without hinge offsets or
+        damping; ``damping_ratio`` = Im / |root|);
     label: 'F', 'C' or 'T'; pendulum_mode: True for the paper's PM modes;
     energy_shares: kinetic-energy shares {'flap', 'chord', 'torsion', 'absorbers'};
     pendulum_angles: {absorber: {'theta1': complex, 'theta2': complex}} [rad];
@@ -61,6 +62,13 @@ class Mode:
     pendulum_angles: dict
     x: np.ndarray = field(repr=False)
     shape: np.ndarray = field(repr=False)
+
+    @property
+    def damping_ratio(self) -> float:
+        """zeta = Im omega / |omega| for motion e^{i omega t}: positive when the mode
+        decays (structural damping, hinge dampers), about 1e-5 from hinge offsets alone."""
+        mag = math.hypot(self.frequency, self.frequency_imag)
+        return self.frequency_imag / mag if mag > 0.0 else 0.0
 
 
 @dataclass
@@ -110,13 +118,19 @@ def natural_frequencies(
     """
     lo, top = _band(system, max_frequency, min_frequency)
     fun = system.determinant
+    height = system.damping_height(top)
     roots = None
     if guesses is not None and len(guesses):
         roots = continue_roots(
-            fun, np.asarray(guesses), lo, top, margin=entry_margin(speed_step, lo, top)
+            fun,
+            np.asarray(guesses),
+            lo,
+            top,
+            margin=entry_margin(speed_step, lo, top),
+            min_delta=height,
         )
     if roots is None:
-        roots = counted_roots(fun, lo, top).roots
+        roots = counted_roots(fun, lo, top, min_delta=height).roots
     return roots
 
 
@@ -127,18 +141,26 @@ def search_samples(top, lo=None):
     return 3 * max(MIN_GRID, int(math.ceil(GRID_PER_RAD_S * (top - lo))))
 
 
-def counted_roots(fun, lo, top, min_grid=MIN_GRID):
+def counted_roots(fun, lo, top, min_grid=MIN_GRID, min_delta=0.0):
     """The band's roots by the counted search (``roots.search_band``); a count the roots
-    found do not match is searched again on a grid twice as fine, then a SolverError."""
-    n_grid = max(min_grid, int(math.ceil(GRID_PER_RAD_S * (top - lo))))
-    for attempt in range(3):
-        # the contour's half height: half a cell, but at most twice the band's start, so
-        # that roots at 0 (a pendulum at rest) stay well outside its first cell
-        delta = min(0.5 * (top - lo) / (n_grid - 1), 2.0 * lo)
-        res = search_band(fun, lo, top, n_grid=n_grid, delta=delta)
-        if res.complete:
-            return res
-        n_grid = 2 * n_grid + 1
+    found do not match is searched again on a grid twice as fine, then a SolverError.
+    ``min_delta``: the contour's half height at least this (damped roots lie that far
+    from the real axis: ``BladeSystem.damping_height``)."""
+    n0 = max(min_grid, int(math.ceil(GRID_PER_RAD_S * (top - lo))))
+    # a damped model's contour is lowered step by step if its count cannot be matched:
+    # far from the real axis (heavily damped roots of a pendulum near critical damping at
+    # low speed) the count is fragile, and roots beyond the contour are not reported
+    heights = [min_delta * f for f in (1.0, 0.7, 0.45)] if min_delta > 0.0 else [0.0]
+    for h in heights:
+        n_grid = n0
+        for attempt in range(3 if h == heights[-1] else 2):
+            # the contour's half height: half a cell, but at most twice the band's start,
+            # so that roots at 0 (a pendulum at rest) stay well outside its first cell
+            delta = max(min(0.5 * (top - lo) / (n_grid - 1), 2.0 * lo), h)
+            res = search_band(fun, lo, top, n_grid=n_grid, delta=delta)
+            if res.complete:
+                return res
+            n_grid = 2 * n_grid + 1
     raise SolverError(
         f"natural frequencies in [{lo:g}, {top:g}] rad/s: the argument principle counts "
         f"{res.counted} but {res.roots.size} were found"
@@ -150,7 +172,7 @@ def counted_roots(fun, lo, top, min_grid=MIN_GRID):
 WINDOW_GRID = 24
 
 
-def _recount(fun, roots, windows, lo, top):
+def _recount(fun, roots, windows, lo, top, min_delta=0.0):
     """``roots`` with those inside each window (a, b) replaced by the window's counted
     search; None if the windows cover most of the band (the full scan is as cheap)."""
     merged = []
@@ -164,7 +186,9 @@ def _recount(fun, roots, windows, lo, top):
     keep = [r for r in roots if not any(a <= r.real <= b for a, b in merged)]
     for a, b in merged:
         try:
-            keep.extend(counted_roots(fun, a, b, min_grid=WINDOW_GRID).roots)
+            keep.extend(
+                counted_roots(fun, a, b, min_grid=WINDOW_GRID, min_delta=min_delta).roots
+            )
         except SolverError:
             return None  # the whole band's search decides
 
@@ -210,7 +234,7 @@ def entry_margin(speed_step, lo, top):
     return min(max(10.0, MAX_ROOT_SLOPE * abs(speed_step)), top - lo)
 
 
-def continue_roots(fun, guesses, lo, top, tol=1e-8, margin=None):
+def continue_roots(fun, guesses, lo, top, tol=1e-8, margin=None, min_delta=0.0):
     """Refine predicted roots; None when the prediction is not safe to use.
 
     A refined root is trusted when its guess converged to it, it lies closer to the guess
@@ -248,7 +272,7 @@ def continue_roots(fun, guesses, lo, top, tol=1e-8, margin=None):
             edge = 0.5 * (near[0].real + nb)
             a, b = (a, max(edge, a + 0.5 * m)) if inner else (min(edge, b - 0.5 * m), b)
         cells = max(8, int(math.ceil(EDGE_SCAN_PER_RAD_S * (b - a))))
-        delta = min(0.5 * (b - a) / cells, 2.0 * lo)
+        delta = max(min(0.5 * (b - a) / cells, 2.0 * lo), min_delta)
         ends.append((a, b, cells + 1, delta))
     g1 = g * (1 + 1e-6) + 1e-6
     pts = [contour_points(*e) for e in ends]
@@ -301,7 +325,7 @@ def continue_roots(fun, guesses, lo, top, tol=1e-8, margin=None):
             windows.append((a, b))
     if not windows:
         return np.sort_complex(x)
-    return _recount(fun, trusted, windows, lo, top)
+    return _recount(fun, trusted, windows, lo, top, min_delta)
 
 
 def mode_shape(system: BladeSystem, root):

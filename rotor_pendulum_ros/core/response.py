@@ -87,11 +87,11 @@ def root_loads_of(u):
 def constrained_at(absorbers, om, Wv):
     """True where the excitation ``om`` is at an uncoupled pendulum frequency of one of the
     placed ``absorbers`` at rotor speeds ``Wv`` (a_1 or a_2 of eq. 9 below CONSTRAINED_TOL
-    of Omega^2 l): the constrained case of eq. (29)."""
+    of Omega^2 l): the constrained case of eq. (29); never with hinge damping."""
     constrained = np.zeros(np.shape(om), dtype=bool)
     for a in absorbers:
-        if a.kind == "mass":
-            continue
+        if a.kind == "mass" or a.absorber.hinge_damping > 0.0:
+            continue  # a damped hinge keeps the pendulum equation regular at omega_p
         scale = np.maximum(Wv**2 * a.length, 1e-300)
         for den in a.angle_denominators(om, Wv):
             constrained |= np.abs(den) <= CONSTRAINED_TOL * scale

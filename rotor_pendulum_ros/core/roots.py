@@ -116,6 +116,29 @@ def phase_increments(fun, za, zb, fa, fb):
     return total, reliable
 
 
+def _vertical_pieces(delta, width):
+    """Pieces per half of a vertical contour edge: a full turn of the phase between two
+    samples is invisible to the subdivision, so tall contours (damped roots) start with
+    samples no further apart than half a cell's width."""
+    return max(1, int(math.ceil(delta / (0.5 * max(width, 1e-300)))))
+
+
+def _vertical_edges(fun, xv, delta, nv, fb, fm, ft):
+    """(za, zz, fa, fz, owner) of the vertical edges at ``xv`` from -i delta to +i delta,
+    each half cut into ``nv`` pieces (bottom, middle and top values given); ``owner``:
+    the index into ``xv`` of each piece."""
+    m = xv.size
+    ys = np.linspace(-delta, delta, 2 * nv + 1)
+    Z = xv[:, None] + 1j * ys[None, :]
+    V = np.empty(Z.shape, dtype=complex)
+    V[:, 0], V[:, nv], V[:, -1] = fb, fm, ft
+    inner = [k for k in range(1, 2 * nv) if k != nv]
+    if inner:
+        V[:, inner] = np.asarray(fun(Z[:, inner].ravel())).reshape(m, len(inner))
+    owner = np.repeat(np.arange(m), 2 * nv)
+    return Z[:, :-1].ravel(), Z[:, 1:].ravel(), V[:, :-1].ravel(), V[:, 1:].ravel(), owner
+
+
 def contour_points(lo, hi, n_grid, delta):
     """The samples of :func:`count_roots`' contour (for evaluating them with other points
     in one call and passing the values back)."""
@@ -129,21 +152,26 @@ def count_roots(fun, lo, hi, n_grid, delta, values=None):
     ``values``: fun at :func:`contour_points` (same arguments) if already evaluated."""
     x = np.linspace(lo, hi, max(int(n_grid), 2))
     n = x.size
-    zb, zm, zt = x - 1j * delta, x.astype(complex), x + 1j * delta
-    # the outer contour only: bottom and top lines, the two vertical ends (in halves)
-    za = np.concatenate([zb[:-1], zt[:-1], zb[[0, -1]], zm[[0, -1]]])
-    zz = np.concatenate([zb[1:], zt[1:], zm[[0, -1]], zt[[0, -1]]])
+    zb, zt = x - 1j * delta, x + 1j * delta
     if values is None:
-        F = fun(np.concatenate([zb, zt, zm[[0, -1]]]))
+        F = fun(np.concatenate([zb, zt, x[[0, -1]].astype(complex)]))
     else:
         F = np.asarray(values, dtype=complex)
     fb, ft, fm = F[:n], F[n: 2 * n], F[2 * n:]
-    fa = np.concatenate([fb[:-1], ft[:-1], fb[[0, -1]], fm])
-    fz = np.concatenate([fb[1:], ft[1:], fm, ft[[0, -1]]])
+    # the outer contour only: bottom and top lines, the two vertical ends
+    nv = _vertical_pieces(delta, x[1] - x[0])
+    va, vz, vfa, vfz, owner = _vertical_edges(
+        fun, x[[0, -1]], delta, nv, fb[[0, -1]], fm, ft[[0, -1]]
+    )
+    za = np.concatenate([zb[:-1], zt[:-1], va])
+    zz = np.concatenate([zb[1:], zt[1:], vz])
+    fa = np.concatenate([fb[:-1], ft[:-1], vfa])
+    fz = np.concatenate([fb[1:], ft[1:], vfz])
     inc, rel = phase_increments(fun, za, zz, fa, fz)
     m = n - 1
     bottom, top = inc[:m].sum(), inc[m: 2 * m].sum()
-    left, right = inc[2 * m] + inc[2 * m + 2], inc[2 * m + 1] + inc[2 * m + 3]
+    vert = np.bincount(owner, weights=inc[2 * m:], minlength=2)
+    left, right = vert[0], vert[1]
     wind = (bottom + right - top - left) / (2 * math.pi)
     count = int(round(wind))
     return count, bool(np.all(rel)) and abs(wind - count) < 0.1
@@ -170,16 +198,19 @@ def search_band(fun, lo, hi, n_grid=200, tol=1e-11, delta=None):
     zb, zm, zt = x - 1j * delta, x.astype(complex), x + 1j * delta
     F = fun(np.concatenate([zb, zm, zt]))
     fb, fm, ft = F[:n], F[n: 2 * n], F[2 * n:]
-    # edges: bottom i (zb_i -> zb_i+1), top i (zt_i -> zt_i+1), vertical j in two halves
+    # edges: bottom i (zb_i -> zb_i+1), top i (zt_i -> zt_i+1), vertical j from bottom
+    # to top in pieces (more than two when the contour is tall)
+    nv = _vertical_pieces(delta, h)
+    va, vz, vfa, vfz, owner = _vertical_edges(fun, x, delta, nv, fb, fm, ft)
     inc, rel = phase_increments(
         fun,
-        np.concatenate([zb[:-1], zt[:-1], zb, zm]),
-        np.concatenate([zb[1:], zt[1:], zm, zt]),
-        np.concatenate([fb[:-1], ft[:-1], fb, fm]),
-        np.concatenate([fb[1:], ft[1:], fm, ft]),
+        np.concatenate([zb[:-1], zt[:-1], va]),
+        np.concatenate([zb[1:], zt[1:], vz]),
+        np.concatenate([fb[:-1], ft[:-1], vfa]),
+        np.concatenate([fb[1:], ft[1:], vfz]),
     )
     bottom, top = inc[: n - 1], inc[n - 1: 2 * (n - 1)]
-    vert = inc[2 * (n - 1): 2 * (n - 1) + n] + inc[2 * (n - 1) + n:]
+    vert = np.bincount(owner, weights=inc[2 * (n - 1):], minlength=n)
     wind = (bottom + vert[1:] - top - vert[:-1]) / (2 * math.pi)
     windings = np.round(wind).astype(int)
     counted = int(windings.sum())

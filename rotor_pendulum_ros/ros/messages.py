@@ -63,7 +63,7 @@ def natural_frequency_state(modal, frame_id, stamp):
     m = JointState()
     m.header.stamp = stamp
     m.header.frame_id = frame_id
-    m.name, m.position, m.velocity = outputs.mode_fields(modal)
+    m.name, m.position, m.velocity, m.effort = outputs.mode_fields(modal)
     return m
 
 
