@@ -24,6 +24,7 @@ TESTS = [
     "test/test_numerics.py",
     "test/test_convergence.py",
     "test/test_point_matrix.py",
+    "test/test_damping.py",
 ]
 HEADER = """# Validation matrix
 
