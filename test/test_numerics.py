@@ -233,15 +233,16 @@ def test_node_natural_frequencies_from_the_speed_family(validation):
     W0 = cfg.rotor_speed
     est = Estimator(cfg, Settings(cfg.blade.span, max_rotor_speed=6.5 * W0))
     worst_fe = worst_own = 0.0
-    for W in (0.0, 12.0, W0, 1.1 * W0, 1.6 * W0, 4.0 * W0):
+    for W in (0.0, 12.0, W0, 1.1 * W0, 1.3 * W0, 1.6 * W0, 2.0 * W0, 2.2 * W0, 4.0 * W0):
         ours = est.natural_frequencies(W, force=True)[0].frequencies
         own = modal_analysis(BladeSystem(cfg.blade, cfg.absorbers, W, 450.0), 450.0).frequencies
         fe = FEModel(cfg.blade, cfg.absorbers, W, n=200).frequencies(450.0)
         assert len(ours) == len(fe) == len(own), (W, ours, own, fe)
         worst_fe = max(worst_fe, np.max(np.abs(ours / fe - 1)))
         worst_own = max(worst_own, np.max(np.abs(ours / own - 1)))
-    fams = [f for f in est._families.values() if f is not None]
-    assert len(fams) >= 3 and all(f.usable for f in fams)  # rungs 0, 1 and 2 (or more)
+    # rungs 0 and 1 were asked four times each: their families were built at the third
+    assert est._families[0].usable and est._families[1].usable
+    assert 2 not in est._families  # asked once: its own model
     validation(
         "node natural frequencies (speed family) at 0 to 4 x the design speed",
         "independent FE model (200 Hermite elements)",
@@ -261,6 +262,8 @@ def test_a_family_that_fails_its_check_is_not_used(monkeypatch):
     monkeypatch.setattr(family, "SPEED_TOL", 0.0)
     cfg = paper_config("paper_table2_spherical")
     est = Estimator(cfg)
+    for W in (28.0, 29.0):
+        est.natural_frequencies(W, force=True)  # the family is built at the third analysis
     ours = est.natural_frequencies(30.0, force=True)[0].frequencies
     assert est._families == {0: None}
     own = modal_analysis(BladeSystem(cfg.blade, cfg.absorbers, 30.0, 450.0), 450.0).frequencies
@@ -276,5 +279,6 @@ def test_a_family_too_large_for_its_memory_budget_is_not_built(monkeypatch):
     monkeypatch.setattr(family, "FAMILY_BYTES", 1024)
     cfg = paper_config("paper_table2_spherical")
     est = Estimator(cfg)
-    assert len(est.natural_frequencies(30.0, force=True)[0].frequencies) > 5
+    for W in (28.0, 29.0, 30.0):
+        assert len(est.natural_frequencies(W, force=True)[0].frequencies) > 5
     assert est._families == {0: None}

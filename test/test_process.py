@@ -96,7 +96,7 @@ def test_a_second_node_of_the_same_name_refuses_to_run(tmp_path):
     second = None
     try:
         assert _wait_for(err1, "topics:", 30), _text(err1)
-        time.sleep(3.0)  # the first is past its own check (2 s)
+        time.sleep(6.0)  # the first is past its own check (DUPLICATE_WINDOW, 5 s)
         second, err2 = _start(tmp_path, "second", 61)
         rc = second.wait(timeout=30)
         text = _text(err2)

@@ -25,6 +25,7 @@ TESTS = [
     "test/test_convergence.py",
     "test/test_point_matrix.py",
     "test/test_damping.py",
+    "test/test_hub.py",
 ]
 HEADER = """# Validation matrix
 

@@ -267,6 +267,15 @@ SCHEMA = (
             1e6,
         ),
         Key(
+            "rotor.blades",
+            "int",
+            "-",
+            "N_b identical, equally spaced blades (hub loads)",
+            4,
+            1,
+            64,
+        ),
+        Key(
             "excitation.harmonic",
             "int",
             "per rev",
@@ -310,6 +319,16 @@ SCHEMA = (
             0.0,
             "blade.span",
             extra="non-decreasing",
+        ),
+        Key(
+            "loads.<name>.harmonic",
+            "int",
+            "per rev",
+            "the load's harmonic order (omega = order x Omega)",
+            "excitation.harmonic",
+            1,
+            64,
+            extra="default: excitation.harmonic; only with excitation.frequency = 0",
         ),
         Key(
             "loads.<name>.q",
@@ -509,6 +528,7 @@ class RotorConfig:
     harmonic: int = 4
     frequency: float = 0.0
     source: str = "<dict>"
+    blades: int = 4
 
     def excitation_frequency(self, rotor_speed=None):
         W = self.rotor_speed if rotor_speed is None else rotor_speed
@@ -723,9 +743,21 @@ def config_from_parameters(params, source="<dict>") -> RotorConfig:
                 hinge_damping=P.double(f"{base}.hinge_damping", 0.0),
             )
         )
+    blades = P.integer("rotor.blades", 4)
     harmonic = P.integer("excitation.harmonic", 4)
     frequency = P.double("excitation.frequency", 0.0)
     point, dist = [], []
+
+    def load_order(base):
+        """A load's own harmonic order (default: the excitation's); only with a harmonic
+        excitation (excitation.frequency = 0)."""
+        key = f"{base}.harmonic"
+        if P.has(key) and frequency > 0.0:
+            raise ConfigError(
+                key, P.p[key], "needs a harmonic excitation (excitation.frequency = 0)"
+            )
+        return P.integer(key, harmonic)
+
     for name in P.strings("loads.names", []):
         base = f"loads.{name}"
         if P.has(f"{base}.stations"):
@@ -742,6 +774,7 @@ def config_from_parameters(params, source="<dict>") -> RotorConfig:
                     l_y=comps["l_y"],
                     l_z=comps["l_z"],
                     span=span,
+                    harmonic=load_order(base),
                 )
             )
         else:
@@ -751,7 +784,9 @@ def config_from_parameters(params, source="<dict>") -> RotorConfig:
                 a = P.double(f"{base}.{c}", 0.0)
                 ph = P.double(f"{base}.{c}_phase_deg", 0.0)
                 amp[c] = a * complex(math.cos(math.radians(ph)), math.sin(math.radians(ph)))
-            point.append(PointLoad(station=station, name=name, span=span, **amp))
+            point.append(
+                PointLoad(station=station, name=name, span=span, harmonic=load_order(base), **amp)
+            )
     for key in params:
         if key in P.used or key in NODE_KEYS or is_ros_owned(key):
             continue
@@ -776,6 +811,7 @@ def config_from_parameters(params, source="<dict>") -> RotorConfig:
         harmonic=harmonic,
         frequency=frequency,
         source=source,
+        blades=blades,
     )
 
 

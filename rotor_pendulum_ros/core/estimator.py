@@ -33,6 +33,8 @@ SWEEP_SAMPLES, SWEEP_WORK_BUDGET = 1500, 1_500_000
 #: interpolant.  The march's outputs are smooth (not entire) in Omega and carry the
 #: factorisations' round-off of ~1e-11 relative in their small entries, so 1e-10.
 SWEEP_DEGREE, SWEEP_OCTAVES, SWEEP_TOL = 16, 6, 1e-10
+#: natural-frequency analyses of a rung before its speed family is built (core.family)
+FAMILY_AFTER = 3
 
 
 @dataclass(frozen=True)
@@ -169,6 +171,7 @@ class Estimator:
         ).validate(config.blade.span)
         self._systems = {}
         self._families = {}
+        self._modal_calls = {}
         self._sweeps = {}
         self._unit_cases = None
         self.modal: ModalResult | None = None
@@ -335,8 +338,13 @@ class Estimator:
         """The modal model at ``W``: from the speed family of W's rung (``core.family``:
         built once, then a model at a new speed costs a small product), or the speed's own
         model where the family cannot serve (its checks failed, or the top speed's model
-        exceeds the work budget)."""
+        exceeds the work budget) and for the first FAMILY_AFTER - 1 analyses of a rung (the
+        family costs about ten of them to build)."""
         r = int(self.rungs(W)[0])
+        calls = self._modal_calls[r] = self._modal_calls.get(r, 0) + 1
+        if r not in self._families and calls < FAMILY_AFTER:
+            cfg = self.config  # a one-off (a CLI run, a re-tune storm): not worth a family
+            return BladeSystem(cfg.blade, cfg.absorbers, W, cfg.max_frequency)
         if r not in self._families:
             top = 1.1 * max(self.config.rotor_speed, 1.0) * 2.0**r
             try:

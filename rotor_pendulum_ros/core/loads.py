@@ -25,7 +25,8 @@ def _check_amplitude(key, value):
 class PointLoad:
     """A concentrated harmonic load at station x_f (eq. 25).
 
-    q: twisting moment [N m]; l_y: in-plane force [N]; l_z: out-of-plane force [N].
+    q: twisting moment [N m]; l_y: in-plane force [N]; l_z: out-of-plane force [N];
+    harmonic: its order N (omega = N Omega), None for the config's excitation.
     """
 
     station: float
@@ -34,6 +35,7 @@ class PointLoad:
     l_z: complex = 0.0
     name: str = "load"
     span: float | None = None
+    harmonic: int | None = None
 
     def __post_init__(self):
         key = f"loads.{self.name}"
@@ -72,6 +74,7 @@ class DistributedLoad:
     l_z: np.ndarray
     name: str = "distributed"
     span: float | None = None
+    harmonic: int | None = None
 
     def __post_init__(self):
         key = f"loads.{self.name}"
@@ -122,6 +125,21 @@ class LoadCase:
     @property
     def empty(self):
         return not self.point and not self.distributed
+
+    def orders(self, default):
+        """The harmonic orders of the loads, sorted (``default`` for loads without one)."""
+        return sorted({default if ld.harmonic is None else ld.harmonic for ld in self.loads()})
+
+    def loads(self):
+        return list(self.point) + list(self.distributed)
+
+    def of_order(self, order, default):
+        """The loads of harmonic ``order`` (``default`` for loads without one)."""
+
+        def pick(lst):
+            return [ld for ld in lst if (default if ld.harmonic is None else ld.harmonic) == order]
+
+        return LoadCase(pick(self.point), pick(self.distributed))
 
     def stations(self):
         out = [p.station for p in self.point]

@@ -186,6 +186,24 @@ def response_for(config, omega=None, rotor_speed=None, along_span=False, resonan
     return with_nearest_modes(res, modal_analysis(system, top), margin)
 
 
+def response_by_order(config, rotor_speed=None, along_span=False, resonance_margin=None):
+    """[(order, FrequencyResponse)]: the response to the loads of each harmonic order
+    (``loads.<name>.harmonic``, default ``excitation.harmonic``) at omega = order x Omega,
+    superposed in time; with a fixed excitation frequency one result, order None."""
+    import dataclasses
+
+    W = config.rotor_speed if rotor_speed is None else rotor_speed
+    if config.frequency > 0.0:
+        return [(None, response_for(config, None, W, along_span, resonance_margin))]
+    if W <= 0.0:
+        raise ConfigError("rotor_speed", W, "a harmonic excitation needs a rotor speed > 0")
+    out = []
+    for p in config.loads.orders(config.harmonic):
+        sub = dataclasses.replace(config, loads=config.loads.of_order(p, config.harmonic))
+        out.append((p, response_for(sub, [p * W], W, along_span, resonance_margin)))
+    return out
+
+
 def with_nearest_modes(res, modal, margin):
     """``res`` with ``nearest_mode`` filled from ``modal`` (see :func:`response_for`)."""
     from .modes import nearest_modes

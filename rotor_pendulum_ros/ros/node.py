@@ -62,7 +62,7 @@ INPUT_TOPICS = {
 }
 #: for this long after the start [s] a node of the same name on the graph makes this one
 #: refuse to run (looked for every DUPLICATE_CHECK_PERIOD: discovery takes a moment)
-DUPLICATE_WINDOW, DUPLICATE_CHECK_PERIOD = 2.0, 0.25
+DUPLICATE_WINDOW, DUPLICATE_CHECK_PERIOD = 5.0, 0.25
 
 
 def _qos(role):

@@ -1,0 +1,91 @@
+"""Hub loads of N_b identical, equally spaced blades from one blade's root loads.
+
+Frames (Johnson, Rotorcraft Aeromechanics, 2013, ch. 16): the hub frame has x aft, y
+starboard, z up; blade m sits at azimuth psi_m = psi + 2 pi m / N_b, psi = Omega t
+measured from aft, the rotor turning counter-clockwise seen from above.  The blade frame
+has x radial (e_r = (cos psi_m, sin psi_m, 0)), y in the direction of rotation (e_t =
+(-sin psi_m, cos psi_m, 0)) and z up, as the model's rotating frame.
+
+What a blade applies to the hub, from the root loads in the paper's sign convention
+(checked on statics: a tip force up gives v_z = +F and m_y = +R F, and the hub receives
++F up and R F about -y): force (0, v_y, v_z), moment (m_x, -m_y, m_z) about the root,
+plus the hub offset e: moment (m_x, -m_y - e v_z, m_z + e v_y) about the hub centre.  The
+harmonic (radial) centrifugal force is not part of the linear model.
+
+A rotating-frame load of order k, Re(A e^{i k psi_m}) on every blade, summed over the
+blades keeps sum_m e^{i n psi_m} = N_b e^{i n psi} for n = 0 mod N_b, else 0 (the notes):
+the vertical force and the shaft torque (z) of order k pass to the fixed order n = k when
+N_b divides k; the in-plane components, X + i Y = sum_m (A_r + i A_t)^(m) e^{i psi_m},
+pass k = n - 1 and k = n + 1 to the fixed order n = p N_b.  A fixed-frame component is
+given as the complex C of Re(C e^{i n psi}).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .errors import ConfigError
+
+
+def blade_loads_on_hub(root, hub_offset):
+    """(force, moment) in the blade frame, each (3,) complex, that a blade with root loads
+    ``root`` {m_x, m_z, m_y, v_y, v_z} applies to the hub, the moment about the hub centre
+    (``hub_offset`` e [m] from the axis to the root)."""
+    e = float(hub_offset)
+    f = np.array([0.0, root["v_y"], root["v_z"]], dtype=complex)
+    m = np.array(
+        [root["m_x"], -root["m_y"] - e * root["v_z"], root["m_z"] + e * root["v_y"]],
+        dtype=complex,
+    )
+    return f, m
+
+
+@dataclass
+class HubHarmonic:
+    """One fixed-frame order n = p N_b: force and moment (hub frame, x aft, y starboard,
+    z up; N and N m), each the complex C of Re(C e^{i n psi})."""
+
+    order: int
+    frequency: float
+    force: np.ndarray
+    moment: np.ndarray
+
+    def as_dict(self):
+        def pair(v):
+            return [float(v.real), float(v.imag)]
+
+        return {
+            "order": self.order,
+            "frequency_rad_s": self.frequency,
+            "force": dict(zip("xyz", (pair(v) for v in self.force))),
+            "moment": dict(zip("xyz", (pair(v) for v in self.moment))),
+        }
+
+
+def hub_harmonics(root_by_order, blades, hub_offset, rotor_speed):
+    """The fixed-frame harmonics the rotating orders reach: ``root_by_order`` {k: root
+    loads of order k}; returns [HubHarmonic] sorted by order (only orders p N_b >= 1
+    that some k reaches)."""
+    if isinstance(blades, bool) or not isinstance(blades, (int, np.integer)) or blades < 1:
+        raise ConfigError("rotor.blades", blades, "must be an integer >= 1")
+    N = int(blades)
+    vec = {int(k): blade_loads_on_hub(r, hub_offset) for k, r in root_by_order.items()}
+    reached = sorted(
+        {n for k in vec for n in (k - 1, k, k + 1) if n >= 1 and n % N == 0}
+    )
+    out = []
+    for n in reached:
+        parts = []
+        for j in (0, 1):  # force, moment
+            C = np.zeros(3, dtype=complex)
+            if n in vec:  # z: the same order on every blade
+                C[2] = N * vec[n][j][2]
+            P = 0.5 * N * (vec[n - 1][j][0] + 1j * vec[n - 1][j][1]) if n - 1 in vec else 0.0
+            Qc = 0.5 * N * (vec[n + 1][j][0] - 1j * vec[n + 1][j][1]) if n + 1 in vec else 0.0
+            C[0] = P + Qc  # X = Re(P e^{in psi} + Q e^{-in psi}), Qc = conj(Q)
+            C[1] = -1j * (P - Qc)
+            parts.append(C)
+        out.append(HubHarmonic(n, n * float(rotor_speed), parts[0], parts[1]))
+    return out
