@@ -500,6 +500,7 @@ def cmd_tune(args):
         station=_bounds(args.station, "--station"),
         length=_bounds(args.length, "--length"),
         mass=_bounds(args.mass, "--mass"),
+        objective=args.objective,
     )
     a, a0 = res.absorber, res.initial_absorber
     if args.write_config:
@@ -513,6 +514,7 @@ def cmd_tune(args):
             "initial": {"station": a0.station, "length": a0.length, "mass": a0.mass},
             "objective": res.objective,
             "initial_objective": res.initial_objective,
+            "objective_kind": res.objective_kind,
             "root_loads": {
                 "bare": {k: _pair(v) for k, v in zip(ROOT_LOADS, res.bare)},
                 "initial": {k: _pair(v) for k, v in zip(ROOT_LOADS, res.initial)},
@@ -526,6 +528,18 @@ def cmd_tune(args):
             "evaluations": res.evaluations,
             "seconds": res.seconds,
         }
+        if res.hub is not None:
+            comps = [f"{q}{ax}" for q in ("F", "M") for ax in "xyz"]
+            out["hub"] = {
+                "orders": res.hub["orders"],
+                **{
+                    which: {
+                        f"{n}/rev": dict(zip(comps, (_pair(v) for v in vec[6 * i: 6 * i + 6])))
+                        for i, n in enumerate(res.hub["orders"])
+                    }
+                    for which, vec in ((w, res.hub[w]) for w in ("bare", "initial", "tuned"))
+                },
+            }
         if args.write_config:
             out["written"] = args.write_config
         json.dump(out, sys.stdout)
@@ -822,6 +836,12 @@ def build_parser():
     t.add_argument("--length", metavar="MIN:MAX", help="length bounds [m]")
     t.add_argument("--mass", metavar="MIN:MAX", help="mass bounds [kg]")
     t.add_argument("--write-config", metavar="OUT.yaml")
+    t.add_argument(
+        "--objective",
+        choices=("root", "hub"),
+        default="root",
+        help="minimise the root forces (default) or the hub loads of rotor.blades blades",
+    )
     t.add_argument("--json", action="store_true")
     t.set_defaults(func=cmd_tune)
     rp = sub.add_parser(

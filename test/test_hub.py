@@ -190,3 +190,41 @@ def test_hub_command_json(tmp_path):
     assert h["frequency_rad_s"] == pytest.approx(4 * p["rotor_speed"])
     assert set(h["force"]) == set(h["moment"]) == {"x", "y", "z"}
     assert all(math.isfinite(v) for c in h["force"].values() for v in c)
+
+
+def test_tune_can_minimise_the_hub_loads(tmp_path):
+    """`tune --objective hub`: J of the hub loads (4 blades, the 4/rev tip load: vertical
+    force and torque) falls below the config's design, and equals J recomputed here from
+    the tuned design's hub loads (`hub` on a config with the tuned station) relative to the
+    blades without the absorber (1e-9)."""
+    import dataclasses
+
+    from rotor_pendulum_ros.core.tuning import tune_absorber
+
+    cfg = config_from_parameters(flat_parameters(paper.cases()["paper_table2_spherical"]))
+    res = tune_absorber(cfg, "pendulum", station=(1.0, 3.0), objective="hub")
+    assert res.objective_kind == "hub" and res.hub["orders"] == [4]
+    assert res.objective < res.initial_objective
+
+    def hub_vec(config):
+        roots = {
+            o: {k: complex(v[0]) for k, v in r.root_loads.items()}
+            for o, r in response_by_order(config)
+        }
+        (h,) = hub_harmonics(roots, config.blades, config.blade.hub_offset, config.rotor_speed)
+        return np.concatenate([h.force, h.moment])
+
+    bare = hub_vec(dataclasses.replace(cfg, absorbers=[]))
+    tuned = hub_vec(dataclasses.replace(cfg, absorbers=[res.absorber]))
+    used = np.abs(bare) > 1e-12 * np.abs(bare).max()
+    J = np.sqrt(np.mean(np.abs(tuned[used] / bare[used]) ** 2))
+    assert res.objective == pytest.approx(J, rel=1e-9)
+
+
+def test_tune_hub_objective_needs_an_order_that_reaches_the_hub():
+    p = _params([4], blades=7)  # 3, 4, 5: none a multiple of 7
+    cfg = config_from_parameters(p)
+    from rotor_pendulum_ros.core.tuning import tune_absorber
+
+    with pytest.raises(ConfigError, match="rotor.blades"):
+        tune_absorber(cfg, "pendulum", station=(1.0, 3.0), objective="hub")

@@ -7,6 +7,9 @@ blade without the absorber,
 
     J = sqrt( sum_k w_k |F_k / F_k,bare|^2 / sum_k w_k ),    J(bare blade) = 1,
 
+or, with ``objective="hub"``, the same norm of the fixed-frame hub loads of ``rotor.blades``
+blades (``core.hub``: every force and moment component of every order p N_b the loads
+reach, each relative to the bare blades' -- what the absorbers exist to reduce);
 minimised within bounds by scipy's bounded Powell method from several starts (a scrambled
 Sobol sample plus the design in the config, so the result is never worse than the
 config's design).  The objective has sharp ridges where a natural frequency crosses the
@@ -45,6 +48,8 @@ class TuningResult:
     evaluations: int
     seconds: float
     bounds: dict
+    objective_kind: str = "root"  # "root" or "hub"
+    hub: dict = None  # objective "hub": {"orders", "bare", "initial", "tuned"} components
 
     @property
     def reductions(self):
@@ -84,12 +89,18 @@ def tune_absorber(
     rotor_speed=None,
     frequency=None,
     max_evaluations=400,
+    objective="root",
 ):
     """Tune absorber ``name`` of ``config`` for its load case (see module docstring).
 
     ``station``, ``length``, ``mass`` are (min, max) bounds; a parameter without bounds
-    keeps its value.  Returns a :class:`TuningResult`.
+    keeps its value.  ``objective``: "root" (the five root forces at the excitation) or
+    "hub" (the hub loads of ``config.blades`` blades from the loads of every order).
+    Returns a :class:`TuningResult`.
     """
+    if objective not in ("root", "hub"):
+        raise ConfigError("--objective", objective, "must be root or hub")
+    kind = objective  # (the name is the optimiser's function below)
     t0 = time.perf_counter()
     names = [a.name for a in config.absorbers]
     if name not in names:
@@ -127,8 +138,50 @@ def tune_absorber(
         s = BladeSystem(config.blade, absorbers, W, top, extra_stations=cuts)
         return forced_response(s, config.loads, [w]).root_vector()[0]
 
+    def hub_for(absorbers):
+        """The hub components (6 per reached order: force x, y, z, moment x, y, z)."""
+        from .hub import hub_harmonics
+
+        s = BladeSystem(config.blade, absorbers, W, top_hub, extra_stations=cuts)
+        roots = {}
+        for k in orders:
+            r = forced_response(s, config.loads.of_order(k, config.harmonic), [k * W])
+            roots[k] = {n: complex(v[0]) for n, v in r.root_loads.items()}
+        harm = hub_harmonics(roots, config.blades, config.blade.hub_offset, W)
+        return [h.order for h in harm], np.concatenate(
+            [np.concatenate([h.force, h.moment]) for h in harm]
+        ) if harm else np.zeros(0, complex)
+
+    if kind == "hub":
+        if config.frequency > 0.0:
+            raise ConfigError(
+                "excitation.frequency", config.frequency,
+                "the hub objective needs harmonic loads (excitation.frequency = 0)",
+            )
+        orders = config.loads.orders(config.harmonic)
+        top_hub = max(config.max_frequency, 1.05 * max(orders) * W)
+        hub_orders, hub_bare = hub_for(others)
+        if not hub_orders:
+            raise ConfigError(
+                "rotor.blades", config.blades,
+                f"no load order ({orders}) is within one of a multiple of the blade count: "
+                "nothing reaches the hub",
+            )
+        wts = np.ones(hub_bare.size)
+        vector_for = lambda absorbers: hub_for(absorbers)[1]  # noqa: E731
+        bare_vec = hub_bare
+    else:
+        vector_for = roots_for
+        bare_vec = None
+
     bare = roots_for(others)
-    ref = np.where(np.abs(bare) > 0, np.abs(bare), 1.0)
+    if bare_vec is None:
+        bare_vec = bare
+    mag = np.abs(bare_vec)
+    floor = 1e-12 * float(mag.max()) if mag.size and mag.max() > 0 else 1.0
+    ref = np.where(mag > floor, mag, max(floor, 1e-300))
+    if kind == "hub":  # components the bare rotor does not load (by symmetry) do not count
+        wts = (mag > floor).astype(float)
 
     def J(F):
         return float(np.sqrt(np.sum(wts * np.abs(F / ref) ** 2) / np.sum(wts)))
@@ -147,7 +200,7 @@ def tune_absorber(
     def objective(u):
         count[0] += 1
         try:
-            F = roots_for(others[:idx] + [design(u)] + others[idx:])
+            F = vector_for(others[:idx] + [design(u)] + others[idx:])
             val = J(F)
         except RotorPendulumError:
             val = 1e6  # exactly at a natural frequency: unbounded
@@ -158,7 +211,8 @@ def tune_absorber(
         return val
 
     initial = roots_for(config.absorbers)
-    J0 = J(initial)
+    initial_vec = vector_for(config.absorbers)
+    J0 = J(initial_vec)
     u0 = np.clip((np.array([getattr(ab0, k) for k in keys]) - lo) / span_b, 0.0, 1.0)
     sample = qmc.Sobol(d=len(keys), scramble=True, seed=seed).random(max(1, starts))
     starts_u = [u0] + [row for row in sample]
@@ -174,6 +228,7 @@ def tune_absorber(
         )
     tuned_ab = design(best["x"])
     tuned = roots_for(others[:idx] + [tuned_ab] + others[idx:])
+    tuned_vec = vector_for(others[:idx] + [tuned_ab] + others[idx:])
     sys_t = BladeSystem(
         config.blade, others[:idx] + [tuned_ab] + others[idx:], W, top, extra_stations=cuts
     )
@@ -183,7 +238,7 @@ def tune_absorber(
         initial_absorber=ab0,
         frequency=float(w),
         rotor_speed=float(W),
-        objective=J(tuned),
+        objective=J(tuned_vec),
         initial_objective=J0,
         bare=bare,
         initial=initial,
@@ -192,4 +247,10 @@ def tune_absorber(
         evaluations=count[0],
         seconds=time.perf_counter() - t0,
         bounds=bounds,
+        objective_kind=kind,
+        hub=(
+            {"orders": hub_orders, "bare": bare_vec, "initial": initial_vec, "tuned": tuned_vec}
+            if kind == "hub"
+            else None
+        ),
     )
