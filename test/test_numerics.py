@@ -240,7 +240,7 @@ def test_node_natural_frequencies_from_the_speed_family(validation):
         assert len(ours) == len(fe) == len(own), (W, ours, own, fe)
         worst_fe = max(worst_fe, np.max(np.abs(ours / fe - 1)))
         worst_own = max(worst_own, np.max(np.abs(ours / own - 1)))
-    # rungs 0 and 1 were asked four times each: their families were built at the third
+    # rungs 0 and 1 were asked four times each: their families were built at the second
     assert est._families[0].usable and est._families[1].usable
     assert 2 not in est._families  # asked once: its own model
     validation(
@@ -263,7 +263,7 @@ def test_a_family_that_fails_its_check_is_not_used(monkeypatch):
     cfg = paper_config("paper_table2_spherical")
     est = Estimator(cfg)
     for W in (28.0, 29.0):
-        est.natural_frequencies(W, force=True)  # the family is built at the third analysis
+        est.natural_frequencies(W, force=True)  # the family is tried at the second analysis
     ours = est.natural_frequencies(30.0, force=True)[0].frequencies
     assert est._families == {0: None}
     own = modal_analysis(BladeSystem(cfg.blade, cfg.absorbers, 30.0, 450.0), 450.0).frequencies

@@ -34,7 +34,7 @@ SWEEP_SAMPLES, SWEEP_WORK_BUDGET = 1500, 1_500_000
 #: factorisations' round-off of ~1e-11 relative in their small entries, so 1e-10.
 SWEEP_DEGREE, SWEEP_OCTAVES, SWEEP_TOL = 16, 6, 1e-10
 #: natural-frequency analyses of a rung before its speed family is built (core.family)
-FAMILY_AFTER = 3
+FAMILY_AFTER = 2
 
 
 @dataclass(frozen=True)

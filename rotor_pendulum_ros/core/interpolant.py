@@ -119,6 +119,11 @@ class PiecewiseChebyshev:
             p = self.pieces[0]
             t = (2.0 * x - (p.lo + p.hi)) / (p.hi - p.lo)
             return _chebval(t, p.coeffs).reshape((x.size,) + self.shape)
+        if x.size == 1 and not np.iscomplexobj(x):  # one point (the node's estimates)
+            p = self.pieces[int(self.piece_index(x[:1])[0])]
+            if not p.direct:
+                t = (2.0 * x - (p.lo + p.hi)) / (p.hi - p.lo)
+                return _chebval(t, p.coeffs).reshape((1,) + self.shape)
         kinds = [p.coeffs.dtype for p in self.pieces if not p.direct] + [x.dtype]
         out = np.empty((x.size, int(np.prod(self.shape))), dtype=np.result_type(*kinds))
         idx = self.piece_index(x.real)
@@ -175,12 +180,16 @@ def _chebval(t, c):
     """sum_j c_j T_j(t) for t (n,) and c (m, E): the basis matrix times the coefficients."""
     t = np.asarray(t)
     m = c.shape[0]
-    B = np.empty((t.size, m), dtype=t.dtype if np.iscomplexobj(t) else float)
-    B[:, 0] = 1.0
-    if m > 1:
-        B[:, 1] = t
-    for j in range(2, m):
-        B[:, j] = 2.0 * t * B[:, j - 1] - B[:, j - 2]
+    if not np.iscomplexobj(t) and t.size and np.max(np.abs(t)) <= 1.0:
+        # T_j(cos theta) = cos(j theta) in one call (error below j^2 1e-16 near the ends)
+        B = np.cos(np.arccos(t)[:, None] * np.arange(m)[None, :])
+    else:
+        B = np.empty((t.size, m), dtype=t.dtype if np.iscomplexobj(t) else float)
+        B[:, 0] = 1.0
+        if m > 1:
+            B[:, 1] = t
+        for j in range(2, m):
+            B[:, j] = 2.0 * t * B[:, j - 1] - B[:, j - 2]
     if np.iscomplexobj(c) and not np.iscomplexobj(B):
         cr = np.ascontiguousarray(c).view(float)  # (m, 2E) interleaved re/im
         return (B @ cr).view(complex)
