@@ -19,9 +19,11 @@ import os
 import signal
 import sys
 
+from .blas import VARS as BLAS_VARS
+
 _WORKER = {}
 #: BLAS threads of the worker: its matrices are 10 x 10, and two processes each starting a
-#: thread per core oversubscribe a small machine (measured: 13,000 -> 18,000 msgs/s)
+#: thread per core oversubscribe a small machine (rotor_pendulum_ros.blas)
 WORKER_BLAS_THREADS = "1"
 
 
@@ -34,9 +36,6 @@ def _strip(modal):
     return modal
 
 
-BLAS_VARS = ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS")
-
-
 def _init(config, settings):
     from .core.estimator import Estimator
 
@@ -44,8 +43,9 @@ def _init(config, settings):
     _WORKER["estimator"] = Estimator(config, settings)
 
 
-def _chain(speeds):
-    est = _WORKER["estimator"]
+def _chain(speeds, est=None):
+    """The modal results at ``speeds`` in order (the worker's estimator by default)."""
+    est = _WORKER["estimator"] if est is None else est
     return [_strip(est.natural_frequencies(W, force=True)[0]) for W in speeds]
 
 
@@ -109,8 +109,7 @@ class ModalChain:
     def submit(self, speeds):
         speeds = [float(W) for W in speeds]
         if self.pool is None:
-            est = self.estimator
-            return _Done([_strip(est.natural_frequencies(W, force=True)[0]) for W in speeds])
+            return _Done(_chain(speeds, self.estimator))
         if not speeds:
             return _Done([])
         with without_main_script():

@@ -419,7 +419,7 @@ def replay(
         else ModalSchedule(modes_tolerance, estimator.settings.modes_hold)
     )
     if parallel == "auto":
-        parallel = (os.cpu_count() or 1) >= 2 and reader.message_estimate(set(role_of)) >= 20000
+        parallel = (os.cpu_count() or 1) >= 2 and reader.message_estimate() >= 20000
     chain = ModalChain(estimator, parallel=bool(parallel))
     current = {"modal": None}  # the natural frequencies in force before the batch
     read_count = 0

@@ -340,27 +340,18 @@ class Estimator:
         model where the family cannot serve (its checks failed, or the top speed's model
         exceeds the work budget) and for the first FAMILY_AFTER - 1 analyses of a rung (the
         family costs about ten of them to build)."""
+        cfg = self.config
         r = int(self.rungs(W)[0])
         calls = self._modal_calls[r] = self._modal_calls.get(r, 0) + 1
-        if r not in self._families and calls < FAMILY_AFTER:
-            cfg = self.config  # a one-off (a CLI run, a re-tune storm): not worth a family
-            return BladeSystem(cfg.blade, cfg.absorbers, W, cfg.max_frequency)
-        if r not in self._families:
-            top = 1.1 * max(self.config.rotor_speed, 1.0) * 2.0**r
+        if r not in self._families and calls >= FAMILY_AFTER:  # (a one-off: not worth it)
+            top = 1.1 * max(cfg.rotor_speed, 1.0) * 2.0**r
             try:
-                fam = SpeedFamily(
-                    self.config.blade,
-                    self.config.absorbers,
-                    top,
-                    self.config.max_frequency,
-                    cancel=cancel,
-                )
+                fam = SpeedFamily(cfg.blade, cfg.absorbers, top, cfg.max_frequency, cancel)
             except BudgetError:
                 fam = None
             self._families[r] = fam if fam is not None and fam.usable else None
-        fam = self._families[r]
+        fam = self._families.get(r)
         if fam is None:
-            cfg = self.config
             return BladeSystem(cfg.blade, cfg.absorbers, W, cfg.max_frequency)
         return fam.at(W)
 

@@ -22,11 +22,8 @@ far below the FE agreement).  A family that cannot meet its checks is not used
 
 from __future__ import annotations
 
-import copy
-
 import numpy as np
 
-from .absorbers import AbsorberAtStation
 from .field import PROPAGATOR_DEGREE
 from .interpolant import Piece, PiecewiseChebyshev, check_error, chebyshev_matrices, _to
 from .model import BladeSystem
@@ -103,13 +100,4 @@ class SpeedFamily:
         coeffs = self._refit @ V.reshape(self._refit.shape[1], -1)
         lo, hi = self.s_range
         P = PiecewiseChebyshev(lo, hi, self._shape, [Piece(lo, hi, coeffs, 0.0)])
-        P._edges = np.array([])
-        s = copy.copy(base)
-        s.rotor_speed = W
-        s.cancel = None
-        s.absorbers = [AbsorberAtStation(a.absorber, base.blade, W) for a in base.absorbers]
-        s.line = (W * W, 0.0, 0.0, 1.0)
-        s.segments = base.segments.on_line(s.line, interpolant=P)
-        W2 = max(W * W, base.max_frequency**2, 1e-300)
-        s._row_scale = [1.0 / (max(a.length, 1e-300) * W2) for a in s.absorbers]
-        return s
+        return base.at_speed(W, interpolant=P)

@@ -294,8 +294,7 @@ class FieldSegments:
         balanced coordinates (``balanced=False``: physical units, D P D^-1).
 
         Real values give real propagators (complex ones with structural damping).
-        ``exact``: always the Pade exponential (no
-        interpolant; for checks).
+        ``exact``: always the Pade exponential (no interpolant; for checks).
         """
         sv = np.atleast_1d(np.asarray(s))
         if np.iscomplexobj(sv) and not np.any(sv.imag):

@@ -51,6 +51,9 @@ class PiecewiseChebyshev:
     evaluations: int = 0
     tol: float = 1e-12
 
+    def __post_init__(self):
+        self._edges = np.array([p.lo for p in self.pieces[1:]])
+
     @classmethod
     def build(cls, f, lo, hi, shape, degree=16, tol=1e-12, octaves=12, max_depth=6, rows=None):
         """Sample ``f`` and build the pieces.
@@ -115,15 +118,17 @@ class PiecewiseChebyshev:
         x = np.atleast_1d(np.asarray(x))
         if not np.iscomplexobj(x):
             x = x.astype(float)
-        if len(self.pieces) == 1 and not self.pieces[0].direct:  # one piece: no bookkeeping
+        # one piece serves every point (a one-piece interpolant, or one point -- the
+        # node's estimates): no bookkeeping
+        if len(self.pieces) == 1:
             p = self.pieces[0]
+        elif x.size == 1:
+            p = self.pieces[int(self.piece_index(x.real)[0])]
+        else:
+            p = None
+        if p is not None and not p.direct:
             t = (2.0 * x - (p.lo + p.hi)) / (p.hi - p.lo)
             return _chebval(t, p.coeffs).reshape((x.size,) + self.shape)
-        if x.size == 1 and not np.iscomplexobj(x):  # one point (the node's estimates)
-            p = self.pieces[int(self.piece_index(x[:1])[0])]
-            if not p.direct:
-                t = (2.0 * x - (p.lo + p.hi)) / (p.hi - p.lo)
-                return _chebval(t, p.coeffs).reshape((1,) + self.shape)
         kinds = [p.coeffs.dtype for p in self.pieces if not p.direct] + [x.dtype]
         out = np.empty((x.size, int(np.prod(self.shape))), dtype=np.result_type(*kinds))
         idx = self.piece_index(x.real)

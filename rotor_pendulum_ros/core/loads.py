@@ -128,16 +128,13 @@ class LoadCase:
 
     def orders(self, default):
         """The harmonic orders of the loads, sorted (``default`` for loads without one)."""
-        return sorted({default if ld.harmonic is None else ld.harmonic for ld in self.loads()})
-
-    def loads(self):
-        return list(self.point) + list(self.distributed)
+        return sorted({_order(ld, default) for ld in self.point + self.distributed})
 
     def of_order(self, order, default):
         """The loads of harmonic ``order`` (``default`` for loads without one)."""
 
         def pick(lst):
-            return [ld for ld in lst if (default if ld.harmonic is None else ld.harmonic) == order]
+            return [ld for ld in lst if _order(ld, default) == order]
 
         return LoadCase(pick(self.point), pick(self.distributed))
 
@@ -146,3 +143,7 @@ class LoadCase:
         for d in self.distributed:
             out.extend(d.stations.tolist())
         return out
+
+
+def _order(load, default):
+    return default if load.harmonic is None else load.harmonic

@@ -39,6 +39,7 @@ response uses the same march (one column per load case).
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+import copy
 import math
 
 import numpy as np
@@ -277,9 +278,31 @@ class BladeSystem:
             self._rows.append((10 + off, 10 + p + off))
             off += ab.n_angles
         self._qr_after = self._qr_schedule(kappa_max)
-        # pendulum equations scaled by a constant (polynomial in omega and Omega)
+        self._row_scale = self._pendulum_row_scales()
+
+    def _pendulum_row_scales(self):
+        """The pendulum equations' row scales: a constant each (the rows stay polynomial
+        in omega and Omega), 1 / (l max(Omega^2, omega_top^2))."""
         W2 = max(self.rotor_speed**2, self.max_frequency**2, 1e-300)
-        self._row_scale = [1.0 / (max(ab.length, 1e-300) * W2) for ab in self.absorbers]
+        return [1.0 / (max(ab.length, 1e-300) * W2) for ab in self.absorbers]
+
+    def at_speed(self, rotor_speed, interpolant=None):
+        """This model at another rotor speed with the same segments, balancing and
+        factorisation schedule (what ``core.family`` serves; a model swept over omega
+        only): the absorbers, the field's line and the row scales of that speed;
+        ``interpolant``: the segment propagators' interpolant there, if the caller has
+        it."""
+        if self.excitation is not None:
+            raise ValueError("at_speed: a model swept over rotor speed has no other speed")
+        W = float(rotor_speed)
+        s = copy.copy(self)
+        s.rotor_speed = W
+        s.cancel = None
+        s.absorbers = [AbsorberAtStation(a.absorber, self.blade, W) for a in self.absorbers]
+        s.line = (W * W, 0.0, 0.0, 1.0)
+        s.segments = self.segments.on_line(s.line, interpolant=interpolant)
+        s._row_scale = s._pendulum_row_scales()
+        return s
 
     #: the contour's half height over the largest imaginary part a damped root may have
     DAMPED_MARGIN = 1.5

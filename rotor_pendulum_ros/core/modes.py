@@ -146,21 +146,15 @@ def counted_roots(fun, lo, top, min_grid=MIN_GRID, min_delta=0.0):
     found do not match is searched again on a grid twice as fine, then a SolverError.
     ``min_delta``: the contour's half height at least this (damped roots lie that far
     from the real axis: ``BladeSystem.damping_height``)."""
-    n0 = max(min_grid, int(math.ceil(GRID_PER_RAD_S * (top - lo))))
-    # a damped model's contour is lowered step by step if its count cannot be matched:
-    # far from the real axis (heavily damped roots of a pendulum near critical damping at
-    # low speed) the count is fragile, and roots beyond the contour are not reported
-    heights = [min_delta * f for f in (1.0, 0.7, 0.45)] if min_delta > 0.0 else [0.0]
-    for h in heights:
-        n_grid = n0
-        for attempt in range(3 if h == heights[-1] else 2):
-            # the contour's half height: half a cell, but at most twice the band's start,
-            # so that roots at 0 (a pendulum at rest) stay well outside its first cell
-            delta = max(min(0.5 * (top - lo) / (n_grid - 1), 2.0 * lo), h)
-            res = search_band(fun, lo, top, n_grid=n_grid, delta=delta)
-            if res.complete:
-                return res
-            n_grid = 2 * n_grid + 1
+    n_grid = max(min_grid, int(math.ceil(GRID_PER_RAD_S * (top - lo))))
+    for attempt in range(3):
+        # the contour's half height: half a cell, but at most twice the band's start, so
+        # that roots at 0 (a pendulum at rest) stay well outside its first cell
+        delta = max(min(0.5 * (top - lo) / (n_grid - 1), 2.0 * lo), min_delta)
+        res = search_band(fun, lo, top, n_grid=n_grid, delta=delta)
+        if res.complete:
+            return res
+        n_grid = 2 * n_grid + 1
     raise SolverError(
         f"natural frequencies in [{lo:g}, {top:g}] rad/s: the argument principle counts "
         f"{res.counted} but {res.roots.size} were found"

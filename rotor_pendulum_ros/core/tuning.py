@@ -148,9 +148,8 @@ def tune_absorber(
             r = forced_response(s, config.loads.of_order(k, config.harmonic), [k * W])
             roots[k] = {n: complex(v[0]) for n, v in r.root_loads.items()}
         harm = hub_harmonics(roots, config.blades, config.blade.hub_offset, W)
-        return [h.order for h in harm], np.concatenate(
-            [np.concatenate([h.force, h.moment]) for h in harm]
-        ) if harm else np.zeros(0, complex)
+        vec = [np.concatenate([h.force, h.moment]) for h in harm]
+        return [h.order for h in harm], np.concatenate(vec) if vec else np.zeros(0, complex)
 
     if kind == "hub":
         if config.frequency > 0.0:
@@ -167,7 +166,6 @@ def tune_absorber(
                 f"no load order ({orders}) is within one of a multiple of the blade count: "
                 "nothing reaches the hub",
             )
-        wts = np.ones(hub_bare.size)
         vector_for = lambda absorbers: hub_for(absorbers)[1]  # noqa: E731
         bare_vec = hub_bare
     else:

@@ -619,7 +619,7 @@ class BagReader:
         self._refs.sort(key=lambda r: (r.t0, r.file, r.start))
         return self
 
-    def message_estimate(self, topics=None):
+    def message_estimate(self):
         """About how many messages the bag holds (all topics): counted from the summaries'
         message indexes where the files have them, else a file's bytes / 64.  For
         decisions only (replay's parallelism), never for a result."""
