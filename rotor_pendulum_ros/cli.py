@@ -343,8 +343,12 @@ def cmd_response(args):
         h = args.harmonic
         order = int(h) if h is not None and float(h).is_integer() else None
         runs = [
-            (order, response_for(cfg, om, along_span=args.along_span,
-                                 resonance_margin=args.resonance_margin))
+            (
+                order,
+                response_for(
+                    cfg, om, along_span=args.along_span, resonance_margin=args.resonance_margin
+                ),
+            )
         ]
     else:  # the config's excitation: one result per harmonic order of its loads
         runs = response_by_order(
@@ -361,15 +365,20 @@ def cmd_response(args):
             if len(runs) > 1:
                 stem, ext = os.path.splitext(args.plot)
                 path = f"{stem}_{order}x{ext or '.png'}"
-            sub = cfg if order is None else _replace(
-                cfg, loads=cfg.loads.of_order(order, cfg.harmonic)
+            sub = (
+                cfg
+                if order is None
+                else _replace(cfg, loads=cfg.loads.of_order(order, cfg.harmonic))
             )
             bare = (
                 response_for(_replace(sub, absorbers=[]), res.frequencies)
-                if cfg.absorbers else None
+                if cfg.absorbers
+                else None
             )
             response_plot(
-                res, path, bare=bare,
+                res,
+                path,
+                bare=bare,
                 title=f"Root loads — {os.path.basename(str(cfg.source))}"
                 + (f", {order}/rev" if order is not None and len(runs) > 1 else ""),
             )
@@ -438,7 +447,8 @@ def cmd_hub(args):
         raise ConfigError("loads.names", [], "the config has no load case (see the README)")
     if cfg.frequency > 0.0:
         raise ConfigError(
-            "excitation.frequency", cfg.frequency,
+            "excitation.frequency",
+            cfg.frequency,
             "hub loads need harmonic loads (excitation.frequency = 0): a fixed frequency "
             "has no blade-passage order",
         )
@@ -464,9 +474,7 @@ def cmd_hub(args):
         "Re(C e^(i n psi)))\n"
     )
     if not harm:
-        sys.stdout.write(
-            f"none: no load order is within one of a multiple of {cfg.blades}\n"
-        )
+        sys.stdout.write(f"none: no load order is within one of a multiple of {cfg.blades}\n")
     for h in harm:
         cells = " ".join(
             f"{lab}{ax} {v.real:>10.2f}{v.imag:+10.2f}i"
@@ -534,7 +542,7 @@ def cmd_tune(args):
                 "orders": res.hub["orders"],
                 **{
                     which: {
-                        f"{n}/rev": dict(zip(comps, (_pair(v) for v in vec[6 * i: 6 * i + 6])))
+                        f"{n}/rev": dict(zip(comps, (_pair(v) for v in vec[6 * i:6 * i + 6])))
                         for i, n in enumerate(res.hub["orders"])
                     }
                     for which, vec in ((w, res.hub[w]) for w in ("bare", "initial", "tuned"))
@@ -618,32 +626,60 @@ def write_tuned_config(cfg, source, res, out_path, args_node=None):
         ) from None
 
 
+_ROLE_RULE = (
+    "must be ROLE=TOPIC with ROLE rotor_speed, harmonic_load, quadrature, "
+    "harmonic_load/order_<k> or quadrature/order_<k>"
+)
+
+
 def _topic_map(items):
+    import re
+
     out = {}
     for it in items or []:
         if "=" not in it:
-            raise ConfigError(
-                "--topics",
-                it,
-                "must be ROLE=TOPIC with ROLE rotor_speed, harmonic_load or quadrature",
-            )
+            raise ConfigError("--topics", it, _ROLE_RULE)
         role, topic = it.split("=", 1)
-        if role not in ("rotor_speed", "harmonic_load", "quadrature") or not topic:
-            raise ConfigError(
-                "--topics",
-                it,
-                "must be ROLE=TOPIC with ROLE rotor_speed, harmonic_load or quadrature",
-            )
+        known = role in ("rotor_speed", "harmonic_load", "quadrature") or re.fullmatch(
+            r"(harmonic_load|quadrature)/order_[1-9][0-9]?", role
+        )
+        if not known or not topic:
+            raise ConfigError("--topics", it, _ROLE_RULE)
         out[role] = topic
     return out
+
+
+def _harmonic_orders(text, config_path, node):
+    """The replay's further blade orders: ``--harmonic-orders`` (comma-separated), else
+    the config file's node parameter ``harmonic_orders``, else none."""
+    if text is not None:
+        try:
+            return tuple(int(v) for v in text.split(",") if v.strip())
+        except ValueError:
+            raise ConfigError(
+                "--harmonic-orders", text, "must be comma-separated integers, e.g. 3,5"
+            ) from None
+    if config_path and os.path.exists(config_path):
+        from .core.config import load_parameters
+
+        return tuple(load_parameters(config_path, node).get("harmonic_orders") or ())
+    return ()
 
 
 def cmd_replay(args):
     from .core.estimator import Estimator
     from .replay import print_summary, replay
 
+    from .core.estimator import Settings, default_load_station, default_max_rotor_speed
+
     cfg = resolve_config(args.config, args.node)
-    est = Estimator(cfg)
+    orders = _harmonic_orders(args.harmonic_orders, args.config, args.node)
+    est = Estimator(
+        cfg,
+        Settings(
+            default_load_station(cfg), max_rotor_speed=default_max_rotor_speed(cfg), orders=orders
+        ),
+    )
     summary = replay(
         args.input,
         est,
@@ -815,9 +851,7 @@ def build_parser():
         "(default: the node's resonance_margin, 0.05)",
     )
     r.set_defaults(func=cmd_response)
-    hb = sub.add_parser(
-        "hub", help="fixed-frame hub loads of rotor.blades blades (orders p N_b)"
-    )
+    hb = sub.add_parser("hub", help="fixed-frame hub loads of rotor.blades blades (orders p N_b)")
     hb.add_argument("config", nargs="?")
     hb.add_argument("--json", action="store_true")
     hb.add_argument(
@@ -857,6 +891,12 @@ def build_parser():
         help="input topics, e.g. rotor_speed=/heli/rotor harmonic_load=/heli/load",
     )
     rp.add_argument("--joint", default="main_rotor", help="JointState joint carrying Omega")
+    rp.add_argument(
+        "--harmonic-orders",
+        metavar="K,K",
+        help="further blade orders, as the node's harmonic_orders (their loads on "
+        "harmonic_load/order_<k>; default: the config file's harmonic_orders, else none)",
+    )
     rp.add_argument("--no-plots", action="store_true")
     rp.add_argument(
         "--modes-tolerance",
@@ -905,15 +945,18 @@ def build_parser():
 
 #: How to install a module a command needs (the README's dependency table).
 MODULE_HINTS = {
-    "rclpy": ("a ROS 2 Jazzy: source /opt/ros/jazzy/setup.bash, or pip install -r "
-              "requirements/ros-jazzy.txt"),
+    "rclpy": (
+        "a ROS 2 Jazzy: source /opt/ros/jazzy/setup.bash, or pip install -r "
+        "requirements/ros-jazzy.txt"
+    ),
     "sensor_msgs": "ros-jazzy-common-interfaces (apt or pip)",
     "geometry_msgs": "ros-jazzy-common-interfaces",
     "diagnostic_msgs": "ros-jazzy-common-interfaces",
     "rcl_interfaces": "ros-jazzy-rclpy",
     "mcap": "pip install 'mcap>=1.6,<2' (requirements/base.txt)",
-    "rosbags": ("pip install 'rosbags>=0.10,<1' (requirements/base.txt; rosdep key "
-                "python3-rosbags-pip)"),
+    "rosbags": (
+        "pip install 'rosbags>=0.10,<1' (requirements/base.txt; rosdep key " "python3-rosbags-pip)"
+    ),
     "matplotlib": "pip install matplotlib or apt install python3-matplotlib",
     "scipy": "pip install scipy or apt install python3-scipy",
 }

@@ -13,6 +13,18 @@ Topic contract (SI units, REP-103):
     ``max_frequency``, sorted: name ``mode<k>_<F|C|T>`` with ``_PM`` for a pendulum mode,
     velocity = natural frequency [rad/s], position = frequency per rev omega/Omega (0 at rest),
     effort = damping ratio zeta = Im omega / |omega| (positive: the mode decays).
+``root_loads/order_<k>/real|imag``, ``pendulum_deflection/order_<k>/real|imag``: the same
+    for each further blade order k of ``harmonic_orders`` (loads on
+    ``harmonic_load/order_<k>``); the plain topics are the principal order
+    ``excitation.harmonic``.
+``hub_loads/real``, ``hub_loads/imag`` (geometry_msgs/WrenchStamped, frame ``hub_frame_id``,
+    default ``hub``): the fixed-frame hub loads of ``rotor.blades`` blades at the lowest
+    fixed-frame order p N_b that the served blade orders reach (N_b/rev for the orders N_b
+    - 1, N_b, N_b + 1); each higher reached order on ``hub_loads/order_<n>/real|imag``.
+    force [N], torque [N m], the complex C of Re(C e^{i n psi}) in the hub frame (x aft,
+    y starboard, z up; psi = Omega t, the azimuth of the blade whose loads are given,
+    from aft, counter-clockwise from above; ``core.hub``).  Published only when some
+    order reaches the hub.
 ``/diagnostics`` (diagnostic_msgs/DiagnosticArray): ``<node>: inputs`` and ``<node>:
     estimate`` statuses; levels 0 OK, 1 WARN, 2 ERROR; values as text (floats to 6 digits).
 """
@@ -34,6 +46,25 @@ def root_load_parts(root, part):
     force = np.stack([zero, r["v_y"], r["v_z"]], axis=1).astype(float)
     torque = np.stack([r["m_x"], r["m_y"], r["m_z"]], axis=1).astype(float)
     return force, torque
+
+
+def order_topic(base, part, order=None):
+    """``base/part`` for the principal order (``order`` None), else ``base/order_<k>/part``."""
+    return f"{base}/{part}" if order is None else f"{base}/order_{int(order)}/{part}"
+
+
+def hub_topic_orders(hub_orders):
+    """{fixed-frame order n: topic order (None for the lowest: the plain hub_loads
+    topics)}."""
+    return {n: (None if i == 0 else n) for i, n in enumerate(sorted(hub_orders))}
+
+
+def hub_parts(harmonic, part):
+    """(force, torque), each (n, 3), of a ``core.hub.HubHarmonic`` (its force and moment
+    (3,) or (3, n)); ``part`` is numpy.real or numpy.imag."""
+    f = np.asarray(part(harmonic.force), dtype=float).reshape(3, -1).T
+    t = np.asarray(part(harmonic.moment), dtype=float).reshape(3, -1).T
+    return f, t
 
 
 def deflection_names(angles):

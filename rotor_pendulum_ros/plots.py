@@ -120,6 +120,41 @@ def replay_plot(t, W, mags, path):
     return path
 
 
+def hub_replay_plot(t, W, mags, orders, blades, path):
+    """Hub-load amplitudes over bag time: for each fixed-frame order n (``orders``) the
+    force and the moment components (``mags`` (n_rows, 6 len(orders)) in the order F_x,
+    F_y, F_z, M_x, M_y, M_z per order), with the rotor speed on top."""
+    plt = _pyplot()
+    rows = 1 + 2 * len(orders)
+    fig, axes = plt.subplots(rows, 1, figsize=(9, 2.0 + 2.2 * (rows - 1)), dpi=110, sharex=True)
+    axes[0].plot(t, W, color="k", lw=1.2)
+    axes[0].set_ylabel("Ω [rad/s]")
+    axes[0].grid(alpha=0.3)
+    colours = ("tab:blue", "tab:orange", "tab:green")
+    for i, n in enumerate(orders):
+        for j, (what, unit) in enumerate((("F", "N"), ("M", "N m"))):
+            ax = axes[1 + 2 * i + j]
+            for c, axis in enumerate("xyz"):
+                ax.semilogy(
+                    t,
+                    np.maximum(mags[:, 6 * i + 3 * j + c], 1e-12),
+                    color=colours[c],
+                    lw=1.0,
+                    label=f"{what}_{axis}",
+                )
+            ax.set_ylabel(f"{n}/rev |{what}| [{unit}]", fontsize=7)
+            ax.grid(alpha=0.3)
+            ax.legend(fontsize=7, loc="upper right")
+    axes[0].set_title(
+        f"Replay: hub loads of {blades} blades (hub frame: x aft, y starboard, z up)"
+    )
+    axes[-1].set_xlabel("bag time [s]")
+    fig.tight_layout()
+    fig.savefig(path)
+    plt.close(fig)
+    return path
+
+
 def campbell_operating_plot(estimator, W, w, path, count=16):
     """Campbell diagram over the bag's speed range with its operating points (Omega, omega)
     and the excitation line omega(Omega)."""

@@ -33,7 +33,7 @@ import numpy as np
 from . import outputs
 from .core.errors import InputError, RotorPendulumError
 from .core.estimator import OK, WARN, Estimator, ModalSchedule
-from .core.inputs import InputState
+from .core.inputs import InputState, load_topic
 from .core.response import ROOT_LOADS
 from .io import cdr
 from .io.bag import BagError, BagReader, BagWriter
@@ -54,10 +54,34 @@ ROLE_TYPES = {
 }
 NODE = "/rotor_vibration_estimator"
 #: files replay writes in OUTDIR (and nothing else)
-OUTPUT_FILES = ("replay.csv", "summary.json", "root_loads.png", "campbell.png")
+OUTPUT_FILES = ("replay.csv", "summary.json", "root_loads.png", "campbell.png", "hub_loads.png")
 BAG_FILES = ("metadata.yaml", "replay_0.mcap")
 #: units of the CSV columns (README)
 UNITS = {"m_x": "N_m", "m_z": "N_m", "m_y": "N_m", "v_y": "N", "v_z": "N"}
+#: hub-load components (CSV columns hub<n>_<component>_abs_<unit>, summary peak_hub_loads)
+HUB_COMPONENTS = ("F_x", "F_y", "F_z", "M_x", "M_y", "M_z")
+
+
+def order_roles(orders):
+    """{role: default topic} of the load inputs of further blade orders (``harmonic_orders``):
+    ``harmonic_load/order_<k>`` and ``quadrature/order_<k>``."""
+    out = {}
+    for k in orders:
+        out[f"harmonic_load/order_{k}"] = load_topic(k)
+        out[f"quadrature/order_{k}"] = load_topic(k, True)
+    return out
+
+
+def role_type(role):
+    return ROLE_TYPES.get(role, WRENCH_STAMPED)
+
+
+def role_order(role):
+    """(order or None, quadrature) of an input role."""
+    if "/order_" in role:
+        kind, k = role.split("/order_")
+        return int(k), kind == "quadrature"
+    return None, role == "quadrature"
 
 
 class ReplayError(RotorPendulumError):
@@ -115,13 +139,29 @@ def prepare_output(inp, out_dir, force=False):
 
 
 # -- topics --------------------------------------------------------------------------------
-def resolve_topics(channels, requested=None):
+def resolve_topics(channels, requested=None, orders=()):
     """{role: topic in the bag} for the input roles.  Requested names (``--topics``) are
-    taken as given; otherwise the default name, else the one topic of the role's type.
-    Raises ReplayError naming the topics present when a role is ambiguous."""
+    taken as given; otherwise the default name, else the one topic of the role's type
+    (a further order's load topics, ``orders``: the default name or the one topic ending
+    with it, as under a namespace).  Raises ReplayError naming the topics present when a
+    role is ambiguous."""
     requested = dict(requested or {})
     present = {t.lstrip("/"): (t, mt) for t, (mt, _) in channels.items()}
     out = {}
+    for role, name in order_roles(orders).items():
+        if role in requested:
+            want = requested[role].lstrip("/")
+            out[role] = present[want][0] if want in present else requested[role]
+            continue
+        cands = [t for t in present if t == name or t.endswith("/" + name)]
+        if len(cands) == 1:
+            out[role] = present[cands[0]][0]
+        elif len(cands) > 1:
+            raise ReplayError(
+                f"the bag has {len(cands)} topics for {role} ({', '.join(sorted(cands))}); "
+                f"choose with --topics {role}=TOPIC"
+            )
+    taken = {v.lstrip("/") for v in out.values()}
     for role in ("rotor_speed", "harmonic_load", "quadrature"):
         if role in requested:
             want = requested[role].lstrip("/")
@@ -135,7 +175,10 @@ def resolve_topics(channels, requested=None):
         cands = [
             t
             for t, (full, mt) in present.items()
-            if mt == kind and t not in {v.lstrip("/") for v in out.values()}
+            if mt == kind
+            and t not in {v.lstrip("/") for v in out.values()}
+            and t not in taken
+            and "/order_" not in t
         ]
         if role == "quadrature":
             cands = [t for t in cands if t.endswith("harmonic_load/quadrature")]
@@ -177,6 +220,10 @@ class ReplaySummary:
     warnings: list = field(default_factory=list)
     error: str | None = None
     files: dict = field(default_factory=dict)
+    #: {order: {load: {"abs", "time_s"}}} of the further blade orders (harmonic_orders)
+    peak_root_loads_by_order: dict = field(default_factory=dict)
+    #: {fixed-frame order: {F_x ... M_z: {"abs", "time_s"}}} of the hub loads
+    peak_hub_loads: dict = field(default_factory=dict)
 
     def as_dict(self):
         return dict(self.__dict__)
@@ -223,13 +270,20 @@ class _Envelope:
 
 
 class _Outputs:
-    """The output bag, CSV, peaks and plot record of a replay, written batch by batch."""
+    """The output bag, CSV, peaks and plot record of a replay, written batch by batch:
+    the principal order's outputs, each further order's root loads and deflections (bag;
+    root loads also in the CSV) and the hub loads of the reached fixed-frame orders."""
 
-    def __init__(self, out_dir, estimator, frame_id, angle_names, node, hardware_id):
+    def __init__(
+        self, out_dir, estimator, frame_id, angle_names, node, hardware_id, hub_frame_id="hub"
+    ):
         self.out_dir = out_dir
         self.frame_id = frame_id
+        self.hub_frame_id = hub_frame_id
         self.node = node
         self.hardware_id = hardware_id
+        self.extra = list(estimator.orders[1:])
+        self.hub_tags = outputs.hub_topic_orders(estimator.hub_orders())
         self.bag_dir = os.path.join(out_dir, "bag")
         self.bag = BagWriter(self.bag_dir, name="replay", flush_period=None, chunk_size=1 << 20)
         self.topics = {
@@ -238,10 +292,15 @@ class _Outputs:
             "root_loads/imag": WRENCH_STAMPED,
             "/diagnostics": DIAGNOSTIC_ARRAY,
         }
-        if angle_names:
-            self.topics.update(
-                {"pendulum_deflection/real": JOINT_STATE, "pendulum_deflection/imag": JOINT_STATE}
-            )
+        for part in ("real", "imag"):
+            if angle_names:
+                self.topics[f"pendulum_deflection/{part}"] = JOINT_STATE
+            for k in self.extra:
+                self.topics[outputs.order_topic("root_loads", part, k)] = WRENCH_STAMPED
+                if angle_names:
+                    self.topics[outputs.order_topic("pendulum_deflection", part, k)] = JOINT_STATE
+            for tag in self.hub_tags.values():
+                self.topics[outputs.order_topic("hub_loads", part, tag)] = WRENCH_STAMPED
         for role, mt in self.topics.items():
             self.bag.add_topic("/" + role.lstrip("/"), mt, offered(role))
         self.angle_names = angle_names
@@ -252,9 +311,23 @@ class _Outputs:
             cols += [f"{nm}_abs_{UNITS[nm]}", f"{nm}_phase_deg"]
         for a, nm in angle_names:
             cols += [f"{a}_{nm}_abs_deg", f"{a}_{nm}_phase_deg"]
+        for k in self.extra:
+            for nm in ROOT_LOADS:
+                cols += [f"order{k}_{nm}_abs_{UNITS[nm]}", f"order{k}_{nm}_phase_deg"]
+        for n in self.hub_tags:
+            for c in HUB_COMPONENTS:
+                unit = "N" if c[0] == "F" else "N_m"
+                cols += [f"hub{n}_{c}_abs_{unit}", f"hub{n}_{c}_phase_deg"]
         cols += ["constrained", "level"]
         self.csv.write(",".join(cols) + "\n")
         self.peaks = {nm: {"abs": 0.0, "time_s": None} for nm in ROOT_LOADS}
+        self.order_peaks = {
+            str(k): {nm: {"abs": 0.0, "time_s": None} for nm in ROOT_LOADS} for k in self.extra
+        }
+        self.hub_peaks = {
+            str(n): {c: {"abs": 0.0, "time_s": None} for c in HUB_COMPONENTS}
+            for n in self.hub_tags
+        }
         self.envelope = _Envelope()
         self.computed = 0
         self.t0 = None
@@ -268,33 +341,43 @@ class _Outputs:
             log_ns,
         )
 
-    def rows(self, T, NS, W, w, root, angles, constrained, levels, statuses):
-        """One batch of outputs (arrays over the batch's computed rows)."""
+    @staticmethod
+    def _peak(peaks, mag, ts):
+        j = int(np.argmax(mag))
+        if mag[j] > peaks["abs"] or peaks["time_s"] is None:
+            peaks.update({"abs": float(mag[j]), "time_s": float(ts[j])})
+
+    def rows(self, T, NS, W, w, root, angles, constrained, levels, statuses, extra=None, hub=None):
+        """One batch of outputs (arrays over the batch's computed rows); ``extra``: {order:
+        (root loads, angles)} of the further orders, ``hub``: [HubHarmonic] of (3, n)."""
         n = T.size
         if n == 0:
             return
+        extra, hub = extra or {}, hub or []
         if self.t0 is None:
             self.t0 = int(T[0])
-        payload = {}
-        for part, tag in ((np.real, "real"), (np.imag, "imag")):
-            force, torque = outputs.root_load_parts(root, part)
-            payload[f"/root_loads/{tag}"] = cdr.batch_wrench_stamped(
-                NS, self.frame_id, force, torque
-            )
-            if self.angle_names:
-                payload[f"/pendulum_deflection/{tag}"] = cdr.batch_joint_state(
-                    NS, self.frame_id, [f"{a}/{nm}" for a, nm in self.angle_names], part(angles)
+        payload = {}  # in the order written: root loads, deflections, hub loads
+        names = [f"{a}/{nm}" for a, nm in self.angle_names]
+        parts = ((np.real, "real"), (np.imag, "imag"))
+        groups = [(None, root, angles)] + [(k, r, ang) for k, (r, ang) in extra.items()]
+        for k, r, _ in groups:
+            for part, tag in parts:
+                force, torque = outputs.root_load_parts(r, part)
+                payload["/" + outputs.order_topic("root_loads", tag, k)] = (
+                    cdr.batch_wrench_stamped(NS, self.frame_id, force, torque)
                 )
-        order = [
-            k
-            for k in (
-                "/root_loads/real",
-                "/root_loads/imag",
-                "/pendulum_deflection/real",
-                "/pendulum_deflection/imag",
-            )
-            if k in payload
-        ]
+        for k, _, ang in groups if self.angle_names else ():
+            for part, tag in parts:
+                payload["/" + outputs.order_topic("pendulum_deflection", tag, k)] = (
+                    cdr.batch_joint_state(NS, self.frame_id, names, part(ang))
+                )
+        for h in hub:
+            for part, tag in parts:
+                force, torque = outputs.hub_parts(h, part)
+                payload["/" + outputs.order_topic("hub_loads", tag, self.hub_tags[h.order])] = (
+                    cdr.batch_wrench_stamped(NS, self.hub_frame_id, force, torque)
+                )
+        order = list(payload)
         cuts = [0] + [j for j, _ in statuses] + [n]
         diag = dict(statuses)
         for a, b in zip(cuts[:-1], cuts[1:]):  # the diagnostics in their place among the rows
@@ -312,11 +395,20 @@ class _Outputs:
             mag = np.abs(root[nm])
             mags.append(mag)
             cols += [mag, np.degrees(np.angle(root[nm]))]
-            j = int(np.argmax(mag))
-            if mag[j] > self.peaks[nm]["abs"] or self.peaks[nm]["time_s"] is None:
-                self.peaks[nm] = {"abs": float(mag[j]), "time_s": float(ts[j])}
+            self._peak(self.peaks[nm], mag, ts)
         for i in range(len(self.angle_names)):
             cols += [np.degrees(np.abs(angles[:, i])), np.degrees(np.angle(angles[:, i]))]
+        for k, (r, _) in extra.items():
+            for nm in ROOT_LOADS:
+                mag = np.abs(r[nm])
+                cols += [mag, np.degrees(np.angle(r[nm]))]
+                self._peak(self.order_peaks[str(k)][nm], mag, ts)
+        for h in hub:
+            for c, v in zip(HUB_COMPONENTS, np.concatenate([h.force, h.moment])):
+                mag = np.abs(v)
+                mags.append(mag)
+                cols += [mag, np.degrees(np.angle(v))]
+                self._peak(self.hub_peaks[str(h.order)][c], mag, ts)
         cols += [constrained.astype(int), levels.astype(int)]
         fmt = ",".join(["%d", "%.9f"] + ["%.12g"] * (len(cols) - 4) + ["%d", "%d"]) + "\n"
         self.csv.write("".join(fmt % r for r in zip(*(np.asarray(c).tolist() for c in cols))))
@@ -358,6 +450,7 @@ def replay(
     node=NODE,
     hardware_id=None,
     parallel="auto",
+    hub_frame_id="hub",
 ):
     """Run a bag through ``estimator``; write OUTDIR/{bag/, replay.csv, *.png, summary.json}.
 
@@ -391,7 +484,8 @@ def replay(
         raise ReplayError(
             "nothing could be read: " + "; ".join(str(s) for s in reader.skipped[:3])
         )
-    names = resolve_topics(channels, topics)
+    extra = list(estimator.orders[1:])
+    names = resolve_topics(channels, topics, extra)
     role_of = {t.lstrip("/"): r for r, t in names.items()}
     reader.topics = set(role_of)
     warnings = []
@@ -412,7 +506,8 @@ def replay(
     angle_names = [
         (a.name, nm) for a in est_cfg.absorbers if a.kind != "mass" for nm in ("theta1", "theta2")
     ]
-    out = _Outputs(out_dir, estimator, frame_id, angle_names, node, hardware_id)
+    out = _Outputs(out_dir, estimator, frame_id, angle_names, node, hardware_id, hub_frame_id)
+    orders = list(estimator.orders) or [None]
     schedule = (
         estimator.schedule()
         if modes_tolerance is None
@@ -435,12 +530,16 @@ def replay(
         if pend["T"] or pend["REQ"]:
             T = np.array(pend["T"], dtype=np.int64)
             W = np.array(pend["W"], dtype=float)
-            L = np.array(pend["L"], dtype=complex).reshape(-1, 3)
+            L = np.array(pend["L"], dtype=complex).reshape(-1, len(orders), 3)
             NS = np.array(pend["NS"], dtype=np.int64)
             reqs = list(pend["REQ"])
             for v in pend.values():
                 v.clear()
-            est = estimator.estimate_many(W, L) if T.size else None
+            est = (
+                estimator.estimate_many_orders(W, {k: L[:, i] for i, k in enumerate(orders)})
+                if T.size
+                else None
+            )
             queued.append((T, W, NS, est, reqs))
         # write what is ready; wait only when the worker is QUEUE_BATCHES behind
         while queued and (len(queued) > QUEUE_BATCHES or all(r[4].done() for r in queued[0][4])):
@@ -456,6 +555,8 @@ def replay(
             current["modal"] = results[-1]
         if est is None:
             return
+        by_order, hub = est
+        est = by_order[orders[0]]
         valid = est["valid"]
         if np.any(~valid):
             rejections["rotor_speed(at rest)"] = rejections.get("rotor_speed(at rest)", 0) + int(
@@ -497,7 +598,23 @@ def replay(
                     )
                 )
                 out.last_diag = t
-        out.rows(T[ok], NS[ok], W[ok], w, root, ang, constrained, levels, statuses)
+        more = {}
+        for k in extra:
+            e = by_order[k]
+            more[k] = (
+                {nm: e["root_loads"][nm][ok] for nm in ROOT_LOADS},
+                (
+                    np.stack([e["pendulum_angles"][a][nm][ok] for a, nm in angle_names], axis=1)
+                    if angle_names
+                    else np.zeros((ok.size, 0), complex)
+                ),
+            )
+            lv = _levels(
+                estimator, seg_modal, seg, W[ok], e["frequency"][ok], e["constrained"][ok]
+            )
+            levels = np.maximum(levels, lv)
+        hub = [type(h)(h.order, h.frequency[ok], h.force[:, ok], h.moment[:, ok]) for h in hub]
+        out.rows(T[ok], NS[ok], W[ok], w, root, ang, constrained, levels, statuses, more, hub)
 
     try:
         for m in reader.messages():
@@ -507,8 +624,8 @@ def replay(
             try:
                 if m.encoding != "cdr":
                     raise InputError(m.topic, m.encoding, "message encoding must be cdr")
-                if m.msgtype and m.msgtype != ROLE_TYPES[role]:
-                    raise InputError(m.topic, m.msgtype, f"must be {ROLE_TYPES[role]}")
+                if m.msgtype and m.msgtype != role_type(role):
+                    raise InputError(m.topic, m.msgtype, f"must be {role_type(role)}")
                 if role == "rotor_speed":
                     js = cdr.decode_joint_state(m.data)
                     ns = js["stamp"] or t
@@ -518,21 +635,18 @@ def replay(
                         pend["REQ"].append((len(pend["T"]), Wm, t, ns, chain.submit([Wm])))
                 else:
                     ws = cdr.decode_wrench_stamped(m.data)
+                    k, quad = role_order(role)
                     state.on_load(
-                        ws["force"],
-                        ws["torque"],
-                        ws["stamp"] or t,
-                        quadrature=(role == "quadrature"),
-                        now_ns=t,
+                        ws["force"], ws["torque"], ws["stamp"] or t, quad, now_ns=t, order=k
                     )
             except (InputError, cdr.CdrError) as exc:
                 reject(str(exc).split(":", 1)[0])
                 continue
-            cur = state.current(estimator)
+            cur = state.current_orders(estimator)
             if cur is not None:
                 pend["T"].append(t)
                 pend["W"].append(cur[0])
-                pend["L"].append(cur[1])
+                pend["L"].append([cur[1].get(k, (0j, 0j, 0j)) for k in orders])
                 pend["NS"].append(cur[2])
                 if len(pend["T"]) >= batch:
                     flush()
@@ -570,6 +684,17 @@ def replay(
         files["campbell_png"] = campbell_operating_plot(
             estimator, W, w, os.path.join(out_dir, "campbell.png")
         )
+        if out.hub_tags:
+            from .plots import hub_replay_plot
+
+            files["hub_loads_png"] = hub_replay_plot(
+                t,
+                W,
+                mags[:, len(ROOT_LOADS):],
+                list(out.hub_tags),
+                estimator.config.blades,
+                os.path.join(out_dir, "hub_loads.png"),
+            )
     elapsed = time.perf_counter() - t_start
     summary = ReplaySummary(
         input=os.fspath(inp),
@@ -585,6 +710,8 @@ def replay(
         duplicates=reader.duplicates,
         warnings=warnings,
         files=files,
+        peak_root_loads_by_order=out.order_peaks,
+        peak_hub_loads=out.hub_peaks,
         error=(
             f"{len(reader.skipped)} damaged byte range(s) skipped, first: {reader.skipped[0]}"
             if reader.skipped
@@ -625,6 +752,14 @@ def print_summary(s, stream=sys.stdout):
         if v["time_s"] is not None:
             unit = "N m" if k.startswith("m") else "N"
             o.write(f"  peak |{k}| = {v['abs']:.1f} {unit} at t = {v['time_s']:.3f} s\n")
+    for k, peaks in s.peak_root_loads_by_order.items():
+        cells = [f"|{nm}| {v['abs']:.1f}" for nm, v in peaks.items() if v["time_s"] is not None]
+        if cells:
+            o.write(f"  order {k} peaks: {', '.join(cells)} (N m, N)\n")
+    for n, peaks in s.peak_hub_loads.items():
+        cells = [f"|{c}| {v['abs']:.1f}" for c, v in peaks.items() if v["time_s"] is not None]
+        if cells:
+            o.write(f"  hub {n}/rev peaks: {', '.join(cells)} (N, N m)\n")
     o.write(f"  {s.seconds:.2f} s ({s.throughput_msgs_per_s:.0f} input messages/s)\n")
     for w in s.warnings:
         o.write(f"  WARNING: {w}\n")

@@ -401,6 +401,7 @@ NODE_SCHEMA = [
         "main_rotor",
     ),
     Key("frame_id", "string", "-", "frame of the published root loads", "blade_root"),
+    Key("hub_frame_id", "string", "-", "frame of the published hub loads", "hub"),
     Key(
         "hardware_id",
         "string",
@@ -418,6 +419,18 @@ NODE_SCHEMA = [
         0.0,
         "blade.span",
         extra="or NaN",
+    ),
+    Key(
+        "harmonic_orders",
+        "int[]",
+        "per rev",
+        "blade orders served besides excitation.harmonic: each has its own load topic "
+        "harmonic_load/order_<k> and outputs root_loads/order_<k>/..., and all orders "
+        "make the hub loads (empty: excitation.harmonic only)",
+        [],
+        1,
+        64,
+        extra="distinct; needs excitation.frequency = 0",
     ),
     Key(
         "frequency_tolerance",

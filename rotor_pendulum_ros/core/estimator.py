@@ -49,7 +49,9 @@ class Settings:
         the excitation lies within this fraction of a natural frequency; max_rotor_speed:
         faster is a fault [rad/s]; max_stamp_lead: a stamp further ahead of the clock is a
         fault [s]; modal_timeout: a natural-frequency computation taking longer is
-        abandoned [s].
+        abandoned [s]; orders: blade orders served besides ``excitation.harmonic``
+        (``harmonic_orders``: each with its own load, root loads and a share of the hub
+        loads).
     """
 
     harmonic_load_station: float
@@ -59,6 +61,7 @@ class Settings:
     modes_hold: float = 0.5
     max_stamp_lead: float = 0.5
     modal_timeout: float = 30.0
+    orders: tuple = ()
 
     def validate(self, span):
         from .config import schema_entry
@@ -79,6 +82,14 @@ class Settings:
             broken = schema_entry(name).check(v, context)
             if broken:
                 raise ConfigError(name, v, broken)
+        orders = list(self.orders)
+        if any(isinstance(k, bool) or not isinstance(k, (int, np.integer)) for k in orders):
+            raise ConfigError("harmonic_orders", orders, "must be integers (orders per rev)")
+        broken = schema_entry("harmonic_orders").check(orders) if orders else None
+        if broken:
+            raise ConfigError("harmonic_orders", orders, broken)
+        if len(set(orders)) != len(orders):
+            raise ConfigError("harmonic_orders", orders, "must not repeat an order")
         return self
 
 
@@ -125,6 +136,21 @@ class Estimate:
     values: dict = field(default_factory=dict)
 
 
+@dataclass
+class OrdersEstimate:
+    """Estimates of every served order at one rotor speed and the hub loads they give."""
+
+    by_order: dict  # order (None: a fixed excitation frequency) -> Estimate
+    hub: list  # [core.hub.HubHarmonic]
+    level: int
+    message: str
+    values: dict = field(default_factory=dict)
+
+    @property
+    def principal(self):
+        return next(iter(self.by_order.values()))
+
+
 def default_max_rotor_speed(config):
     """Twice the configured rotor speed (at least 10 rad/s): beyond it a message is
     taken for a fault (a rotor does not run at twice its speed)."""
@@ -169,6 +195,21 @@ class Estimator:
                 default_load_station(config), max_rotor_speed=default_max_rotor_speed(config)
             )
         ).validate(config.blade.span)
+        if self.settings.orders and config.frequency > 0.0:
+            raise ConfigError(
+                "harmonic_orders",
+                list(self.settings.orders),
+                "needs a harmonic excitation (excitation.frequency = 0): a fixed frequency "
+                "has no orders",
+            )
+        if config.harmonic in self.settings.orders:
+            raise ConfigError(
+                "harmonic_orders",
+                list(self.settings.orders),
+                f"must not hold excitation.harmonic ({config.harmonic}): that order's load is "
+                "on harmonic_load",
+            )
+        self._orders = {}
         self._systems = {}
         self._families = {}
         self._modal_calls = {}
@@ -178,6 +219,8 @@ class Estimator:
         self._modal_speed = None
         self._modal_history = []
         self.check_budget()
+        for k in self.orders[1:]:  # each order's budget checked now, its models on first use
+            self.at_order(k)
 
     # -- construction ------------------------------------------------------------------
     @classmethod
@@ -197,6 +240,7 @@ class Estimator:
             modes_hold=params.get("modes_hold", 0.5),
             max_stamp_lead=params.get("max_stamp_lead", 0.5),
             modal_timeout=params.get("modal_timeout", 30.0),
+            orders=tuple(params.get("harmonic_orders") or ()),
         )
         return cls(cfg, settings)
 
@@ -307,6 +351,79 @@ class Estimator:
             )
         return self._systems[rung]
 
+    # -- several orders and the hub ---------------------------------------------------
+    @property
+    def orders(self):
+        """The blade orders served: ``excitation.harmonic`` first (the principal order: the
+        plain topics), then ``harmonic_orders``; () with a fixed ``excitation.frequency``
+        (no order: the principal estimate alone)."""
+        if self.config.frequency > 0.0:
+            return ()
+        return (int(self.config.harmonic),) + tuple(int(k) for k in self.settings.orders)
+
+    def at_order(self, order):
+        """The estimator of blade order ``order`` (this one for the principal order): the
+        same blade and settings excited at ``order`` x Omega, its models built on first use."""
+        if order is None or order == self.config.harmonic:
+            return self
+        if order not in self._orders:
+            from dataclasses import replace
+
+            self._orders[order] = Estimator(
+                replace(self.config, harmonic=int(order)), replace(self.settings, orders=())
+            )
+        return self._orders[order]
+
+    def hub_orders(self):
+        """Fixed-frame orders p N_b (``rotor.blades``) that the served orders reach."""
+        from .hub import reached_orders
+
+        return reached_orders(self.orders, self.config.blades) if self.orders else []
+
+    def hub(self, rotor_speed, root_by_order):
+        """[HubHarmonic] of ``rotor.blades`` blades from root loads {order: {name: complex or
+        array}} (``core.hub``: the hub offset's moment arm included)."""
+        from .hub import hub_harmonics
+
+        return hub_harmonics(
+            root_by_order, self.config.blades, self.config.blade.hub_offset, rotor_speed
+        )
+
+    def estimate_orders(self, rotor_speed, loads):
+        """One estimate per served order and the hub loads they give: ``loads`` {order:
+        (q, l_y, l_z)} (an order left out carries no load).  The level is the worst of the
+        orders' (the principal's message unless another order is nearer a mode)."""
+        by_order = {}
+        for k in self.orders or (None,):
+            load = loads.get(k, (0j, 0j, 0j))
+            by_order[k] = self.at_order(k).estimate(rotor_speed, load)
+        principal = by_order[self.orders[0] if self.orders else None]
+        level, message = principal.level, principal.message
+        for k, e in by_order.items():
+            if e is principal or k is None:
+                continue
+            lv, msg, _ = self.status(e.rotor_speed, e.frequency, e.constrained)
+            if lv > level:
+                level, message = lv, f"order {k}: {msg}"
+        hub = (
+            self.hub(principal.rotor_speed, {k: e.root_loads for k, e in by_order.items()})
+            if (self.orders)
+            else []
+        )
+        return OrdersEstimate(by_order, hub, level, message, principal.values)
+
+    def estimate_many_orders(self, speeds, loads):
+        """Vectorised :meth:`estimate_orders`: ``loads`` {order: (n, 3) complex}; returns
+        ({order: :meth:`estimate_many` dict}, [HubHarmonic] with (3, n) arrays)."""
+        W = np.asarray(speeds, dtype=float)
+        out = {}
+        for k in self.orders or (None,):
+            L = loads.get(k)
+            L = np.zeros((W.size, 3), complex) if L is None else L
+            out[k] = self.at_order(k).estimate_many(W, L)
+        hub = self.hub(W, {k: r["root_loads"] for k, r in out.items()}) if self.orders else []
+        return out, hub
+
     # -- estimates ---------------------------------------------------------------------
     def natural_frequencies(self, rotor_speed, force=False, cancel=None):
         """Modal result at ``rotor_speed``; recomputed only when the speed moved by more
@@ -359,7 +476,9 @@ class Estimator:
         """Build what an estimate at ``rotor_speed`` needs (its rung's interpolant) now,
         so that the first estimate there does not pay for it."""
         W = check_rotor_speed(rotor_speed)
-        self.sweep(int(self.rungs(min(W, self.settings.max_rotor_speed))[0]))
+        for k in self.orders or (None,):
+            e = self.at_order(k)
+            e.sweep(int(e.rungs(min(W, e.settings.max_rotor_speed))[0]))
         return self
 
     def unit_cases(self):

@@ -30,22 +30,38 @@ from .errors import ConfigError
 
 
 def blade_loads_on_hub(root, hub_offset):
-    """(force, moment) in the blade frame, each (3,) complex, that a blade with root loads
-    ``root`` {m_x, m_z, m_y, v_y, v_z} applies to the hub, the moment about the hub centre
-    (``hub_offset`` e [m] from the axis to the root)."""
+    """(force, moment) in the blade frame, each (3,) complex (or (3, n) for root loads given
+    as arrays of n), that a blade with root loads ``root`` {m_x, m_z, m_y, v_y, v_z}
+    applies to the hub, the moment about the hub centre (``hub_offset`` e [m] from the axis
+    to the root)."""
     e = float(hub_offset)
-    f = np.array([0.0, root["v_y"], root["v_z"]], dtype=complex)
-    m = np.array(
-        [root["m_x"], -root["m_y"] - e * root["v_z"], root["m_z"] + e * root["v_y"]],
-        dtype=complex,
-    )
+    r = {k: np.asarray(root[k], dtype=complex) for k in ("m_x", "m_z", "m_y", "v_y", "v_z")}
+    f = np.stack([np.zeros_like(r["v_y"]), r["v_y"], r["v_z"]])
+    m = np.stack([r["m_x"], -r["m_y"] - e * r["v_z"], r["m_z"] + e * r["v_y"]])
     return f, m
+
+
+def reached_orders(blade_orders, blades):
+    """The fixed-frame orders n = p N_b >= 1 that rotating-frame loads of the orders
+    ``blade_orders`` reach (k - 1, k or k + 1 a multiple of N_b), sorted."""
+    if isinstance(blades, bool) or not isinstance(blades, (int, np.integer)) or blades < 1:
+        raise ConfigError("rotor.blades", blades, "must be an integer >= 1")
+    N = int(blades)
+    return sorted(
+        {
+            n
+            for k in blade_orders
+            for n in (int(k) - 1, int(k), int(k) + 1)
+            if n >= 1 and n % N == 0
+        }
+    )
 
 
 @dataclass
 class HubHarmonic:
     """One fixed-frame order n = p N_b: force and moment (hub frame, x aft, y starboard,
-    z up; N and N m), each the complex C of Re(C e^{i n psi})."""
+    z up; N and N m), each the complex C of Re(C e^{i n psi}); (3,) arrays, or (3, n) for
+    n rotor speeds at once (:func:`hub_harmonics` of array root loads)."""
 
     order: int
     frequency: float
@@ -58,7 +74,7 @@ class HubHarmonic:
 
         return {
             "order": self.order,
-            "frequency_rad_s": self.frequency,
+            "frequency_rad_s": float(self.frequency),
             "force": dict(zip("xyz", (pair(v) for v in self.force))),
             "moment": dict(zip("xyz", (pair(v) for v in self.moment))),
         }
@@ -66,20 +82,17 @@ class HubHarmonic:
 
 def hub_harmonics(root_by_order, blades, hub_offset, rotor_speed):
     """The fixed-frame harmonics the rotating orders reach: ``root_by_order`` {k: root
-    loads of order k}; returns [HubHarmonic] sorted by order (only orders p N_b >= 1
-    that some k reaches)."""
-    if isinstance(blades, bool) or not isinstance(blades, (int, np.integer)) or blades < 1:
-        raise ConfigError("rotor.blades", blades, "must be an integer >= 1")
+    loads of order k} (complex scalars, or arrays over n rotor speeds ``rotor_speed``);
+    returns [HubHarmonic] sorted by order (only orders p N_b >= 1 that some k reaches)."""
     N = int(blades)
+    reached = reached_orders(root_by_order, blades)
     vec = {int(k): blade_loads_on_hub(r, hub_offset) for k, r in root_by_order.items()}
-    reached = sorted(
-        {n for k in vec for n in (k - 1, k, k + 1) if n >= 1 and n % N == 0}
-    )
     out = []
     for n in reached:
         parts = []
         for j in (0, 1):  # force, moment
-            C = np.zeros(3, dtype=complex)
+            shape = next(iter(vec.values()))[j].shape
+            C = np.zeros(shape, dtype=complex)
             if n in vec:  # z: the same order on every blade
                 C[2] = N * vec[n][j][2]
             P = 0.5 * N * (vec[n - 1][j][0] + 1j * vec[n - 1][j][1]) if n - 1 in vec else 0.0
@@ -87,5 +100,6 @@ def hub_harmonics(root_by_order, blades, hub_offset, rotor_speed):
             C[0] = P + Qc  # X = Re(P e^{in psi} + Q e^{-in psi}), Qc = conj(Q)
             C[1] = -1j * (P - Qc)
             parts.append(C)
-        out.append(HubHarmonic(n, n * float(rotor_speed), parts[0], parts[1]))
+        w = n * (float(rotor_speed) if np.ndim(rotor_speed) == 0 else np.asarray(rotor_speed))
+        out.append(HubHarmonic(n, w, parts[0], parts[1]))
     return out

@@ -5,7 +5,9 @@ A rotor-speed message is a JointState: Omega is the velocity of the joint named
 (force xyz, torque xyz, all finite) giving the in-phase (or, on the quadrature topic,
 out-of-phase) parts of q = torque.x, l_y = force.y, l_z = force.z, each at most MAX_LOAD
 in magnitude; it is rejected before any rotor speed.  Until the first wrench the config's
-point load at the load station, if there is one, is the load.
+point load at the load station, if there is one, is the load.  Each further blade order
+k (``harmonic_orders``) has its own topics ``harmonic_load/order_<k>`` (and
+``/quadrature``), with the same rules; an order without a wrench yet carries no load.
 
 Stamps (``now_ns`` is the receiver's clock: the node's clock, sim time included, or a
 bag record's log time; 0 means "no clock yet" and disables the clock rules):
@@ -42,6 +44,7 @@ class InputState:
         self.speed = None  # (Omega, stamp_ns)
         self.load_re = None  # ((q, l_y, l_z), stamp_ns)
         self.load_im = ((0.0, 0.0, 0.0), 0)
+        self.order_loads = {}  # order -> [in-phase, quadrature], each ((q, l_y, l_z), ns)
         self._keys = {}  # topic -> ordering key of its newest accepted stamp
         self.clock_resets = 0
 
@@ -89,8 +92,10 @@ class InputState:
         self.speed = (W, int(stamp_ns))
         return W
 
-    def on_load(self, force, torque, stamp_ns, quadrature=False, now_ns=0):
-        topic = "harmonic_load/quadrature" if quadrature else "harmonic_load"
+    def on_load(self, force, torque, stamp_ns, quadrature=False, now_ns=0, order=None):
+        """A load wrench of the principal order (``order`` None) or of blade order
+        ``order`` (its own topic)."""
+        topic = load_topic(order, quadrature)
         vals = tuple(force) + tuple(torque)
         if len(vals) != 6 or not all(
             isinstance(v, (int, float)) and math.isfinite(v) for v in vals
@@ -105,7 +110,10 @@ class InputState:
             raise InputError(topic, "wrench", "arrived before any rotor speed")
         key = self._order(topic, stamp_ns, now_ns)
         self._keys[topic] = key
-        if quadrature:
+        if order is not None:
+            pair = self.order_loads.setdefault(int(order), [((0.0, 0.0, 0.0), 0)] * 2)
+            pair[1 if quadrature else 0] = (load, int(stamp_ns))
+        elif quadrature:
             self.load_im = (load, int(stamp_ns))
         else:
             self.load_re = (load, int(stamp_ns))
@@ -126,3 +134,36 @@ class InputState:
         (q, ly, lz), n1 = self.load_re
         (qi, lyi, lzi), n2 = self.load_im
         return W, (complex(q, qi), complex(ly, lyi), complex(lz, lzi)), max(ns, n1, n2)
+
+    def current_orders(self, estimator):
+        """(Omega, {order: (q, l_y, l_z) complex}, newest stamp_ns) over the estimator's
+        orders, or None if nothing to compute: the principal order's load as
+        :meth:`current` (none yet: no load), each other order's newest wrenches (none yet:
+        no load); nothing to compute until some order has a load."""
+        if self.speed is None:
+            return None
+        base = self.current(estimator)
+        orders = estimator.orders
+        if not orders:
+            return None if base is None else (base[0], {None: base[1]}, base[2])
+        W, ns = self.speed
+        loads = {}
+        if base is not None:
+            loads[orders[0]] = base[1]
+            ns = base[2]
+        for k in orders[1:]:
+            pair = self.order_loads.get(k)
+            if pair is None:
+                continue
+            (re, n1), (im, n2) = pair
+            loads[k] = tuple(complex(a, b) for a, b in zip(re, im))
+            ns = max(ns, n1, n2)
+        if not loads:
+            return None
+        return W, loads, ns
+
+
+def load_topic(order=None, quadrature=False):
+    """The load topic of the principal order (``order`` None) or of blade order ``order``."""
+    base = "harmonic_load" if order is None else f"harmonic_load/order_{int(order)}"
+    return base + "/quadrature" if quadrature else base

@@ -43,6 +43,20 @@ def root_load_wrenches(est, frame_id, stamp):
     return tuple(out)
 
 
+def hub_wrenches(harmonic, frame_id, stamp):
+    """(real, imag) WrenchStamped of one fixed-frame hub harmonic (``core.hub``)."""
+    out = []
+    for part in (np.real, np.imag):
+        force, torque = outputs.hub_parts(harmonic, part)
+        m = WrenchStamped()
+        m.header.stamp = stamp
+        m.header.frame_id = frame_id
+        m.wrench.force.x, m.wrench.force.y, m.wrench.force.z = map(float, force[0])
+        m.wrench.torque.x, m.wrench.torque.y, m.wrench.torque.z = map(float, torque[0])
+        out.append(m)
+    return tuple(out)
+
+
 def deflection_states(est, frame_id, stamp):
     """(real, imag) JointState of the pendulum angle amplitudes [rad]."""
     names = outputs.deflection_names(est.pendulum_angles)

@@ -41,7 +41,7 @@ from .. import outputs
 from ..core.config import NODE_NAME, is_ros_owned
 from ..core.errors import Cancelled, ConfigError, InputError, RotorPendulumError
 from ..core.estimator import ERROR, OK, WARN, Estimator
-from ..core.inputs import InputState
+from ..core.inputs import InputState, load_topic
 from ..io.msgdefs import DIAGNOSTIC_ARRAY, JOINT_STATE, WRENCH_STAMPED
 from . import messages as M
 from . import qos as Q
@@ -60,6 +60,33 @@ INPUT_TOPICS = {
     "harmonic_load": WRENCH_STAMPED,
     "harmonic_load/quadrature": WRENCH_STAMPED,
 }
+
+
+def input_topics(estimator):
+    """{topic: type} of the node's inputs: the principal ones and, per further blade order
+    k (``harmonic_orders``), ``harmonic_load/order_<k>`` and its quadrature."""
+    out = dict(INPUT_TOPICS)
+    for k in estimator.orders[1:]:
+        for quad in (False, True):
+            out[load_topic(k, quad)] = WRENCH_STAMPED
+    return out
+
+
+def output_topics(estimator):
+    """{topic: type} of the node's outputs (``outputs``' topic contract): the principal
+    ones, each further order's root loads and deflections, and the hub loads of the
+    fixed-frame orders the served orders reach."""
+    out = dict(OUTPUT_TOPICS)
+    for k in estimator.orders[1:]:
+        for part in ("real", "imag"):
+            out[outputs.order_topic("root_loads", part, k)] = WRENCH_STAMPED
+            out[outputs.order_topic("pendulum_deflection", part, k)] = JOINT_STATE
+    for n, tag in outputs.hub_topic_orders(estimator.hub_orders()).items():
+        for part in ("real", "imag"):
+            out[outputs.order_topic("hub_loads", part, tag)] = WRENCH_STAMPED
+    return out
+
+
 #: for this long after the start [s] a node of the same name on the graph makes this one
 #: refuse to run (looked for every DUPLICATE_CHECK_PERIOD: discovery takes a moment)
 DUPLICATE_WINDOW, DUPLICATE_CHECK_PERIOD = 5.0, 0.25
@@ -119,7 +146,7 @@ class EstimatorCore:
         self._last_rejection = ""
         self._last_parameter_rejection = ""
         self._recent_rejections = 0
-        self._gaps = {t: SequenceGaps() for t in INPUT_TOPICS}
+        self._gaps = {}
         self._dirty = False
         self._modal_request = None
         self._generation = 0
@@ -177,6 +204,12 @@ class EstimatorCore:
             new = Estimator.from_parameters(core_params(merged), source="parameters")
         except RotorPendulumError as exc:
             return self._refuse(str(exc))
+        lost = sorted(set(new.hub_orders()) - set(getattr(self, "_hub_topics", {})))
+        if self._active and lost:  # the hub topics are made at start
+            self.get_logger().warn(
+                f"re-tune ({', '.join(changes)}) reaches the hub orders {lost}, which have no "
+                "topic (hub topics are made at start): restart the node to publish them"
+            )
         with self._lock:
             self._params = merged
             self._pending = new
@@ -239,13 +272,15 @@ class EstimatorCore:
     def _start_io(self):
         """Publishers, subscriptions, timers, recorder and workers."""
         self._stop = False
-        self.pub_root = {
-            p: self._create_publisher(WrenchStamped, f"root_loads/{p}") for p in ("real", "imag")
-        }
-        self.pub_defl = {
-            p: self._create_publisher(JointState, f"pendulum_deflection/{p}")
-            for p in ("real", "imag")
-        }
+        est = self.estimator
+        self._orders = est.orders
+        self._hub_topics = outputs.hub_topic_orders(est.hub_orders())
+        self._hub_frame = self.get_parameter("hub_frame_id").value
+        self.pubs = {}
+        classes = {WRENCH_STAMPED: WrenchStamped, JOINT_STATE: JointState}
+        for topic, mt in output_topics(est).items():
+            if topic not in ("natural_frequencies", "/diagnostics"):
+                self.pubs[topic] = self._create_publisher(classes[mt], topic)
         self.pub_modes = self._create_publisher(JointState, "natural_frequencies")
         self.pub_diag = self._create_publisher(DiagnosticArray, "/diagnostics")
         path = self.get_parameter("record_path").value
@@ -253,7 +288,9 @@ class EstimatorCore:
             from .recorder import TopicRecorder
 
             try:
-                self.recorder = TopicRecorder(self, path, {**INPUT_TOPICS, **OUTPUT_TOPICS})
+                self.recorder = TopicRecorder(
+                    self, path, {**input_topics(est), **output_topics(est)}
+                )
             except RotorPendulumError as exc:
                 raise ConfigError("record_path", path, str(exc)) from None
         self._subs = [
@@ -270,6 +307,16 @@ class EstimatorCore:
                 _qos("harmonic_load/quadrature"),
             ),
         ]
+        for k in self._orders[1:]:
+            for quad in (False, True):
+                self._subs.append(
+                    self.create_subscription(
+                        WrenchStamped,
+                        load_topic(k, quad),
+                        self._order_callback(k, quad),
+                        _qos(load_topic(k, quad)),
+                    )
+                )
         self._timers = [
             self.create_timer(
                 self.get_parameter("diagnostics_period").value, self._publish_diagnostics
@@ -320,17 +367,16 @@ class EstimatorCore:
             self.recorder = None
 
     def _destroy_publishers(self):
-        for p in (
-            list(getattr(self, "pub_root", {}).values())
-            + list(getattr(self, "pub_defl", {}).values())
-            + [getattr(self, "pub_modes", None), getattr(self, "pub_diag", None)]
-        ):
+        for p in list(getattr(self, "pubs", {}).values()) + [
+            getattr(self, "pub_modes", None),
+            getattr(self, "pub_diag", None),
+        ]:
             if p is not None:
                 try:
                     self.destroy_publisher(p)
                 except Exception:
                     pass
-        self.pub_root, self.pub_defl, self.pub_modes, self.pub_diag = {}, {}, None, None
+        self.pubs, self.pub_modes, self.pub_diag = {}, None, None
 
     def _startup_log(self):
         est = self.estimator
@@ -341,7 +387,14 @@ class EstimatorCore:
             else "parameters (params file / -p)"
         )
         topics = ", ".join(
-            f"{t} -> {self.resolve_topic_name(t)}" for t in (*INPUT_TOPICS, *OUTPUT_TOPICS)
+            f"{t} -> {self.resolve_topic_name(t)}"
+            for t in (*input_topics(est), *output_topics(est))
+        )
+        orders = (
+            f"blade orders {list(est.orders)}, hub orders {est.hub_orders() or 'none'} "
+            f"({cfg.blades} blades); "
+            if est.orders
+            else ""
         )
         m = est._model(0)
         exc = f"{cfg.frequency:g} rad/s" if cfg.frequency > 0 else f"{cfg.harmonic}/rev"
@@ -354,7 +407,7 @@ class EstimatorCore:
             f"{est.settings.harmonic_load_station:.4g} m, excitation {exc}, natural "
             "frequencies to "
             f"{cfg.max_frequency:g} rad/s, max_rotor_speed {est.settings.max_rotor_speed:g} "
-            f"rad/s; topics: {topics}"
+            f"rad/s; {orders}topics: {topics}"
         )
 
     def _check_duplicate_at_start(self):
@@ -374,8 +427,10 @@ class EstimatorCore:
             return
         me = (self.get_name(), self.get_namespace())
         if sum(1 for n in names if n == me) > 1:
-            self._duplicate = (f"another node named {self._fqn} is on the graph: each input "
-                               "would be answered twice")
+            self._duplicate = (
+                f"another node named {self._fqn} is on the graph: each input "
+                "would be answered twice"
+            )
             if refuse:
                 self.get_logger().fatal(
                     f"{self._duplicate}; refusing to run (give each instance its own name "
@@ -409,7 +464,9 @@ class EstimatorCore:
             with self._lock:
                 self.stats["rotor_speed_in"] += 1
                 if info:
-                    self._gaps["rotor_speed"].take(info.get("publication_sequence_number"))
+                    self._gaps.setdefault("rotor_speed", SequenceGaps()).take(
+                        info.get("publication_sequence_number")
+                    )
                 W = self.inputs.on_rotor_speed(
                     msg.name, msg.velocity, ns, self.estimator, now_ns=now
                 )
@@ -423,17 +480,21 @@ class EstimatorCore:
         except InputError as exc:
             self._reject(str(exc))
 
-    def _on_load(self, msg, info, quadrature=False):
+    def _on_load(self, msg, info, quadrature=False, order=None):
         now = self._now()
         ns = self._stamp(msg.header, now)
         f, t = msg.wrench.force, msg.wrench.torque
-        topic = "harmonic_load/quadrature" if quadrature else "harmonic_load"
+        topic = load_topic(order, quadrature)
         try:
             with self._lock:
                 self.stats["quadrature_in" if quadrature else "harmonic_load_in"] += 1
                 if info:
-                    self._gaps[topic].take(info.get("publication_sequence_number"))
-                self.inputs.on_load((f.x, f.y, f.z), (t.x, t.y, t.z), ns, quadrature, now_ns=now)
+                    self._gaps.setdefault(topic, SequenceGaps()).take(
+                        info.get("publication_sequence_number")
+                    )
+                self.inputs.on_load(
+                    (f.x, f.y, f.z), (t.x, t.y, t.z), ns, quadrature, now_ns=now, order=order
+                )
                 if self._dirty:
                     self.stats["coalesced"] += 1
                 self._dirty = True
@@ -443,6 +504,12 @@ class EstimatorCore:
 
     def _on_quadrature(self, msg, info):
         self._on_load(msg, info, quadrature=True)
+
+    def _order_callback(self, order, quadrature):
+        def cb(msg, info):
+            self._on_load(msg, info, quadrature=quadrature, order=order)
+
+        return cb
 
     # -- workers -----------------------------------------------------------------------------
     def _publish(self, pub, msg):
@@ -466,14 +533,14 @@ class EstimatorCore:
                     return
                 self._dirty = False
                 estimator = self.estimator
-                current = self.inputs.current(estimator)
+                current = self.inputs.current_orders(estimator)
                 generation = self._generation
             if current is None:
                 continue
-            W, load, newest_ns = current
+            W, loads, newest_ns = current
             stamp = M.time_msg(newest_ns)
             try:
-                est = estimator.estimate(W, load)
+                est = estimator.estimate_orders(W, loads)
             except InputError as exc:
                 with self._lock:
                     self._status = (
@@ -497,23 +564,32 @@ class EstimatorCore:
                     stale = generation != self._generation
                 if stale:
                     continue
-                for pub, msg in zip(
-                    (self.pub_root["real"], self.pub_root["imag"]),
-                    M.root_load_wrenches(est, self._frame, stamp),
-                ):
-                    self._publish(pub, msg)
-                if est.pendulum_angles:
-                    for pub, msg in zip(
-                        (self.pub_defl["real"], self.pub_defl["imag"]),
-                        M.deflection_states(est, self._frame, stamp),
-                    ):
-                        self._publish(pub, msg)
+                self._publish_estimate(est, stamp)
             with self._lock:
                 self.stats["outputs"] += 1
                 changed = est.level != self._status[0]
                 self._status = (est.level, est.message, est.values)
             if changed:
                 self._publish_diagnostics()
+
+    def _publish_estimate(self, est, stamp):
+        """Root loads of every order first (what a controller waits for), then the
+        deflections, then the hub loads."""
+        tags = {k: (None if i == 0 else k) for i, k in enumerate(est.by_order)}
+        for k, e in est.by_order.items():
+            for part, msg in zip(("real", "imag"), M.root_load_wrenches(e, self._frame, stamp)):
+                self._publish(self.pubs.get(outputs.order_topic("root_loads", part, tags[k])), msg)
+        for k, e in est.by_order.items():
+            if e.pendulum_angles:
+                for part, msg in zip(("real", "imag"), M.deflection_states(e, self._frame, stamp)):
+                    topic = outputs.order_topic("pendulum_deflection", part, tags[k])
+                    self._publish(self.pubs.get(topic), msg)
+        for h in est.hub:
+            tag = self._hub_topics.get(h.order, -1)
+            if tag == -1:
+                continue
+            for part, msg in zip(("real", "imag"), M.hub_wrenches(h, self._hub_frame, stamp)):
+                self._publish(self.pubs.get(outputs.order_topic("hub_loads", part, tag)), msg)
 
     def _modal_loop(self):
         """Ask the modal worker for natural frequencies when the schedule says so; a newer

@@ -42,6 +42,8 @@ def descriptor(entry, read_only, context):
 
 
 def _coerce(kind, value):
+    if kind.endswith("[]") and isinstance(value, (list, tuple)) and not value:
+        return None  # an empty array has no type to declare: left undeclared (the default)
     if kind == "double" and isinstance(value, int) and not isinstance(value, bool):
         return float(value)
     if kind == "double[]" and isinstance(value, (list, tuple)):
@@ -141,6 +143,13 @@ def core_params(params):
         v = p.get(key)
         if v is None or (isinstance(v, float) and math.isnan(v)):
             p.pop(key, None)
-    for k in ("rotor_joint", "frame_id", "diagnostics_period", "record_path", "hardware_id"):
+    for k in (
+        "rotor_joint",
+        "frame_id",
+        "hub_frame_id",
+        "diagnostics_period",
+        "record_path",
+        "hardware_id",
+    ):
         p.pop(k, None)
     return p

@@ -44,15 +44,21 @@ TOPICS = {
     "root_loads/imag": "output",
     "pendulum_deflection/real": "output",
     "pendulum_deflection/imag": "output",
+    "hub_loads/real": "output",
+    "hub_loads/imag": "output",
     "natural_frequencies": "latched",
     "/diagnostics": "output",
 }
 
 
 def offered(role):
-    """The profile (a copy) of the estimator's topic ``role`` (a key of :data:`TOPICS`);
-    other topics (a user's own) are taken as reliable outputs."""
-    return dict(PROFILES[TOPICS.get(role, "output")])
+    """The profile (a copy) of the estimator's topic ``role`` (a key of :data:`TOPICS`, or
+    one of its per-order topics ``.../order_<k>/...``: the same profile); other topics (a
+    user's own) are taken as reliable outputs."""
+    import re
+
+    base = re.sub(r"/order_\d+(?=/|$)", "", role)
+    return dict(PROFILES[TOPICS.get(base, "output")])
 
 
 def rclpy_profile(profile, depth=None):
