@@ -13,6 +13,7 @@ import dataclasses
 import math
 
 import numpy as np
+import pytest
 
 from rotor_pendulum_ros.core import BladeSystem, modal_analysis
 from rotor_pendulum_ros.core.loads import LoadCase, PointLoad
@@ -212,8 +213,10 @@ def test_damped_replay_peaks_do_not_depend_on_the_sampling(tmp_path):
     cfg = load_config(os.path.join(root, "config", "damped_example.yaml"))
     half = tmp_path / "half"
     with BagWriter(half, name="half") as w:
-        types = {"/rotor_speed": "sensor_msgs/msg/JointState",
-                 "/harmonic_load": "geometry_msgs/msg/WrenchStamped"}
+        types = {
+            "/rotor_speed": "sensor_msgs/msg/JointState",
+            "/harmonic_load": "geometry_msgs/msg/WrenchStamped",
+        }
         for topic, kind in types.items():
             w.add_topic(topic, kind, offered(topic.strip("/")))
         k = 0
@@ -231,3 +234,82 @@ def test_damped_replay_peaks_do_not_depend_on_the_sampling(tmp_path):
     for k, v in peaks["full"].items():
         assert np.isfinite(v) and 0.0 < v < 1e5, (k, v)
         assert abs(peaks["half"][k] / v - 1) < 0.05, (k, v, peaks["half"][k])
+
+
+def test_power_in_equals_power_dissipated_by_g_and_the_hinge_damper(validation):
+    """The paper's pretwisted blade with g = 0.03 and the damped spherical pendulum: the
+    load's power equals what the structure dissipates, (1/2) omega g / (1 + g^2) times the
+    integral of |M_1|^2/EI_1 + |M_2|^2/EI_2 + |m_x|^2/GJ (the moments in the section's
+    principal axes, rotated by beta = collective + pretwist; M = EI (1 + i g) kappa), plus
+    the damper's (1/2) omega^2 c |theta_rel|^2.  The integral is Simpson's on the recorded
+    edges (about 2,400, split at the absorber, where the damper's moment makes M jump;
+    its outboard value there extrapolated from the six edges beyond): 1e-8."""
+    from scipy.integrate import simpson
+
+    cfg, a = _pendulum_blade(0.8)
+    g = 0.03
+    b = dataclasses.replace(cfg.blade, loss_factor=g)
+    W, R, xa = cfg.rotor_speed, b.span, a.station
+    grid = np.unique(np.concatenate([np.linspace(0, xa, 401), np.linspace(xa, R, 801)]))
+    s = BladeSystem(b, [a], W, 450.0, extra_stations=list(grid))
+    f = np.array([120.0 + 30j, -40.0 + 10j, 2224.0 - 500j])  # q [N m], l_y, l_z [N] at the tip
+    loads = LoadCase([PointLoad(R, q=f[0], l_y=f[1], l_z=f[2], span=R)])
+    ei1, ei2, gj = b.ei_flap[0], b.ei_chord[0], b.gj[0]
+    worst = 0.0
+    for om in (3.0 * W, 4.0 * W, 5.3 * W):
+        r = forced_response(s, loads, [om], along_span=True)
+        x, z = r.x, r.states[0]
+        u = np.array([z[-1, 4], z[-1, 1], z[-1, 0]])  # phi, v, w at the tip
+        p_in = 0.5 * np.real(np.vdot(f, 1j * om * u))
+        beta = b.collective + np.interp(x, b.stations, b.pretwist)
+        mx, mz, my = z[:, 5], z[:, 6], z[:, 7]
+        m1 = np.cos(beta) * my - np.sin(beta) * mz
+        m2 = np.sin(beta) * my + np.cos(beta) * mz
+        dens = abs(m1) ** 2 / ei1 + abs(m2) ** 2 / ei2 + abs(mx) ** 2 / gj
+        ka = int(np.argmin(np.abs(x - xa)))
+        assert abs(x[ka] - xa) < 1e-12
+        inner = simpson(dens[: ka + 1], x=x[: ka + 1])  # the recorded state at xa: inboard
+        coef = np.polyfit(x[ka + 1 : ka + 7] - xa, dens[ka + 1 : ka + 7], 5)
+        outer = simpson(np.r_[np.polyval(coef, 0.0), dens[ka + 1 :]], x=x[ka:])
+        p_g = 0.5 * om * g / (1 + g * g) * (inner + outer)
+        pa = s.absorbers[0]
+        psi, nu, phi = z[ka, 2:5]
+        th = {k: v[0] for k, v in r.pendulum_angles[a.name].items()}
+        rel = [th["theta1"] + nu, th["theta2"] + pa.s1 * phi - pa.c1 * psi]
+        p_h = 0.5 * om**2 * a.hinge_damping * sum(abs(v) ** 2 for v in rel)
+        assert p_g > 0.0 and p_h > 0.0
+        worst = max(worst, abs(p_in / (p_g + p_h) - 1))
+    validation(
+        "g = 0.03 and a hinge damper, pretwisted paper blade at 3, 4, 5.3/rev: power in = "
+        "power dissipated",
+        "energy balance (load's work; hysteretic and viscous dissipation integrated here)",
+        1e-8,
+        worst,
+    )
+
+
+def test_a_stiff_hinge_damper_locks_the_pendulum_to_its_section():
+    """As c grows the rod's rotation relative to the section falls like 1/c and the root
+    loads converge (each tenfold c moves them a tenth as much as the one before, to 20 %):
+    the pendulum locked to its hinge, a rigid rod on the blade."""
+    cfg, a0 = _pendulum_blade(0.0)
+    W = cfg.rotor_speed
+    R = cfg.blade.span
+    loads = LoadCase([PointLoad(R, l_z=2224.0, l_y=300.0, span=R)])
+    rel, roots = {}, {}
+    for c in (1e3, 1e4, 1e5, 1e6):
+        a = dataclasses.replace(a0, hinge_damping=c)
+        s = BladeSystem(cfg.blade, [a], W, 450.0, extra_stations=[R])
+        r = forced_response(s, loads, [4.0 * W], along_span=True)
+        pa = s.absorbers[0]
+        ka = int(np.argmin(np.abs(r.x - a.station)))
+        psi, nu, phi = r.states[0, ka, 2:5]
+        th = {k: v[0] for k, v in r.pendulum_angles[a.name].items()}
+        rel[c] = np.hypot(abs(th["theta1"] + nu), abs(th["theta2"] + pa.s1 * phi - pa.c1 * psi))
+        roots[c] = r.root_vector()[0]
+    cs = sorted(rel)
+    for lo, hi in zip(cs[:-1], cs[1:]):
+        assert rel[hi] / rel[lo] == pytest.approx(0.1, rel=0.2)
+    steps = [np.abs(roots[hi] - roots[lo]).max() for lo, hi in zip(cs[:-1], cs[1:])]
+    for s0, s1 in zip(steps[:-1], steps[1:]):
+        assert s1 / s0 == pytest.approx(0.1, rel=0.2)
