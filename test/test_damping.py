@@ -268,9 +268,9 @@ def test_power_in_equals_power_dissipated_by_g_and_the_hinge_damper(validation):
         dens = abs(m1) ** 2 / ei1 + abs(m2) ** 2 / ei2 + abs(mx) ** 2 / gj
         ka = int(np.argmin(np.abs(x - xa)))
         assert abs(x[ka] - xa) < 1e-12
-        inner = simpson(dens[: ka + 1], x=x[: ka + 1])  # the recorded state at xa: inboard
-        coef = np.polyfit(x[ka + 1 : ka + 7] - xa, dens[ka + 1 : ka + 7], 5)
-        outer = simpson(np.r_[np.polyval(coef, 0.0), dens[ka + 1 :]], x=x[ka:])
+        inner = simpson(dens[:ka + 1], x=x[:ka + 1])  # the recorded state at xa: inboard
+        coef = np.polyfit(x[ka + 1:ka + 7] - xa, dens[ka + 1:ka + 7], 5)
+        outer = simpson(np.r_[np.polyval(coef, 0.0), dens[ka + 1:]], x=x[ka:])
         p_g = 0.5 * om * g / (1 + g * g) * (inner + outer)
         pa = s.absorbers[0]
         psi, nu, phi = z[ka, 2:5]
