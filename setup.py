@@ -35,6 +35,7 @@ setup(
     extras_require={
         "ros": ["ros-jazzy-rclpy[fastrtps]==7.1.6", "ros-jazzy-common-interfaces==5.3.6"],
         "test": ["pytest", "hypothesis", "mcap-ros2-support"],
+        "campaign": ["dask[distributed]>=2024.8", "pyarrow>=15", "threadpoolctl>=3"],
     },
     zip_safe=True,
     maintainer="rotor_pendulum_ros maintainers",

@@ -574,6 +574,70 @@ def bench_replay_memory(ref, quick):
         )
 
 
+# 9 ---------------------------------------------------------------------------------------
+def bench_campaign(ref, quick):
+    """A campaign of stand bags (1 kHz rotor speed, 100 Hz load; the node's natural-frequency
+    rule) on a LocalCluster of 1 and of 2 workers: messages/s, the speed-up, and each
+    worker's peak RSS (the machine's cores bound the speed-up)."""
+    import shutil
+    import tempfile
+
+    try:
+        from rotor_pendulum_ros.campaign import run_campaign
+    except ImportError:
+        print("    campaign: dask not installed (requirements/campaign.txt)")
+        return
+    from rotor_pendulum_ros.core.estimator import Settings, default_load_station
+    from rotor_pendulum_ros.core.estimator import default_max_rotor_speed
+
+    n_bags, secs = (8, 20.0) if quick else (40, 60.0)
+    cfg = case(paper.DEFAULT_CASE)
+    settings = Settings(default_load_station(cfg), max_rotor_speed=default_max_rotor_speed(cfg))
+    with tempfile.TemporaryDirectory() as d:
+        first, n = stand_bag(os.path.join(d, "bags", "stand00"), seconds=secs)
+        for k in range(1, n_bags):
+            shutil.copytree(first, os.path.join(d, "bags", f"stand{k:02d}"))
+        rates = {}
+        for workers in (1, 2):
+            t0 = time.perf_counter()
+            res = run_campaign(
+                [os.path.join(d, "bags")],
+                cfg,
+                settings,
+                os.path.join(d, f"out{workers}"),
+                workers=workers,
+                report=False,
+            )
+            el = time.perf_counter() - t0
+            assert res["failed"] == 0, [b["error"] for b in res["bags"] if b["error"]]
+            rates[workers] = res["messages"] / el
+            rss = max(res["worker_peak_rss_kb"].values()) / 1024
+            row(
+                f"9 campaign, {n_bags} stand bags of {secs:g} s, {workers} worker(s)",
+                rates[workers],
+                "msgs/s",
+                "report",
+                True,
+                ref,
+                seconds=el,
+                messages=res["messages"],
+                peak_rss_per_worker_mb=rss,
+            )
+            print(
+                f"    {res['messages']:,} messages in {el:.1f} s (client and start-up "
+                f"included), peak RSS per worker {rss:.0f} MB"
+            )
+        speedup = rates[2] / rates[1]
+        row(
+            f"9 campaign speed-up, 2 vs 1 workers ({os.cpu_count()} cores)",
+            speedup,
+            "x",
+            "report",
+            True,
+            ref,
+        )
+
+
 def main():
     ap = argparse.ArgumentParser(
         description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
@@ -584,6 +648,7 @@ def main():
     )
     ap.add_argument("--json", default=os.path.join(ROOT, "out", "benchmarks.json"))
     ap.add_argument("--skip-node", action="store_true")
+    ap.add_argument("--skip-campaign", action="store_true")
     ap.add_argument(
         "--node-only", action="store_true", help="only the node figures (5, 6): for the soak"
     )
@@ -596,6 +661,8 @@ def main():
         bench_core(ref, args.quick)
         bench_replay(ref, args.quick)
         bench_replay_memory(ref, args.quick)
+        if not args.skip_campaign:
+            bench_campaign(ref, args.quick)
     if not args.skip_node:
         bench_node(ref, args.quick, soak)
     os.makedirs(os.path.dirname(args.json), exist_ok=True)

@@ -101,6 +101,23 @@ def _positive_float(key):
     return _float_arg(key, strict=True)
 
 
+def _positive_int(key):
+    """argparse type: an integer >= 1, with a one-line error."""
+
+    def conv(text):
+        try:
+            v = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(
+                f"{key}: {text!r} is invalid: must be an integer >= 1"
+            ) from None
+        if v < 1:
+            raise argparse.ArgumentTypeError(f"{key}: {text!r} is invalid: must be >= 1")
+        return v
+
+    return conv
+
+
 def _non_negative_float(key):
     return _float_arg(key, strict=False)
 
@@ -731,6 +748,157 @@ def compare_live_and_replay(live_bag, replay_bag, rtol=1e-6):
     return n, len(a), agree
 
 
+def _measured_file(path):
+    """The measurements of ``identify --measured FILE`` (one line naming the field on a
+    broken rule)."""
+    from .core.estimator import check_rotor_speed
+    from .core.errors import InputError
+
+    try:
+        with open(path, encoding="utf-8") as fh:
+            data = json.load(fh)
+    except OSError as exc:
+        raise ConfigError("--measured", path, f"cannot be read ({exc.strerror})") from None
+    except ValueError as exc:
+        raise ConfigError("--measured", path, f"is not JSON ({exc})") from None
+    if not isinstance(data, dict):
+        raise ConfigError("--measured", path, "must hold a JSON object")
+    try:
+        W = check_rotor_speed(data.get("rotor_speed_rad_s"))
+    except InputError as exc:
+        raise ConfigError("rotor_speed_rad_s", data.get("rotor_speed_rad_s"), exc.rule) from None
+    if ("frequency_rad_s" in data) == ("harmonic" in data):
+        raise ConfigError("frequency_rad_s", data.get("frequency_rad_s"),
+                          "give exactly one of frequency_rad_s and harmonic")
+    harmonic = data.get("harmonic")
+    if harmonic is not None:
+        if isinstance(harmonic, bool) or not isinstance(harmonic, int) or not 1 <= harmonic <= 64:
+            raise ConfigError("harmonic", harmonic, "must be an integer 1 <= x <= 64")
+        om = harmonic * W
+    else:
+        om = data["frequency_rad_s"]
+        if isinstance(om, bool) or not isinstance(om, (int, float)) or not (
+            math.isfinite(om) and om > 0
+        ):
+            raise ConfigError("frequency_rad_s", om, "must be a finite number > 0")
+    if om <= 0.0:
+        raise ConfigError("rotor_speed_rad_s", W, "must be > 0 with a harmonic")
+    loads = data.get("root_loads")
+    if not isinstance(loads, dict) or not loads:
+        raise ConfigError("root_loads", loads, "must map root loads to [re, im]")
+    measured = {}
+    for k, v in loads.items():
+        if not (isinstance(v, list) and len(v) == 2 and all(
+            isinstance(x, (int, float)) and not isinstance(x, bool) for x in v
+        )):
+            raise ConfigError(f"root_loads.{k}", v, "must be [re, im]")
+        measured[k] = complex(v[0], v[1])
+    sigma = data.get("sigma")
+    if not isinstance(sigma, dict):
+        raise ConfigError("sigma", sigma, "must map each measured root load to s > 0")
+    return W, float(om), harmonic, measured, sigma
+
+
+def cmd_identify(args):
+    """The harmonic load from measured root loads (``core.identify``)."""
+    from .core import BladeSystem
+    from .core.identify import identify
+
+    cfg = resolve_config(args.config, args.node)
+    W, om, harmonic, measured, sigma = _measured_file(args.measured)
+    unknowns = tuple(u.strip() for u in args.unknowns.split(",") if u.strip())
+    station = cfg.blade.span if args.station is None else args.station
+    if not 0.0 <= station <= cfg.blade.span:
+        raise ConfigError(
+            "--station", station, f"must be 0 <= x <= blade.span = {cfg.blade.span:g}"
+        )
+    system = BladeSystem(cfg.blade, cfg.absorbers, W, cfg.max_frequency, extra_stations=[station])
+    res = identify(system, om, measured, sigma, unknowns=unknowns, station=station)
+    out = {"rotor_speed_rad_s": W, "frequency_rad_s": om, "station_m": station, **res.as_dict()}
+    if harmonic is not None:
+        from .core.hub import hub_harmonics
+
+        harm = hub_harmonics(
+            {harmonic: res.predicted["root_loads"]}, cfg.blades, cfg.blade.hub_offset, W
+        )
+        out["predicted"]["hub"] = {
+            "blades": cfg.blades,
+            "harmonics": [h.as_dict() for h in harm],
+        }
+    if args.json:
+        json.dump(out, sys.stdout)
+        sys.stdout.write("\n")
+        return 0
+    o = sys.stdout
+    o.write(
+        f"identified at Omega = {W:.4f} rad/s, omega = {om:.4f} rad/s, station {station:g} m "
+        f"({cfg.source})\n"
+    )
+    for u in res.unknowns:
+        v, (sr, si) = res.estimate[u], res.std[u]
+        unit = "N m" if u == "q" else "N"
+        o.write(f"  {u:<4} {v.real:12.4f} {v.imag:+12.4f}i {unit}  (std {sr:.3g}, {si:.3g})\n")
+    verdict = "consistent" if res.consistent else "INCONSISTENT with the model"
+    o.write(f"  chi2 {res.chi2:.4g} on {res.dof} dof, p = {res.p_value:.4g}: {verdict}\n")
+    return 0
+
+
+def cmd_campaign(args):
+    """Replay many bags on Dask distributed (``campaign``)."""
+    from .campaign import run_campaign
+    from .core.estimator import (
+        Estimator,
+        Settings,
+        default_load_station,
+        default_max_rotor_speed,
+    )
+
+    if args.workers is not None and args.scheduler:
+        raise ConfigError("--workers", args.workers, "and --scheduler exclude each other")
+    cfg = resolve_config(args.config, args.node)
+    orders = _harmonic_orders(args.harmonic_orders, args.config, args.node)
+    settings = Settings(
+        default_load_station(cfg), max_rotor_speed=default_max_rotor_speed(cfg), orders=orders
+    )
+    Estimator(cfg, settings)  # the config's and the settings' rules, here, once
+    res = run_campaign(
+        args.inputs,
+        cfg,
+        settings,
+        args.out,
+        workers=args.workers,
+        scheduler=args.scheduler,
+        force=args.force,
+        progress=(not args.json) and sys.stderr.isatty(),
+        report=not args.no_report,
+    )
+    if args.json:
+        json.dump(res, sys.stdout)
+        sys.stdout.write("\n")
+        return 0
+    o = sys.stdout
+    e = res["engine"]
+    o.write(
+        f"campaign of {len(res['bags'])} bags on {e['name']} ({e['workers']} workers, "
+        f"scheduler {e['scheduler']}) -> {args.out}\n"
+    )
+    for r in res["bags"]:
+        state = (
+            "skipped (done)"
+            if r.get("skipped")
+            else (f"ERROR {r['error']}" if r.get("error") else f"{r['computed']} computed")
+        )
+        o.write(f"  {r['name']}: {state} ({r.get('seconds', 0.0):.1f} s)\n")
+    o.write(
+        f"  {res['outputs']} outputs in {res['outputs_parquet']}; {res['failed']} failed; "
+        f"{res['messages']} messages in {res['seconds']:.1f} s "
+        f"({res['messages_per_s']:.0f} msgs/s)\n"
+    )
+    if res.get("report"):
+        o.write(f"  report: {res['report']['markdown']}\n")
+    return 0
+
+
 def cmd_demo(args):
     from .core.estimator import Estimator
     from .replay import print_summary, replay
@@ -878,6 +1046,36 @@ def build_parser():
     )
     t.add_argument("--json", action="store_true")
     t.set_defaults(func=cmd_tune)
+    ip = sub.add_parser(
+        "identify", help="the harmonic load from measured root loads (virtual sensing)"
+    )
+    ip.add_argument("config", nargs="?", help="ROS 2 parameters YAML or a shipped case name")
+    ip.add_argument("--measured", required=True, metavar="FILE.json")
+    ip.add_argument("--unknowns", default="q,l_y,l_z", help="load components to identify")
+    ip.add_argument("--station", type=_non_negative_float("--station"), help="load station [m]")
+    ip.add_argument("--json", action="store_true")
+    ip.set_defaults(func=cmd_identify)
+    cp = sub.add_parser(
+        "campaign", help="replay many bags on Dask distributed: one table and one report"
+    )
+    cp.add_argument(
+        "inputs", nargs="+", metavar="BAG", help="bag folders, .mcap files, folders of bags"
+    )
+    cp.add_argument("--config", help="config (default: the embedded Table 2 spherical case)")
+    cp.add_argument("--out", required=True, metavar="DIR")
+    cp.add_argument(
+        "--workers",
+        type=_positive_int("--workers"),
+        help="start a LocalCluster of N worker processes (default: the machine's cores)",
+    )
+    cp.add_argument("--scheduler", metavar="ADDRESS", help="a running Dask scheduler")
+    cp.add_argument("--harmonic-orders", metavar="K,K", help="further blade orders, as for replay")
+    cp.add_argument(
+        "--force", action="store_true", help="redo bags done before (their outputs replaced)"
+    )
+    cp.add_argument("--no-report", action="store_true", help="no plots and no campaign.md")
+    cp.add_argument("--json", action="store_true")
+    cp.set_defaults(func=cmd_campaign)
     rp = sub.add_parser(
         "replay", help="run a bag through the estimator: outputs bag, CSV, plots, summary"
     )

@@ -223,3 +223,66 @@ def determinant_plot(
     fig.savefig(path)
     plt.close(fig)
     return path
+
+
+def campaign_plots(rows, fan, out_dir):
+    """The campaign report's figures: peak root loads per bag, time near each mode per bag,
+    and every bag's operating points on the Campbell diagram.  Returns {title: path}."""
+    import os
+
+    plt = _pyplot()
+    keys = ("m_x", "m_z", "m_y", "v_y", "v_z")
+    done = [r for r in rows if not r.get("error")]
+    names = [r["name"] for r in done]
+    out = {}
+    x = np.arange(len(done))
+    fig, axes = plt.subplots(
+        5, 1, figsize=(max(6, 0.35 * len(done) + 3), 10), dpi=110, sharex=True
+    )
+    for ax, k in zip(axes, keys):
+        v = [max((r.get("peak_root_loads") or {}).get(k, {}).get("abs", 0.0), 1e-12) for r in done]
+        ax.bar(x, v, color="tab:blue")
+        ax.set_yscale("log")
+        ax.set_ylabel(f"peak |{ROOT_LABELS[k]}|", fontsize=7)
+        ax.grid(alpha=0.3, axis="y")
+    axes[-1].set_xticks(x, names, rotation=60, ha="right", fontsize=7)
+    axes[0].set_title("Peak root loads per bag")
+    fig.tight_layout()
+    path = os.path.join(out_dir, "peak_root_loads.png")
+    fig.savefig(path)
+    plt.close(fig)
+    out["peak root loads per bag"] = path
+
+    modes = sorted({m for r in done for m in (r.get("dwell_by_mode_s") or {})})
+    fig, ax = plt.subplots(figsize=(max(6, 0.35 * len(done) + 3), 4.5), dpi=110)
+    bottom = np.zeros(len(done))
+    for m in modes:
+        v = np.array([(r.get("dwell_by_mode_s") or {}).get(m, 0.0) for r in done])
+        ax.bar(x, v, bottom=bottom, label=m)
+        bottom += v
+    ax.set_xticks(x, names, rotation=60, ha="right", fontsize=7)
+    ax.set_ylabel("time near a natural frequency [s]")
+    ax.set_title("Time each bag spent within resonance_margin of a mode")
+    if modes:
+        ax.legend(fontsize=7)
+    ax.grid(alpha=0.3, axis="y")
+    fig.tight_layout()
+    path = os.path.join(out_dir, "resonance_dwell.png")
+    fig.savefig(path)
+    plt.close(fig)
+    out["time near each mode"] = path
+
+    pts = [
+        np.asarray(r.get("operating_points") or np.zeros((0, 2)), dtype=float).reshape(-1, 2)
+        for r in done
+    ]
+    allp = np.concatenate(pts) if pts else np.zeros((0, 2))
+    path = os.path.join(out_dir, "campbell.png")
+    fan_plot(
+        fan,
+        path,
+        title=f"Campbell diagram with the operating points of {len(done)} bags",
+        operating_points=(allp[:, 0], allp[:, 1]),
+    )
+    out["Campbell diagram with every bag's operating points"] = path
+    return out

@@ -6,7 +6,7 @@ here="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 venv="${RPR_VENV:-$here/.venv}"
 py="${PYTHON:-python3}"
 stamp="$venv/.rpr-bootstrap"
-want="$(cat "$here/requirements/base.txt" "$here/requirements/ros-jazzy.txt" "$here/setup.py" | sha1sum | cut -c1-16)"
+want="$(cat "$here/requirements/base.txt" "$here/requirements/ros-jazzy.txt" "$here/requirements/campaign.txt" "$here/setup.py" | sha1sum | cut -c1-16)"
 if [ -f "$stamp" ] && [ "$(cat "$stamp")" = "$want" ]; then
   exit 0
 fi
@@ -19,7 +19,8 @@ pipq() {
     grep -v "^WARNING: Location" "$log" >&2; rm -f "$log"; exit 1
   fi
 }
-pipq -r "$here/requirements/base.txt" -r "$here/requirements/ros-jazzy.txt" hypothesis
+pipq -r "$here/requirements/base.txt" -r "$here/requirements/ros-jazzy.txt" \
+  -r "$here/requirements/campaign.txt" hypothesis
 pipq --no-deps -e "$here"
 rm -f "$log"
 "$venv/bin/python" -c "import numpy, scipy, yaml, rotor_pendulum_ros" 

@@ -1,0 +1,132 @@
+"""Virtual sensing for the node (no ROS here): instantaneous root-load samples and the
+rotor azimuth in, the identified harmonic load and its consequences out.
+
+Samples are demodulated over a sliding window of whole revolutions
+(:class:`~rotor_pendulum_ros.core.demodulate.SlidingDemodulator`, fitting every order
+from 1 to the principal order + 2 so that the others do not leak into it); once a
+revolution, when the window is full, the principal order's phasors of the five root
+loads, with their standard deviations, go through ``core.identify.identify`` at the
+current rotor speed.  The azimuth of a sample is the rotor joint's position of the
+newest rotor-speed message advanced at its speed to the sample's stamp, unwrapped.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+import math
+
+from .demodulate import SlidingDemodulator
+from .errors import RotorPendulumError
+from .identify import identify, unit_responses
+from .model import BladeSystem
+from .response import ROOT_LOADS
+
+
+@dataclass
+class SensingResult:
+    rotor_speed: float
+    frequency: float
+    identification: object  # core.identify.Identification
+    hub: list  # [core.hub.HubHarmonic]
+    stamp_ns: int
+
+
+class VirtualSensor:
+    """Identify the principal order's load at ``station`` from measured root-load samples."""
+
+    def __init__(self, config, station, revolutions=4.0):
+        self.config = config
+        self.station = float(station)
+        self.k = int(config.harmonic)
+        self.demod = SlidingDemodulator(
+            tuple(range(1, self.k + 3)), channels=5, revolutions=revolutions
+        )
+        self._speed = None  # (Omega, psi unwrapped at stamp, stamp_s)
+        self._next = None  # azimuth of the next identification
+        self._unit = None  # (Omega, H, angles) of the last identification
+        self.samples = 0
+
+    def on_rotor_speed(self, W, position, stamp_ns):
+        """The rotor speed [rad/s] and the rotor joint's position [rad] (None: none in
+        the message; the azimuth is then integrated from the speed)."""
+        t = stamp_ns * 1e-9
+        if self._speed is None:
+            psi = 0.0 if position is None else float(position)
+        else:
+            W0, psi0, t0 = self._speed
+            pred = psi0 + W0 * (t - t0)
+            if position is None or not math.isfinite(position):
+                psi = pred
+            else:  # the position unwrapped to the turn nearest the prediction
+                turns = round((pred - float(position)) / (2.0 * math.pi))
+                psi = float(position) + 2.0 * math.pi * turns
+        self._speed = (float(W), psi, t)
+
+    def azimuth(self, stamp_ns):
+        W, psi, t = self._speed
+        return psi + W * (stamp_ns * 1e-9 - t)
+
+    def on_measurement(self, stamp_ns, root):
+        """One sample of the five root loads {name: value} (the instantaneous signals);
+        True when an identification is due (a full window, one revolution since the last)."""
+        if self._speed is None:
+            raise RotorPendulumError("measured_root_loads: arrived before any rotor speed")
+        psi = self.azimuth(stamp_ns)
+        self.demod.add(stamp_ns * 1e-9, psi, [float(root[k]) for k in ROOT_LOADS])
+        self.samples += 1
+        if not self.demod.full:
+            self._next = None
+            return False
+        if self._next is None or psi >= self._next:
+            self._next = psi + 2.0 * math.pi
+            return self._speed[0] > 0.0
+        return False
+
+    def snapshot(self, stamp_ns):
+        """(Omega, measured phasors, sigma, stamp) of the current window: quick, so that a
+        caller can take it under its lock and :meth:`solve` outside."""
+        ph = self.demod.phasors()
+        if ph is None:
+            raise RotorPendulumError("measured_root_loads: the window cannot be demodulated")
+        j = ph.orders.index(self.k)
+        measured = {k: complex(v) for k, v in zip(ROOT_LOADS, ph.value[j])}
+        sigma = {k: float(max(ph.std[j][i].max(), 1e-12)) for i, k in enumerate(ROOT_LOADS)}
+        return self._speed[0], measured, sigma, int(stamp_ns)
+
+    def identify(self, stamp_ns, unknowns=("q", "l_y", "l_z")):
+        """The :class:`SensingResult` of the current window."""
+        return self.solve(self.snapshot(stamp_ns), unknowns)
+
+    def solve(self, snap, unknowns=("q", "l_y", "l_z")):
+        """The :class:`SensingResult` of a :meth:`snapshot`."""
+        from .hub import hub_harmonics
+
+        W, measured, sigma, stamp_ns = snap
+        om = self.k * W
+        cfg = self.config
+        if self._unit is None or abs(self._unit[0] - W) > 1e-9 * max(W, 1.0):
+            system = BladeSystem(
+                cfg.blade, cfg.absorbers, W, cfg.max_frequency, extra_stations=[self.station]
+            )
+            H, angles = unit_responses(system, om, self.station)
+            self._unit = (W, system, (H, angles))
+        _, system, unit = self._unit
+        res = identify(system, om, measured, sigma, unknowns, station=self.station, unit=unit)
+        hub = hub_harmonics(
+            {self.k: res.predicted["root_loads"]}, cfg.blades, cfg.blade.hub_offset, W
+        )
+        return SensingResult(W, om, res, hub, int(stamp_ns))
+
+
+def measured_root_loads(force, torque):
+    """The five root loads of a measured wrench (the root_loads topic's mapping)."""
+    vals = tuple(force) + tuple(torque)
+    if len(vals) != 6 or not all(isinstance(v, (int, float)) and math.isfinite(v) for v in vals):
+        raise RotorPendulumError("measured_root_loads: all wrench components must be finite")
+    return {
+        "m_x": torque[0],
+        "m_y": torque[1],
+        "m_z": torque[2],
+        "v_y": force[1],
+        "v_z": force[2],
+    }

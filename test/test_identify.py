@@ -1,0 +1,186 @@
+"""Virtual sensing: the harmonic load identified from measured root loads.
+
+Sources: the forward model itself, run independently (one load case with all three
+components at once, not the unit responses the identification superposes) for
+noise-free and noisy synthetic measurements; Gaussian sampling theory for the coverage of
+95 % intervals and the false-alarm rate of the chi-square test; a model with a pendulum
+10 % longer than configured for the detection of a detuned absorber.
+"""
+
+import dataclasses
+import json
+
+import numpy as np
+import pytest
+
+from rotor_pendulum_ros.core import BladeSystem
+from rotor_pendulum_ros.core.errors import ConfigError
+from rotor_pendulum_ros.core.identify import identify, unit_responses
+from rotor_pendulum_ros.core.loads import LoadCase, PointLoad
+from rotor_pendulum_ros.core.response import ROOT_LOADS, forced_response
+
+from conftest import paper_config
+from test_cli import run
+
+TRUTH = {"q": 50.0 + 20j, "l_y": 300.0 - 100j, "l_z": 2000.0 + 500j}
+
+
+def _setup(length_factor=1.0):
+    cfg = paper_config("paper_table2_spherical")
+    (a,) = cfg.absorbers
+    a = dataclasses.replace(a, length=a.length * length_factor)
+    R = cfg.blade.span
+    s = BladeSystem(cfg.blade, [a], cfg.rotor_speed, 450.0, extra_stations=[R])
+    return cfg, s, 4.0 * cfg.rotor_speed
+
+
+def _forward(system, omega, load=TRUTH):
+    R = system.blade.span
+    r = forced_response(system, LoadCase([PointLoad(R, span=R, **load)]), [omega])
+    return {k: complex(v[0]) for k, v in r.root_loads.items()}, r
+
+
+def test_noise_free_measurements_give_the_load_back(validation):
+    cfg, s, om = _setup()
+    meas, r = _forward(s, om)
+    sigma = {k: 0.01 * abs(v) for k, v in meas.items()}
+    res = identify(s, om, meas, sigma)
+    worst = max(abs(res.estimate[u] - TRUTH[u]) / abs(TRUTH["l_z"]) for u in TRUTH)
+    validation(
+        "identified tip load (q, l_y, l_z) from the five noise-free root loads",
+        "the forward model (one load case with all components)",
+        1e-9,
+        worst,
+        "relative to |l_z|",
+    )
+    assert res.dof == 4 and res.chi2 < 1e-12 and res.consistent
+    for k in ROOT_LOADS:
+        assert res.predicted["root_loads"][k] == pytest.approx(meas[k], rel=1e-9, abs=1e-6)
+    for n, v in r.pendulum_angles["pendulum"].items():
+        assert res.predicted["pendulum_angles"]["pendulum"][n] == pytest.approx(v[0], rel=1e-9)
+    # a subset: l_z alone from three measured loads (the other components absent)
+    only = {"q": 0j, "l_y": 0j, "l_z": TRUTH["l_z"]}
+    meas2, _ = _forward(s, om, only)
+    sub = {k: meas2[k] for k in ("m_y", "v_z", "m_z")}
+    res2 = identify(s, om, sub, {k: 1.0 for k in sub}, unknowns=("l_z",))
+    assert abs(res2.estimate["l_z"] - TRUTH["l_z"]) < 1e-9 * abs(TRUTH["l_z"])
+
+
+def _monte_carlo(system_true, system_model, om, trials, rng, rel_noise=0.01):
+    meas, _ = _forward(system_true, om)
+    sigma = {k: rel_noise * abs(v) + 1e-3 for k, v in meas.items()}
+    unit = unit_responses(system_model, om, system_model.blade.span)
+    out = []
+    for _ in range(trials):
+        noisy = {
+            k: v + sigma[k] * complex(rng.standard_normal(), rng.standard_normal())
+            for k, v in meas.items()
+        }
+        out.append(identify(system_model, om, noisy, sigma, unit=unit))
+    return out
+
+
+def test_monte_carlo_intervals_cover_and_false_alarms_at_the_nominal_rate():
+    """1,000 noisy trials (1 % Gaussian noise on each part): the 95 % intervals (+-1.96
+    std) of the six real parameters cover the truth 93-97 % of the time (binomial sd over
+    6,000 cases 0.3 %), and the chi-square test (p < 0.01) fires at its nominal 1 % (sd
+    0.3 % over 1,000: 0.2-2.5 % accepted)."""
+    _, s, om = _setup()
+    rng = np.random.default_rng(20261217)
+    res = _monte_carlo(s, s, om, 1000, rng)
+    hits = n = 0
+    for r in res:
+        for u, t in TRUTH.items():
+            for part, sd in zip((t.real - r.estimate[u].real, t.imag - r.estimate[u].imag),
+                                r.std[u]):
+                hits += abs(part) <= 1.96 * sd
+                n += 1
+    coverage = hits / n
+    alarms = sum(not r.consistent for r in res) / len(res)
+    assert 0.93 <= coverage <= 0.97, coverage
+    assert 0.002 <= alarms <= 0.025, alarms
+
+
+def test_a_pendulum_ten_percent_longer_is_flagged():
+    """Measurements from the blade with its pendulum 10 % longer, identified with the
+    configured one: the chi-square test flags them (the rate measured here: 1,000 of 1,000
+    trials at 1 % noise, asserted >= 95 %)."""
+    _, s_true, om = _setup(1.1)
+    _, s_model, _ = _setup()
+    rng = np.random.default_rng(7)
+    res = _monte_carlo(s_true, s_model, om, 1000, rng)
+    rate = sum(not r.consistent for r in res) / len(res)
+    assert rate >= 0.95, rate
+
+
+@pytest.mark.parametrize(
+    "measured,sigma,unknowns,rule",
+    [
+        ({"m_y": 1.0}, {"m_y": 1.0}, ("q", "l_y", "l_z"), "cannot determine 3"),
+        ({"m_y": 1.0, "v_z": 2.0}, {"m_y": 0.0, "v_z": 1.0}, ("l_z",), "sigma.m_y"),
+        ({"m_y": 1.0}, {"m_y": 1.0}, ("l_x",), "unknowns"),
+        ({"m_q": 1.0}, {"m_q": 1.0}, ("l_z",), "are not root loads"),
+        ({"m_y": float("nan")}, {"m_y": 1.0}, ("l_z",), "root_loads.m_y"),
+    ],
+)
+def test_bad_measurements_are_refused_with_the_rule(measured, sigma, unknowns, rule):
+    _, s, om = _setup()
+    with pytest.raises(ConfigError, match=rule):
+        identify(s, om, measured, sigma, unknowns=unknowns)
+
+
+def test_identify_command(tmp_path):
+    cfg, s, om = _setup()
+    meas, _ = _forward(s, om)
+    f = tmp_path / "m.json"
+    f.write_text(json.dumps({
+        "rotor_speed_rad_s": cfg.rotor_speed,
+        "harmonic": 4,
+        "root_loads": {k: [v.real, v.imag] for k, v in meas.items()},
+        "sigma": {k: 0.01 * abs(v) for k, v in meas.items()},
+    }))
+    r = run("identify", "paper_table2_spherical", "--measured", str(f), "--json")
+    assert r.returncode == 0, r.stderr
+    out = json.loads(r.stdout)
+    for u, t in TRUTH.items():
+        assert complex(*out["estimate"][u]) == pytest.approx(t, rel=1e-8)
+    assert out["dof"] == 4 and out["consistent"] is True
+    assert {"std", "covariance", "chi2", "p_value", "predicted"} <= set(out)
+    assert out["predicted"]["hub"]["harmonics"][0]["order"] == 4
+    f.write_text(json.dumps({"rotor_speed_rad_s": -1.0, "harmonic": 4, "root_loads": {}}))
+    r = run("identify", "paper_table2_spherical", "--measured", str(f), "--json")
+    assert r.returncode == 2 and "rotor_speed_rad_s" in r.stderr
+
+
+def test_virtual_sensor_identifies_the_load_from_instantaneous_samples():
+    """The node's sensing chain without ROS: 1 kHz samples of the five root loads (the
+    forward model's phasors at 4/rev plus a 1/rev and a constant the airload would add,
+    the azimuth from the rotor joint's position) -> demodulation over 4 revolutions ->
+    identification: the load back to 1e-7 (the running sums' round-off)."""
+    import math
+
+    from rotor_pendulum_ros.core.sensing import VirtualSensor
+
+    cfg, s, om = _setup()
+    meas, _ = _forward(s, om)
+    W = cfg.rotor_speed
+    sensor = VirtualSensor(cfg, cfg.blade.span, revolutions=4.0)
+    rng = np.random.default_rng(3)
+    extra = {k: complex(*rng.normal(0, 500, 2)) for k in meas}
+    due = []
+    for i in range(1500):
+        ns = 1_000_000_000 + i * 1_000_000
+        t = ns * 1e-9
+        if i % 10 == 0:  # rotor speed at 100 Hz, its position wrapped to [0, 2 pi)
+            sensor.on_rotor_speed(W, math.fmod(W * t, 2 * math.pi), ns)
+        psi = W * t
+        root = {k: 3000.0 + (v * np.exp(4j * psi)).real + (extra[k] * np.exp(1j * psi)).real
+                for k, v in meas.items()}
+        if sensor.on_measurement(ns, root):
+            due.append(ns)
+    # once a revolution after the window filled (4 revolutions: 0.667 s)
+    assert due and (due[0] - 1e9) * 1e-9 == pytest.approx(4 * 2 * math.pi / W, abs=2e-3)
+    assert np.allclose(np.diff(due) * 1e-9, 2 * math.pi / W, atol=2e-3)
+    res = sensor.identify(due[-1]).identification
+    for u, t in TRUTH.items():
+        assert abs(res.estimate[u] - t) < 1e-7 * abs(TRUTH["l_z"]), (u, res.estimate[u], t)
