@@ -468,9 +468,10 @@ def run_campaign(
     try:
         from distributed import as_completed
 
-        fan_f = client.scatter(fan, broadcast=True) if todo else None
-        futures = {
-            client.submit(
+        # the fan goes with each task (a few kB): data scattered to a worker that dies
+        # would take its dependants with it
+        def submit(name, p):
+            return client.submit(
                 replay_task,
                 name,
                 p,
@@ -478,20 +479,31 @@ def run_campaign(
                 settings,
                 out_dir,
                 force,
-                fan_f,
+                fan,
                 report,
                 partial_dir,
                 key=f"replay-{name}-{uuid.uuid4().hex[:8]}",
                 pure=False,
-            ): (name, p)
-            for name, p in todo
-        }
+            )
+
+        futures = {submit(name, p): (name, p) for name, p in todo}
+        attempts = {name: 1 for name, _ in todo}
         show(len(rows), failed)
-        for fut in as_completed(futures):
-            name, p = futures[fut]
+        pending = as_completed(futures)
+        for fut in pending:
+            name, p = futures.pop(fut)
             try:
                 row = fut.result()
             except Exception as exc:  # the worker died on it too often (KilledWorker) ...
+                fut.release()
+                if "Cancelled" in type(exc).__name__ and attempts[name] < 3:
+                    # cancelled by the scheduler (the client's connection dropped under
+                    # load): the task never ran to its end; submit it again
+                    attempts[name] += 1
+                    again = submit(name, p)
+                    futures[again] = (name, p)
+                    pending.add(again)
+                    continue
                 row = {
                     "input": os.path.abspath(p),
                     "name": name,

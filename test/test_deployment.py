@@ -281,6 +281,13 @@ def test_a_remapped_namespaced_node_records_the_graph_names_and_qos(colcon_insta
         "/rotor1/pendulum_deflection/imag",
         "/rotor1/hub_loads/real",  # the 4/rev the default's order 4 gives 4 blades
         "/rotor1/hub_loads/imag",
+        "/rotor1/measured_root_loads",  # virtual sensing's input and outputs (silent here)
+        "/rotor1/estimated_load/real",
+        "/rotor1/estimated_load/imag",
+        "/rotor1/estimated_pendulum_deflection/real",
+        "/rotor1/estimated_pendulum_deflection/imag",
+        "/rotor1/estimated_hub_loads/real",
+        "/rotor1/estimated_hub_loads/imag",
         "/rotor1/natural_frequencies",
         "/diagnostics",
     }

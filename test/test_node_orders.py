@@ -142,3 +142,83 @@ def test_node_publishes_every_order_and_the_hub_loads(node_with_orders, tmp_path
     bag = read_bag(tmp_path / "node_bag")
     assert "/hub_loads/real" in bag and "/harmonic_load/order_3" in bag
     assert "/root_loads/order_5/imag" in bag
+
+
+def _sensing_run(tmp_path, length_factor, noise):
+    """The node on the paper's Table 2 case; measured root loads at 200 Hz (stamps in the
+    past, so that none leads the clock) from the forward model of a tip load at 4/rev on a
+    blade whose pendulum is ``length_factor`` x the configured one, with ``noise`` x their
+    amplitude of Gaussian noise, and the rotor speed with its position at 100 Hz."""
+    import math
+    import time as _time
+
+    from rotor_pendulum_ros.core import BladeSystem
+    from rotor_pendulum_ros.core.loads import LoadCase, PointLoad
+    from rotor_pendulum_ros.core.response import forced_response
+    from sensor_msgs.msg import JointState
+    from diagnostic_msgs.msg import DiagnosticArray  # noqa: F401
+
+    peer = Peer(tmp_path / "peer_bag")
+    node = EstimatorNode(context=peer.ctx, cli_args=["--ros-args", "--params-file", CONFIG])
+    peer.add_node(node)
+    got = {"re": [], "im": []}
+    peer.node.create_subscription(WrenchStamped, "estimated_load/real", got["re"].append, RELIABLE)
+    peer.node.create_subscription(WrenchStamped, "estimated_load/imag", got["im"].append, RELIABLE)
+    pub = peer.node.create_publisher(WrenchStamped, "measured_root_loads", SENSOR)
+    cfg = load_config(CONFIG)
+    (a,) = cfg.absorbers
+    a = dataclasses.replace(a, length=a.length * length_factor)
+    W, R = cfg.rotor_speed, cfg.blade.span
+    load = {"q": 40.0 + 10j, "l_y": 250.0 - 80j, "l_z": 2000.0 + 300j}
+    # the model as the node's sensor builds it (core.sensing), the load at its station
+    s = BladeSystem(cfg.blade, [a], W, cfg.max_frequency, extra_stations=[R])
+    r = forced_response(s, LoadCase([PointLoad(R, span=R, **load)]), [4 * W])
+    ph = {k: complex(v[0]) for k, v in r.root_loads.items()}
+    rng = np.random.default_rng(11)
+    t0 = _time.time_ns() - 3_000_000_000
+    try:
+        peer.spin(0.3)
+        for i in range(300):  # 1.5 s of stamps: 9 revolutions
+            ns = t0 + i * 5_000_000
+            psi = W * (ns - t0) * 1e-9
+            if i % 2 == 0:
+                js = JointState()
+                js.header.stamp = time_msg(ns)
+                js.name, js.velocity = ["main_rotor"], [W]
+                js.position = [math.fmod(psi, 2 * math.pi)]
+                peer.pub_speed.publish(js)
+            m = WrenchStamped()
+            m.header.stamp = time_msg(ns + 1)
+            val = {k: (v * np.exp(4j * psi)).real + noise * abs(v) * rng.standard_normal()
+                   for k, v in ph.items()}
+            m.wrench.torque.x, m.wrench.torque.y, m.wrench.torque.z = (
+                val["m_x"], val["m_y"], val["m_z"])
+            m.wrench.force.y, m.wrench.force.z = val["v_y"], val["v_z"]
+            pub.publish(m)
+            peer.spin(0.002)
+        assert peer.spin_until(lambda: got["re"] and got["im"], timeout=20.0)
+        peer.spin_until(lambda: peer.statuses(": sensing"), timeout=5.0)
+        return load, got, peer.statuses(": sensing")
+    finally:
+        node.destroy_node()
+        peer.close()
+
+
+def test_node_identifies_the_load_from_measured_root_loads(tmp_path):
+    """Noise-free measurements: the published estimated_load is the tip load (1e-6: the
+    demodulation's round-off over the window; DDS may drop a few best-effort samples)."""
+    load, got, _ = _sensing_run(tmp_path, 1.0, 0.0)
+    re, im = got["re"][-1], got["im"][-1]
+    est = {"q": complex(re.wrench.torque.x, im.wrench.torque.x),
+           "l_y": complex(re.wrench.force.y, im.wrench.force.y),
+           "l_z": complex(re.wrench.force.z, im.wrench.force.z)}
+    for k, v in load.items():
+        assert abs(est[k] - v) < 1e-6 * abs(load["l_z"]), (k, est[k], v)
+
+
+def test_node_warns_when_the_pendulum_is_longer_than_configured(tmp_path):
+    """Measurements of a blade whose pendulum is 10 % longer, 0.5 % noise: the sensing
+    status turns WARN with the chi-square p-value (p about 1e-16 here, far below 0.01)."""
+    _, _, statuses = _sensing_run(tmp_path, 1.1, 0.005)
+    assert statuses and statuses[-1][0] == 1, statuses[-1:]
+    assert "inconsistent" in statuses[-1][1] and float(statuses[-1][2]["p_value"]) < 0.01

@@ -490,6 +490,16 @@ NODE_SCHEMA = [
         0.1,
         3600.0,
     ),
+    Key(
+        "sensing_revolutions",
+        "double",
+        "rev",
+        "window of the demodulation of measured_root_loads (virtual sensing): whole "
+        "revolutions; latency half of it",
+        4.0,
+        1.0,
+        1000.0,
+    ),
     Key("diagnostics_period", "double", "s", "period of /diagnostics", 1.0, 0.01, 3600.0),
     Key(
         "record_path",

@@ -45,11 +45,18 @@ class VirtualSensor:
         self._next = None  # azimuth of the next identification
         self._unit = None  # (Omega, H, angles) of the last identification
         self.samples = 0
+        self._t0 = None  # stamps are taken relative to the first (float seconds since the
+        # epoch would keep only 0.2 us: a phase error of 1e-5 rad at 4/rev)
+
+    def _seconds(self, stamp_ns):
+        if self._t0 is None:
+            self._t0 = int(stamp_ns)
+        return (int(stamp_ns) - self._t0) * 1e-9
 
     def on_rotor_speed(self, W, position, stamp_ns):
         """The rotor speed [rad/s] and the rotor joint's position [rad] (None: none in
         the message; the azimuth is then integrated from the speed)."""
-        t = stamp_ns * 1e-9
+        t = self._seconds(stamp_ns)
         if self._speed is None:
             psi = 0.0 if position is None else float(position)
         else:
@@ -64,7 +71,7 @@ class VirtualSensor:
 
     def azimuth(self, stamp_ns):
         W, psi, t = self._speed
-        return psi + W * (stamp_ns * 1e-9 - t)
+        return psi + W * (self._seconds(stamp_ns) - t)
 
     def on_measurement(self, stamp_ns, root):
         """One sample of the five root loads {name: value} (the instantaneous signals);
@@ -72,7 +79,7 @@ class VirtualSensor:
         if self._speed is None:
             raise RotorPendulumError("measured_root_loads: arrived before any rotor speed")
         psi = self.azimuth(stamp_ns)
-        self.demod.add(stamp_ns * 1e-9, psi, [float(root[k]) for k in ROOT_LOADS])
+        self.demod.add(self._seconds(stamp_ns), psi, [float(root[k]) for k in ROOT_LOADS])
         self.samples += 1
         if not self.demod.full:
             self._next = None

@@ -57,6 +57,35 @@ def hub_wrenches(harmonic, frame_id, stamp):
     return tuple(out)
 
 
+def load_wrenches(estimate, frame_id, stamp):
+    """(real, imag) WrenchStamped of an identified load {q, l_y, l_z: complex}: force.y =
+    l_y, force.z = l_z [N], torque.x = q [N m] (the harmonic_load mapping)."""
+    out = []
+    for part in (np.real, np.imag):
+        m = WrenchStamped()
+        m.header.stamp = stamp
+        m.header.frame_id = frame_id
+        m.wrench.force.y = float(part(estimate.get("l_y", 0j)))
+        m.wrench.force.z = float(part(estimate.get("l_z", 0j)))
+        m.wrench.torque.x = float(part(estimate.get("q", 0j)))
+        out.append(m)
+    return tuple(out)
+
+
+def angle_states(angles, frame_id, stamp):
+    """(real, imag) JointState of pendulum angles {absorber: {angle: complex}}."""
+    names = outputs.deflection_names(angles)
+    out = []
+    for part in (np.real, np.imag):
+        m = JointState()
+        m.header.stamp = stamp
+        m.header.frame_id = frame_id
+        m.name = names
+        m.position = [float(v) for v in outputs.deflection_parts(angles, part).ravel()]
+        out.append(m)
+    return tuple(out)
+
+
 def deflection_states(est, frame_id, stamp):
     """(real, imag) JointState of the pendulum angle amplitudes [rad]."""
     names = outputs.deflection_names(est.pendulum_angles)

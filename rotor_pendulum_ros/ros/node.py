@@ -59,6 +59,16 @@ INPUT_TOPICS = {
     "rotor_speed": JOINT_STATE,
     "harmonic_load": WRENCH_STAMPED,
     "harmonic_load/quadrature": WRENCH_STAMPED,
+    "measured_root_loads": WRENCH_STAMPED,
+}
+#: virtual sensing's outputs (``core.sensing``): the load identified from measured root loads
+SENSING_TOPICS = {
+    "estimated_load/real": WRENCH_STAMPED,
+    "estimated_load/imag": WRENCH_STAMPED,
+    "estimated_pendulum_deflection/real": JOINT_STATE,
+    "estimated_pendulum_deflection/imag": JOINT_STATE,
+    "estimated_hub_loads/real": WRENCH_STAMPED,
+    "estimated_hub_loads/imag": WRENCH_STAMPED,
 }
 
 
@@ -77,6 +87,8 @@ def output_topics(estimator):
     ones, each further order's root loads and deflections, and the hub loads of the
     fixed-frame orders the served orders reach."""
     out = dict(OUTPUT_TOPICS)
+    if estimator.orders:
+        out.update(SENSING_TOPICS)
     for k in estimator.orders[1:]:
         for part in ("real", "imag"):
             out[outputs.order_topic("root_loads", part, k)] = WRENCH_STAMPED
@@ -139,6 +151,8 @@ class EstimatorCore:
             "modal_abandoned": 0,
             "parameters_rejected": 0,
             "retunes": 0,
+            "measured_in": 0,
+            "identifications": 0,
         }
         self._period = dict(self.stats)
         self._period_t = time.monotonic()
@@ -159,6 +173,10 @@ class EstimatorCore:
         self.recorder = None
         self._threads = []
         self._last_diag = 0.0
+        self._sensor = None
+        self._sensing_due = None
+        self._sensing_wake = threading.Event()
+        self._sensing = (OK, "no measured_root_loads yet", {})
 
     # -- configuration -----------------------------------------------------------------------
     def _load(self, live_blade=False):
@@ -256,6 +274,14 @@ class EstimatorCore:
                     continue
                 new.modal = None
                 self.estimator = new
+                if self._sensor is not None:  # the new model identifies from now on
+                    from ..core.sensing import VirtualSensor
+
+                    self._sensor = VirtualSensor(
+                        new.config,
+                        new.settings.harmonic_load_station,
+                        revolutions=self._sensor.demod.span / (2.0 * 3.141592653589793),
+                    )
                 self._schedule = new.schedule()
                 self.inputs.max_lead_ns = int(new.settings.max_stamp_lead * 1e9)
                 self._generation += 1
@@ -307,6 +333,21 @@ class EstimatorCore:
                 _qos("harmonic_load/quadrature"),
             ),
         ]
+        if est.orders:
+            from ..core.sensing import VirtualSensor
+
+            self._sensor = VirtualSensor(
+                est.config, est.settings.harmonic_load_station,
+                revolutions=self.get_parameter("sensing_revolutions").value,
+            )
+            self._subs.append(
+                self.create_subscription(
+                    WrenchStamped,
+                    "measured_root_loads",
+                    self._on_measured,
+                    _qos("measured_root_loads"),
+                )
+            )
         for k in self._orders[1:]:
             for quad in (False, True):
                 self._subs.append(
@@ -332,6 +373,7 @@ class EstimatorCore:
             threading.Thread(target=self._estimate_loop, name="estimate", daemon=True),
             threading.Thread(target=self._modal_loop, name="modes", daemon=True),
             threading.Thread(target=self._build_loop, name="retune", daemon=True),
+            threading.Thread(target=self._sensing_loop, name="sensing", daemon=True),
         ]
         for t in self._threads:
             t.start()
@@ -344,6 +386,7 @@ class EstimatorCore:
             self._active = False
             self._wake.notify_all()
         self._build_wake.set()
+        self._sensing_wake.set()
         if getattr(self, "_modal_worker", None) is not None:
             self._modal_worker.shutdown()
         for t in self._threads:
@@ -470,6 +513,11 @@ class EstimatorCore:
                 W = self.inputs.on_rotor_speed(
                     msg.name, msg.velocity, ns, self.estimator, now_ns=now
                 )
+                if self._sensor is not None:
+                    names = list(msg.name)
+                    i = names.index(self._joint)
+                    pos = msg.position[i] if len(msg.position) == len(names) else None
+                    self._sensor.on_rotor_speed(W, pos, ns)
                 if self._dirty:
                     self.stats["coalesced"] += 1
                 self._dirty = True
@@ -504,6 +552,89 @@ class EstimatorCore:
 
     def _on_quadrature(self, msg, info):
         self._on_load(msg, info, quadrature=True)
+
+    def _on_measured(self, msg, info):
+        """An instantaneous root-load sample (virtual sensing): demodulated; once a
+        revolution of a full window the sensing thread identifies the load."""
+        now = self._now()
+        ns = self._stamp(msg.header, now)
+        f, t = msg.wrench.force, msg.wrench.torque
+        from ..core.sensing import measured_root_loads
+
+        try:
+            with self._lock:
+                self.stats["measured_in"] += 1
+                if info:
+                    self._gaps.setdefault("measured_root_loads", SequenceGaps()).take(
+                        info.get("publication_sequence_number")
+                    )
+                root = measured_root_loads((f.x, f.y, f.z), (t.x, t.y, t.z))
+                if self._sensor.on_measurement(ns, root):
+                    self._sensing_due = self._sensor.snapshot(ns)
+                    self._sensing_wake.set()
+        except RotorPendulumError as exc:
+            self._reject(str(exc))
+
+    def _sensing_loop(self):
+        """Identify the load from the newest due window and publish it (``core.sensing``)."""
+        while not self._stop:
+            self._sensing_wake.wait(0.5)
+            self._sensing_wake.clear()
+            with self._lock:
+                snap, self._sensing_due = self._sensing_due, None
+                sensor = self._sensor
+            if snap is None or sensor is None or self._stop:
+                continue
+            try:
+                res = sensor.solve(snap)
+            except RotorPendulumError as exc:
+                with self._lock:
+                    self._sensing = (WARN, f"identification failed: {exc}", {})
+                continue
+            ident = res.identification
+            stamp = M.time_msg(res.stamp_ns)
+            with self._publish_lock:
+                for part, msg in zip(
+                    ("real", "imag"), M.load_wrenches(ident.estimate, self._frame, stamp)
+                ):
+                    self._publish(self.pubs.get(f"estimated_load/{part}"), msg)
+                angles = ident.predicted["pendulum_angles"]
+                if angles:
+                    for part, msg in zip(
+                        ("real", "imag"), M.angle_states(angles, self._frame, stamp)
+                    ):
+                        self._publish(self.pubs.get(f"estimated_pendulum_deflection/{part}"), msg)
+                if res.hub:
+                    for part, msg in zip(
+                        ("real", "imag"), M.hub_wrenches(res.hub[0], self._hub_frame, stamp)
+                    ):
+                        self._publish(self.pubs.get(f"estimated_hub_loads/{part}"), msg)
+            values = {
+                "p_value": ident.p_value,
+                "chi2": ident.chi2,
+                "dof": ident.dof,
+                "condition": ident.condition,
+                "rotor_speed_rad_s": res.rotor_speed,
+                **{
+                    f"estimate[{u}]": f"{v.real:.6g}{v.imag:+.6g}i"
+                    for u, v in ident.estimate.items()
+                },
+            }
+            level, message = (
+                (OK, "measured root loads consistent with the model")
+                if ident.consistent
+                else (
+                    WARN,
+                    f"measured root loads inconsistent with the model (chi-square p = "
+                    f"{ident.p_value:.3g} < 0.01): an absorber detuned or stuck, or the model",
+                )
+            )
+            with self._lock:
+                self.stats["identifications"] += 1
+                changed = level != self._sensing[0]
+                self._sensing = (level, message, values)
+            if changed:
+                self._publish_diagnostics()
 
     def _order_callback(self, order, quadrature):
         def cb(msg, info):
@@ -682,7 +813,11 @@ class EstimatorCore:
             in_level,
             in_msg,
             {
-                **{k: v for k, v in stats.items() if k not in ("parameters_rejected", "retunes")},
+                **{
+                    k: v
+                    for k, v in stats.items()
+                    if k not in ("parameters_rejected", "retunes", "identifications")
+                },
                 **rates,
                 "coalesced_recent": delta["coalesced"],
                 "lost_recent": delta["lost"],
@@ -710,9 +845,19 @@ class EstimatorCore:
             },
             self._hardware_id,
         )
+        statuses = [inputs, estimate, node]
+        if self._sensor is not None:
+            with self._lock:
+                s_level, s_msg, s_values = self._sensing
+                s_values = {**s_values, "identifications": self.stats["identifications"],
+                            "measured_in": self.stats["measured_in"]}
+            statuses.append(
+                outputs.status(f"{self._fqn}: sensing", s_level, s_msg, s_values,
+                               self._hardware_id)
+            )
         self._publish(
             self.pub_diag,
-            M.diagnostic_array([inputs, estimate, node], self.get_clock().now().to_msg()),
+            M.diagnostic_array(statuses, self.get_clock().now().to_msg()),
         )
 
 

@@ -147,6 +147,7 @@ def core_params(params):
         "rotor_joint",
         "frame_id",
         "hub_frame_id",
+        "sensing_revolutions",
         "diagnostics_period",
         "record_path",
         "hardware_id",
