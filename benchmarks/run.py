@@ -638,6 +638,50 @@ def bench_campaign(ref, quick):
         )
 
 
+# 10 --------------------------------------------------------------------------------------
+def bench_sensing(ref):
+    """Virtual sensing: the demodulator's cost per 1 kHz sample (orders 1-6, five root
+    loads, 4 revolutions), a window's phasors, and an identification at a new rotor speed
+    and at the same one (unit responses reused); the latency is half the window."""
+    from rotor_pendulum_ros.core.demodulate import SlidingDemodulator
+    from rotor_pendulum_ros.core.sensing import VirtualSensor
+
+    cfg = case(paper.DEFAULT_CASE)
+    W = cfg.rotor_speed
+    d = SlidingDemodulator(tuple(range(1, 7)), channels=5, revolutions=4.0)
+    n = 5000
+    t = np.arange(n) * 1e-3
+    y = np.random.default_rng(0).normal(size=(n, 5))
+    t0 = time.perf_counter()
+    for i in range(n):
+        d.add(t[i], W * t[i], y[i])
+    per = (time.perf_counter() - t0) / n
+    row("10 demodulation, cost per 1 kHz sample (6 orders, 5 loads)", per * 1e6, "us",
+        "< 1000 us (1 kHz)", per < 1e-3, ref)
+    ph_t = timeit(d.phasors, repeat=20)
+    row("10 demodulation, phasors of a 4-revolution window", ph_t * 1e3, "ms", "report", True,
+        ref)
+    from rotor_pendulum_ros.core.estimator import Estimator
+
+    sensor = VirtualSensor(Estimator(cfg))
+    sensor.on_rotor_speed(W, 0.0, 0)
+    for i in range(n):
+        sensor.on_measurement(i * 1_000_000, dict(zip(("m_x", "m_z", "m_y", "v_y", "v_z"),
+                                                      y[i])))
+    snap = sensor.snapshot(n * 1_000_000)
+    t0 = time.perf_counter()
+    sensor.solve(snap)
+    first = time.perf_counter() - t0
+    speeds = iter(np.linspace(0.9, 1.0, 100) * W)
+    again = timeit(lambda: sensor.solve((next(speeds),) + snap[1:]), repeat=20)
+    row("10 identification, the first (builds the rung's interpolant, once)", first * 1e3,
+        "ms", "report", True, ref)
+    row("10 identification at a new rotor speed after that (interpolant)", again * 1e3, "ms",
+        "< 1 revolution", again < 2 * math.pi / W, ref)
+    latency = 0.5 * 4.0 * 2 * math.pi / W
+    print(f"    latency: half the window, {latency:.3f} s at {W:.1f} rad/s with 4 revolutions")
+
+
 def main():
     ap = argparse.ArgumentParser(
         description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
@@ -661,6 +705,7 @@ def main():
         bench_core(ref, args.quick)
         bench_replay(ref, args.quick)
         bench_replay_memory(ref, args.quick)
+        bench_sensing(ref)
         if not args.skip_campaign:
             bench_campaign(ref, args.quick)
     if not args.skip_node:

@@ -645,7 +645,7 @@ def write_tuned_config(cfg, source, res, out_path, args_node=None):
 
 _ROLE_RULE = (
     "must be ROLE=TOPIC with ROLE rotor_speed, harmonic_load, quadrature, "
-    "harmonic_load/order_<k> or quadrature/order_<k>"
+    "measured_root_loads, harmonic_load/order_<k> or quadrature/order_<k>"
 )
 
 
@@ -657,7 +657,9 @@ def _topic_map(items):
         if "=" not in it:
             raise ConfigError("--topics", it, _ROLE_RULE)
         role, topic = it.split("=", 1)
-        known = role in ("rotor_speed", "harmonic_load", "quadrature") or re.fullmatch(
+        known = role in (
+            "rotor_speed", "harmonic_load", "quadrature", "measured_root_loads"
+        ) or re.fullmatch(
             r"(harmonic_load|quadrature)/order_[1-9][0-9]?", role
         )
         if not known or not topic:

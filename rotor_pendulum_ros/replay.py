@@ -34,6 +34,7 @@ from . import outputs
 from .core.errors import InputError, RotorPendulumError
 from .core.estimator import OK, WARN, Estimator, ModalSchedule
 from .core.inputs import InputState, load_topic
+from .core.sensing import measured_root_loads
 from .core.response import ROOT_LOADS
 from .io import cdr
 from .io.bag import BagError, BagReader, BagWriter
@@ -51,10 +52,18 @@ ROLE_TYPES = {
     "rotor_speed": JOINT_STATE,
     "harmonic_load": WRENCH_STAMPED,
     "quadrature": WRENCH_STAMPED,
+    "measured_root_loads": WRENCH_STAMPED,
 }
 NODE = "/rotor_vibration_estimator"
 #: files replay writes in OUTDIR (and nothing else)
-OUTPUT_FILES = ("replay.csv", "summary.json", "root_loads.png", "campbell.png", "hub_loads.png")
+OUTPUT_FILES = (
+    "replay.csv",
+    "summary.json",
+    "root_loads.png",
+    "campbell.png",
+    "hub_loads.png",
+    "sensing.csv",
+)
 BAG_FILES = ("metadata.yaml", "replay_0.mcap")
 #: units of the CSV columns (README)
 UNITS = {"m_x": "N_m", "m_z": "N_m", "m_y": "N_m", "v_y": "N", "v_z": "N"}
@@ -161,6 +170,15 @@ def resolve_topics(channels, requested=None, orders=()):
                 f"the bag has {len(cands)} topics for {role} ({', '.join(sorted(cands))}); "
                 f"choose with --topics {role}=TOPIC"
             )
+    # virtual sensing's input: by name (also under a namespace), optional
+    if "measured_root_loads" in requested:
+        want = requested["measured_root_loads"].lstrip("/")
+        out["measured_root_loads"] = present[want][0] if want in present else want
+    else:
+        cands = [t for t in present if t == "measured_root_loads"
+                 or t.endswith("/measured_root_loads")]
+        if len(cands) == 1:
+            out["measured_root_loads"] = present[cands[0]][0]
     taken = {v.lstrip("/") for v in out.values()}
     for role in ("rotor_speed", "harmonic_load", "quadrature"):
         if role in requested:
@@ -224,6 +242,8 @@ class ReplaySummary:
     peak_root_loads_by_order: dict = field(default_factory=dict)
     #: {fixed-frame order: {F_x ... M_z: {"abs", "time_s"}}} of the hub loads
     peak_hub_loads: dict = field(default_factory=dict)
+    #: virtual sensing on measured_root_loads: identifications, inconsistent, min_p_value
+    sensing: dict = field(default_factory=dict)
 
     def as_dict(self):
         return dict(self.__dict__)
@@ -332,6 +352,52 @@ class _Outputs:
         self.computed = 0
         self.t0 = None
         self.last_diag = None
+        self.sensing_csv = None
+        self.identifications = self.inconsistent = 0
+        self.min_p = 1.0
+
+    SENSING_COLUMNS = (
+        ["stamp_ns", "time_s", "rotor_speed_rad_s"]
+        + [f"{u}_{p}_{unit}" for u, unit in (("q", "N_m"), ("l_y", "N"), ("l_z", "N"))
+           for p in ("re", "im", "std_re", "std_im")]
+        + ["chi2", "dof", "p_value", "consistent"]
+    )
+
+    def sensing(self, log_ns, res):
+        """One identification of virtual sensing: the bag's estimated_load and a row of
+        sensing.csv."""
+        ident = res.identification
+        est = ident.estimate
+        if not self.bag.has_topic("/estimated_load/real"):
+            for part in ("real", "imag"):
+                self.bag.add_topic(f"/estimated_load/{part}", WRENCH_STAMPED,
+                                   offered(f"estimated_load/{part}"))
+            self.sensing_csv = open(os.path.join(self.out_dir, "sensing.csv"), "x",
+                                    encoding="utf-8", newline="")
+            self.sensing_csv.write(",".join(self.SENSING_COLUMNS) + "\n")
+        for part, tag in ((np.real, "real"), (np.imag, "imag")):
+            self.bag.write(
+                f"/estimated_load/{tag}",
+                cdr.encode_wrench_stamped(
+                    res.stamp_ns, self.frame_id,
+                    (0.0, float(part(est.get("l_y", 0j))), float(part(est.get("l_z", 0j)))),
+                    (float(part(est.get("q", 0j))), 0.0, 0.0),
+                ),
+                log_ns,
+            )
+        t0 = self.t0 if self.t0 is not None else log_ns
+        cells = [str(res.stamp_ns), f"{(log_ns - t0) * 1e-9:.9f}", f"{res.rotor_speed:.12g}"]
+        for u in ("q", "l_y", "l_z"):
+            v = est.get(u)
+            sd = ident.std.get(u)
+            cells += ([f"{v.real:.12g}", f"{v.imag:.12g}", f"{sd[0]:.6g}", f"{sd[1]:.6g}"]
+                      if v is not None else ["", "", "", ""])
+        cells += [f"{ident.chi2:.6g}", str(ident.dof), f"{ident.p_value:.6g}",
+                  str(int(ident.consistent))]
+        self.sensing_csv.write(",".join(cells) + "\n")
+        self.identifications += 1
+        self.inconsistent += int(not ident.consistent)
+        self.min_p = min(self.min_p, ident.p_value)
 
     def modes(self, log_ns, stamp_ns, modal):
         names, pos, vel, eff = outputs.mode_fields(modal)
@@ -417,13 +483,20 @@ class _Outputs:
 
     def close(self):
         self.csv.close()
+        if self.sensing_csv is not None:
+            self.sensing_csv.close()
         self.bag.close()
         if self.bag.error:
             raise ReplayError(self.bag.error)
 
     def remove(self):
         """Remove what this replay wrote (nothing else)."""
-        for p in (self.csv_path, os.path.join(self.bag_dir, "metadata.yaml"), self.bag.path):
+        for p in (
+            self.csv_path,
+            os.path.join(self.out_dir, "sensing.csv") if self.sensing_csv is not None else "",
+            os.path.join(self.bag_dir, "metadata.yaml"),
+            self.bag.path,
+        ):
             if os.path.lexists(p):
                 os.remove(p)
         if os.path.isdir(self.bag_dir) and not os.listdir(self.bag_dir):
@@ -508,6 +581,16 @@ def replay(
     ]
     out = _Outputs(out_dir, estimator, frame_id, angle_names, node, hardware_id, hub_frame_id)
     orders = list(estimator.orders) or [None]
+    sensor = None
+    if "measured_root_loads" in names:
+        if estimator.orders:
+            from .core.sensing import VirtualSensor
+
+            sensor = VirtualSensor(estimator)
+        else:
+            warnings.append(
+                "measured_root_loads not identified: a fixed excitation.frequency has no order"
+            )
     schedule = (
         estimator.schedule()
         if modes_tolerance is None
@@ -626,10 +709,28 @@ def replay(
                     raise InputError(m.topic, m.encoding, "message encoding must be cdr")
                 if m.msgtype and m.msgtype != role_type(role):
                     raise InputError(m.topic, m.msgtype, f"must be {role_type(role)}")
+                if role == "measured_root_loads":
+                    if sensor is None:
+                        continue
+                    ws = cdr.decode_wrench_stamped(m.data)
+                    ns = ws["stamp"] or t
+                    if sensor.on_measurement(ns, measured_root_loads(ws["force"], ws["torque"])):
+                        try:
+                            out.sensing(t, sensor.identify(ns))
+                        except RotorPendulumError as exc:
+                            reject(f"identification: {str(exc).split(':', 1)[0]}")
+                    continue
                 if role == "rotor_speed":
                     js = cdr.decode_joint_state(m.data)
                     ns = js["stamp"] or t
                     Wm = state.on_rotor_speed(js["name"], js["velocity"], ns, estimator, now_ns=t)
+                    if sensor is not None:
+                        names_js = list(js["name"])
+                        pos = js["position"]
+                        i = names_js.index(joint)
+                        sensor.on_rotor_speed(
+                            Wm, float(pos[i]) if len(pos) == len(names_js) else None, ns
+                        )
                     if schedule.due(Wm, ns):  # the node's rule, at the speed message
                         schedule.done(Wm, ns)
                         pend["REQ"].append((len(pend["T"]), Wm, t, ns, chain.submit([Wm])))
@@ -639,7 +740,7 @@ def replay(
                     state.on_load(
                         ws["force"], ws["torque"], ws["stamp"] or t, quad, now_ns=t, order=k
                     )
-            except (InputError, cdr.CdrError) as exc:
+            except (InputError, cdr.CdrError, RotorPendulumError) as exc:
                 reject(str(exc).split(":", 1)[0])
                 continue
             cur = state.current_orders(estimator)
@@ -712,6 +813,16 @@ def replay(
         files=files,
         peak_root_loads_by_order=out.order_peaks,
         peak_hub_loads=out.hub_peaks,
+        sensing=(
+            {
+                "identifications": out.identifications,
+                "inconsistent": out.inconsistent,
+                "min_p_value": out.min_p,
+                "csv": os.path.join(out_dir, "sensing.csv"),
+            }
+            if out.identifications
+            else {}
+        ),
         error=(
             f"{len(reader.skipped)} damaged byte range(s) skipped, first: {reader.skipped[0]}"
             if reader.skipped

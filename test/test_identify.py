@@ -156,15 +156,20 @@ def test_virtual_sensor_identifies_the_load_from_instantaneous_samples():
     """The node's sensing chain without ROS: 1 kHz samples of the five root loads (the
     forward model's phasors at 4/rev plus a 1/rev and a constant the airload would add,
     the azimuth from the rotor joint's position) -> demodulation over 4 revolutions ->
-    identification: the load back to 1e-7 (the running sums' round-off)."""
+    identification: the load back to 1e-7 (the running sums' round-off).  The phasors are
+    the node's own estimate of the load (``Estimator.estimate``, whose rung model agrees
+    with a directly built BladeSystem to about 2e-7)."""
     import math
 
     from rotor_pendulum_ros.core.sensing import VirtualSensor
 
+    from rotor_pendulum_ros.core.estimator import Estimator
+
     cfg, s, om = _setup()
-    meas, _ = _forward(s, om)
     W = cfg.rotor_speed
-    sensor = VirtualSensor(cfg, cfg.blade.span, revolutions=4.0)
+    est = Estimator(cfg)
+    meas = est.estimate(W, (TRUTH["q"], TRUTH["l_y"], TRUTH["l_z"])).root_loads
+    sensor = VirtualSensor(est, revolutions=4.0)
     rng = np.random.default_rng(3)
     extra = {k: complex(*rng.normal(0, 500, 2)) for k in meas}
     due = []

@@ -283,3 +283,50 @@ def _yaml(p, hub_offset, orders):
             d = d.setdefault(h, {})
         d[last] = v.tolist() if isinstance(v, np.ndarray) else v
     return yaml.safe_dump({"rotor_vibration_estimator": {"ros__parameters": nested}})
+
+
+def test_replay_identifies_the_load_from_recorded_measurements(tmp_path):
+    """A recording with measured_root_loads at 200 Hz (the forward model of a tip load at
+    4/rev, noise-free) and the rotor speed with its position: replay runs the node's
+    identification once a revolution; sensing.csv's estimates are the load to 1e-6 and the
+    output bag carries estimated_load."""
+    import math
+
+    from rotor_pendulum_ros.core import BladeSystem
+    from rotor_pendulum_ros.core.loads import LoadCase, PointLoad
+    from rotor_pendulum_ros.core.response import forced_response
+
+    cfg = config_from_parameters(flat_parameters(paper.cases()["paper_table2_spherical"]))
+    W, R = cfg.rotor_speed, cfg.blade.span
+    load = {"q": 40.0 + 10j, "l_y": 250.0 - 80j, "l_z": 2000.0 + 300j}
+    s = BladeSystem(cfg.blade, cfg.absorbers, W, cfg.max_frequency, extra_stations=[R])
+    r = forced_response(s, LoadCase([PointLoad(R, span=R, **load)]), [4 * W])
+    ph = {k: complex(v[0]) for k, v in r.root_loads.items()}
+    bag = tmp_path / "in"
+    with BagWriter(bag, name="sensing") as w:
+        w.add_topic("/rotor_speed", "sensor_msgs/msg/JointState", BEST_EFFORT)
+        w.add_topic("/measured_root_loads", "geometry_msgs/msg/WrenchStamped", BEST_EFFORT)
+        t0 = 1_000_000_000
+        for i in range(400):  # 2 s: 12 revolutions
+            ns = t0 + i * 5_000_000
+            psi = W * (ns - t0) * 1e-9
+            if i % 2 == 0:
+                w.write("/rotor_speed", cdr.encode_joint_state(
+                    ns, "", ["main_rotor"], [math.fmod(psi, 2 * math.pi)], [W]), ns)
+            v = {k: (c * np.exp(4j * psi)).real for k, c in ph.items()}
+            w.write("/measured_root_loads", cdr.encode_wrench_stamped(
+                ns + 1, "", (0.0, v["v_y"], v["v_z"]), (v["m_x"], v["m_y"], v["m_z"])), ns + 1)
+    out = tmp_path / "out"
+    res = run("replay", str(bag), "--out", str(out), "--json", "--no-plots")
+    assert res.returncode == 0, res.stderr
+    summary = json.loads(res.stdout)
+    assert summary["topics"]["measured_root_loads"] == "/measured_root_loads"
+    assert summary["sensing"]["identifications"] >= 6
+    with open(out / "sensing.csv", newline="") as fh:
+        rows = list(csv.DictReader(fh))
+    last = rows[-1]
+    for u, unit in (("q", "N_m"), ("l_y", "N"), ("l_z", "N")):
+        got = complex(float(last[f"{u}_re_{unit}"]), float(last[f"{u}_im_{unit}"]))
+        assert abs(got - load[u]) < 1e-6 * abs(load["l_z"]), (u, got)
+    with BagReader(out / "bag") as reader:
+        assert "/estimated_load/real" in reader.channels()

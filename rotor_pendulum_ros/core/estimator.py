@@ -528,6 +528,28 @@ class Estimator:
         w = np.linalg.solve(M, rhs)
         return np.concatenate([root @ w + root_p, ang @ w + ang_p], axis=1)
 
+    def unit_response(self, rotor_speed):
+        """(H, angles) at ``rotor_speed``: H (5, 3) the root loads (``ROOT_LOADS`` order) of
+        unit q, l_y, l_z at the load station at the excitation, angles {absorber: {angle:
+        (3,)}} their pendulum angles; from the rung's interpolant (virtual sensing's H,
+        ``core.identify``)."""
+        W = self.check_speed(rotor_speed)
+        rung = int(self.rungs(W)[0])
+        U = self.unit_solutions(np.array([W]), rung)[0]  # (n_unknowns, 3)
+        root = root_loads_of(U.T)
+        H = np.stack([root[k] for k in ROOT_LOADS])
+        system = self._model(rung)
+        angles = {}
+        for j, ab in enumerate(system.absorbers):
+            if ab.kind == "mass":
+                continue
+            names = dict(zip(ab.absorber.angles, system.angle_columns[j]))
+            angles[ab.name] = {
+                n: (U[names[n]].copy() if n in names else np.zeros(3, complex))
+                for n in ("theta1", "theta2")
+            }
+        return H, angles
+
     def estimate(self, rotor_speed, load):
         """Root loads for the harmonic ``load`` = (q, l_y, l_z) complex amplitudes at the
         load station, excitation at the configured harmonic of ``rotor_speed``."""

@@ -17,8 +17,7 @@ import math
 
 from .demodulate import SlidingDemodulator
 from .errors import RotorPendulumError
-from .identify import identify, unit_responses
-from .model import BladeSystem
+from .identify import identify
 from .response import ROOT_LOADS
 
 
@@ -32,18 +31,21 @@ class SensingResult:
 
 
 class VirtualSensor:
-    """Identify the principal order's load at ``station`` from measured root-load samples."""
+    """Identify the principal order's load at the estimator's load station from measured
+    root-load samples; H comes from the estimator's rotor-speed interpolant
+    (``Estimator.unit_response``: a fraction of a millisecond, the node's model)."""
 
-    def __init__(self, config, station, revolutions=4.0):
+    def __init__(self, estimator, revolutions=4.0):
+        self.estimator = estimator
+        config = estimator.config
         self.config = config
-        self.station = float(station)
+        self.station = float(estimator.settings.harmonic_load_station)
         self.k = int(config.harmonic)
         self.demod = SlidingDemodulator(
             tuple(range(1, self.k + 3)), channels=5, revolutions=revolutions
         )
         self._speed = None  # (Omega, psi unwrapped at stamp, stamp_s)
         self._next = None  # azimuth of the next identification
-        self._unit = None  # (Omega, H, angles) of the last identification
         self.samples = 0
         self._t0 = None  # stamps are taken relative to the first (float seconds since the
         # epoch would keep only 0.2 us: a phase error of 1e-5 rad at 4/rev)
@@ -111,14 +113,11 @@ class VirtualSensor:
         W, measured, sigma, stamp_ns = snap
         om = self.k * W
         cfg = self.config
-        if self._unit is None or abs(self._unit[0] - W) > 1e-9 * max(W, 1.0):
-            system = BladeSystem(
-                cfg.blade, cfg.absorbers, W, cfg.max_frequency, extra_stations=[self.station]
-            )
-            H, angles = unit_responses(system, om, self.station)
-            self._unit = (W, system, (H, angles))
-        _, system, unit = self._unit
-        res = identify(system, om, measured, sigma, unknowns, station=self.station, unit=unit)
+        est = self.estimator
+        unit = est.unit_response(W)
+        res = identify(
+            est.system(W), om, measured, sigma, unknowns, station=self.station, unit=unit
+        )
         hub = hub_harmonics(
             {self.k: res.predicted["root_loads"]}, cfg.blades, cfg.blade.hub_offset, W
         )

@@ -278,9 +278,7 @@ class EstimatorCore:
                     from ..core.sensing import VirtualSensor
 
                     self._sensor = VirtualSensor(
-                        new.config,
-                        new.settings.harmonic_load_station,
-                        revolutions=self._sensor.demod.span / (2.0 * 3.141592653589793),
+                        new, revolutions=self._sensor.demod.span / (2.0 * 3.141592653589793)
                     )
                 self._schedule = new.schedule()
                 self.inputs.max_lead_ns = int(new.settings.max_stamp_lead * 1e9)
@@ -337,8 +335,7 @@ class EstimatorCore:
             from ..core.sensing import VirtualSensor
 
             self._sensor = VirtualSensor(
-                est.config, est.settings.harmonic_load_station,
-                revolutions=self.get_parameter("sensing_revolutions").value,
+                est, revolutions=self.get_parameter("sensing_revolutions").value
             )
             self._subs.append(
                 self.create_subscription(
