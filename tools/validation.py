@@ -26,6 +26,7 @@ TESTS = [
     "test/test_point_matrix.py",
     "test/test_damping.py",
     "test/test_hub.py",
+    "test/test_identify.py",
 ]
 HEADER = """# Validation matrix
 
