@@ -51,7 +51,7 @@ def test_noise_free_measurements_give_the_load_back(validation):
         "the forward model (one load case with all components)",
         1e-9,
         worst,
-        "relative to |l_z|",
+        "relative to the magnitude of l_z",
     )
     assert res.dof == 4 and res.chi2 < 1e-12 and res.consistent
     for k in ROOT_LOADS:
