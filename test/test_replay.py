@@ -319,8 +319,9 @@ def test_demo_main_job(tmp_path):
     # interleaving of the two topics (the executor takes the two subscriptions in its own
     # order, one message each per turn, so at 12x real time the newest load may meet a
     # speed some tens of messages old): it must equal, to 1e-6, the estimate of one of the
-    # recorded speeds stamped up to 1 s (of bag time, 83 ms at 12x) before it and one of
-    # the last three loads.
+    # recorded speeds stamped up to 3 s (of bag time, 250 ms at 12x: a loaded CI machine
+    # has delayed a speed by more than 1 s of bag time once) before it and one of the last
+    # five loads.
     est = Estimator(paper_config("paper_table2_spherical"))
     speeds = sorted((_ns(mm.header.stamp), mm.velocity[0]) for mm in live["/rotor_speed"])
     loads = sorted((_ns(mm.header.stamp), mm.wrench.force.z) for mm in live["/harmonic_load"])
@@ -336,8 +337,8 @@ def test_demo_main_job(tmp_path):
         if np.max(np.abs(v - replayed[st])) <= 1e-6 * max(np.max(np.abs(replayed[st])), 1e-9):
             continue
         differing.add(st)
-        lz = [f for t, f in loads if t <= st][-3:]
-        cand = [W for t, W in speeds if st - 1_000_000_000 <= t <= st]
+        lz = [f for t, f in loads if t <= st][-5:]
+        cand = [W for t, W in speeds if st - 3_000_000_000 <= t <= st]
 
         def same(W, f):
             r = est.estimate(W, (0, 0, f)).root_loads
