@@ -156,10 +156,7 @@ def _dwell(parquet_path, fan, margin):
     cols = ["time_s", "rotor_speed_rad_s", "excitation_rad_s", "level"]
     prev = None  # the previous batch's last row (time, nearest mode, near, level)
     seen = 0
-    names = [
-        f"mode{k + 1}_{lab}{'_PM' if pm else ''}"
-        for k, (lab, pm) in enumerate(zip(fan.labels, fan.pendulum_mode))
-    ]
+    names = mode_names(fan)
     for batch in f.iter_batches(batch_size=65536, columns=cols):
         t = batch.column(0).to_numpy(zero_copy_only=False)
         W = batch.column(1).to_numpy(zero_copy_only=False)
@@ -192,6 +189,14 @@ def _dwell(parquet_path, fan, margin):
         pts.extend([float(W[i]), float(w[i])] for i in idx)
         seen += t.size
     return total, by_mode, pts[: OPERATING_POINTS + 1]
+
+
+def mode_names(fan):
+    """The fan's tracked modes named as the node names its modes (``mode<k>_<F|C|T>[_PM]``)."""
+    return [
+        f"mode{k + 1}_{lab}{'_PM' if pm else ''}"
+        for k, (lab, pm) in enumerate(zip(fan.labels, fan.pendulum_mode))
+    ]
 
 
 def _worker_address():
@@ -544,10 +549,7 @@ def run_campaign(
         "worker_peak_rss_kb": worker_rss,
         "fan": {
             "rotor_speeds": fan.rotor_speeds.tolist(),
-            "modes": [
-                f"mode{k + 1}_{lab}{'_PM' if pm else ''}"
-                for k, (lab, pm) in enumerate(zip(fan.labels, fan.pendulum_mode))
-            ],
+            "modes": mode_names(fan),
         },
     }
     if report:

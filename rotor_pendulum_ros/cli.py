@@ -685,20 +685,30 @@ def _harmonic_orders(text, config_path, node):
     return ()
 
 
-def cmd_replay(args):
-    from .core.estimator import Estimator
-    from .replay import print_summary, replay
-
-    from .core.estimator import Settings, default_load_station, default_max_rotor_speed
+def _replay_estimator(args):
+    """The estimator replay and campaign run: the config's, with the node's default
+    settings and the further orders of ``--harmonic-orders`` (or the file's)."""
+    from .core.estimator import (
+        Estimator,
+        Settings,
+        default_load_station,
+        default_max_rotor_speed,
+    )
 
     cfg = resolve_config(args.config, args.node)
     orders = _harmonic_orders(args.harmonic_orders, args.config, args.node)
-    est = Estimator(
+    return Estimator(
         cfg,
         Settings(
             default_load_station(cfg), max_rotor_speed=default_max_rotor_speed(cfg), orders=orders
         ),
     )
+
+
+def cmd_replay(args):
+    from .replay import print_summary, replay
+
+    est = _replay_estimator(args)
     summary = replay(
         args.input,
         est,
@@ -848,25 +858,14 @@ def cmd_identify(args):
 def cmd_campaign(args):
     """Replay many bags on Dask distributed (``campaign``)."""
     from .campaign import run_campaign
-    from .core.estimator import (
-        Estimator,
-        Settings,
-        default_load_station,
-        default_max_rotor_speed,
-    )
 
     if args.workers is not None and args.scheduler:
         raise ConfigError("--workers", args.workers, "and --scheduler exclude each other")
-    cfg = resolve_config(args.config, args.node)
-    orders = _harmonic_orders(args.harmonic_orders, args.config, args.node)
-    settings = Settings(
-        default_load_station(cfg), max_rotor_speed=default_max_rotor_speed(cfg), orders=orders
-    )
-    Estimator(cfg, settings)  # the config's and the settings' rules, here, once
+    est = _replay_estimator(args)  # the config's and the settings' rules, here, once
     res = run_campaign(
         args.inputs,
-        cfg,
-        settings,
+        est.config,
+        est.settings,
         args.out,
         workers=args.workers,
         scheduler=args.scheduler,

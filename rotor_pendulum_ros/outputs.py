@@ -48,6 +48,13 @@ def root_load_parts(root, part):
     return force, torque
 
 
+def load_parts(load, part):
+    """(force, torque), each (1, 3), of a load {q, l_y, l_z: complex} in the harmonic_load
+    mapping (force.y = l_y, force.z = l_z, torque.x = q; a component left out is 0)."""
+    q, ly, lz = (float(part(load.get(k, 0j))) for k in ("q", "l_y", "l_z"))
+    return np.array([[0.0, ly, lz]]), np.array([[q, 0.0, 0.0]])
+
+
 def order_topic(base, part, order=None):
     """``base/part`` for the principal order (``order`` None), else ``base/order_<k>/part``."""
     return f"{base}/{part}" if order is None else f"{base}/order_{int(order)}/{part}"

@@ -157,7 +157,10 @@ def resolve_topics(channels, requested=None, orders=()):
     requested = dict(requested or {})
     present = {t.lstrip("/"): (t, mt) for t, (mt, _) in channels.items()}
     out = {}
-    for role, name in order_roles(orders).items():
+    # optional roles found by name (also under a namespace): further orders' loads and
+    # virtual sensing's measured root loads
+    by_name = {**order_roles(orders), "measured_root_loads": "measured_root_loads"}
+    for role, name in by_name.items():
         if role in requested:
             want = requested[role].lstrip("/")
             out[role] = present[want][0] if want in present else requested[role]
@@ -170,16 +173,6 @@ def resolve_topics(channels, requested=None, orders=()):
                 f"the bag has {len(cands)} topics for {role} ({', '.join(sorted(cands))}); "
                 f"choose with --topics {role}=TOPIC"
             )
-    # virtual sensing's input: by name (also under a namespace), optional
-    if "measured_root_loads" in requested:
-        want = requested["measured_root_loads"].lstrip("/")
-        out["measured_root_loads"] = present[want][0] if want in present else want
-    else:
-        cands = [t for t in present if t == "measured_root_loads"
-                 or t.endswith("/measured_root_loads")]
-        if len(cands) == 1:
-            out["measured_root_loads"] = present[cands[0]][0]
-    taken = {v.lstrip("/") for v in out.values()}
     for role in ("rotor_speed", "harmonic_load", "quadrature"):
         if role in requested:
             want = requested[role].lstrip("/")
@@ -195,7 +188,6 @@ def resolve_topics(channels, requested=None, orders=()):
             for t, (full, mt) in present.items()
             if mt == kind
             and t not in {v.lstrip("/") for v in out.values()}
-            and t not in taken
             and "/order_" not in t
         ]
         if role == "quadrature":
@@ -367,7 +359,6 @@ class _Outputs:
         """One identification of virtual sensing: the bag's estimated_load and a row of
         sensing.csv."""
         ident = res.identification
-        est = ident.estimate
         if not self.bag.has_topic("/estimated_load/real"):
             for part in ("real", "imag"):
                 self.bag.add_topic(f"/estimated_load/{part}", WRENCH_STAMPED,
@@ -376,19 +367,16 @@ class _Outputs:
                                     encoding="utf-8", newline="")
             self.sensing_csv.write(",".join(self.SENSING_COLUMNS) + "\n")
         for part, tag in ((np.real, "real"), (np.imag, "imag")):
+            force, torque = outputs.load_parts(ident.estimate, part)
             self.bag.write(
                 f"/estimated_load/{tag}",
-                cdr.encode_wrench_stamped(
-                    res.stamp_ns, self.frame_id,
-                    (0.0, float(part(est.get("l_y", 0j))), float(part(est.get("l_z", 0j)))),
-                    (float(part(est.get("q", 0j))), 0.0, 0.0),
-                ),
+                cdr.encode_wrench_stamped(res.stamp_ns, self.frame_id, force[0], torque[0]),
                 log_ns,
             )
         t0 = self.t0 if self.t0 is not None else log_ns
         cells = [str(res.stamp_ns), f"{(log_ns - t0) * 1e-9:.9f}", f"{res.rotor_speed:.12g}"]
         for u in ("q", "l_y", "l_z"):
-            v = est.get(u)
+            v = ident.estimate.get(u)
             sd = ident.std.get(u)
             cells += ([f"{v.real:.12g}", f"{v.imag:.12g}", f"{sd[0]:.6g}", f"{sd[1]:.6g}"]
                       if v is not None else ["", "", "", ""])

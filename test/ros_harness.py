@@ -51,6 +51,17 @@ TOPICS = {
 }
 
 
+def complex_root(r, i):
+    """The five complex root loads of a (real, imag) pair of root_loads WrenchStamped."""
+    return {
+        "m_x": complex(r.wrench.torque.x, i.wrench.torque.x),
+        "m_y": complex(r.wrench.torque.y, i.wrench.torque.y),
+        "m_z": complex(r.wrench.torque.z, i.wrench.torque.z),
+        "v_y": complex(r.wrench.force.y, i.wrench.force.y),
+        "v_z": complex(r.wrench.force.z, i.wrench.force.z),
+    }
+
+
 def domain_id(offset=0):
     return 1 + (os.getpid() + offset) % 100
 
@@ -181,13 +192,7 @@ class Peer:
             for m in self.received["root_loads/imag"]
             if m.header.stamp.sec * 10**9 + m.header.stamp.nanosec == want
         ][-1]
-        return {
-            "m_x": complex(r.wrench.torque.x, i.wrench.torque.x),
-            "m_y": complex(r.wrench.torque.y, i.wrench.torque.y),
-            "m_z": complex(r.wrench.torque.z, i.wrench.torque.z),
-            "v_y": complex(r.wrench.force.y, i.wrench.force.y),
-            "v_z": complex(r.wrench.force.z, i.wrench.force.z),
-        }
+        return complex_root(r, i)
 
     def outputs(self):
         """Number of complete (real and imaginary) root-load outputs received."""
@@ -201,13 +206,7 @@ class Peer:
         )
         k = self.outputs() - 1
         r, i = self.received["root_loads/real"][k], self.received["root_loads/imag"][k]
-        return {
-            "m_x": complex(r.wrench.torque.x, i.wrench.torque.x),
-            "m_y": complex(r.wrench.torque.y, i.wrench.torque.y),
-            "m_z": complex(r.wrench.torque.z, i.wrench.torque.z),
-            "v_y": complex(r.wrench.force.y, i.wrench.force.y),
-            "v_z": complex(r.wrench.force.z, i.wrench.force.z),
-        }
+        return complex_root(r, i)
 
     def statuses(self, name_part):
         out = []

@@ -4,6 +4,7 @@ it to the bit (the same function, run here in the test's process); bad inputs ar
 with errors while the rest complete; a worker killed mid-task has its bag redone elsewhere.
 """
 
+import csv
 import json
 import os
 import shutil
@@ -81,6 +82,12 @@ def test_local_cluster_equals_plain_replay_reports_bad_inputs_and_skips_done_bag
         assert rows[name]["error"] is None and rows[name]["computed"] == plain["computed"]
         assert rows[name]["peak_root_loads"] == plain["peak_root_loads"]
         _same_outputs(out / name, tmp_path / f"plain_{name}")
+        # time near a mode by the node's rule: each output's interval to the next, summed
+        # where its level is WARN or worse (from the plain replay's CSV, here)
+        with open(tmp_path / f"plain_{name}" / "replay.csv", newline="") as fh:
+            lv = [(float(r["time_s"]), int(r["level"])) for r in csv.DictReader(fh)]
+        dwell = sum(b[0] - a[0] for a, b in zip(lv[:-1], lv[1:]) if a[1] >= 1)
+        assert rows[name]["resonance_dwell_s"] == pytest.approx(dwell, abs=1e-9)
     assert "not an MCAP file" in rows["notes"]["error"]
     # the damaged bag: what replay says of it, in its row, nothing lost silently
     plain_c, refused = _plain(bags / "corrupt.mcap", tmp_path / "plain_corrupt")

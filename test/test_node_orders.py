@@ -8,7 +8,7 @@ import os
 import numpy as np
 import pytest
 
-from ros_harness import RELIABLE, SENSOR, Peer, read_bag, rclpy  # noqa: F401
+from ros_harness import RELIABLE, SENSOR, Peer, complex_root, read_bag, rclpy  # noqa: F401
 
 from geometry_msgs.msg import WrenchStamped
 
@@ -31,16 +31,6 @@ TOPICS = [
     "hub_loads/real",
     "hub_loads/imag",
 ]
-
-
-def _complex_root(r, i):
-    return {
-        "m_x": complex(r.wrench.torque.x, i.wrench.torque.x),
-        "m_y": complex(r.wrench.torque.y, i.wrench.torque.y),
-        "m_z": complex(r.wrench.torque.z, i.wrench.torque.z),
-        "v_y": complex(r.wrench.force.y, i.wrench.force.y),
-        "v_z": complex(r.wrench.force.z, i.wrench.force.z),
-    }
 
 
 def _ns(m):
@@ -114,7 +104,7 @@ def test_node_publishes_every_order_and_the_hub_loads(node_with_orders, tmp_path
     for k, load in LOADS.items():
         roots[k] = Estimator(dataclasses.replace(cfg, harmonic=k)).estimate(W, load).root_loads
     for k in (3, 5):
-        r = _complex_root(
+        r = complex_root(
             newest[f"root_loads/order_{k}/real"], newest[f"root_loads/order_{k}/imag"]
         )
         for nm in NAMES:  # the node adapts the core: the single-order estimator's numbers

@@ -146,7 +146,7 @@ def _orders_bag(path, n=60):
     return path
 
 
-def _expected_rows(params, bag):
+def _expected_rows(bag):
     """Per input message: Omega and the newest load of every order (None: none yet), as
     the input rules take them -- written here from the bag, not by the replay code."""
     state = {4: None, 3: None, 5: None}
@@ -185,7 +185,7 @@ def test_replay_of_several_orders_writes_each_order_and_the_hub(tmp_path):
     assert set(summary["topics"]) >= {"harmonic_load/order_3", "quadrature/order_5"}
     with open(out / "replay.csv", newline="") as fh:
         rows = list(csv.DictReader(fh))
-    want = _expected_rows(_params(), bag)
+    want = _expected_rows(bag)
     assert len(rows) == len(want)
     ests = {k: _single_order(_params(), k) for k in (4, 3, 5)}
     worst_order = worst_hub = 0.0

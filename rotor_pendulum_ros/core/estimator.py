@@ -151,6 +151,22 @@ class OrdersEstimate:
         return next(iter(self.by_order.values()))
 
 
+def _pendulum_angles(system, u):
+    """{absorber: {theta1, theta2}} of solutions ``u`` (..., n_unknowns): each free angle's
+    column of ``system`` (the absorbers are the same in every model of an estimator), zero
+    for an angle the pendulum does not have (a simple pendulum's theta1)."""
+    angles = {}
+    for j, ab in enumerate(system.absorbers):
+        if ab.kind == "mass":
+            continue
+        names = dict(zip(ab.absorber.angles, system.angle_columns[j]))
+        angles[ab.name] = {
+            n: (u[..., names[n]] if n in names else np.zeros(u.shape[:-1], complex))
+            for n in ("theta1", "theta2")
+        }
+    return angles
+
+
 def default_max_rotor_speed(config):
     """Twice the configured rotor speed (at least 10 rad/s): beyond it a message is
     taken for a fault (a rotor does not run at twice its speed)."""
@@ -407,7 +423,7 @@ class Estimator:
                 level, message = lv, f"order {k}: {msg}"
         hub = (
             self.hub(principal.rotor_speed, {k: e.root_loads for k, e in by_order.items()})
-            if (self.orders)
+            if self.orders
             else []
         )
         return OrdersEstimate(by_order, hub, level, message, principal.values)
@@ -535,20 +551,9 @@ class Estimator:
         ``core.identify``)."""
         W = self.check_speed(rotor_speed)
         rung = int(self.rungs(W)[0])
-        U = self.unit_solutions(np.array([W]), rung)[0]  # (n_unknowns, 3)
-        root = root_loads_of(U.T)
-        H = np.stack([root[k] for k in ROOT_LOADS])
-        system = self._model(rung)
-        angles = {}
-        for j, ab in enumerate(system.absorbers):
-            if ab.kind == "mass":
-                continue
-            names = dict(zip(ab.absorber.angles, system.angle_columns[j]))
-            angles[ab.name] = {
-                n: (U[names[n]].copy() if n in names else np.zeros(3, complex))
-                for n in ("theta1", "theta2")
-            }
-        return H, angles
+        U = self.unit_solutions(np.array([W]), rung)[0].T  # (3, n_unknowns)
+        root = root_loads_of(U)
+        return np.stack([root[k] for k in ROOT_LOADS]), _pendulum_angles(self._model(rung), U)
 
     def estimate(self, rotor_speed, load):
         """Root loads for the harmonic ``load`` = (q, l_y, l_z) complex amplitudes at the
@@ -591,18 +596,9 @@ class Estimator:
         system = self._model(rung)
         U = self.unit_solutions(W, rung)
         u = np.einsum("nkj,nj->nk", U, L)
-        angles = {}
-        for j, ab in enumerate(system.absorbers):  # the absorbers are the same in every model
-            if ab.kind == "mass":
-                continue
-            names = dict(zip(ab.absorber.angles, system.angle_columns[j]))
-            angles[ab.name] = {
-                n: (u[:, names[n]] if n in names else np.zeros(W.size, complex))
-                for n in ("theta1", "theta2")
-            }
         return {
             "root_loads": root_loads_of(u),
-            "pendulum_angles": angles,
+            "pendulum_angles": _pendulum_angles(system, u),
             "constrained": constrained_at(system.absorbers, w, W),
         }
 

@@ -37,16 +37,13 @@ class VirtualSensor:
 
     def __init__(self, estimator, revolutions=4.0):
         self.estimator = estimator
-        config = estimator.config
-        self.config = config
         self.station = float(estimator.settings.harmonic_load_station)
-        self.k = int(config.harmonic)
+        self.k = int(estimator.config.harmonic)
         self.demod = SlidingDemodulator(
             tuple(range(1, self.k + 3)), channels=5, revolutions=revolutions
         )
         self._speed = None  # (Omega, psi unwrapped at stamp, stamp_s)
         self._next = None  # azimuth of the next identification
-        self.samples = 0
         self._t0 = None  # stamps are taken relative to the first (float seconds since the
         # epoch would keep only 0.2 us: a phase error of 1e-5 rad at 4/rev)
 
@@ -82,7 +79,6 @@ class VirtualSensor:
             raise RotorPendulumError("measured_root_loads: arrived before any rotor speed")
         psi = self.azimuth(stamp_ns)
         self.demod.add(self._seconds(stamp_ns), psi, [float(root[k]) for k in ROOT_LOADS])
-        self.samples += 1
         if not self.demod.full:
             self._next = None
             return False
@@ -108,19 +104,14 @@ class VirtualSensor:
 
     def solve(self, snap, unknowns=("q", "l_y", "l_z")):
         """The :class:`SensingResult` of a :meth:`snapshot`."""
-        from .hub import hub_harmonics
-
         W, measured, sigma, stamp_ns = snap
         om = self.k * W
-        cfg = self.config
         est = self.estimator
         unit = est.unit_response(W)
         res = identify(
             est.system(W), om, measured, sigma, unknowns, station=self.station, unit=unit
         )
-        hub = hub_harmonics(
-            {self.k: res.predicted["root_loads"]}, cfg.blades, cfg.blade.hub_offset, W
-        )
+        hub = est.hub(W, {self.k: res.predicted["root_loads"]})
         return SensingResult(W, om, res, hub, int(stamp_ns))
 
 

@@ -29,11 +29,12 @@ def time_msg(ns):
     return Time(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000)
 
 
-def root_load_wrenches(est, frame_id, stamp):
-    """(real, imag) WrenchStamped of an estimate's root loads."""
+def _wrench_pair(parts, frame_id, stamp):
+    """(real, imag) WrenchStamped of ``parts(numpy.real | numpy.imag)`` -> (force, torque),
+    each (1, 3) (``outputs``' mappings)."""
     out = []
     for part in (np.real, np.imag):
-        force, torque = outputs.root_load_parts(est.root_loads, part)
+        force, torque = parts(part)
         m = WrenchStamped()
         m.header.stamp = stamp
         m.header.frame_id = frame_id
@@ -41,39 +42,28 @@ def root_load_wrenches(est, frame_id, stamp):
         m.wrench.torque.x, m.wrench.torque.y, m.wrench.torque.z = map(float, torque[0])
         out.append(m)
     return tuple(out)
+
+
+def root_load_wrenches(est, frame_id, stamp):
+    """(real, imag) WrenchStamped of an estimate's root loads."""
+    return _wrench_pair(
+        lambda part: outputs.root_load_parts(est.root_loads, part), frame_id, stamp
+    )
 
 
 def hub_wrenches(harmonic, frame_id, stamp):
     """(real, imag) WrenchStamped of one fixed-frame hub harmonic (``core.hub``)."""
-    out = []
-    for part in (np.real, np.imag):
-        force, torque = outputs.hub_parts(harmonic, part)
-        m = WrenchStamped()
-        m.header.stamp = stamp
-        m.header.frame_id = frame_id
-        m.wrench.force.x, m.wrench.force.y, m.wrench.force.z = map(float, force[0])
-        m.wrench.torque.x, m.wrench.torque.y, m.wrench.torque.z = map(float, torque[0])
-        out.append(m)
-    return tuple(out)
+    return _wrench_pair(lambda part: outputs.hub_parts(harmonic, part), frame_id, stamp)
 
 
 def load_wrenches(estimate, frame_id, stamp):
     """(real, imag) WrenchStamped of an identified load {q, l_y, l_z: complex}: force.y =
     l_y, force.z = l_z [N], torque.x = q [N m] (the harmonic_load mapping)."""
-    out = []
-    for part in (np.real, np.imag):
-        m = WrenchStamped()
-        m.header.stamp = stamp
-        m.header.frame_id = frame_id
-        m.wrench.force.y = float(part(estimate.get("l_y", 0j)))
-        m.wrench.force.z = float(part(estimate.get("l_z", 0j)))
-        m.wrench.torque.x = float(part(estimate.get("q", 0j)))
-        out.append(m)
-    return tuple(out)
+    return _wrench_pair(lambda part: outputs.load_parts(estimate, part), frame_id, stamp)
 
 
 def angle_states(angles, frame_id, stamp):
-    """(real, imag) JointState of pendulum angles {absorber: {angle: complex}}."""
+    """(real, imag) JointState of pendulum angles {absorber: {angle: complex}} [rad]."""
     names = outputs.deflection_names(angles)
     out = []
     for part in (np.real, np.imag):
@@ -87,19 +77,8 @@ def angle_states(angles, frame_id, stamp):
 
 
 def deflection_states(est, frame_id, stamp):
-    """(real, imag) JointState of the pendulum angle amplitudes [rad]."""
-    names = outputs.deflection_names(est.pendulum_angles)
-    out = []
-    for part in (np.real, np.imag):
-        m = JointState()
-        m.header.stamp = stamp
-        m.header.frame_id = frame_id
-        m.name = names
-        m.position = [
-            float(v) for v in outputs.deflection_parts(est.pendulum_angles, part).ravel()
-        ]
-        out.append(m)
-    return tuple(out)
+    """(real, imag) JointState of an estimate's pendulum angle amplitudes [rad]."""
+    return angle_states(est.pendulum_angles, frame_id, stamp)
 
 
 def natural_frequency_state(modal, frame_id, stamp):

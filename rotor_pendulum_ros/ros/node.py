@@ -42,6 +42,7 @@ from ..core.config import NODE_NAME, is_ros_owned
 from ..core.errors import Cancelled, ConfigError, InputError, RotorPendulumError
 from ..core.estimator import ERROR, OK, WARN, Estimator
 from ..core.inputs import InputState, load_topic
+from ..core.sensing import VirtualSensor, measured_root_loads
 from ..io.msgdefs import DIAGNOSTIC_ARRAY, JOINT_STATE, WRENCH_STAMPED
 from . import messages as M
 from . import qos as Q
@@ -275,11 +276,7 @@ class EstimatorCore:
                 new.modal = None
                 self.estimator = new
                 if self._sensor is not None:  # the new model identifies from now on
-                    from ..core.sensing import VirtualSensor
-
-                    self._sensor = VirtualSensor(
-                        new, revolutions=self._sensor.demod.span / (2.0 * 3.141592653589793)
-                    )
+                    self._sensor = VirtualSensor(new, revolutions=self._sensing_revolutions)
                 self._schedule = new.schedule()
                 self.inputs.max_lead_ns = int(new.settings.max_stamp_lead * 1e9)
                 self._generation += 1
@@ -297,7 +294,6 @@ class EstimatorCore:
         """Publishers, subscriptions, timers, recorder and workers."""
         self._stop = False
         est = self.estimator
-        self._orders = est.orders
         self._hub_topics = outputs.hub_topic_orders(est.hub_orders())
         self._hub_frame = self.get_parameter("hub_frame_id").value
         self.pubs = {}
@@ -332,11 +328,8 @@ class EstimatorCore:
             ),
         ]
         if est.orders:
-            from ..core.sensing import VirtualSensor
-
-            self._sensor = VirtualSensor(
-                est, revolutions=self.get_parameter("sensing_revolutions").value
-            )
+            self._sensing_revolutions = self.get_parameter("sensing_revolutions").value
+            self._sensor = VirtualSensor(est, revolutions=self._sensing_revolutions)
             self._subs.append(
                 self.create_subscription(
                     WrenchStamped,
@@ -345,7 +338,7 @@ class EstimatorCore:
                     _qos("measured_root_loads"),
                 )
             )
-        for k in self._orders[1:]:
+        for k in est.orders[1:]:
             for quad in (False, True):
                 self._subs.append(
                     self.create_subscription(
@@ -556,8 +549,6 @@ class EstimatorCore:
         now = self._now()
         ns = self._stamp(msg.header, now)
         f, t = msg.wrench.force, msg.wrench.torque
-        from ..core.sensing import measured_root_loads
-
         try:
             with self._lock:
                 self.stats["measured_in"] += 1
@@ -713,9 +704,9 @@ class EstimatorCore:
                     topic = outputs.order_topic("pendulum_deflection", part, tags[k])
                     self._publish(self.pubs.get(topic), msg)
         for h in est.hub:
-            tag = self._hub_topics.get(h.order, -1)
-            if tag == -1:
+            if h.order not in self._hub_topics:  # reached after a re-tune: no topic (warned)
                 continue
+            tag = self._hub_topics[h.order]
             for part, msg in zip(("real", "imag"), M.hub_wrenches(h, self._hub_frame, stamp)):
                 self._publish(self.pubs.get(outputs.order_topic("hub_loads", part, tag)), msg)
 
