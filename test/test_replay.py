@@ -317,11 +317,13 @@ def test_demo_main_job(tmp_path):
     assert total > 100 and matched == total
     # Each live output that differs from the replay's of its stamp was computed on another
     # interleaving of the two topics (the executor takes the two subscriptions in its own
-    # order, one message each per turn, so at 12x real time the newest load may meet a
-    # speed some tens of messages old): it must equal, to 1e-6, the estimate of one of the
-    # recorded speeds stamped up to 3 s (of bag time, 250 ms at 12x: a loaded CI machine
-    # has delayed a speed by more than 1 s of bag time once) before it and one of the last
-    # five loads.
+    # order, so at 12x real time the load it holds may be some messages older than the
+    # newest speed, or the speed older than the newest load): it must equal, to 1e-6, the
+    # estimate of a recorded speed and a recorded load both stamped up to 3 s (of bag
+    # time, 250 ms at 12x) before it -- a pair of real inputs, never a mixture or garbage.
+    # On a loaded machine a 0.54 s old load has been seen; the window is about the
+    # machine, the 1e-6 is about the numbers.  The root loads are linear in the load, so
+    # each candidate speed gives the one load that would fit, which must be recorded.
     est = Estimator(paper_config("paper_table2_spherical"))
     speeds = sorted((_ns(mm.header.stamp), mm.velocity[0]) for mm in live["/rotor_speed"])
     loads = sorted((_ns(mm.header.stamp), mm.wrench.force.z) for mm in live["/harmonic_load"])
@@ -331,22 +333,27 @@ def test_demo_main_job(tmp_path):
     }
     differing = set()
     last = {}
+    unit = {}
     for mm in live["/root_loads/real"]:
         st, v = _ns(mm.header.stamp), _vec(mm)
         last[st] = v
         if np.max(np.abs(v - replayed[st])) <= 1e-6 * max(np.max(np.abs(replayed[st])), 1e-9):
             continue
         differing.add(st)
-        lz = [f for t, f in loads if t <= st][-5:]
-        cand = [W for t, W in speeds if st - 3_000_000_000 <= t <= st]
+        lz = np.array([f for t, f in loads if st - 3_000_000_000 <= t <= st])
+        cand = [W for t, W in speeds if st - 3_000_000_000 <= t <= st and W > 0.0]
 
-        def same(W, f):
-            r = est.estimate(W, (0, 0, f)).root_loads
-            ref = np.array([r[k].real for k in ("m_x", "m_y", "m_z", "v_y", "v_z")])
-            return np.max(np.abs(ref - v)) <= 1e-6 * np.max(np.abs(ref))
+        def same(W):
+            if W not in unit:
+                r = est.estimate(W, (0, 0, 1.0)).root_loads
+                unit[W] = np.array([r[k].real for k in ("m_x", "m_y", "m_z", "v_y", "v_z")])
+            r1 = unit[W]
+            f = float(v @ r1 / (r1 @ r1))  # the load that fits best at this speed
+            fits = np.max(np.abs(f * r1 - v)) <= 1e-6 * np.max(np.abs(f * r1))
+            return fits and lz.size and np.min(np.abs(lz - f)) <= 1e-6 * max(abs(f), 1.0)
 
         assert any(
-            same(W, f) for W in cand for f in lz
+            same(W) for W in cand
         ), f"live output at {st} ns matches no recent input pair"
     # the demo's own count: the last output of each stamp (several share the newest stamp
     # when older speeds arrive after a load)
