@@ -155,6 +155,12 @@ class Blade:
         """Distinct stations: the ends of the intervals of linear variation."""
         return np.unique(self.stations)
 
+    @property
+    def steps(self) -> np.ndarray:
+        """Stations listed twice: where the properties jump."""
+        st = self.stations
+        return st[1:][st[1:] == st[:-1]]
+
     def interval_index(self, x, side="right"):
         """Index k of the table interval [stations[k], stations[k+1]] holding x.
 

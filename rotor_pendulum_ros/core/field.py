@@ -20,6 +20,7 @@ all segments and all frequencies are taken in one batched call.
 from __future__ import annotations
 
 import copy
+import math
 
 import numpy as np
 
@@ -106,6 +107,70 @@ def section_matrices(blade, x, interval, tau):
     return Ac, AW, Aw
 
 
+_GAUSS3_WEIGHTS = np.array([5.0, 8.0, 5.0]) / 18.0
+
+
+def _gauss_values(blade, starts, h, interval, tau_fn):
+    """The values (Ac, AW, Aw) of A at each segment's three Gauss nodes, (nseg, 3, 10, 10).
+
+    The sixth-order Magnus step sees A only through its first three Legendre moments
+    over the step, B_p = int_0^1 (t - 1/2)^p A(x_0 + t h) dt (Blanes, Casas & Ros, BIT 40
+    (2000) 434; Blanes et al. 2009, sec. 4.4): with the Gauss values A_1, A_2, A_3,
+    B_0 = (5 A_1 + 8 A_2 + 5 A_3)/18, B_1 = sqrt(15) (A_3 - A_1)/36, B_2 = (A_1 + A_3)/24.
+    A segment that crosses table breakpoints (the properties have a kink there) gets the
+    values that reproduce its moments integrated piecewise, three Gauss nodes on every
+    table interval inside it: A_2 = 9 B_0/4 - 15 B_2, A_1,3 = 12 B_2 -+ 18 B_1/sqrt(15).
+    So segments need not end at breakpoints, and their count follows the wavenumber, not
+    the length of the table.  A segment inside one interval keeps its plain Gauss values
+    (``interval``: the table interval of each segment, used for those).
+    """
+    n = h.size
+    ends = starts + h
+    bp = blade.breakpoints
+    tol = 1e-12 * blade.span
+    first = np.searchsorted(bp, starts + tol, side="left")
+    last = np.searchsorted(bp, ends - tol, side="right")  # breakpoints inside: first..last-1
+    crossing = np.where(last > first)[0]
+    x = starts[:, None] + h[:, None] * _GAUSS3[None, :]
+    if crossing.size == 0:
+        parts = section_matrices(blade, x.ravel(), np.repeat(interval, 3), tau_fn(x.ravel()))
+        return tuple(M.reshape(n, 3, 10, 10) for M in parts)
+    plain = np.where(last <= first)[0]
+    # the sub-intervals of the crossing segments and their Gauss nodes
+    seg_of, a_sub, b_sub = [], [], []
+    for s in crossing:
+        cuts = np.concatenate([[starts[s]], bp[first[s]: last[s]], [ends[s]]])
+        seg_of.append(np.full(cuts.size - 1, s))
+        a_sub.append(cuts[:-1])
+        b_sub.append(cuts[1:])
+    seg_of, a_sub, b_sub = (np.concatenate(v) for v in (seg_of, a_sub, b_sub))
+    xc = a_sub[:, None] + (b_sub - a_sub)[:, None] * _GAUSS3[None, :]
+    k_sub = blade.interval_index(0.5 * (a_sub + b_sub))
+    wt = ((b_sub - a_sub) / h[seg_of])[:, None] * _GAUSS3_WEIGHTS[None, :]
+    t = (xc - starts[seg_of][:, None]) / h[seg_of][:, None] - 0.5
+    xp = x[plain].ravel()
+    xall = np.concatenate([xp, xc.ravel()])
+    kall = np.concatenate([np.repeat(interval[plain], 3), np.repeat(k_sub, 3)])
+    parts = section_matrices(blade, xall, kall, tau_fn(xall))
+    # where each crossing segment's nodes start in the sub-interval order
+    starts_of = np.concatenate([[0], np.cumsum(np.bincount(seg_of, minlength=n)[crossing])])[:-1]
+    out = []
+    r15 = math.sqrt(15.0)
+    for M in parts:
+        G = np.empty((n, 3, 10, 10), dtype=M.dtype)
+        G[plain] = M[: xp.size].reshape(plain.size, 3, 10, 10)
+        C = M[xp.size:].reshape(a_sub.size, 3, 10, 10)
+        B = [
+            np.add.reduceat(np.einsum("si,sijk->sjk", wt * t**p, C), starts_of, axis=0)
+            for p in range(3)
+        ]
+        G[crossing, 0] = 12.0 * B[2] - 18.0 * B[1] / r15
+        G[crossing, 1] = 2.25 * B[0] - 15.0 * B[2]
+        G[crossing, 2] = 12.0 * B[2] + 18.0 * B[1] / r15
+        out.append(G)
+    return tuple(out)
+
+
 def local_wavenumber(blade, x, interval, rotor_speed, tension, omega_max, reduce=True):
     """An upper estimate of the largest spatial rate of A at omega_max [1/m] (the
     largest over ``x``, or at each x with ``reduce=False``).
@@ -189,9 +254,7 @@ class FieldSegments:
         h = np.asarray(ends, dtype=float) - self.starts
         self.h = h
         xs = self.starts[:, None] + h[:, None] * _GAUSS3[None, :]  # (nseg, 3)
-        ks = np.repeat(self.interval, 3)
-        Ac, AW, Aw = section_matrices(blade, xs.ravel(), ks, tau_fn(xs.ravel()))
-        self._parts = tuple(M.reshape(h.size, 3, 10, 10) for M in (Ac, AW, Aw))
+        self._parts = _gauss_values(blade, self.starts, h, self.interval, tau_fn)
         self._set_line(self.line)
         self.nodes = xs
         if self._scale is None and s_ref is not None:

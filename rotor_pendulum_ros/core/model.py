@@ -181,8 +181,11 @@ class BladeSystem:
                 raise ConfigError(
                     "load.station", s, f"must lie on the blade, 0 <= x <= {blade.span} m"
                 )
+        # segments end at the root, the tip, steps of the tables, absorbers and load
+        # stations; other table breakpoints lie inside segments (field._gauss_values)
         cuts = (
-            set(blade.breakpoints.tolist())
+            {0.0, blade.span}
+            | set(blade.steps.tolist())
             | {a.station for a in self.absorbers}
             | {float(s) for s in extra_stations}
         )
@@ -204,39 +207,53 @@ class BladeSystem:
         return W * W * self.tension_per_omega2(x)
 
     def _pieces(self, cuts, refinement):
-        """The pieces between cuts and how many segments each needs: (a, b, table
-        interval, probe points, cumulative wavenumber integral, counts)."""
+        """The pieces between cuts and how many segments each needs: (a, b, probe points,
+        local wavenumbers, cumulative wavenumber integral, counts; the middle three a list
+        per piece).  A piece may span table breakpoints (``field._gauss_values``
+        integrates across them); they are probe points, so the grading sees the
+        properties' variation."""
         blade = self.blade
         a, b = cuts[:-1], cuts[1:]
         keep = (b - a) > 1e-12 * blade.span
         a, b = a[keep], b[keep]
-        k = blade.interval_index(0.5 * (a + b))
-        probe = a[:, None] + (b - a)[:, None] * np.linspace(0.0, 1.0, 17)[None, :]
-        kap = local_wavenumber(
+        bp = blade.breakpoints
+        probes = []
+        for ai, bi in zip(a, b):
+            inner = bp[(bp > ai) & (bp < bi)]
+            pr = np.union1d(np.linspace(ai, bi, 17), inner)
+            pr[0], pr[-1] = ai, bi
+            probes.append(pr)
+        xs = np.concatenate(probes)
+        # the piece's own side of a step at its ends (a step is always a cut)
+        ends = np.concatenate([[-1] + [0] * (p.size - 2) + [1] for p in probes])
+        k = np.where(
+            ends > 0, blade.interval_index(xs, side="left"), blade.interval_index(xs, "right")
+        )
+        kap_all = local_wavenumber(
             blade,
-            probe.ravel(),
-            np.repeat(k, 17),
+            xs,
+            k,
             self.rotor_speed,
-            self.tension(probe.ravel()),
+            self.tension(xs),
             self.max_frequency,
             reduce=False,
-        ).reshape(probe.shape)
-        cum = np.concatenate(
-            [
-                np.zeros((a.size, 1)),
-                np.cumsum(0.5 * (kap[:, 1:] + kap[:, :-1]) * np.diff(probe, axis=1), axis=1),
-            ],
-            axis=1,
         )
-        counts = np.maximum(MIN_SEGMENTS_PER_PIECE, np.ceil(cum[:, -1] / STEP_PER_WAVENUMBER))
-        return a, b, k, probe, kap, cum, np.ceil(counts * refinement)
+        kap, cum, counts, pos = [], [], [], 0
+        for pr in probes:
+            kp = kap_all[pos: pos + pr.size]
+            pos += pr.size
+            c = np.concatenate([[0.0], np.cumsum(0.5 * (kp[1:] + kp[:-1]) * np.diff(pr))])
+            kap.append(kp)
+            cum.append(c)
+            counts.append(max(MIN_SEGMENTS_PER_PIECE, math.ceil(c[-1] / STEP_PER_WAVENUMBER)))
+        return a, b, probes, kap, cum, np.ceil(np.array(counts, dtype=float) * refinement)
 
     def _build_segments(self, cuts, refinement):
         """Graded segments: in each piece between cuts, edges at equal increments of the
         integral of the local wavenumber (tension falls outboard); the count is checked
         against the work budget before anything is allocated."""
         blade = self.blade
-        a, b, k, probe, kap, cum, counts = self._pieces(cuts, refinement)
+        a, b, probe, kap, cum, counts = self._pieces(cuts, refinement)
         total = float(np.sum(counts))
         if total > MAX_SEGMENTS:
             self._refuse(total, a.size, refinement)
@@ -246,11 +263,11 @@ class BladeSystem:
         counts = counts.astype(int)
         edges = [np.array([cuts[0]])]
         for i in range(a.size):
-            inner = np.interp(np.linspace(0.0, cum[i, -1], counts[i] + 1)[1:-1], cum[i], probe[i])
+            inner = np.interp(np.linspace(0.0, cum[i][-1], counts[i] + 1)[1:-1], cum[i], probe[i])
             edges.append(np.concatenate([inner, [b[i]]]))
         self.edges = np.concatenate(edges)
-        interval = np.repeat(k, counts)
-        kappa_max = max(1.0 / blade.span, float(kap.max()) if kap.size else 0.0)
+        interval = blade.interval_index(0.5 * (self.edges[:-1] + self.edges[1:]))
+        kappa_max = max(1.0 / blade.span, max((float(k.max()) for k in kap), default=0.0))
         if self.excitation is None:
             self.line = (self.rotor_speed**2, 0.0, 0.0, 1.0)
         else:
