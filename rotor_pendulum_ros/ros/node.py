@@ -103,6 +103,9 @@ def output_topics(estimator):
 #: for this long after the start [s] a node of the same name on the graph makes this one
 #: refuse to run (looked for every DUPLICATE_CHECK_PERIOD: discovery takes a moment)
 DUPLICATE_WINDOW, DUPLICATE_CHECK_PERIOD = 5.0, 0.25
+#: inputs at least this far apart [s] (500 Hz) are estimated in their callback
+#: (``EstimatorCore._serve_inline``); closer ones by the estimate thread, which coalesces
+INLINE_GAP = 0.002
 
 
 def _qos(role):
@@ -163,6 +166,9 @@ class EstimatorCore:
         self._recent_rejections = 0
         self._gaps = {}
         self._dirty = False
+        self._busy = False  # an estimate is being made (thread or callback)
+        self._last_input = 0.0
+        self._inline_cost = 0.0
         self._modal_request = None
         self._generation = 0
         self._status = (OK, "waiting for rotor speed", {})
@@ -294,6 +300,10 @@ class EstimatorCore:
         """Publishers, subscriptions, timers, recorder and workers."""
         self._stop = False
         est = self.estimator
+        # the design speed's interpolant now, before the first input: built at the first
+        # rotor speed, it held that input up for 0.1-1 s (benchmark 11); a speed of another
+        # rung still builds its own at its first input, a re-tune beside the running model
+        est.prepare(est.config.rotor_speed)
         self._hub_topics = outputs.hub_topic_orders(est.hub_orders())
         self._hub_frame = self.get_parameter("hub_frame_id").value
         self.pubs = {}
@@ -517,6 +527,8 @@ class EstimatorCore:
                 self._wake.notify_all()
         except InputError as exc:
             self._reject(str(exc))
+            return
+        self._serve_inline()
 
     def _on_load(self, msg, info, quadrature=False, order=None):
         now = self._now()
@@ -539,6 +551,8 @@ class EstimatorCore:
                 self._wake.notify_all()
         except InputError as exc:
             self._reject(str(exc))
+            return
+        self._serve_inline()
 
     def _on_quadrature(self, msg, info):
         self._on_load(msg, info, quadrature=True)
@@ -643,6 +657,12 @@ class EstimatorCore:
                 return False
             raise
 
+    def _take_work(self):
+        """(estimator, current inputs, generation) of the newest inputs; under self._lock."""
+        self._dirty = False
+        estimator = self.estimator
+        return estimator, self.inputs.current_orders(estimator), self._generation
+
     def _estimate_loop(self):
         while True:
             with self._lock:
@@ -650,46 +670,86 @@ class EstimatorCore:
                     self._wake.wait(0.5)
                 if self._stop:
                     return
-                self._dirty = False
-                estimator = self.estimator
-                current = self.inputs.current_orders(estimator)
-                generation = self._generation
-            if current is None:
-                continue
-            W, loads, newest_ns = current
-            stamp = M.time_msg(newest_ns)
+                work = self._take_work()
+                self._busy = True
             try:
-                est = estimator.estimate_orders(W, loads)
-            except InputError as exc:
+                self._estimate_and_publish(*work)
+            finally:
                 with self._lock:
-                    self._status = (
-                        WARN if W == 0.0 else ERROR,
-                        str(exc),
-                        {"rotor_speed_rad_s": W},
-                    )
-                if W != 0.0:
-                    self._reject(str(exc))
-                continue
-            except Exception as exc:  # never die on numerics
-                self._reject(f"estimate: {type(exc).__name__}: {exc}")
-                continue
-            # check and publish under the publish lock, which a re-tune takes to swap the
-            # model: a result of a replaced model is never published, and the input
-            # callbacks (which take only self._lock) are never held up by publishing.
-            # Root loads first: they are what a controller waits for.
-            with self._publish_lock:
-                with self._lock:
-                    self.stats["computations"] += 1
-                    stale = generation != self._generation
-                if stale:
-                    continue
-                self._publish_estimate(est, stamp)
+                    self._busy = False
+
+    def _serve_inline(self):
+        """After an input: estimate and publish it here, in the callback, while inputs come
+        further apart than INLINE_GAP and twice this path's own cost; else (or while the
+        estimate thread is busy, or a re-tune swaps) the estimate thread, already woken,
+        takes it and coalesces.  Handing each input to the thread cost 1.3 ms of median
+        latency at 200 Hz (it waits for the executor to release the GIL; measured,
+        benchmark 11), at 1 kHz the thread is what keeps the callbacks short."""
+        t = time.perf_counter()
+        gap, self._last_input = t - self._last_input, t
+        if gap < max(INLINE_GAP, 2.0 * self._inline_cost):
+            return
+        if not self._publish_lock.acquire(blocking=False):
+            return
+        try:
             with self._lock:
-                self.stats["outputs"] += 1
-                changed = est.level != self._status[0]
-                self._status = (est.level, est.message, est.values)
-            if changed:
-                self._publish_diagnostics()
+                if not self._dirty or self._busy or self._stop:
+                    return
+                work = self._take_work()
+                self._busy = True
+            try:
+                self._estimate_and_publish(*work, publish_locked=True)
+            finally:
+                with self._lock:
+                    self._busy = False
+        finally:
+            self._publish_lock.release()
+        self._inline_cost = 0.8 * self._inline_cost + 0.2 * (time.perf_counter() - t)
+
+    def _estimate_and_publish(self, estimator, current, generation, publish_locked=False):
+        """Estimate ``current`` (from ``_take_work``) and publish it unless a re-tune has
+        replaced ``estimator`` meanwhile (``generation``)."""
+        if current is None:
+            return
+        W, loads, newest_ns = current
+        stamp = M.time_msg(newest_ns)
+        try:
+            est = estimator.estimate_orders(W, loads)
+        except InputError as exc:
+            with self._lock:
+                self._status = (
+                    WARN if W == 0.0 else ERROR,
+                    str(exc),
+                    {"rotor_speed_rad_s": W},
+                )
+            if W != 0.0:
+                self._reject(str(exc))
+            return
+        except Exception as exc:  # never die on numerics
+            self._reject(f"estimate: {type(exc).__name__}: {exc}")
+            return
+        # check and publish under the publish lock, which a re-tune takes to swap the
+        # model: a result of a replaced model is never published, and the input
+        # callbacks (which take only self._lock, or try the publish lock) are never held
+        # up by publishing.  Root loads first: they are what a controller waits for.
+        if not publish_locked:
+            self._publish_lock.acquire()
+        try:
+            with self._lock:
+                self.stats["computations"] += 1
+                stale = generation != self._generation
+            if stale:
+                return
+            self._publish_estimate(est, stamp)
+        finally:
+            if not publish_locked:
+                self._publish_lock.release()
+        with self._lock:
+            self.stats["outputs"] += 1
+            changed = est.level != self._status[0]
+            self._status = (est.level, est.message, est.values)
+        if changed:
+            self._publish_diagnostics()
 
     def _publish_estimate(self, est, stamp):
         """Root loads of every order first (what a controller waits for), then the

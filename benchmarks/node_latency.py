@@ -1,0 +1,151 @@
+#!/usr/bin/env python3
+"""Node latency at 200 Hz from an independent process (benchmark 11).
+
+    .venv/bin/python benchmarks/node_latency.py [--inputs 10000] [--rate 200] [--json OUT]
+
+Starts the node in its own process (``rotor_pendulum_ros.ros.entry``, the embedded
+default), waits until its subscription is matched, then publishes ``rotor_speed`` at
+``rate`` Hz from this process on a timer thread, each message a new rotor speed near the
+design speed (a slow sweep of +-1 rad/s and a 0.05 rad/s ripple, so the modal worker is
+asked again from time to time, as in flight).  The latency of an input is the time from
+its publish call to the arrival of the ``root_loads/real`` that carries its stamp.  No
+warm-up is discarded: the first message is measured like the others, so a model built
+at the first message shows as the maximum.  Prints median, p99, max and the count of
+inputs without an answer (coalesced by the node or lost).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import subprocess
+import sys
+import threading
+import time
+
+HERE = os.path.dirname(os.path.abspath(__file__))
+ROOT = os.path.dirname(HERE)
+sys.path.insert(0, ROOT)
+
+
+def measure(inputs=10000, rate=200.0, startup_timeout=60.0, log=print):
+    import numpy as np
+    import rclpy
+    from rclpy.context import Context
+    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
+    from geometry_msgs.msg import WrenchStamped
+    from sensor_msgs.msg import JointState
+    from rotor_pendulum_ros.ros.messages import time_msg
+
+    dom = str(1 + (os.getpid() + 41) % 100)
+    env = dict(os.environ, ROS_DOMAIN_ID=dom, ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
+    os.environ.update(ROS_DOMAIN_ID=dom, ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
+    t_launch = time.monotonic()
+    proc = subprocess.Popen(
+        (os.environ.get("BENCH_NODE_CMD") or f"{sys.executable} -m rotor_pendulum_ros.ros.entry").split(),
+        env=env,
+        stdout=subprocess.DEVNULL,
+        stderr=None if os.environ.get("BENCH_NODE_STDERR") else subprocess.DEVNULL,
+        start_new_session=True,
+    )
+    ctx = Context()
+    rclpy.init(context=ctx)
+    peer = rclpy.create_node("bench_latency", context=ctx)
+    sent = {}
+    got = {}
+
+    def on_out(m):
+        got.setdefault(m.header.stamp.sec * 10**9 + m.header.stamp.nanosec, time.perf_counter())
+
+    peer.create_subscription(WrenchStamped, "root_loads/real", on_out, 1000)
+    pub = peer.create_publisher(
+        JointState,
+        "rotor_speed",
+        QoSProfile(
+            history=HistoryPolicy.KEEP_LAST, depth=100, reliability=ReliabilityPolicy.BEST_EFFORT
+        ),
+    )
+    ex = SingleThreadedExecutor(context=ctx)
+    ex.add_node(peer)
+    stop = threading.Event()
+
+    def spinner():
+        while not stop.is_set():
+            ex.spin_once(timeout_sec=0.01)
+
+    th = threading.Thread(target=spinner, daemon=True)
+    th.start()
+    try:
+        t_end = time.monotonic() + startup_timeout
+        while peer.count_subscribers("rotor_speed") == 0 and time.monotonic() < t_end:
+            time.sleep(0.01)
+        if peer.count_subscribers("rotor_speed") == 0:
+            raise RuntimeError("the node did not subscribe to rotor_speed")
+        matched = time.monotonic() - t_launch
+        time.sleep(0.5)  # discovery of our subscription by the node's publisher
+        W0 = 37.699111843077517
+        period = 1.0 / rate
+        t0 = time.perf_counter()
+        stamp0 = 1_000_000_000
+        for i in range(inputs):
+            nxt = t0 + i * period
+            dt = nxt - time.perf_counter()
+            if dt > 0:
+                time.sleep(dt)  # no busy wait: this process must not starve the node
+            el = i * period
+            W = W0 + 1.0 * math.sin(2 * math.pi * el / 25.0) + 0.05 * math.sin(2 * math.pi * el)
+            stamp = stamp0 + i * int(period * 1e9)
+            m = JointState(name=["main_rotor"], velocity=[W])
+            m.header.stamp = time_msg(stamp)
+            sent[stamp] = time.perf_counter()
+            pub.publish(m)
+        time.sleep(1.0)
+    finally:
+        stop.set()
+        th.join(timeout=2)
+        proc.terminate()
+        try:
+            proc.wait(timeout=10)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+        peer.destroy_node()
+        rclpy.try_shutdown(context=ctx)
+    if os.environ.get("BENCH_DUMP"):
+        json.dump({"sent": {str(k): v for k, v in sent.items()}, "got": {str(k): v for k, v in got.items()}}, open(os.environ["BENCH_DUMP"], "w"))
+    lat = np.array([got[s] - t for s, t in sent.items() if s in got]) * 1e3
+    out = {
+        "inputs": inputs,
+        "rate_hz": rate,
+        "answered": int(lat.size),
+        "unanswered": int(inputs - lat.size),
+        "median_ms": float(np.median(lat)) if lat.size else math.nan,
+        "p99_ms": float(np.percentile(lat, 99)) if lat.size else math.nan,
+        "max_ms": float(lat.max()) if lat.size else math.nan,
+        "first_ms": float(got[stamp0] - sent[stamp0]) * 1e3 if stamp0 in got else math.nan,
+        "subscribed_after_s": matched,
+    }
+    log(
+        f"    {out['answered']}/{inputs} answered, median {out['median_ms']:.2f} ms, "
+        f"p99 {out['p99_ms']:.2f} ms, max {out['max_ms']:.1f} ms, first {out['first_ms']:.1f} ms"
+        f" (node subscribed {matched:.1f} s after launch)"
+    )
+    return out
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--inputs", type=int, default=10000)
+    ap.add_argument("--rate", type=float, default=200.0)
+    ap.add_argument("--json", default=None)
+    a = ap.parse_args()
+    out = measure(a.inputs, a.rate)
+    if a.json:
+        with open(a.json, "w") as fh:
+            json.dump(out, fh, indent=2)
+
+
+if __name__ == "__main__":
+    main()
