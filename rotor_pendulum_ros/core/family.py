@@ -25,7 +25,7 @@ from __future__ import annotations
 import numpy as np
 
 from .field import PROPAGATOR_DEGREE
-from .interpolant import Piece, PiecewiseChebyshev, check_error, chebyshev_matrices, _to
+from .interpolant import PiecewiseChebyshev, check_error, chebyshev_matrices, _to
 from .model import BladeSystem
 
 #: Chebyshev points per piece in Omega^2 (the build samples 2 x this - 1 speeds)
@@ -53,7 +53,7 @@ class SpeedFamily:
         seg = base.segments
         self.s_range = lo, hi = seg.s_range
         deg = PROPAGATOR_DEGREE
-        nodes, mids, _, self._refit = chebyshev_matrices(deg)
+        nodes, mids, _, _ = chebyshev_matrices(deg)
         x = _to(lo, hi, np.concatenate([nodes, mids]))  # the omega^2 samples
         n = seg.count
         damped = blade.damped
@@ -97,7 +97,5 @@ class SpeedFamily:
             raise ValueError(f"rotor speed {W} outside the family's [0, {self.top_speed}]")
         base = self.base
         V = self.speeds(np.array([W * W]))[0]  # (19 * n * 10, 10)
-        coeffs = self._refit @ V.reshape(self._refit.shape[1], -1)
-        lo, hi = self.s_range
-        P = PiecewiseChebyshev(lo, hi, self._shape, [Piece(lo, hi, coeffs, 0.0)])
-        return base.at_speed(W, interpolant=P)
+        n = base.segments.count
+        return base.at_speed(W, samples=V.reshape(-1, n, 10, 10))

@@ -241,6 +241,7 @@ class FieldSegments:
         self.reverse = bool(reverse)
         self.s_range = None if s_range is None else (float(s_range[0]), float(s_range[1]))
         self._interpolant = None
+        self._samples = None
         self.kappa = kappa
         self._scale = None if scale is None else np.asarray(scale, dtype=float)
         self.line = tuple(float(v) for v in line)
@@ -268,15 +269,46 @@ class FieldSegments:
         self.A2 = ga * AW + de * Aw
         self._coefficients = None
 
-    def on_line(self, line, interpolant=None):
+    def on_line(self, line, interpolant=None, samples=None):
         """The same segments (edges, balancing) evaluated along another ``line``, e.g. at
         another rotor speed: no section properties recomputed; ``interpolant``: the
-        propagators' interpolant over ``s_range`` if the caller has it
-        (``core.family``)."""
+        propagators' interpolant over ``s_range`` if the caller has it, or ``samples``:
+        the propagators at :meth:`sample_points` (n_samples, nseg, 10, 10), from which
+        it is made when first needed (``core.family``)."""
         new = copy.copy(self)
         new._set_line(line)
         new._interpolant = interpolant
+        new._samples = samples
         return new
+
+    def sample_points(self):
+        """The s values at which one Chebyshev piece over ``s_range`` is sampled: the
+        PROPAGATOR_DEGREE first-kind points and the midpoints between them."""
+        from .interpolant import _to, chebyshev_matrices
+
+        nodes, mids, _, _ = chebyshev_matrices(PROPAGATOR_DEGREE)
+        lo, hi = self.s_range
+        return _to(lo, hi, np.concatenate([nodes, mids]))
+
+    def sampled(self):
+        """The propagators at :meth:`sample_points`, (n_samples, nseg, 10, 10)."""
+        if getattr(self, "_samples", None) is None:
+            self._samples = self.propagators(self.sample_points())
+        return self._samples
+
+    def inside(self, sv):
+        """Which sweep values the interpolants serve (see ``_interpolated``): within 0.15
+        of the range's half width of the real axis, and at most 1e-3 of it past its ends."""
+        lo, hi = self.s_range
+        half = 0.5 * (hi - lo)
+        re = sv.real
+        # a little past the range's ends too (1e-3 of its half width: a contour's corner
+        # at the band's start has Re omega^2 < 0), where the series' error grows by less
+        # than (1.046)^10 = 1.6
+        ok = (re >= lo - 1e-3 * half) & (re <= hi + 1e-3 * half)
+        if np.iscomplexobj(sv):
+            ok &= np.abs(sv.imag) <= 0.15 * half
+        return ok
 
     def _raw_polynomial(self):
         raw = np.array(self._exponent_polynomial())
@@ -387,23 +419,27 @@ class FieldSegments:
         range it cannot meet is left to the exponential).  A sweep then costs one small
         matrix product per point instead of ~19 exponentials.
         """
-        if self.s_range is None or (sv.size < 2 and self._interpolant is None):
+        samples = getattr(self, "_samples", None)
+        if self.s_range is None or (
+            sv.size < 2 and self._interpolant is None and samples is None
+        ):
             return self._direct(sv)
         lo, hi = self.s_range
-        half = 0.5 * (hi - lo)
-        re = sv.real
-        # a little past the range's ends too (1e-3 of its half width: a contour's corner
-        # at the band's start has Re omega^2 < 0), where the series' error grows by less
-        # than (1.046)^10 = 1.6
-        inside = (re >= lo - 1e-3 * half) & (re <= hi + 1e-3 * half)
-        if np.iscomplexobj(sv):
-            inside &= np.abs(sv.imag) <= 0.15 * half
+        inside = self.inside(sv)
         if not np.any(inside):
             return self._direct(sv)
+        n = self.count
+        if self._interpolant is None and samples is not None:  # from the family's samples
+            from .interpolant import Piece, PiecewiseChebyshev, chebyshev_matrices
+
+            refit = chebyshev_matrices(PROPAGATOR_DEGREE)[3]
+            coeffs = refit @ samples.reshape(refit.shape[1], -1)
+            self._interpolant = PiecewiseChebyshev(
+                lo, hi, (n * 10, 10), [Piece(lo, hi, coeffs, 0.0)]
+            )
         if self._interpolant is None:
             from .interpolant import PiecewiseChebyshev
 
-            n = self.count
             self._interpolant = PiecewiseChebyshev.build(
                 lambda x: self._direct(x).reshape(x.size, n * 10, 10),
                 lo,

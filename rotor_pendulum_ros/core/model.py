@@ -303,12 +303,12 @@ class BladeSystem:
         W2 = max(self.rotor_speed**2, self.max_frequency**2, 1e-300)
         return [1.0 / (max(ab.length, 1e-300) * W2) for ab in self.absorbers]
 
-    def at_speed(self, rotor_speed, interpolant=None):
+    def at_speed(self, rotor_speed, interpolant=None, samples=None):
         """This model at another rotor speed with the same segments, balancing and
         factorisation schedule (what ``core.family`` serves; a model swept over omega
         only): the absorbers, the field's line and the row scales of that speed;
-        ``interpolant``: the segment propagators' interpolant there, if the caller has
-        it."""
+        ``interpolant``: the segment propagators' interpolant there, or ``samples``: their
+        values at the segments' ``sample_points``, if the caller has them."""
         if self.excitation is not None:
             raise ValueError("at_speed: a model swept over rotor speed has no other speed")
         W = float(rotor_speed)
@@ -317,8 +317,9 @@ class BladeSystem:
         s.cancel = None
         s.absorbers = [AbsorberAtStation(a.absorber, self.blade, W) for a in self.absorbers]
         s.line = (W * W, 0.0, 0.0, 1.0)
-        s.segments = self.segments.on_line(s.line, interpolant=interpolant)
+        s.segments = self.segments.on_line(s.line, interpolant=interpolant, samples=samples)
         s._row_scale = s._pendulum_row_scales()
+        s._group_cache = {}
         return s
 
     #: the contour's half height over the largest imaginary part a damped root may have
@@ -506,7 +507,10 @@ class BladeSystem:
                     Et,
                 )
             )
-        props = self.segments.propagators(sv)
+        grouped = None if (record or any(c.distributed for c in cases)) else (
+            self._group_steps(sv, set(load_at))
+        )
+        props = self.segments.propagators(sv) if grouped is None else None
         dist = {
             ci: self._distributed_terms(sv, case.distributed)
             for ci, case in enumerate(cases)
@@ -539,11 +543,12 @@ class BladeSystem:
             records.append(
                 ("edge", nseg, active[0], S[:, :10, : active[0]].copy(), P[:, :10, :].copy())
             )
-        steps = (
-            self._steps(props, n, set(load_at))
-            if not (record or dist)
-            else [(s, props[:, s]) for s in range(nseg - 1, -1, -1)]
-        )
+        if grouped is not None:
+            steps = grouped
+        elif record or dist:
+            steps = [(s, props[:, s]) for s in range(nseg - 1, -1, -1)]
+        else:
+            steps = self._steps(props, n, set(load_at))
         for s, T in steps:
             a0 = active[0]
             S[:, :10, :a0] = T @ S[:, :10, :a0]
@@ -572,15 +577,13 @@ class BladeSystem:
     #: numpy calls (the march is then bound by call overhead, not arithmetic)
     GROUP_BELOW = 64
 
-    def _steps(self, props, n, load_edges=()):
-        """(inner edge, propagator) of each step of the march from the tip: single segments,
-        or with few sweep points the products of the segments between two stops (edges
-        with an absorber or a load, factorisations)."""
+    def _groups(self, load_edges=()):
+        """The march's stops (edges with an absorber or a load, factorisations, the root)
+        and the groups of segments between them: ([(first, end), ...] from the tip, the
+        padded index array of their segments, tip side last)."""
         nseg = self.segments.count
-        if n >= self.GROUP_BELOW:
-            return [(s, props[:, s]) for s in range(nseg - 1, -1, -1)]
         stops = frozenset(set(self._edge_index) | set(self._qr_after) | {0} | set(load_edges))
-        cache = self.__dict__.setdefault("_groups", {})
+        cache = self.__dict__.setdefault("_groups_cache", {})
         groups = cache.get(stops)
         if groups is None:
             groups, end = [], nseg
@@ -592,13 +595,75 @@ class BladeSystem:
             idx = np.full((len(groups), L), nseg, dtype=int)
             for g, (b, e) in enumerate(groups):
                 idx[g, : e - b] = np.arange(b, e)
-            cache[stops] = groups = (groups, idx)
-        groups, idx = groups
+            cache[stops] = groups = (stops, groups, idx)
+        return groups
+
+    @staticmethod
+    def _products(props, idx):
+        """The products of the segment propagators ``props`` (n, nseg, 10, 10) of each group
+        of the padded index array ``idx`` (tip side applied first): (n, groups, 10, 10)."""
+        n = props.shape[0]
         eye = np.broadcast_to(np.eye(10, dtype=props.dtype), (n, 1, 10, 10))
         padded = np.concatenate([props, eye], axis=1)
         G = padded[:, idx[:, -1]]
         for j in range(idx.shape[1] - 2, -1, -1):
             G = padded[:, idx[:, j]] @ G
+        return G
+
+    #: acceptance of a group propagators' interpolant (relative per entry, as the segments')
+    GROUP_TOL = 1e-12
+
+    def _group_steps(self, sv, load_edges=()):
+        """The march's steps from the products of the segments between two stops,
+        interpolated in s like each segment's propagator (``field.FieldSegments``): each
+        product is an entire function of s too, and on the paper's blade ten Chebyshev
+        terms reproduce it to 1e-14 as they do one segment (measured), so a march costs
+        one propagator per group (3 on the paper blade) instead of one per segment (31).
+        None where this does not apply: a point outside the interpolants' domain, a model
+        without a sweep range, or an interpolant that misses GROUP_TOL (the march then
+        takes the segments)."""
+        seg = self.segments
+        if seg.s_range is None or not np.all(seg.inside(sv)):
+            return None
+        stops, groups, idx = self._groups(load_edges)
+        cache = self.__dict__.get("_group_cache")
+        if cache is None:
+            cache = self._group_cache = {}
+        if stops not in cache:
+            cache[stops] = self._group_interpolant(idx)
+        P = cache[stops]
+        if P is None:
+            return None
+        G = P(sv).reshape(sv.size, len(groups), 10, 10)
+        return [(b, G[:, g]) for g, (b, _) in enumerate(groups)]
+
+    def _group_interpolant(self, idx):
+        """One Chebyshev piece over the sweep range of the groups' products, from the
+        segments' propagators at ``sample_points`` (the family's samples, or the segment
+        interpolant there); None if its check misses GROUP_TOL."""
+        from .field import PROPAGATOR_DEGREE
+        from .interpolant import Piece, PiecewiseChebyshev, check_error, chebyshev_matrices
+
+        seg = self.segments
+        G = self._products(seg.sampled(), idx)
+        V = G.reshape(G.shape[0], -1)
+        shape = (idx.shape[0] * 10, 10)
+        err = check_error(V, PROPAGATOR_DEGREE, shape)
+        if not err <= self.GROUP_TOL:
+            return None
+        refit = chebyshev_matrices(PROPAGATOR_DEGREE)[3]
+        lo, hi = seg.s_range
+        return PiecewiseChebyshev(lo, hi, shape, [Piece(lo, hi, refit @ V, err)])
+
+    def _steps(self, props, n, load_edges=()):
+        """(inner edge, propagator) of each step of the march from the tip: single segments,
+        or with few sweep points the products of the segments between two stops (edges
+        with an absorber or a load, factorisations)."""
+        nseg = self.segments.count
+        if n >= self.GROUP_BELOW:
+            return [(s, props[:, s]) for s in range(nseg - 1, -1, -1)]
+        _, groups, idx = self._groups(load_edges)
+        G = self._products(props, idx)
         return [(b, G[:, g]) for g, (b, _) in enumerate(groups)]
 
     def states(self, march, w):
