@@ -282,3 +282,58 @@ def test_a_family_too_large_for_its_memory_budget_is_not_built(monkeypatch):
     for W in (28.0, 29.0, 30.0):
         assert len(est.natural_frequencies(W, force=True)[0].frequencies) > 5
     assert est._families == {0: None}
+
+
+def _group_cases():
+    cfg = paper_config("paper_table2_spherical")
+    damped = dataclasses.replace(
+        cfg, blade=dataclasses.replace(cfg.blade, loss_factor=np.full(2, 0.03))
+    )
+    return {"paper": (cfg, 37.7), "paper_4x": (cfg, 150.0), "damped": (damped, 37.7)}
+
+
+@pytest.mark.parametrize("name", sorted(_group_cases()))
+def test_group_propagators_equal_the_products_of_the_segments(name):
+    """The march's group propagators (``BladeSystem._group_steps``: the product of the
+    segments between two stops, interpolated in omega^2) against the products of each
+    segment's Pade exponential (``FieldSegments._direct``, no interpolant), on the real
+    axis and 0.15 of the band's half width off it (the domain they serve): within 1e-11 of
+    each row's largest entry (the interpolants are accepted at 1e-12 on the axis; off it
+    the Chebyshev error may grow up to (1.16)^19 = 17 times, the bound in ``field``;
+    measured 3.4e-12 to 6.0e-12)."""
+    cfg, W = _group_cases()[name]
+    s = BladeSystem(cfg.blade, cfg.absorbers, W, 450.0)
+    lo, hi = s.segments.s_range
+    half = 0.5 * (hi - lo)
+    off = 0.15j * half * np.array([1, -1, 1, -1, 1])
+    sv = np.concatenate([np.linspace(lo, hi, 7), np.linspace(lo, hi, 5) + off])
+    steps = s._group_steps(sv)
+    assert steps is not None and len(steps) < s.segments.count
+    _, groups, idx = s._groups()
+    direct = s._products(s.segments._direct(sv), idx)
+    worst = 0.0
+    for g, (b, G) in enumerate(steps):
+        ref = direct[:, g]
+        scale = np.abs(ref).max(axis=2, keepdims=True)
+        worst = max(worst, float(np.max(np.abs(G - ref) / scale)))
+    assert worst < 1e-11, worst
+
+
+def test_the_march_by_groups_equals_the_march_by_segments(monkeypatch):
+    """The frequency function and the forced response of the paper blade with its
+    pendulum, marched by groups and (their interpolant refused: GROUP_TOL < 0) segment by
+    segment: the same to 1e-11 (the interpolants' 1e-12 through a few products)."""
+    from rotor_pendulum_ros.core import model
+
+    cfg = paper_config("paper_table2_spherical")
+    om = np.array([30.0, 97.3 + 1e-3j, 250.0, 440.0 - 0.5j])
+    case = LoadCase([PointLoad(cfg.blade.span, q=10.0, l_y=200.0, l_z=2224.0)])
+    grouped = BladeSystem(cfg.blade, cfg.absorbers, 37.7, 450.0, extra_stations=[cfg.blade.span])
+    d1, u1 = grouped.determinant(om), grouped.solve(om, [case])
+    assert any(v is not None for v in grouped._group_cache.values())
+    monkeypatch.setattr(model.BladeSystem, "GROUP_TOL", -1.0)
+    plain = BladeSystem(cfg.blade, cfg.absorbers, 37.7, 450.0, extra_stations=[cfg.blade.span])
+    d2, u2 = plain.determinant(om), plain.solve(om, [case])
+    assert all(v is None for v in plain._group_cache.values())
+    np.testing.assert_allclose(d1, d2, rtol=1e-11, atol=1e-11 * np.abs(d2).max())
+    np.testing.assert_allclose(u1, u2, rtol=1e-10, atol=1e-11 * np.abs(u2).max())

@@ -294,6 +294,26 @@ class AbsorberAtStation:
             E = np.zeros((n, 0, ncol), dtype=complex)
         return Bz, Bt, E[:, :, :5], E[:, :, 5:]
 
+    def blocks_polynomial(self, row_scale, omega_ref):
+        """The blocks at this absorber's rotor speed as a quadratic in omega: (C0, C1, C2),
+        each (5 + k, 5 + k) = [[Bz, Bt], [Ez, Et]] (k free angles), with
+        blocks(omega) = C0 + omega C1 + omega^2 C2 -- exact, since omega enters only the
+        acceleration (-(omega^2 + Omega^2), -+2 i omega Omega, -omega^2) and the hinge damper
+        (i omega c) and the row scale is a constant.  Taken from the blocks at 0 and
+        +-``omega_ref`` (pick it of the band's size: the three terms then carry their
+        weight there).  Made once per model: a march then costs one product per absorber
+        instead of ~40 small array operations (``BladeSystem._march``)."""
+        key = (float(row_scale), float(omega_ref))
+        cache = self.__dict__.setdefault("_polynomial", {})
+        if key not in cache:
+            h = float(omega_ref)
+            Bz, Bt, Ez, Et = self.blocks(np.array([0.0, h, -h]), row_scale=row_scale)
+            B = np.concatenate(
+                [np.concatenate([Bz, Bt], axis=2), np.concatenate([Ez, Et], axis=2)], axis=1
+            )
+            cache[key] = (B[0], 0.5 * (B[1] - B[2]) / h, (0.5 * (B[1] + B[2]) - B[0]) / (h * h))
+        return cache[key]
+
     def point_matrix(self, omega, rotor_speed=None):
         """The 10x10 point transmission matrix [P] of eq. (15): z^R = P z^L.
 

@@ -498,7 +498,12 @@ class BladeSystem:
                 )
         blocks = []
         for j, a in enumerate(self.absorbers):
-            Bz, Bt, Ez, Et = a.blocks(om, Wv, row_scale=self._row_scale[j])
+            if self.excitation is None:  # one rotor speed: a quadratic in omega
+                C0, C1, C2 = a.blocks_polynomial(self._row_scale[j], 0.5 * self.max_frequency)
+                B = C0 + om[:, None, None] * C1 + (om * om)[:, None, None] * C2
+                Bz, Bt, Ez, Et = B[:, :5, :5], B[:, :5, 5:], B[:, 5:, :5], B[:, 5:, 5:]
+            else:
+                Bz, Bt, Ez, Et = a.blocks(om, Wv, row_scale=self._row_scale[j])
             blocks.append(
                 (
                     Bz * (1.0 / Df)[:, None] * Dd[None, :],
