@@ -454,7 +454,7 @@ class BladeSystem:
     #: largest propagator array of one march call [bytes]: longer sweeps go in chunks
     MARCH_BYTES = 64 * 1024 * 1024
 
-    def march(self, values, cases=(), record=False):
+    def march(self, values, cases=(), record=False, _final_qr=True):
         """Carry the solution space from the tip to the root at every sweep value (see the
         module docstring); ``cases``: load cases (one particular column each).  With
         ``record`` the states at every edge can be recovered (:meth:`states`).  A sweep
@@ -464,7 +464,10 @@ class BladeSystem:
         v = np.atleast_1d(np.asarray(values))
         chunk = max(1, int(self.MARCH_BYTES // (self.segments.count * 1600)))
         if v.size > chunk and not record:
-            parts = [self._march(v[i: i + chunk], cases, False) for i in range(0, v.size, chunk)]
+            parts = [
+                self._march(v[i: i + chunk], cases, False, _final_qr)
+                for i in range(0, v.size, chunk)
+            ]
             return March(
                 *(
                     np.concatenate([getattr(p, f) for p in parts])
@@ -472,9 +475,9 @@ class BladeSystem:
                 ),
                 None,
             )
-        return self._march(v, cases, record)
+        return self._march(v, cases, record, _final_qr)
 
-    def _march(self, values, cases, record):
+    def _march(self, values, cases, record, final_qr=True):
         sv, om, Wv = self.points(values)
         n = om.size
         k = self.n_unknowns
@@ -562,7 +565,7 @@ class BladeSystem:
                 for ci, d in dist.items():
                     P[:, :10, ci] += d[:, s]
             events(s)
-            if s in self._qr_after:
+            if s in self._qr_after and (s or final_qr):
                 R, coeff = _orthonormalise(S, P, active[0])
                 if record:
                     records.append(("qr", R, coeff))
@@ -697,8 +700,18 @@ class BladeSystem:
 
     def determinant(self, omega):
         """The pole-free frequency function det M (complex, bounded by one): the
-        frequency determinant divided by a positive function (module docstring)."""
-        return np.linalg.det(self.march(omega).M)
+        frequency determinant divided by a positive function (module docstring).
+
+        The last factorisation, at the root, is not made: with the stack S there, the
+        march's M is M_S R^-1 (M_S: the same rows of S, S = Q R), so det M = det M_S /
+        det R, and det R = sqrt(det S^H S) (diag R > 0): the same function for a Gram
+        determinant instead of a QR per frequency.  Its rounding (the Gram matrix squares
+        S's condition number, at most MAX_GROWTH_BETWEEN_QR since the last factorisation)
+        scales the function by a positive factor 1 + O(1e-10) and moves no root."""
+        m = self.march(omega, _final_qr=False)
+        S = np.concatenate([m.M, m.root / self.segments.scale[None, 5:, None], m.angles], axis=1)
+        gram = np.einsum("nij,nik->njk", S.conj(), S)
+        return np.linalg.det(m.M) / np.sqrt(np.linalg.det(gram).real)
 
     def solve(self, values, cases):
         """Unknowns u = (z_f(0), angles) for each load case: (n, k, c)."""
@@ -758,13 +771,15 @@ def _orthonormalise(S, P, a):
     """S[:, :, :a] = Q R in place (Householder; diag R real and positive, so Q is unique
     and continuous in the sweep value); the particular columns P lose their projection on
     span(Q).  Returns (R, Q^H P): the new coordinates are R w + Q^H P."""
-    A = S[:, :, :a]
-    Q, R = np.linalg.qr(A)
+    Q, R = np.linalg.qr(S[:, :, :a])
     d = np.diagonal(R, axis1=1, axis2=2)
-    ph = np.where(np.abs(d) > 0, d / np.where(np.abs(d) > 0, np.abs(d), 1.0), 1.0)
-    Q = Q * ph[:, None, :]
-    R = R * np.conj(ph)[:, :, None]
+    mag = np.abs(d)
+    ph = np.where(mag > 0, d / np.where(mag > 0, mag, 1.0), 1.0)
+    S[:, :, :a] = Q * ph[:, None, :]
+    R *= np.conj(ph)[:, :, None]
+    if P.shape[2] == 0:  # no load case (a frequency function): nothing to project
+        return R, P[:, :a, :]
+    Q = S[:, :, :a]
     coeff = np.conj(np.swapaxes(Q, 1, 2)) @ P
     P -= Q @ coeff
-    S[:, :, :a] = Q
     return R, coeff
