@@ -1,7 +1,8 @@
 #!/usr/bin/env python3
 """Node latency at 200 Hz from an independent process (benchmark 11).
 
-    .venv/bin/python benchmarks/node_latency.py [--inputs 10000] [--rate 200] [--json OUT]
+    .venv/bin/python benchmarks/node_latency.py [--inputs 10000] [--rate 200] [--echo]
+        [--json OUT]
 
 Starts the node in its own process (``rotor_pendulum_ros.ros.entry``, the embedded
 default), waits until its subscription is matched, then publishes ``rotor_speed`` at
@@ -11,7 +12,9 @@ asked again from time to time, as in flight).  The latency of an input is the ti
 its publish call to the arrival of the ``root_loads/real`` that carries its stamp.  No
 warm-up is discarded: the first message is measured like the others, so a model built
 at the first message shows as the maximum.  Prints median, p99, max and the count of
-inputs without an answer (coalesced by the node or lost).
+inputs without an answer (coalesced by the node or lost).  ``--echo`` measures the same
+path against a node that only copies each input's stamp into a WrenchStamped (this
+module's ``echo_node``): the transport's own latency, the floor under the node's.
 """
 
 from __future__ import annotations
@@ -30,7 +33,37 @@ ROOT = os.path.dirname(HERE)
 sys.path.insert(0, ROOT)
 
 
-def measure(inputs=10000, rate=200.0, startup_timeout=60.0, log=print):
+def echo_node():
+    """A node that answers each rotor_speed with a WrenchStamped of its stamp."""
+    import rclpy
+    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
+    from geometry_msgs.msg import WrenchStamped
+    from sensor_msgs.msg import JointState
+
+    rclpy.init()
+    node = rclpy.create_node("rotor_vibration_estimator")
+    pub = node.create_publisher(WrenchStamped, "root_loads/real", 10)
+
+    def answer(m):
+        w = WrenchStamped()
+        w.header = m.header
+        pub.publish(w)
+
+    qos = QoSProfile(
+        history=HistoryPolicy.KEEP_LAST, depth=100, reliability=ReliabilityPolicy.BEST_EFFORT
+    )
+    node.create_subscription(JointState, "rotor_speed", answer, qos)
+    ex = SingleThreadedExecutor()
+    ex.add_node(node)
+    try:
+        while rclpy.ok():
+            ex.spin_once(timeout_sec=0.05)
+    except KeyboardInterrupt:
+        pass
+
+
+def measure(inputs=10000, rate=200.0, startup_timeout=60.0, log=print, echo=False):
     import numpy as np
     import rclpy
     from rclpy.context import Context
@@ -45,10 +78,12 @@ def measure(inputs=10000, rate=200.0, startup_timeout=60.0, log=print):
     os.environ.update(ROS_DOMAIN_ID=dom, ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
     t_launch = time.monotonic()
     proc = subprocess.Popen(
-        (os.environ.get("BENCH_NODE_CMD") or f"{sys.executable} -m rotor_pendulum_ros.ros.entry").split(),
+        [sys.executable, os.path.abspath(__file__), "--echo-node"]
+        if echo
+        else [sys.executable, "-m", "rotor_pendulum_ros.ros.entry"],
         env=env,
         stdout=subprocess.DEVNULL,
-        stderr=None if os.environ.get("BENCH_NODE_STDERR") else subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
         start_new_session=True,
     )
     ctx = Context()
@@ -113,8 +148,6 @@ def measure(inputs=10000, rate=200.0, startup_timeout=60.0, log=print):
             proc.kill()
         peer.destroy_node()
         rclpy.try_shutdown(context=ctx)
-    if os.environ.get("BENCH_DUMP"):
-        json.dump({"sent": {str(k): v for k, v in sent.items()}, "got": {str(k): v for k, v in got.items()}}, open(os.environ["BENCH_DUMP"], "w"))
     lat = np.array([got[s] - t for s, t in sent.items() if s in got]) * 1e3
     out = {
         "inputs": inputs,
@@ -139,9 +172,13 @@ def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--inputs", type=int, default=10000)
     ap.add_argument("--rate", type=float, default=200.0)
+    ap.add_argument("--echo", action="store_true", help="against the echo node (the floor)")
     ap.add_argument("--json", default=None)
+    ap.add_argument("--echo-node", action="store_true", help=argparse.SUPPRESS)
     a = ap.parse_args()
-    out = measure(a.inputs, a.rate)
+    if a.echo_node:
+        return echo_node()
+    out = measure(a.inputs, a.rate, echo=a.echo)
     if a.json:
         with open(a.json, "w") as fh:
             json.dump(out, fh, indent=2)

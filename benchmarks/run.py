@@ -682,6 +682,42 @@ def bench_sensing(ref):
     print(f"    latency: half the window, {latency:.3f} s at {W:.1f} rad/s with 4 revolutions")
 
 
+# 11-14 -----------------------------------------------------------------------------------
+def bench_scale(ref, quick):
+    """Figures 11-13 (``benchmarks/scale.py``: natural frequencies at a new speed, their
+    growth with stations and absorbers, replay with and without them), measured in a
+    fresh interpreter; a baseline tree side by side: ``benchmarks/scale.py --baseline``."""
+    sys.path.insert(0, HERE)
+    import scale
+
+    r = scale.run(ROOT)
+    for key, name, unit in scale.ROWS:
+        target, rule = scale.TARGETS.get(key, ("report", None))
+        v = r[key]
+        row(name, v, unit, target, True if rule is None else rule(v, r), ref)
+
+
+def bench_node_latency(ref, quick):
+    """Figure 14: latency at 200 Hz from an independent process (``node_latency.py``), the
+    node and, for the floor, an echo node."""
+    try:
+        import rclpy  # noqa: F401
+    except ImportError:
+        print("    (rclpy not available: node figures skipped)")
+        return
+    sys.path.insert(0, HERE)
+    import node_latency
+
+    n = 2000 if quick else 10000
+    for echo in (False, True):
+        out = node_latency.measure(n, 200.0, echo=echo)
+        who = "echo node (transport floor)" if echo else "node"
+        row(f"14 {who} latency at 200 Hz, p99 of {n}", out["p99_ms"], "ms",
+            "report" if echo else "<= 3 ms", echo or out["p99_ms"] <= 3.0, ref, **out)
+        row(f"14 {who} latency at 200 Hz, max of {n}", out["max_ms"], "ms",
+            "report" if echo else "<= 20 ms", echo or out["max_ms"] <= 20.0, ref)
+
+
 def main():
     ap = argparse.ArgumentParser(
         description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
@@ -706,10 +742,12 @@ def main():
         bench_replay(ref, args.quick)
         bench_replay_memory(ref, args.quick)
         bench_sensing(ref)
+        bench_scale(ref, args.quick)
         if not args.skip_campaign:
             bench_campaign(ref, args.quick)
     if not args.skip_node:
         bench_node(ref, args.quick, soak)
+        bench_node_latency(ref, args.quick)
     os.makedirs(os.path.dirname(args.json), exist_ok=True)
     with open(args.json, "w") as fh:
         json.dump(
