@@ -127,3 +127,26 @@ def test_concentrated_mass_is_rigid_point_mass():
     P = a.point_matrix(np.array([w]))[0]
     assert P[9, 0] == pytest.approx(M * w * w)
     assert P[8, 1] == pytest.approx(M * (w * w + W * W))
+
+
+@pytest.mark.parametrize(
+    "kind,damping", [("spherical", 0.0), ("simple", 0.0), ("mass", 0.0), ("spherical", 0.8)]
+)
+def test_blocks_are_a_quadratic_in_omega(kind, damping):
+    """The march takes a one-speed model's absorber blocks from their quadratic in omega
+    (``AbsorberAtStation.blocks_polynomial``, three evaluations); against ``blocks`` itself
+    at complex frequencies inside and beyond the band, with offsets and a hinge damper:
+    equal to round-off (1e-13 of each block's largest entry; a cubic term, or a row scale
+    that varied with omega, would show at order one)."""
+    ab = Absorber("p", kind, 1.397, 6.8, 0.127, eta=0.06, zeta=-0.1, hinge_damping=damping)
+    s = BladeSystem(blade(), [ab], 37.699, 400.0)
+    a = s.absorbers[0]
+    om = np.array([0.3, 40.0 + 1e-3j, 131.2 - 0.4j, 399.0, 800.0 + 5.0j])
+    C0, C1, C2 = a.blocks_polynomial(s._row_scale[0], 200.0)
+    got = C0 + om[:, None, None] * C1 + (om * om)[:, None, None] * C2
+    Bz, Bt, Ez, Et = a.blocks(om, row_scale=s._row_scale[0])
+    ref = np.concatenate(
+        [np.concatenate([Bz, Bt], axis=2), np.concatenate([Ez, Et], axis=2)], axis=1
+    )
+    scale = np.abs(ref).max(axis=(1, 2), keepdims=True)
+    assert np.max(np.abs(got - ref) / scale) < 1e-13
