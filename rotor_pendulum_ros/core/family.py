@@ -25,7 +25,7 @@ from __future__ import annotations
 import numpy as np
 
 from .field import PROPAGATOR_DEGREE
-from .interpolant import Piece, PiecewiseChebyshev, check_error, chebyshev_matrices, _to
+from .interpolant import PiecewiseChebyshev, check_error, chebyshev_matrices, _to
 from .model import BladeSystem
 
 #: Chebyshev points per piece in Omega^2 (the build samples 2 x this - 1 speeds)
@@ -56,57 +56,35 @@ class SpeedFamily:
         nodes, mids, _, _ = chebyshev_matrices(deg)
         x = _to(lo, hi, np.concatenate([nodes, mids]))  # the omega^2 samples
         n = seg.count
-        # the march's groups (``BladeSystem._group_steps``): their products are sampled too,
-        # so that a model at a new speed gets its group interpolant without a product
-        self._stops, groups, idx = base._groups()
-        G = len(groups)
         damped = blade.damped
         self._shape = (n * 10, 10)
-        self._n, self._G = n, G
         self.usable = False
-        self.groups_usable = True
-        entries = (n + G) * 10
-        if (2 * SPEED_DEGREE - 1) * x.size * entries * 10 * (16 if damped else 8) > FAMILY_BYTES:
+        if (2 * SPEED_DEGREE - 1) * x.size * n * 100 * (16 if damped else 8) > FAMILY_BYTES:
             return
 
-        memo = {}
-
-        def sampled(W2):
-            """Segment propagators and group products at each Omega^2 of W2 (made once:
-            the two interpolants below sample the same speeds)."""
-            out = []
-            for w2 in W2:
-                if float(w2) not in memo:
-                    if cancel is not None:
-                        cancel()
-                    v = seg.on_line((w2, 0.0, 0.0, 1.0))._direct(x)
-                    if check_error(v.reshape(x.size, -1), deg, self._shape) > 1e-12:
-                        raise _Unfit
-                    g = base._products(v, idx)
-                    if check_error(g.reshape(x.size, -1), deg, (G * 10, 10)) > base.GROUP_TOL:
-                        self.groups_usable = False
-                    memo[float(w2)] = (v.reshape(x.size, n * 10, 10), g.reshape(x.size, -1, 10))
-                out.append(memo[float(w2)])
+        def values(W2):
+            out = np.empty((W2.size, x.size, n * 10, 10), dtype=complex if damped else float)
+            for i, w2 in enumerate(W2):
+                if cancel is not None:
+                    cancel()
+                v = seg.on_line((w2, 0.0, 0.0, 1.0))._direct(x).reshape(x.size, n * 10, 10)
+                if check_error(v.reshape(x.size, -1), deg, self._shape) > 1e-12:
+                    raise _Unfit
+                out[i] = v
             return out
 
-        def build(part, rows):
-            return PiecewiseChebyshev.build(
-                lambda W2: np.stack([v[part] for v in sampled(W2)]),
+        try:
+            self.speeds = PiecewiseChebyshev.build(
+                values,
                 0.0,
                 self.top_speed**2,
-                (x.size * rows, 10),
+                (x.size * n * 10, 10),
                 degree=SPEED_DEGREE,
                 tol=SPEED_TOL,
                 octaves=0,
                 max_depth=1,
-                rows=x.size * rows,
+                rows=x.size * n * 10,
             )
-
-        try:
-            self.speeds = build(0, n * 10)
-            if self.speeds.covered:
-                self.group_speeds = build(1, G * 10)
-                self.groups_usable = self.groups_usable and self.group_speeds.covered
         except _Unfit:
             return
         self.usable = self.speeds.covered
@@ -118,15 +96,6 @@ class SpeedFamily:
         if not (self.usable and 0.0 <= W <= self.top_speed):
             raise ValueError(f"rotor speed {W} outside the family's [0, {self.top_speed}]")
         base = self.base
-        n, G = self._n, self._G
         V = self.speeds(np.array([W * W]))[0]  # (19 * n * 10, 10)
-        model = base.at_speed(W, samples=V.reshape(-1, n, 10, 10))
-        if self.groups_usable:
-            refit = chebyshev_matrices(PROPAGATOR_DEGREE)[3]
-            lo, hi = self.s_range
-            Vg = self.group_speeds(np.array([W * W]))[0]
-            coeffs = refit @ Vg.reshape(refit.shape[1], -1)
-            model._group_cache[self._stops] = PiecewiseChebyshev(
-                lo, hi, (G * 10, 10), [Piece(lo, hi, coeffs, 0.0)]
-            )
-        return model
+        n = base.segments.count
+        return base.at_speed(W, samples=V.reshape(-1, n, 10, 10))

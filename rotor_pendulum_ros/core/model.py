@@ -1,7 +1,11 @@
 """The blade-plus-absorbers system at one rotor speed: the clamped-free problem.
 
-The span is cut at every table station, absorber and load station into Magnus segments
-(``field.FieldSegments``); point relations act between them (the product rule of eq. 20).
+The span is cut at the table's steps, every absorber and load station into pieces, and
+each piece into Magnus segments by the local wavenumber (``field.FieldSegments``; a segment
+may span table breakpoints, whose kinks its moments integrate); point relations act
+between them (the product rule of eq. 20).  A frequency march multiplies the segments
+between two stops (absorbers, loads, factorisations) as one interpolated group propagator
+(``_group_steps``).
 Instead of forming [P] (singular at the pendulum frequencies) the pendulum angles are
 unknowns, so that nothing divides by a1 or a2 (eq. 9).
 
