@@ -714,7 +714,7 @@ class BladeSystem:
         scales the function by a positive factor 1 + O(1e-10) and moves no root."""
         m = self.march(omega, _final_qr=False)
         S = np.concatenate([m.M, m.root / self.segments.scale[None, 5:, None], m.angles], axis=1)
-        gram = np.einsum("nij,nik->njk", S.conj(), S)
+        gram = np.swapaxes(S.conj(), 1, 2) @ S  # (a batched product: einsum is 10x slower)
         return np.linalg.det(m.M) / np.sqrt(np.linalg.det(gram).real)
 
     def solve(self, values, cases):

@@ -354,12 +354,13 @@ def _blade_energies(system, x, states):
     )
 
 
-def _absorber_energy(system, states, u):
-    """The absorbers' kinetic-energy measure of one mode and each free angle's |l theta|^2."""
+def _absorber_energy(system, states, u, edges=None):
+    """The absorbers' kinetic-energy measure of one mode and each free angle's |l theta|^2
+    (``edges``: each absorber's edge index, if the caller has them)."""
     absorber = 0.0
     angle_energy = {}
     for j, a in enumerate(system.absorbers):
-        e = system.edge_of(a.station)
+        e = system.edge_of(a.station) if edges is None else edges[j]
         zd = states[e, :5]
         th = u[system.angle_columns[j]]
         # displacement of the mass: hinge motion plus rod swing (absorbers.blocks)
@@ -437,6 +438,8 @@ def modal_analysis(
     shares_by_angle = {}
     all_states, all_u, all_s = mode_shapes(system, roots) if len(roots) else (None, None, None)
     energies = _blade_energies(system, x, all_states) if len(roots) else None
+    absorber_edges = [system.edge_of(a.station) for a in system.absorbers]
+    blade_mass = system.blade.total_mass
     for i, r in enumerate(roots):
         states, u, s = all_states[i], all_u[i], all_s[i]
         if s[-1] > 1e-6 * s[0] and s[-1] > 0:
@@ -445,9 +448,8 @@ def modal_analysis(
                 f"root {r:.6g} rad/s has no null vector (s_min/s_max={s[-1]/s[0]:.2e})"
             )
         flap, chord, tors = (float(e[i]) for e in energies)
-        absorber, angle_energy = _absorber_energy(system, states, u)
+        absorber, angle_energy = _absorber_energy(system, states, u, absorber_edges)
         gm = flap + chord + tors + absorber
-        blade_mass = system.blade.total_mass
         tiny = 1e-24 * blade_mass * float(np.sum(np.abs(u) ** 2))
         scale = 1.0 / math.sqrt(gm) if gm > tiny else 1.0 / max(np.max(np.abs(u[5:])), 1e-300)
         disp = np.concatenate([states[:, 0], states[:, 1]])
