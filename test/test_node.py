@@ -268,3 +268,28 @@ def test_diagnostics_warn_at_pendulum_frequency_and_near_resonance(rig):
     warn = [s for s in peer.statuses("estimate") if "mode 6" in s[1]][-1]
     assert float(warn[2]["excitation_rad_s"]) == pytest.approx(w6 * 1.01, rel=1e-5)
     assert "nearest_mode" in warn[2] and float(warn[2]["rotor_speed_rad_s"]) == pytest.approx(W)
+
+
+def test_model_built_at_start_and_slow_inputs_estimated_in_their_callback(rig):
+    """The design rung's interpolant exists before the first input (it used to be built at
+    the first rotor speed, which waited 0.3-1 s for it: benchmark 14), and inputs that
+    come further apart than INLINE_GAP are estimated in their own callback, not handed to
+    the estimate thread; their outputs equal the core's to the bit."""
+    from rotor_pendulum_ros.ros.node import INLINE_GAP
+
+    peer, node = rig("paper_table2_spherical.yaml")
+    est = node.estimator
+    assert all(0 in est.at_order(k)._sweeps for k in est.orders or (None,))
+    W = paper.OMEGA_360RPM
+    peer.load(l_z=TIP_LOAD)
+    peer.spin(0.05)
+    n = 8
+    for i in range(n):
+        peer.speed(W - 0.01 * i)
+        peer.spin(max(0.03, 3 * INLINE_GAP))
+    assert peer.spin_until(lambda: len(peer.received["root_loads/real"]) >= n)
+    assert node.inline_estimates >= n - 1
+    got = peer.last_root()
+    ref = estimate_for("paper_table2_spherical.yaml", W - 0.01 * (n - 1), (0.0, 0.0, TIP_LOAD))
+    for k in NAMES:
+        assert got[k] == ref.root_loads[k]

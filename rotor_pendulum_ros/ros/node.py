@@ -169,6 +169,7 @@ class EstimatorCore:
         self._busy = False  # an estimate is being made (thread or callback)
         self._last_input = 0.0
         self._inline_cost = 0.0
+        self.inline_estimates = 0  # estimates made in their input's callback
         self._modal_request = None
         self._generation = 0
         self._status = (OK, "waiting for rotor speed", {})
@@ -704,6 +705,7 @@ class EstimatorCore:
                     self._busy = False
         finally:
             self._publish_lock.release()
+        self.inline_estimates += 1
         self._inline_cost = 0.8 * self._inline_cost + 0.2 * (time.perf_counter() - t)
 
     def _estimate_and_publish(self, estimator, current, generation, publish_locked=False):
