@@ -63,12 +63,42 @@ def echo_node():
         pass
 
 
+def stream_peer(ctx, name, subscriptions):
+    """A peer node on ``ctx`` with the node's rotor_speed QoS (best effort, depth 100) and
+    ``subscriptions`` [(type, topic, callback, depth)], spun by a thread of its own:
+    (peer, publisher, stop); ``stop.set()`` then ``stop.thread.join()`` ends the spin."""
+    import rclpy
+    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
+    from sensor_msgs.msg import JointState
+
+    peer = rclpy.create_node(name, context=ctx)
+    for msg_type, topic, callback, depth in subscriptions:
+        peer.create_subscription(msg_type, topic, callback, depth)
+    pub = peer.create_publisher(
+        JointState,
+        "rotor_speed",
+        QoSProfile(
+            history=HistoryPolicy.KEEP_LAST, depth=100, reliability=ReliabilityPolicy.BEST_EFFORT
+        ),
+    )
+    ex = SingleThreadedExecutor(context=ctx)
+    ex.add_node(peer)
+    stop = threading.Event()
+
+    def spinner():
+        while not stop.is_set():
+            ex.spin_once(timeout_sec=0.01)
+
+    stop.thread = threading.Thread(target=spinner, daemon=True)
+    stop.thread.start()
+    return peer, pub, stop
+
+
 def measure(inputs=10000, rate=200.0, startup_timeout=60.0, log=print, echo=False):
     import numpy as np
     import rclpy
     from rclpy.context import Context
-    from rclpy.executors import SingleThreadedExecutor
-    from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
     from geometry_msgs.msg import WrenchStamped
     from sensor_msgs.msg import JointState
     from rotor_pendulum_ros.ros.messages import time_msg
@@ -88,31 +118,15 @@ def measure(inputs=10000, rate=200.0, startup_timeout=60.0, log=print, echo=Fals
     )
     ctx = Context()
     rclpy.init(context=ctx)
-    peer = rclpy.create_node("bench_latency", context=ctx)
     sent = {}
     got = {}
 
     def on_out(m):
         got.setdefault(m.header.stamp.sec * 10**9 + m.header.stamp.nanosec, time.perf_counter())
 
-    peer.create_subscription(WrenchStamped, "root_loads/real", on_out, 1000)
-    pub = peer.create_publisher(
-        JointState,
-        "rotor_speed",
-        QoSProfile(
-            history=HistoryPolicy.KEEP_LAST, depth=100, reliability=ReliabilityPolicy.BEST_EFFORT
-        ),
+    peer, pub, stop = stream_peer(
+        ctx, "bench_latency", [(WrenchStamped, "root_loads/real", on_out, 1000)]
     )
-    ex = SingleThreadedExecutor(context=ctx)
-    ex.add_node(peer)
-    stop = threading.Event()
-
-    def spinner():
-        while not stop.is_set():
-            ex.spin_once(timeout_sec=0.01)
-
-    th = threading.Thread(target=spinner, daemon=True)
-    th.start()
     try:
         t_end = time.monotonic() + startup_timeout
         while peer.count_subscribers("rotor_speed") == 0 and time.monotonic() < t_end:
@@ -140,7 +154,7 @@ def measure(inputs=10000, rate=200.0, startup_timeout=60.0, log=print, echo=Fals
         time.sleep(1.0)
     finally:
         stop.set()
-        th.join(timeout=2)
+        stop.thread.join(timeout=2)
         proc.terminate()
         try:
             proc.wait(timeout=10)

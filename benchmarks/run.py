@@ -19,7 +19,6 @@ import os
 import statistics
 import subprocess
 import sys
-import threading
 import time
 
 HERE = os.path.dirname(os.path.abspath(__file__))
@@ -353,30 +352,19 @@ def bench_node(ref, quick, soak_seconds):
     )
     ctx = Context()
     rclpy.init(context=ctx)
-    peer = rclpy.create_node("bench_stream", context=ctx)
     diag = []
     outs = [0]
-    peer.create_subscription(DiagnosticArray, "/diagnostics", diag.append, 10)
-    peer.create_subscription(
-        WrenchStamped, "root_loads/real", lambda m: outs.__setitem__(0, outs[0] + 1), 1000
-    )
-    pub = peer.create_publisher(
-        JointState,
-        "rotor_speed",
-        QoSProfile(
-            history=HistoryPolicy.KEEP_LAST, depth=100, reliability=ReliabilityPolicy.BEST_EFFORT
-        ),
-    )
-    ex = SingleThreadedExecutor(context=ctx)
-    ex.add_node(peer)
-    spin = threading.Event()
+    sys.path.insert(0, HERE)
+    from node_latency import stream_peer
 
-    def spinner():
-        while not spin.is_set():
-            ex.spin_once(timeout_sec=0.01)
-
-    th = threading.Thread(target=spinner, daemon=True)
-    th.start()
+    peer, pub, spin = stream_peer(
+        ctx,
+        "bench_stream",
+        [
+            (DiagnosticArray, "/diagnostics", diag.append, 10),
+            (WrenchStamped, "root_loads/real", lambda m: outs.__setitem__(0, outs[0] + 1), 1000),
+        ],
+    )
     t_end = time.monotonic() + 20
     while peer.count_subscribers("rotor_speed") == 0 and time.monotonic() < t_end:
         time.sleep(0.05)
@@ -410,7 +398,7 @@ def bench_node(ref, quick, soak_seconds):
         if stats:
             break
     spin.set()
-    th.join(timeout=2)
+    spin.thread.join(timeout=2)
     proc.terminate()
     rc = proc.wait(timeout=10)
     peer.destroy_node()

@@ -29,6 +29,19 @@ def test_doubling_segments_changes_no_frequency_by_1e6(name, validation):
     )
 
 
+def magnus_T(blade, rotor_speed, w, refinement):
+    """Root-to-tip product of the Magnus steps of ``blade`` at ``w`` [rad/s] (and the
+    model): each step's exponent is the negated backward one the march uses (the method
+    is time-symmetric)."""
+    import scipy.linalg
+
+    sysm = BladeSystem(blade, [], rotor_speed, 450.0, refinement=refinement)
+    T = np.eye(10)
+    for X in sysm.segments.exponents(np.array([w * w]))[0]:
+        T = scipy.linalg.expm(-X) @ T
+    return T, sysm
+
+
 def test_transfer_matrix_matches_dop853_with_sixth_order(validation):
     """T(R) of the twisted blade at 300 rad/s against an independent integration of
     T' = A T with scipy's DOP853 at rtol 1e-12 (different method, same A(x)).  The
@@ -39,19 +52,8 @@ def test_transfer_matrix_matches_dop853_with_sixth_order(validation):
     w = 300.0
     blade = cfg.blade
 
-    def magnus_T(refinement):
-        """Root-to-tip product of the Magnus steps: each step's exponent is the negated
-        backward one the march uses (the method is time-symmetric)."""
-        import scipy.linalg
-
-        sysm = BladeSystem(cfg.blade, [], cfg.rotor_speed, 450.0, refinement=refinement)
-        T = np.eye(10)
-        for X in sysm.segments.exponents(np.array([w * w]))[0]:
-            T = scipy.linalg.expm(-X) @ T
-        return T, sysm
-
-    T1, sysm = magnus_T(1.0)
-    T2, _ = magnus_T(2.0)
+    T1, sysm = magnus_T(blade, cfg.rotor_speed, w, 1.0)
+    T2, _ = magnus_T(blade, cfg.rotor_speed, w, 2.0)
 
     def rhs(x, y):
         Ac, AW, Aw = section_matrices(
@@ -137,21 +139,11 @@ def test_transfer_across_breakpoints_matches_dop853():
     (restarted at every breakpoint, so the kinks cost it nothing): within the 1e-5 of the
     smooth blade's default steps (test above), and sixth order kept (halving the steps
     divides the error by 30..130)."""
-    import scipy.linalg
-
     cfg = paper_config("paper_table2_blade")
     blade = _tabulated_blade(cfg, 100)
     w = 300.0
-
-    def magnus_T(refinement):
-        sysm = BladeSystem(blade, [], cfg.rotor_speed, 450.0, refinement=refinement)
-        T = np.eye(10)
-        for X in sysm.segments.exponents(np.array([w * w]))[0]:
-            T = scipy.linalg.expm(-X) @ T
-        return T, sysm
-
-    T1, sysm = magnus_T(1.0)
-    T2, _ = magnus_T(2.0)
+    T1, sysm = magnus_T(blade, cfg.rotor_speed, w, 1.0)
+    T2, _ = magnus_T(blade, cfg.rotor_speed, w, 2.0)
     assert sysm.segments.count < 99
     y = np.eye(10).ravel()
     st = blade.stations

@@ -27,6 +27,7 @@ managed (lifecycle) variant is ``ros.lifecycle`` (executable ``managed_estimator
 
 from __future__ import annotations
 
+import collections
 import sys
 import threading
 import time
@@ -103,8 +104,9 @@ def output_topics(estimator):
 #: for this long after the start [s] a node of the same name on the graph makes this one
 #: refuse to run (looked for every DUPLICATE_CHECK_PERIOD: discovery takes a moment)
 DUPLICATE_WINDOW, DUPLICATE_CHECK_PERIOD = 5.0, 0.25
-#: inputs at least this far apart [s] (500 Hz) are estimated in their callback
-#: (``EstimatorCore._serve_inline``); closer ones by the estimate thread, which coalesces
+#: inputs at least this far apart [s] (500 Hz; by their publishers' stamps) are estimated
+#: in their callback (``EstimatorCore._serve_inline``); closer ones, or any while the node
+#: is behind, by the estimate thread, which coalesces
 INLINE_GAP = 0.002
 
 
@@ -168,6 +170,7 @@ class EstimatorCore:
         self._dirty = False
         self._busy = False  # an estimate is being made (thread or callback)
         self._last_input = 0.0
+        self._input_gaps = collections.deque(maxlen=8)  # the latest inputs' spacing [s]
         self._inline_cost = 0.0
         self.inline_estimates = 0  # estimates made in their input's callback
         self._modal_request = None
@@ -529,7 +532,7 @@ class EstimatorCore:
         except InputError as exc:
             self._reject(str(exc))
             return
-        self._serve_inline()
+        self._serve_inline(info)
 
     def _on_load(self, msg, info, quadrature=False, order=None):
         now = self._now()
@@ -553,7 +556,7 @@ class EstimatorCore:
         except InputError as exc:
             self._reject(str(exc))
             return
-        self._serve_inline()
+        self._serve_inline(info)
 
     def _on_quadrature(self, msg, info):
         self._on_load(msg, info, quadrature=True)
@@ -679,17 +682,28 @@ class EstimatorCore:
                 with self._lock:
                     self._busy = False
 
-    def _serve_inline(self):
+    def _serve_inline(self, info=None):
         """After an input: estimate and publish it here, in the callback, while inputs come
-        further apart than INLINE_GAP and twice this path's own cost; else (or while the
-        estimate thread is busy, or a re-tune swaps) the estimate thread, already woken,
-        takes it and coalesces.  Handing each input to the thread cost 1.3 ms of median
-        latency at 200 Hz (it waits for the executor to release the GIL; measured,
-        benchmark 11), at 1 kHz the thread is what keeps the callbacks short."""
+        further apart than INLINE_GAP and twice this path's own cost (the median of the
+        last eight spacings, by the publishers' source stamps where the middleware gives
+        them: the input rate itself, not the rate at which this executor keeps up) and the
+        input did not wait in the queue longer than that spacing (the node is not behind);
+        else (or while the estimate thread is busy, or a re-tune swaps) the estimate
+        thread, already woken, takes it and coalesces.  Handing each input to the thread
+        cost 1.3 ms of median latency at 200 Hz (it waits for the executor to release the
+        GIL; measured, benchmark 14); at 1 kHz the thread is what keeps the callbacks
+        short."""
         t = time.perf_counter()
-        gap, self._last_input = t - self._last_input, t
-        if gap < max(INLINE_GAP, 2.0 * self._inline_cost):
+        src = info.get("source_timestamp") if info else None
+        now = src * 1e-9 if src else t
+        self._input_gaps.append(now - self._last_input)
+        self._last_input = now
+        typical = sorted(self._input_gaps)[len(self._input_gaps) // 2]
+        if typical < max(INLINE_GAP, 2.0 * self._inline_cost):
             return
+        received = info.get("received_timestamp") if info else None
+        if received and time.time_ns() - received > typical * 1e9:
+            return  # it waited longer than the next one takes to come: the node is behind
         if not self._publish_lock.acquire(blocking=False):
             return
         try:
