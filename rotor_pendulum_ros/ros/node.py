@@ -171,7 +171,7 @@ class EstimatorCore:
         self._busy = False  # an estimate is being made (thread or callback)
         self._last_input = 0.0
         self._input_gaps = collections.deque(maxlen=8)  # the latest inputs' spacing [s]
-        self._inline_cost = 0.0
+        self._estimate_cost = 0.0  # an estimate and its publication [s], either path
         self.inline_estimates = 0  # estimates made in their input's callback
         self._modal_request = None
         self._generation = 0
@@ -699,7 +699,7 @@ class EstimatorCore:
         self._input_gaps.append(now - self._last_input)
         self._last_input = now
         typical = sorted(self._input_gaps)[len(self._input_gaps) // 2]
-        if typical < max(INLINE_GAP, 2.0 * self._inline_cost):
+        if typical < max(INLINE_GAP, 2.0 * self._estimate_cost):
             return
         received = info.get("received_timestamp") if info else None
         if received and time.time_ns() - received > typical * 1e9:
@@ -720,13 +720,19 @@ class EstimatorCore:
         finally:
             self._publish_lock.release()
         self.inline_estimates += 1
-        self._inline_cost = 0.8 * self._inline_cost + 0.2 * (time.perf_counter() - t)
 
     def _estimate_and_publish(self, estimator, current, generation, publish_locked=False):
         """Estimate ``current`` (from ``_take_work``) and publish it unless a re-tune has
         replaced ``estimator`` meanwhile (``generation``)."""
         if current is None:
             return
+        t0 = time.perf_counter()
+        try:
+            self._estimate_publish(estimator, current, generation, publish_locked)
+        finally:  # both paths keep it current: the inline rule never latches on one spike
+            self._estimate_cost = 0.8 * self._estimate_cost + 0.2 * (time.perf_counter() - t0)
+
+    def _estimate_publish(self, estimator, current, generation, publish_locked):
         W, loads, newest_ns = current
         stamp = M.time_msg(newest_ns)
         try:
