@@ -42,24 +42,12 @@ from rotor_pendulum_ros.core.fan import fan_diagram  # noqa: E402
 from rotor_pendulum_ros.core.field import section_matrices  # noqa: E402
 from rotor_pendulum_ros.core.modes import natural_frequencies  # noqa: E402
 
+sys.path.insert(0, HERE)
+from reference import reference, timeit  # noqa: E402
+
 
 def case(name):
     return config_from_parameters(flat_parameters(paper.cases()[name]), source=name)
-
-
-def timeit(fn, repeat=7, number=1):
-    times = []
-    for _ in range(repeat):
-        t = time.perf_counter()
-        for _ in range(number):
-            fn()
-        times.append((time.perf_counter() - t) / number)
-    return statistics.median(times)
-
-
-def reference():
-    a = np.random.default_rng(0).random((1000, 10, 10))
-    return timeit(lambda: a @ a, repeat=9, number=20)
 
 
 ROWS = []
@@ -682,7 +670,7 @@ def bench_scale(ref, quick):
     for key, name, unit in scale.ROWS:
         target, rule = scale.TARGETS.get(key, ("report", None))
         v = r[key]
-        row(name, v, unit, target, True if rule is None else rule(v, r), ref)
+        row(name, v, unit, target, True if rule is None else rule(v), ref)
 
 
 def bench_node_latency(ref, quick):

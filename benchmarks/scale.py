@@ -31,12 +31,12 @@ HERE = os.path.dirname(os.path.abspath(__file__))
 ROOT = os.path.dirname(HERE)
 
 TARGETS = {
-    "paper_ms": ("<= 2 ms", lambda v, f: v <= 2.0),
-    "stations_growth": ("<= 2x (2 -> 100 stations)", lambda v, f: v <= 2.0),
-    "absorbers_growth": ("<= 3x (1 -> 10 absorbers)", lambda v, f: v <= 3.0),
-    "replay_ratio": ("<= 1.5x", lambda v, f: v <= 1.5),
-    "replay_modal_msgs": (">= 20000/s", lambda v, f: v >= 20000),
-    "replay_plain_msgs": (">= 20000/s", lambda v, f: v >= 20000),
+    "paper_ms": ("<= 2 ms", lambda v: v <= 2.0),
+    "stations_growth": ("<= 2x (2 -> 100 stations)", lambda v: v <= 2.0),
+    "absorbers_growth": ("<= 3x (1 -> 10 absorbers)", lambda v: v <= 3.0),
+    "replay_ratio": ("<= 1.5x", lambda v: v <= 1.5),
+    "replay_modal_msgs": (">= 20000/s", lambda v: v >= 20000),
+    "replay_plain_msgs": (">= 20000/s", lambda v: v >= 20000),
 }
 
 
@@ -56,15 +56,8 @@ def _worker(code):
     from rotor_pendulum_ros.core import config_from_parameters, flat_parameters, paper
     from rotor_pendulum_ros.core.estimator import Estimator
 
-    def ref():
-        a = np.random.default_rng(0).random((1000, 10, 10))
-        ts = []
-        for _ in range(9):
-            t0 = time.perf_counter()
-            for _ in range(20):
-                a @ a
-            ts.append((time.perf_counter() - t0) / 20)
-        return statistics.median(ts)
+    sys.path.insert(0, HERE)
+    from reference import reference as ref
 
     def params():
         return copy.deepcopy(paper.cases()["paper_table2_spherical"])
@@ -184,7 +177,7 @@ def table(results, log=print):
     for key, name, unit in ROWS:
         vals = [med[lab][key] for lab in labels]
         target, rule = TARGETS.get(key, ("", None))
-        flag = ("met" if rule(vals[-1], med[labels[-1]]) else "MISSED") if rule else ""
+        flag = ("met" if rule(vals[-1]) else "MISSED") if rule else ""
         log(
             f"{name + ' [' + unit + ']':<56}"
             + "".join(f"{v:>14.4g}" for v in vals)
@@ -196,7 +189,7 @@ def table(results, log=print):
                 "unit": unit,
                 **{lab: med[lab][key] for lab in labels},
                 "target": target,
-                "met": None if rule is None else bool(rule(vals[-1], med[labels[-1]])),
+                "met": None if rule is None else bool(rule(vals[-1])),
             }
         )
     return rows

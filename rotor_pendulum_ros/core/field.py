@@ -292,7 +292,7 @@ class FieldSegments:
 
     def sampled(self):
         """The propagators at :meth:`sample_points`, (n_samples, nseg, 10, 10)."""
-        if getattr(self, "_samples", None) is None:
+        if self._samples is None:
             self._samples = self.propagators(self.sample_points())
         return self._samples
 
@@ -419,7 +419,7 @@ class FieldSegments:
         range it cannot meet is left to the exponential).  A sweep then costs one small
         matrix product per point instead of ~19 exponentials.
         """
-        samples = getattr(self, "_samples", None)
+        samples = self._samples
         if self.s_range is None or (
             sv.size < 2 and self._interpolant is None and samples is None
         ):
@@ -430,12 +430,10 @@ class FieldSegments:
             return self._direct(sv)
         n = self.count
         if self._interpolant is None and samples is not None:  # from the family's samples
-            from .interpolant import Piece, PiecewiseChebyshev, chebyshev_matrices
+            from .interpolant import PiecewiseChebyshev
 
-            refit = chebyshev_matrices(PROPAGATOR_DEGREE)[3]
-            coeffs = refit @ samples.reshape(refit.shape[1], -1)
-            self._interpolant = PiecewiseChebyshev(
-                lo, hi, (n * 10, 10), [Piece(lo, hi, coeffs, 0.0)]
+            self._interpolant = PiecewiseChebyshev.from_samples(
+                lo, hi, (n * 10, 10), samples, PROPAGATOR_DEGREE
             )
         if self._interpolant is None:
             from .interpolant import PiecewiseChebyshev

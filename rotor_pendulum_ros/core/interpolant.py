@@ -55,6 +55,15 @@ class PiecewiseChebyshev:
         self._edges = np.array([p.lo for p in self.pieces[1:]])
 
     @classmethod
+    def from_samples(cls, lo, hi, shape, values, degree, error=0.0):
+        """One piece over [lo, hi] from ``values`` (2 degree - 1, *shape) at the piece's
+        nodes and mids (``chebyshev_matrices``), refitted on all of them as ``build``
+        does; ``error``: its measured check error, if known."""
+        refit = chebyshev_matrices(degree)[3]
+        coeffs = refit @ np.asarray(values).reshape(refit.shape[1], -1)
+        return cls(lo, hi, tuple(shape), [Piece(lo, hi, coeffs, error)])
+
+    @classmethod
     def build(cls, f, lo, hi, shape, degree=16, tol=1e-12, octaves=12, max_depth=6, rows=None):
         """Sample ``f`` and build the pieces.
 

@@ -228,10 +228,11 @@ class BladeSystem:
             pr[0], pr[-1] = ai, bi
             probes.append(pr)
         xs = np.concatenate(probes)
-        # the piece's own side of a step at its ends (a step is always a cut)
-        ends = np.concatenate([[-1] + [0] * (p.size - 2) + [1] for p in probes])
+        # the piece's own side of a step at its ends (a step is always a cut): the interval
+        # left of each piece's last probe, right of the others
+        last = np.concatenate([np.arange(p.size) == p.size - 1 for p in probes])
         k = np.where(
-            ends > 0, blade.interval_index(xs, side="left"), blade.interval_index(xs, "right")
+            last, blade.interval_index(xs, side="left"), blade.interval_index(xs, "right")
         )
         kap_all = local_wavenumber(
             blade,
@@ -288,6 +289,7 @@ class BladeSystem:
             s_range=(0.0, max(s_ref, 1e-12)),
             reverse=True,
         )
+        self._group_cache = {}  # stops -> the group propagators' interpolant (None: missed)
         # which absorbers act at which edge; the stack's rows of each absorber
         self._edge_index = {}
         p = self.n_unknowns - 5
@@ -638,12 +640,9 @@ class BladeSystem:
         if seg.s_range is None or not np.all(seg.inside(sv)):
             return None
         stops, groups, idx = self._groups(load_edges)
-        cache = self.__dict__.get("_group_cache")
-        if cache is None:
-            cache = self._group_cache = {}
-        if stops not in cache:
-            cache[stops] = self._group_interpolant(idx)
-        P = cache[stops]
+        if stops not in self._group_cache:
+            self._group_cache[stops] = self._group_interpolant(idx)
+        P = self._group_cache[stops]
         if P is None:
             return None
         G = P(sv).reshape(sv.size, len(groups), 10, 10)
@@ -654,7 +653,7 @@ class BladeSystem:
         segments' propagators at ``sample_points`` (the family's samples, or the segment
         interpolant there); None if its check misses GROUP_TOL."""
         from .field import PROPAGATOR_DEGREE
-        from .interpolant import Piece, PiecewiseChebyshev, check_error, chebyshev_matrices
+        from .interpolant import PiecewiseChebyshev, check_error
 
         seg = self.segments
         G = self._products(seg.sampled(), idx)
@@ -663,9 +662,8 @@ class BladeSystem:
         err = check_error(V, PROPAGATOR_DEGREE, shape)
         if not err <= self.GROUP_TOL:
             return None
-        refit = chebyshev_matrices(PROPAGATOR_DEGREE)[3]
         lo, hi = seg.s_range
-        return PiecewiseChebyshev(lo, hi, shape, [Piece(lo, hi, refit @ V, err)])
+        return PiecewiseChebyshev.from_samples(lo, hi, shape, V, PROPAGATOR_DEGREE, err)
 
     def _steps(self, props, n, load_edges=()):
         """(inner edge, propagator) of each step of the march from the tip: single segments,
