@@ -1,9 +1,11 @@
 """Root search: close pairs, no poles reported (Fig. 4), complex roots with offsets."""
 
 import numpy as np
+import pytest
 
 from rotor_pendulum_ros.core import Absorber, BladeSystem, modal_analysis, system_for
-from rotor_pendulum_ros.core.roots import find_roots
+from rotor_pendulum_ros.core.modes import band_function, root_cluster
+from rotor_pendulum_ros.core.roots import count_roots, find_roots, search_band
 
 from conftest import paper_config
 
@@ -112,3 +114,94 @@ def test_interpolated_propagators_equal_the_exponentials():
             scale = np.abs(ref).max(axis=(2, 3), keepdims=True)
             assert np.max(np.abs(got - ref) / scale) < 1e-12
         assert seg._interpolant is not None and seg._interpolant.covered
+
+
+def _alike(k, spread, hinge_damping=0.0):
+    """k spherical pendulums like the paper's (Table 2), ``spread`` m apart from its
+    station, a k-th of its mass each: pendulums tuned alike, their modes side by side."""
+    cfg = paper_config("paper_table2_spherical")
+    a = cfg.absorbers[0]
+    return cfg, [
+        Absorber(f"p{i}", "spherical", a.station + spread * i, a.mass / k, a.length,
+                 eta=a.eta, zeta=a.zeta, hinge_damping=hinge_damping)
+        for i in range(k)
+    ]
+
+
+def _fine_count(s, delta, cells=4000, lo=0.45, top=450.0):
+    """The band's roots counted on a contour about 40 times finer than the search's (its
+    pieces 0.11 rad/s long, so that no cluster turns the phase by a turn between samples):
+    the reference count, independent of the search's sampling and seeding."""
+    n, reliable = count_roots(s.determinant, lo, top, cells, delta)
+    assert reliable
+    return n
+
+
+@pytest.mark.parametrize("k, factor", [(4, 1.0), (3, 0.3)])
+def test_pendulums_tuned_alike_every_root_found(k, factor, validation):
+    """k pendulums 0.05 m apart put 2k modes side by side, within one 4 rad/s cell of the
+    search: all of the band's roots are found, as many as a contour 40 times finer
+    counts (before the lines were sampled by the cluster rule, roots.line_pieces, the
+    search counted and found 14 of 16 at the design speed with four, 11 of 15 at 0.3 of
+    it with three, silently)."""
+    cfg, ab = _alike(k, 0.05)
+    s = BladeSystem(cfg.blade, ab, factor * cfg.rotor_speed, 450.0)
+    res = modal_analysis(s, 450.0)
+    validation(
+        f"{k} spherical pendulums 0.05 m apart at {factor:g} x the design speed: roots "
+        "found",
+        "argument principle on a contour 40 times finer",
+        0,
+        abs(len(res.roots) - _fine_count(s, 0.5)),
+        "absolute (roots)",
+    )
+    assert sum(m.pendulum_mode for m in res.modes) == 2 * k
+
+
+def test_pendulums_at_rest_static_roots_divided_out():
+    """At rest each free pendulum angle puts a double zero at omega = 0 (one with a
+    hinge damper), 0.45 rad/s left of the band: three spherical pendulums put twelve
+    there, which turned the phase by more than a turn along the first cell's edge (the
+    first search counted 11 and found 9; a finer grid then agreed).  With the static
+    roots divided out (modes.band_function) the first search is complete, with the nine
+    blade modes a fine contour counts; a damped simple pendulum beside them (a zero of
+    order one and the overdamped root 2 i c / (2 M l^2)) likewise, where it used to
+    raise a SolverError."""
+    cfg, ab = _alike(3, 0.8)
+    s = BladeSystem(cfg.blade, ab, 0.0, 450.0)
+    static = [z for a in s.absorbers for z in a.uncoupled_roots()]
+    assert len(static) == 12 and not any(static)
+    res = search_band(band_function(s, 0.45), 0.45, 450.0, n_grid=112, delta=0.9,
+                      cluster=root_cluster(s))
+    assert res.complete and res.counted == 9 == _fine_count(s, 0.9)
+    damped = ab[:2] + [Absorber("d", "simple", 4.4, 2.0, 0.1, hinge_damping=0.2)]
+    s = BladeSystem(cfg.blade, damped, 0.0, 450.0)
+    assert len(modal_analysis(s, 450.0).roots) == _fine_count(s, s.damping_height(450.0))
+
+
+def test_overdamped_pendulum_pair_found(validation):
+    """The paper's pendulum damped to zeta = 0.25 at its design frequency (3.3 Omega) is
+    damped past half critical at 0.3 of the design speed: its two roots lie about 31
+    rad/s off the real axis.  The search finds all eleven roots a fine contour counts
+    (it raised a SolverError, counting eleven and finding ten), and the two damped ones
+    lie within 5 % of the uncoupled closed form i g +- sqrt(omega_p^2 - g^2), g = c / (2 M
+    l^2) (the blade couples them a little: 1-2 % measured)."""
+    cfg = paper_config("paper_table2_spherical")
+    a = cfg.absorbers[0]
+    c = 2 * 0.25 * a.mass * a.length**2 * 3.3 * cfg.rotor_speed
+    ab = [Absorber(a.name, a.kind, a.station, a.mass, a.length, eta=a.eta, zeta=a.zeta,
+                   hinge_damping=c)]
+    s = BladeSystem(cfg.blade, ab, 0.3 * cfg.rotor_speed, 450.0)
+    roots = modal_analysis(s, 450.0).roots
+    assert len(roots) == _fine_count(s, s.damping_height(450.0))
+    worst = max(
+        np.min(np.abs(roots - z)) / abs(z)
+        for z in s.absorbers[0].uncoupled_roots()
+        if z.real > 0
+    )
+    validation(
+        "pendulum damped past half critical (0.3 x design speed): its two roots",
+        "uncoupled closed form i g +- sqrt(omega_p^2 - g^2) (the blade couples them)",
+        0.05,
+        worst,
+    )

@@ -27,6 +27,7 @@ TESTS = [
     "test/test_damping.py",
     "test/test_hub.py",
     "test/test_identify.py",
+    "test/test_roots.py",
 ]
 HEADER = """# Validation matrix
 

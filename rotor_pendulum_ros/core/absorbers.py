@@ -40,6 +40,7 @@ gives the paper's point matrix [P] of eq. (15) (:meth:`AbsorberAtStation.point_m
 from __future__ import annotations
 
 from dataclasses import dataclass
+import cmath
 import math
 
 import numpy as np
@@ -186,6 +187,22 @@ class AbsorberAtStation:
         p1 = W * math.sqrt(max(base, 0.0) / l)
         p2 = W * math.sqrt(max(base + l, 0.0) / l)
         return (p1 if self.kind == "spherical" else None, p2)
+
+    def uncoupled_roots(self):
+        """The roots omega of each free angle's own equation, the rod swinging about a
+        hinge held still (eq. 8 with the hinge damper c): M l^2 (omega_p^2 - omega^2) +
+        i omega c = 0, so omega = i g +- sqrt(omega_p^2 - g^2), g = c / (2 M l^2); two per
+        free angle (both 0 at rest without a damper, 0 and 2 i g with one); none for a
+        mass absorber or a massless pendulum."""
+        if self.kind == "mass" or not self.mass > 0.0:
+            return []
+        g = self.absorber.hinge_damping / (2.0 * self.mass * self.length**2)
+        out = []
+        for wp in self.pendulum_frequencies:
+            if wp is not None:
+                d = cmath.sqrt(wp * wp - g * g)
+                out += [1j * g + d, 1j * g - d]
+        return out
 
     def angle_denominators(self, omega, rotor_speed=None):
         """The a_j of eq. (9) for the free angles: a1 = w^2 l - W^2(c1 x_A - s1 y_A)

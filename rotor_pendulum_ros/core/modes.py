@@ -117,8 +117,10 @@ def natural_frequencies(
     root is looked for (``entry_margin``).
     """
     lo, top = _band(system, max_frequency, min_frequency)
-    fun = system.determinant
+    fun = band_function(system, lo)
     height = system.damping_height(top)
+    cluster = root_cluster(system)
+    seeds = [z for a in system.absorbers for z in a.uncoupled_roots() if z.real >= lo]
     roots = None
     if guesses is not None and len(guesses):
         roots = continue_roots(
@@ -128,10 +130,43 @@ def natural_frequencies(
             top,
             margin=entry_margin(speed_step, lo, top),
             min_delta=height,
+            cluster=cluster,
+            seeds=seeds,
         )
     if roots is None:
-        roots = counted_roots(fun, lo, top, min_delta=height).roots
+        roots = counted_roots(fun, lo, top, min_delta=height, cluster=cluster, seeds=seeds).roots
     return roots
+
+
+def root_cluster(system):
+    """How many roots may lie together in one cell of the search (``roots.line_pieces``):
+    one per free pendulum angle (pendulums tuned alike put theirs side by side) and two
+    blade modes."""
+    return system.n_unknowns - 5 + 2
+
+
+def band_function(system, lo):
+    """The frequency function of the band [lo, ...]: ``system.determinant`` divided by
+    (omega - r) for each uncoupled pendulum root r left of the band (real part below lo;
+    ``AbsorberAtStation.uncoupled_roots``).  Those roots lie outside every contour of the
+    band, so the counts and the roots in the band are the function's own, but their
+    coupled partners no longer turn the phase along the contour's left edge: at rest the
+    free pendulums put a zero of order two per angle (one if damped) at omega = 0, and
+    slowly turning they stay near it, lo (0.45 rad/s) from the first cell, where several
+    of them turned the phase by more than a full turn between samples (three spherical
+    pendulums at rest: 11 roots counted for 9).  At rest the division is exact: the
+    quotient is entire."""
+    r = np.array(
+        [z for a in system.absorbers for z in a.uncoupled_roots() if z.real < lo], dtype=complex
+    )
+    if r.size == 0:
+        return system.determinant
+
+    def fun(omega):
+        z = np.asarray(omega, dtype=complex)
+        return system.determinant(z) / np.prod(z[..., None] - r, axis=-1)
+
+    return fun
 
 
 def search_samples(top, lo=None):
@@ -141,17 +176,20 @@ def search_samples(top, lo=None):
     return 3 * max(MIN_GRID, int(math.ceil(GRID_PER_RAD_S * (top - lo))))
 
 
-def counted_roots(fun, lo, top, min_grid=MIN_GRID, min_delta=0.0):
+def counted_roots(fun, lo, top, min_grid=MIN_GRID, min_delta=0.0, cluster=None, seeds=None):
     """The band's roots by the counted search (``roots.search_band``); a count the roots
     found do not match is searched again on a grid twice as fine, then a SolverError.
     ``min_delta``: the contour's half height at least this (damped roots lie that far
-    from the real axis: ``BladeSystem.damping_height``)."""
+    from the real axis: ``BladeSystem.damping_height``); ``cluster``: see
+    :func:`root_cluster`; ``seeds``: starting points tried first (``search_band``)."""
     n_grid = max(min_grid, int(math.ceil(GRID_PER_RAD_S * (top - lo))))
     for attempt in range(3):
-        # the contour's half height: half a cell, but at most twice the band's start, so
-        # that roots at 0 (a pendulum at rest) stay well outside its first cell
-        delta = max(min(0.5 * (top - lo) / (n_grid - 1), 2.0 * lo), min_delta)
-        res = search_band(fun, lo, top, n_grid=n_grid, delta=delta)
+        # the contour's half height: half a cell (no lower near 0: the roots a pendulum
+        # has there at rest are divided out, band_function)
+        delta = max(0.5 * (top - lo) / (n_grid - 1), min_delta)
+        res = search_band(
+            fun, lo, top, n_grid=n_grid, delta=delta, cluster=cluster, seeds=seeds
+        )
         if res.complete:
             return res
         n_grid = 2 * n_grid + 1
@@ -166,7 +204,7 @@ def counted_roots(fun, lo, top, min_grid=MIN_GRID, min_delta=0.0):
 WINDOW_GRID = 24
 
 
-def _recount(fun, roots, windows, lo, top, min_delta=0.0):
+def _recount(fun, roots, windows, lo, top, min_delta=0.0, cluster=None, seeds=None):
     """``roots`` with those inside each window (a, b) replaced by the window's counted
     search; None if the windows cover most of the band (the full scan is as cheap)."""
     merged = []
@@ -181,7 +219,9 @@ def _recount(fun, roots, windows, lo, top, min_delta=0.0):
     for a, b in merged:
         try:
             keep.extend(
-                counted_roots(fun, a, b, min_grid=WINDOW_GRID, min_delta=min_delta).roots
+                counted_roots(
+                    fun, a, b, WINDOW_GRID, min_delta, cluster, seeds
+                ).roots
             )
         except SolverError:
             return None  # the whole band's search decides
@@ -228,7 +268,9 @@ def entry_margin(speed_step, lo, top):
     return min(max(10.0, MAX_ROOT_SLOPE * abs(speed_step)), top - lo)
 
 
-def continue_roots(fun, guesses, lo, top, tol=1e-8, margin=None, min_delta=0.0):
+def continue_roots(
+    fun, guesses, lo, top, tol=1e-8, margin=None, min_delta=0.0, cluster=None, seeds=None
+):
     """Refine predicted roots; None when the prediction is not safe to use.
 
     A refined root is trusted when its guess converged to it, it lies closer to the guess
@@ -269,7 +311,7 @@ def continue_roots(fun, guesses, lo, top, tol=1e-8, margin=None, min_delta=0.0):
         delta = max(min(0.5 * (b - a) / cells, 2.0 * lo), min_delta)
         ends.append((a, b, cells + 1, delta))
     g1 = g * (1 + 1e-6) + 1e-6
-    pts = [contour_points(*e) for e in ends]
+    pts = [contour_points(*e, cluster=cluster) for e in ends]
     F = fun(np.concatenate([g, g1] + pts))
     x, ok = secant(fun, g, g1, tol, maxiter=40, f0=F[: g.size], f1=F[g.size: 2 * g.size])
     at_ends, pos = [], 2 * g.size
@@ -314,12 +356,12 @@ def continue_roots(fun, guesses, lo, top, tol=1e-8, margin=None, min_delta=0.0):
         if any(wa <= a and b <= wb for wa, wb in windows):
             continue
         inside = int(np.sum((known.real >= a) & (known.real <= b) & (np.abs(known.imag) < delta)))
-        n, reliable = count_roots(fun, a, b, n_grid, delta, values=vals)
+        n, reliable = count_roots(fun, a, b, n_grid, delta, values=vals, cluster=cluster)
         if not reliable or n != inside:
             windows.append((a, b))
     if not windows:
         return np.sort_complex(x)
-    return _recount(fun, trusted, windows, lo, top, min_delta)
+    return _recount(fun, trusted, windows, lo, top, min_delta, cluster, seeds)
 
 
 def mode_shape(system: BladeSystem, root):

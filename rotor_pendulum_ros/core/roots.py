@@ -8,13 +8,15 @@ counts its zeros inside any closed contour: (1/2 pi) times the change of arg f a
 The search (``search_band``):
 
 1. cover the band [lo, hi] with cells [x_i, x_i+1] x [-delta, delta] and sample f at
-   x_i and x_i +- i delta (one vectorised call);
+   x_i and along the lines +- i delta (one vectorised call), on the lines at least
+   ``line_pieces`` samples per cell: a cluster of roots under a long piece turns the
+   phase by a full turn or more along it, which the subdivision below cannot see;
 2. each cell's winding number, the sum of the phase increments along its four edges, is
    the number of roots it holds; an edge where the phase moves by more than pi/3 between
    samples is subdivided until it does not, so the increments are exact;
-3. starting points, in the cells that hold roots only: sign changes of Re f and Im f on
-   the real line, minima of |f| along the three lines, the cell's centre; refined by the
-   complex secant method, all at once;
+3. starting points, in the cells that hold roots only: the caller's seeds (the uncoupled
+   pendulum roots), sign changes of Re f and Im f on the real line, minima of |f| along
+   the three lines, the cell's centre; refined by the complex secant method, all at once;
 4. every cell whose count exceeds the roots found in it (a close pair: no sign change
    shows between grid points) is searched again from points inside it with the known
    roots divided out; a cell that still disagrees makes the search report the mismatch
@@ -35,6 +37,37 @@ import numpy as np
 #: largest phase step between two samples of a contour edge (subdivided beyond it)
 MAX_PHASE_STEP = math.pi / 3
 MAX_SUBDIVISIONS = 14
+#: largest phase turn that a cluster of roots may make along one initial piece of a
+#: contour line: the subdivision reads a step modulo 2 pi, so a piece turning by nearly a
+#: full turn or more reads as a small step and its cell is miscounted by whole roots
+MAX_CLUSTER_TURN = 4 * math.pi / 3
+
+
+def line_pieces(delta, width, cluster=None):
+    """Initial pieces per cell of width ``width`` on the contour lines at +- i delta.
+
+    ``cluster``: how many roots may lie together on the real axis (several pendulums
+    tuned alike, their modes and one or two blade modes).  A root at the foot of a piece
+    of length s turns the phase along it by at most 2 atan(s / (2 delta)), so pieces of
+    at most 2 delta tan(MAX_CLUSTER_TURN / (2 cluster)) keep the cluster's turn below
+    MAX_CLUSTER_TURN and the subdivision exact.  Seen before this rule: three pendulums
+    0.05 m apart at 0.3 of the design speed, 15 roots in the band, 11 counted and found.
+    None or fewer than two: one piece (a lone root turns the phase by less than pi)."""
+    if cluster is None or cluster < 2 or not delta > 0.0:
+        return 1
+    s = 2.0 * delta * math.tan(0.5 * MAX_CLUSTER_TURN / cluster)
+    return max(1, int(math.ceil(width / s - 1e-9)))
+
+
+def _line_grid(lo, hi, n, delta, cluster):
+    """(cell edges x (n,), line abscissae xf ((n - 1) r + 1,), r): the lines' samples are
+    r per cell (``line_pieces``), the cell edges among them."""
+    x = np.linspace(lo, hi, n)
+    r = line_pieces(delta, x[1] - x[0], cluster) if n > 1 else 1
+    if r == 1:
+        return x, x, 1
+    xf = np.linspace(lo, hi, (n - 1) * r + 1)
+    return xf[::r], xf, r
 
 
 def secant(fun, x0, x1, tol, maxiter=60, f0=None, center=None, radius=None, f1=None):
@@ -139,20 +172,21 @@ def _vertical_edges(fun, xv, delta, nv, fb, fm, ft):
     return Z[:, :-1].ravel(), Z[:, 1:].ravel(), V[:, :-1].ravel(), V[:, 1:].ravel(), owner
 
 
-def contour_points(lo, hi, n_grid, delta):
+def contour_points(lo, hi, n_grid, delta, cluster=None):
     """The samples of :func:`count_roots`' contour (for evaluating them with other points
     in one call and passing the values back)."""
-    x = np.linspace(lo, hi, max(int(n_grid), 2))
-    return np.concatenate([x - 1j * delta, x + 1j * delta, x[[0, -1]].astype(complex)])
+    x, xf, _ = _line_grid(lo, hi, max(int(n_grid), 2), delta, cluster)
+    return np.concatenate([xf - 1j * delta, xf + 1j * delta, x[[0, -1]].astype(complex)])
 
 
-def count_roots(fun, lo, hi, n_grid, delta, values=None):
+def count_roots(fun, lo, hi, n_grid, delta, values=None, cluster=None):
     """(count, reliable): the zeros of ``fun`` inside [lo, hi] x [-delta, delta] by the
     argument principle alone (``search_band``'s contour, without looking for them).
-    ``values``: fun at :func:`contour_points` (same arguments) if already evaluated."""
-    x = np.linspace(lo, hi, max(int(n_grid), 2))
-    n = x.size
-    zb, zt = x - 1j * delta, x + 1j * delta
+    ``values``: fun at :func:`contour_points` (same arguments) if already evaluated;
+    ``cluster``: see :func:`line_pieces`."""
+    x, xf, _ = _line_grid(lo, hi, max(int(n_grid), 2), delta, cluster)
+    n = xf.size
+    zb, zt = xf - 1j * delta, xf + 1j * delta
     if values is None:
         F = fun(np.concatenate([zb, zt, x[[0, -1]].astype(complex)]))
     else:
@@ -188,29 +222,35 @@ class BandSearch:
     windings: np.ndarray = field(repr=False, default=None)
 
 
-def search_band(fun, lo, hi, n_grid=200, tol=1e-11, delta=None):
+def search_band(fun, lo, hi, n_grid=200, tol=1e-11, delta=None, cluster=None, seeds=None):
     """All roots of ``fun`` in [lo, hi] x [-delta, delta], counted (module docstring).
-    ``delta`` defaults to half a cell."""
-    x = np.linspace(lo, hi, max(int(n_grid), 2))
-    h = x[1] - x[0]
+    ``delta`` defaults to half a cell; ``cluster``: see :func:`line_pieces`; ``seeds``:
+    points near which roots are expected (the uncoupled pendulum roots), tried first in
+    the cells that hold them, beside the cell's own starting points."""
+    n = max(int(n_grid), 2)
+    h = (hi - lo) / (n - 1)
     delta = 0.5 * h if delta is None else float(delta)
-    n = x.size
-    zb, zm, zt = x - 1j * delta, x.astype(complex), x + 1j * delta
+    x, xf, r = _line_grid(lo, hi, n, delta, cluster)
+    nf = xf.size
+    zb, zm, zt = xf - 1j * delta, x.astype(complex), xf + 1j * delta
     F = fun(np.concatenate([zb, zm, zt]))
-    fb, fm, ft = F[:n], F[n: 2 * n], F[2 * n:]
-    # edges: bottom i (zb_i -> zb_i+1), top i (zt_i -> zt_i+1), vertical j from bottom
-    # to top in pieces (more than two when the contour is tall)
+    fbl, fm, ftl = F[:nf], F[nf: nf + n], F[nf + n:]
+    fb, ft = fbl[::r], ftl[::r]  # at the cell edges
+    # edges: bottom pieces (zb_i -> zb_i+1, r per cell), top pieces, vertical j from
+    # bottom to top in pieces (more than two when the contour is tall)
     nv = _vertical_pieces(delta, h)
     va, vz, vfa, vfz, owner = _vertical_edges(fun, x, delta, nv, fb, fm, ft)
     inc, rel = phase_increments(
         fun,
         np.concatenate([zb[:-1], zt[:-1], va]),
         np.concatenate([zb[1:], zt[1:], vz]),
-        np.concatenate([fb[:-1], ft[:-1], vfa]),
-        np.concatenate([fb[1:], ft[1:], vfz]),
+        np.concatenate([fbl[:-1], ftl[:-1], vfa]),
+        np.concatenate([fbl[1:], ftl[1:], vfz]),
     )
-    bottom, top = inc[: n - 1], inc[n - 1: 2 * (n - 1)]
-    vert = np.bincount(owner, weights=inc[2 * (n - 1):], minlength=n)
+    m = nf - 1
+    bottom = inc[:m].reshape(n - 1, r).sum(axis=1)
+    top = inc[m: 2 * m].reshape(n - 1, r).sum(axis=1)
+    vert = np.bincount(owner, weights=inc[2 * m:], minlength=n)
     wind = (bottom + vert[1:] - top - vert[:-1]) / (2 * math.pi)
     windings = np.round(wind).astype(int)
     counted = int(windings.sum())
@@ -229,16 +269,24 @@ def search_band(fun, lo, hi, n_grid=200, tol=1e-11, delta=None):
         for i in np.where(sg[1:] * sg[:-1] < 0)[0]:
             xr = x[i] - part[i] * h / (part[i + 1] - part[i])
             add(i, xr, np.nan, 0)
-    for line, fl in ((zm, fm), (zb, fb), (zt, ft)):
+    for line, fl, step in ((zm, fm, 1), (zb, fbl, r), (zt, ftl, r)):
         a = np.abs(fl)
         for i in np.where((a[1:-1] < a[:-2]) & (a[1:-1] < a[2:]))[0] + 1:
-            add(min(i, n - 2) if line[i].real >= x[min(i, n - 2)] else i - 1, line[i], fl[i], 1)
+            k = i // step  # the cell the point starts, or the one it ends at the band's top
+            add(min(k, n - 2) if line[i].real >= x[min(k, n - 2)] else k - 1, line[i], fl[i], 1)
     for k in np.where(windings > 0)[0]:
         add(int(k), 0.5 * (x[k] + x[k + 1]), np.nan, 2)
+    seeds = np.zeros(0, complex) if seeds is None else np.asarray(seeds, dtype=complex)
+    seeds = seeds[(seeds.real >= lo) & (seeds.real <= hi) & (np.abs(seeds.imag) <= delta)]
+    seed_cell = np.clip(np.searchsorted(x, seeds.real, side="right") - 1, 0, n - 2)
+    for k, z in zip(seed_cell, seeds):
+        add(int(k), z, np.nan, -1)
     starts = []
     for k, lst in cand.items():
         lst.sort(key=lambda t: t[0])
-        starts.extend(z for _, z, _ in lst[: windings[k] + 1])
+        own = [t for t in lst if t[0] >= 0]
+        starts.extend(z for rank, z, _ in lst if rank < 0)
+        starts.extend(z for _, z, _ in own[: windings[k] + 1])
     roots = []
     if starts:
         st = np.array(starts, dtype=complex)
@@ -265,7 +313,9 @@ def search_band(fun, lo, hi, n_grid=200, tol=1e-11, delta=None):
 
         frac = np.array([0.2, 0.5, 0.8])
         s0 = (x[short, None] + h * frac[None, :]).ravel().astype(complex)
-        s0 = np.concatenate([s0 + 0.3j * delta, s0 - 0.3j * delta])
+        s0 = np.concatenate(
+            [s0 + 0.3j * delta, s0 - 0.3j * delta, seeds[np.isin(seed_cell, short)]]
+        )
         xs, ok = secant(deflated, s0, s0 + 0.05 * h, tol, maxiter=40)
         new = _accept(xs[ok], lo, hi, delta, roots)
         if not new:
