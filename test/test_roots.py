@@ -185,7 +185,7 @@ def test_overdamped_pendulum_pair_found(validation):
     rad/s off the real axis.  The search finds all eleven roots a fine contour counts
     (it raised a SolverError, counting eleven and finding ten), and the two damped ones
     lie within 5 % of the uncoupled closed form i g +- sqrt(omega_p^2 - g^2), g = c / (2 M
-    l^2) (the blade couples them a little: 1-2 % measured)."""
+    l^2) (the blade couples them: 1.2 % and 4.2 % measured)."""
     cfg = paper_config("paper_table2_spherical")
     a = cfg.absorbers[0]
     c = 2 * 0.25 * a.mass * a.length**2 * 3.3 * cfg.rotor_speed

@@ -155,16 +155,18 @@ def band_function(system, lo):
     slowly turning they stay near it, lo (0.45 rad/s) from the first cell, where several
     of them turned the phase by more than a full turn between samples (three spherical
     pendulums at rest: 11 roots counted for 9).  At rest the division is exact: the
-    quotient is entire."""
+    quotient is entire.  Each factor is taken relative to sqrt(lo omega_top), so that its
+    size stays near one over the band and a product of hundreds of them cannot overflow."""
     r = np.array(
         [z for a in system.absorbers for z in a.uncoupled_roots() if z.real < lo], dtype=complex
     )
     if r.size == 0:
         return system.determinant
+    c = math.sqrt(lo * max(system.max_frequency, lo))
 
     def fun(omega):
         z = np.asarray(omega, dtype=complex)
-        return system.determinant(z) / np.prod(z[..., None] - r, axis=-1)
+        return system.determinant(z) / np.prod((z[..., None] - r) / c, axis=-1)
 
     return fun
 
