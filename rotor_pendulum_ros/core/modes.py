@@ -147,19 +147,19 @@ def root_cluster(system):
 
 def band_function(system, lo):
     """The frequency function of the band [lo, ...]: ``system.determinant`` divided by
-    (omega - r) for each uncoupled pendulum root r left of the band (real part below lo;
-    ``AbsorberAtStation.uncoupled_roots``).  Those roots lie outside every contour of the
-    band, so the counts and the roots in the band are the function's own, but their
-    coupled partners no longer turn the phase along the contour's left edge: at rest the
+    (omega - r) for each uncoupled pendulum root r left of the band and near its start
+    (real part below lo, |r| < 2 lo; ``AbsorberAtStation.uncoupled_roots``).  Those roots
+    lie outside every contour of the band, so the counts and the roots in the band are the
+    function's own, but their coupled partners no longer turn the phase along the
+    contour's left edge (roots further away turn it too little to matter): at rest the
     free pendulums put a zero of order two per angle (one if damped) at omega = 0, and
     slowly turning they stay near it, lo (0.45 rad/s) from the first cell, where several
     of them turned the phase by more than a full turn between samples (three spherical
     pendulums at rest: 11 roots counted for 9).  At rest the division is exact: the
     quotient is entire.  Each factor is taken relative to sqrt(lo omega_top), so that its
     size stays near one over the band and a product of hundreds of them cannot overflow."""
-    r = np.array(
-        [z for a in system.absorbers for z in a.uncoupled_roots() if z.real < lo], dtype=complex
-    )
+    near = [z for a in system.absorbers for z in a.uncoupled_roots() if abs(z) < 2 * lo]
+    r = np.array([z for z in near if z.real < lo], dtype=complex)
     if r.size == 0:
         return system.determinant
     c = math.sqrt(lo * max(system.max_frequency, lo))
