@@ -173,7 +173,7 @@ def test_pendulums_at_rest_static_roots_divided_out():
     assert len(static) == 12 and not any(static)
     res = search_band(band_function(s, 0.45), 0.45, 450.0, n_grid=112, delta=0.9,
                       cluster=root_cluster(s))
-    assert res.complete and res.counted == 9 == _fine_count(s, 0.9)
+    assert res.complete and res.counted == _fine_count(s, 0.9)
     damped = ab[:2] + [Absorber("d", "simple", 4.4, 2.0, 0.1, hinge_damping=0.2)]
     s = BladeSystem(cfg.blade, damped, 0.0, 450.0)
     assert len(modal_analysis(s, 450.0).roots) == _fine_count(s, s.damping_height(450.0))

@@ -117,10 +117,10 @@ def natural_frequencies(
     root is looked for (``entry_margin``).
     """
     lo, top = _band(system, max_frequency, min_frequency)
-    fun = band_function(system, lo)
+    seeds = [z for a in system.absorbers for z in a.uncoupled_roots()]
+    fun = band_function(system, lo, seeds)
     height = system.damping_height(top)
     cluster = root_cluster(system)
-    seeds = [z for a in system.absorbers for z in a.uncoupled_roots() if z.real >= lo]
     roots = None
     if guesses is not None and len(guesses):
         roots = continue_roots(
@@ -145,7 +145,7 @@ def root_cluster(system):
     return system.n_unknowns - 5 + 2
 
 
-def band_function(system, lo):
+def band_function(system, lo, uncoupled=None):
     """The frequency function of the band [lo, ...]: ``system.determinant`` divided by
     (omega - r) for each uncoupled pendulum root r left of the band and near its start
     (real part below lo, |r| < 2 lo; ``AbsorberAtStation.uncoupled_roots``).  Those roots
@@ -157,9 +157,11 @@ def band_function(system, lo):
     of them turned the phase by more than a full turn between samples (three spherical
     pendulums at rest: 11 roots counted for 9).  At rest the division is exact: the
     quotient is entire.  Each factor is taken relative to sqrt(lo omega_top), so that its
-    size stays near one over the band and a product of hundreds of them cannot overflow."""
-    near = [z for a in system.absorbers for z in a.uncoupled_roots() if abs(z) < 2 * lo]
-    r = np.array([z for z in near if z.real < lo], dtype=complex)
+    size stays near one over the band and a product of hundreds of them cannot overflow.
+    ``uncoupled``: the absorbers' uncoupled roots, if the caller has them."""
+    if uncoupled is None:
+        uncoupled = [z for a in system.absorbers for z in a.uncoupled_roots()]
+    r = np.array([z for z in uncoupled if z.real < lo and abs(z) < 2 * lo], dtype=complex)
     if r.size == 0:
         return system.determinant
     c = math.sqrt(lo * max(system.max_frequency, lo))
@@ -222,7 +224,8 @@ def _recount(fun, roots, windows, lo, top, min_delta=0.0, cluster=None, seeds=No
         try:
             keep.extend(
                 counted_roots(
-                    fun, a, b, WINDOW_GRID, min_delta, cluster, seeds
+                    fun, a, b, min_grid=WINDOW_GRID, min_delta=min_delta, cluster=cluster,
+                    seeds=seeds,
                 ).roots
             )
         except SolverError:
