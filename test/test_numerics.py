@@ -297,10 +297,10 @@ def test_group_propagators_equal_the_products_of_the_segments(name):
     """The march's group propagators (``BladeSystem._group_steps``: the product of the
     segments between two stops, interpolated in omega^2) against the products of each
     segment's Pade exponential (``FieldSegments._direct``, no interpolant), on the real
-    axis and 0.15 of the band's half width off it (the domain they serve): within 1e-11 of
-    each row's largest entry (the interpolants are accepted at 1e-12 on the axis; off it
-    the Chebyshev error may grow up to (1.16)^19 = 17 times, the bound in ``field``;
-    measured 3.4e-12 to 6.0e-12)."""
+    axis and 0.15 of the band's half width off it (the domain they serve): within 2e-11 of
+    each row's largest entry, the bound itself (the interpolants are accepted at GROUP_TOL
+    = 1e-12 on the axis; off it the Chebyshev error may grow up to (1.16)^19 = 17 times,
+    the bound in ``field``; measured 3.4e-12 to 1.1e-11 on different CPUs)."""
     cfg, W = _group_cases()[name]
     s = BladeSystem(cfg.blade, cfg.absorbers, W, 450.0)
     lo, hi = s.segments.s_range
@@ -316,7 +316,7 @@ def test_group_propagators_equal_the_products_of_the_segments(name):
         ref = direct[:, g]
         scale = np.abs(ref).max(axis=2, keepdims=True)
         worst = max(worst, float(np.max(np.abs(G - ref) / scale)))
-    assert worst < 1e-11, worst
+    assert worst < 17 * BladeSystem.GROUP_TOL + 1e-12, worst
 
 
 def test_the_march_by_groups_equals_the_march_by_segments(monkeypatch):
