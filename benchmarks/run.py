@@ -431,7 +431,7 @@ def stand_bag(path, seconds=60.0, rate=1000.0, load_rate=100.0):
     at ``rate`` and the 4/rev tip load at ``load_rate`` (written through the mcap library)."""
     from rotor_pendulum_ros.io import cdr
     from rotor_pendulum_ros.io.bag import BagWriter
-    from rotor_pendulum_ros.ros.qos import offered
+    from rotor_pendulum_ros.contract import offered
 
     Wf = paper.OMEGA_360RPM
     t = np.arange(int(seconds * rate) + 1) / rate

@@ -643,27 +643,15 @@ def write_tuned_config(cfg, source, res, out_path, args_node=None):
         ) from None
 
 
-_ROLE_RULE = (
-    "must be ROLE=TOPIC with ROLE rotor_speed, harmonic_load, quadrature, "
-    "measured_root_loads, harmonic_load/order_<k> or quadrature/order_<k>"
-)
-
-
 def _topic_map(items):
-    import re
+    """{input role: topic} of ``--topics ROLE=TOPIC ...`` (roles: ``contract.parse_role``)."""
+    from .contract import ROLE_RULE, parse_role
 
     out = {}
     for it in items or []:
-        if "=" not in it:
-            raise ConfigError("--topics", it, _ROLE_RULE)
-        role, topic = it.split("=", 1)
-        known = role in (
-            "rotor_speed", "harmonic_load", "quadrature", "measured_root_loads"
-        ) or re.fullmatch(
-            r"(harmonic_load|quadrature)/order_[1-9][0-9]?", role
-        )
-        if not known or not topic:
-            raise ConfigError("--topics", it, _ROLE_RULE)
+        role, sep, topic = it.partition("=")
+        if not sep or parse_role(role) is None or not topic:
+            raise ConfigError("--topics", it, ROLE_RULE)
         out[role] = topic
     return out
 

@@ -1,7 +1,8 @@
 """What the estimator publishes, as plain values: one source for the node (which fills
 rclpy messages, ``ros.messages``) and replay (which encodes CDR, ``io.cdr``).
 
-Topic contract (SI units, REP-103):
+What the values on each topic mean (SI units, REP-103); the topics, types and QoS are
+``contract.ROLES``:
 
 ``root_loads/real``, ``root_loads/imag`` (geometry_msgs/WrenchStamped): torque.x = m_x,
     torque.y = m_y, torque.z = m_z [N m], force.y = v_y, force.z = v_z [N], force.x = 0;
@@ -53,17 +54,6 @@ def load_parts(load, part):
     mapping (force.y = l_y, force.z = l_z, torque.x = q; a component left out is 0)."""
     q, ly, lz = (float(part(load.get(k, 0j))) for k in ("q", "l_y", "l_z"))
     return np.array([[0.0, ly, lz]]), np.array([[q, 0.0, 0.0]])
-
-
-def order_topic(base, part, order=None):
-    """``base/part`` for the principal order (``order`` None), else ``base/order_<k>/part``."""
-    return f"{base}/{part}" if order is None else f"{base}/order_{int(order)}/{part}"
-
-
-def hub_topic_orders(hub_orders):
-    """{fixed-frame order n: topic order (None for the lowest: the plain hub_loads
-    topics)}."""
-    return {n: (None if i == 0 else n) for i, n in enumerate(sorted(hub_orders))}
 
 
 def hub_parts(harmonic, part):

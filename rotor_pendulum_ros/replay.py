@@ -30,31 +30,21 @@ import time
 
 import numpy as np
 
-from . import outputs
+from . import contract, outputs
+from .contract import NODE_FQN, hub_topic_orders, order_topic, role_order
 from .core.errors import InputError, RotorPendulumError
 from .core.estimator import OK, WARN, Estimator, ModalSchedule
-from .core.inputs import InputState, load_topic
+from .core.inputs import InputState
 from .core.sensing import measured_root_loads
 from .core.response import ROOT_LOADS
 from .io import cdr
 from .io.bag import BagError, BagReader, BagWriter
-from .io.msgdefs import DIAGNOSTIC_ARRAY, JOINT_STATE, WRENCH_STAMPED
+from .io.msgdefs import JOINT_STATE, WRENCH_STAMPED
 from .modal_chain import ModalChain
-from .ros.qos import offered
+from .contract import offered
 
-#: input roles and their default topic names (relative; a bag's leading slash is ignored)
-DEFAULT_TOPICS = {
-    "rotor_speed": "rotor_speed",
-    "harmonic_load": "harmonic_load",
-    "quadrature": "harmonic_load/quadrature",
-}
-ROLE_TYPES = {
-    "rotor_speed": JOINT_STATE,
-    "harmonic_load": WRENCH_STAMPED,
-    "quadrature": WRENCH_STAMPED,
-    "measured_root_loads": WRENCH_STAMPED,
-}
-NODE = "/rotor_vibration_estimator"
+#: the node name replay's diagnostics carry (the node's default)
+NODE = NODE_FQN
 #: files replay writes in OUTDIR (and nothing else)
 OUTPUT_FILES = (
     "replay.csv",
@@ -71,26 +61,9 @@ UNITS = {"m_x": "N_m", "m_z": "N_m", "m_y": "N_m", "v_y": "N", "v_z": "N"}
 HUB_COMPONENTS = ("F_x", "F_y", "F_z", "M_x", "M_y", "M_z")
 
 
-def order_roles(orders):
-    """{role: default topic} of the load inputs of further blade orders (``harmonic_orders``):
-    ``harmonic_load/order_<k>`` and ``quadrature/order_<k>``."""
-    out = {}
-    for k in orders:
-        out[f"harmonic_load/order_{k}"] = load_topic(k)
-        out[f"quadrature/order_{k}"] = load_topic(k, True)
-    return out
-
-
 def role_type(role):
-    return ROLE_TYPES.get(role, WRENCH_STAMPED)
-
-
-def role_order(role):
-    """(order or None, quadrature) of an input role."""
-    if "/order_" in role:
-        kind, k = role.split("/order_")
-        return int(k), kind == "quadrature"
-    return None, role == "quadrature"
+    """The message type of input role ``role`` (``contract.ROLES``)."""
+    return contract.role(role).msgtype
 
 
 class ReplayError(RotorPendulumError):
@@ -159,7 +132,8 @@ def resolve_topics(channels, requested=None, orders=()):
     out = {}
     # optional roles found by name (also under a namespace): further orders' loads and
     # virtual sensing's measured root loads
-    by_name = {**order_roles(orders), "measured_root_loads": "measured_root_loads"}
+    defaults = contract.input_roles(orders)
+    by_name = {r: t for r, t in defaults.items() if "/order_" in r or r == "measured_root_loads"}
     for role, name in by_name.items():
         if role in requested:
             want = requested[role].lstrip("/")
@@ -178,11 +152,11 @@ def resolve_topics(channels, requested=None, orders=()):
             want = requested[role].lstrip("/")
             out[role] = present[want][0] if want in present else requested[role]
             continue
-        name = DEFAULT_TOPICS[role]
+        name = defaults[role]
         if name in present:
             out[role] = present[name][0]
             continue
-        kind = ROLE_TYPES[role]
+        kind = role_type(role)
         cands = [
             t
             for t, (full, mt) in present.items()
@@ -295,26 +269,14 @@ class _Outputs:
         self.node = node
         self.hardware_id = hardware_id
         self.extra = list(estimator.orders[1:])
-        self.hub_tags = outputs.hub_topic_orders(estimator.hub_orders())
+        self.hub_tags = hub_topic_orders(estimator.hub_orders())
         self.bag_dir = os.path.join(out_dir, "bag")
         self.bag = BagWriter(self.bag_dir, name="replay", flush_period=None, chunk_size=1 << 20)
-        self.topics = {
-            "natural_frequencies": JOINT_STATE,
-            "root_loads/real": WRENCH_STAMPED,
-            "root_loads/imag": WRENCH_STAMPED,
-            "/diagnostics": DIAGNOSTIC_ARRAY,
-        }
-        for part in ("real", "imag"):
-            if angle_names:
-                self.topics[f"pendulum_deflection/{part}"] = JOINT_STATE
-            for k in self.extra:
-                self.topics[outputs.order_topic("root_loads", part, k)] = WRENCH_STAMPED
-                if angle_names:
-                    self.topics[outputs.order_topic("pendulum_deflection", part, k)] = JOINT_STATE
-            for tag in self.hub_tags.values():
-                self.topics[outputs.order_topic("hub_loads", part, tag)] = WRENCH_STAMPED
-        for role, mt in self.topics.items():
-            self.bag.add_topic("/" + role.lstrip("/"), mt, offered(role))
+        self.topics = contract.output_topics(
+            self.extra, estimator.hub_orders(), pendulums=bool(angle_names)
+        )
+        for topic, mt in self.topics.items():
+            self.bag.add_topic("/" + topic.lstrip("/"), mt, offered(topic))
         self.angle_names = angle_names
         self.csv_path = os.path.join(out_dir, "replay.csv")
         self.csv = open(self.csv_path, "x", encoding="utf-8", newline="")
@@ -417,18 +379,18 @@ class _Outputs:
         for k, r, _ in groups:
             for part, tag in parts:
                 force, torque = outputs.root_load_parts(r, part)
-                payload["/" + outputs.order_topic("root_loads", tag, k)] = (
+                payload["/" + order_topic("root_loads", tag, k)] = (
                     cdr.batch_wrench_stamped(NS, self.frame_id, force, torque)
                 )
         for k, _, ang in groups if self.angle_names else ():
             for part, tag in parts:
-                payload["/" + outputs.order_topic("pendulum_deflection", tag, k)] = (
+                payload["/" + order_topic("pendulum_deflection", tag, k)] = (
                     cdr.batch_joint_state(NS, self.frame_id, names, part(ang))
                 )
         for h in hub:
             for part, tag in parts:
                 force, torque = outputs.hub_parts(h, part)
-                payload["/" + outputs.order_topic("hub_loads", tag, self.hub_tags[h.order])] = (
+                payload["/" + order_topic("hub_loads", tag, self.hub_tags[h.order])] = (
                     cdr.batch_wrench_stamped(NS, self.hub_frame_id, force, torque)
                 )
         order = list(payload)

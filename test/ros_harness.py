@@ -22,6 +22,7 @@ from diagnostic_msgs.msg import DiagnosticArray  # noqa: E402
 from geometry_msgs.msg import WrenchStamped  # noqa: E402
 from sensor_msgs.msg import JointState  # noqa: E402
 
+from rotor_pendulum_ros import contract  # noqa: E402
 from rotor_pendulum_ros.ros.messages import level_of  # noqa: E402
 from bagread import read_bag  # noqa: E402,F401
 
@@ -38,16 +39,10 @@ LATCHED = QoSProfile(
     durability=DurabilityPolicy.TRANSIENT_LOCAL,
 )
 
+#: what a peer records: the principal inputs and outputs of the contract
 TOPICS = {
-    "rotor_speed": "sensor_msgs/msg/JointState",
-    "harmonic_load": "geometry_msgs/msg/WrenchStamped",
-    "harmonic_load/quadrature": "geometry_msgs/msg/WrenchStamped",
-    "root_loads/real": "geometry_msgs/msg/WrenchStamped",
-    "root_loads/imag": "geometry_msgs/msg/WrenchStamped",
-    "pendulum_deflection/real": "sensor_msgs/msg/JointState",
-    "pendulum_deflection/imag": "sensor_msgs/msg/JointState",
-    "natural_frequencies": "sensor_msgs/msg/JointState",
-    "/diagnostics": "diagnostic_msgs/msg/DiagnosticArray",
+    **{t: mt for t, mt in contract.input_topics().items() if t != "measured_root_loads"},
+    **contract.output_topics(),
 }
 
 

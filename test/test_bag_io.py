@@ -19,7 +19,7 @@ from rotor_pendulum_ros.io import cdr
 from rotor_pendulum_ros.io.bag import BagReader, BagWriter
 from rotor_pendulum_ros.io.msgdefs import JOINT_STATE, WRENCH_STAMPED, message_definition
 from rotor_pendulum_ros.replay import replay
-from rotor_pendulum_ros.ros.qos import offered
+from rotor_pendulum_ros.contract import offered
 
 from conftest import ROOT, paper_config
 from test_cli import run
@@ -393,7 +393,7 @@ KILLED_WRITER = textwrap.dedent("""
     import sys, time
     from rotor_pendulum_ros.io import cdr
     from rotor_pendulum_ros.io.bag import BagWriter
-    from rotor_pendulum_ros.ros.qos import offered
+    from rotor_pendulum_ros.contract import offered
     w = BagWriter(sys.argv[1], name="rec", flush_period=0.2)
     w.add_topic("/rotor_speed", "sensor_msgs/msg/JointState", offered("rotor_speed"))
     k = 0

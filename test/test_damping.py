@@ -206,7 +206,7 @@ def test_damped_replay_peaks_do_not_depend_on_the_sampling(tmp_path):
     from rotor_pendulum_ros.core.estimator import Estimator
     from rotor_pendulum_ros.io.bag import BagReader, BagWriter
     from rotor_pendulum_ros.replay import replay
-    from rotor_pendulum_ros.ros.qos import offered
+    from rotor_pendulum_ros.contract import offered
 
     root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
     sample = os.path.join(root, "bags", "sample_runup")

@@ -14,7 +14,7 @@ from rotor_pendulum_ros.core.estimator import Estimator
 from rotor_pendulum_ros.io import cdr
 from rotor_pendulum_ros.io.bag import BagReader, BagWriter
 from rotor_pendulum_ros.replay import replay
-from rotor_pendulum_ros.ros.qos import offered
+from rotor_pendulum_ros.contract import offered
 
 BEST_EFFORT = offered("rotor_speed")
 

@@ -21,17 +21,15 @@ import subprocess
 import sys
 import time
 
+from .. import contract
 from ..io.bag import BagReader
 
+#: the input topics the demo plays from the bag
+PLAYED = ("rotor_speed", "harmonic_load")
+#: what the demo records: the two inputs it plays and the node's principal outputs
 TOPICS = {
-    "rotor_speed": "sensor_msgs/msg/JointState",
-    "harmonic_load": "geometry_msgs/msg/WrenchStamped",
-    "root_loads/real": "geometry_msgs/msg/WrenchStamped",
-    "root_loads/imag": "geometry_msgs/msg/WrenchStamped",
-    "pendulum_deflection/real": "sensor_msgs/msg/JointState",
-    "pendulum_deflection/imag": "sensor_msgs/msg/JointState",
-    "natural_frequencies": "sensor_msgs/msg/JointState",
-    "/diagnostics": "diagnostic_msgs/msg/DiagnosticArray",
+    **{t: mt for t, mt in contract.input_topics().items() if t in PLAYED},
+    **contract.output_topics(),
 }
 
 
@@ -57,7 +55,7 @@ def run_demo(bag, out, rate=4.0, config=None, stream=sys.stdout, force=False):
     node = subprocess.Popen(
         cmd, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, start_new_session=True
     )
-    with BagReader(bag, {"rotor_speed", "harmonic_load"}) as reader:
+    with BagReader(bag, set(PLAYED)) as reader:
         msgs = [(m.log_time, m.topic.lstrip("/"), m.msgtype, m.data) for m in reader.messages()]
     stream.write(
         f"node started (pid {node.pid}, ROS_DOMAIN_ID {domain}); playing {len(msgs)} messages "
@@ -68,10 +66,10 @@ def run_demo(bag, out, rate=4.0, config=None, stream=sys.stdout, force=False):
     peer = rclpy.create_node("rotor_pendulum_player", context=ctx)
     pubs = {
         "rotor_speed": peer.create_publisher(
-            JointState, "rotor_speed", Q.rclpy_profile(Q.offered("rotor_speed"))
+            JointState, "rotor_speed", Q.profile("rotor_speed")
         ),
         "harmonic_load": peer.create_publisher(
-            WrenchStamped, "harmonic_load", Q.rclpy_profile(Q.offered("harmonic_load"))
+            WrenchStamped, "harmonic_load", Q.profile("harmonic_load")
         ),
     }
     rec = TopicRecorder(peer, live, TOPICS)

@@ -38,67 +38,31 @@ from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import WrenchStamped
 from sensor_msgs.msg import JointState
 
-from .. import outputs
-from ..core.config import NODE_NAME, is_ros_owned
+from .. import contract, outputs
+from ..contract import NODE_NAME, hub_topic_orders, load_topic, order_topic
+from ..core.config import is_ros_owned
 from ..core.errors import Cancelled, ConfigError, InputError, RotorPendulumError
 from ..core.estimator import ERROR, OK, WARN, Estimator
-from ..core.inputs import InputState, load_topic
+from ..core.inputs import InputState
 from ..core.sensing import VirtualSensor, measured_root_loads
-from ..io.msgdefs import DIAGNOSTIC_ARRAY, JOINT_STATE, WRENCH_STAMPED
+from ..io.msgdefs import JOINT_STATE, WRENCH_STAMPED
 from . import messages as M
 from . import qos as Q
 from .params import core_params, declare_all, is_live, plain
 
-OUTPUT_TOPICS = {
-    "root_loads/real": WRENCH_STAMPED,
-    "root_loads/imag": WRENCH_STAMPED,
-    "pendulum_deflection/real": JOINT_STATE,
-    "pendulum_deflection/imag": JOINT_STATE,
-    "natural_frequencies": JOINT_STATE,
-    "/diagnostics": DIAGNOSTIC_ARRAY,
-}
-INPUT_TOPICS = {
-    "rotor_speed": JOINT_STATE,
-    "harmonic_load": WRENCH_STAMPED,
-    "harmonic_load/quadrature": WRENCH_STAMPED,
-    "measured_root_loads": WRENCH_STAMPED,
-}
-#: virtual sensing's outputs (``core.sensing``): the load identified from measured root loads
-SENSING_TOPICS = {
-    "estimated_load/real": WRENCH_STAMPED,
-    "estimated_load/imag": WRENCH_STAMPED,
-    "estimated_pendulum_deflection/real": JOINT_STATE,
-    "estimated_pendulum_deflection/imag": JOINT_STATE,
-    "estimated_hub_loads/real": WRENCH_STAMPED,
-    "estimated_hub_loads/imag": WRENCH_STAMPED,
-}
-
 
 def input_topics(estimator):
-    """{topic: type} of the node's inputs: the principal ones and, per further blade order
-    k (``harmonic_orders``), ``harmonic_load/order_<k>`` and its quadrature."""
-    out = dict(INPUT_TOPICS)
-    for k in estimator.orders[1:]:
-        for quad in (False, True):
-            out[load_topic(k, quad)] = WRENCH_STAMPED
-    return out
+    """{topic: type} of the node's inputs (``contract.input_topics``)."""
+    return contract.input_topics(estimator.orders[1:])
 
 
 def output_topics(estimator):
-    """{topic: type} of the node's outputs (``outputs``' topic contract): the principal
-    ones, each further order's root loads and deflections, and the hub loads of the
-    fixed-frame orders the served orders reach."""
-    out = dict(OUTPUT_TOPICS)
-    if estimator.orders:
-        out.update(SENSING_TOPICS)
-    for k in estimator.orders[1:]:
-        for part in ("real", "imag"):
-            out[outputs.order_topic("root_loads", part, k)] = WRENCH_STAMPED
-            out[outputs.order_topic("pendulum_deflection", part, k)] = JOINT_STATE
-    for n, tag in outputs.hub_topic_orders(estimator.hub_orders()).items():
-        for part in ("real", "imag"):
-            out[outputs.order_topic("hub_loads", part, tag)] = WRENCH_STAMPED
-    return out
+    """{topic: type} of the node's outputs (``contract.output_topics``): the principal
+    ones, virtual sensing's with harmonic orders, each further order's root loads and
+    deflections, and the hub loads of the fixed-frame orders the served orders reach."""
+    return contract.output_topics(
+        estimator.orders[1:], estimator.hub_orders(), sensing=bool(estimator.orders)
+    )
 
 
 #: for this long after the start [s] a node of the same name on the graph makes this one
@@ -110,8 +74,8 @@ DUPLICATE_WINDOW, DUPLICATE_CHECK_PERIOD = 5.0, 0.25
 INLINE_GAP = 0.002
 
 
-def _qos(role):
-    return Q.rclpy_profile(Q.offered(role))
+def _qos(topic):
+    return Q.profile(topic)
 
 
 class SequenceGaps:
@@ -308,7 +272,7 @@ class EstimatorCore:
         # rotor speed, it held that input up for 0.1-1 s (benchmark 11); a speed of another
         # rung still builds its own at its first input, a re-tune beside the running model
         est.prepare(est.config.rotor_speed)
-        self._hub_topics = outputs.hub_topic_orders(est.hub_orders())
+        self._hub_topics = hub_topic_orders(est.hub_orders())
         self._hub_frame = self.get_parameter("hub_frame_id").value
         self.pubs = {}
         classes = {WRENCH_STAMPED: WrenchStamped, JOINT_STATE: JointState}
@@ -779,18 +743,18 @@ class EstimatorCore:
         tags = {k: (None if i == 0 else k) for i, k in enumerate(est.by_order)}
         for k, e in est.by_order.items():
             for part, msg in zip(("real", "imag"), M.root_load_wrenches(e, self._frame, stamp)):
-                self._publish(self.pubs.get(outputs.order_topic("root_loads", part, tags[k])), msg)
+                self._publish(self.pubs.get(order_topic("root_loads", part, tags[k])), msg)
         for k, e in est.by_order.items():
             if e.pendulum_angles:
                 for part, msg in zip(("real", "imag"), M.deflection_states(e, self._frame, stamp)):
-                    topic = outputs.order_topic("pendulum_deflection", part, tags[k])
+                    topic = order_topic("pendulum_deflection", part, tags[k])
                     self._publish(self.pubs.get(topic), msg)
         for h in est.hub:
             if h.order not in self._hub_topics:  # reached after a re-tune: no topic (warned)
                 continue
             tag = self._hub_topics[h.order]
             for part, msg in zip(("real", "imag"), M.hub_wrenches(h, self._hub_frame, stamp)):
-                self._publish(self.pubs.get(outputs.order_topic("hub_loads", part, tag)), msg)
+                self._publish(self.pubs.get(order_topic("hub_loads", part, tag)), msg)
 
     def _modal_loop(self):
         """Ask the modal worker for natural frequencies when the schedule says so; a newer

@@ -9,7 +9,7 @@ receive time as log time and the sender's source timestamp as publish time.
   exactly as the node's own publishers and subscriptions are.
 * ``offered_qos_profiles`` are what the publishers on the graph offer
   (``get_publishers_info_by_topic`` when the topic's first message arrives): the recording
-  node's own publishers exactly as the QoS table (``ros.qos``) makes them, other nodes'
+  node's own publishers exactly as the contract (``contract.ROLES``) makes them, other nodes'
   as the graph reports them (reliability, durability; the rmw reports no queue depth, so
   0 as rosbag2 records it); a topic that stays silent gets the table's profile.
 * The subscription is compatible with every publisher of the table (same reliability and
@@ -25,6 +25,7 @@ import atexit
 import importlib
 import threading
 
+from ..contract import offered
 from ..io.bag import BagWriter
 from . import qos as Q
 
@@ -49,7 +50,7 @@ class TopicRecorder:
             name = node.resolve_topic_name(role)
             self.names[role] = name
             self._pending[name] = (msgtype, role)
-            profile = Q.offered(role.lstrip("/"))
+            profile = offered(role.lstrip("/"))
             sub_qos = Q.rclpy_profile(
                 profile, depth=10 if profile["durability"] == "transient_local" else 1000
             )
@@ -72,14 +73,14 @@ class TopicRecorder:
         try:
             for info in self.node.get_publishers_info_by_topic(name):
                 if (info.node_name, info.node_namespace) == me:
-                    p = Q.offered(role.lstrip("/"))  # our own publisher: exactly the table's
+                    p = offered(role.lstrip("/"))  # our own publisher: exactly the table's
                 else:
                     p = Q.profile_of_rclpy(info.qos_profile)  # the graph's (depth 0: not reported)
                 if p not in profiles:
                     profiles.append(p)
         except Exception:
             profiles = []
-        self.writer.add_topic(name, msgtype, profiles or [Q.offered(role.lstrip("/"))])
+        self.writer.add_topic(name, msgtype, profiles or [offered(role.lstrip("/"))])
 
     def _callback(self, name):
         def cb(data, info):
