@@ -40,7 +40,7 @@ from .core.response import ROOT_LOADS
 from .io import cdr
 from .io.bag import BagError, BagReader, BagWriter
 from .io.msgdefs import JOINT_STATE, WRENCH_STAMPED
-from .modal_chain import ModalChain
+from .worker import ModalChain
 from .contract import offered
 
 #: the node name replay's diagnostics carry (the node's default)
@@ -481,7 +481,7 @@ def replay(
     moved by more than ``modes_tolerance``, default the estimator's
     ``frequency_tolerance``, or held for ``modes_hold``), at the rotor-speed messages, as
     the node does; ``math.inf`` computes them once.  ``parallel``: compute them in a
-    second process while this one estimates and writes (``modal_chain``; "auto": on a
+    second process while this one estimates and writes (``worker.ModalChain``; "auto": on a
     machine with two cores or more, for bags of 20,000 input messages or more).  Returns a
     :class:`ReplaySummary`; raises ReplayError (one line) when nothing can be read or the
     output folder is unsafe.

@@ -406,7 +406,7 @@ def test_replay_of_a_bag_whose_inputs_are_all_rejected(tmp_path):
 
 
 def test_parallel_replay_equals_in_process(tmp_path):
-    """The natural frequencies computed in the worker process (modal_chain) give the same
+    """The natural frequencies computed in the worker process (worker.ModalChain) give the same
     outputs as in-process: the CSV byte for byte, the bag message for message, the
     frequencies to 1e-12 relative (the worker's BLAS runs single-threaded, the test
     process's may not: sums reordered, roundoff at 1e-15 relative, nothing else)."""

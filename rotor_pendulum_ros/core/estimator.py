@@ -9,6 +9,7 @@ given the same inputs they publish the same numbers.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+import itertools
 import math
 
 import numpy as np
@@ -35,6 +36,7 @@ SWEEP_SAMPLES, SWEEP_WORK_BUDGET = 1500, 1_500_000
 SWEEP_DEGREE, SWEEP_OCTAVES, SWEEP_TOL = 16, 6, 1e-10
 #: natural-frequency analyses of a rung before its speed family is built (core.family)
 FAMILY_AFTER = 2
+_TOKENS = itertools.count(1)
 
 
 @dataclass(frozen=True)
@@ -205,6 +207,8 @@ class Estimator:
 
     def __init__(self, config: RotorConfig, settings: Settings | None = None):
         self.config = config
+        #: unique in this process: names this (config, settings) to a worker's cache
+        self.token = next(_TOKENS)
         self.settings = (
             settings
             or Settings(

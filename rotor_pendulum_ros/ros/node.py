@@ -2,7 +2,7 @@
 
 Inputs are coalesced: the subscription callbacks only validate and store the newest
 message and wake a worker thread, which computes on the newest inputs and publishes; a
-second thread asks a worker process (``modal_worker``) for the natural frequencies when
+second thread asks a worker process (``worker.ModalWorker``) for the natural frequencies when
 the rotor speed has moved (``core.estimator.ModalSchedule``).  The executor therefore
 never waits for numerics.
 
@@ -333,7 +333,7 @@ class EstimatorCore:
             self.create_timer(DUPLICATE_CHECK_PERIOD, self._check_duplicate_at_start),
         ]
         self._started = time.monotonic()
-        from .modal_worker import ModalWorker
+        from ..worker import ModalWorker
 
         self._modal_worker = ModalWorker()
         self._modal_worker.start()
@@ -768,11 +768,12 @@ class EstimatorCore:
                 W, ns = self._modal_request
                 self._modal_request = None
                 estimator = self.estimator
-                params = core_params(self._params)
                 generation = self._generation
             try:
                 modal = self._modal_worker.compute(
-                    params,
+                    estimator.token,
+                    estimator.config,
+                    estimator.settings,
                     W,
                     estimator.settings.modal_timeout,
                     newer=lambda: self._modal_request is not None or self._stop,
