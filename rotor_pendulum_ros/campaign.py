@@ -373,7 +373,7 @@ def _progress(enabled, total):
 def _check_out(out_dir, items, force):
     """The output folder may not hold an input; its campaign files are replaced only with
     ``force`` (only those)."""
-    from .replay import _inside
+    from .replay import inside as _inside
 
     for _, p in items:
         if os.path.lexists(p) and _inside(p, out_dir):

@@ -179,7 +179,7 @@ def test_live_retuning_and_rejected_parameters(rig):
     assert peer.output_for_newest()["m_y"] == pytest.approx(after["m_y"], rel=1e-12)
     assert node.get_parameter("absorbers.pendulum.station").value == 2.0
     # harmonic order and load station are live too
-    g = node._generation
+    g = node.session.generation
     assert _set(peer, "excitation.harmonic", 3).successful
     assert _set(peer, "harmonic_load_station", 5.0).successful
     _retuned(peer, node, g)
@@ -204,10 +204,10 @@ BAD_SPEEDS = [
 def test_bad_messages_survived_and_reported(rig):
     peer, node = rig("paper_table2_blade.yaml")
     peer.load(l_z=100.0)  # a wrench before any rotor speed
-    assert peer.spin_until(lambda: node.stats["rejected"] >= 1)
+    assert peer.spin_until(lambda: node.session.counts["rejected"] >= 1)
     for kw in BAD_SPEEDS:
         peer.speed(**kw)
-    assert peer.spin_until(lambda: node.stats["rejected"] >= 1 + len(BAD_SPEEDS))
+    assert peer.spin_until(lambda: node.session.counts["rejected"] >= 1 + len(BAD_SPEEDS))
     assert not peer.received["root_loads/real"]
     errors = [s for s in peer.statuses("inputs") if s[0] == 2]
     assert errors and "rejected" in errors[-1][1]
@@ -216,7 +216,7 @@ def test_bad_messages_survived_and_reported(rig):
     peer.load(raw=(0.0, 0.0, float("nan"), 0.0, 0.0, 0.0))  # NaN wrench
     peer.load(l_z=TIP_LOAD)
     assert peer.spin_until(
-        lambda: peer.received["root_loads/real"] and node.stats["rejected"] >= 7
+        lambda: peer.received["root_loads/real"] and node.session.counts["rejected"] >= 7
     )
     # /diagnostics counts them (the periodic array catches up with a throttled burst)
     assert peer.spin_until(
@@ -243,7 +243,7 @@ def test_diagnostics_warn_at_pendulum_frequency_and_near_resonance(rig):
     peer.speed(W)
     assert peer.spin_until(lambda: peer.received["natural_frequencies"], timeout=30.0)
     wp2 = node.estimator.system(W).absorbers[0].pendulum_frequencies_at(W)[1]
-    g = node._generation
+    g = node.session.generation
     assert _set(peer, "excitation.frequency", wp2).successful
     _retuned(peer, node, g)
     peer.speed(W)
@@ -254,7 +254,7 @@ def test_diagnostics_warn_at_pendulum_frequency_and_near_resonance(rig):
     assert peer.received["root_loads/real"]
     nf = peer.received["natural_frequencies"][-1]
     w6 = nf.velocity[5]  # mode 6 (T)
-    g = node._generation
+    g = node.session.generation
     assert _set(peer, "excitation.frequency", w6 * 1.01).successful
     _retuned(peer, node, g)
     peer.speed(W)
@@ -275,7 +275,7 @@ def test_model_built_at_start_and_slow_inputs_estimated_in_their_callback(rig):
     the first rotor speed, which waited 0.3-1 s for it: benchmark 14), and inputs that
     come further apart than INLINE_GAP are estimated in their own callback, not handed to
     the estimate thread; their outputs equal the core's to the bit."""
-    from rotor_pendulum_ros.ros.node import INLINE_GAP
+    from rotor_pendulum_ros.session.live import INLINE_GAP
 
     peer, node = rig("paper_table2_spherical.yaml")
     est = node.estimator
@@ -288,7 +288,7 @@ def test_model_built_at_start_and_slow_inputs_estimated_in_their_callback(rig):
         peer.speed(W - 0.01 * i)
         peer.spin(max(0.03, 3 * INLINE_GAP))
     assert peer.spin_until(lambda: len(peer.received["root_loads/real"]) >= n)
-    assert node.inline_estimates >= n - 1
+    assert node.live.inline_estimates >= n - 1
     got = peer.last_root()
     ref = estimate_for("paper_table2_spherical.yaml", W - 0.01 * (n - 1), (0.0, 0.0, TIP_LOAD))
     for k in NAMES:

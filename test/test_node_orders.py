@@ -127,7 +127,10 @@ def test_node_publishes_every_order_and_the_hub_loads(node_with_orders, tmp_path
     from test_node import _set
 
     assert _set(peer, "excitation.harmonic", 9).successful
-    assert node._hub_topics == {4: None}
+    assert sorted(t for t in node.pubs if t.startswith("hub_loads")) == [
+        "hub_loads/imag",
+        "hub_loads/real",
+    ]
     node.destroy_node()
     bag = read_bag(tmp_path / "node_bag")
     assert "/hub_loads/real" in bag and "/harmonic_load/order_3" in bag

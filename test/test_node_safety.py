@@ -51,10 +51,10 @@ def test_a_far_future_stamp_is_a_fault_and_freezes_nothing(rig):
 
     m = JointState(name=["main_rotor"], velocity=[20.0])
     m.header.stamp = time_msg((2**31 - 1) * 10**9)
-    before = node.stats["rejected"]
+    before = node.session.counts["rejected"]
     peer.pub_speed.publish(m)
-    assert peer.spin_until(lambda: node.stats["rejected"] > before)
-    assert "ahead of the clock" in node._last_rejection
+    assert peer.spin_until(lambda: node.session.counts["rejected"] > before)
+    assert "ahead of the clock" in node.session.last_rejection
     peer.speed(35.0)  # the next ordinary stamp is taken
     out = peer.output_for_newest()
     ref = Estimator(load_config(os.path.join(CONFIG_DIR, "paper_table2_spherical.yaml"))).estimate(
@@ -82,11 +82,11 @@ def test_stamps_are_checked_against_sim_time(rig):
     peer.speed(30.0)
     peer.load(l_z=TIP)
     peer.output_for_newest()
-    before = node.stats["rejected"]
+    before = node.session.counts["rejected"]
     peer._stamp = 110 * 10**9
     peer.speed(31.0)
-    assert peer.spin_until(lambda: node.stats["rejected"] > before)
-    assert "ahead of the clock" in node._last_rejection
+    assert peer.spin_until(lambda: node.session.counts["rejected"] > before)
+    assert "ahead of the clock" in node.session.last_rejection
 
 
 @pytest.mark.parametrize(
@@ -122,12 +122,12 @@ def test_a_long_modal_computation_is_superseded(rig):
     peer, node = rig()
     peer.speed(W0)
     assert peer.spin_until(lambda: peer.received["natural_frequencies"], timeout=30.0)
-    g = node._generation
+    g = node.session.generation
     assert _set(peer, "max_frequency", 5000.0).successful
     _retuned(peer, node, g)
     peer.speed(W0 + 1.0)
     peer.spin(0.5)
-    g = node._generation
+    g = node.session.generation
     t0 = time.monotonic()
     assert _set(peer, "max_frequency", 450.0).successful
     _retuned(peer, node, g)
@@ -139,7 +139,7 @@ def test_a_long_modal_computation_is_superseded(rig):
         timeout=15.0,
     )
     assert time.monotonic() - t0 < 15.0
-    assert node.stats["modal_abandoned"] >= 1
+    assert node.session.counts["modal_abandoned"] >= 1
 
 
 def test_rapid_retunes_do_not_starve_the_outputs(rig):

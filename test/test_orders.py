@@ -18,7 +18,7 @@ import pytest
 from rotor_pendulum_ros.core import config_from_parameters, flat_parameters, paper
 from rotor_pendulum_ros.core.errors import ConfigError, InputError
 from rotor_pendulum_ros.core.estimator import Estimator
-from rotor_pendulum_ros.core.inputs import InputState
+from rotor_pendulum_ros.session.inputs import InputState
 from rotor_pendulum_ros.io import cdr
 from rotor_pendulum_ros.io.bag import BagReader, BagWriter
 

@@ -441,7 +441,7 @@ def test_topic_fuzzing_against_the_running_node(tmp_path):
     oracle.speed(first.name, first.velocity, stamp)
     peer.pub_speed.publish(first)
     sent += 1
-    assert peer.spin_until(lambda: node.stats["rotor_speed_in"] == 1, timeout=5.0)
+    assert peer.spin_until(lambda: node.session.counts["rotor_speed_in"] == 1, timeout=5.0)
     try:
         for i in range(10_000):
             stamp += rng.choice([1_000_000, 1_000_000, 1_000_000, -2_000_000])  # some out of order
@@ -479,29 +479,29 @@ def test_topic_fuzzing_against_the_running_node(tmp_path):
             sent += 1
             if i % 20 == 19:  # let the node take each burst (best effort drops beyond depth 100)
                 peer.spin_until(
-                    lambda: node.stats["rotor_speed_in"]
-                    + node.stats["harmonic_load_in"]
-                    + node.stats["quadrature_in"]
+                    lambda: node.session.counts["rotor_speed_in"]
+                    + node.session.counts["harmonic_load_in"]
+                    + node.session.counts["quadrature_in"]
                     >= sent,
                     timeout=5.0,
                 )
         peer.spin_until(
-            lambda: node.stats["rotor_speed_in"]
-            + node.stats["harmonic_load_in"]
-            + node.stats["quadrature_in"]
+            lambda: node.session.counts["rotor_speed_in"]
+            + node.session.counts["harmonic_load_in"]
+            + node.session.counts["quadrature_in"]
             >= sent,
             timeout=20.0,
         )
         peer.spin(1.5)
-        assert all(t.is_alive() for t in node._threads)
+        assert node.live.alive()
         received = (
-            node.stats["rotor_speed_in"]
-            + node.stats["harmonic_load_in"]
-            + node.stats["quadrature_in"]
+            node.session.counts["rotor_speed_in"]
+            + node.session.counts["harmonic_load_in"]
+            + node.session.counts["quadrature_in"]
         )
         assert received == sent
         # exactly the rejections the README's input rules predict (an independent reading)
-        assert node.stats["rejected"] == oracle.rejected
+        assert node.session.counts["rejected"] == oracle.rejected
         for m in peer.received["root_loads/real"] + peer.received["root_loads/imag"]:
             w = m.wrench
             assert all(
@@ -511,7 +511,8 @@ def test_topic_fuzzing_against_the_running_node(tmp_path):
         for m in peer.received["pendulum_deflection/real"]:
             assert all(math.isfinite(v) for v in m.position)
         assert peer.spin_until(
-            lambda: int(peer.statuses("inputs")[-1][2]["rejected"]) == node.stats["rejected"],
+            lambda: int(peer.statuses("inputs")[-1][2]["rejected"])
+            == node.session.counts["rejected"],
             timeout=5.0,
         )
         # and it still answers a good message (stamped after everything sent: the input

@@ -53,7 +53,7 @@ def run(node_factory, args=None, lifecycle=False):
         executor.add_node(node)
         while not _STOP.is_set() and rclpy.ok():
             executor.spin_once(timeout_sec=0.05)
-            if getattr(node, "_refused", False):
+            if node.refused:
                 code = EXIT_DUPLICATE
                 break
         executor.shutdown(timeout_sec=1.0)

@@ -25,8 +25,9 @@ from __future__ import annotations
 
 import math
 
-from .errors import InputError
-from .estimator import check_rotor_speed
+from ..contract import load_topic
+from ..core.errors import InputError
+from ..core.estimator import check_rotor_speed
 
 #: default largest lead of a stamp over the receiver's clock [ns]
 MAX_STAMP_LEAD_NS = 500_000_000
@@ -161,9 +162,3 @@ class InputState:
         if not loads:
             return None
         return W, loads, ns
-
-
-def load_topic(order=None, quadrature=False):
-    """The load topic of the principal order (``order`` None) or of blade order ``order``."""
-    base = "harmonic_load" if order is None else f"harmonic_load/order_{int(order)}"
-    return base + "/quadrature" if quadrature else base
