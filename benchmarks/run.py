@@ -30,13 +30,8 @@ single_threaded()  # as the executables run (before numpy loads)
 
 import numpy as np  # noqa: E402
 
-from rotor_pendulum_ros.core import (  # noqa: E402
-    BladeSystem,
-    flat_parameters,
-    config_from_parameters,
-    paper,
-    system_for,
-)
+from rotor_pendulum_ros.config import config_from_parameters, flat_parameters, paper  # noqa: E402
+from rotor_pendulum_ros.core import BladeSystem, system_for  # noqa: E402
 from rotor_pendulum_ros.core.estimator import Estimator  # noqa: E402
 from rotor_pendulum_ros.core.fan import fan_diagram  # noqa: E402
 from rotor_pendulum_ros.core.field import section_matrices  # noqa: E402

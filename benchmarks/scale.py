@@ -53,7 +53,7 @@ def _worker(code):
 
     import numpy as np
 
-    from rotor_pendulum_ros.core import config_from_parameters, flat_parameters, paper
+    from rotor_pendulum_ros.config import config_from_parameters, flat_parameters, paper
     from rotor_pendulum_ros.core.estimator import Estimator
 
     sys.path.insert(0, HERE)

@@ -32,14 +32,8 @@ single_threaded()  # before numpy loads (see rotor_pendulum_ros.blas)
 # the rest after it (E402)
 import numpy as np  # noqa: E402
 
-from .core import (  # noqa: E402
-    ConfigError,
-    RotorPendulumError,
-    default_config,
-    load_config,
-    system_for,
-)
-from .core.config import config_from_parameters  # noqa: E402
+from .config import config_from_parameters, default_config, load_config  # noqa: E402
+from .core import ConfigError, RotorPendulumError, system_for  # noqa: E402
 from .core.fan import fan_diagram  # noqa: E402
 from .core.modes import modal_analysis  # noqa: E402
 
@@ -60,7 +54,7 @@ def resolve_config(name, node=None):
         return default_config()
     if os.path.exists(name):
         return load_config(name, node)
-    from .core import paper, flat_parameters
+    from .config import paper, flat_parameters
 
     cases = paper.cases()
     if name in cases:
@@ -605,8 +599,8 @@ def cmd_tune(args):
 def write_tuned_config(cfg, source, res, out_path, args_node=None):
     """Copy the config's parameters with the tuned absorber into a new params file."""
     import yaml
-    from .core.config import load_parameters
-    from .core import paper, flat_parameters
+    from .config import load_parameters
+    from .config import paper, flat_parameters
 
     if source is None:
         params = flat_parameters(paper.cases()[paper.DEFAULT_CASE])
@@ -667,7 +661,7 @@ def _harmonic_orders(text, config_path, node):
                 "--harmonic-orders", text, "must be comma-separated integers, e.g. 3,5"
             ) from None
     if config_path and os.path.exists(config_path):
-        from .core.config import load_parameters
+        from .config import load_parameters
 
         return tuple(load_parameters(config_path, node).get("harmonic_orders") or ())
     return ()

@@ -13,7 +13,8 @@ import os
 
 import numpy as np
 
-from .core import flat_parameters, config_from_parameters, paper, system_for
+from .core import system_for
+from .config import flat_parameters, config_from_parameters, paper
 from .core.fan import fan_diagram
 from .core.modes import modal_analysis
 from .core.response import response_for

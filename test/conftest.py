@@ -4,8 +4,9 @@ import os
 
 import pytest
 
-from rotor_pendulum_ros.core import config_from_parameters, flat_parameters, system_for
-from rotor_pendulum_ros.core import paper
+from rotor_pendulum_ros.core import system_for
+from rotor_pendulum_ros.config import config_from_parameters, flat_parameters
+from rotor_pendulum_ros.config import paper
 from rotor_pendulum_ros.core.modes import modal_analysis
 
 HERE = os.path.dirname(os.path.abspath(__file__))

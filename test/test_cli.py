@@ -11,7 +11,7 @@ import sys
 import pytest
 import yaml
 
-from rotor_pendulum_ros.core import paper
+from rotor_pendulum_ros.config import paper
 
 from conftest import CONFIG_DIR, ROOT
 
@@ -157,9 +157,9 @@ def test_core_raises_typed_error_with_the_same_message():
 
 
 def test_shipped_configs_match_generator():
-    """config/*.yaml are generated from core.paper (the single source of the data)."""
+    """config/*.yaml are generated from config.paper (the single source of the data)."""
     import numpy as np
-    from rotor_pendulum_ros.core import config_from_parameters, load_config, flat_parameters
+    from rotor_pendulum_ros.config import config_from_parameters, load_config, flat_parameters
     from rotor_pendulum_ros.core.blade import PROPERTY_NAMES
 
     for name, params in paper.cases().items():

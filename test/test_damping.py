@@ -202,7 +202,7 @@ def test_damped_replay_peaks_do_not_depend_on_the_sampling(tmp_path):
     the resonance: 594,812 N m for m_z at 100 Hz)."""
     import os
 
-    from rotor_pendulum_ros.core.config import load_config
+    from rotor_pendulum_ros.config import load_config
     from rotor_pendulum_ros.core.estimator import Estimator
     from rotor_pendulum_ros.io.bag import BagReader, BagWriter
     from rotor_pendulum_ros.replay import replay

@@ -17,7 +17,7 @@ import yaml
 
 from ros_harness import Peer, RELIABLE, SENSOR, domain_id, rclpy  # noqa: F401  (skips)
 
-from rotor_pendulum_ros.core import default_config, paper
+from rotor_pendulum_ros.config import default_config, paper
 from rotor_pendulum_ros.core.estimator import Estimator
 from rotor_pendulum_ros.ros import qos as Q
 

@@ -13,7 +13,8 @@ import math
 import numpy as np
 import pytest
 
-from rotor_pendulum_ros.core import BladeSystem, config_from_parameters, flat_parameters, paper
+from rotor_pendulum_ros.core import BladeSystem
+from rotor_pendulum_ros.config import config_from_parameters, flat_parameters, paper
 from rotor_pendulum_ros.core.errors import ConfigError
 from rotor_pendulum_ros.core.hub import blade_loads_on_hub, hub_harmonics
 from rotor_pendulum_ros.core.loads import LoadCase, PointLoad

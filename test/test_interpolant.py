@@ -8,14 +8,8 @@ segments, whose difference is the discretisation error the interpolant must stay
 import numpy as np
 import pytest
 
-from rotor_pendulum_ros.core import (
-    BladeSystem,
-    LoadCase,
-    PointLoad,
-    flat_parameters,
-    config_from_parameters,
-    paper,
-)
+from rotor_pendulum_ros.core import BladeSystem, LoadCase, PointLoad
+from rotor_pendulum_ros.config import flat_parameters, config_from_parameters, paper
 from rotor_pendulum_ros.core.estimator import Estimator
 from rotor_pendulum_ros.core.interpolant import PiecewiseChebyshev
 from rotor_pendulum_ros.core.response import forced_response

@@ -12,7 +12,7 @@ import pytest
 
 from ros_harness import Peer, read_bag, rclpy  # noqa: F401  (skips without rclpy)
 
-from rotor_pendulum_ros.core import load_config, paper
+from rotor_pendulum_ros.config import load_config, paper
 from rotor_pendulum_ros.core.estimator import Estimator
 from rotor_pendulum_ros.ros.node import EstimatorNode
 

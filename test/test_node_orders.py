@@ -12,7 +12,7 @@ from ros_harness import RELIABLE, SENSOR, Peer, complex_root, read_bag, rclpy  #
 
 from geometry_msgs.msg import WrenchStamped
 
-from rotor_pendulum_ros.core import load_config
+from rotor_pendulum_ros.config import load_config
 from rotor_pendulum_ros.core.estimator import Estimator
 from rotor_pendulum_ros.ros.messages import time_msg
 from rotor_pendulum_ros.ros.node import EstimatorNode

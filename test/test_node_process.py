@@ -10,7 +10,7 @@ import pytest
 
 from ros_harness import Peer, domain_id, read_bag, rclpy  # noqa: F401
 
-from rotor_pendulum_ros.core import load_config, paper
+from rotor_pendulum_ros.config import load_config, paper
 from rotor_pendulum_ros.core.estimator import Estimator
 
 from colcon_install import PKG, ros2run_resolve

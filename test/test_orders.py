@@ -15,8 +15,9 @@ import os
 import numpy as np
 import pytest
 
-from rotor_pendulum_ros.core import config_from_parameters, flat_parameters, paper
+from rotor_pendulum_ros.config import config_from_parameters, flat_parameters, paper
 from rotor_pendulum_ros.core.errors import ConfigError, InputError
+from rotor_pendulum_ros.config import estimator_from_parameters
 from rotor_pendulum_ros.core.estimator import Estimator
 from rotor_pendulum_ros.session.inputs import InputState
 from rotor_pendulum_ros.io import cdr
@@ -56,7 +57,7 @@ def _rel(a, b):
 
 def test_each_order_equals_its_single_order_estimator_and_the_hub_the_blade_sum():
     p = _params(harmonic_orders=[3, 5])
-    est = Estimator.from_parameters(p)
+    est = estimator_from_parameters(p)
     assert est.orders == (4, 3, 5) and est.hub_orders() == [4]
     W = 35.0
     got = est.estimate_orders(W, LOADS)
@@ -91,17 +92,17 @@ def test_each_order_equals_its_single_order_estimator_and_the_hub_the_blade_sum(
 )
 def test_bad_harmonic_orders_are_refused_naming_the_key(value, rule):
     with pytest.raises(ConfigError, match=rule) as err:
-        Estimator.from_parameters(_params(harmonic_orders=value))
+        estimator_from_parameters(_params(harmonic_orders=value))
     assert "harmonic_orders" in str(err.value)
 
 
 def test_harmonic_orders_need_a_harmonic_excitation():
     with pytest.raises(ConfigError, match="harmonic_orders.*excitation.frequency"):
-        Estimator.from_parameters(_params(harmonic_orders=[3], **{"excitation.frequency": 90.0}))
+        estimator_from_parameters(_params(harmonic_orders=[3], **{"excitation.frequency": 90.0}))
 
 
 def test_an_order_load_follows_the_input_rules():
-    est = Estimator.from_parameters(_params(harmonic_orders=[3]))
+    est = estimator_from_parameters(_params(harmonic_orders=[3]))
     st = InputState()
     with pytest.raises(InputError, match="harmonic_load/order_3.*before any rotor speed"):
         st.on_load((0, 1, 0), (0, 0, 0), 5, order=3)

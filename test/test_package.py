@@ -50,16 +50,16 @@ def test_core_imports_no_ros():
 
 
 def test_readme_documents_every_config_key():
-    """The README's key table is the schema's (regenerate with core.config.schema_markdown)."""
-    from rotor_pendulum_ros.core.config import schema_markdown
+    """The README's key table is the schema's (regenerate with config.markdown.schema_markdown)."""
+    from rotor_pendulum_ros.config.markdown import schema_markdown
 
     readme = open(os.path.join(ROOT, "README.md"), encoding="utf-8").read()
     assert schema_markdown() in readme
 
 
 def test_readme_documents_every_node_parameter():
-    """... and its node-parameter table is NODE_SCHEMA's (core.config.node_markdown)."""
-    from rotor_pendulum_ros.core.config import node_markdown
+    """... and its node-parameter table is NODE_SCHEMA's (config.markdown.node_markdown)."""
+    from rotor_pendulum_ros.config.markdown import node_markdown
 
     readme = open(os.path.join(ROOT, "README.md"), encoding="utf-8").read()
     assert node_markdown() in readme

@@ -1,5 +1,5 @@
 """A parameter file means one thing to the command line and to the node: our reader
-(``core.paramfile``) against rcl's parser as rclpy hands its values to a node, on the same
+(``config.paramfile``) against rcl's parser as rclpy hands its values to a node, on the same
 files; and hostile files are refused in one line, quickly."""
 
 import os
@@ -8,7 +8,7 @@ import time
 import pytest
 
 from rotor_pendulum_ros.core.errors import ConfigError
-from rotor_pendulum_ros.core.paramfile import parameters_for
+from rotor_pendulum_ros.config.paramfile import parameters_for
 
 from conftest import CONFIG_DIR
 from test_cli import run

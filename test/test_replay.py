@@ -9,7 +9,7 @@ import sys
 import numpy as np
 import pytest
 
-from rotor_pendulum_ros.core import paper
+from rotor_pendulum_ros.config import paper
 from rotor_pendulum_ros.core.estimator import Estimator
 from rotor_pendulum_ros.io import cdr
 from rotor_pendulum_ros.io.bag import BagReader, BagWriter

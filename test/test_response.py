@@ -11,9 +11,9 @@ from rotor_pendulum_ros.core import (
     DistributedLoad,
     LoadCase,
     PointLoad,
-    paper,
     system_for,
 )
+from rotor_pendulum_ros.config import paper
 from rotor_pendulum_ros.core.modes import natural_frequencies
 from rotor_pendulum_ros.core.response import forced_response, response_for
 

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 import yaml
 
-from rotor_pendulum_ros.core import paper
+from rotor_pendulum_ros.config import paper
 
 from conftest import CONFIG_DIR
 from test_cli import run

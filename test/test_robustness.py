@@ -15,17 +15,9 @@ import pytest
 import yaml
 from hypothesis import HealthCheck, given, settings, strategies as st
 
-from rotor_pendulum_ros.core import (
-    Absorber,
-    Blade,
-    BladeSystem,
-    ConfigError,
-    config_from_parameters,
-    modal_analysis,
-    paper,
-    flat_parameters,
-)
-from rotor_pendulum_ros.core.config import schema_entry
+from rotor_pendulum_ros.core import Absorber, Blade, BladeSystem, ConfigError, modal_analysis
+from rotor_pendulum_ros.config import config_from_parameters, paper, flat_parameters
+from rotor_pendulum_ros.config.schema import schema_entry
 
 from conftest import CONFIG_DIR
 from test_cli import run
@@ -201,7 +193,7 @@ def _base():
 
 def mutations(key, value):
     """(label, new value or DELETE, must_fail) for one key."""
-    from rotor_pendulum_ros.core.config import REQUIRED
+    from rotor_pendulum_ros.core.rules import REQUIRED
 
     entry = schema_entry(key)
     required = entry is not None and entry.default is REQUIRED

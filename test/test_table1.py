@@ -1,6 +1,6 @@
 """The paper's Table 1: natural frequencies at 360 rpm, with and without absorbers.
 
-Expected numbers are the paper's (rotor_pendulum_ros.core.paper.TABLE1).  Tolerances
+Expected numbers are the paper's (rotor_pendulum_ros.config.paper.TABLE1).  Tolerances
 (reading notes): the blade alone reproduces to about 0.03 %, so 0.05 %; the absorber
 columns sit 0.5-0.9 % off with the absorber at the stated station (the paper's program
 seems to have snapped it to a grid station), so 1 %.
@@ -9,7 +9,7 @@ seems to have snapped it to a grid station), so 1 %.
 import numpy as np
 import pytest
 
-from rotor_pendulum_ros.core import paper
+from rotor_pendulum_ros.config import paper
 
 ABSORBER_COLUMNS = ["paper_table1_mass", "paper_table1_simple", "paper_table1_spherical"]
 

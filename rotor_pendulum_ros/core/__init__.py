@@ -1,4 +1,4 @@
-"""Numerical core of rotor_pendulum_ros (numpy and scipy only; no ROS imports).
+"""Numerical core of rotor_pendulum_ros (numpy and scipy only; no ROS, no config files).
 
 Murthy & Hammond, "Vibration Analysis of Rotor Blades with Pendulum Absorbers" (1981):
 transfer matrices of a rotating blade with coupled flap/lag/torsion, point relations of
@@ -12,13 +12,7 @@ from .loads import PointLoad, DistributedLoad, LoadCase
 from .model import BladeSystem
 from .modes import Mode, ModalResult, modal_analysis
 from .fan import FanResult, fan_diagram
-from .config import (
-    RotorConfig,
-    load_config,
-    config_from_parameters,
-    flat_parameters,
-    parameters_from_yaml,
-)
+from .rotor import RotorConfig
 
 __all__ = [
     "Cancelled",
@@ -39,12 +33,7 @@ __all__ = [
     "FanResult",
     "fan_diagram",
     "RotorConfig",
-    "load_config",
-    "config_from_parameters",
-    "flat_parameters",
-    "parameters_from_yaml",
     "system_for",
-    "default_config",
 ]
 
 
@@ -54,13 +43,4 @@ def system_for(config, rotor_speed=None, max_frequency=None):
     top = config.max_frequency if max_frequency is None else max_frequency
     return BladeSystem(
         config.blade, config.absorbers, W, top, extra_stations=config.loads.stations()
-    )
-
-
-def default_config():
-    """The embedded default: the paper's Table 2 blade with its spherical pendulum."""
-    from .paper import cases, DEFAULT_CASE
-
-    return config_from_parameters(
-        flat_parameters(cases()[DEFAULT_CASE]), source=f"<embedded {DEFAULT_CASE}>"
     )

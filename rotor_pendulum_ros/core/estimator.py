@@ -14,7 +14,8 @@ import math
 
 import numpy as np
 
-from .config import RotorConfig, config_from_parameters
+from .rotor import RotorConfig
+from .settings import Settings
 from .errors import ConfigError, InputError
 from .loads import LoadCase, PointLoad
 from .family import SpeedFamily
@@ -37,62 +38,6 @@ SWEEP_DEGREE, SWEEP_OCTAVES, SWEEP_TOL = 16, 6, 1e-10
 #: natural-frequency analyses of a rung before its speed family is built (core.family)
 FAMILY_AFTER = 2
 _TOKENS = itertools.count(1)
-
-
-@dataclass(frozen=True)
-class Settings:
-    """Run-time settings of the estimator (the node parameters that are not blade data;
-    their rules are ``config.NODE_SCHEMA``).
-
-    harmonic_load_station: station of the concentrated load the ``harmonic_load`` topic
-        describes [m]; frequency_tolerance: natural frequencies are recomputed when the
-        rotor speed has moved by more than this [rad/s]; modes_hold: ... and at a speed
-        held (within a tenth of the tolerance) this long [s]; resonance_margin: WARN when
-        the excitation lies within this fraction of a natural frequency; max_rotor_speed:
-        faster is a fault [rad/s]; max_stamp_lead: a stamp further ahead of the clock is a
-        fault [s]; modal_timeout: a natural-frequency computation taking longer is
-        abandoned [s]; orders: blade orders served besides ``excitation.harmonic``
-        (``harmonic_orders``: each with its own load, root loads and a share of the hub
-        loads).
-    """
-
-    harmonic_load_station: float
-    frequency_tolerance: float = 0.5
-    resonance_margin: float = 0.05
-    max_rotor_speed: float = 100.0
-    modes_hold: float = 0.5
-    max_stamp_lead: float = 0.5
-    modal_timeout: float = 30.0
-    orders: tuple = ()
-
-    def validate(self, span):
-        from .config import schema_entry
-
-        context = {"blade.span": span}
-        for name in (
-            "harmonic_load_station",
-            "frequency_tolerance",
-            "resonance_margin",
-            "max_rotor_speed",
-            "modes_hold",
-            "max_stamp_lead",
-            "modal_timeout",
-        ):
-            v = getattr(self, name)
-            if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
-                raise ConfigError(name, v, "must be a finite number")
-            broken = schema_entry(name).check(v, context)
-            if broken:
-                raise ConfigError(name, v, broken)
-        orders = list(self.orders)
-        if any(isinstance(k, bool) or not isinstance(k, (int, np.integer)) for k in orders):
-            raise ConfigError("harmonic_orders", orders, "must be integers (orders per rev)")
-        broken = schema_entry("harmonic_orders").check(orders) if orders else None
-        if broken:
-            raise ConfigError("harmonic_orders", orders, broken)
-        if len(set(orders)) != len(orders):
-            raise ConfigError("harmonic_orders", orders, "must not repeat an order")
-        return self
 
 
 class ModalSchedule:
@@ -243,27 +188,6 @@ class Estimator:
             self.at_order(k)
 
     # -- construction ------------------------------------------------------------------
-    @classmethod
-    def from_parameters(cls, params, source="<parameters>"):
-        cfg = config_from_parameters(params, source=source)
-
-        def unset(v):
-            return v is None or (isinstance(v, float) and math.isnan(v))
-
-        st = params.get("harmonic_load_station")
-        mx = params.get("max_rotor_speed")
-        settings = Settings(
-            harmonic_load_station=default_load_station(cfg) if unset(st) else st,
-            frequency_tolerance=params.get("frequency_tolerance", 0.5),
-            resonance_margin=params.get("resonance_margin", 0.05),
-            max_rotor_speed=default_max_rotor_speed(cfg) if unset(mx) else mx,
-            modes_hold=params.get("modes_hold", 0.5),
-            max_stamp_lead=params.get("max_stamp_lead", 0.5),
-            modal_timeout=params.get("modal_timeout", 30.0),
-            orders=tuple(params.get("harmonic_orders") or ()),
-        )
-        return cls(cfg, settings)
-
     def check_budget(self):
         """Refuse, before any work, a configuration whose models exceed the work budget
         (segment counts only, not the models: a fraction of a millisecond each): every rung

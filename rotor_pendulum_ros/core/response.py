@@ -168,8 +168,8 @@ def response_for(config, omega=None, rotor_speed=None, along_span=False, resonan
     margin |omega - f| / f, and ``near`` when that is within ``resonance_margin``
     (default: the node parameter's default), the rule of the node's diagnostics."""
     from . import system_for
-    from .config import schema_entry
     from .modes import modal_analysis
+    from .settings import Settings
 
     W = config.rotor_speed if rotor_speed is None else rotor_speed
     if omega is None:
@@ -179,7 +179,7 @@ def response_for(config, omega=None, rotor_speed=None, along_span=False, resonan
     system = system_for(config, W, top)
     res = forced_response(system, config.loads, om, along_span=along_span)
     margin = (
-        schema_entry("resonance_margin").default
+        Settings.resonance_margin
         if resonance_margin is None
         else float(resonance_margin)
     )

@@ -34,8 +34,9 @@ from sensor_msgs.msg import JointState
 
 from .. import contract, outputs
 from ..contract import NODE_NAME, hub_topic_orders, load_topic, order_topic
-from ..core.config import is_ros_owned
+from ..config.schema import is_ros_owned
 from ..core.errors import ConfigError, RotorPendulumError
+from ..config import estimator_from_parameters
 from ..core.estimator import ERROR, OK, Estimator
 from ..io.msgdefs import JOINT_STATE, WRENCH_STAMPED
 from ..session.live import LiveSession
@@ -87,7 +88,7 @@ class EstimatorCore:
     def _configure(self):
         """Build the estimator and the session from the declared parameters (ConfigError
         on a broken rule)."""
-        estimator = Estimator.from_parameters(core_params(self._params), source="parameters")
+        estimator = estimator_from_parameters(core_params(self._params), source="parameters")
         self._joint = self.get_parameter("rotor_joint").value
         self._frame = self.get_parameter("frame_id").value
         self._hub_frame = self.get_parameter("hub_frame_id").value
@@ -130,7 +131,7 @@ class EstimatorCore:
         merged.update(changes)
         try:
             # the config's rules and the work budget (the models' segment counts: milliseconds)
-            new = Estimator.from_parameters(core_params(merged), source="parameters")
+            new = estimator_from_parameters(core_params(merged), source="parameters")
         except RotorPendulumError as exc:
             return self._refuse(str(exc))
         lost = sorted(set(new.hub_orders()) - set(self._hub_topics))

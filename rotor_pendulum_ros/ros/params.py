@@ -1,4 +1,4 @@
-"""The node's parameters, declared from the schema (``core.config.SCHEMA`` and
+"""The node's parameters, declared from the schema (``config.schema.SCHEMA`` and
 ``NODE_SCHEMA``): every key with a descriptor whose description carries the unit and the
 rule, and whose range comes from the rule's structured bounds (a reference such as
 ``blade.span`` resolved from the values being declared)."""
@@ -9,8 +9,9 @@ import math
 
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
 
-from ..core import flat_parameters, paper
-from ..core.config import NODE_SCHEMA, REQUIRED, SCHEMA, is_live, is_ros_owned, schema_entry
+from ..config import flat_parameters, paper
+from ..config.schema import NODE_SCHEMA, SCHEMA, is_live, is_ros_owned, schema_entry
+from ..core.rules import REQUIRED
 from ..core.errors import ConfigError
 
 

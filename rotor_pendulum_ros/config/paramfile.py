@@ -31,7 +31,7 @@ import re
 
 import yaml
 
-from .errors import ConfigError
+from ..core.errors import ConfigError
 
 PARAMS_KEY = "ros__parameters"
 MAX_BYTES = 8 * 1024 * 1024
