@@ -99,13 +99,13 @@ def tune_absorber(
     Returns a :class:`TuningResult`.
     """
     if objective not in ("root", "hub"):
-        raise ConfigError("--objective", objective, "must be root or hub")
+        raise ConfigError("objective", objective, "must be root or hub")
     kind = objective  # (the name is the optimiser's function below)
     t0 = time.perf_counter()
     names = [a.name for a in config.absorbers]
     if name not in names:
         raise ConfigError(
-            "--absorber", name, f"is not an absorber of the config ({', '.join(names) or 'none'})"
+            "absorber", name, f"is not an absorber of the config ({', '.join(names) or 'none'})"
         )
     if config.loads.empty:
         raise ConfigError("loads.names", [], "tuning needs a load case")
@@ -114,18 +114,18 @@ def tune_absorber(
     span = config.blade.span
     bounds = {}
     if station is not None:
-        bounds["station"] = _check_bounds("--station", station, (0.0, True), span)
+        bounds["station"] = _check_bounds("station", station, (0.0, True), span)
     if length is not None:
         if ab0.kind == "mass":
             raise ConfigError(
-                "--length", f"{length[0]}:{length[1]}", "a concentrated mass has no length"
+                "length", f"{length[0]}:{length[1]}", "a concentrated mass has no length"
             )
-        bounds["length"] = _check_bounds("--length", length, (0.0, True), None)
+        bounds["length"] = _check_bounds("length", length, (0.0, True), None)
     if mass is not None:
-        bounds["mass"] = _check_bounds("--mass", mass, (0.0, False), None)
+        bounds["mass"] = _check_bounds("mass", mass, (0.0, False), None)
     if not bounds:
         raise ConfigError(
-            "--station/--length/--mass", None, "give bounds for at least one parameter"
+            "station/length/mass", None, "give bounds for at least one parameter"
         )
     W = config.rotor_speed if rotor_speed is None else rotor_speed
     w = config.excitation_frequency(W) if frequency is None else frequency
