@@ -200,7 +200,7 @@ def cmd_campaign(args):
 
 
 def cmd_reindex(args):
-    from ..reindex import reindex
+    from ..io.bag import reindex
 
     rep = reindex(args.bag, force=args.force)
     if args.json:

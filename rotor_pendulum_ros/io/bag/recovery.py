@@ -2,7 +2,7 @@
 
 The counterpart of ``ros2 bag reindex`` for MCAP files that a killed recorder left without
 a summary (no chunk index, no statistics) or that are damaged: every readable message of
-such a file (:class:`~rotor_pendulum_ros.io.bag.BagReader`: every complete chunk, past
+such a file (:class:`~rotor_pendulum_ros.io.bag.reader.BagReader`: every complete chunk, past
 damaged records) is rewritten, with its schema, channel metadata, times and sequence
 number, into a finalised file ``<stem>.recovered.mcap`` beside it, and ``metadata.yaml``
 is written for the bag, listing the recovered files and the intact ones as they are.
@@ -16,16 +16,11 @@ from __future__ import annotations
 
 import os
 
-from .io.bag import (
-    BagError,
-    BagReader,
-    McapFileWriter,
-    _qos_of_metadata,
-    bag_files,
-    rosbag2_metadata,
-    write_metadata,
-)
-from .io.msgdefs import type_hash
+from ..msgdefs import type_hash
+from .errors import BagError
+from .metadata import qos_of_metadata, rosbag2_metadata, write_metadata
+from .reader import BagReader, bag_files
+from .writer import McapFileWriter
 
 RECOVERED = ".recovered.mcap"
 
@@ -114,7 +109,7 @@ def reindex(path, force=False):
                         )
                     writer.write(m.topic, m.data, m.log_time, m.publish_time, m.sequence)
                 t = topics.setdefault(
-                    m.topic, [m.msgtype, _qos_of_metadata(m.channel.metadata), 0]
+                    m.topic, [m.msgtype, qos_of_metadata(m.channel.metadata), 0]
                 )
                 t[2] += 1
                 count += 1
