@@ -4,18 +4,11 @@ import os
 
 import pytest
 
-from rotor_pendulum_ros.core import system_for
-from rotor_pendulum_ros.config import config_from_parameters, flat_parameters
 from rotor_pendulum_ros.config import paper
+from rotor_pendulum_ros.core import system_for
 from rotor_pendulum_ros.core.modes import modal_analysis
 
-HERE = os.path.dirname(os.path.abspath(__file__))
-ROOT = os.path.dirname(HERE)
-CONFIG_DIR = os.path.join(ROOT, "config")
-
-
-def paper_config(name):
-    return config_from_parameters(flat_parameters(paper.cases()[name]), source=name)
+from helpers import paper_config
 
 
 @pytest.fixture(scope="session")

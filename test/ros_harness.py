@@ -24,7 +24,7 @@ from sensor_msgs.msg import JointState  # noqa: E402
 
 from rotor_pendulum_ros import contract  # noqa: E402
 from rotor_pendulum_ros.ros.messages import level_of  # noqa: E402
-from bagread import read_bag  # noqa: E402,F401
+from helpers import domain_id, read_bag  # noqa: E402,F401
 
 SENSOR = QoSProfile(
     history=HistoryPolicy.KEEP_LAST, depth=100, reliability=ReliabilityPolicy.BEST_EFFORT
@@ -55,10 +55,6 @@ def complex_root(r, i):
         "v_y": complex(r.wrench.force.y, i.wrench.force.y),
         "v_z": complex(r.wrench.force.z, i.wrench.force.z),
     }
-
-
-def domain_id(offset=0):
-    return 1 + (os.getpid() + offset) % 100
 
 
 def isolate(discovery="OFF", offset=0):
@@ -216,3 +212,29 @@ class Peer:
         self.executor.shutdown()
         self.node.destroy_node()
         rclpy.try_shutdown(context=self.ctx)
+
+
+def set_parameter(peer, name, value):
+    """Set a parameter through the node's parameter service, as `ros2 param set` does."""
+    from rcl_interfaces.srv import SetParameters
+    from rclpy.parameter import Parameter
+
+    cli = peer.node.create_client(SetParameters, "/rotor_vibration_estimator/set_parameters")
+    assert cli.wait_for_service(timeout_sec=5.0)
+    fut = cli.call_async(
+        SetParameters.Request(parameters=[Parameter(name, value=value).to_parameter_msg()])
+    )
+    assert peer.spin_until(fut.done, timeout=5.0)
+    peer.node.destroy_client(cli)
+    return fut.result().results[0]
+
+
+def wait_retuned(peer, node, generation, timeout=10.0):
+    """Wait until a re-tuned model is in service: /diagnostics' node status reports a
+    newer generation (the set itself only validates; the model is built beside the old)."""
+
+    def done():
+        st = peer.statuses(": node")
+        return bool(st) and int(st[-1][2]["generation"]) > generation and st[-1][1] == "running"
+
+    assert peer.spin_until(done, timeout=timeout), "the re-tuned model did not come into service"

@@ -21,9 +21,9 @@ from rotor_pendulum_ros.io.msgdefs import JOINT_STATE, WRENCH_STAMPED, message_d
 from rotor_pendulum_ros.replay import replay
 from rotor_pendulum_ros.contract import offered
 
-from conftest import ROOT, paper_config
-from test_cli import run
-from bagread import read_bag as rosbags_read
+from helpers import ROOT, paper_config
+from helpers import run
+from helpers import read_bag as rosbags_read
 
 T0 = 1_000_000_000
 
@@ -156,6 +156,7 @@ def test_reader_reads_library_files(tmp_path, compression):
     assert cdr.decode_joint_state(msgs[-1].data)["velocity"] == [30.0 + 0.01 * 399]
 
 
+@pytest.mark.process
 def test_flipped_crc_bit_loses_only_that_chunk(tmp_path):
     src = _library_file(tmp_path / "a.mcap")
     chunks = _library_chunks(src)
@@ -242,6 +243,7 @@ def test_duplicates_are_read_once_and_counted(tmp_path):
     assert s.computed == 500 and any("listed more than once" in w for w in s.warnings)
 
 
+@pytest.mark.process
 def test_every_file_of_a_bag_is_read(tmp_path):
     """A two-file bag whose first file is broken: the second is read whole."""
     folder = tmp_path / "bag"
@@ -260,6 +262,8 @@ def test_every_file_of_a_bag_is_read(tmp_path):
     )
 
 
+@pytest.mark.process
+@pytest.mark.slow
 def test_foreign_encoding_fifo_and_bad_metadata_are_one_line(tmp_path):
     js = _library_file(tmp_path / "json.mcap", encoding="json")
     s = replay(js, Estimator(paper_config("paper_table2_spherical")), tmp_path / "o1", plots=False)
@@ -285,6 +289,8 @@ def test_foreign_encoding_fifo_and_bad_metadata_are_one_line(tmp_path):
         assert len(p.stderr.strip().splitlines()) == 1, p.stderr
 
 
+@pytest.mark.process
+@pytest.mark.slow
 def test_replay_never_deletes_or_overwrites(tmp_path):
     cfg = paper_config("paper_table2_spherical")
     out = tmp_path / "out"
@@ -341,6 +347,7 @@ def test_far_future_stamp_does_not_freeze_the_speed(tmp_path):
     assert s.rejections == {"rotor_speed": 1} and s.computed == 99
 
 
+@pytest.mark.process
 def test_namespaced_bag_found_by_type(tmp_path):
     cfg = paper_config("paper_table2_spherical")
     p = _library_file(tmp_path / "ns.mcap", prefix="/rotor1")
@@ -408,6 +415,8 @@ KILLED_WRITER = textwrap.dedent("""
 """)
 
 
+@pytest.mark.process
+@pytest.mark.slow
 def test_killed_recording_is_reindexed_for_standard_tools(tmp_path):
     """SIGKILL while recording: no summary, no metadata.yaml; ``reindex`` makes a finalised
     file and metadata.yaml that rosbags reads, with every message up to the last flush

@@ -18,9 +18,9 @@ import pytest
 pytest.importorskip("distributed")
 pq = pytest.importorskip("pyarrow.parquet")
 
-from conftest import ROOT  # noqa: E402
-from test_cli import run  # noqa: E402
-from test_replay import _short_bag  # noqa: E402
+from helpers import ROOT  # noqa: E402
+from helpers import run  # noqa: E402
+from helpers import short_bag  # noqa: E402
 
 SAMPLE = os.path.join(ROOT, "bags", "sample_runup")
 
@@ -57,10 +57,10 @@ def _same_outputs(campaign_bag_dir, plain_dir):
 def bags(tmp_path):
     d = tmp_path / "bags"
     d.mkdir()
-    _short_bag(d / "short_a", n=40)
-    _short_bag(d / "short_b", n=64)
+    short_bag(d / "short_a", n=40)
+    short_bag(d / "short_b", n=64)
     # a corrupt MCAP: a valid bag's file with its middle zeroed and its end cut off
-    _short_bag(tmp_path / "src", n=200)
+    short_bag(tmp_path / "src", n=200)
     (mcap,) = [f for f in os.listdir(tmp_path / "src") if f.endswith(".mcap")]
     data = bytearray((tmp_path / "src" / mcap).read_bytes())
     data[len(data) // 3:2 * len(data) // 3] = bytes(len(data) // 3)
@@ -69,6 +69,8 @@ def bags(tmp_path):
     return d
 
 
+@pytest.mark.process
+@pytest.mark.slow
 def test_local_cluster_equals_plain_replay_reports_bad_inputs_and_skips_done_bags(bags, tmp_path):
     out = tmp_path / "campaign"
     r = run("campaign", str(bags), "--out", str(out), "--workers", "2", "--json")
@@ -121,6 +123,8 @@ def test_local_cluster_equals_plain_replay_reports_bad_inputs_and_skips_done_bag
     _same_outputs(out / "short_a", tmp_path / "plain_short_a")
 
 
+@pytest.mark.process
+@pytest.mark.slow
 def test_campaign_never_writes_where_its_input_is_and_keeps_foreign_files(bags, tmp_path):
     r = run("campaign", str(bags), "--out", str(bags / "short_a"), "--workers", "1")
     assert r.returncode == 2 and "never writes where its input is" in r.stderr
@@ -135,6 +139,7 @@ def test_campaign_never_writes_where_its_input_is_and_keeps_foreign_files(bags, 
     assert (out / "short_a" / "outputs.parquet").read_text() == "mine"
 
 
+@pytest.mark.process
 def test_without_dask_the_command_says_how_to_install_it(tmp_path):
     code = (
         "import sys; sys.modules['distributed'] = None\n"
@@ -159,6 +164,8 @@ def _dask(*args, **kw):
     )
 
 
+@pytest.mark.process
+@pytest.mark.slow
 def test_real_scheduler_two_workers_and_a_killed_worker_task_is_redone(tmp_path):
     """``dask scheduler`` and two ``dask worker`` processes (no nanny: a killed worker stays
     dead); while the campaign runs, the worker busy on a bag is SIGKILLed: its bag is

@@ -5,30 +5,16 @@ Run through a subprocess, as other tools use it.
 
 import json
 import os
-import subprocess
-import sys
 
 import pytest
 import yaml
 
 from rotor_pendulum_ros.config import paper
 
-from conftest import CONFIG_DIR, ROOT
+from helpers import CONFIG_DIR, run
 
 
-def run(*args, check_rc=None):
-    p = subprocess.run(
-        [sys.executable, "-m", "rotor_pendulum_ros", *args],
-        cwd=ROOT,
-        capture_output=True,
-        text=True,
-        timeout=300,
-    )
-    if check_rc is not None:
-        assert p.returncode == check_rc, p.stderr
-    return p
-
-
+@pytest.mark.process
 def test_modes_json_contract():
     p = run("modes", os.path.join(CONFIG_DIR, "paper_table1_spherical.yaml"), "--json", check_rc=0)
     out = json.loads(p.stdout)
@@ -48,6 +34,7 @@ def test_modes_json_contract():
     assert pf["omega_p2"] == pytest.approx(129.68, abs=0.006)
 
 
+@pytest.mark.process
 def test_modes_options_and_table():
     p = run(
         "modes",
@@ -68,6 +55,7 @@ def test_modes_options_and_table():
     assert "warning" not in p.stderr
 
 
+@pytest.mark.process
 def test_fan_json_and_plot(tmp_path):
     png = tmp_path / "fan.png"
     p = run(
@@ -125,6 +113,8 @@ BAD = {
 }
 
 
+@pytest.mark.process
+@pytest.mark.slow
 @pytest.mark.parametrize("case", sorted(BAD))
 def test_bad_config_one_line_exit_2(tmp_path, case):
     mutate, key = BAD[case]
@@ -136,6 +126,7 @@ def test_bad_config_one_line_exit_2(tmp_path, case):
     assert p.stdout == ""
 
 
+@pytest.mark.process
 def test_bad_command_line_exit_2(tmp_path):
     for args in (
         ["modes", "paper_table1_blade", "--rotor-speed", "-1"],
@@ -172,6 +163,7 @@ def test_shipped_configs_match_generator():
         assert a.loads == b.loads
 
 
+@pytest.mark.process
 def test_fan_and_modes_label_a_mode_alike():
     """One labelling rule: at every speed of a fan, each track's label and pendulum flag are
     those ``modes`` gives at that speed (the 112.2 rad/s mode at 37.7 rad/s is a

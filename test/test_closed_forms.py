@@ -7,27 +7,7 @@ import pytest
 
 from rotor_pendulum_ros.core import Absorber, Blade, BladeSystem, modal_analysis
 
-# cantilever roots beta_n L of cos(bL) cosh(bL) = -1
-BL = [1.875104068711961, 4.694091132974175, 7.854757438237613, 10.99554073487547]
-
-
-def uniform_blade(
-    L=5.0, m=10.0, ei1=1e5, ei2=3e6, gj=5e4, mk1=0.05, mk2=0.15, e=0.0, twist=0.0, collective=0.0
-):
-    return Blade(
-        span=L,
-        hub_offset=0.0,
-        stations=[0.0, L],
-        mass=m,
-        ei_flap=ei1,
-        ei_chord=ei2,
-        gj=gj,
-        mk1_sq=mk1,
-        mk2_sq=mk2,
-        cg_offset=e,
-        pretwist=[0.0, twist],
-        collective=collective,
-    )
+from helpers import BL, uniform_blade
 
 
 def freqs(blade, absorbers=(), W=0.0, top=450.0):

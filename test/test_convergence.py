@@ -8,7 +8,7 @@ from rotor_pendulum_ros.core import BladeSystem, system_for
 from rotor_pendulum_ros.core.field import section_matrices
 from rotor_pendulum_ros.core.modes import natural_frequencies
 
-from conftest import paper_config
+from helpers import paper_config
 
 
 @pytest.mark.parametrize(

@@ -20,8 +20,8 @@ from rotor_pendulum_ros.core.loads import LoadCase, PointLoad
 from rotor_pendulum_ros.core.modes import natural_frequencies
 from rotor_pendulum_ros.core.response import forced_response
 
-from conftest import paper_config
-from test_closed_forms import BL, uniform_blade
+from helpers import paper_config
+from helpers import BL, uniform_blade
 
 
 def test_uniform_loss_factor_at_rest_is_the_closed_form(validation):
@@ -195,6 +195,7 @@ def test_zero_damping_is_the_undamped_model_exactly():
     assert np.array_equal(r0, r1)
 
 
+@pytest.mark.slow
 def test_damped_replay_peaks_do_not_depend_on_the_sampling(tmp_path):
     """The sample run-up replayed with ``config/damped_example.yaml``: finite peaks, and
     with every other rotor-speed message dropped (50 Hz instead of 100 Hz) each peak root

@@ -8,6 +8,7 @@ numpy from the sampling times alone; the synthetic signal's known harmonics.
 import math
 
 import numpy as np
+import pytest
 
 from rotor_pendulum_ros.core.demodulate import SlidingDemodulator
 
@@ -21,6 +22,7 @@ def _signal(rng, t, psi, truth, offset):
     return y + SIGMA * rng.standard_normal(y.shape)
 
 
+@pytest.mark.slow
 def test_phasors_reach_the_cramer_rao_bound_with_jitter_and_noise():
     """300 noisy series at 1 kHz with +-0.3 ms jitter, six harmonics in five channels: the
     estimated 4/rev phasors are unbiased, their spread is the Cramer-Rao bound within 10 %

@@ -30,8 +30,10 @@ from colcon_install import (
     ros2run_resolve,
     share_dir,
 )
+from helpers import NAMES
 
-NAMES = ("m_x", "m_z", "m_y", "v_y", "v_z")
+pytestmark = pytest.mark.network  # every test here talks over DDS
+
 W0 = paper.OMEGA_360RPM
 
 
@@ -122,6 +124,7 @@ def _root(real, imag):
 
 
 # -- launch files ---------------------------------------------------------------------------
+@pytest.mark.process
 def test_launch_files_are_installed_and_resolve(colcon_install):
     """``ros2 launch`` was not run here (no wheel of the launch package): the XML is parsed
     by the test's interpreter of the subset used (arg, group, push-ros-namespace, include,
@@ -146,6 +149,8 @@ def test_launch_files_are_installed_and_resolve(colcon_install):
     assert all(n["remaps"] == [("rotor_speed", "/heli/rotor_speed")] for n in rotor)
 
 
+@pytest.mark.process
+@pytest.mark.slow
 def test_a_four_bladed_rotor_from_the_launch_file(colcon_install, tmp_path):
     """The rotor launch file's four estimators on one rotor-speed topic, each blade with its
     own load: each answers its own load (root loads of the estimator for that load) under
@@ -214,6 +219,8 @@ def test_a_four_bladed_rotor_from_the_launch_file(colcon_install, tmp_path):
 
 
 # -- ros2 run with a namespace, a node name and a remap ---------------------------------------
+@pytest.mark.process
+@pytest.mark.slow
 def test_a_remapped_namespaced_node_records_the_graph_names_and_qos(colcon_install, tmp_path):
     offset = 71
     bag = tmp_path / "node_bag"
@@ -330,6 +337,8 @@ def _dump(c, fqn):
     )
 
 
+@pytest.mark.process
+@pytest.mark.slow
 def test_a_parameter_dump_loads_back_without_a_word(colcon_install, tmp_path):
     """use_sim_time, start_type_description_service and NaN defaults included: the node
     starts from its own dump with no warning and the same values."""
@@ -373,6 +382,8 @@ def test_a_parameter_dump_loads_back_without_a_word(colcon_install, tmp_path):
 
 
 # -- the lifecycle variant ----------------------------------------------------------------------
+@pytest.mark.process
+@pytest.mark.slow
 def test_the_managed_node_through_the_lifecycle_services(colcon_install, tmp_path):
     """As ``ros2 lifecycle set`` calls them: unconfigured at start (no outputs); a broken
     config fails configure and leaves it unconfigured; configure and activate give the
@@ -474,6 +485,8 @@ def test_the_managed_node_through_the_lifecycle_services(colcon_install, tmp_pat
 
 
 # -- the main job from the install ----------------------------------------------------------------
+@pytest.mark.process
+@pytest.mark.slow
 def test_the_main_job_runs_from_the_install(colcon_install, tmp_path):
     """``rotor-pendulum demo`` as installed: the sample bag comes from the install's share."""
     exe = ros2run_resolve(PKG, "rotor-pendulum", str(colcon_install / PKG))

@@ -20,9 +20,7 @@ from rotor_pendulum_ros.core.hub import blade_loads_on_hub, hub_harmonics
 from rotor_pendulum_ros.core.loads import LoadCase, PointLoad
 from rotor_pendulum_ros.core.response import forced_response, response_by_order
 
-from test_cli import run
-
-NAMES = ("m_x", "m_z", "m_y", "v_y", "v_z")
+from helpers import NAMES, run, time_domain_hub
 
 
 def _params(orders, blades=4, hub_offset=0.0):
@@ -91,34 +89,6 @@ def test_what_a_blade_applies_to_the_hub_is_statics():
     np.testing.assert_allclose(m, er, atol=1e-6)  # a twisting moment about e_r
 
 
-def _time_domain_hub(roots, blades, e, orders_out, samples=256):
-    """The hub loads by summing the blades in time: blade m at psi_m = psi + 2 pi m / N_b
-    carries Re(A_k e^{i k psi_m}) of each order; its root force (0, v_y, v_z) and moment
-    (m_x, -m_y, m_z) in (e_r, e_t, e_z), plus (e e_r) x force, rotated into the hub frame
-    (x aft, y starboard, z up); the sum's n/rev coefficient C of Re(C e^{i n psi})."""
-    psi = 2 * np.pi * np.arange(samples) / samples
-    F = np.zeros((samples, 3))
-    M = np.zeros((samples, 3))
-    for m in range(blades):
-        pm = psi + 2 * np.pi * m / blades
-        sig = {
-            k: sum(np.real(r[k] * np.exp(1j * o * pm)) for o, r in roots.items()) for k in NAMES
-        }
-        er = np.stack([np.cos(pm), np.sin(pm), 0 * pm], 1)
-        et = np.stack([-np.sin(pm), np.cos(pm), 0 * pm], 1)
-        ez = np.stack([0 * pm, 0 * pm, 1 + 0 * pm], 1)
-        force = sig["v_y"][:, None] * et + sig["v_z"][:, None] * ez
-        moment = sig["m_x"][:, None] * er - sig["m_y"][:, None] * et + sig["m_z"][:, None] * ez
-        moment = moment + np.cross(e * er, force)
-        F += force
-        M += moment
-    out = {}
-    for n in orders_out:
-        c = np.exp(-1j * n * psi)[:, None]
-        out[n] = (2.0 / samples * (F * c).sum(0), 2.0 / samples * (M * c).sum(0))
-    return out
-
-
 @pytest.mark.parametrize("blades,orders", [(4, [3, 4, 5]), (3, [2, 3, 4, 6]), (1, [2, 4])])
 def test_hub_equals_the_time_domain_sum_over_the_blades(blades, orders, validation):
     """Root loads of several orders (the model's, hub offset 0.3 m): the hub's n/rev force
@@ -131,7 +101,7 @@ def test_hub_equals_the_time_domain_sum_over_the_blades(blades, orders, validati
         for o, res in response_by_order(cfg)
     }
     ours = {h.order: h for h in hub_harmonics(roots, blades, 0.3, cfg.rotor_speed)}
-    td = _time_domain_hub(roots, blades, 0.3, range(1, 13))
+    td = time_domain_hub(roots, blades, 0.3, range(1, 13))
     scale = max(abs(v) for r in roots.values() for v in r.values())
     worst = 0.0
     for n, (f, m) in td.items():
@@ -168,6 +138,7 @@ def test_orders_that_do_not_reach_the_hub_give_nothing():
     assert hub_harmonics({2: {k: 1.0 + 0j for k in NAMES}}, 4, 0.0, 30.0) == []
 
 
+@pytest.mark.process
 def test_hub_command_json(tmp_path):
     """`rotor-pendulum hub CONFIG --json`: the orders, frequencies and components."""
     import yaml

@@ -19,8 +19,8 @@ from rotor_pendulum_ros.core.identify import identify, unit_responses
 from rotor_pendulum_ros.core.loads import LoadCase, PointLoad
 from rotor_pendulum_ros.core.response import ROOT_LOADS, forced_response
 
-from conftest import paper_config
-from test_cli import run
+from helpers import paper_config
+from helpers import run
 
 TRUTH = {"q": 50.0 + 20j, "l_y": 300.0 - 100j, "l_z": 2000.0 + 500j}
 
@@ -129,6 +129,7 @@ def test_bad_measurements_are_refused_with_the_rule(measured, sigma, unknowns, r
         identify(s, om, measured, sigma, unknowns=unknowns)
 
 
+@pytest.mark.process
 def test_identify_command(tmp_path):
     cfg, s, om = _setup()
     meas, _ = _forward(s, om)

@@ -14,7 +14,7 @@ from rotor_pendulum_ros.core.estimator import Estimator
 from rotor_pendulum_ros.core.interpolant import PiecewiseChebyshev
 from rotor_pendulum_ros.core.response import forced_response
 
-NAMES = ("m_x", "m_z", "m_y", "v_y", "v_z")
+from helpers import NAMES
 
 
 def test_interpolant_of_entire_functions_is_at_round_off():

@@ -9,7 +9,7 @@ import sys
 
 import pytest
 
-from conftest import ROOT
+from helpers import ROOT
 
 
 @pytest.fixture(scope="module")
@@ -69,6 +69,9 @@ def _run(venv, *args, cwd):
     )
 
 
+@pytest.mark.network
+@pytest.mark.process
+@pytest.mark.slow
 def test_the_bare_venv_has_no_ros(bare_venv):
     p = subprocess.run(
         [str(bare_venv / "bin" / "python"), "-c", "import rclpy"],
@@ -79,6 +82,8 @@ def test_the_bare_venv_has_no_ros(bare_venv):
     assert p.returncode != 0 and "No module named 'rclpy'" in p.stderr
 
 
+@pytest.mark.process
+@pytest.mark.slow
 def test_replay_and_reindex_without_ros(bare_venv, tmp_path):
     bag = os.path.join(ROOT, "bags", "sample_runup")
     p = _run(bare_venv, "replay", bag, "--out", str(tmp_path / "out"), cwd=tmp_path)
@@ -107,6 +112,7 @@ def test_replay_and_reindex_without_ros(bare_venv, tmp_path):
     assert (cut / "metadata.yaml").is_file()
 
 
+@pytest.mark.network
 def test_analyses_without_ros_and_one_line_failures(bare_venv, tmp_path):
     assert _run(bare_venv, "modes", cwd=tmp_path).returncode == 0
     assert _run(bare_venv, "response", "--json", cwd=tmp_path).returncode == 0

@@ -10,16 +10,17 @@ import os
 import numpy as np
 import pytest
 
-from ros_harness import Peer, read_bag, rclpy  # noqa: F401  (skips without rclpy)
+from ros_harness import Peer, read_bag, rclpy, set_parameter, wait_retuned  # noqa: F401
 
 from rotor_pendulum_ros.config import load_config, paper
 from rotor_pendulum_ros.core.estimator import Estimator
 from rotor_pendulum_ros.ros.node import EstimatorNode
 
-from conftest import CONFIG_DIR
+from helpers import NAMES, CONFIG_DIR
+
+pytestmark = pytest.mark.network  # every test here talks over DDS
 
 TIP_LOAD = 500.0 * paper.LBF
-NAMES = ("m_x", "m_z", "m_y", "v_y", "v_z")
 
 
 @pytest.fixture
@@ -124,32 +125,6 @@ def test_spherical_pendulum_outputs_and_latched_frequencies(rig):
     assert list(late[0].velocity) == list(nf.velocity)
 
 
-def _set(peer, name, value):
-    """Set a parameter through the node's parameter service, as `ros2 param set` does."""
-    from rcl_interfaces.srv import SetParameters
-    from rclpy.parameter import Parameter
-
-    cli = peer.node.create_client(SetParameters, "/rotor_vibration_estimator/set_parameters")
-    assert cli.wait_for_service(timeout_sec=5.0)
-    fut = cli.call_async(
-        SetParameters.Request(parameters=[Parameter(name, value=value).to_parameter_msg()])
-    )
-    assert peer.spin_until(fut.done, timeout=5.0)
-    peer.node.destroy_client(cli)
-    return fut.result().results[0]
-
-
-def _retuned(peer, node, generation, timeout=10.0):
-    """Wait until a re-tuned model is in service: /diagnostics' node status reports a
-    newer generation (the set itself only validates; the model is built beside the old)."""
-
-    def done():
-        st = peer.statuses(": node")
-        return bool(st) and int(st[-1][2]["generation"]) > generation and st[-1][1] == "running"
-
-    assert peer.spin_until(done, timeout=timeout), "the re-tuned model did not come into service"
-
-
 def test_live_retuning_and_rejected_parameters(rig):
     peer, node = rig("paper_table2_spherical.yaml")
     W = paper.OMEGA_360RPM
@@ -157,9 +132,9 @@ def test_live_retuning_and_rejected_parameters(rig):
     peer.spin(0.05)
     peer.load(l_z=TIP_LOAD)
     before = peer.output_for_newest()
-    r = _set(peer, "absorbers.pendulum.station", 2.0)
+    r = set_parameter(peer, "absorbers.pendulum.station", 2.0)
     assert r.successful
-    _retuned(peer, node, 0)
+    wait_retuned(peer, node, 0)
     peer.speed(W)  # a new input after the swap: its output uses the new model
     after = peer.output_for_newest()
     cfg = load_config(os.path.join(CONFIG_DIR, "paper_table2_spherical.yaml"))
@@ -171,18 +146,18 @@ def test_live_retuning_and_rejected_parameters(rig):
     for k in NAMES:
         assert after[k] == pytest.approx(ref.root_loads[k], rel=1e-9)
     # invalid: off the blade, and a read-only key; the model stays as it was
-    bad = _set(peer, "absorbers.pendulum.station", 99.0)
+    bad = set_parameter(peer, "absorbers.pendulum.station", 99.0)
     assert not bad.successful and "absorbers.pendulum.station" in bad.reason and "99" in bad.reason
-    ro = _set(peer, "blade.span", 7.0)
+    ro = set_parameter(peer, "blade.span", 7.0)
     assert not ro.successful
     peer.speed(W)
     assert peer.output_for_newest()["m_y"] == pytest.approx(after["m_y"], rel=1e-12)
     assert node.get_parameter("absorbers.pendulum.station").value == 2.0
     # harmonic order and load station are live too
     g = node.session.generation
-    assert _set(peer, "excitation.harmonic", 3).successful
-    assert _set(peer, "harmonic_load_station", 5.0).successful
-    _retuned(peer, node, g)
+    assert set_parameter(peer, "excitation.harmonic", 3).successful
+    assert set_parameter(peer, "harmonic_load_station", 5.0).successful
+    wait_retuned(peer, node, g)
     peer.speed(W)
     got = peer.output_for_newest()
     cfg.harmonic = 3
@@ -244,8 +219,8 @@ def test_diagnostics_warn_at_pendulum_frequency_and_near_resonance(rig):
     assert peer.spin_until(lambda: peer.received["natural_frequencies"], timeout=30.0)
     wp2 = node.estimator.system(W).absorbers[0].pendulum_frequencies_at(W)[1]
     g = node.session.generation
-    assert _set(peer, "excitation.frequency", wp2).successful
-    _retuned(peer, node, g)
+    assert set_parameter(peer, "excitation.frequency", wp2).successful
+    wait_retuned(peer, node, g)
     peer.speed(W)
     assert peer.spin_until(
         lambda: any(s[0] == 1 and "constrained" in s[1] for s in peer.statuses("estimate")),
@@ -255,8 +230,8 @@ def test_diagnostics_warn_at_pendulum_frequency_and_near_resonance(rig):
     nf = peer.received["natural_frequencies"][-1]
     w6 = nf.velocity[5]  # mode 6 (T)
     g = node.session.generation
-    assert _set(peer, "excitation.frequency", w6 * 1.01).successful
-    _retuned(peer, node, g)
+    assert set_parameter(peer, "excitation.frequency", w6 * 1.01).successful
+    wait_retuned(peer, node, g)
     peer.speed(W)
     assert peer.spin_until(lambda: node.estimator.modal is not None, timeout=30.0)
     peer.speed(W)

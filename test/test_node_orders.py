@@ -17,10 +17,11 @@ from rotor_pendulum_ros.core.estimator import Estimator
 from rotor_pendulum_ros.ros.messages import time_msg
 from rotor_pendulum_ros.ros.node import EstimatorNode
 
-from conftest import CONFIG_DIR
-from test_hub import _time_domain_hub
+from helpers import NAMES, CONFIG_DIR
+from helpers import time_domain_hub
 
-NAMES = ("m_x", "m_z", "m_y", "v_y", "v_z")
+pytestmark = pytest.mark.network  # every test here talks over DDS
+
 CONFIG = os.path.join(CONFIG_DIR, "paper_table2_spherical.yaml")
 LOADS = {4: (10.0, 200.0, 2000.0), 3: (0.0, 300.0 + 150j, 0.0), 5: (20j, 0.0, 800.0)}
 TOPICS = [
@@ -110,7 +111,7 @@ def test_node_publishes_every_order_and_the_hub_loads(node_with_orders, tmp_path
         for nm in NAMES:  # the node adapts the core: the single-order estimator's numbers
             assert r[nm] == roots[k][nm]
     assert peer.output_for_newest() == roots[4]
-    ((f, m),) = _time_domain_hub(roots, 4, 0.3, [4]).values()
+    ((f, m),) = time_domain_hub(roots, 4, 0.3, [4]).values()
     hr, hi = newest["hub_loads/real"], newest["hub_loads/imag"]
     assert hr.header.frame_id == "hub"
     hf = np.array(
@@ -124,9 +125,9 @@ def test_node_publishes_every_order_and_the_hub_loads(node_with_orders, tmp_path
     assert np.abs(hf - f).max() / scale < 1e-12 and np.abs(hm - m).max() / scale < 1e-12
     # a re-tune to orders the hub topics do not carry is taken (the topics, made at start,
     # keep their orders: the plain hub topic stays 4/rev; 8/rev has none and is logged)
-    from test_node import _set
+    from ros_harness import set_parameter
 
-    assert _set(peer, "excitation.harmonic", 9).successful
+    assert set_parameter(peer, "excitation.harmonic", 9).successful
     assert sorted(t for t in node.pubs if t.startswith("hub_loads")) == [
         "hub_loads/imag",
         "hub_loads/real",
@@ -197,6 +198,7 @@ def _sensing_run(tmp_path, length_factor, noise):
         peer.close()
 
 
+@pytest.mark.slow
 def test_node_identifies_the_load_from_measured_root_loads(tmp_path):
     """Noise-free measurements: the published estimated_load is the tip load (1e-6: the
     demodulation's round-off over the window; DDS may drop a few best-effort samples)."""

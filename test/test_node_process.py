@@ -14,9 +14,9 @@ from rotor_pendulum_ros.config import load_config, paper
 from rotor_pendulum_ros.core.estimator import Estimator
 
 from colcon_install import PKG, ros2run_resolve
-from conftest import CONFIG_DIR
+from helpers import NAMES, CONFIG_DIR
 
-NAMES = ("m_x", "m_z", "m_y", "v_y", "v_z")
+pytestmark = pytest.mark.network  # every test here talks over DDS
 
 
 @pytest.fixture
@@ -65,6 +65,8 @@ def talk(peer, proc, W, load):
     return got()
 
 
+@pytest.mark.process
+@pytest.mark.slow
 @pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGINT])
 def test_ros2run_resolved_node_in_its_own_process(install, tmp_path, sig):
     offset = 17 + int(sig)

@@ -14,8 +14,10 @@ from rotor_pendulum_ros.config import load_config, paper
 from rotor_pendulum_ros.core.estimator import Estimator
 from rotor_pendulum_ros.ros.node import EstimatorNode
 
-from conftest import CONFIG_DIR
-from test_node import _retuned, _set
+from helpers import CONFIG_DIR
+from ros_harness import set_parameter, wait_retuned
+
+pytestmark = pytest.mark.network  # every test here talks over DDS
 
 TIP = 500.0 * paper.LBF
 W0 = paper.OMEGA_360RPM
@@ -89,6 +91,7 @@ def test_stamps_are_checked_against_sim_time(rig):
     assert "ahead of the clock" in node.session.last_rejection
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize(
     "name,value,rule",
     [
@@ -102,7 +105,7 @@ def test_parameter_values_that_used_to_disable_it_are_refused(rig, name, value, 
     peer.speed(W0)
     peer.load(l_z=TIP)
     peer.output_for_newest()
-    r = _set(peer, name, value)
+    r = set_parameter(peer, name, value)
     assert not r.successful and rule in r.reason and name in r.reason
     peer.speed(W0)
     assert peer.output_for_newest()  # still answering, the old model
@@ -116,6 +119,7 @@ def test_parameter_values_that_used_to_disable_it_are_refused(rig, name, value, 
         assert peer.statuses(": inputs")[-1][0] == 0
 
 
+@pytest.mark.slow
 def test_a_long_modal_computation_is_superseded(rig):
     """max_frequency 5,000 rad/s makes a computation of seconds; set back to 450 within a
     second, the natural frequencies of 450 arrive within seconds (not after the long one)."""
@@ -123,14 +127,14 @@ def test_a_long_modal_computation_is_superseded(rig):
     peer.speed(W0)
     assert peer.spin_until(lambda: peer.received["natural_frequencies"], timeout=30.0)
     g = node.session.generation
-    assert _set(peer, "max_frequency", 5000.0).successful
-    _retuned(peer, node, g)
+    assert set_parameter(peer, "max_frequency", 5000.0).successful
+    wait_retuned(peer, node, g)
     peer.speed(W0 + 1.0)
     peer.spin(0.5)
     g = node.session.generation
     t0 = time.monotonic()
-    assert _set(peer, "max_frequency", 450.0).successful
-    _retuned(peer, node, g)
+    assert set_parameter(peer, "max_frequency", 450.0).successful
+    wait_retuned(peer, node, g)
     n = len(peer.received["natural_frequencies"])
     peer.speed(W0 + 2.0)
     assert peer.spin_until(
@@ -142,6 +146,7 @@ def test_a_long_modal_computation_is_superseded(rig):
     assert node.session.counts["modal_abandoned"] >= 1
 
 
+@pytest.mark.slow
 def test_rapid_retunes_do_not_starve_the_outputs(rig):
     """100 station sets in about 2 s while rotor speeds stream at ~300 Hz: the outputs go on
     (the old model publishes until the new one is ready); the largest gap stays short."""
@@ -183,7 +188,7 @@ def test_rapid_retunes_do_not_starve_the_outputs(rig):
     # machine, the re-tunes' builds sharing the interpreter) and never stop for long
     assert k == 100 and len(inside) > 40 and gaps.max() < 0.5, (len(inside), gaps.max())
     # in the end the last station is in service
-    _retuned(peer, node, 0)
+    wait_retuned(peer, node, 0)
     assert node.estimator.config.absorbers[0].station == pytest.approx(1.2 + 0.005 * 99)
 
 
@@ -270,6 +275,7 @@ def test_an_unknown_key_refuses_the_start(tmp_path):
         peer.close()
 
 
+@pytest.mark.slow
 def test_natural_frequencies_follow_a_hold(rig):
     """A run-up 30 -> 37.4 rad/s leaves the last recomputation at some W_l within the
     0.5 rad/s tolerance below 37.4; the rotor then holds at W_l + 0.3 (inside the

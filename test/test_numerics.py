@@ -19,11 +19,9 @@ from rotor_pendulum_ros.core.loads import LoadCase, PointLoad
 from rotor_pendulum_ros.core.modes import modal_analysis, natural_frequencies
 from rotor_pendulum_ros.core.response import forced_response
 
-from conftest import paper_config
+from helpers import NAMES, paper_config
 from fe_model import FEModel
-from test_cli import run
-
-NAMES = ("m_x", "m_z", "m_y", "v_y", "v_z")
+from helpers import run
 
 
 def scaled(cfg, factor):
@@ -54,6 +52,7 @@ def blades():
 BLADES = blades()
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("blade", sorted(BLADES))
 @pytest.mark.parametrize("W", [0.0, 37.7, 90.0, 150.0, 200.0])
 def test_natural_frequencies_against_fe(blade, W, validation):
@@ -73,6 +72,7 @@ def test_natural_frequencies_against_fe(blade, W, validation):
     assert np.all(np.diff(ours) > 0)  # no mode twice
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("blade", ["paper", "soft"])
 def test_a_2000_rad_s_band_against_fe(blade, validation):
     cfg = BLADES[blade]
@@ -173,6 +173,7 @@ def test_doubling_the_segments_at_200_rad_s(name, validation):
     )
 
 
+@pytest.mark.process
 def test_the_command_line_at_500_rad_s():
     """13 times the design speed: exit 0, no warning, the FE's modes."""
     p = run(
@@ -220,6 +221,7 @@ def test_estimates_at_six_times_the_design_speed(validation):
     )
 
 
+@pytest.mark.slow
 def test_node_natural_frequencies_from_the_speed_family(validation):
     """The estimator's natural frequencies come from a speed family (``core.family``: one
     segmentation per rung, propagators interpolated in Omega^2): at rest, at the design

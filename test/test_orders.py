@@ -23,10 +23,9 @@ from rotor_pendulum_ros.session.inputs import InputState
 from rotor_pendulum_ros.io import cdr
 from rotor_pendulum_ros.io.bag import BagReader, BagWriter
 
-from test_cli import run
-from test_hub import _time_domain_hub
+from helpers import NAMES, run
+from helpers import time_domain_hub
 
-NAMES = ("m_x", "m_z", "m_y", "v_y", "v_z")
 BEST_EFFORT = {
     "history": "keep_last",
     "depth": 100,
@@ -69,7 +68,7 @@ def test_each_order_equals_its_single_order_estimator_and_the_hub_the_blade_sum(
         for nm in NAMES:  # the same computation: to the bit
             assert got.by_order[k].root_loads[nm] == ref.root_loads[nm]
     (h,) = got.hub
-    ((f, m),) = _time_domain_hub(roots, 4, 0.3, [4]).values()
+    ((f, m),) = time_domain_hub(roots, 4, 0.3, [4]).values()
     scale = max(abs(v) for r in roots.values() for v in r.values())
     # the time-domain sum of 256 samples is exact for these trigonometric polynomials:
     # round-off of a 256-term sum relative to the largest load
@@ -173,6 +172,8 @@ def _expected_rows(bag):
     return rows
 
 
+@pytest.mark.process
+@pytest.mark.slow
 def test_replay_of_several_orders_writes_each_order_and_the_hub(tmp_path):
     cfg_path = tmp_path / "orders.yaml"
     p = _params()
@@ -205,7 +206,7 @@ def test_replay_of_several_orders_writes_each_order_and_the_hub(tmp_path):
                 unit = "N_m" if nm.startswith("m") else "N"
                 got = float(row[f"order{k}_{nm}_abs_{unit}"])
                 worst_order = max(worst_order, abs(got - abs(roots[k][nm])) / 1e3)
-        ((f, m),) = _time_domain_hub(roots, 4, 0.3, [4]).values()
+        ((f, m),) = time_domain_hub(roots, 4, 0.3, [4]).values()
         for c, v in zip(("F_x", "F_y", "F_z", "M_x", "M_y", "M_z"), np.concatenate([f, m])):
             unit = "N" if c[0] == "F" else "N_m"
             got = float(row[f"hub4_{c}_abs_{unit}"])
@@ -235,6 +236,7 @@ def test_replay_of_several_orders_writes_each_order_and_the_hub(tmp_path):
     assert os.path.exists(out / "hub_loads.png")
 
 
+@pytest.mark.process
 def test_replay_without_further_orders_is_unchanged_and_adds_the_hub(tmp_path):
     """Replay without --harmonic-orders: the principal order's outputs equal those of a
     replay that takes orders 3 and 5 as well (to the CSV's digit), and the hub's in-plane
@@ -264,6 +266,7 @@ def test_replay_without_further_orders_is_unchanged_and_adds_the_hub(tmp_path):
     assert max(float(y["hub4_F_x_abs_N"]) for y in rb.values()) > 1.0
 
 
+@pytest.mark.process
 def test_replay_harmonic_orders_argument_is_checked(tmp_path):
     bag = _orders_bag(tmp_path / "in", n=3)
     r = run("replay", str(bag), "--out", str(tmp_path / "o"), "--harmonic-orders", "3,x")
@@ -286,6 +289,7 @@ def _yaml(p, hub_offset, orders):
     return yaml.safe_dump({"rotor_vibration_estimator": {"ros__parameters": nested}})
 
 
+@pytest.mark.process
 def test_replay_identifies_the_load_from_recorded_measurements(tmp_path):
     """A recording with measured_root_loads at 200 Hz (the forward model of a tip load at
     4/rev, noise-free) and the rotor speed with its position: replay runs the node's

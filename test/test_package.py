@@ -8,9 +8,10 @@ import xml.etree.ElementTree as ET
 
 import pytest
 
-from conftest import ROOT
+from helpers import ROOT
 
 
+@pytest.mark.network
 def test_package_xml_format3_with_exec_depends():
     root = ET.parse(os.path.join(ROOT, "package.xml")).getroot()
     assert root.tag == "package" and root.get("format") == "3"
@@ -20,6 +21,7 @@ def test_package_xml_format3_with_exec_depends():
     assert root.find("export/build_type").text == "ament_python"
 
 
+@pytest.mark.process
 def test_colcon_lists_ros_ament_python(tmp_path):
     """colcon sees an ament_python package (its log goes to a temporary folder, not into
     the checkout)."""
@@ -38,6 +40,8 @@ def test_colcon_lists_ros_ament_python(tmp_path):
     assert line and "(ros.ament_python)" in line[0], p.stdout
 
 
+@pytest.mark.network
+@pytest.mark.process
 def test_core_imports_no_ros():
     code = (
         "import sys, rotor_pendulum_ros.core, rotor_pendulum_ros.cli; "

@@ -10,8 +10,8 @@ import pytest
 from rotor_pendulum_ros.core.errors import ConfigError
 from rotor_pendulum_ros.config.paramfile import parameters_for
 
-from conftest import CONFIG_DIR
-from test_cli import run
+from helpers import CONFIG_DIR
+from helpers import run
 
 SCALARS = """\
 /**:
@@ -74,6 +74,7 @@ def _same(a, b):
             assert type(x) is type(y) and x == y, (k, x, y)
 
 
+@pytest.mark.network
 def test_scalars_typed_as_rcl_types_them(tmp_path):
     f = tmp_path / "s.yaml"
     f.write_text(SCALARS)
@@ -84,6 +85,7 @@ def test_scalars_typed_as_rcl_types_them(tmp_path):
     assert ours["octal"] == 8 and ours["eight"] == 8.0 and ours["overflow"] == "1e400"
 
 
+@pytest.mark.network
 @pytest.mark.parametrize(
     "sections,expect",
     [
@@ -100,6 +102,7 @@ def test_section_precedence_as_rclpy(tmp_path, sections, expect):
     assert parameters_for(sections, "/mynode")["x"] == expect == rclpy_overrides(f)["x"]
 
 
+@pytest.mark.network
 def test_namespaced_and_wildcard_sections(tmp_path):
     text = (
         "rotor1:\n  est_a:\n    ros__parameters:\n      x: 1\n"
@@ -115,6 +118,7 @@ def test_namespaced_and_wildcard_sections(tmp_path):
         parameters_for(text, "/rotor_vibration_estimator")
 
 
+@pytest.mark.network
 @pytest.mark.parametrize(
     "text,rule",
     [
@@ -156,6 +160,8 @@ HOSTILE = {
 }
 
 
+@pytest.mark.process
+@pytest.mark.slow
 @pytest.mark.parametrize("name", sorted(HOSTILE))
 def test_hostile_yaml_one_line_quickly(tmp_path, name):
     f = tmp_path / f"{name}.yaml"
@@ -168,6 +174,7 @@ def test_hostile_yaml_one_line_quickly(tmp_path, name):
     assert str(f) in lines[0] or "rotor_speed" in lines[0], lines
 
 
+@pytest.mark.process
 def test_non_utf8_byte_in_a_comment(tmp_path):
     f = tmp_path / "latin.yaml"
     src = open(os.path.join(CONFIG_DIR, "paper_table2_spherical.yaml"), "rb").read()
@@ -177,6 +184,7 @@ def test_non_utf8_byte_in_a_comment(tmp_path):
     assert len(p.stderr.strip().splitlines()) == 1
 
 
+@pytest.mark.process
 @pytest.mark.parametrize("typo", ["max_frequncy", "blade.hub_ofset", "absorbers.pendulum.lenght"])
 def test_a_typo_never_flies(tmp_path, typo):
     src = open(os.path.join(CONFIG_DIR, "paper_table2_spherical.yaml")).read()

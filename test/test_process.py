@@ -11,10 +11,12 @@ import time
 
 import pytest
 
+pytestmark = pytest.mark.network  # every test here talks over DDS
+
 pytest.importorskip("rclpy")
 from ros_harness import domain_id  # noqa: E402
 
-from conftest import CONFIG_DIR  # noqa: E402
+from helpers import CONFIG_DIR  # noqa: E402
 
 ENTRY = [sys.executable, "-m", "rotor_pendulum_ros.ros.entry"]
 
@@ -71,6 +73,8 @@ DELAYS = [
 ]
 
 
+@pytest.mark.process
+@pytest.mark.slow
 @pytest.mark.parametrize("sig,delay", DELAYS, ids=[f"{s.name}@{d}s" for s, d in DELAYS])
 def test_a_signal_at_any_moment_of_the_start_exits_0(tmp_path, sig, delay):
     """Sent to the process group as a terminal's Ctrl-C is (the modal worker included)."""
@@ -86,11 +90,12 @@ def test_a_signal_at_any_moment_of_the_start_exits_0(tmp_path, sig, delay):
     assert rc == 0, text
     assert "Traceback" not in text and "KeyboardInterrupt" not in text, text
     if (tmp_path / "bag").exists():  # a recording begun is a finished file
-        from bagread import read_bag
+        from helpers import read_bag
 
         read_bag(tmp_path / "bag")
 
 
+@pytest.mark.slow
 def test_a_second_node_of_the_same_name_refuses_to_run(tmp_path):
     first, err1 = _start(tmp_path, "first", 61)
     second = None
@@ -112,6 +117,7 @@ def test_a_second_node_of_the_same_name_refuses_to_run(tmp_path):
     assert first.returncode == 0
 
 
+@pytest.mark.process
 def test_a_refused_configuration_is_one_fatal_line_and_exit_2(tmp_path):
     p = subprocess.run(
         ENTRY
@@ -148,6 +154,7 @@ def _children(pid):
     return out
 
 
+@pytest.mark.slow
 @pytest.mark.skipif(not os.path.isdir("/proc"), reason="reads /proc")
 def test_a_killed_node_leaves_no_worker_behind(tmp_path):
     """The modal worker ignores signals in a session of its own (so a Ctrl-C never reaches

@@ -16,15 +16,13 @@ from rotor_pendulum_ros.io.bag import BagReader, BagWriter
 from rotor_pendulum_ros.replay import replay
 from rotor_pendulum_ros.contract import offered
 
+from helpers import ROOT, SAMPLE, domain_id, paper_config, run, short_bag  # noqa: E402
+from helpers import read_bag as rosbags_read  # noqa: E402
+
 BEST_EFFORT = offered("rotor_speed")
 
-from conftest import ROOT, paper_config  # noqa: E402  (test-folder modules)
-from test_cli import run  # noqa: E402
-from bagread import read_bag as rosbags_read  # noqa: E402
 
-SAMPLE = os.path.join(ROOT, "bags", "sample_runup")
-
-
+@pytest.mark.process
 def test_sample_bag_small_readable_and_regenerable(tmp_path):
     size = sum(os.path.getsize(os.path.join(SAMPLE, f)) for f in os.listdir(SAMPLE))
     assert size < 500_000
@@ -46,6 +44,7 @@ def test_sample_bag_small_readable_and_regenerable(tmp_path):
     assert [(m.log_time, m.topic, m.data) for m in a] == [(m.log_time, m.topic, m.data) for m in b]
 
 
+@pytest.mark.network
 def test_cdr_codec_against_rosbags_and_rclpy():
     """Our encoder's bytes are what rosbags and rclpy decode; our decoder reads bytes that
     rclpy/FastDDS produced on the wire (recorded by the node tests' recorder)."""
@@ -108,6 +107,8 @@ def test_cdr_codec_against_rosbags_and_rclpy():
         rclpy.try_shutdown(context=ctx)
 
 
+@pytest.mark.process
+@pytest.mark.slow
 def test_replay_sample_bag_outputs(tmp_path):
     p = run("replay", SAMPLE, "--out", str(tmp_path / "out"), "--json", check_rc=0)
     s = json.loads(p.stdout)
@@ -163,33 +164,14 @@ def test_replay_sample_bag_outputs(tmp_path):
     assert {"m_x_abs_N_m", "v_z_abs_N", "pendulum_theta2_abs_deg", "level"} <= set(rows[0])
 
 
-def _short_bag(path, n=40):
-    """A few rotor speeds and loads, one per input, with distinct stamps."""
-    with BagWriter(path, name="short") as w:
-        w.add_topic("/rotor_speed", "sensor_msgs/msg/JointState", BEST_EFFORT)
-        w.add_topic("/harmonic_load", "geometry_msgs/msg/WrenchStamped", BEST_EFFORT)
-        t = 1_000_000_000
-        for k in range(n):
-            t += 10_000_000
-            W = 30.0 + 0.2 * k
-            w.write("/rotor_speed", cdr.encode_joint_state(t, "", ["main_rotor"], [0.0], [W]), t)
-            if k % 4 == 1:
-                t += 1
-                w.write(
-                    "/harmonic_load",
-                    cdr.encode_wrench_stamped(t, "", (0.0, 100.0 * k, 2000.0), (10.0, 0.0, 0.0)),
-                    t,
-                )
-    return path
-
-
+@pytest.mark.network
 def test_replay_equals_live_node(tmp_path):
     """The node given the bag's messages one at a time publishes what replay computes."""
     pytest.importorskip("rclpy")
     from ros_harness import Peer
     from rotor_pendulum_ros.ros.node import EstimatorNode
 
-    bag = _short_bag(tmp_path / "in")
+    bag = short_bag(tmp_path / "in")
     s = replay(
         bag, Estimator(paper_config("paper_table2_spherical")), tmp_path / "rep", plots=False
     )
@@ -251,6 +233,8 @@ def test_replay_equals_live_node(tmp_path):
         peer.close()
 
 
+@pytest.mark.process
+@pytest.mark.slow
 @pytest.mark.parametrize("fraction", [0.3, 0.6, 0.95])
 def test_truncated_bag_keeps_results_and_names_the_offset(tmp_path, fraction):
     src = os.path.join(SAMPLE, "sample_runup_0.mcap")
@@ -267,6 +251,7 @@ def test_truncated_bag_keeps_results_and_names_the_offset(tmp_path, fraction):
     assert len(rosbags_read(s["files"]["bag"])["/root_loads/real"]) == s["computed"]
 
 
+@pytest.mark.process
 def test_not_a_bag_exit_2(tmp_path):
     junk = tmp_path / "junk.mcap"
     junk.write_bytes(b"this is not an mcap file at all" * 10)
@@ -277,6 +262,8 @@ def test_not_a_bag_exit_2(tmp_path):
     assert p.returncode == 2 and "missing" in p.stderr
 
 
+@pytest.mark.process
+@pytest.mark.slow
 def test_report_tables_and_figures(tmp_path):
     p = run(
         "report", "paper_table2_spherical", "--out", str(tmp_path / "rep"), "--json", check_rc=0
@@ -288,6 +275,9 @@ def test_report_tables_and_figures(tmp_path):
         assert open(files[k], "rb").read(4) == b"\x89PNG"
 
 
+@pytest.mark.network
+@pytest.mark.process
+@pytest.mark.slow
 def test_demo_main_job(tmp_path):
     """The README's main job: node on the default, sample bag over DDS, recording, replay."""
     pytest.importorskip("rclpy")
@@ -298,12 +288,16 @@ def test_demo_main_job(tmp_path):
         text=True,
         timeout=300,
         cwd=ROOT,
-        env=dict(os.environ, ROS_DOMAIN_ID=str(1 + (os.getpid() + 61) % 100)),
+        env=dict(os.environ, ROS_DOMAIN_ID=str(domain_id(61))),
     )
     assert p.returncode == 0, p.stdout + p.stderr
     assert "node stopped with exit status 0" in p.stdout
     live = rosbags_read(out / "live_bag")
-    assert len(live["/rotor_speed"]) > 2900 and len(live["/root_loads/real"]) > 100
+    played = rosbags_read(SAMPLE)
+    # every message played is in the recording (the player records what it sends)
+    for t in ("/rotor_speed", "/harmonic_load"):
+        assert len(live[t]) == len(played[t]), t
+    assert len(live["/root_loads/real"]) > 100
     for f in ("replay.csv", "root_loads.png", "campbell.png", "summary.json"):
         assert (out / "replay" / f).exists()
     import re
@@ -405,6 +399,7 @@ def test_replay_of_a_bag_whose_inputs_are_all_rejected(tmp_path):
     assert open(s.files["csv"]).read().count("\n") == 1  # the header only
 
 
+@pytest.mark.slow
 def test_parallel_replay_equals_in_process(tmp_path):
     """The natural frequencies computed in the worker process (worker.ModalChain) give the same
     outputs as in-process: the CSV byte for byte, the bag message for message, the

@@ -17,9 +17,7 @@ from rotor_pendulum_ros.config import paper
 from rotor_pendulum_ros.core.modes import natural_frequencies
 from rotor_pendulum_ros.core.response import forced_response, response_for
 
-from conftest import paper_config
-
-NAMES = ("m_x", "m_z", "m_y", "v_y", "v_z")
+from helpers import NAMES, paper_config
 
 
 def test_table2_blade_without_pendulum_within_1_percent(validation):

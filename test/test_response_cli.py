@@ -9,12 +9,11 @@ import yaml
 
 from rotor_pendulum_ros.config import paper
 
-from conftest import CONFIG_DIR
-from test_cli import run
-
-NAMES = ("m_x", "m_z", "m_y", "v_y", "v_z")
+from helpers import NAMES, CONFIG_DIR
+from helpers import run
 
 
+@pytest.mark.process
 def test_response_json_contract_table2():
     p = run("response", os.path.join(CONFIG_DIR, "paper_table2_blade.yaml"), "--json", check_rc=0)
     out = json.loads(p.stdout)
@@ -26,6 +25,8 @@ def test_response_json_contract_table2():
     np.testing.assert_allclose(re, paper.TABLE2["paper_table2_blade"], rtol=1e-2)
 
 
+@pytest.mark.process
+@pytest.mark.slow
 def test_response_harmonic_sweep_plot_and_angles(tmp_path):
     png = tmp_path / "fr.png"
     p = run(
@@ -53,6 +54,7 @@ def test_response_harmonic_sweep_plot_and_angles(tmp_path):
     assert a == b
 
 
+@pytest.mark.process
 def test_response_at_pendulum_frequency_is_flagged_constrained():
     out = json.loads(run("modes", "paper_table2_spherical", "--json", check_rc=0).stdout)
     wp = out["pendulum_frequencies_rad_s"]["pendulum"]["omega_p2"]
@@ -65,6 +67,8 @@ def test_response_at_pendulum_frequency_is_flagged_constrained():
     assert all(np.isfinite(r["root_loads"][k]).all() for k in NAMES)
 
 
+@pytest.mark.process
+@pytest.mark.slow
 def test_tune_beats_the_papers_hand_tuned_design(tmp_path):
     """The README's claim: with bounds 0.5-3 m, 5-30 cm, 3-10 kg the tuner finds a weighted
     norm J below 0.5 against about 0.74 for the paper's hand-tuned design (55 in, 5 in,
@@ -115,6 +119,8 @@ def mutate_cfg(tmp_path, fn, name="paper_table2_spherical.yaml"):
     return str(path)
 
 
+@pytest.mark.process
+@pytest.mark.slow
 @pytest.mark.parametrize(
     "case,key",
     [
@@ -146,6 +152,8 @@ def test_response_bad_load_input(tmp_path, case, key):
     assert "Traceback" not in p.stderr
 
 
+@pytest.mark.process
+@pytest.mark.slow
 @pytest.mark.parametrize(
     "args,key",
     [
@@ -173,6 +181,7 @@ def test_bad_command_line(args, key):
     assert len(p.stderr.strip().splitlines()) == 1 and "Traceback" not in p.stderr
 
 
+@pytest.mark.process
 def test_response_along_the_span_meets_the_boundary_conditions():
     """Clamped root (displacements 0) and free tip (forces 0 beyond the tip load); the root
     end of the span matches the root loads (state holds -v_y, -v_z)."""

@@ -19,8 +19,8 @@ from rotor_pendulum_ros.core import Absorber, Blade, BladeSystem, ConfigError, m
 from rotor_pendulum_ros.config import config_from_parameters, paper, flat_parameters
 from rotor_pendulum_ros.config.schema import schema_entry
 
-from conftest import CONFIG_DIR
-from test_cli import run
+from helpers import CONFIG_DIR
+from helpers import run
 
 pos = st.floats(min_value=0.1, max_value=10.0)
 
@@ -241,6 +241,8 @@ def test_config_fuzzing_every_key():
     assert set(must) <= set(refused) and len(must) > 100
 
 
+@pytest.mark.process
+@pytest.mark.slow
 @pytest.mark.parametrize(
     "key,value",
     [
@@ -291,6 +293,8 @@ HOSTILE = {  # the issue's configs that hung, took gigabytes or gave tracebacks
 }
 
 
+@pytest.mark.process
+@pytest.mark.slow
 @pytest.mark.parametrize("case", sorted(HOSTILE))
 @pytest.mark.parametrize("command", ["modes", "response"])
 def test_hostile_configs_are_one_line_quickly(tmp_path, case, command):
@@ -311,12 +315,13 @@ def test_hostile_configs_are_one_line_quickly(tmp_path, case, command):
     )
 
 
+@pytest.mark.process
 def test_response_at_a_natural_frequency_warns():
     """Excited at the third natural frequency of the paper blade with its pendulum (from the
     independent FE model; the two agree to < 1e-5): the result names that mode as nearest,
     with a margin below that agreement, and the CLI warns on stderr; midway in a gap of
     more than 40 % between two modes (> 5 % from both) it does not."""
-    from conftest import paper_config
+    from helpers import paper_config
     from fe_model import FEModel
     import json
 
@@ -396,6 +401,8 @@ class _InputRules:
         self.rejected += not ok
 
 
+@pytest.mark.network
+@pytest.mark.slow
 def test_topic_fuzzing_against_the_running_node(tmp_path):
     """10,000 random rotor-speed and load messages (NaN, inf, negative, huge, empty and
     mismatched arrays, out-of-order stamps): the node stays up, never publishes NaN or inf,
@@ -521,6 +528,9 @@ def test_topic_fuzzing_against_the_running_node(tmp_path):
 
 
 # -- recording under signals ------------------------------------------------------------------
+@pytest.mark.network
+@pytest.mark.process
+@pytest.mark.slow
 @pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
 def test_signal_while_recording_leaves_a_complete_bag(tmp_path, sig):
     pytest.importorskip("rclpy")
@@ -574,6 +584,8 @@ def test_signal_while_recording_leaves_a_complete_bag(tmp_path, sig):
     assert counts["/rotor_speed"] > 300
 
 
+@pytest.mark.network
+@pytest.mark.process
 def test_unwritable_record_path_is_a_clear_error_at_start(tmp_path):
     pytest.importorskip("rclpy")
     ro = tmp_path / "ro"

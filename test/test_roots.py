@@ -7,7 +7,7 @@ from rotor_pendulum_ros.core import Absorber, BladeSystem, modal_analysis, syste
 from rotor_pendulum_ros.core.modes import band_function, root_cluster
 from rotor_pendulum_ros.core.roots import count_roots, find_roots, search_band
 
-from conftest import paper_config
+from helpers import paper_config
 
 
 def test_polynomial_with_close_and_double_roots():
@@ -68,6 +68,7 @@ def test_offsets_give_complex_roots_reported_by_real_part():
     assert max(abs(m.frequency_imag) for m in res0.modes) < 1e-9
 
 
+@pytest.mark.slow
 def test_continuation_catches_roots_entering_the_band():
     """A run-up in 2.5 rad/s steps with the band's top at 150 rad/s, where flap and
     pendulum modes climb out of the band and (run down) back into it: the continued roots
@@ -179,6 +180,7 @@ def test_pendulums_at_rest_static_roots_divided_out():
     assert len(modal_analysis(s, 450.0).roots) == _fine_count(s, s.damping_height(450.0))
 
 
+@pytest.mark.slow
 def test_overdamped_pendulum_pair_found(validation):
     """The paper's pendulum damped to zeta = 0.25 at its design frequency (3.3 Omega) is
     damped past half critical at 0.3 of the design speed: its two roots lie about 31

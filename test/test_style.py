@@ -5,11 +5,12 @@ import os
 
 import pytest
 
-from conftest import ROOT
+from helpers import ROOT
 
 PATHS = ["rotor_pendulum_ros", "test", "benchmarks", "bags", "tools", "setup.py"]
 
 
+@pytest.mark.slow
 def test_flake8():
     main_with_errors = pytest.importorskip("ament_flake8.main").main_with_errors
     pytest.importorskip("flake8")

@@ -12,7 +12,6 @@ from dataclasses import dataclass
 import math
 
 import numpy as np
-from scipy.optimize import linear_sum_assignment
 
 from .model import BladeSystem
 from .modes import mac as _mac, modal_analysis, predict_roots, shape_signature as _signature
@@ -93,6 +92,8 @@ def fan_diagram(blade, absorbers, rotor_speeds, max_frequency=450.0, progress=No
                 for c, m in enumerate(res.modes):
                     mac = _mac(prev_sig[r], sigs[c])
                     cost[r, c] = -(mac - 0.5 * abs(m.frequency - f_prev) / max(max_frequency, 1.0))
+            from scipy.optimize import linear_sum_assignment  # 0.35 s to import: when used
+
             rows, cols = linear_sum_assignment(cost)
             for r, c in zip(rows, cols):
                 if _mac(prev_sig[r], sigs[c]) >= MIN_MAC:

@@ -8,7 +8,8 @@ its outputs recorded, then the replay analysis of the same bag for comparison.
    spherical pendulum);
 2. play the bag's ``rotor_speed`` and ``harmonic_load`` messages (their recorded bytes)
    at ``rate`` times real time;
-3. record inputs and the node's outputs to ``DIR/live_bag`` (rosbag2, MCAP);
+3. record the inputs as played and the node's outputs as received to ``DIR/live_bag``
+   (rosbag2, MCAP);
 4. stop the node with SIGINT (it exits 0), then replay the bag offline into ``DIR/replay``
    (outputs bag, CSV, plots) and print where everything is.
 """
@@ -46,7 +47,8 @@ def run_demo(bag, out, rate=4.0, config=None, stream=sys.stdout, force=False):
     live = os.path.join(out, "live_bag")
     _clear_own_bag(live, force)
     env = dict(os.environ)
-    domain = str(1 + os.getpid() % 100)
+    # the user's domain if set, else one of this process's own (printed below)
+    domain = os.environ.get("ROS_DOMAIN_ID") or str(1 + os.getpid() % 100)
     env.update({"ROS_DOMAIN_ID": domain, "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST"})
     os.environ.update({"ROS_DOMAIN_ID": domain, "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST"})
     cmd = [sys.executable, "-m", "rotor_pendulum_ros.ros.entry"]
@@ -72,17 +74,17 @@ def run_demo(bag, out, rate=4.0, config=None, stream=sys.stdout, force=False):
             WrenchStamped, "harmonic_load", Q.profile("harmonic_load")
         ),
     }
-    rec = TopicRecorder(peer, live, TOPICS)
+    rec = TopicRecorder(peer, live, TOPICS, sent=PLAYED)
     ex = SingleThreadedExecutor(context=ctx)
     ex.add_node(peer)
     try:
         # wait until the node has joined the graph both ways: its subscriptions see our
         # publishers and our recorder sees its publishers (best effort and volatile
-        # outputs sent before that are lost)
+        # outputs sent before that are lost); the inputs we play are recorded as sent
         def ready():
             return (
-                peer.count_subscribers("rotor_speed") >= 2
-                and peer.count_subscribers("harmonic_load") >= 2
+                peer.count_subscribers("rotor_speed") >= 1
+                and peer.count_subscribers("harmonic_load") >= 1
                 and peer.count_publishers("root_loads/real") >= 1
                 and peer.count_publishers("natural_frequencies") >= 1
             )
@@ -105,6 +107,7 @@ def run_demo(bag, out, rate=4.0, config=None, stream=sys.stdout, force=False):
                     break
                 ex.spin_once(timeout_sec=min(0.005, due - now))
             pubs[topic].publish(data)  # the recorded CDR bytes, as they were
+            rec.record_sent(topic, data)
         t_end = time.monotonic() + 2.0
         while time.monotonic() < t_end:
             ex.spin_once(timeout_sec=0.02)

@@ -24,6 +24,7 @@ from __future__ import annotations
 import atexit
 import importlib
 import threading
+import time
 
 from ..contract import offered
 from ..io.bag import BagWriter
@@ -37,9 +38,14 @@ def message_class(msgtype):
 
 class TopicRecorder:
     """Record ``topics`` ({topic or role: 'pkg/msg/Type'}, relative names resolved by
-    ``node``) of ``node``'s graph into the bag folder ``path``."""
+    ``node``) of ``node``'s graph into the bag folder ``path``.
 
-    def __init__(self, node, path, topics, flush_period=1.0):
+    ``sent``: topics this process publishes itself; they are not subscribed back (a
+    subscription in the publishing process may drop a burst its executor has no time
+    for) but recorded whole as they are sent (:meth:`record_sent`).
+    """
+
+    def __init__(self, node, path, topics, flush_period=1.0, sent=()):
         self.node = node
         self.writer = BagWriter(path, flush_period=flush_period)
         self._subs = []
@@ -49,6 +55,9 @@ class TopicRecorder:
         for role, msgtype in topics.items():
             name = node.resolve_topic_name(role)
             self.names[role] = name
+            if role in sent:
+                self.writer.add_topic(name, msgtype, [offered(role.lstrip("/"))])
+                continue
             self._pending[name] = (msgtype, role)
             profile = offered(role.lstrip("/"))
             sub_qos = Q.rclpy_profile(
@@ -94,6 +103,12 @@ class TopicRecorder:
             )
 
         return cb
+
+    def record_sent(self, role, data):
+        """Record the serialised message ``data`` this process has just published on
+        ``role`` (one of the recorder's ``sent`` topics); log time = send time."""
+        now = time.time_ns()
+        self.writer.write(self.names[role], data, log_time_ns=now, publish_time_ns=now)
 
     @property
     def counts(self):
