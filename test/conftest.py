@@ -2,6 +2,7 @@
 
 import os
 
+from hypothesis import settings
 import pytest
 
 from rotor_pendulum_ros.config import paper
@@ -9,6 +10,12 @@ from rotor_pendulum_ros.core import system_for
 from rotor_pendulum_ros.core.modes import modal_analysis
 
 from helpers import paper_config
+
+# Property tests draw the same examples in every run (a red CI is a finding, never a
+# dice roll); HYPOTHESIS_PROFILE=explore draws new ones.
+settings.register_profile("repeatable", derandomize=True)
+settings.register_profile("explore", derandomize=False)
+settings.load_profile(os.environ.get("HYPOTHESIS_PROFILE", "repeatable"))
 
 
 @pytest.fixture(scope="session")

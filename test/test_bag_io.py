@@ -9,7 +9,6 @@ import signal
 import subprocess
 import sys
 import textwrap
-import time
 
 import numpy as np
 import pytest
@@ -270,9 +269,8 @@ def test_foreign_encoding_fifo_and_bad_metadata_are_one_line(tmp_path):
     assert s.computed == 0 and s.rejected == 500 and any("not cdr" in w for w in s.warnings)
     fifo = tmp_path / "pipe.mcap"
     os.mkfifo(fifo)
-    t = time.monotonic()
-    p = run("replay", str(fifo), "--out", str(tmp_path / "o2"))
-    assert p.returncode == 2 and "not a regular file" in p.stderr and time.monotonic() - t < 30
+    p = run("replay", str(fifo), "--out", str(tmp_path / "o2"))  # a FIFO never blocks it
+    assert p.returncode == 2 and "not a regular file" in p.stderr
     assert len(p.stderr.strip().splitlines()) == 1
     folder = tmp_path / "bag"
     folder.mkdir()
@@ -397,11 +395,11 @@ def test_namespaced_bag_found_by_type(tmp_path):
 
 
 KILLED_WRITER = textwrap.dedent("""
-    import sys, time
+    import sys
     from rotor_pendulum_ros.io import cdr
     from rotor_pendulum_ros.io.bag import BagWriter
     from rotor_pendulum_ros.contract import offered
-    w = BagWriter(sys.argv[1], name="rec", flush_period=0.2)
+    w = BagWriter(sys.argv[1], name="rec", flush_period=None)
     w.add_topic("/rotor_speed", "sensor_msgs/msg/JointState", offered("rotor_speed"))
     k = 0
     while True:
@@ -410,8 +408,8 @@ KILLED_WRITER = textwrap.dedent("""
         w.write("/rotor_speed", msg, t)
         k += 1
         if k % 100 == 0:
+            w.flush()  # what the flush thread does every flush_period
             print(k, flush=True)
-        time.sleep(0.001)
 """)
 
 
@@ -420,7 +418,7 @@ KILLED_WRITER = textwrap.dedent("""
 def test_killed_recording_is_reindexed_for_standard_tools(tmp_path):
     """SIGKILL while recording: no summary, no metadata.yaml; ``reindex`` makes a finalised
     file and metadata.yaml that rosbags reads, with every message up to the last flush
-    (0.2 s here) before the kill."""
+    (the writer says how many it has flushed) before the kill."""
     bag = tmp_path / "rec"
     proc = subprocess.Popen(
         [sys.executable, "-c", KILLED_WRITER, str(bag)],
@@ -428,10 +426,9 @@ def test_killed_recording_is_reindexed_for_standard_tools(tmp_path):
         text=True,
         cwd=ROOT,
     )
-    written = 0
-    t_end = time.monotonic() + 2.0
-    while time.monotonic() < t_end:
-        written = int(proc.stdout.readline())
+    flushed = 0
+    while flushed < 1500:  # 15 flushes, then the kill comes while it writes more
+        flushed = int(proc.stdout.readline())
     proc.send_signal(signal.SIGKILL)
     proc.wait()
     assert not (bag / "metadata.yaml").exists()
@@ -442,8 +439,9 @@ def test_killed_recording_is_reindexed_for_standard_tools(tmp_path):
     rep = json.loads(p.stdout)
     assert (bag / "rec_0.mcap").read_bytes() == original  # the user's file untouched
     msgs = rosbags_read(bag)["/rotor_speed"]
-    # at ~1 kHz a flush period of 0.2 s holds ~200 messages (4x margin for a busy machine)
-    assert written - 800 <= len(msgs) and len(msgs) == rep["messages"]
+    # every message flushed before the kill is recovered (what was written after the last
+    # flush may be lost)
+    assert flushed <= len(msgs) and len(msgs) == rep["messages"]
     v = [m.velocity[0] for m in msgs]
     assert v == sorted(v) and v[0] == 0.0
     p = run("reindex", str(bag))

@@ -171,7 +171,8 @@ def _sensing_run(tmp_path, length_factor, noise):
     rng = np.random.default_rng(11)
     t0 = _time.time_ns() - 3_000_000_000
     try:
-        peer.spin(0.3)
+        counts = node.session.counts
+        sent = 0
         for i in range(300):  # 1.5 s of stamps: 9 revolutions
             ns = t0 + i * 5_000_000
             psi = W * (ns - t0) * 1e-9
@@ -181,6 +182,7 @@ def _sensing_run(tmp_path, length_factor, noise):
                 js.name, js.velocity = ["main_rotor"], [W]
                 js.position = [math.fmod(psi, 2 * math.pi)]
                 peer.pub_speed.publish(js)
+                assert peer.spin_until(lambda: counts["rotor_speed_in"] > i // 2)
             m = WrenchStamped()
             m.header.stamp = time_msg(ns + 1)
             val = {k: (v * np.exp(4j * psi)).real + noise * abs(v) * rng.standard_normal()
@@ -189,8 +191,11 @@ def _sensing_run(tmp_path, length_factor, noise):
                 val["m_x"], val["m_y"], val["m_z"])
             m.wrench.force.y, m.wrench.force.z = val["v_y"], val["v_z"]
             pub.publish(m)
-            peer.spin(0.002)
-        assert peer.spin_until(lambda: got["re"] and got["im"], timeout=20.0)
+            sent += 1
+            # every sample taken before the next is sent (a test of the model, not of the
+            # middleware's queue: best-effort samples sent faster than taken may drop)
+            assert peer.spin_until(lambda: counts["measured_in"] >= sent)
+        assert peer.spin_until(lambda: got["re"] and got["im"], timeout=60.0)
         peer.spin_until(lambda: peer.statuses(": sensing"), timeout=5.0)
         return load, got, peer.statuses(": sensing")
     finally:

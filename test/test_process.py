@@ -57,15 +57,30 @@ def _wait_for(err, text, timeout):
     return False
 
 
-# Times after the start at which the signal comes: while the interpreter imports rclpy and
-# numpy (< 0.5 s here), while the node builds its model and spawns the modal worker, and
-# once it spins.  The interpreter's own start (about 30 ms, before any line of ours runs)
-# is the one window no Python program can cover; the first delay is after it.
+def _handlers_installed(pid):
+    """The process catches SIGTERM (``/proc/<pid>/status`` SigCgt): the entry point's
+    handlers are in place (the interpreter itself catches only SIGINT)."""
+    try:
+        with open(f"/proc/{pid}/status") as fh:
+            for line in fh:
+                if line.startswith("SigCgt:"):
+                    return bool(int(line.split()[1], 16) >> (signal.SIGTERM - 1) & 1)
+    except OSError:
+        pass
+    return False
+
+
+# Times after the entry point's handlers are in place (the first thing it does, before
+# rclpy, numpy or the node are imported) at which the signal comes: at once, while the
+# interpreter imports rclpy and numpy, while the node builds its model and spawns the
+# modal worker, and once it spins.  Counted from that event, not from the process start:
+# the interpreter's own start, before any line of ours runs, takes from 30 ms to a second
+# by the machine's load, and is the one window no Python program can cover.
 DELAYS = [
-    (signal.SIGINT, 0.08),
-    (signal.SIGTERM, 0.15),
-    (signal.SIGINT, 0.3),
-    (signal.SIGTERM, 0.45),
+    (signal.SIGINT, 0.0),
+    (signal.SIGTERM, 0.05),
+    (signal.SIGINT, 0.2),
+    (signal.SIGTERM, 0.4),
     (signal.SIGINT, 0.7),
     (signal.SIGTERM, 1.0),
     (signal.SIGINT, 1.5),
@@ -79,10 +94,13 @@ DELAYS = [
 def test_a_signal_at_any_moment_of_the_start_exits_0(tmp_path, sig, delay):
     """Sent to the process group as a terminal's Ctrl-C is (the modal worker included)."""
     proc, err = _start(tmp_path, "node", 60, "-p", f"record_path:={tmp_path / 'bag'}")
+    while not _handlers_installed(proc.pid):
+        assert proc.poll() is None, _text(err)
+        time.sleep(0.002)
     time.sleep(delay)
     os.killpg(proc.pid, sig)
     try:
-        rc = proc.wait(timeout=30)
+        rc = proc.wait(timeout=60)
     except subprocess.TimeoutExpired:
         os.killpg(proc.pid, signal.SIGKILL)
         pytest.fail(f"{sig.name} at {delay} s was swallowed: the node is still running")

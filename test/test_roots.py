@@ -1,5 +1,7 @@
 """Root search: close pairs, no poles reported (Fig. 4), complex roots with offsets."""
 
+import math
+
 import numpy as np
 import pytest
 
@@ -7,7 +9,7 @@ from rotor_pendulum_ros.core import Absorber, BladeSystem, modal_analysis, syste
 from rotor_pendulum_ros.core.modes import band_function, root_cluster
 from rotor_pendulum_ros.core.roots import count_roots, find_roots, search_band
 
-from helpers import paper_config
+from helpers import BL, paper_config, uniform_blade
 
 
 def test_polynomial_with_close_and_double_roots():
@@ -206,4 +208,27 @@ def test_overdamped_pendulum_pair_found(validation):
         "uncoupled closed form i g +- sqrt(omega_p^2 - g^2) (the blade couples them)",
         0.05,
         worst,
+    )
+
+
+def test_a_repeated_root_is_found_as_often_as_it_is_a_root(validation):
+    """A uniform blade of equal flap and chord stiffness at rest, without twist or offsets:
+    its first flap and first lag modes coincide (a double root: one point to every
+    starting point).  Both are reported, each with its own pure shape, at the
+    Euler-Bernoulli closed form 1.875^2 sqrt(EI/m)/L^2 (the uniform field is exact to
+    1e-9 measured: tolerance 1e-8)."""
+    from rotor_pendulum_ros.core.roots import multiplicity
+
+    assert multiplicity(lambda z: (z - 1.0) ** 2 * (z + 3.0), 1.0, 0.5) == 2
+    b = uniform_blade(L=2.0, m=3.0, ei1=3e5, ei2=3e5, gj=2e4, mk1=0.0, mk2=0.25)
+    res = modal_analysis(BladeSystem(b, [], 0.0, 600.0), 600.0)
+    bending = [m for m in res.modes if m.label in "FC"]
+    assert sorted(m.label for m in bending[:2]) == ["C", "F"]
+    assert all(max(m.energy_shares.values()) > 1 - 1e-9 for m in bending[:2])
+    closed = BL[0] ** 2 * math.sqrt(3e5 / 3.0) / 2.0**2
+    validation(
+        "equal flap and chord stiffness at rest: the double root, twice",
+        "Euler-Bernoulli closed form (1.875^2 sqrt(EI/m)/L^2)",
+        1e-8,
+        max(abs(m.frequency - closed) / closed for m in bending[:2]),
     )

@@ -194,9 +194,10 @@ class AbsorberAtStation:
         i omega c = 0, so omega = i g +- sqrt(omega_p^2 - g^2), g = c / (2 M l^2); two per
         free angle (both 0 at rest without a damper, 0 and 2 i g with one); none for a
         mass absorber or a massless pendulum."""
-        if self.kind == "mass" or not self.mass > 0.0:
+        inertia = 2.0 * self.mass * self.length**2
+        if self.kind == "mass" or not inertia > 0.0:  # (a mass so small it underflows)
             return []
-        g = self.absorber.hinge_damping / (2.0 * self.mass * self.length**2)
+        g = self.absorber.hinge_damping / inertia
         out = []
         for wp in self.pendulum_frequencies:
             if wp is not None:

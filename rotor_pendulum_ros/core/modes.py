@@ -377,10 +377,17 @@ def mode_shape(system: BladeSystem, root):
 def mode_shapes(system: BladeSystem, roots):
     """Batched :func:`mode_shape`: states (n, n_edges, 10), unknowns u (n, k) and the
     singular values (n, k) of the march's root system at each root (null vector = last),
-    the states recovered along the span by back-substitution (``BladeSystem.states``)."""
-    m = system.march(np.asarray(roots), record=True)
+    the states recovered along the span by back-substitution (``BladeSystem.states``).
+    A root repeated j times in ``roots`` (``roots.multiplicity``: a null space of that
+    dimension) takes the j smallest singular vectors, one each."""
+    roots = np.asarray(roots)
+    m = system.march(roots, record=True)
     _, s, vh = np.linalg.svd(m.M)
-    w = vh[:, -1, :].conj()
+    rank = np.zeros(roots.size, dtype=int)  # 0 for a root's first occurrence, 1 next ...
+    for i in range(1, roots.size):
+        if roots[i] == roots[i - 1]:
+            rank[i] = rank[i - 1] + 1
+    w = vh[np.arange(roots.size), -1 - rank, :].conj()
     return system.states(m, w), m.unknowns(w), s
 
 

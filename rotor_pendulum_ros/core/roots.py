@@ -321,10 +321,51 @@ def search_band(fun, lo, hi, n_grid=200, tol=1e-11, delta=None, cluster=None, se
         if not new:
             break
         roots = sorted(roots + new, key=lambda z: z.real)
+    roots = _repeated(fun, roots, x, windings, h)
     roots = np.array(sorted(roots, key=lambda z: z.real))
     found = np.histogram(roots.real, bins=x)[0] if roots.size else np.zeros(n - 1, int)
     complete = reliable and bool(np.all(found == windings))
     return BandSearch(roots=roots, counted=counted, complete=complete, cells=x, windings=windings)
+
+
+def multiplicity(fun, z0, radius, n=64):
+    """The number of roots of ``fun`` inside the circle |z - z0| = ``radius`` (the
+    argument principle on ``n`` points, subdivided where the phase moves fast), or None
+    if the count is not reliable."""
+    th = 2 * math.pi * np.arange(n + 1) / n
+    z = z0 + radius * np.exp(1j * th)
+    f = fun(z)
+    inc, rel = phase_increments(fun, z[:-1], z[1:], f[:-1], f[1:])
+    w = inc.sum() / (2 * math.pi)
+    if not np.all(rel) or abs(w - round(w)) > 0.1:
+        return None
+    return int(round(w))
+
+
+def _repeated(fun, roots, x, windings, h):
+    """``roots`` with each root of a cell short of its count repeated as often as it is
+    a root (the argument principle on a small circle around it): an exactly repeated
+    root (a flap and a lag mode of equal stiffness at rest) is one point to every
+    starting point, and deflation cannot tell it from the root already found."""
+    if not roots:
+        return roots
+    found = np.histogram(np.array([r.real for r in roots]), bins=x)[0]
+    short = set(np.where(windings > found)[0].tolist())
+    if not short:
+        return roots
+    arr = np.array(roots)
+    out = []
+    for r in roots:
+        k = int(np.clip(np.searchsorted(x, r.real, side="right") - 1, 0, len(x) - 2))
+        if k not in short:
+            out.append(r)
+            continue
+        others = np.abs(arr - r)
+        others = others[others > 0]
+        radius = 0.25 * min(h, float(others.min()) if others.size else h)
+        m = multiplicity(fun, r, radius)
+        out.extend([r] * max(m or 1, 1))
+    return out
 
 
 def find_roots(fun, lo, hi, n_grid=200, tol=1e-11, max_imag=None):

@@ -274,10 +274,13 @@ class EstimatorCore:
         )
 
     def _check_duplicate_at_start(self):
-        self._check_duplicate(refuse=True)
-        if (self.refused or time.monotonic() - self._started > DUPLICATE_WINDOW) and len(
-            self._timers
-        ) > 1:
+        """The start's duplicate check (a timer): refuse within DUPLICATE_WINDOW of the
+        start; a tick that comes later (a busy machine) only ends the check."""
+        if time.monotonic() - self._started <= DUPLICATE_WINDOW:
+            self._check_duplicate(refuse=True)
+            if not self.refused:
+                return
+        if len(self._timers) > 1:
             self.destroy_timer(self._timers.pop())
 
     def _check_duplicate(self, refuse=False):
