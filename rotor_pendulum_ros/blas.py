@@ -3,7 +3,7 @@
 The numerics are batches of 10 x 10 (at most ~20 x 20) matrices: a multithreaded BLAS
 gains nothing on them, and its threads, which spin while they wait for work, take the
 cores from the process that does (replay's natural-frequency worker, the node's modal
-worker; the README's benchmarks give the figures).  The executables call
+worker; docs/benchmarks.md gives the figures).  The executables call
 :func:`single_threaded` first; a variable the user set is kept
 (``OPENBLAS_NUM_THREADS=2 rotor-pendulum ...``).
 """

@@ -74,7 +74,7 @@ def table2_markdown():
     lines += [
         "",
         "The blade row reproduces to 0.3 %; the pendulum rows are differences of large "
-        "numbers (see the README).",
+        "numbers (see docs/cli.md).",
     ]
     return "\n".join(lines)
 

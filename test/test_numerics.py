@@ -298,7 +298,7 @@ def _group_cases():
 def test_group_propagators_equal_the_products_of_the_segments(name):
     """The march's group propagators (``BladeSystem._group_steps``: the product of the
     segments between two stops, interpolated in omega^2) against the products of each
-    segment's Pade exponential (``FieldSegments._direct``, no interpolant), on the real
+    segment's Pade exponential (``FieldSegments.direct``, no interpolant), on the real
     axis and 0.15 of the band's half width off it (the domain they serve): within 2e-11 of
     each row's largest entry, the bound itself (the interpolants are accepted at GROUP_TOL
     = 1e-12 on the axis; off it the Chebyshev error may grow up to (1.16)^19 = 17 times,
@@ -312,7 +312,7 @@ def test_group_propagators_equal_the_products_of_the_segments(name):
     steps = s._group_steps(sv)
     assert steps is not None and len(steps) < s.segments.count
     _, groups, idx = s._groups()
-    direct = s._products(s.segments._direct(sv), idx)
+    direct = s._products(s.segments.direct(sv), idx)
     worst = 0.0
     for g, (b, G) in enumerate(steps):
         ref = direct[:, g]

@@ -53,32 +53,48 @@ def test_core_imports_no_ros():
     assert p.returncode == 0, p.stdout + p.stderr
 
 
-def test_readme_documents_every_config_key():
-    """The README's key table is the schema's (regenerate with config.markdown.schema_markdown)."""
-    from rotor_pendulum_ros.config.markdown import schema_markdown
-
-    readme = open(os.path.join(ROOT, "README.md"), encoding="utf-8").read()
-    assert schema_markdown() in readme
+def _doc(*parts):
+    return open(os.path.join(ROOT, *parts), encoding="utf-8").read()
 
 
-def test_readme_documents_every_node_parameter():
-    """... and its node-parameter table is NODE_SCHEMA's (config.markdown.node_markdown)."""
-    from rotor_pendulum_ros.config.markdown import node_markdown
+def test_configuration_reference_is_the_schema():
+    """docs/configuration.md's tables are the schema's (regenerate them with
+    ``python -m rotor_pendulum_ros.config.markdown``)."""
+    from rotor_pendulum_ros.config.markdown import node_markdown, schema_markdown
 
-    readme = open(os.path.join(ROOT, "README.md"), encoding="utf-8").read()
-    assert node_markdown() in readme
+    text = _doc("docs", "configuration.md")
+    assert schema_markdown() in text and node_markdown() in text
 
 
-def test_every_test_the_readme_names_exists():
-    """The README's tables cite tests as ``file.py::test_name``: each one exists."""
+def test_every_test_the_docs_name_exists():
+    """The README and docs/ cite tests as ``file.py::test_name``: each one exists."""
     import re
 
-    readme = open(os.path.join(ROOT, "README.md"), encoding="utf-8").read()
-    cited = re.findall(r"(test_\w+\.py)::(test_\w+)", readme)
+    docs = sorted(f for f in os.listdir(os.path.join(ROOT, "docs")) if f.endswith(".md"))
+    texts = [_doc("README.md")] + [_doc("docs", f) for f in docs]
+    cited = [c for t in texts for c in re.findall(r"(test_\w+\.py)::(test_\w+)", t)]
     assert len(cited) > 20
     for f, name in cited:
         src = open(os.path.join(ROOT, "test", f), encoding="utf-8").read()
         assert f"def {name}(" in src, f"{f}::{name}"
+
+
+def test_readme_is_a_landing_page():
+    """At most 200 lines; every document it points to exists; no history in README or
+    docs (dates, sessions, commit hashes: that is CHANGELOG.md's)."""
+    import re
+
+    readme = _doc("README.md")
+    assert len(readme.splitlines()) <= 200
+    for link in re.findall(r"\]\(((?:docs/|CHANGELOG|VALIDATION)[^)#]*)", readme):
+        assert os.path.exists(os.path.join(ROOT, link)), link
+    for name in ["README.md"] + [f"docs/{f}" for f in os.listdir(os.path.join(ROOT, "docs"))
+                                 if f.endswith(".md")]:
+        text = _doc(*name.split("/"))
+        assert not re.search(r"\b20\d\d-\d\d-\d\d\b", text), f"{name}: a date"
+        history = r"\b(previous|earlier|this) (session|stop)s?\b|\bused to (be|take|give|have)\b"
+        assert not re.search(history, text, re.I), name
+        assert not re.search(r"git (worktree add|checkout) \S+ [0-9a-f]{7,40}\b", text), name
 
 
 def test_validation_matrix_rows_name_existing_tests():

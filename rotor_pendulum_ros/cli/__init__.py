@@ -49,7 +49,7 @@ def build_parser():
     return p
 
 
-#: How to install a module a command needs (the README's dependency table).
+#: How to install a module a command needs (the dependency table of docs/node.md).
 MODULE_HINTS = {
     "rclpy": (
         "a ROS 2 Jazzy: source /opt/ros/jazzy/setup.bash, or pip install -r "
@@ -79,7 +79,7 @@ def main(argv=None):
         return EXIT_BAD_INPUT
     except ModuleNotFoundError as exc:
         hint = MODULE_HINTS.get(
-            (exc.name or "").split(".")[0], "see the README's dependency table"
+            (exc.name or "").split(".")[0], "see the dependency table in docs/node.md"
         )
         sys.stderr.write(
             f"rotor-pendulum: error: {args.command} needs the Python module {exc.name!r}, "

@@ -105,7 +105,7 @@ def print_modes(res, config, stream=sys.stdout):
             f"uncoupled pendulum frequencies of {n} (eq. 8): omega_p1 = {p1}, "
             f"omega_p2 = {p['omega_p2']:.3f} rad/s\n"
         )
-    stream.write("Angles: modes scaled to unit generalised mass (1 kg m^2); see README.\n")
+    stream.write("Angles: modes scaled to unit generalised mass (1 kg m^2); see docs/cli.md.\n")
 
 
 def cmd_modes(args):

@@ -120,7 +120,7 @@ def cmd_response(args):
 
     cfg = resolve_config(args.config, args.node)
     if cfg.loads.empty:
-        raise ConfigError("loads.names", [], "the config has no load case (see the README)")
+        raise ConfigError("loads.names", [], "the config has no load case (see docs/cli.md)")
     if args.frequencies or args.frequency is not None or args.harmonic is not None:
         om = _frequencies(args, cfg)  # every load at these frequencies
         h = args.harmonic
@@ -226,7 +226,7 @@ def cmd_hub(args):
 
     cfg = resolve_config(args.config, args.node)
     if cfg.loads.empty:
-        raise ConfigError("loads.names", [], "the config has no load case (see the README)")
+        raise ConfigError("loads.names", [], "the config has no load case (see docs/cli.md)")
     if cfg.frequency > 0.0:
         raise ConfigError(
             "excitation.frequency",

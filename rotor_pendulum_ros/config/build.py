@@ -291,7 +291,7 @@ def config_from_parameters(params, source="<dict>") -> RotorConfig:
                 params[key],
                 f"is not a known key: {parts[1]!r} is not listed in " f"{parts[0]}.names",
             )
-        raise ConfigError(key, params[key], "is not a known key (see the README's table)")
+        raise ConfigError(key, params[key], "is not a known key (see docs/configuration.md)")
     return RotorConfig(
         blade=blade,
         absorbers=absorbers,

@@ -8,7 +8,7 @@ from .schema import NODE_SCHEMA, SCHEMA, is_live
 
 
 def schema_markdown():
-    """The README's table of configuration keys."""
+    """The table of configuration keys (docs/configuration.md)."""
     lines = ["| key | type | unit | rule | default | meaning |", "|---|---|---|---|---|---|"]
     for k in SCHEMA:
         d = (
@@ -21,7 +21,7 @@ def schema_markdown():
 
 
 def node_markdown():
-    """The README's table of the node's own parameters."""
+    """The table of the node's own parameters (docs/configuration.md)."""
     lines = [
         "| parameter | type | unit | rule | default | live | meaning |",
         "|---|---|---|---|---|---|---|",

@@ -25,7 +25,7 @@ from __future__ import annotations
 import numpy as np
 
 from .field import PROPAGATOR_DEGREE
-from .interpolant import PiecewiseChebyshev, check_error, chebyshev_matrices, _to
+from .interpolant import PiecewiseChebyshev, check_error, chebyshev_matrices, to_interval
 from .model import BladeSystem
 
 #: Chebyshev points per piece in Omega^2 (the build samples 2 x this - 1 speeds)
@@ -54,7 +54,7 @@ class SpeedFamily:
         self.s_range = lo, hi = seg.s_range
         deg = PROPAGATOR_DEGREE
         nodes, mids, _, _ = chebyshev_matrices(deg)
-        x = _to(lo, hi, np.concatenate([nodes, mids]))  # the omega^2 samples
+        x = to_interval(lo, hi, np.concatenate([nodes, mids]))  # the omega^2 samples
         n = seg.count
         damped = blade.damped
         self._shape = (n * 10, 10)
@@ -67,7 +67,7 @@ class SpeedFamily:
             for i, w2 in enumerate(W2):
                 if cancel is not None:
                     cancel()
-                v = seg.on_line((w2, 0.0, 0.0, 1.0))._direct(x).reshape(x.size, n * 10, 10)
+                v = seg.on_line((w2, 0.0, 0.0, 1.0)).direct(x).reshape(x.size, n * 10, 10)
                 if check_error(v.reshape(x.size, -1), deg, self._shape) > 1e-12:
                     raise _Unfit
                 out[i] = v

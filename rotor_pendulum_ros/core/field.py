@@ -284,11 +284,11 @@ class FieldSegments:
     def sample_points(self):
         """The s values at which one Chebyshev piece over ``s_range`` is sampled: the
         PROPAGATOR_DEGREE first-kind points and the midpoints between them."""
-        from .interpolant import _to, chebyshev_matrices
+        from .interpolant import chebyshev_matrices, to_interval
 
         nodes, mids, _, _ = chebyshev_matrices(PROPAGATOR_DEGREE)
         lo, hi = self.s_range
-        return _to(lo, hi, np.concatenate([nodes, mids]))
+        return to_interval(lo, hi, np.concatenate([nodes, mids]))
 
     def sampled(self):
         """The propagators at :meth:`sample_points`, (n_samples, nseg, 10, 10)."""
@@ -394,13 +394,13 @@ class FieldSegments:
         sv = np.atleast_1d(np.asarray(s))
         if np.iscomplexobj(sv) and not np.any(sv.imag):
             sv = sv.real
-        P = self._direct(sv) if exact else self._interpolated(sv)
+        P = self.direct(sv) if exact else self._interpolated(sv)
         if not balanced:
             d = self.scale
             P = P * d[:, None] * (1.0 / d)[None, :]
         return P
 
-    def _direct(self, sv):
+    def direct(self, sv):
         """Pade exponential of the balanced exponents: (n, nseg, 10, 10)."""
         return expm_batched(self.exponents(sv, balanced=True))
 
@@ -423,11 +423,11 @@ class FieldSegments:
         if self.s_range is None or (
             sv.size < 2 and self._interpolant is None and samples is None
         ):
-            return self._direct(sv)
+            return self.direct(sv)
         lo, hi = self.s_range
         inside = self.inside(sv)
         if not np.any(inside):
-            return self._direct(sv)
+            return self.direct(sv)
         n = self.count
         if self._interpolant is None and samples is not None:  # from the family's samples
             from .interpolant import PiecewiseChebyshev
@@ -439,7 +439,7 @@ class FieldSegments:
             from .interpolant import PiecewiseChebyshev
 
             self._interpolant = PiecewiseChebyshev.build(
-                lambda x: self._direct(x).reshape(x.size, n * 10, 10),
+                lambda x: self.direct(x).reshape(x.size, n * 10, 10),
                 lo,
                 hi,
                 (n * 10, 10),
@@ -451,7 +451,7 @@ class FieldSegments:
         P = self._interpolant
 
         def direct(x):
-            return self._direct(x).reshape(x.size, -1, 10)
+            return self.direct(x).reshape(x.size, -1, 10)
         if inside.all():  # the usual case: no copy
             return P(sv, direct=direct).reshape(sv.size, self.count, 10, 10)
         cplx = np.iscomplexobj(sv) or np.iscomplexobj(self.A0)  # complex points or moduli
@@ -465,7 +465,7 @@ class FieldSegments:
         )
         rest = np.where(~inside)[0]
         if rest.size:
-            out[rest] = self._direct(sv[rest])
+            out[rest] = self.direct(sv[rest])
         return out
 
     @property

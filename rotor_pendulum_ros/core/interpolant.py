@@ -90,7 +90,9 @@ class PiecewiseChebyshev:
         E = int(np.prod(shape))
         while work:
             # evaluate every pending piece in one batch
-            xs = np.concatenate([_to(a, b, np.concatenate([nodes, mids])) for a, b, _ in work])
+            xs = np.concatenate(
+                [to_interval(a, b, np.concatenate([nodes, mids])) for a, b, _ in work]
+            )
             vals = np.asarray(f(xs)).reshape(xs.size, E)
             self.evaluations += xs.size
             nxt = []
@@ -186,7 +188,8 @@ def check_error(values, degree, shape, rows=None):
     return _relative_error(_chebval(mids, c), values[degree:], values, shape, rows)
 
 
-def _to(a, b, t):
+def to_interval(a, b, t):
+    """Points t of [-1, 1] mapped onto [a, b]."""
     return 0.5 * (a + b) + 0.5 * (b - a) * t
 
 

@@ -21,7 +21,7 @@ class Key:
 
     The rule is data: a range ``lo`` .. ``hi`` (numbers, or the name of another key whose
     value bounds it, e.g. ``"blade.span"``), open at an end with ``lo_open``/``hi_open``,
-    plus ``extra`` words for what a range cannot say.  The README's rule text, the core's
+    plus ``extra`` words for what a range cannot say.  The documented rule text, the core's
     checks and the node's parameter descriptors all come from it.  The bounds are
     physical plausibility: a value outside them is a typo or a fault, not a rotor.
     """

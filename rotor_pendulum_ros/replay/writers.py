@@ -15,7 +15,7 @@ from ..io.bag import BagWriter
 from ..io.msgdefs import WRENCH_STAMPED
 from .errors import ReplayError
 
-#: units of the CSV columns (README)
+#: units of the CSV columns (docs/cli.md)
 UNITS = {"m_x": "N_m", "m_z": "N_m", "m_y": "N_m", "v_y": "N", "v_z": "N"}
 #: hub-load components (CSV columns hub<n>_<component>_abs_<unit>, summary peak_hub_loads)
 HUB_COMPONENTS = ("F_x", "F_y", "F_z", "M_x", "M_y", "M_z")

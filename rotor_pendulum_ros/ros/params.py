@@ -118,7 +118,9 @@ def declare_all(node, live_blade=False):
             for k in sorted(keys):
                 entry = schema_entry(k)
                 if entry is None:
-                    raise ConfigError(k, values[k], "is not a known key (see the README's table)")
+                    raise ConfigError(
+                        k, values[k], "is not a known key (see docs/configuration.md)"
+                    )
                 kind = entry.kind
                 if " or " in kind:
                     kind = "double[]" if isinstance(values[k], (list, tuple)) else "double"
@@ -130,7 +132,7 @@ def declare_all(node, live_blade=False):
         raise ConfigError(
             unknown[0],
             overrides[unknown[0]],
-            "is not a known key (see the README's table)"
+            "is not a known key (see docs/configuration.md)"
             + (f"; {len(unknown) - 1} more unknown" if len(unknown) > 1 else ""),
         )
     return declared
