@@ -111,7 +111,7 @@ def test_estimates_equal_the_transfer_solution(name):
         W = np.concatenate([[0.0], W])  # a fixed frequency is excited at rest too
     load = (30.0 + 5j, -200.0, 2224.0)
     got = est.estimate_many(W, np.tile(load, (W.size, 1)))
-    got = np.stack([got["root_loads"][k] for k in NAMES], axis=1)
+    got = np.stack([got.root_loads[k] for k in NAMES], axis=1)
     ref = _direct(est, system, W, load)
     scale = np.abs(ref).max(axis=1, keepdims=True)
     err = np.abs(got - ref) / scale

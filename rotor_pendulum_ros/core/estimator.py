@@ -84,6 +84,31 @@ class Estimate:
 
 
 @dataclass
+class BatchEstimate:
+    """
+    Estimates of many inputs at once (replay): arrays over the n inputs.
+
+    ``valid`` is False where there is no excitation (Omega = 0 with a harmonic one); the
+    other fields are NaN there.
+    """
+
+    rotor_speed: np.ndarray  # (n,) [rad/s]
+    frequency: np.ndarray  # (n,) excitation [rad/s]
+    root_loads: dict  # name -> (n,) complex (paper sign convention)
+    pendulum_angles: dict  # absorber -> {angle: (n,) complex} [rad]
+    constrained: np.ndarray  # (n,) bool: at an uncoupled pendulum frequency (eq. 29)
+    valid: np.ndarray  # (n,) bool
+
+
+@dataclass
+class BatchOrdersEstimate:
+    """Estimates of many inputs for every served order, and the hub loads they give."""
+
+    by_order: dict  # order (None: a fixed excitation frequency) -> BatchEstimate
+    hub: list  # [core.hub.HubHarmonic] with (3, n) arrays
+
+
+@dataclass
 class OrdersEstimate:
     """Estimates of every served order at one rotor speed and the hub loads they give."""
 
@@ -356,17 +381,16 @@ class Estimator:
         )
         return OrdersEstimate(by_order, hub, level, message, principal.values)
 
-    def estimate_many_orders(self, speeds, loads):
-        """Vectorised :meth:`estimate_orders`: ``loads`` {order: (n, 3) complex}; returns
-        ({order: :meth:`estimate_many` dict}, [HubHarmonic] with (3, n) arrays)."""
+    def estimate_many_orders(self, speeds, loads) -> BatchOrdersEstimate:
+        """Vectorised :meth:`estimate_orders`: ``loads`` {order: (n, 3) complex}."""
         W = np.asarray(speeds, dtype=float)
         out = {}
         for k in self.orders or (None,):
             L = loads.get(k)
             L = np.zeros((W.size, 3), complex) if L is None else L
             out[k] = self.at_order(k).estimate_many(W, L)
-        hub = self.hub(W, {k: r["root_loads"] for k, r in out.items()}) if self.orders else []
-        return out, hub
+        hub = self.hub(W, {k: r.root_loads for k, r in out.items()}) if self.orders else []
+        return BatchOrdersEstimate(out, hub)
 
     # -- estimates ---------------------------------------------------------------------
     def natural_frequencies(self, rotor_speed, force=False, cancel=None):
@@ -530,13 +554,12 @@ class Estimator:
             "constrained": constrained_at(system.absorbers, w, W),
         }
 
-    def estimate_many(self, speeds, loads):
-        """Vectorised :meth:`estimate` for many inputs (replay): ``speeds`` (n,) rad/s,
-        ``loads`` (n, 3) complex (q, l_y, l_z); equal to one-by-one estimates.
+    def estimate_many(self, speeds, loads) -> BatchEstimate:
+        """
+        Vectorised :meth:`estimate` for many inputs (replay).
 
-        Returns a dict of arrays: ``frequency``, ``root_loads`` {name: (n,)},
-        ``pendulum_angles`` {absorber: {angle: (n,)}}, ``constrained``, ``valid`` (False
-        where Omega = 0: no excitation at rest).
+        ``speeds`` (n,) rad/s, ``loads`` (n, 3) complex (q, l_y, l_z); equal to one-by-one
+        estimates.
         """
         W = np.asarray(speeds, dtype=float)
         L = np.asarray(loads, dtype=complex).reshape(W.size, 3)
@@ -555,13 +578,7 @@ class Estimator:
         angles = {}
         idx = np.where(valid)[0]
         if idx.size == 0:
-            return {
-                "frequency": w,
-                "root_loads": root,
-                "pendulum_angles": angles,
-                "constrained": constrained,
-                "valid": valid,
-            }
+            return BatchEstimate(W, w, root, angles, constrained, valid)
         rungs = self.rungs(W[idx])
         for rung in np.unique(rungs):  # each model's speeds in one batch
             sel = idx[rungs == rung]
@@ -572,13 +589,7 @@ class Estimator:
                 for nm, v in d.items():
                     angles.setdefault(an, {}).setdefault(nm, np.full(n, np.nan + 0j))[sel] = v
             constrained[sel] = r["constrained"]
-        return {
-            "frequency": w,
-            "root_loads": root,
-            "pendulum_angles": angles,
-            "constrained": constrained,
-            "valid": valid,
-        }
+        return BatchEstimate(W, w, root, angles, constrained, valid)
 
     def nearest_modes(self, modal, w):
         """Index of the natural frequency of ``modal`` nearest to each excitation ``w``

@@ -30,7 +30,7 @@ import numpy as np
 from .. import outputs
 from ..contract import NODE_FQN, role_order
 from ..core.errors import InputError, RotorPendulumError
-from ..core.estimator import OK, WARN, Estimator, ModalSchedule
+from ..core.estimator import OK, WARN, BatchOrdersEstimate, Estimator, ModalSchedule
 from ..core.response import ROOT_LOADS
 from ..io import cdr
 from ..io.bag import BagError, BagReader
@@ -95,7 +95,7 @@ class _Batch:
     log_ns: np.ndarray
     speeds: np.ndarray
     stamps: np.ndarray
-    estimate: tuple | None
+    estimate: BatchOrdersEstimate | None
     modal: list
     diagnostics: list
 
@@ -214,26 +214,24 @@ class _Stream:
             self.modal = results[-1]
         if b.estimate is None:
             return
-        by_order, hub = b.estimate
+        by_order, hub = b.estimate.by_order, b.estimate.hub
         est = by_order[self.orders[0]]
-        valid = est["valid"]
+        valid = est.valid
         if np.any(~valid):
             self.session.reject("rotor_speed(at rest)", int(np.sum(~valid)))
         ok = np.where(valid)[0]
         seg = np.searchsorted(seg_start, ok, side="right") - 1
-        root = {nm: est["root_loads"][nm][ok] for nm in ROOT_LOADS}
-        w = est["frequency"][ok]
-        constrained = est["constrained"][ok]
+        root = {nm: est.root_loads[nm][ok] for nm in ROOT_LOADS}
+        w = est.frequency[ok]
+        constrained = est.constrained[ok]
         W = b.speeds
         levels = _levels(self.estimator, seg_modal, seg, W[ok], w, constrained)
         statuses = self._statuses(b, ok, seg, seg_modal, w, constrained)
         more = {}
         for k in self.orders[1:]:
             e = by_order[k]
-            more[k] = ({nm: e["root_loads"][nm][ok] for nm in ROOT_LOADS}, self._angles(e, ok))
-            lv = _levels(
-                self.estimator, seg_modal, seg, W[ok], e["frequency"][ok], e["constrained"][ok]
-            )
+            more[k] = ({nm: e.root_loads[nm][ok] for nm in ROOT_LOADS}, self._angles(e, ok))
+            lv = _levels(self.estimator, seg_modal, seg, W[ok], e.frequency[ok], e.constrained[ok])
             levels = np.maximum(levels, lv)
         hub = [type(h)(h.order, h.frequency[ok], h.force[:, ok], h.moment[:, ok]) for h in hub]
         self.out.rows(
@@ -244,7 +242,7 @@ class _Stream:
     def _angles(self, e, ok):
         if not self.angle_names:
             return np.zeros((ok.size, 0), complex)
-        return np.stack([e["pendulum_angles"][a][nm][ok] for a, nm in self.angle_names], axis=1)
+        return np.stack([e.pendulum_angles[a][nm][ok] for a, nm in self.angle_names], axis=1)
 
     def _statuses(self, b, ok, seg, seg_modal, w, constrained):
         """[(row among the written, [status dicts])]: the diagnostics of the batch, at the
