@@ -37,7 +37,8 @@ setup(
         "test": ["pytest", "hypothesis", "mcap-ros2-support"],
         "campaign": ["dask[distributed]>=2024.8", "pyarrow>=15", "threadpoolctl>=3"],
     },
-    zip_safe=True,
+    package_data={PACKAGE: ["py.typed"]},  # PEP 561: the package is typed
+    zip_safe=False,
     maintainer="rotor_pendulum_ros maintainers",
     maintainer_email="maintainers@rotor-pendulum.example.org",
     description=("Rotor blades with pendulum absorbers: transfer-matrix vibration analysis and "

@@ -76,7 +76,8 @@ PROFILES: Mapping[str, Mapping[str, object]] = {
 
 @dataclass(frozen=True)
 class Role:
-    """One row of the contract.
+    """
+    One row of the contract.
 
     ``served``: when the node has the topic -- ``always``; ``orders`` (virtual sensing:
     with ``harmonic_orders``); ``hub`` (when some served order reaches the hub);
@@ -94,7 +95,7 @@ class Role:
 
     @property
     def profile(self) -> dict:
-        """A copy of this role's QoS profile."""
+        """Return a copy of this role's QoS profile."""
         return dict(PROFILES[self.qos])
 
 
@@ -133,7 +134,7 @@ ROLE_RULE = (
 
 
 def role(name: str) -> Role:
-    """The contract row of role (or topic) ``name``; a per-order name gives its base row."""
+    """Return the contract row of a role or topic ``name``; a per-order name gives its base row."""
     base = _ORDER.sub("", name.lstrip("/"))
     found = _BY_NAME.get(base) or _BY_TOPIC.get(base) or _BY_TOPIC.get("/" + base)
     if found is None:
@@ -142,7 +143,8 @@ def role(name: str) -> Role:
 
 
 def offered(topic: str) -> dict:
-    """The QoS profile (a copy) the estimator offers or takes on ``topic``.
+    """
+    Return the QoS profile (a copy) the estimator offers or takes on ``topic``.
 
     ``topic`` is a role or topic of :data:`ROLES`, or one of their per-order names (the
     same profile); another topic (a user's own) is taken as a reliable output.
@@ -154,7 +156,7 @@ def offered(topic: str) -> dict:
 
 
 def load_topic(order: int | None = None, quadrature: bool = False) -> str:
-    """The load topic of the principal order (``order`` None) or of blade order ``order``."""
+    """Return the load topic of the principal order (``order`` None) or of order ``order``."""
     base = "harmonic_load" if order is None else f"harmonic_load/order_{int(order)}"
     return base + "/quadrature" if quadrature else base
 
@@ -206,7 +208,8 @@ def output_topics(
     pendulums: bool = True,
     sensing: bool = False,
 ) -> dict:
-    """{topic: type} of the estimator's outputs, in publication order.
+    """
+    {topic: type} of the estimator's outputs, in publication order.
 
     ``orders``: the further blade orders (their root loads and deflections);
     ``hub_orders``: the fixed-frame orders reached (``hub_topic_orders``);

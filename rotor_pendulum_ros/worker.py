@@ -35,9 +35,17 @@ import signal
 import sys
 import threading
 import time
-from typing import Callable, Iterator
+from typing import TYPE_CHECKING, Callable, Iterator, Sequence
 
 from .blas import VARS as BLAS_VARS
+
+if TYPE_CHECKING:  # annotations only: no import at run time (no cycle)
+    from .core.estimator import Estimator
+    from .core.modes import ModalResult
+    from .core.rotor import RotorConfig
+    from .core.settings import Settings
+
+__all__ = ["ModalChain", "ModalWorker", "modal_job", "without_main_script"]
 
 _SIGNALS = {signal.SIGINT, signal.SIGTERM}
 #: BLAS threads of the worker
@@ -144,8 +152,14 @@ def _chain(speeds, est=None):
     return [_strip(est.natural_frequencies(W, force=True)[0]) for W in speeds]
 
 
-def modal_job(token, config, settings, rotor_speed, timeout):
-    """The modal result at ``rotor_speed`` without shapes (runs in the worker)."""
+def modal_job(
+    token: int,
+    config: RotorConfig,
+    settings: Settings,
+    rotor_speed: float,
+    timeout: float,
+) -> ModalResult:
+    """Return the modal result at ``rotor_speed`` without shapes (runs in the worker)."""
     from .core.errors import Cancelled
 
     event = _STATE.get("cancel")
@@ -176,18 +190,23 @@ class _Done:
 
 
 class ModalChain:
-    """``submit(speeds)`` -> a future of the modal results at ``speeds`` (in order, each
-    continued from the previous); ``close()`` ends the worker."""
+    """
+    Natural frequencies at a sequence of rotor speeds, each continued from the previous.
 
-    def __init__(self, estimator, parallel: bool = False):
+    ``submit(speeds)`` gives a future of the modal results at ``speeds`` (in order);
+    ``close()`` ends the worker. With ``parallel`` they are computed in the worker
+    process, else at once in this one.
+    """
+
+    def __init__(self, estimator: Estimator, parallel: bool = False) -> None:
         self.estimator = estimator
         self.pool = None
         if parallel:
             ctx = multiprocessing.get_context("spawn")
             self.pool = _pool(ctx, None, None, estimator.config, estimator.settings)
 
-    def submit(self, speeds):
-        """A future of the modal results at ``speeds``, continued in order."""
+    def submit(self, speeds: Sequence[float]) -> "cf.Future | _Done":
+        """Return a future of the modal results at ``speeds``, continued in order."""
         speeds = [float(W) for W in speeds]
         if self.pool is None:
             return _Done(_chain(speeds, self.estimator))
@@ -204,8 +223,12 @@ class ModalChain:
 
 
 class ModalWorker:
-    """A child process computing natural frequencies; ``compute`` blocks the caller until
-    the result, a newer request (``supersede``), the time limit or ``shutdown``."""
+    """
+    A child process computing natural frequencies.
+
+    ``compute`` blocks the caller until the result, a newer request (``supersede``), the time limit
+    or ``shutdown``.
+    """
 
     GRACE = 5.0
 
@@ -233,9 +256,17 @@ class ModalWorker:
         """Ask a running job to stop (a newer request has come)."""
         self._cancel.set()
 
-    def compute(self, token, config, settings, rotor_speed: float, timeout: float,
-                newer: Callable[[], bool] = lambda: False):
-        """Natural frequencies of (config, settings) at ``rotor_speed``.
+    def compute(
+        self,
+        token: int,
+        config: RotorConfig,
+        settings: Settings,
+        rotor_speed: float,
+        timeout: float,
+        newer: Callable[[], bool] = lambda: False,
+    ) -> ModalResult:
+        """
+        Natural frequencies of (config, settings) at ``rotor_speed``.
 
         ``token`` names the (config, settings): the worker keeps its estimator, and the
         roots it continues, while the token stays.  Raises ``Cancelled`` when ``newer()``

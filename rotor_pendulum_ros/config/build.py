@@ -26,16 +26,21 @@ from .schema import BLADE_ARRAYS, MAX_STATIONS, NODE_KEYS, is_ros_owned, schema_
 
 
 # -- reading ---------------------------------------------------------------------------
-def parameters_from_yaml(text, source="<string>", node=None):
-    """The flat parameters the node ``node`` (fully qualified name; default
-    ``/rotor_vibration_estimator``) takes from a ROS 2 parameters file, read by the rules
-    of rcl and rclpy (``config.paramfile``)."""
+def parameters_from_yaml(
+    text: str | bytes, source: str = "<string>", node: str | None = None
+) -> dict:
+    """
+    Flat parameters of node ``node`` in a ROS 2 parameters file's text.
+
+    ``node``: the node's fully qualified name (default ``/rotor_vibration_estimator``); the file is
+    read by the rules of rcl and rclpy (``config.paramfile``).
+    """
     from .paramfile import parameters_for
 
     return parameters_for(text, node or NODE_FQN, source=source)
 
 
-def load_parameters(path, node=None):
+def load_parameters(path: str | os.PathLike, node: str | None = None) -> dict:
     path = os.fspath(path)
     from .paramfile import MAX_BYTES
 
@@ -56,15 +61,22 @@ def load_parameters(path, node=None):
     return parameters_from_yaml(text, source=path, node=node)
 
 
-def load_config(path, node=None) -> RotorConfig:
-    """Read a ROS 2 parameters YAML file into a :class:`RotorConfig` (the sections that
-    apply to the node ``node``, default ``/rotor_vibration_estimator``)."""
+def load_config(path: str | os.PathLike, node: str | None = None) -> RotorConfig:
+    """
+    Read a ROS 2 parameters YAML file into a :class:`RotorConfig`.
+
+    The sections that apply to the node ``node`` (default ``/rotor_vibration_estimator``) are read,
+    as rclpy would.
+    """
     return config_from_parameters(load_parameters(path, node), source=os.fspath(path))
 
 
-def flat_parameters(d, prefix=""):
-    """Nested parameters ({'blade': {'span': 6.6}}) as the flat dotted keys a node has
-    ({'blade.span': 6.6})."""
+def flat_parameters(d: dict, prefix: str = "") -> dict:
+    """
+    Nested parameters as the flat dotted keys a node has.
+
+    ``{'blade': {'span': 6.6}}`` -> ``{'blade.span': 6.6}``.
+    """
     out = {}
     for k, v in d.items():
         if isinstance(v, dict):
@@ -180,7 +192,7 @@ class _Params:
         return arr
 
 
-def config_from_parameters(params, source="<dict>") -> RotorConfig:
+def config_from_parameters(params: dict, source: str = "<dict>") -> RotorConfig:
     """Build and validate a :class:`RotorConfig` from flat parameters."""
     P = _Params(params)
     rotor_speed = P.double("rotor_speed")
@@ -305,11 +317,14 @@ def config_from_parameters(params, source="<dict>") -> RotorConfig:
     )
 
 
-def estimator_from_parameters(params, source="<parameters>") -> Estimator:
-    """The :class:`~rotor_pendulum_ros.core.estimator.Estimator` of flat node parameters:
-    the rotor (:func:`config_from_parameters`) and the settings (NaN or absent:
-    ``harmonic_load_station`` the config's first point load, else the tip;
-    ``max_rotor_speed`` twice the rotor speed, at least 10 rad/s)."""
+def estimator_from_parameters(params: dict, source: str = "<parameters>") -> Estimator:
+    """
+    Return the :class:`~rotor_pendulum_ros.core.estimator.Estimator` of flat node parameters.
+
+    The rotor (:func:`config_from_parameters`) and the settings (NaN or absent:
+    ``harmonic_load_station`` the config's first point load, else the tip; ``max_rotor_speed``
+    twice the rotor speed, at least 10 rad/s).
+    """
     cfg = config_from_parameters(params, source=source)
 
     def unset(v):
@@ -331,7 +346,7 @@ def estimator_from_parameters(params, source="<parameters>") -> Estimator:
 
 
 def default_config() -> RotorConfig:
-    """The embedded default: the paper's Table 2 blade with its spherical pendulum."""
+    """Return the embedded default: the paper's Table 2 blade with its spherical pendulum."""
     from .paper import DEFAULT_CASE, cases
 
     return config_from_parameters(

@@ -39,6 +39,8 @@ gives the paper's point matrix [P] of eq. (15) (:meth:`AbsorberAtStation.point_m
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 from dataclasses import dataclass
 import cmath
 import math
@@ -47,6 +49,9 @@ import numpy as np
 
 from .errors import ConfigError
 
+if TYPE_CHECKING:  # annotations only: no import at run time (no cycle)
+    from .blade import Blade
+
 KINDS = ("spherical", "simple", "mass")
 #: Free angles of each kind, in the order they appear as unknowns.
 ANGLES = {"spherical": ("theta1", "theta2"), "simple": ("theta2",), "mass": ()}
@@ -54,9 +59,10 @@ ANGLES = {"spherical": ("theta1", "theta2"), "simple": ("theta2",), "mass": ()}
 
 @dataclass(frozen=True)
 class Absorber:
-    """An absorber as the user specifies it (SI units).
+    """
+    An absorber as the user specifies it (SI units).
 
-    Attributes:
+    Its fields:
         name: identifier used in outputs (ROS joint names, JSON keys).
         kind: ``spherical``, ``simple`` or ``mass``.
         station: spanwise station of the hinge, from the blade root [m].
@@ -107,7 +113,7 @@ class Absorber:
             object.__setattr__(self, "length", 0.0)
 
     @property
-    def angles(self):
+    def angles(self) -> tuple:
         return ANGLES[self.kind]
 
 
@@ -126,14 +132,15 @@ def _skew_batch(a):
 
 
 class AbsorberAtStation:
-    """An :class:`Absorber` placed on a blade at rotor speed Omega.
+    """
+    An :class:`Absorber` placed on a blade at rotor speed Omega.
 
     Holds the steady state (Theta01, eq. 7), the hinge coordinates y_A, z_A
     (Nomenclature: y_A = eta cos beta_A - zeta sin beta_A, z_A = eta sin beta_A +
     zeta cos beta_A), the uncoupled frequencies (eq. 8) and the linear relations.
     """
 
-    def __init__(self, absorber: Absorber, blade, rotor_speed: float):
+    def __init__(self, absorber: Absorber, blade: Blade, rotor_speed: float) -> None:
         a = absorber
         if not 0.0 < a.station <= blade.span:
             raise ConfigError(
@@ -170,12 +177,13 @@ class AbsorberAtStation:
         return self.mass * self.rotor_speed**2 * self.x0
 
     @property
-    def pendulum_frequencies(self):
+    def pendulum_frequencies(self) -> tuple:
         """Uncoupled frequencies (omega_p1, omega_p2) of eq. (8) at the model's rotor speed."""
         return self.pendulum_frequencies_at(self.rotor_speed)
 
-    def pendulum_frequencies_at(self, rotor_speed):
-        """Uncoupled frequencies (omega_p1, omega_p2) of eq. (8) [rad/s].
+    def pendulum_frequencies_at(self, rotor_speed: float) -> tuple:
+        """
+        Uncoupled frequencies (omega_p1, omega_p2) of eq. (8) [rad/s].
 
         omega_p1 = Omega sqrt((x_A c1 - y_A s1)/l), omega_p2 = Omega sqrt((x_A c1 + l -
         y_A s1)/l).  A simple pendulum has only omega_p2 (omega_p1 is None); a mass none.
@@ -188,12 +196,15 @@ class AbsorberAtStation:
         p2 = W * math.sqrt(max(base + l, 0.0) / l)
         return (p1 if self.kind == "spherical" else None, p2)
 
-    def uncoupled_roots(self):
-        """The roots omega of each free angle's own equation, the rod swinging about a
-        hinge held still (eq. 8 with the hinge damper c): M l^2 (omega_p^2 - omega^2) +
-        i omega c = 0, so omega = i g +- sqrt(omega_p^2 - g^2), g = c / (2 M l^2); two per
-        free angle (both 0 at rest without a damper, 0 and 2 i g with one); none for a
-        mass absorber or a massless pendulum."""
+    def uncoupled_roots(self) -> list:
+        """
+        Return the roots omega of each free angle's own equation.
+
+        The rod swinging about a hinge held still (eq. 8 with the hinge damper c): M l^2 (omega_p^2
+        - omega^2) + i omega c = 0, so omega = i g +- sqrt(omega_p^2 - g^2), g = c / (2 M l^2); two
+        per free angle (both 0 at rest without a damper, 0 and 2 i g with one); none for a mass
+        absorber or a massless pendulum.
+        """
         inertia = 2.0 * self.mass * self.length**2
         if self.kind == "mass" or not inertia > 0.0:  # (a mass so small it underflows)
             return []
@@ -205,9 +216,17 @@ class AbsorberAtStation:
                 out += [1j * g + d, 1j * g - d]
         return out
 
-    def angle_denominators(self, omega, rotor_speed=None):
-        """The a_j of eq. (9) for the free angles: a1 = w^2 l - W^2(c1 x_A - s1 y_A)
-        for theta1 and a2 = W^2 l - a1 for theta2 (sign as in eq. 9)."""
+    def angle_denominators(
+        self,
+        omega: complex | np.ndarray,
+        rotor_speed: float | np.ndarray | None = None,
+    ) -> dict:
+        """
+        Return the a_j of eq. (9) for the free angles.
+
+        a1 = w^2 l - W^2(c1 x_A - s1 y_A) for theta1 and a2 = W^2 l - a1 for theta2 (sign as in eq.
+        9).
+        """
         w2 = np.asarray(omega) ** 2
         W = self.rotor_speed if rotor_speed is None else np.asarray(rotor_speed)
         W2, l = W**2, self.length  # noqa: E741
@@ -220,15 +239,22 @@ class AbsorberAtStation:
         return out
 
     # -- linear relations -----------------------------------------------------------
-    def blocks(self, omega, rotor_speed=None, row_scale=None):
-        """Linear relations at frequencies ``omega`` (complex allowed, shape (n,)) and rotor
-        speeds ``rotor_speed`` (scalar or (n,); default the one given at construction).
+    def blocks(
+        self,
+        omega: complex | np.ndarray,
+        rotor_speed: float | np.ndarray | None = None,
+        row_scale: float | None = None,
+    ) -> tuple:
+        """
+        Linear relations of the absorber at frequencies ``omega``.
 
-        Returns (Bz, Bt, Ez, Et) with the jump of the force states
-        (m_x, m_z, m_y, -v_y, -v_z) equal to ``Bz @ z_d + Bt @ theta`` and the pendulum
-        equations ``Ez @ z_d + Et @ theta = 0``, their rows multiplied by ``row_scale``
-        (a constant keeps them polynomial in omega and Omega; default 1/(l max(Omega^2,
-        |omega|^2)), dimensionless at each point).
+        ``omega``: complex allowed, shape (n,); ``rotor_speed``: scalar or (n,), default the one
+        given at construction.
+
+        Returns (Bz, Bt, Ez, Et) with the jump of the force states (m_x, m_z, m_y, -v_y, -v_z)
+        equal to ``Bz @ z_d + Bt @ theta`` and the pendulum equations ``Ez @ z_d + Et @ theta =
+        0``, their rows multiplied by ``row_scale`` (a constant keeps them polynomial in omega and
+        Omega; default 1/(l max(Omega^2, |omega|^2)), dimensionless at each point).
         """
         om = np.atleast_1d(np.asarray(omega, dtype=complex))
         n = om.size
@@ -312,15 +338,18 @@ class AbsorberAtStation:
             E = np.zeros((n, 0, ncol), dtype=complex)
         return Bz, Bt, E[:, :, :5], E[:, :, 5:]
 
-    def blocks_polynomial(self, row_scale, omega_ref):
-        """The blocks at this absorber's rotor speed as a quadratic in omega: (C0, C1, C2),
-        each (5 + k, 5 + k) = [[Bz, Bt], [Ez, Et]] (k free angles), with
+    def blocks_polynomial(self, row_scale: float, omega_ref: float) -> tuple:
+        """
+        Return the blocks at this absorber's rotor speed as a quadratic in omega.
+
+        (C0, C1, C2), each (5 + k, 5 + k) = [[Bz, Bt], [Ez, Et]] (k free angles), with
         blocks(omega) = C0 + omega C1 + omega^2 C2 -- exact, since omega enters only the
-        acceleration (-(omega^2 + Omega^2), -+2 i omega Omega, -omega^2) and the hinge damper
-        (i omega c) and the row scale is a constant.  Taken from the blocks at 0 and
-        +-``omega_ref`` (pick it of the band's size: the three terms then carry their
-        weight there).  Made once per model: a march then costs one product per absorber
-        instead of ~40 small array operations (``BladeSystem._march``)."""
+        acceleration (-(omega^2 + Omega^2), -+2 i omega Omega, -omega^2) and the hinge damper (i
+        omega c) and the row scale is a constant. Taken from the blocks at 0 and +-``omega_ref``
+        (pick it of the band's size: the three terms then carry their weight there).  Made once per
+        model: a march then costs one product per absorber instead of ~40 small array operations
+        (``BladeSystem._march``).
+        """
         key = (float(row_scale), float(omega_ref))
         cache = self.__dict__.setdefault("_polynomial", {})
         if key not in cache:
@@ -332,8 +361,13 @@ class AbsorberAtStation:
             cache[key] = (B[0], 0.5 * (B[1] - B[2]) / h, (0.5 * (B[1] + B[2]) - B[0]) / (h * h))
         return cache[key]
 
-    def point_matrix(self, omega, rotor_speed=None):
-        """The 10x10 point transmission matrix [P] of eq. (15): z^R = P z^L.
+    def point_matrix(
+        self,
+        omega: complex | np.ndarray,
+        rotor_speed: float | np.ndarray | None = None,
+    ) -> np.ndarray:
+        """
+        Return the 10x10 point transmission matrix [P] of eq. (15): z^R = P z^L.
 
         Singular (undefined) exactly at the uncoupled pendulum frequencies.
         """

@@ -38,7 +38,8 @@ def _finite(name, value):
 
 @dataclass(frozen=True, eq=False)
 class Blade:
-    """A rotating blade, clamped at the root and free at the tip.
+    """
+    A rotating blade, clamped at the root and free at the tip.
 
     Attributes (arrays are over ``stations``):
         span: R, blade length from root to tip [m].
@@ -146,7 +147,7 @@ class Blade:
 
     @property
     def damped(self) -> bool:
-        """True if any station has structural damping (complex stiffnesses)."""
+        """Return True if any station has structural damping (complex stiffnesses)."""
         return bool(np.any(self.loss_factor > 0.0))
 
     # -- interpolation -------------------------------------------------------------
@@ -161,8 +162,9 @@ class Blade:
         st = self.stations
         return st[1:][st[1:] == st[:-1]]
 
-    def interval_index(self, x, side="right"):
-        """Index k of the table interval [stations[k], stations[k+1]] holding x.
+    def interval_index(self, x: float | np.ndarray, side: str = "right") -> np.ndarray:
+        """
+        Index k of the table interval [stations[k], stations[k+1]] holding x.
 
         At a step, ``side='right'`` picks the outboard interval, ``'left'`` the inboard
         one.  Zero-length intervals are never returned.
@@ -176,7 +178,7 @@ class Blade:
         k = np.where(zero & (side == "right"), k + 1, np.where(zero, k - 1, k))
         return np.clip(k, 0, st.size - 2)
 
-    def value(self, name, x, side="right"):
+    def value(self, name: str, x: float | np.ndarray, side: str = "right") -> np.ndarray:
         """Linear interpolation of property ``name`` at x (arrays allowed)."""
         x = np.asarray(x, dtype=float)
         k = self.interval_index(x, side)
@@ -186,11 +188,14 @@ class Blade:
         t = (x - x0) / (x1 - x0)
         return vals[k] + t * (vals[k + 1] - vals[k])
 
-    def inertia_weights(self, x):
-        """(m, I_p) at stations ``x``: mass per length and polar mass moment per length
-        about the elastic axis, m (k_m1^2 + k_m2^2) + m e^2 (the kinetic-energy weights of
-        flap/lag and torsion).  Cached per station array (mode labels ask for the same
-        stations once per mode)."""
+    def inertia_weights(self, x: np.ndarray) -> tuple:
+        """
+        (m, I_p) at stations ``x``.
+
+        Mass per length and polar mass moment per length about the elastic axis, m (k_m1^2 +
+        k_m2^2) + m e^2 (the kinetic-energy weights of flap/lag and torsion). Cached per station
+        array (mode labels ask for the same stations once per mode).
+        """
         x = np.asarray(x, dtype=float)
         key = x.tobytes()
         cache = self.__dict__.setdefault("_inertia_cache", {})
@@ -206,11 +211,11 @@ class Blade:
             cache[key] = (m, ip)
         return cache[key]
 
-    def section_angle(self, x, side="right"):
+    def section_angle(self, x: float | np.ndarray, side: str = "right") -> np.ndarray:
         """beta(x) = collective + pretwist(x) [rad]."""
         return self.collective + self.value("pretwist", x, side)
 
-    def radius(self, x):
+    def radius(self, x: float | np.ndarray) -> np.ndarray:
         """Distance from the rotation axis [m]."""
         return self.hub_offset + np.asarray(x, dtype=float)
 
@@ -236,7 +241,7 @@ class Blade:
 
         return np.where(step, 0.0, f(np.asarray(b, dtype=float)) - f(np.asarray(a, dtype=float)))
 
-    def centrifugal_integral(self, x):
+    def centrifugal_integral(self, x: float | np.ndarray) -> np.ndarray:
         """Integral from x to the tip of m(s)(RS + s) ds [kg m] (eq. 18 divided by Omega^2)."""
         x = np.atleast_1d(np.asarray(x, dtype=float))
         k = self.interval_index(x, "right")

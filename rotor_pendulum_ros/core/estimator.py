@@ -13,6 +13,7 @@ import itertools
 import math
 
 import numpy as np
+from typing import Callable
 
 from .rotor import RotorConfig
 from .settings import Settings
@@ -119,7 +120,7 @@ class OrdersEstimate:
     values: dict = field(default_factory=dict)
 
     @property
-    def principal(self):
+    def principal(self) -> Estimate:
         return next(iter(self.by_order.values()))
 
 
@@ -213,12 +214,15 @@ class Estimator:
             self.at_order(k)
 
     # -- construction ------------------------------------------------------------------
-    def check_budget(self):
-        """Refuse, before any work, a configuration whose models exceed the work budget
-        (segment counts only, not the models: a fraction of a millisecond each): every rung
-        model up to ``max_rotor_speed`` (its segments times the interpolant's samples;
-        a BudgetError names the excitation), and the natural frequencies' model at
-        ``max_rotor_speed`` (segments times the counted search's samples)."""
+    def check_budget(self) -> None:
+        """
+        Refuse a configuration whose models exceed the work budget, before any work.
+
+        Segment counts only, not the models (a fraction of a millisecond each): every rung model up
+        to ``max_rotor_speed`` (its segments times the interpolant's samples; a BudgetError names
+        the excitation), and the natural frequencies' model at ``max_rotor_speed`` (segments times
+        the counted search's samples).
+        """
         from .model import BudgetError
         from .modes import search_samples
 
@@ -262,12 +266,12 @@ class Estimator:
                 f"take {work:.3g} segment evaluations; the work budget is {MODAL_WORK_BUDGET:.3g}",
             )
 
-    def schedule(self):
-        """A fresh :class:`ModalSchedule` with this estimator's tolerance and hold."""
+    def schedule(self) -> ModalSchedule:
+        """Return a fresh :class:`ModalSchedule` with this estimator's tolerance and hold."""
         return ModalSchedule(self.settings.frequency_tolerance, self.settings.modes_hold)
 
-    def check_speed(self, value):
-        """A rotor speed from a message: finite, >= 0 and <= max_rotor_speed."""
+    def check_speed(self, value: float) -> float:
+        """Check a rotor speed from a message: finite, >= 0 and <= max_rotor_speed."""
         W = check_rotor_speed(value)
         if W > self.settings.max_rotor_speed:
             raise InputError(
@@ -277,31 +281,38 @@ class Estimator:
             )
         return W
 
-    def excitation_frequency(self, rotor_speed):
+    def excitation_frequency(self, rotor_speed: float) -> float:
         return self.config.excitation_frequency(rotor_speed)
 
-    def excitation_line(self):
-        """(a, b) of omega^2 = a + b Omega^2 for the configured excitation."""
+    def excitation_line(self) -> tuple:
+        """Return (a, b) of omega^2 = a + b Omega^2 for the configured excitation."""
         cfg = self.config
         if cfg.frequency > 0.0:
             return (cfg.frequency**2, 0.0)
         return (0.0, float(cfg.harmonic) ** 2)
 
-    def rungs(self, rotor_speeds):
-        """Rung of the design-speed ladder for each rotor speed: 0 up to 1.1 x the
-        config's speed, then L for (1.1 x 2^(L-1), 1.1 x 2^L] x the config's speed."""
+    def rungs(self, rotor_speeds: float | np.ndarray) -> np.ndarray:
+        """
+        Rung of the design-speed ladder for each rotor speed.
+
+        0 up to 1.1 x the config's speed, then L for (1.1 x 2^(L-1), 1.1 x 2^L] x the config's
+        speed.
+        """
         W = np.atleast_1d(np.asarray(rotor_speeds, dtype=float))
         base = 1.1 * max(self.config.rotor_speed, 1.0)
         with np.errstate(divide="ignore"):
             r = np.ceil(np.log2(np.maximum(W, 1e-300) / base))
         return np.where(W <= base, 0, r).astype(int)
 
-    def system(self, rotor_speed):
-        """The blade model for ``rotor_speed``: one model serves every speed up to its
-        design speed, swept over Omega with the excitation tied to it
-        (``BladeSystem(excitation=...)``).  Design speeds are 1.1 x the config's speed
-        times a power of two, a function of the speed alone, so that the node and replay
-        use the same model for the same input whatever came before."""
+    def system(self, rotor_speed: float) -> BladeSystem:
+        """
+        Return the blade model for ``rotor_speed``.
+
+        One model serves every speed up to its design speed, swept over Omega with the excitation
+        tied to it (``BladeSystem(excitation=...)``). Design speeds are 1.1 x the config's speed
+        times a power of two, a function of the speed alone, so that the node and replay use the
+        same model for the same input whatever came before.
+        """
         return self._model(int(self.rungs(rotor_speed)[0]))
 
     def _model(self, rung):
@@ -322,17 +333,24 @@ class Estimator:
 
     # -- several orders and the hub ---------------------------------------------------
     @property
-    def orders(self):
-        """The blade orders served: ``excitation.harmonic`` first (the principal order: the
-        plain topics), then ``harmonic_orders``; () with a fixed ``excitation.frequency``
-        (no order: the principal estimate alone)."""
+    def orders(self) -> tuple:
+        """
+        Return the blade orders served.
+
+        ``excitation.harmonic`` first (the principal order: the plain topics), then
+        ``harmonic_orders``; () with a fixed ``excitation.frequency`` (no order: the principal
+        estimate alone).
+        """
         if self.config.frequency > 0.0:
             return ()
         return (int(self.config.harmonic),) + tuple(int(k) for k in self.settings.orders)
 
-    def at_order(self, order):
-        """The estimator of blade order ``order`` (this one for the principal order): the
-        same blade and settings excited at ``order`` x Omega, its models built on first use."""
+    def at_order(self, order: int | None) -> Estimator:
+        """
+        Return the estimator of blade order ``order`` (this one for the principal order).
+
+        The same blade and settings excited at ``order`` x Omega, its models built on first use.
+        """
         if order is None or order == self.config.harmonic:
             return self
         if order not in self._orders:
@@ -343,25 +361,32 @@ class Estimator:
             )
         return self._orders[order]
 
-    def hub_orders(self):
+    def hub_orders(self) -> list:
         """Fixed-frame orders p N_b (``rotor.blades``) that the served orders reach."""
         from .hub import reached_orders
 
         return reached_orders(self.orders, self.config.blades) if self.orders else []
 
-    def hub(self, rotor_speed, root_by_order):
-        """[HubHarmonic] of ``rotor.blades`` blades from root loads {order: {name: complex or
-        array}} (``core.hub``: the hub offset's moment arm included)."""
+    def hub(self, rotor_speed: float | np.ndarray, root_by_order: dict) -> list:
+        """
+        Hub loads of ``rotor.blades`` blades from root loads of each order.
+
+        ``root_by_order``: {order: {name: complex or array}}; returns [HubHarmonic] (``core.hub``:
+        the hub offset's moment arm included).
+        """
         from .hub import hub_harmonics
 
         return hub_harmonics(
             root_by_order, self.config.blades, self.config.blade.hub_offset, rotor_speed
         )
 
-    def estimate_orders(self, rotor_speed, loads):
-        """One estimate per served order and the hub loads they give: ``loads`` {order:
-        (q, l_y, l_z)} (an order left out carries no load).  The level is the worst of the
-        orders' (the principal's message unless another order is nearer a mode)."""
+    def estimate_orders(self, rotor_speed: float, loads: dict) -> OrdersEstimate:
+        """
+        One estimate per served order and the hub loads they give.
+
+        ``loads`` {order: (q, l_y, l_z)} (an order left out carries no load). The level is the
+        worst of the orders' (the principal's message unless another order is nearer a mode).
+        """
         by_order = {}
         for k in self.orders or (None,):
             load = loads.get(k, (0j, 0j, 0j))
@@ -381,7 +406,7 @@ class Estimator:
         )
         return OrdersEstimate(by_order, hub, level, message, principal.values)
 
-    def estimate_many_orders(self, speeds, loads) -> BatchOrdersEstimate:
+    def estimate_many_orders(self, speeds: np.ndarray, loads: dict) -> BatchOrdersEstimate:
         """Vectorised :meth:`estimate_orders`: ``loads`` {order: (n, 3) complex}."""
         W = np.asarray(speeds, dtype=float)
         out = {}
@@ -393,11 +418,19 @@ class Estimator:
         return BatchOrdersEstimate(out, hub)
 
     # -- estimates ---------------------------------------------------------------------
-    def natural_frequencies(self, rotor_speed, force=False, cancel=None):
-        """Modal result at ``rotor_speed``; recomputed only when the speed moved by more
-        than ``frequency_tolerance`` (continued from the last result when it is near).
-        ``cancel``: a callable raising ``Cancelled`` to give up (checked at every march).
-        Returns (result, recomputed)."""
+    def natural_frequencies(
+        self,
+        rotor_speed: float,
+        force: bool = False,
+        cancel: Callable[[], None] | None = None,
+    ) -> tuple:
+        """
+        Modal result at ``rotor_speed``.
+
+        Recomputed only when the speed moved by more than ``frequency_tolerance`` (continued from
+        the last result when it is near). ``cancel``: a callable raising ``Cancelled`` to give up
+        (checked at every march). Returns (result, recomputed).
+        """
         W = check_rotor_speed(rotor_speed)
         if (
             not force
@@ -440,17 +473,20 @@ class Estimator:
             return BladeSystem(cfg.blade, cfg.absorbers, W, cfg.max_frequency)
         return fam.at(W)
 
-    def prepare(self, rotor_speed):
-        """Build what an estimate at ``rotor_speed`` needs (its rung's interpolant) now,
-        so that the first estimate there does not pay for it."""
+    def prepare(self, rotor_speed: float) -> Estimator:
+        """
+        Build what an estimate at ``rotor_speed`` needs (its rung's interpolant) now.
+
+        So that the first estimate there does not pay for it.
+        """
         W = check_rotor_speed(rotor_speed)
         for k in self.orders or (None,):
             e = self.at_order(k)
             e.sweep(int(e.rungs(min(W, e.settings.max_rotor_speed))[0]))
         return self
 
-    def unit_cases(self):
-        """The three unit load cases (q, l_y, l_z = 1) at the load station (made once)."""
+    def unit_cases(self) -> list:
+        """Return the three unit load cases (q, l_y, l_z = 1) at the load station (made once)."""
         if self._unit_cases is None:
             st, span = self.settings.harmonic_load_station, self.config.blade.span
             self._unit_cases = [
@@ -460,12 +496,16 @@ class Estimator:
             ]
         return self._unit_cases
 
-    def sweep(self, rung):
-        """Chebyshev interpolant of the rung's march arrays (``BladeSystem.sweep_matrices``:
-        the root system, its right-hand sides for unit q, l_y, l_z, and the root-load and
-        angle rows) over the rotor speeds it serves ((0, design] for rung 0, (design/2,
-        design] above), built on first use (``core.interpolant``); after that a rotor speed
-        costs a polynomial and a small solve instead of a march."""
+    def sweep(self, rung: int) -> PiecewiseChebyshev:
+        """
+        Return the rung's interpolant over rotor speed, built on first use.
+
+        A Chebyshev interpolant (``core.interpolant``) of the march's arrays
+        (``BladeSystem.sweep_matrices``: the root system, its right-hand sides for unit q, l_y,
+        l_z, and the root-load and angle rows) over the rotor speeds the rung serves ((0, design]
+        for rung 0, (design/2, design] above); after it a rotor speed costs a polynomial and a
+        small solve instead of a march.
+        """
         if rung not in self._sweeps:
             system = self._model(rung)
             hi = system.rotor_speed
@@ -483,10 +523,13 @@ class Estimator:
             )
         return self._sweeps[rung]
 
-    def unit_solutions(self, speeds, rung):
-        """(n, n_unknowns, 3): unknowns (root forces, pendulum angles) for unit q, l_y,
-        l_z at each rotor speed in ``speeds`` (all on rung ``rung``): M w = rhs solved,
-        the root and angle rows applied to w."""
+    def unit_solutions(self, speeds: np.ndarray, rung: int) -> np.ndarray:
+        """
+        Unknowns for unit loads at each rotor speed of one rung: (n, n_unknowns, 3).
+
+        The unknowns (root forces, pendulum angles) for unit q, l_y and l_z at each rotor speed in
+        ``speeds`` (all on rung ``rung``): M w = rhs solved, the root and angle rows applied to w.
+        """
         W = np.atleast_1d(np.asarray(speeds, dtype=float))
         system = self._model(rung)
         cases = self.unit_cases()
@@ -496,20 +539,28 @@ class Estimator:
         w = np.linalg.solve(M, rhs)
         return np.concatenate([root @ w + root_p, ang @ w + ang_p], axis=1)
 
-    def unit_response(self, rotor_speed):
-        """(H, angles) at ``rotor_speed``: H (5, 3) the root loads (``ROOT_LOADS`` order) of
-        unit q, l_y, l_z at the load station at the excitation, angles {absorber: {angle:
-        (3,)}} their pendulum angles; from the rung's interpolant (virtual sensing's H,
-        ``core.identify``)."""
+    def unit_response(self, rotor_speed: float) -> tuple:
+        """
+        (H, angles) at ``rotor_speed``.
+
+        H (5, 3) the root loads (``ROOT_LOADS`` order) of unit q, l_y, l_z at the load station at
+        the excitation, angles {absorber: {angle: (3,)}} their pendulum angles; from the rung's
+        interpolant (virtual sensing's H, ``core.identify``).
+        """
         W = self.check_speed(rotor_speed)
         rung = int(self.rungs(W)[0])
         U = self.unit_solutions(np.array([W]), rung)[0].T  # (3, n_unknowns)
         root = root_loads_of(U)
         return np.stack([root[k] for k in ROOT_LOADS]), _pendulum_angles(self._model(rung), U)
 
-    def estimate(self, rotor_speed, load):
-        """Root loads for the harmonic ``load`` = (q, l_y, l_z) complex amplitudes at the
-        load station, excitation at the configured harmonic of ``rotor_speed``."""
+    def estimate(self, rotor_speed: float, load: tuple) -> Estimate:
+        """
+        Root loads for a harmonic load at the excitation of ``rotor_speed``.
+
+        ``load`` = (q, l_y, l_z): complex amplitudes at the load station; the excitation is the
+        configured harmonic of ``rotor_speed`` (or the fixed frequency). Returns an
+        :class:`Estimate`; InputError for an input that cannot be used.
+        """
         W = self.check_speed(rotor_speed)
         q, ly, lz = check_load(*load)
         w = self.excitation_frequency(W)
@@ -554,7 +605,7 @@ class Estimator:
             "constrained": constrained_at(system.absorbers, w, W),
         }
 
-    def estimate_many(self, speeds, loads) -> BatchEstimate:
+    def estimate_many(self, speeds: np.ndarray, loads: np.ndarray) -> BatchEstimate:
         """
         Vectorised :meth:`estimate` for many inputs (replay).
 
@@ -591,16 +642,29 @@ class Estimator:
             constrained[sel] = r["constrained"]
         return BatchEstimate(W, w, root, angles, constrained, valid)
 
-    def nearest_modes(self, modal, w):
-        """Index of the natural frequency of ``modal`` nearest to each excitation ``w``
-        (array) and whether ``w`` lies within ``resonance_margin`` of it (the WARN rule,
-        :func:`modes.nearest_modes`)."""
+    def nearest_modes(self, modal: ModalResult, w: np.ndarray) -> tuple:
+        """
+        Return the natural frequency nearest to each excitation, and whether it is near.
+
+        Index into ``modal``'s modes for each excitation ``w`` (array) and whether ``w`` lies
+        within ``resonance_margin`` of it (the WARN rule, :func:`modes.nearest_modes`).
+        """
         k, _, near = nearest_modes(modal, w, self.settings.resonance_margin)
         return k, near
 
-    def status(self, W, w, constrained, modal=_LAST):
-        """(level, message, values) of an estimate at (W, w); ``modal``: the natural
-        frequencies to compare with (default: the last computed; None: none)."""
+    def status(
+        self,
+        W: float,
+        w: float,
+        constrained: bool,
+        modal: ModalResult | None = _LAST,
+    ) -> tuple:
+        """
+        (level, message, values) of an estimate at (W, w).
+
+        ``modal``: the natural frequencies to compare with (default: the last computed; None:
+        none).
+        """
         modal = self.modal if modal is _LAST else modal
         values = {"rotor_speed_rad_s": W, "excitation_rad_s": w}
         level, message = OK, "estimating"

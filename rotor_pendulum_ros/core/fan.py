@@ -12,9 +12,14 @@ from dataclasses import dataclass
 import math
 
 import numpy as np
+from typing import Callable, Sequence, TYPE_CHECKING
 
 from .model import BladeSystem
 from .modes import mac as _mac, modal_analysis, predict_roots, shape_signature as _signature
+
+if TYPE_CHECKING:  # annotations only: no import at run time (no cycle)
+    from .absorbers import Absorber
+    from .blade import Blade
 
 #: A pairing is accepted only above this MAC (otherwise the track ends).
 MIN_MAC = 0.3
@@ -33,11 +38,14 @@ class FanResult:
     )
     damping_ratios: np.ndarray = None  # (n_tracks, n_speeds): zeta, NaN where absent
 
-    def as_dict(self):
-        """Per track: the summary label and flag, and at each speed the frequency, the
-        label and the flag -- the latter exactly what ``modes`` gives at that speed (one
-        labelling rule, that of ``modal_analysis``; a track may change character, e.g. a
-        flap mode becoming a pendulum-torsion mode as Omega rises)."""
+    def as_dict(self) -> dict:
+        """
+        Per track: the summary label and flag, and at each speed the frequency.
+
+        The label and the flag -- the latter exactly what ``modes`` gives at that speed (one
+        labelling rule, that of ``modal_analysis``; a track may change character, e.g. a flap mode
+        becoming a pendulum-torsion mode as Omega rises).
+        """
 
         def clean(v):
             return [None if not math.isfinite(x) else float(x) for x in v]
@@ -66,7 +74,13 @@ class FanResult:
         }
 
 
-def fan_diagram(blade, absorbers, rotor_speeds, max_frequency=450.0, progress=None) -> FanResult:
+def fan_diagram(
+    blade: Blade,
+    absorbers: Sequence[Absorber],
+    rotor_speeds: np.ndarray,
+    max_frequency: float = 450.0,
+    progress: Callable[[int, int], None] | None = None,
+) -> FanResult:
     """Natural frequencies below ``max_frequency`` at each rotor speed, tracked."""
     speeds = np.asarray(rotor_speeds, dtype=float)
     grid = np.linspace(0.0, blade.span, 41)

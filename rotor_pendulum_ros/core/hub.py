@@ -59,16 +59,20 @@ def reached_orders(blade_orders, blades):
 
 @dataclass
 class HubHarmonic:
-    """One fixed-frame order n = p N_b: force and moment (hub frame, x aft, y starboard,
-    z up; N and N m), each the complex C of Re(C e^{i n psi}); (3,) arrays, or (3, n) for
-    n rotor speeds at once (:func:`hub_harmonics` of array root loads)."""
+    """
+    One fixed-frame order n = p N_b.
+
+    Force and moment (hub frame, x aft, y starboard, z up; N and N m), each the complex C of Re(C
+    e^{i n psi}); (3,) arrays, or (3, n) for n rotor speeds at once (:func:`hub_harmonics` of array
+    root loads).
+    """
 
     order: int
     frequency: float
     force: np.ndarray
     moment: np.ndarray
 
-    def as_dict(self):
+    def as_dict(self) -> dict:
         def pair(v):
             return [float(v.real), float(v.imag)]
 
@@ -80,10 +84,19 @@ class HubHarmonic:
         }
 
 
-def hub_harmonics(root_by_order, blades, hub_offset, rotor_speed):
-    """The fixed-frame harmonics the rotating orders reach: ``root_by_order`` {k: root
-    loads of order k} (complex scalars, or arrays over n rotor speeds ``rotor_speed``);
-    returns [HubHarmonic] sorted by order (only orders p N_b >= 1 that some k reaches)."""
+def hub_harmonics(
+    root_by_order: dict,
+    blades: int,
+    hub_offset: float,
+    rotor_speed: float | np.ndarray,
+) -> list:
+    """
+    Return the fixed-frame harmonics the rotating orders reach.
+
+    ``root_by_order`` {k: root loads of order k} (complex scalars, or arrays over n rotor speeds
+    ``rotor_speed``); returns [HubHarmonic] sorted by order (only orders p N_b >= 1 that some k
+    reaches).
+    """
     N = int(blades)
     reached = reached_orders(root_by_order, blades)
     vec = {int(k): blade_loads_on_hub(r, hub_offset) for k, r in root_by_order.items()}

@@ -23,7 +23,8 @@ def _check_amplitude(key, value):
 
 @dataclass(frozen=True)
 class PointLoad:
-    """A concentrated harmonic load at station x_f (eq. 25).
+    """
+    A concentrated harmonic load at station x_f (eq. 25).
 
     q: twisting moment [N m]; l_y: in-plane force [N]; l_z: out-of-plane force [N];
     harmonic: its order N (omega = N Omega), None for the config's excitation.
@@ -54,8 +55,8 @@ class PointLoad:
         for c in ("q", "l_y", "l_z"):
             object.__setattr__(self, c, _check_amplitude(f"{key}.{c}", getattr(self, c)))
 
-    def vector(self):
-        """The jump {f} of eq. (25): f6 = -q, f9 = l_y, f10 = l_z."""
+    def vector(self) -> np.ndarray:
+        """Return the jump {f} of eq. (25): f6 = -q, f9 = l_y, f10 = l_z."""
         f = np.zeros(10, dtype=complex)
         f[5], f[8], f[9] = -self.q, self.l_y, self.l_z
         return f
@@ -63,7 +64,8 @@ class PointLoad:
 
 @dataclass(frozen=True)
 class DistributedLoad:
-    """A distributed harmonic load table (eq. 24), piecewise linear between stations.
+    """
+    A distributed harmonic load table (eq. 24), piecewise linear between stations.
 
     q [N m/m], l_y [N/m], l_z [N/m] are complex arrays over ``stations``.
     """
@@ -102,7 +104,7 @@ class DistributedLoad:
                 raise ConfigError(f"{key}.{c}", arr.tolist(), "must be finite")
             object.__setattr__(self, c, arr)
 
-    def density(self, x):
+    def density(self, x: float | np.ndarray) -> np.ndarray:
         """Load vector density {f(x)} (n, 10) at points x (zero outside the table)."""
         x = np.atleast_1d(np.asarray(x, dtype=float))
         out = np.zeros((x.size, 10), dtype=complex)
@@ -123,22 +125,22 @@ class LoadCase:
     distributed: list = field(default_factory=list)
 
     @property
-    def empty(self):
+    def empty(self) -> bool:
         return not self.point and not self.distributed
 
-    def orders(self, default):
-        """The harmonic orders of the loads, sorted (``default`` for loads without one)."""
+    def orders(self, default: int) -> list:
+        """Return the harmonic orders of the loads, sorted (``default`` for loads without one)."""
         return sorted({_order(ld, default) for ld in self.point + self.distributed})
 
-    def of_order(self, order, default):
-        """The loads of harmonic ``order`` (``default`` for loads without one)."""
+    def of_order(self, order: int, default: int) -> LoadCase:
+        """Return the loads of harmonic ``order`` (``default`` for loads without one)."""
 
         def pick(lst):
             return [ld for ld in lst if _order(ld, default) == order]
 
         return LoadCase(pick(self.point), pick(self.distributed))
 
-    def stations(self):
+    def stations(self) -> list:
         out = [p.station for p in self.point]
         for d in self.distributed:
             out.extend(d.stations.tolist())

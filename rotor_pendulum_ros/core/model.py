@@ -47,11 +47,16 @@ import copy
 import math
 
 import numpy as np
+from typing import Iterable, Sequence, TYPE_CHECKING
 
 from .absorbers import AbsorberAtStation
 from .errors import ConfigError
 from .field import FieldSegments, local_wavenumber
 from .loads import LoadCase
+
+if TYPE_CHECKING:  # annotations only: no import at run time (no cycle)
+    from .absorbers import Absorber
+    from .blade import Blade
 
 #: Magnus-6 step in units of the local wavenumber.  Doubling the segments moves the paper
 #: cases' frequencies below 450 rad/s by at most 7.6e-7 with 0.8, 1.0e-7 with 0.55 and
@@ -104,9 +109,10 @@ class March:
 
 
 class BladeSystem:
-    """Blade and absorbers, ready to be swept over frequency or over rotor speed.
+    """
+    Blade and absorbers, ready to be swept over frequency or over rotor speed.
 
-    Args:
+    The constructor's arguments:
         blade: a :class:`~rotor_pendulum_ros.core.blade.Blade`.
         absorbers: iterable of :class:`~rotor_pendulum_ros.core.absorbers.Absorber`.
         rotor_speed: Omega [rad/s], >= 0 (with ``excitation``: the largest Omega the
@@ -123,9 +129,12 @@ class BladeSystem:
     """
 
     @classmethod
-    def count_segments(cls, *args, **kwargs):
-        """The segments a model of these arguments would have (BudgetError beyond the
-        budget), without building it: a fraction of a millisecond."""
+    def count_segments(cls, *args, **kwargs) -> int:
+        """
+        Return the segments a model of these arguments would have (BudgetError beyond the budget).
+
+        Without building it: a fraction of a millisecond.
+        """
         self = cls.__new__(cls)
         self._count_only = True
         self.__init__(*args, **kwargs)
@@ -133,15 +142,15 @@ class BladeSystem:
 
     def __init__(
         self,
-        blade,
-        absorbers=(),
-        rotor_speed=0.0,
-        max_frequency=500.0,
-        extra_stations=(),
-        refinement=1.0,
-        excitation=None,
-        budget_key=None,
-    ):
+        blade: Blade,
+        absorbers: Iterable[Absorber] = (),
+        rotor_speed: float = 0.0,
+        max_frequency: float = 500.0,
+        extra_stations: Iterable[float] = (),
+        refinement: float = 1.0,
+        excitation: tuple | None = None,
+        budget_key: str | None = None,
+    ) -> None:
         if (
             isinstance(rotor_speed, bool)
             or not isinstance(rotor_speed, (int, float, np.floating))
@@ -197,7 +206,7 @@ class BladeSystem:
         self._build_segments(cuts, refinement)
 
     # -- construction -------------------------------------------------------------
-    def tension_per_omega2(self, x):
+    def tension_per_omega2(self, x: float | np.ndarray) -> np.ndarray:
         """T(x)/Omega^2 [kg m]: eq. (18) plus eq. (19) for the absorbers outboard."""
         x = np.atleast_1d(np.asarray(x, dtype=float))
         tau = self.blade.centrifugal_integral(x)
@@ -205,7 +214,7 @@ class BladeSystem:
             tau = tau + np.where(x < a.station, a.mass * a.x0, 0.0)
         return tau
 
-    def tension(self, x, rotor_speed=None):
+    def tension(self, x: float | np.ndarray, rotor_speed: float | None = None) -> np.ndarray:
         """Centrifugal tension T(x) [N] at ``rotor_speed`` (default: the model's)."""
         W = self.rotor_speed if rotor_speed is None else rotor_speed
         return W * W * self.tension_per_omega2(x)
@@ -309,12 +318,17 @@ class BladeSystem:
         W2 = max(self.rotor_speed**2, self.max_frequency**2, 1e-300)
         return [1.0 / (max(ab.length, 1e-300) * W2) for ab in self.absorbers]
 
-    def at_speed(self, rotor_speed, interpolant=None, samples=None):
-        """This model at another rotor speed with the same segments, balancing and
-        factorisation schedule (what ``core.family`` serves; a model swept over omega
-        only): the absorbers, the field's line and the row scales of that speed;
-        ``interpolant``: the segment propagators' interpolant there, or ``samples``: their
-        values at the segments' ``sample_points``, if the caller has them."""
+    def at_speed(
+        self, rotor_speed: float, interpolant: object = None, samples: np.ndarray | None = None
+    ) -> BladeSystem:
+        """
+        Return this model at another rotor speed with the same segments.
+
+        Balancing and factorisation schedule (what ``core.family`` serves; a model swept over omega
+        only): the absorbers, the field's line and the row scales of that speed; ``interpolant``:
+        the segment propagators' interpolant there, or ``samples``: their values at the segments'
+        ``sample_points``, if the caller has them.
+        """
         if self.excitation is not None:
             raise ValueError("at_speed: a model swept over rotor speed has no other speed")
         W = float(rotor_speed)
@@ -331,14 +345,16 @@ class BladeSystem:
     #: the contour's half height over the largest imaginary part a damped root may have
     DAMPED_MARGIN = 1.5
 
-    def damping_height(self, top):
-        """Half height [rad/s] of the root search's contour that holds every damped root
-        of the band to ``top``: DAMPED_MARGIN times the larger of sin(atan(g)/2) top
-        (structural damping g: omega^2 = omega_0^2 (1 + i g) for a purely elastic mode,
-        less with centrifugal stiffness) and c / (2 M l^2) (a hinge damper: the
-        uncoupled pendulum's roots i c/(2 M l^2) +- sqrt(omega_p^2 - (c/(2 M l^2))^2)),
-        at most half the band; 0 without damping.  Roots further from the real axis (a
-        pendulum damped past about critical) are not reported."""
+    def damping_height(self, top: float) -> float:
+        """
+        Half height [rad/s] of a contour that holds every damped root of the band.
+
+        DAMPED_MARGIN times the larger of sin(atan(g)/2) ``top`` (structural damping g: omega^2 =
+        omega_0^2 (1 + i g) for a purely elastic mode, less with centrifugal stiffness) and c / (2
+        M l^2) (a hinge damper: the uncoupled pendulum's roots i c/(2 M l^2) +- sqrt(omega_p^2 -
+        (c/(2 M l^2))^2)), at most half the band; 0 without damping. Roots further from the real
+        axis (a pendulum damped past about critical) are not reported.
+        """
         g = float(np.max(self.blade.loss_factor)) if self.blade.damped else 0.0
         im = math.sin(0.5 * math.atan(g)) * top
         for a in self.absorbers:
@@ -391,7 +407,7 @@ class BladeSystem:
             f"is {MAX_SEGMENTS}",
         )
 
-    def points(self, values):
+    def points(self, values: np.ndarray) -> np.ndarray:
         """(s, omega, Omega) of sweep values: frequencies, or rotor speeds with an excitation."""
         v = np.atleast_1d(np.asarray(values))
         if self.excitation is None:
@@ -402,7 +418,7 @@ class BladeSystem:
         om = np.sqrt(np.maximum(a + b * W * W, 0.0)).astype(complex)
         return W * W, om, W
 
-    def edge_of(self, station, exact=False):
+    def edge_of(self, station: float, exact: bool = False) -> int:
         """Index of the segment edge at ``station`` (nearest; ``exact`` demands a cut)."""
         e = int(np.argmin(np.abs(self.edges - station)))
         if exact and abs(self.edges[e] - station) > 1e-9 * self.blade.span:
@@ -460,11 +476,20 @@ class BladeSystem:
     #: largest propagator array of one march call [bytes]: longer sweeps go in chunks
     MARCH_BYTES = 64 * 1024 * 1024
 
-    def march(self, values, cases=(), record=False, _final_qr=True):
-        """Carry the solution space from the tip to the root at every sweep value (see the
-        module docstring); ``cases``: load cases (one particular column each).  With
-        ``record`` the states at every edge can be recovered (:meth:`states`).  A sweep
-        whose propagators would exceed MARCH_BYTES is marched in chunks."""
+    def march(
+        self,
+        values: np.ndarray,
+        cases: Sequence[LoadCase] = (),
+        record: bool = False,
+        _final_qr: bool = True,
+    ) -> March:
+        """
+        Carry the solution space from the tip to the root at every sweep value.
+
+        See the module docstring. ``cases``: load cases (one particular column each). With
+        ``record`` the states at every edge can be recovered (:meth:`states`). A sweep whose
+        propagators would exceed MARCH_BYTES is marched in chunks.
+        """
         if self.cancel is not None:
             self.cancel()
         v = np.atleast_1d(np.asarray(values))
@@ -676,11 +701,14 @@ class BladeSystem:
         G = self._products(props, idx)
         return [(b, G[:, g]) for g, (b, _) in enumerate(groups)]
 
-    def states(self, march, w):
-        """States z (n, n_edges, 10) at every edge (root first), physical units, for final
-        coordinates ``w`` (n, k) -- a mode -- or (n, k, c) with the load cases' particular
-        parts (one state per case: (n, n_edges, 10, c)); back-substitution through the
-        factorisations of a recorded march."""
+    def states(self, march: March, w: np.ndarray) -> np.ndarray:
+        """
+        States z (n, n_edges, 10) at every edge (root first), physical units.
+
+        For final coordinates ``w`` (n, k) -- a mode -- or (n, k, c) with the load cases'
+        particular parts (one state per case: (n, n_edges, 10, c)); back-substitution through the
+        factorisations of a recorded march.
+        """
         D = self.segments.scale
         cases = w.ndim == 3
         cur = w if cases else w[..., None]
@@ -700,32 +728,38 @@ class BladeSystem:
                 out[:, e] = z * D[None, :, None]
         return out if cases else out[..., 0]
 
-    def determinant(self, omega):
-        """The pole-free frequency function det M (complex, bounded by one): the
-        frequency determinant divided by a positive function (module docstring).
+    def determinant(self, omega: complex | np.ndarray) -> np.ndarray:
+        """
+        Return the pole-free frequency function det M (complex, bounded by one).
+
+        The frequency determinant divided by a positive function (module docstring).
 
         The last factorisation, at the root, is not made: with the stack S there, the
         march's M is M_S R^-1 (M_S: the same rows of S, S = Q R), so det M = det M_S /
         det R, and det R = sqrt(det S^H S) (diag R > 0): the same function for a Gram
         determinant instead of a QR per frequency.  Its rounding (the Gram matrix squares
         S's condition number, at most MAX_GROWTH_BETWEEN_QR since the last factorisation)
-        scales the function by a positive factor 1 + O(1e-10) and moves no root."""
+        scales the function by a positive factor 1 + O(1e-10) and moves no root.
+        """
         m = self.march(omega, _final_qr=False)
         S = np.concatenate([m.M, m.root / self.segments.scale[None, 5:, None], m.angles], axis=1)
         gram = np.swapaxes(S.conj(), 1, 2) @ S  # (a batched product: einsum is 10x slower)
         return np.linalg.det(m.M) / np.sqrt(np.linalg.det(gram).real)
 
-    def solve(self, values, cases):
+    def solve(self, values: np.ndarray, cases: Sequence[LoadCase]) -> tuple:
         """Unknowns u = (z_f(0), angles) for each load case: (n, k, c)."""
         m = self.march(values, cases)
         w = np.linalg.solve(m.M, m.rhs)
         return m.unknowns(w)
 
-    def sweep_matrices(self, speeds, cases):
-        """The march's final arrays over rotor ``speeds`` (a model built with
-        ``excitation``) as one (n, k + 5 + p, k + c) array [[M, rhs], [root, root_p],
-        [angles, angles_p]], smooth in Omega (the factorisations are unique with a
-        positive diagonal): what ``Estimator.sweep`` interpolates."""
+    def sweep_matrices(self, speeds: np.ndarray, cases: Sequence[LoadCase]) -> np.ndarray:
+        """
+        Return the march's final arrays over rotor ``speeds``, smooth in Omega.
+
+        A model built with ``excitation``; one (n, k + 5 + p, k + c) array [[M, rhs], [root,
+        root_p], [angles, angles_p]], smooth in Omega (the factorisations are unique with a
+        positive diagonal): what ``Estimator.sweep`` interpolates.
+        """
         if self.excitation is None:
             raise ConfigError(
                 "excitation", None, "sweep_matrices needs a model swept over rotor speed"
@@ -741,7 +775,7 @@ class BladeSystem:
         )
 
     @staticmethod
-    def unpack_sweep(A, k):
+    def unpack_sweep(A: np.ndarray, k: int) -> tuple:
         """Split :meth:`sweep_matrices` rows back into (M, rhs, root, root_p, angles, angles_p)."""
         return (
             A[:, :k, :k],
@@ -752,10 +786,13 @@ class BladeSystem:
             A[:, k + 5:, k:],
         )
 
-    def paper_determinant(self, omega):
-        """The paper's frequency determinant det T_ff(R) with [T] = T2 [P] T1 (eqs. 20-22),
-        from the root: poles at the uncoupled pendulum frequencies (Fig. 4) and the plain
-        transfer's loss of digits; for plots and checks only."""
+    def paper_determinant(self, omega: complex | np.ndarray) -> np.ndarray:
+        """
+        Return the paper's frequency determinant det T_ff(R) with [T] = T2 [P] T1 (eqs. 20-22).
+
+        From the root: poles at the uncoupled pendulum frequencies (Fig. 4) and the plain
+        transfer's loss of digits; for plots and checks only.
+        """
         sv, om, Wv = self.points(omega)
         back = self.segments.propagators(sv, balanced=False)
         T = np.broadcast_to(np.eye(10, dtype=complex), (om.size, 10, 10)).copy()

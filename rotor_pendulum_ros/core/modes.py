@@ -42,7 +42,8 @@ EDGE_SCAN_PER_RAD_S = 0.5
 
 @dataclass
 class Mode:
-    """One natural mode.
+    """
+    One natural mode.
 
     frequency: natural frequency [rad/s] (real part of the complex root);
     frequency_imag: imaginary part of the root [rad/s] (zero without hinge offsets or
@@ -64,8 +65,12 @@ class Mode:
 
     @property
     def damping_ratio(self) -> float:
-        """zeta = Im omega / |omega| for motion e^{i omega t}: positive when the mode
-        decays (structural damping, hinge dampers), about 1e-5 from hinge offsets alone."""
+        """
+        Return the damping ratio zeta = Im omega / |omega| (motion e^{i omega t}).
+
+        Positive when the mode decays (structural damping, hinge dampers), about 1e-5 from hinge
+        offsets alone.
+        """
         mag = math.hypot(self.frequency, self.frequency_imag)
         return self.frequency_imag / mag if mag > 0.0 else 0.0
 
@@ -79,11 +84,11 @@ class ModalResult:
     roots: np.ndarray | None = field(default=None, repr=False)
 
     @property
-    def frequencies(self):
+    def frequencies(self) -> np.ndarray:
         return np.array([m.frequency for m in self.modes])
 
     @property
-    def labels(self):
+    def labels(self) -> list:
         return [m.label for m in self.modes]
 
 
@@ -478,9 +483,13 @@ def _distinct(system, modes):
 
 
 def modal_analysis(
-    system: BladeSystem, max_frequency=None, guesses=None, speed_step=None
+    system: BladeSystem,
+    max_frequency: float | None = None,
+    guesses: np.ndarray | None = None,
+    speed_step: float | None = None,
 ) -> ModalResult:
-    """Natural frequencies, shapes, labels and pendulum angles in the band.
+    """
+    Natural frequencies, shapes, labels and pendulum angles in the band.
 
     ``guesses``: roots at a nearby rotor speed (``speed_step`` rad/s away) to continue
     from (see natural_frequencies).

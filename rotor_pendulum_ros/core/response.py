@@ -32,7 +32,8 @@ CONSTRAINED_TOL = 1e-9
 
 @dataclass
 class FrequencyResponse:
-    """Response at one or more excitation frequencies (arrays over frequencies).
+    """
+    Response at one or more excitation frequencies (arrays over frequencies).
 
     root_loads: name -> complex array [N m for m_*, N for v_*], paper sign convention;
     pendulum_angles: absorber -> {'theta1': complex array, 'theta2': ...} [rad];
@@ -50,12 +51,12 @@ class FrequencyResponse:
     rotor_speeds: np.ndarray | None = None
     nearest_mode: list | None = None  # per frequency: {frequency_rad_s, label, margin, near}
 
-    def root_vector(self):
+    def root_vector(self) -> np.ndarray:
         """(n_omega, 5) complex array in the order m_x, m_z, m_y, v_y, v_z."""
         return np.stack([self.root_loads[k] for k in ROOT_LOADS], axis=1)
 
-    def at(self, i):
-        """The i-th frequency as plain Python values (for messages and JSON)."""
+    def at(self, i: int) -> dict:
+        """Return the i-th frequency as plain Python values (for messages and JSON)."""
         return {
             "frequency_rad_s": float(self.frequencies[i]),
             "root_loads": {k: complex(v[i]) for k, v in self.root_loads.items()},
@@ -67,8 +68,8 @@ class FrequencyResponse:
             "nearest_mode": None if self.nearest_mode is None else dict(self.nearest_mode[i]),
         }
 
-    def resonant(self):
-        """Indices of the frequencies within the resonance margin of a natural frequency."""
+    def resonant(self) -> list:
+        """Return the indices of the frequencies near a natural frequency (the margin's)."""
         return [i for i, n in enumerate(self.nearest_mode or ()) if n and n["near"]]
 
 
@@ -108,8 +109,14 @@ def _check_frequencies(omega):
     return om
 
 
-def forced_response(system: BladeSystem, loads: LoadCase, omega, along_span=False):
-    """Root forces and pendulum angles for ``loads`` at frequencies ``omega`` [rad/s].
+def forced_response(
+    system: BladeSystem,
+    loads: LoadCase,
+    omega: float | np.ndarray,
+    along_span: bool = False,
+) -> FrequencyResponse:
+    """
+    Root forces and pendulum angles for ``loads`` at frequencies ``omega`` [rad/s].
 
     Vectorised over frequencies (one batched transfer and one batched solve).  For a
     system built with an ``excitation`` the values are rotor speeds instead, each with

@@ -23,6 +23,6 @@ class RotorConfig:
     source: str = "<dict>"
     blades: int = 4
 
-    def excitation_frequency(self, rotor_speed=None):
+    def excitation_frequency(self, rotor_speed: float | None = None) -> float:
         W = self.rotor_speed if rotor_speed is None else rotor_speed
         return self.frequency if self.frequency > 0.0 else self.harmonic * W

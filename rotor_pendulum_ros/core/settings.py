@@ -100,19 +100,23 @@ _KEYS = {k.name: k for k in SETTINGS_KEYS}
 
 @dataclass(frozen=True)
 class Settings:
-    """Run-time settings of the estimator (the node parameters that are not blade data;
-    their rules are :data:`SETTINGS_KEYS`).
+    """
+    Run-time settings of the estimator: the node parameters that are not blade data.
 
-    harmonic_load_station: station of the concentrated load the ``harmonic_load`` topic
-        describes [m]; frequency_tolerance: natural frequencies are recomputed when the
-        rotor speed has moved by more than this [rad/s]; modes_hold: ... and at a speed
-        held (within a tenth of the tolerance) this long [s]; resonance_margin: WARN when
-        the excitation lies within this fraction of a natural frequency; max_rotor_speed:
-        faster is a fault [rad/s]; max_stamp_lead: a stamp further ahead of the clock is a
-        fault [s]; modal_timeout: a natural-frequency computation taking longer is
-        abandoned [s]; orders: blade orders served besides ``excitation.harmonic``
-        (``harmonic_orders``: each with its own load, root loads and a share of the hub
-        loads).
+    Their rules are :data:`SETTINGS_KEYS`. Its fields:
+
+    * harmonic_load_station: station of the concentrated load the ``harmonic_load`` topic
+      describes [m];
+    * frequency_tolerance: natural frequencies are recomputed when the rotor speed has moved
+      by more than this [rad/s];
+    * modes_hold: ... and at a speed held (within a tenth of the tolerance) this long [s];
+    * resonance_margin: WARN when the excitation lies within this fraction of a natural
+      frequency;
+    * max_rotor_speed: faster is a fault [rad/s];
+    * max_stamp_lead: a stamp further ahead of the clock is a fault [s];
+    * modal_timeout: a natural-frequency computation taking longer is abandoned [s];
+    * orders: blade orders served besides ``excitation.harmonic`` (``harmonic_orders``: each
+      with its own load, root loads and a share of the hub loads).
     """
 
     harmonic_load_station: float
@@ -124,8 +128,8 @@ class Settings:
     modal_timeout: float = 30.0
     orders: tuple = ()
 
-    def validate(self, span):
-        """This, if every setting keeps its rule (``span``: the blade's), else ConfigError."""
+    def validate(self, span: float) -> Settings:
+        """Check every setting against its rule (``span``: the blade's): this, or ConfigError."""
         context = {"blade.span": span}
         for name in (
             "harmonic_load_station",

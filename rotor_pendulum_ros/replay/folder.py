@@ -24,7 +24,7 @@ OUTPUT_FILES = (
 BAG_FILES = ("metadata.yaml", "replay_0.mcap")
 
 
-def inside(path, folder) -> bool:
+def inside(path: str | os.PathLike, folder: str | os.PathLike) -> bool:
     """``path`` is ``folder`` or lies in it (symbolic links resolved)."""
     path, folder = os.path.realpath(path), os.path.realpath(folder)
     return path == folder or path.startswith(folder.rstrip(os.sep) + os.sep)
@@ -39,9 +39,15 @@ def refuse_input_inside(inp, out_dir) -> None:
         )
 
 
-def prepare_output(inp, out_dir, force=False) -> None:
-    """Check that replay may write its outputs into ``out_dir``; with ``force`` remove its
-    own earlier outputs (only those).  Raises ReplayError with one line otherwise."""
+def prepare_output(
+    inp: str | os.PathLike, out_dir: str | os.PathLike, force: bool = False
+) -> None:
+    """
+    Check that replay may write its outputs into ``out_dir``.
+
+    With ``force`` remove its own earlier outputs (only those). Raises ReplayError with one line
+    otherwise.
+    """
     out_dir = os.fspath(out_dir)
     refuse_input_inside(inp, out_dir)
     if os.path.lexists(out_dir) and not os.path.isdir(out_dir):

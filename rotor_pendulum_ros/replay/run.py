@@ -308,23 +308,24 @@ def _open(inp, topics, orders):
 
 
 def replay(
-    inp,
+    inp: str | os.PathLike,
     estimator: Estimator,
-    out_dir,
-    topics=None,
-    joint="main_rotor",
-    progress=False,
-    plots=True,
-    frame_id="blade_root",
-    modes_tolerance=None,
-    force=False,
-    batch=8192,
-    node=NODE,
-    hardware_id=None,
-    parallel="auto",
-    hub_frame_id="hub",
+    out_dir: str | os.PathLike,
+    topics: dict | None = None,
+    joint: str = "main_rotor",
+    progress: bool = False,
+    plots: bool = True,
+    frame_id: str = "blade_root",
+    modes_tolerance: float | None = None,
+    force: bool = False,
+    batch: int = 8192,
+    node: str = NODE,
+    hardware_id: str | None = None,
+    parallel: bool | str = "auto",
+    hub_frame_id: str = "hub",
 ) -> ReplaySummary:
-    """Run a bag through ``estimator``; write OUTDIR/{bag/, replay.csv, *.png, summary.json}.
+    """
+    Run a bag through ``estimator``; write OUTDIR/{bag/, replay.csv, *.png, summary.json}.
 
     ``topics``: {role: topic} chosen by the user (``--topics``); ``joint``: the JointState
     joint carrying Omega; natural frequencies are recomputed by the node's rule

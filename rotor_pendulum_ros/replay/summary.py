@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 import sys
+from typing import TextIO
 
 
 @dataclass
@@ -29,11 +30,11 @@ class ReplaySummary:
     #: virtual sensing on measured_root_loads: identifications, inconsistent, min_p_value
     sensing: dict = field(default_factory=dict)
 
-    def as_dict(self):
+    def as_dict(self) -> dict:
         return dict(self.__dict__)
 
 
-def print_summary(s, stream=sys.stdout):
+def print_summary(s: ReplaySummary, stream: TextIO = sys.stdout) -> None:
     o = stream
     o.write(f"replay of {s.input} -> {s.output}\n")
     o.write(f"  topics: {', '.join(f'{k} = {v}' for k, v in s.topics.items())}\n")

@@ -4,6 +4,7 @@ Roles and their default topics are the contract's (``contract.input_roles``).
 """
 
 from __future__ import annotations
+from typing import Iterable
 
 from .. import contract
 from ..io.msgdefs import JOINT_STATE
@@ -15,12 +16,17 @@ def role_type(role):
     return contract.role(role).msgtype
 
 
-def resolve_topics(channels, requested=None, orders=()):
-    """{role: topic in the bag} for the input roles.  Requested names (``--topics``) are
-    taken as given; otherwise the default name, else the one topic of the role's type
-    (a further order's load topics, ``orders``: the default name or the one topic ending
-    with it, as under a namespace).  Raises ReplayError naming the topics present when a
-    role is ambiguous."""
+def resolve_topics(
+    channels: dict, requested: dict | None = None, orders: Iterable[int] = ()
+) -> dict:
+    """
+    {role: topic in the bag} for the input roles.
+
+    Requested names (``--topics``) are taken as given; otherwise the default name, else the one
+    topic of the role's type (a further order's load topics, ``orders``: the default name or the
+    one topic ending with it, as under a namespace).  Raises ReplayError naming the topics present
+    when a role is ambiguous.
+    """
     requested = dict(requested or {})
     present = {t.lstrip("/"): (t, mt) for t, (mt, _) in channels.items()}
     out = {}

@@ -23,6 +23,7 @@ lock; replay is sequential).
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import Sequence
 
 from ..contract import load_topic
 from ..core.errors import InputError
@@ -86,7 +87,8 @@ class SequenceGaps:
 
 
 class Session:
-    """The state of one estimator at work (see the module docstring).
+    """
+    The state of one estimator at work (see the module docstring).
 
     ``joint``: the JointState joint carrying Omega; ``sensing_revolutions``: virtual
     sensing's window; ``schedule``: the modal schedule (default: the estimator's);
@@ -123,9 +125,12 @@ class Session:
 
     # -- the estimator ---------------------------------------------------------------------
     def use(self, estimator: Estimator, schedule: ModalSchedule | None = None) -> None:
-        """Serve ``estimator`` from now on: its schedule, its sensor (with blade orders),
-        its stamp lead.  At a re-tune (not the first call) the generation moves on and
-        natural frequencies are due at the newest speed."""
+        """
+        Serve ``estimator`` from now on.
+
+        Its schedule, its sensor (with blade orders), its stamp lead. At a re-tune (not the first
+        call) the generation moves on and natural frequencies are due at the newest speed.
+        """
         first = not hasattr(self, "estimator")
         if not first:
             estimator.modal = None  # its natural frequencies come from this session
@@ -146,9 +151,17 @@ class Session:
         if seq is not None:
             self.gaps.setdefault(topic, SequenceGaps()).take(seq)
 
-    def rotor_speed(self, names, velocities, positions, stamp_ns: int, now_ns: int = 0,
-                    seq: int | None = None) -> float:
-        """A rotor-speed message (JointState fields); Omega [rad/s], or InputError.
+    def rotor_speed(
+        self,
+        names: Sequence[str],
+        velocities: Sequence[float],
+        positions: Sequence[float],
+        stamp_ns: int,
+        now_ns: int = 0,
+        seq: int | None = None,
+    ) -> float:
+        """
+        Take a rotor-speed message (JointState fields): Omega [rad/s], or InputError.
 
         Feeds the sensor's azimuth (the joint's position, when the message has one) and
         makes natural frequencies due when the schedule says so.
@@ -166,23 +179,41 @@ class Session:
             self.modal_due = self.inputs.speed
         return W
 
-    def load(self, force, torque, stamp_ns: int, now_ns: int = 0, quadrature: bool = False,
-             order: int | None = None, seq: int | None = None) -> None:
-        """A load wrench of the principal order or of blade order ``order``; InputError."""
+    def load(
+        self,
+        force: Sequence[float],
+        torque: Sequence[float],
+        stamp_ns: int,
+        now_ns: int = 0,
+        quadrature: bool = False,
+        order: int | None = None,
+        seq: int | None = None,
+    ) -> None:
+        """Take a load wrench of the principal order or of blade order ``order``; InputError."""
         self.counts["quadrature_in" if quadrature else "harmonic_load_in"] += 1
         self._sequence(load_topic(order, quadrature), seq)
         self.inputs.on_load(force, torque, stamp_ns, quadrature, now_ns=now_ns, order=order)
 
-    def measurement(self, force, torque, stamp_ns: int, seq: int | None = None) -> bool:
-        """A measured root-load sample; True when an identification is due (a full
-        window, once a revolution).  False without a sensor (no blade orders)."""
+    def measurement(
+        self,
+        force: Sequence[float],
+        torque: Sequence[float],
+        stamp_ns: int,
+        seq: int | None = None,
+    ) -> bool:
+        """
+        Take a measured root-load sample.
+
+        True when an identification is due (a full window, once a revolution). False without a
+        sensor (no blade orders).
+        """
         if self.sensor is None:
             return False
         self.counts["measured_in"] += 1
         self._sequence("measured_root_loads", seq)
         return self.sensor.on_measurement(stamp_ns, measured_root_loads(force, torque))
 
-    def current(self):
+    def current(self) -> tuple | None:
         """(Omega, {order: load}, newest stamp_ns) to estimate, or None."""
         return self.inputs.current_orders(self.estimator)
 
@@ -202,15 +233,19 @@ class Session:
 
     # -- outcomes --------------------------------------------------------------------------
     def estimated(self, est: OrdersEstimate) -> bool:
-        """An estimate was published: its status; True if the level changed."""
+        """Record a published estimate's status; True if the level changed."""
         self.counts["outputs"] += 1
         changed = est.level != self.estimate.level
         self.estimate = Status(est.level, est.message, est.values)
         return changed
 
     def estimate_failed(self, W: float, exc: Exception) -> str | None:
-        """An estimate that raised: an InputError at rest is a WARN status (no excitation
-        at rest); any other failure is a rejection.  The rejection's reason, or None."""
+        """
+        Record an estimate that raised: at rest a WARN status, else a rejection.
+
+        An InputError at rest (no harmonic excitation there) sets the estimate status WARN;
+        any other failure is rejected. Returns the rejection's reason, or None.
+        """
         if isinstance(exc, InputError):
             self.estimate = Status(WARN if W == 0.0 else ERROR, str(exc),
                                    {"rotor_speed_rad_s": W})
@@ -223,8 +258,11 @@ class Session:
         return reason
 
     def modal_done(self, modal: ModalResult, generation: int) -> bool:
-        """Natural frequencies computed for ``generation``: in force if still current,
-        else due again at the newest speed.  True if taken."""
+        """
+        Natural frequencies computed for ``generation``: in force if still current.
+
+        Else they are due again at the newest speed. True if taken.
+        """
         if generation != self.generation:
             self.modal_due = self.modal_due or self.inputs.speed
             return False
@@ -240,7 +278,7 @@ class Session:
                                    dict(self.estimate.values))
 
     def identified(self, res: SensingResult) -> bool:
-        """An identification of virtual sensing: its status; True if the level changed."""
+        """Record an identification's status; True if the level changed."""
         ident = res.identification
         values = {
             "p_value": ident.p_value,
@@ -266,13 +304,17 @@ class Session:
         return changed
 
     def identification_failed(self, exc: Exception) -> None:
-        """An identification that raised."""
+        """Record an identification that raised."""
         self.sensing = Status(WARN, f"identification failed: {exc}", {})
 
     # -- status records --------------------------------------------------------------------
     def input_status(self, now_s: float) -> Status:
-        """The ``inputs`` status over the period since the last call (rates, coalesced,
-        lost before the node took them, rejections); ``now_s`` the session's clock [s]."""
+        """
+        Return the ``inputs`` status over the period since the last call.
+
+        Rates, coalesced inputs, inputs lost before the node took them, rejections; ``now_s``: the
+        session's clock [s].
+        """
         t0 = now_s if self._period_t is None else self._period_t
         recent, self.recent_rejections = self.recent_rejections, 0
         self.counts["lost"] = sum(g.lost for g in self.gaps.values())
@@ -306,8 +348,12 @@ class Session:
         return Status(level, message, values)
 
     def node_status(self, level: int, message: str) -> Status:
-        """The ``node`` status: ``level`` and ``message`` are the caller's (running, a
-        re-tune building, a duplicate name), the values the session's."""
+        """
+        Return the ``node`` status: the caller's level and message, the session's values.
+
+        ``level`` and ``message`` say whether the node runs, builds a re-tune or sees a duplicate
+        name.
+        """
         return Status(level, message, {
             "parameters_rejected": self.counts["parameters_rejected"],
             "retunes": self.counts["retunes"],
@@ -317,7 +363,7 @@ class Session:
         })
 
     def sensing_status(self) -> Status:
-        """The ``sensing`` status: the last identification's, with the counts."""
+        """Return the ``sensing`` status: the last identification's, with the counts."""
         return Status(self.sensing.level, self.sensing.message, {
             **self.sensing.values,
             "identifications": self.counts["identifications"],
@@ -325,8 +371,12 @@ class Session:
         })
 
     def statuses(self, now_s: float, node_level: int, node_message: str) -> dict:
-        """{suffix: Status} of the diagnostics: ``inputs``, ``estimate``, ``node`` and,
-        with virtual sensing, ``sensing`` (``now_s``: see :meth:`input_status`)."""
+        """
+        {suffix: Status} of the diagnostics.
+
+        ``inputs``, ``estimate``, ``node`` and, with virtual sensing, ``sensing`` (``now_s``: see
+        :meth:`input_status`).
+        """
         out = {
             "inputs": self.input_status(now_s),
             "estimate": Status(self.estimate.level, self.estimate.message,

@@ -8,6 +8,7 @@ import os
 import stat
 
 import yaml
+from typing import Sequence
 
 from .errors import BagError
 
@@ -51,8 +52,9 @@ def qos_profiles(profiles):
     return dump_qos_v9(qos)
 
 
-def rosbag2_metadata(files, topics):
-    """``rosbag2_bagfile_information`` (version 9) of a bag.
+def rosbag2_metadata(files: Sequence[tuple], topics: Sequence[tuple]) -> dict:
+    """
+    ``rosbag2_bagfile_information`` (version 9) of a bag.
 
     ``files``: (relative path, first log time, last log time, message count) per file;
     ``topics``: (name, type, offered QoS list, message count, type hash) per topic.
@@ -96,7 +98,7 @@ def rosbag2_metadata(files, topics):
     }
 
 
-def write_metadata(directory, info):
+def write_metadata(directory: str | os.PathLike, info: dict) -> str:
     """Write ``metadata.yaml`` atomically (a temporary file replaced)."""
     path = os.path.join(directory, "metadata.yaml")
     tmp = path + ".tmp"

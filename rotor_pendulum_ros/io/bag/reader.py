@@ -10,6 +10,7 @@ import os
 import stat
 import struct
 import zlib
+from typing import Iterable, Iterator
 
 from .errors import BagError
 from .metadata import listed_files
@@ -44,8 +45,12 @@ class Skipped:
 
 @dataclass
 class BagMessage:
-    """One message as recorded: times [ns], sequence, topic, type, encoding and bytes, with
-    the ``mcap`` library's Channel and Schema records it came with (for a faithful copy)."""
+    """
+    One message as recorded.
+
+    Times [ns], sequence, topic, type, encoding and bytes, with the ``mcap`` library's Channel and
+    Schema records it came with (for a faithful copy).
+    """
 
     log_time: int
     publish_time: int
@@ -99,9 +104,12 @@ def _first_record(raw):
     return next(iter(_stream_records(raw)))
 
 
-def bag_files(path, warnings):
-    """The MCAP files of a bag: a folder (its metadata.yaml order, else every ``*.mcap``)
-    or one file.  Files listed twice are read once; missing ones are warnings."""
+def bag_files(path: str | os.PathLike, warnings: list) -> list:
+    """
+    Return the MCAP files of a bag: a folder (metadata.yaml's order, else ``*.mcap``) or a file.
+
+    Files listed twice are read once; missing ones are warnings.
+    """
     path = os.fspath(path)
     if not os.path.lexists(path):
         raise BagError(f"{path}: no such file or folder")
@@ -131,15 +139,17 @@ def bag_files(path, warnings):
 
 
 class BagReader:
-    """Read the messages of a bag (folder or file) in log-time order; see the module
-    docstring.  ``topics``: names (leading slash optional) to yield, None for all.
+    """
+    Read the messages of a bag (folder or file) in log-time order; see the module docstring.
+
+    ``topics``: names (leading slash optional) to yield, None for all.
 
     After (or during) :meth:`messages`: ``counts`` (messages yielded per topic),
     ``skipped`` (:class:`Skipped` ranges), ``duplicates``, ``warnings`` (text lines, the
     skipped ranges among them) and ``files`` (the files read).
     """
 
-    def __init__(self, path, topics=None):
+    def __init__(self, path: str | os.PathLike, topics: Iterable[str] | None = None) -> None:
         self.path = os.fspath(path)
         self.warnings = []
         self.skipped = []
@@ -162,7 +172,7 @@ class BagReader:
         self.skipped.append(s)
         self.warnings.append(str(s))
 
-    def scan(self):
+    def scan(self) -> BagReader:
         """Open every file and locate its chunks (idempotent)."""
         if self._scanned:
             return self
@@ -192,10 +202,13 @@ class BagReader:
         self._refs.sort(key=lambda r: (r.t0, r.file, r.start))
         return self
 
-    def message_estimate(self):
-        """About how many messages the bag holds (all topics): counted from the summaries'
-        message indexes where the files have them, else a file's bytes / 64.  For
-        decisions only (replay's parallelism), never for a result."""
+    def message_estimate(self) -> int:
+        """
+        About how many messages the bag holds (all topics).
+
+        Counted from the summaries' message indexes where the files have them, else a file's bytes
+        / 64. For decisions only (replay's parallelism), never for a result.
+        """
         self.scan()
         total = 0
         for f in self._files:
@@ -414,9 +427,12 @@ class BagReader:
             f.channels[rec.id] = rec
 
     # -- channels ---------------------------------------------------------------------------
-    def channels(self):
-        """{topic: (message type, message encoding)} known from the files' channel records
-        (summary, top-level records and, failing those, the first chunks)."""
+    def channels(self) -> dict:
+        """
+        {topic: (message type, message encoding)} known from the files' channel records.
+
+        From the summary, the top-level records and, failing those, the first chunks.
+        """
         self.scan()
         out = {}
         for f in self._files:
@@ -499,9 +515,12 @@ class BagReader:
             schema,
         )
 
-    def messages(self):
-        """Every readable message on the selected topics, in log-time order, duplicates
-        once; see ``skipped``, ``duplicates`` and ``warnings`` afterwards."""
+    def messages(self) -> Iterator[BagMessage]:
+        """
+        Every readable message on the selected topics, in log-time order, duplicates once.
+
+        See ``skipped``, ``duplicates`` and ``warnings`` afterwards.
+        """
         self.scan()
         refs = self._refs
         files = {f.index: f for f in self._files}
@@ -563,7 +582,7 @@ class BagReader:
                 "were read once"
             )
 
-    def close(self):
+    def close(self) -> None:
         for f in self._files:
             if f.mm is not None:
                 try:

@@ -47,9 +47,12 @@ def _folder_and_files(path):
     return folder, files
 
 
-def reindex(path, force=False):
-    """Reindex the bag at ``path`` (a folder, or one MCAP file whose folder is the bag);
-    returns a report dict (files, what was recovered, warnings, the metadata written)."""
+def reindex(path: str | os.PathLike, force: bool = False) -> dict:
+    """
+    Reindex the bag at ``path`` (a folder, or one MCAP file whose folder is the bag).
+
+    Returns a report dict (files, what was recovered, warnings, the metadata written).
+    """
     folder, files = _folder_and_files(path)
     meta = os.path.join(folder, "metadata.yaml")
     if os.path.lexists(meta):

@@ -6,6 +6,7 @@ from __future__ import annotations
 import os
 import threading
 import time
+from typing import Sequence
 
 from ..msgdefs import message_definition, type_hash
 from .errors import BagError
@@ -13,7 +14,9 @@ from .metadata import qos_of_metadata, qos_profiles, rosbag2_metadata, write_met
 
 
 class McapFileWriter:
-    """One MCAP file written through ``mcap.writer.Writer`` (never over an existing file).
+    """
+    One MCAP file written through ``mcap.writer.Writer`` (never over an existing file).
+
     Thread-safe; ``close()`` is idempotent.
 
     ``flush_period`` [s]: a background thread finishes the chunk in progress and flushes
@@ -21,7 +24,13 @@ class McapFileWriter:
     most the messages of the last period.
     """
 
-    def __init__(self, path, compression="zstd", chunk_size=256 * 1024, flush_period=1.0):
+    def __init__(
+        self,
+        path: str | os.PathLike,
+        compression: str = "zstd",
+        chunk_size: int = 256 * 1024,
+        flush_period: float | None = 1.0,
+    ) -> None:
         from mcap.writer import CompressionType, Writer
 
         self.path = os.fspath(path)
@@ -54,11 +63,22 @@ class McapFileWriter:
                 target=self._flush_loop, args=(float(flush_period),), name="bag-flush", daemon=True
             ).start()
 
-    def add_topic(self, topic, msgtype, qos, schema=None, message_encoding="cdr", metadata=None):
-        """Register ``topic`` of type ``pkg/msg/Type`` offered with ``qos`` (a profile dict
-        or a list of them); returns its channel id.  ``schema`` = (encoding, bytes) and
-        ``metadata`` copy another file's records (reindex); by default the ros2msg text
-        comes from the type store and the metadata holds ``offered_qos_profiles``."""
+    def add_topic(
+        self,
+        topic: str,
+        msgtype: str,
+        qos: dict | list,
+        schema: tuple | None = None,
+        message_encoding: str = "cdr",
+        metadata: dict | None = None,
+    ) -> int:
+        """
+        Register ``topic`` of type ``pkg/msg/Type`` offered with ``qos``; its channel id.
+
+        ``qos``: a profile dict or a list of them. ``schema`` = (encoding, bytes) and ``metadata``
+        copy another file's records (reindex); by default the ros2msg text comes from the type
+        store and the metadata holds ``offered_qos_profiles``.
+        """
         with self._lock:
             if topic in self._channels:
                 return self._channels[topic][0]
@@ -85,12 +105,22 @@ class McapFileWriter:
             self._counts[topic] = 0
             return cid
 
-    def has_topic(self, topic):
+    def has_topic(self, topic: str) -> bool:
         return topic in self._channels
 
-    def write(self, topic, data, log_time_ns=None, publish_time_ns=None, sequence=None):
-        """Append the serialised (CDR) message ``data`` on ``topic``; False once the
-        writer failed (a full disk) or was closed."""
+    def write(
+        self,
+        topic: str,
+        data: bytes,
+        log_time_ns: int | None = None,
+        publish_time_ns: int | None = None,
+        sequence: int | None = None,
+    ) -> bool:
+        """
+        Append the serialised (CDR) message ``data`` on ``topic``.
+
+        False once the writer failed (a full disk) or was closed.
+        """
         t = time.time_ns() if log_time_ns is None else int(log_time_ns)
         with self._lock:
             if self.closed or self.error is not None:
@@ -116,10 +146,15 @@ class McapFileWriter:
                 self._t1 = t
         return True
 
-    def write_rows(self, topics, payloads, log_times):
-        """Many messages at once (replay): for each row j, ``payloads[i][j]`` (bytes or a
-        uint8 row) on ``topics[i]`` at ``log_times[j]``, in row order; one lock, the
-        ``mcap`` writer called directly."""
+    def write_rows(
+        self, topics: Sequence[str], payloads: Sequence, log_times: Sequence[int]
+    ) -> bool:
+        """
+        Many messages at once (replay).
+
+        For each row j, ``payloads[i][j]`` (bytes or a uint8 row) on ``topics[i]`` at
+        ``log_times[j]``, in row order; one lock, the ``mcap`` writer called directly.
+        """
         ids = [self._channels[t][0] for t in topics]
         times = [int(t) for t in log_times]
         if not times:
@@ -154,7 +189,7 @@ class McapFileWriter:
         while not self._stop.wait(period):
             self.flush()
 
-    def flush(self):
+    def flush(self) -> None:
         """Finish the chunk in progress and hand the file's bytes to the OS."""
         with self._lock:
             if self.closed or self.error is not None or not self._dirty:
@@ -167,10 +202,10 @@ class McapFileWriter:
                 self.error = f"writing {self.path} failed: {exc.strerror}"
 
     @property
-    def counts(self):
+    def counts(self) -> dict:
         return dict(self._counts)
 
-    def file_info(self):
+    def file_info(self) -> tuple:
         """(basename, first log time, last log time, messages) for rosbag2 metadata."""
         t0 = self._t0 or 0
         return (
@@ -180,14 +215,14 @@ class McapFileWriter:
             sum(self._counts.values()),
         )
 
-    def topic_info(self):
+    def topic_info(self) -> list:
         """(topic, type, offered QoS, messages, type hash) per topic, for rosbag2 metadata."""
         return [
             (topic, mt, qos, self._counts[topic], type_hash(mt))
             for topic, (_, mt, qos) in self._channels.items()
         ]
 
-    def close(self, info=None):
+    def close(self, info: dict | None = None) -> bool:
         """Finish the file (summary, statistics; ``info``: a rosbag2 metadata record)."""
         self._stop.set()
         with self._lock:
@@ -208,13 +243,21 @@ class McapFileWriter:
 
 
 class BagWriter(McapFileWriter):
-    """A rosbag2 bag folder: ``<name>_0.mcap`` written through the ``mcap`` library and
-    ``metadata.yaml`` when it is closed.  The folder must not exist or be empty: a bag is
-    never written over anything."""
+    """
+    A rosbag2 bag folder: ``<name>_0.mcap`` and ``metadata.yaml``.
+
+    The MCAP file is written through the ``mcap`` library, ``metadata.yaml`` when it is closed. The
+    folder must not exist or be empty: a bag is never written over anything.
+    """
 
     def __init__(
-        self, directory, name=None, compression="zstd", chunk_size=256 * 1024, flush_period=1.0
-    ):
+        self,
+        directory: str | os.PathLike,
+        name: str | None = None,
+        compression: str = "zstd",
+        chunk_size: int = 256 * 1024,
+        flush_period: float | None = 1.0,
+    ) -> None:
         self.directory = os.fspath(directory)
         if os.path.lexists(self.directory) and (
             not os.path.isdir(self.directory) or os.listdir(self.directory)
@@ -232,10 +275,10 @@ class BagWriter(McapFileWriter):
             os.path.join(self.directory, self.filename), compression, chunk_size, flush_period
         )
 
-    def metadata(self):
+    def metadata(self) -> dict:
         return rosbag2_metadata([self.file_info()], self.topic_info())
 
-    def close(self):
+    def close(self) -> None:
         """Finish the MCAP file and write metadata.yaml."""
         if self.closed:
             return
