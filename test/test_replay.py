@@ -318,7 +318,9 @@ def test_demo_main_job(tmp_path):
     # On a loaded machine a 0.54 s old load has been seen; the window is about the
     # machine, the 1e-6 is about the numbers.  The root loads are linear in the load, so
     # each candidate speed gives the one load that would fit, which must be recorded.
-    est = Estimator(paper_config("paper_table2_spherical"))
+    cfg = paper_config("paper_table2_spherical")
+    est = Estimator(cfg)
+    (config_lz,) = [p.l_z.real for p in cfg.loads.point]
     speeds = sorted((_ns(mm.header.stamp), mm.velocity[0]) for mm in live["/rotor_speed"])
     loads = sorted((_ns(mm.header.stamp), mm.wrench.force.z) for mm in live["/harmonic_load"])
     replayed = {
@@ -334,7 +336,9 @@ def test_demo_main_job(tmp_path):
         if np.max(np.abs(v - replayed[st])) <= 1e-6 * max(np.max(np.abs(replayed[st])), 1e-9):
             continue
         differing.add(st)
-        lz = np.array([f for t, f in loads if st - 3_000_000_000 <= t <= st])
+        # the recorded loads, and the config's point load: the node's load until the first
+        # wrench reaches it (a speed may overtake the first wrench over DDS)
+        lz = np.array([f for t, f in loads if st - 3_000_000_000 <= t <= st] + [config_lz])
         cand = [W for t, W in speeds if st - 3_000_000_000 <= t <= st and W > 0.0]
 
         def same(W):
