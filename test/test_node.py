@@ -209,7 +209,10 @@ def test_bad_messages_survived_and_reported(rig):
             m.wrench.torque.z,
         )
         assert all(math.isfinite(v) for v in vals)
-    assert peer.last_root()["v_z"].real == pytest.approx(3256.0, rel=1e-2)
+    # and the good wrench after them is answered: the paper's Table 2 v_z (3256 N), within
+    # the 0.5 % the blade alone reproduces it (docs/notes/paper-notes.md)
+    v_z = paper.TABLE2["paper_table2_blade"][4]
+    assert peer.last_root()["v_z"].real == pytest.approx(v_z, rel=5e-3)
 
 
 def test_diagnostics_warn_at_pendulum_frequency_and_near_resonance(rig):

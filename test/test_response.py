@@ -122,18 +122,20 @@ def uniform(L=5.0, W_twist=0.0):
 
 
 def test_static_limit_tip_force():
-    """Non-rotating, omega -> 0: a tip force F gives root shear F and root moment F R."""
+    """Non-rotating, omega -> 0: a tip force F gives root shear F and root moment F R
+    (statics).  At omega = 1e-4 rad/s the inertia is (omega/omega_1)^2 = 5e-11 of the first
+    flap mode's 14 rad/s: 1e-9, ten times the 8e-11 observed."""
     L, F = 5.0, 1000.0
     s = BladeSystem(uniform(L), [], 0.0, 100.0, extra_stations=[L])
     r = forced_response(
         s, [PointLoad(L, l_z=F), PointLoad(L, l_y=2 * F), PointLoad(L, q=0.3 * F)], [1e-4]
     )
     v = {k: r.root_loads[k][0] for k in NAMES}
-    assert v["v_z"] == pytest.approx(F, rel=1e-6)
-    assert v["m_y"] == pytest.approx(F * L, rel=1e-6)
-    assert v["v_y"] == pytest.approx(2 * F, rel=1e-6)
-    assert abs(v["m_z"]) == pytest.approx(2 * F * L, rel=1e-6)
-    assert abs(v["m_x"]) == pytest.approx(0.3 * F, rel=1e-6)
+    assert v["v_z"] == pytest.approx(F, rel=1e-9)
+    assert v["m_y"] == pytest.approx(F * L, rel=1e-9)
+    assert v["v_y"] == pytest.approx(2 * F, rel=1e-9)
+    assert abs(v["m_z"]) == pytest.approx(2 * F * L, rel=1e-9)
+    assert abs(v["m_x"]) == pytest.approx(0.3 * F, rel=1e-9)
 
 
 def test_zero_mass_absorber_changes_nothing_and_superposition():
@@ -248,8 +250,9 @@ def test_distributed_load_against_lumped_and_uniform_closed_form():
     d = DistributedLoad(stations=[0.0, L], q=[0, 0], l_y=[0, 0], l_z=[p, p], span=L)
     s = BladeSystem(blade, [], 0.0, 100.0, extra_stations=[0.0, L])
     r = forced_response(s, LoadCase([], [d]), [1e-4])
-    assert r.root_loads["v_z"][0] == pytest.approx(p * L, rel=1e-6)
-    assert r.root_loads["m_y"][0] == pytest.approx(p * L * L / 2, rel=1e-6)
+    # (omega -> 0 as above: 1e-9, ten times the 5e-11 observed)
+    assert r.root_loads["v_z"][0] == pytest.approx(p * L, rel=1e-9)
+    assert r.root_loads["m_y"][0] == pytest.approx(p * L * L / 2, rel=1e-9)
     cfg = paper_config("paper_table2_spherical")
     a, b, F = 4.0, 4.002, 1000.0
     patch = DistributedLoad(

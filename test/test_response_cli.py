@@ -95,7 +95,19 @@ def test_tune_beats_the_papers_hand_tuned_design(tmp_path):
     assert out["initial"] == pytest.approx(
         {"station": 1.397, "length": 0.127, "mass": paper.PENDULUM_MASS}
     )
-    assert out["initial_objective"] == pytest.approx(0.74, abs=0.01)
+    # J of the paper's design from the forced responses with and without the pendulum,
+    # computed here (J = sqrt(mean_k |F_k / F_k,bare|^2), docs/cli.md), not by the tuner
+    from dataclasses import replace
+
+    from rotor_pendulum_ros.core.response import response_for
+    from helpers import paper_config
+
+    cfg = paper_config("paper_table2_spherical")
+    w = cfg.excitation_frequency()
+    F = response_for(cfg, [w]).root_loads
+    F0 = response_for(replace(cfg, absorbers=[]), [w]).root_loads
+    J = float(np.sqrt(np.mean([abs(F[k][0] / F0[k][0]) ** 2 for k in NAMES])))
+    assert out["initial_objective"] == pytest.approx(J, rel=1e-9)
     assert out["objective"] < 0.5
     t = out["tuned"]
     assert 0.5 <= t["station"] <= 3 and 0.05 <= t["length"] <= 0.3 and 3 <= t["mass"] <= 10
