@@ -17,7 +17,9 @@ def freqs(blade, absorbers=(), W=0.0, top=450.0):
 
 def test_non_rotating_cantilever_flap_chord_torsion(validation):
     """Euler-Bernoulli cantilever (bL)^2 sqrt(EI/m L^4) and uniform shaft (2n-1) pi/2L
-    sqrt(GJ/I); the field is exact up to the Magnus error, so 1e-6 relative."""
+    sqrt(GJ/I).  A uniform field is integrated exactly (constant A: the Magnus step is the
+    exponential), so what is left is the root solver's tolerance (1e-11 relative) and
+    round-off: 1e-10 (observed 3.6e-12 to 1.2e-11 on different CPUs)."""
     L, m, ei1, ei2, gj, ip = 5.0, 10.0, 1e5, 3e6, 5e4, 0.2
     b = uniform_blade(L, m, ei1, ei2, gj, 0.05, 0.15)
     res = freqs(b)
@@ -32,7 +34,7 @@ def test_non_rotating_cantilever_flap_chord_torsion(validation):
     validation(
         "non-rotating uniform cantilever: flap, chord, torsion frequencies",
         "closed form (Euler-Bernoulli, uniform shaft)",
-        1e-6,
+        1e-10,
         max(abs(mode.frequency / f - 1) for mode, (f, _) in zip(res.modes, expected)),
     )
     for mode, (f, lab) in zip(res.modes, expected):
@@ -77,7 +79,8 @@ def test_lag_equals_flap_minus_omega_squared(validation):
 
 def test_rotating_torsion_propeller_moment(validation):
     """Uniform untwisted shaft: GJ phi'' + (omega^2 I - Omega^2 (mk2 - mk1)) phi = 0, so
-    w^2 = w0^2 + Omega^2 (mk2 - mk1)/I (A65 with cos 2 beta = 1)."""
+    w^2 = w0^2 + Omega^2 (mk2 - mk1)/I (A65 with cos 2 beta = 1).  Exact field: the root
+    solver's tolerance bounds the error, 1e-10 (observed 6e-16 to 9e-16)."""
     L, gj, mk1, mk2, W = 5.0, 5e4, 0.05, 0.15, 40.0
     b = uniform_blade(L, 10.0, 1e9, 1e10, gj, mk1, mk2)
     res = freqs(b, W=W, top=500.0)
@@ -91,7 +94,7 @@ def test_rotating_torsion_propeller_moment(validation):
     validation(
         "rotating uniform shaft: torsion with the propeller moment",
         "closed form (A65)",
-        1e-6,
+        1e-10,
         worst,
     )
 
@@ -142,7 +145,9 @@ def test_vanishing_absorber_mass(kind, validation):
 
 def test_stepped_shaft_torsion_closed_form(validation):
     """A step in the tables (a station listed twice): a clamped-free shaft of two uniform
-    parts has tan(k1 L1) tan(k2 L2) = GJ1 k1 / (GJ2 k2), k_i = omega sqrt(I_i / GJ_i)."""
+    parts has tan(k1 L1) tan(k2 L2) = GJ1 k1 / (GJ2 k2), k_i = omega sqrt(I_i / GJ_i).
+    Each part's field is exact; the roots of both by their solvers' tolerances: 1e-10
+    (observed 4e-16 to 7e-16)."""
     from scipy.optimize import brentq
 
     L1, L2, gj1, gj2, i1, i2 = 2.0, 3.0, 8e4, 3e4, 0.3, 0.1
@@ -177,6 +182,6 @@ def test_stepped_shaft_torsion_closed_form(validation):
     validation(
         "stepped shaft (a station listed twice): torsion frequencies",
         "closed form (transcendental equation)",
-        1e-6,
+        1e-10,
         np.max(np.abs(np.array(tors) / np.array(exact) - 1)),
     )

@@ -26,8 +26,9 @@ from helpers import BL, uniform_blade
 
 def test_uniform_loss_factor_at_rest_is_the_closed_form(validation):
     """Omega = 0, uniform blade, g = 0.04: each flap, chord and torsion root squared is the
-    Euler-Bernoulli / shaft closed form times (1 + i g) (1e-6, the Magnus error of the
-    undamped test), and zeta = sin(atan(g)/2) for every mode."""
+    Euler-Bernoulli / shaft closed form times (1 + i g) (the field exact: the root solver's
+    tolerance bounds it, 1e-10; observed 9e-12 to 1.6e-11), and zeta = sin(atan(g)/2) for
+    every mode (the same bound)."""
     L, m, ei1, ei2, gj, ip, g = 5.0, 10.0, 1e5, 3e6, 5e4, 0.2, 0.04
     b = dataclasses.replace(uniform_blade(L, m, ei1, ei2, gj, 0.05, 0.15), loss_factor=g)
     res = modal_analysis(BladeSystem(b, (), 0.0, 450.0), 450.0)
@@ -43,11 +44,11 @@ def test_uniform_loss_factor_at_rest_is_the_closed_form(validation):
     validation(
         "uniform blade at rest, loss factor 0.04: omega^2 = omega_0^2 (1 + i g)",
         "closed form (Euler-Bernoulli, uniform shaft, complex modulus)",
-        1e-6,
+        1e-10,
         err,
     )
     zeta = np.array([mo.damping_ratio for mo in res.modes])
-    np.testing.assert_allclose(zeta, math.sin(0.5 * math.atan(g)), rtol=1e-6)
+    np.testing.assert_allclose(zeta, math.sin(0.5 * math.atan(g)), rtol=1e-10)
 
 
 def _flap_roots(blade, W, top):

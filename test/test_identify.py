@@ -41,6 +41,8 @@ def _forward(system, omega, load=TRUTH):
 
 
 def test_noise_free_measurements_give_the_load_back(validation):
+    """The forward model's root loads, noise-free, give the load back to the least-squares
+    solve's round-off: 1e-12 (observed 2e-14)."""
     cfg, s, om = _setup()
     meas, r = _forward(s, om)
     sigma = {k: 0.01 * abs(v) for k, v in meas.items()}
@@ -49,7 +51,7 @@ def test_noise_free_measurements_give_the_load_back(validation):
     validation(
         "identified tip load (q, l_y, l_z) from the five noise-free root loads",
         "the forward model (one load case with all components)",
-        1e-9,
+        1e-12,
         worst,
         "relative to the magnitude of l_z",
     )

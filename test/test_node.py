@@ -249,8 +249,8 @@ def test_diagnostics_warn_at_pendulum_frequency_and_near_resonance(rig):
 
 
 def test_model_built_at_start_and_slow_inputs_estimated_in_their_callback(rig):
-    """The design rung's interpolant exists before the first input (it used to be built at
-    the first rotor speed, which waited 0.3-1 s for it: benchmark 14), and inputs that
+    """The design rung's interpolant exists before the first input (built at the first
+    rotor speed, it would hold that input up for 0.3-1 s: benchmark 14), and inputs that
     come further apart than INLINE_GAP are estimated in their own callback, not handed to
     the estimate thread; their outputs equal the core's to the bit."""
     from rotor_pendulum_ros.session.live import INLINE_GAP

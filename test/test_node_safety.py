@@ -1,5 +1,5 @@
 """The node against what an attacker or an integrator does to it, in one process (private
-Context, launch-free): stamps ahead of the clock, parameter values that used to disable
+Context, launch-free): stamps ahead of the clock, parameter values that would disable
 it, rapid re-tunes, floods, rejected parameters, names and ranges, sim time, a hold."""
 
 import os
@@ -99,7 +99,7 @@ def test_stamps_are_checked_against_sim_time(rig):
         ("max_frequency", 5e4, "work budget"),  # in range, but beyond the budget (ours)
     ],
 )
-def test_parameter_values_that_used_to_disable_it_are_refused(rig, name, value, rule):
+def test_parameter_values_that_would_disable_it_are_refused(rig, name, value, rule):
     peer, node = rig()
     peer.speed(W0)
     peer.load(l_z=TIP)

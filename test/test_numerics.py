@@ -2,10 +2,11 @@
 finite-element model (``fe_model``: Hermite elements from the energy functional, absorbers
 from their kinematics, a quadratic eigenproblem -- nothing of the transfer code).
 
-Tolerances: frequencies within 1e-4 of the FE (the issue's; the FE with 200 elements is
-itself converged to about 1e-5: 160 against 320 elements differ by up to 7e-6 on the soft
-blade at 200 rad/s, measured), none missing or spurious (equal counts); root loads within
-1e-3 of the FE's largest; convergence of our own discretisation 1e-7 at 200 rad/s.
+Tolerances: frequencies within 3e-5 of the FE (ten times the worst observed, 3e-6 on the
+soft blade at 200 rad/s: the FE's own discretisation, 160 against 320 elements differ by
+up to 7e-6 there), none missing or spurious (equal counts); root loads within 1e-4 of the
+FE's largest (ten times the 9.8e-6 observed); convergence of our own discretisation 1e-7
+at 200 rad/s.
 """
 
 import dataclasses
@@ -56,8 +57,8 @@ BLADES = blades()
 @pytest.mark.parametrize("blade", sorted(BLADES))
 @pytest.mark.parametrize("W", [0.0, 37.7, 90.0, 150.0, 200.0])
 def test_natural_frequencies_against_fe(blade, W, validation):
-    """Every natural frequency below 450 rad/s, as many as the FE finds; 1e-4 (the 200
-    Hermite elements' own discretisation error at the top of the band)."""
+    """Every natural frequency below 450 rad/s, as many as the FE finds, within 3e-5 (the
+    module docstring)."""
     cfg = BLADES[blade]
     res = modal_analysis(BladeSystem(cfg.blade, cfg.absorbers, W, 450.0), 450.0)
     fe = FEModel(cfg.blade, cfg.absorbers, W, n=200).frequencies(450.0)
@@ -66,7 +67,7 @@ def test_natural_frequencies_against_fe(blade, W, validation):
     validation(
         f"{blade} blade + spherical pendulum at Omega = {W:g} rad/s: all frequencies < 450",
         "independent FE model (200 Hermite elements)",
-        1e-4,
+        3e-5,
         np.max(np.abs(ours / fe - 1)),
     )
     assert np.all(np.diff(ours) > 0)  # no mode twice
@@ -82,13 +83,13 @@ def test_a_2000_rad_s_band_against_fe(blade, validation):
     validation(
         f"{blade} blade + pendulum at 360 rpm: all {len(fe)} frequencies < 2000 rad/s",
         "independent FE model (200 Hermite elements)",
-        1e-4,
+        3e-5,
         np.max(np.abs(res.frequencies / fe - 1)),
     )
 
 
 def test_no_mode_appears_at_a_vanishing_rotor_speed():
-    """Omega = 1e-300 is Omega = 0 (it used to add a mode)."""
+    """Omega = 1e-300 is Omega = 0 (no mode more than at rest)."""
     cfg = BLADES["paper"]
     a = natural_frequencies(BladeSystem(cfg.blade, cfg.absorbers, 0.0, 450.0)).real
     b = natural_frequencies(BladeSystem(cfg.blade, cfg.absorbers, 1e-300, 450.0)).real
@@ -101,7 +102,7 @@ def test_no_mode_appears_at_a_vanishing_rotor_speed():
 )
 def test_root_loads_at_100_rad_s_against_fe(name, validation):
     """The 4/rev tip load at 100 rad/s (2.7 times the design speed): the five root loads
-    within 1e-3 of the FE forced response's largest (measured 2e-5 and below)."""
+    within 1e-4 of the FE forced response's largest (the module docstring)."""
     cfg = paper_config(name)
     W = 100.0
     w = 4 * W
@@ -119,7 +120,7 @@ def test_root_loads_at_100_rad_s_against_fe(name, validation):
     validation(
         f"{name}: five root loads at Omega = 100 rad/s, 4/rev",
         "independent FE model",
-        1e-3,
+        1e-4,
         np.max(np.abs(ours - fe)) / np.max(np.abs(fe)),
         "relative to the largest",
     )
@@ -226,7 +227,7 @@ def test_node_natural_frequencies_from_the_speed_family(validation):
     """The estimator's natural frequencies come from a speed family (``core.family``: one
     segmentation per rung, propagators interpolated in Omega^2): at rest, at the design
     speed, at rung edges and at 4 x the design speed, every frequency below 450 rad/s as
-    many as and within 1e-4 of the FE (its own discretisation), and within 1e-7 of the
+    many as and within 3e-5 of the FE (the module docstring), and within 1e-7 of the
     speed's own model (the two segmentations' discretisation errors, each below 1e-7 at
     200 rad/s by the doubling test)."""
     from rotor_pendulum_ros.core.estimator import Estimator, Settings
@@ -248,7 +249,7 @@ def test_node_natural_frequencies_from_the_speed_family(validation):
     validation(
         "node natural frequencies (speed family) at 0 to 4 x the design speed",
         "independent FE model (200 Hermite elements)",
-        1e-4,
+        3e-5,
         worst_fe,
     )
     assert worst_own <= 1e-7, worst_own

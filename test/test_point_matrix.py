@@ -69,6 +69,9 @@ def blade():
 @pytest.mark.parametrize("eta,zeta", [(0.0, 0.0), (0.0, 0.2032), (0.06, -0.1), (-0.08, 0.15)])
 @pytest.mark.parametrize("w", [20.0, 97.0, 150.7965, 333.0])
 def test_spherical_point_matrix_matches_closed_form(eta, zeta, w, validation):
+    """The assembled point matrix (the angles eliminated from eqs. 10-14) against the
+    hand-derived eq. (15): an algebraic identity, so round-off only, 1e-13 relative to the
+    largest entry (observed 2e-17 to 2e-15)."""
     W = 37.699
     ab = Absorber("p", "spherical", 1.397, 6.8, 0.127, eta=eta, zeta=zeta)
     a = BladeSystem(blade(), [ab], W, 400.0).absorbers[0]
@@ -78,7 +81,7 @@ def test_spherical_point_matrix_matches_closed_form(eta, zeta, w, validation):
     validation(
         f"spherical point matrix, offsets ({eta:g}, {zeta:g}) m, omega = {w:g} rad/s",
         "closed form (eqs. 10-15 with the notes' corrections)",
-        1e-10,
+        1e-13,
         np.max(np.abs(P - ref)) / scale,
         "relative to the largest entry",
     )

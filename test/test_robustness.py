@@ -300,8 +300,8 @@ HOSTILE = {  # the issue's configs that hung, took gigabytes or gave tracebacks
 @pytest.mark.parametrize("command", ["modes", "response"])
 def test_hostile_configs_are_one_line(tmp_path, case, command):
     """Exit 2 with one line naming the key: a plausibility rule or the work budget
-    refuses them before any model is built (they used to take > 60 s or > 10 GB; a hang
-    would end in run's time-out)."""
+    refuses them before any model is built (built, they would take > 60 s or > 10 GB; a
+    hang would end in run's time-out)."""
     params = yaml.safe_load(open(os.path.join(CONFIG_DIR, "paper_table2_spherical.yaml")))
     mutate, key = HOSTILE[case]
     mutate(params["/**"]["ros__parameters"])

@@ -168,8 +168,8 @@ def test_pendulums_at_rest_static_roots_divided_out():
     first search counted 11 and found 9; a finer grid then agreed).  With the static
     roots divided out (modes.band_function) the first search is complete, with the nine
     blade modes a fine contour counts; a damped simple pendulum beside them (a zero of
-    order one and the overdamped root 2 i c / (2 M l^2)) likewise, where it used to
-    raise a SolverError."""
+    order one and the overdamped root 2 i c / (2 M l^2)) likewise (without the division
+    the search raises a SolverError there)."""
     cfg, ab = _alike(3, 0.8)
     s = BladeSystem(cfg.blade, ab, 0.0, 450.0)
     static = [z for a in s.absorbers for z in a.uncoupled_roots()]

@@ -17,7 +17,7 @@ Every speed uses the segmentation and factorisation schedule made for the top sp
 the local wavenumbers and the evanescent growth grow with the tension, so these are at
 least as fine as the speed's own (its frequencies move by the discretisation's 1e-9,
 far below the FE agreement).  A family that cannot meet its checks is not used
-(``usable`` False): the caller builds the speed's own model, as before.
+(``usable`` False): the caller builds the speed's own model.
 """
 
 from __future__ import annotations

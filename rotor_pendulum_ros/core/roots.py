@@ -50,8 +50,8 @@ def line_pieces(delta, width, cluster=None):
     tuned alike, their modes and one or two blade modes).  A root at the foot of a piece
     of length s turns the phase along it by at most 2 atan(s / (2 delta)), so pieces of
     at most 2 delta tan(MAX_CLUSTER_TURN / (2 cluster)) keep the cluster's turn below
-    MAX_CLUSTER_TURN and the subdivision exact.  Seen before this rule: three pendulums
-    0.05 m apart at 0.3 of the design speed, 15 roots in the band, 11 counted and found.
+    MAX_CLUSTER_TURN and the subdivision exact (three pendulums 0.05 m apart at 0.3 of
+    the design speed put 15 roots in the band: with one piece per cell 11 are counted).
     None or fewer than two: one piece (a lone root turns the phase by less than pi)."""
     if cluster is None or cluster < 2 or not delta > 0.0:
         return 1

@@ -200,7 +200,7 @@ class LiveSession:
         keeps up) and the input did not wait in the queue (``received_ns``) longer than
         that spacing (the node is not behind); else (or while the estimate thread is
         busy, or a re-tune swaps) the estimate thread, already woken, takes it and
-        coalesces.  Handing each input to the thread cost 1.3 ms of median latency at
+        coalesces.  Handing each input to the thread costs 1.3 ms of median latency at
         200 Hz (it waits for the executor to release the GIL); at 1 kHz the thread is
         what keeps the callbacks short."""
         t = time.perf_counter()
