@@ -109,14 +109,15 @@ def test_local_cluster_equals_plain_replay_reports_bad_inputs_and_skips_done_bag
     assert not [p for p in os.listdir(out) if p.startswith(".partial")]
     # a rerun skips what is done and redoes only what failed; --force redoes all
     before = os.path.getmtime(out / "short_a" / "replay.csv")
-    r2 = run("campaign", str(bags), "--out", str(out), "--workers", "1", "--json")
+    r2 = run("campaign", str(bags), "--out", str(out), "--workers", "1", "--no-report", "--json")
     rows2 = {b["name"]: b for b in json.loads(r2.stdout)["bags"]}
     assert rows2["short_a"]["skipped"] and rows2["short_b"]["skipped"]
     assert not rows2["notes"]["skipped"] and rows2["notes"]["error"]
     assert os.path.getmtime(out / "short_a" / "replay.csv") == before
     assert pq.read_metadata(out / "outputs.parquet").num_rows == t.num_rows
     r3 = run(
-        "campaign", str(bags / "short_a"), "--out", str(out), "--workers", "1", "--force", "--json"
+        "campaign", str(bags / "short_a"), "--out", str(out), "--workers", "1", "--force",
+        "--no-report", "--json",
     )
     (row3,) = json.loads(r3.stdout)["bags"]
     assert not row3["skipped"] and row3["error"] is None

@@ -492,7 +492,7 @@ def test_the_main_job_runs_from_the_install(colcon_install, tmp_path):
     exe = ros2run_resolve(PKG, "rotor-pendulum", str(colcon_install / PKG))
     env = env_for(colcon_install, domain_id(74))
     p = subprocess.run(
-        [sys.executable, exe, "demo", "--out", str(tmp_path / "demo")],
+        [sys.executable, exe, "demo", "--rate", "12", "--out", str(tmp_path / "demo")],
         env=env,
         cwd=str(tmp_path),
         capture_output=True,

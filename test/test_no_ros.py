@@ -32,12 +32,17 @@ def bare_venv(tmp_path_factory):
         ),
     )
     venv = base / "venv"
-    subprocess.run([sys.executable, "-m", "venv", str(venv)], check=True, timeout=300)
+    # without pip of its own: this environment's pip installs into it (--python), which
+    # spares the venv's ensurepip and the byte-compilation (--no-compile)
+    subprocess.run(
+        [sys.executable, "-m", "venv", "--without-pip", str(venv)], check=True, timeout=300
+    )
     py = str(venv / "bin" / "python")
     env = _clean_env()
+    pip = [sys.executable, "-m", "pip", "--python", py, "install", "-q", "--no-compile"]
     for args in (["-r", str(src / "requirements" / "base.txt")], ["--no-deps", str(src)]):
         p = subprocess.run(
-            [py, "-m", "pip", "install", "-q", "--disable-pip-version-check", *args],
+            [*pip, "--disable-pip-version-check", *args],
             capture_output=True,
             text=True,
             timeout=900,

@@ -289,7 +289,8 @@ HOSTILE = {  # the issue's configs that hung, took gigabytes or gave tracebacks
     "max_frequency_1e6": (lambda p: p.update(max_frequency=1.0e6), "max_frequency"),
     "rotor_speed_1e6": (lambda p: p.update(rotor_speed=1.0e6), "rotor_speed"),
     "span_1e300": (lambda p: p["blade"].update(span=1.0e300), "blade.span"),
-    "30000_stations": (lambda p: _blade_table(p["blade"], 30000), "blade.stations"),
+    # one more than MAX_STATIONS (10,000): the rule, not the size, is what refuses it
+    "10001_stations": (lambda p: _blade_table(p["blade"], 10001), "blade.stations"),
     "harmonic_1000": (lambda p: p["excitation"].update(harmonic=1000), "excitation.harmonic"),
 }
 
