@@ -1,7 +1,7 @@
 """The paper's cases (Murthy & Hammond 1981, Tables 1 and 2) as parameter sets.
 
 The blade data are given in imperial units and converted exactly (1 in = 0.0254 m,
-1 lbf = 4.4482216152605 N, masses = weights / g with g = 386.4 in/s^2, reading notes);
+1 lbf = 4.4482216152605 N, masses = weights / g with g = 386.4 in/s^2, docs/notes/paper-notes.md);
 the rounded SI values printed in the paper are not used.  These dictionaries are the
 single source of the shipped ``config/paper_*.yaml`` files
 (``python -m rotor_pendulum_ros.config.paper config/`` regenerates them) and of the

@@ -12,8 +12,8 @@ section axes:
 ``mass``       a concentrated mass rigidly fixed at the hinge point (l = 0).
 
 Derivation (paper eqs. 1-15, re-derived; the printed Coriolis signs are wrong, see the
-reading notes).  Rotating frame, Omega about z.  Mass position, linear in the blade
-state z_d = (w, v, psi, nu, phi) at x_A and the pendulum angles::
+reading notes, docs/notes/paper-notes.md).  Rotating frame, Omega about z.  Mass
+position, linear in the blade state z_d = (w, v, psi, nu, phi) at x_A and the pendulum angles::
 
     x_p = r_A - y_A nu - z_A psi + l cos(Theta1) sin(Theta2)
     y_p = y_A + v - z_A phi     - l sin(Theta1) sin(Theta2)

@@ -5,9 +5,9 @@ SI units throughout.  Spanwise coordinate ``x`` is measured from the blade root
 ``RS``).  Properties are tabulated over stations and interpolated linearly; a station
 listed twice makes a step (the first value holds to its left, the second to its right).
 
-Section angle (paper, Nomenclature and the notes): beta(x) = collective + pretwist(x),
-with the pretwist tabulated like the other properties (the paper's blade: 0 at the root,
--10 deg at the tip).  The radii of gyration are taken about the section mass centre, so
+Section angle (paper, Nomenclature and docs/notes/paper-notes.md):
+beta(x) = collective + pretwist(x), with the pretwist tabulated like the other properties
+(the paper's blade: 0 at the root, -10 deg at the tip).  The radii of gyration are taken about the section mass centre, so
 the torsional inertia about the elastic axis is m (k_m1^2 + k_m2^2 + e^2).
 """
 

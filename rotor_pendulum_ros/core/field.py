@@ -5,8 +5,8 @@ State (paper, Nomenclature), 0-based here::
     z = (w, v, psi, nu, phi, m_x, m_z, m_y, -v_y, -v_z),  z' = A(x) z   (eq. 16)
 
 A(x) is the Appendix's matrix with the corrections of the reading notes
-(A13 = A24 = A79 = A8,10 = 1, A56 = 1/GJ, A47 = (EI1 cos^2 + EI2 sin^2)/D,
-A10,5 = -A61) and is linear in Omega^2 and omega^2:
+(docs/notes/paper-notes.md: A13 = A24 = A79 = A8,10 = 1, A56 = 1/GJ,
+A47 = (EI1 cos^2 + EI2 sin^2)/D, A10,5 = -A61) and is linear in Omega^2 and omega^2:
 ``A = Ac(x) + Omega^2 AW(x) + omega^2 Aw(x)`` (the tension is Omega^2 times a function of
 x, and the pendulum's steady angle does not depend on Omega).  The centrifugal tension is
 eq. (18)/(19): T(x) = Omega^2 int_x^R m r ds plus M Omega^2 (x_A + l c1) for every absorber

@@ -13,7 +13,8 @@ plus the hub offset e: moment (m_x, -m_y - e v_z, m_z + e v_y) about the hub cen
 harmonic (radial) centrifugal force is not part of the linear model.
 
 A rotating-frame load of order k, Re(A e^{i k psi_m}) on every blade, summed over the
-blades keeps sum_m e^{i n psi_m} = N_b e^{i n psi} for n = 0 mod N_b, else 0 (the notes):
+blades keeps sum_m e^{i n psi_m} = N_b e^{i n psi} for n = 0 mod N_b, else 0
+(docs/notes/damping-hub-estimation.md):
 the vertical force and the shaft torque (z) of order k pass to the fixed order n = k when
 N_b divides k; the in-plane components, X + i Y = sum_m (A_r + i A_t)^(m) e^{i psi_m},
 pass k = n - 1 and k = n + 1 to the fixed order n = p N_b.  A fixed-frame component is

@@ -13,7 +13,7 @@ Why not the plain transfer matrix: the clamped root fixes five of the ten state
 components, and marched to the tip the five columns all turn towards the fastest growing
 (evanescent) solution, whose growth exp(int k_e dx) follows the centrifugal tension; the
 tip conditions are then a determinant of nearly parallel columns, and at a few times the
-design speed no digit is left (the reading notes, ``numerics-at-speed``).
+design speed no digit is left (docs/notes/numerics-at-speed.md).
 
 The formulation (Godunov's orthonormalisation with Conte's particular solution; Conte,
 SIAM Review 8 (1966) 309; Ascher, Mattheij & Russell (1988) ch. 6), marched from the free
@@ -65,8 +65,9 @@ if TYPE_CHECKING:  # annotations only: no import at run time (no cycle)
 STEP_PER_WAVENUMBER = 0.5
 MIN_SEGMENTS_PER_PIECE = 2
 #: Orthonormalise once the growth of the fastest evanescent solution since the last
-#: factorisation reaches this factor (the reading notes: keep it about 1e3), so that the
-#: columns stay within a condition number of about that between two factorisations.
+#: factorisation reaches this factor (docs/notes/numerics-at-speed.md: keep it about
+#: 1e3), so that the columns stay within a condition number of about that between two
+#: factorisations.
 MAX_GROWTH_BETWEEN_QR = 1e3
 #: The most Magnus segments a model may have (work budget): memory and time of a sweep
 #: grow with it; a model that would need more is refused with the rule.
