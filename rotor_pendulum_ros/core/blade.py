@@ -7,8 +7,9 @@ listed twice makes a step (the first value holds to its left, the second to its 
 
 Section angle (paper, Nomenclature and docs/notes/paper-notes.md):
 beta(x) = collective + pretwist(x), with the pretwist tabulated like the other properties
-(the paper's blade: 0 at the root, -10 deg at the tip).  The radii of gyration are taken about the section mass centre, so
-the torsional inertia about the elastic axis is m (k_m1^2 + k_m2^2 + e^2).
+(the paper's blade: 0 at the root, -10 deg at the tip).  The radii of gyration are taken
+about the section mass centre, so the torsional inertia about the elastic axis is
+m (k_m1^2 + k_m2^2 + e^2).
 """
 
 from __future__ import annotations
