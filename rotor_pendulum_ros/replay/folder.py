@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import os
 
+from ..io.safe import Manifest
 from .errors import ReplayError
 
 #: files replay writes in OUTDIR (and nothing else)
@@ -41,45 +42,57 @@ def refuse_input_inside(inp, out_dir) -> None:
 
 def prepare_output(
     inp: str | os.PathLike, out_dir: str | os.PathLike, force: bool = False
-) -> None:
+) -> Manifest:
     """
-    Check that replay may write its outputs into ``out_dir``.
+    Check that replay may write its outputs into ``out_dir``; its manifest there.
 
-    With ``force`` remove its own earlier outputs (only those). Raises ReplayError with one line
-    otherwise.
+    With ``force`` remove its own earlier outputs: only files its manifest records
+    unchanged (``io.safe``), never through a link. Raises ReplayError with one line
+    otherwise, before anything is removed.
     """
     out_dir = os.fspath(out_dir)
     refuse_input_inside(inp, out_dir)
     if os.path.lexists(out_dir) and not os.path.isdir(out_dir):
         raise ReplayError(f"--out {out_dir} exists and is not a folder")
+    manifest = Manifest(out_dir, "replay")
+    if manifest.foreign:
+        raise ReplayError(f"{manifest.path} is not replay's manifest: choose another --out")
     bag = os.path.join(out_dir, "bag")
     present = [f for f in OUTPUT_FILES if os.path.lexists(os.path.join(out_dir, f))]
     if os.path.lexists(bag):
         present.append("bag/")
     if not present:
-        return
+        return manifest
     if not force:
         raise ReplayError(
             f"{out_dir} already holds {', '.join(present)}: replay never overwrites; "
             "use --force to replace replay's own earlier outputs, or another --out"
         )
+    own = [f for f in OUTPUT_FILES if os.path.lexists(os.path.join(out_dir, f))]
     if os.path.lexists(bag):
-        foreign = sorted(set(os.listdir(bag)) - set(BAG_FILES)) if os.path.isdir(bag) else ["bag"]
+        if os.path.islink(bag) or not os.path.isdir(bag):
+            raise ReplayError(f"{bag} is a link or not a folder: not replaced even with --force")
+        foreign = sorted(set(os.listdir(bag)) - set(BAG_FILES))
         if foreign:
             raise ReplayError(
                 f"{bag} holds files replay did not write ({', '.join(foreign[:5])}): "
                 "not replaced even with --force"
             )
-    for f in OUTPUT_FILES:
-        p = os.path.join(out_dir, f)
-        if os.path.lexists(p) and not os.path.isfile(p):
-            raise ReplayError(f"{p} is not a file replay wrote: not replaced even with --force")
-    for f in OUTPUT_FILES:
-        p = os.path.join(out_dir, f)
-        if os.path.lexists(p):
-            os.remove(p)
-    if os.path.isdir(bag):
-        for f in BAG_FILES:
-            if os.path.lexists(os.path.join(bag, f)):
-                os.remove(os.path.join(bag, f))
+        own += [f"bag/{f}" for f in BAG_FILES if os.path.lexists(os.path.join(bag, f))]
+    for rel in own:
+        if not manifest.owns(rel):
+            raise ReplayError(
+                f"{os.path.join(out_dir, rel)} is not a file replay wrote (or it has changed "
+                "since): not replaced even with --force"
+            )
+    for rel in own:
+        manifest.remove(rel, "replay")
+    if os.path.isdir(bag) and not os.listdir(bag):
         os.rmdir(bag)
+    manifest.save()
+    return manifest
+
+
+def written_files() -> list:
+    """The files a replay may write, relative to OUTDIR."""
+    return list(OUTPUT_FILES) + [f"bag/{f}" for f in BAG_FILES]

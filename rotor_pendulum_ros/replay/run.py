@@ -34,10 +34,11 @@ from ..core.estimator import OK, WARN, BatchOrdersEstimate, Estimator, ModalSche
 from ..core.response import ROOT_LOADS
 from ..io import cdr
 from ..io.bag import BagError, BagReader
+from ..io.safe import create, make_folder
 from ..session.session import Session, Status
 from ..worker import ModalChain
 from .errors import ReplayError
-from .folder import prepare_output, refuse_input_inside
+from .folder import prepare_output, refuse_input_inside, written_files
 from .summary import ReplaySummary
 from .topics import resolve_topics, role_type
 from .writers import ReplayOutputs
@@ -345,11 +346,12 @@ def replay(
         refuse_input_inside(inp, out_dir)
     reader, names, warnings = _open(inp, topics, list(estimator.orders[1:]))
     role_of = {t.lstrip("/"): r for r, t in names.items()}
-    prepare_output(inp, out_dir, force)
     try:
-        os.makedirs(out_dir, exist_ok=True)
+        make_folder(out_dir)
     except OSError as exc:
         raise ReplayError(f"{out_dir}: cannot create the output folder ({exc.strerror})") from None
+    manifest = prepare_output(inp, out_dir, force)
+    manifest.pending(written_files())  # partial until the run has finished
     show = _progress(progress)
     angle_names = [
         (a.name, nm)
@@ -394,8 +396,10 @@ def replay(
         raise ReplayError(
             "nothing could be read: " + "; ".join(str(s) for s in reader.skipped[:3])
         )
-    return _finish(inp, out_dir, estimator, reader, session, out, names, warnings, plots,
-                   read_count, t_start)
+    summary = _finish(inp, out_dir, estimator, reader, session, out, names, warnings, plots,
+                      read_count, t_start)
+    manifest.record(written_files())
+    return summary
 
 
 def _finish(inp, out_dir, estimator, reader, session, out, names, warnings, plots, read_count,
@@ -443,7 +447,7 @@ def _finish(inp, out_dir, estimator, reader, session, out, names, warnings, plot
             else None
         ),
     )
-    with open(os.path.join(out_dir, "summary.json"), "x", encoding="utf-8") as fh:
+    with create(os.path.join(out_dir, "summary.json")) as fh:
         json.dump(summary.as_dict(), fh, indent=2)
     return summary
 
@@ -453,19 +457,21 @@ def _plots(estimator, out, out_dir):
     from ..plots import campbell_operating_plot, hub_replay_plot, replay_plot
 
     t, W, w, mags = out.envelope.arrays()
+
+    def save(name, draw):
+        path = os.path.join(out_dir, name)
+        with create(path, text=False) as fh:  # never over a file, never through a link
+            draw(fh)
+        return path
+
     files = {
-        "root_loads_png": replay_plot(t, W, mags, os.path.join(out_dir, "root_loads.png")),
-        "campbell_png": campbell_operating_plot(
-            estimator, W, w, os.path.join(out_dir, "campbell.png")
+        "root_loads_png": save("root_loads.png", lambda fh: replay_plot(t, W, mags, fh)),
+        "campbell_png": save(
+            "campbell.png", lambda fh: campbell_operating_plot(estimator, W, w, fh)
         ),
     }
     if out.hub_tags:
-        files["hub_loads_png"] = hub_replay_plot(
-            t,
-            W,
-            mags[:, len(ROOT_LOADS):],
-            list(out.hub_tags),
-            estimator.config.blades,
-            os.path.join(out_dir, "hub_loads.png"),
-        )
+        files["hub_loads_png"] = save("hub_loads.png", lambda fh: hub_replay_plot(
+            t, W, mags[:, len(ROOT_LOADS):], list(out.hub_tags), estimator.config.blades, fh
+        ))
     return files

@@ -13,6 +13,7 @@ from ..core.response import ROOT_LOADS
 from ..io import cdr
 from ..io.bag import BagWriter
 from ..io.msgdefs import WRENCH_STAMPED
+from ..io.safe import create
 from .errors import ReplayError
 
 #: units of the CSV columns (docs/cli.md)
@@ -68,7 +69,7 @@ class ReplayOutputs:
             self.bag.add_topic("/" + topic.lstrip("/"), mt, offered(topic))
         self.angle_names = angle_names
         self.csv_path = os.path.join(out_dir, "replay.csv")
-        self.csv = open(self.csv_path, "x", encoding="utf-8", newline="")
+        self.csv = create(self.csv_path)
         cols = ["stamp_ns", "time_s", "rotor_speed_rad_s", "excitation_rad_s"]
         for nm in ROOT_LOADS:
             cols += [f"{nm}_abs_{UNITS[nm]}", f"{nm}_phase_deg"]
@@ -114,8 +115,7 @@ class ReplayOutputs:
             for part in ("real", "imag"):
                 self.bag.add_topic(f"/estimated_load/{part}", WRENCH_STAMPED,
                                    offered(f"estimated_load/{part}"))
-            self.sensing_csv = open(os.path.join(self.out_dir, "sensing.csv"), "x",
-                                    encoding="utf-8", newline="")
+            self.sensing_csv = create(os.path.join(self.out_dir, "sensing.csv"))
             self.sensing_csv.write(",".join(self.SENSING_COLUMNS) + "\n")
         for part, tag in ((np.real, "real"), (np.imag, "imag")):
             force, torque = outputs.load_parts(ident.estimate, part)

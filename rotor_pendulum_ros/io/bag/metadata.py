@@ -99,13 +99,12 @@ def rosbag2_metadata(files: Sequence[tuple], topics: Sequence[tuple]) -> dict:
 
 
 def write_metadata(directory: str | os.PathLike, info: dict) -> str:
-    """Write ``metadata.yaml`` atomically (a temporary file replaced)."""
-    path = os.path.join(directory, "metadata.yaml")
-    tmp = path + ".tmp"
-    with open(tmp, "w", encoding="utf-8") as fh:
-        fh.write(dump_yaml({"rosbag2_bagfile_information": info}))
-    os.replace(tmp, path)
-    return path
+    """Write ``metadata.yaml`` atomically: through a fresh temporary file beside it
+    (``io.safe.replace_text``), so that nothing of the user's is written through."""
+    from ..safe import replace_text
+
+    return replace_text(os.path.join(directory, "metadata.yaml"),
+                        dump_yaml({"rosbag2_bagfile_information": info}))
 
 
 def qos_of_metadata(metadata):

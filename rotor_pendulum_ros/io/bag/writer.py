@@ -9,6 +9,7 @@ import time
 from typing import Sequence
 
 from ..msgdefs import message_definition, type_hash
+from ..safe import UnsafeOutput, create, make_folder
 from .errors import BagError
 from .metadata import qos_of_metadata, qos_profiles, rosbag2_metadata, write_metadata, dump_yaml
 
@@ -35,7 +36,9 @@ class McapFileWriter:
 
         self.path = os.fspath(path)
         try:
-            self._fh = open(self.path, "xb")
+            self._fh = create(self.path, text=False)  # never over a file, never through a link
+        except UnsafeOutput as exc:
+            raise BagError(str(exc)) from None
         except OSError as exc:
             raise BagError(f"cannot write {self.path}: {exc.strerror}") from None
         comp = {"zstd": CompressionType.ZSTD, "lz4": CompressionType.LZ4}.get(
@@ -259,6 +262,8 @@ class BagWriter(McapFileWriter):
         flush_period: float | None = 1.0,
     ) -> None:
         self.directory = os.fspath(directory)
+        if os.path.islink(self.directory):
+            raise BagError(f"bag folder {self.directory} is a link: a bag is never written there")
         if os.path.lexists(self.directory) and (
             not os.path.isdir(self.directory) or os.listdir(self.directory)
         ):
@@ -266,7 +271,9 @@ class BagWriter(McapFileWriter):
                 f"bag folder {self.directory} exists and is not empty: a bag is never overwritten"
             )
         try:
-            os.makedirs(self.directory, exist_ok=True)
+            make_folder(self.directory)
+        except UnsafeOutput as exc:
+            raise BagError(str(exc)) from None
         except OSError as exc:
             raise BagError(f"cannot write a bag at {self.directory}: {exc.strerror}") from None
         base = name or os.path.basename(os.path.normpath(self.directory)) or "bag"
