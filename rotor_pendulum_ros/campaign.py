@@ -33,12 +33,14 @@ import json
 import os
 import shutil
 import sys
+import tempfile
 import time
 import uuid
 
 import numpy as np
 
 from .core.errors import RotorPendulumError
+from .io.safe import MANIFEST, Manifest, create, make_folder
 from .core.response import ROOT_LOADS
 
 #: files a campaign writes in DIR (besides the bag folders and .partial/)
@@ -220,31 +222,44 @@ def _own_outputs(final):
 
 def install(partial, final, inp, force):
     """Move a finished task's outputs from ``partial`` into ``final``: a rename when
-    ``final`` does not exist; over an earlier campaign's outputs only with ``force`` (and
-    then only replay's and the campaign's own files are replaced)."""
+    ``final`` does not exist; over an earlier campaign's outputs only with ``force``, and
+    then only files the manifests record as replay's or the campaign's own, unchanged
+    (``io.safe``); never into a link."""
     from .replay import prepare_output
 
     if not os.path.lexists(final):
         os.rename(partial, final)
         return
-    if not os.path.isdir(final):
-        raise CampaignError(f"{final} exists and is not a folder")
+    if os.path.islink(final) or not os.path.isdir(final):
+        raise CampaignError(f"{final} exists and is a link or not a folder: not written into")
     if not force:
         raise CampaignError(
             f"{final} already holds outputs: a campaign never overwrites; --force replaces "
             "a campaign's own earlier outputs"
         )
-    if os.path.lexists(os.path.join(final, "outputs.parquet")) and not _own_outputs(final):
-        raise CampaignError(
-            f"{final} holds an outputs.parquet a campaign did not write: not replaced"
-        )
+    old = Manifest(final, "campaign")
+    present = [f for f in TASK_FILES if os.path.lexists(os.path.join(final, f))]
+    for f in present:
+        if not old.owns(f):
+            raise CampaignError(
+                f"{os.path.join(final, f)} is not a file a campaign wrote (or it has changed "
+                "since): not replaced"
+            )
     prepare_output(inp, final, force=True)  # replay's own files only
-    for f in TASK_FILES:
-        p = os.path.join(final, f)
-        if os.path.isfile(p):
-            os.remove(p)
+    old = Manifest(final, "campaign")
+    for f in present:
+        old.remove(f, "a campaign")
+    new = Manifest(partial, "campaign")
     for entry in os.listdir(partial):
-        os.rename(os.path.join(partial, entry), os.path.join(final, entry))
+        if entry == MANIFEST:
+            continue
+        dest = os.path.join(final, entry)
+        if os.path.lexists(dest):
+            raise CampaignError(f"{dest} exists: not replaced")
+        os.rename(os.path.join(partial, entry), dest)
+    old.files.update(new.files)
+    old.save()
+    os.remove(new.path)
     os.rmdir(partial)
 
 
@@ -304,8 +319,9 @@ def replay_task(
             total, by_mode, pts = _dwell(pq_path, fan, est.settings.resonance_margin)
             row.update(resonance_dwell_s=total, dwell_by_mode_s=by_mode, operating_points=pts)
         row["seconds"] = time.perf_counter() - t0
-        with open(os.path.join(partial, "campaign_row.json"), "x", encoding="utf-8") as fh:
+        with create(os.path.join(partial, "campaign_row.json")) as fh:
             json.dump(row, fh, indent=1)
+        Manifest(partial, "campaign").record(TASK_FILES)
         install(partial, final, inp, force)
     except Exception as exc:  # a bad bag is its row's error; the campaign goes on
         row["error"] = _one_line(exc)
@@ -452,7 +468,8 @@ def run_campaign(
     )
     client, engine, close = open_client(workers, scheduler)
     partial_dir = os.path.join(out_dir, f".partial-{uuid.uuid4().hex[:8]}")  # this run's own
-    os.makedirs(partial_dir)
+    make_folder(out_dir)
+    os.mkdir(partial_dir)
     rows = {}
     todo = []
     for name, p in items:
@@ -533,7 +550,21 @@ def run_campaign(
         close()
         shutil.rmtree(partial_dir, ignore_errors=True)
     ordered = [rows[name] for name, _ in items]
-    n_out = merge_parquet(ordered, os.path.join(out_dir, "outputs.parquet"))
+    stage = tempfile.mkdtemp(prefix=".campaign-", dir=out_dir)  # this run's own
+    try:
+        return _write_campaign(
+            out_dir, stage, ordered, engine, fan, worker_rss, t_start, report
+        )
+    finally:
+        shutil.rmtree(stage, ignore_errors=True)
+
+
+def _write_campaign(out_dir, stage, ordered, engine, fan, worker_rss, t_start, report):
+    """campaign.json, outputs.parquet and the report, made in ``stage`` and moved into
+    ``out_dir`` over the campaign's own earlier files only (:func:`_publish`)."""
+    n_out = merge_parquet(ordered, os.path.join(stage, "outputs.parquet"))
+    if not n_out and os.path.lexists(os.path.join(stage, "outputs.parquet")):
+        os.remove(os.path.join(stage, "outputs.parquet"))
     elapsed = time.perf_counter() - t_start
     messages = sum(r.get("messages", 0) for r in ordered if not r.get("skipped"))
     campaign = {
@@ -555,12 +586,31 @@ def run_campaign(
     if report:
         from .plots import campaign_plots
 
-        campaign["report"] = write_report(campaign, fan, out_dir, campaign_plots)
-    tmp = os.path.join(out_dir, "campaign.json.tmp")
-    with open(tmp, "w", encoding="utf-8") as fh:
+        rep = write_report(campaign, fan, stage, campaign_plots)
+        campaign["report"] = {
+            k: os.path.join(out_dir, os.path.basename(v)) for k, v in rep.items()
+        }
+    with create(os.path.join(stage, "campaign.json")) as fh:
         json.dump(campaign, fh, indent=1)
-    os.replace(tmp, os.path.join(out_dir, "campaign.json"))
+    _publish(out_dir, {f: os.path.join(stage, f) for f in os.listdir(stage)})
     return campaign
+
+
+def _publish(out_dir, staged):
+    """Move the staged files {name: path} into ``out_dir``: each over nothing, or over the
+    campaign's own earlier file unchanged (its manifest); else CampaignError naming it,
+    before anything is moved."""
+    manifest = Manifest(out_dir, "campaign")
+    for name in staged:
+        dest = os.path.join(out_dir, name)
+        if os.path.lexists(dest) and not manifest.owns(name):
+            raise CampaignError(
+                f"{dest} is not a file a campaign wrote (or it has changed since): not "
+                "replaced; move it away or choose another --out"
+            )
+    for name, path in staged.items():
+        os.replace(path, os.path.join(out_dir, name))
+    manifest.record(list(staged))
 
 
 def _peak_rss_kb():

@@ -136,7 +136,7 @@ def test_campaign_never_writes_where_its_input_is_and_keeps_foreign_files(bags, 
         "campaign", str(bags / "short_a"), "--out", str(out), "--workers", "1", "--json", "--force"
     )
     (row,) = json.loads(r.stdout)["bags"]
-    assert "did not write" in row["error"]
+    assert "not a file a campaign wrote" in row["error"]
     assert (out / "short_a" / "outputs.parquet").read_text() == "mine"
 
 
