@@ -17,6 +17,7 @@ from __future__ import annotations
 import os
 
 from ..msgdefs import type_hash
+from ..safe import Manifest
 from .errors import BagError
 from .metadata import qos_of_metadata, rosbag2_metadata, write_metadata
 from .reader import BagReader, bag_files
@@ -64,6 +65,10 @@ def reindex(path: str | os.PathLike, force: bool = False) -> dict:
         if os.path.lexists(meta + ".orig"):
             raise BagError(f"{meta}.orig exists: move it away first (reindex never overwrites it)")
     report = {"bag": folder, "files": [], "warnings": [], "metadata": meta, "messages": 0}
+    manifest = Manifest(folder, "reindex")
+    if manifest.foreign:
+        raise BagError(f"{manifest.path} is not a manifest of this package: not written over")
+    written = []  # what this run writes, relative to the bag folder
     listed, topics = [], {}
     for path_in in files:
         reader = BagReader(path_in)
@@ -86,14 +91,27 @@ def reindex(path: str | os.PathLike, force: bool = False) -> dict:
         if damaged:
             stem = path_in[:-5] if path_in.endswith(".mcap") else path_in
             target = stem + RECOVERED
+            rel = os.path.relpath(target, folder)
             if os.path.lexists(target):
                 if not force:
                     reader.close()
                     raise BagError(
                         f"{target} exists: --force replaces it (reindex wrote it before)"
                     )
-                os.remove(target)
-            writer = McapFileWriter(target, flush_period=None)
+                if not manifest.owns(rel):
+                    reader.close()
+                    raise BagError(
+                        f"{target} is not a file reindex wrote (or it has changed since): not "
+                        "replaced even with --force"
+                    )
+                manifest.remove(rel, "reindex")
+            manifest.pending([rel])  # partial until it is finished
+            try:
+                writer = McapFileWriter(target, flush_period=None)
+            except BagError:
+                reader.close()
+                raise
+            written.append(rel)
             entry["written"] = target
         t0 = t1 = None
         count = 0
@@ -118,11 +136,18 @@ def reindex(path: str | os.PathLike, force: bool = False) -> dict:
                 count += 1
                 t0 = m.log_time if t0 is None else min(t0, m.log_time)
                 t1 = m.log_time if t1 is None else max(t1, m.log_time)
-        finally:
+        except OSError as exc:  # a full disk, a file-size limit: what this run made goes
             reader.close()
             if writer is not None:
                 writer.close()
+                _discard(folder, manifest, written)
+            raise BagError(f"{folder}: reindex stopped: {exc.strerror or exc}") from None
+        finally:
+            reader.close()
+            if writer is not None and not writer.closed:
+                writer.close()
                 if writer.error:
+                    _discard(folder, manifest, written)
                     raise BagError(writer.error)
         report["warnings"].extend(reader.warnings)
         entry["messages"] = count
@@ -139,4 +164,14 @@ def reindex(path: str | os.PathLike, force: bool = False) -> dict:
     if os.path.lexists(meta):
         os.rename(meta, meta + ".orig")
     write_metadata(folder, info)
+    manifest.record(written + ["metadata.yaml"])
     return report
+
+
+def _discard(folder, manifest, written):
+    """Remove the files this run wrote (a failed reindex leaves nothing half made)."""
+    for rel in written:
+        full = os.path.join(folder, rel)
+        if os.path.lexists(full) and not os.path.islink(full):
+            os.remove(full)
+    manifest.forget(written)
