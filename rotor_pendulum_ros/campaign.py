@@ -40,7 +40,7 @@ import uuid
 import numpy as np
 
 from .core.errors import RotorPendulumError
-from .io.safe import MANIFEST, Manifest, create, make_folder
+from .io.safe import MANIFEST, Manifest, UnsafeOutput, create, make_folder, publish
 from .core.response import ROOT_LOADS
 
 #: files a campaign writes in DIR (besides the bag folders and .partial/)
@@ -598,19 +598,11 @@ def _write_campaign(out_dir, stage, ordered, engine, fan, worker_rss, t_start, r
 
 def _publish(out_dir, staged):
     """Move the staged files {name: path} into ``out_dir``: each over nothing, or over the
-    campaign's own earlier file unchanged (its manifest); else CampaignError naming it,
-    before anything is moved."""
-    manifest = Manifest(out_dir, "campaign")
-    for name in staged:
-        dest = os.path.join(out_dir, name)
-        if os.path.lexists(dest) and not manifest.owns(name):
-            raise CampaignError(
-                f"{dest} is not a file a campaign wrote (or it has changed since): not "
-                "replaced; move it away or choose another --out"
-            )
-    for name, path in staged.items():
-        os.replace(path, os.path.join(out_dir, name))
-    manifest.record(list(staged))
+    campaign's own earlier file unchanged (a rerun updates them; ``io.safe.publish``)."""
+    try:
+        publish(out_dir, staged, "a campaign", force=True)
+    except UnsafeOutput as exc:
+        raise CampaignError(f"{exc}; move it away or choose another --out") from None
 
 
 def _peak_rss_kb():

@@ -10,10 +10,13 @@ from __future__ import annotations
 
 from dataclasses import replace
 import os
+import shutil
+import tempfile
 
 import numpy as np
 
 from .core import system_for
+from .io.safe import create, make_folder, publish
 from .config import flat_parameters, config_from_parameters, paper
 from .core.fan import fan_diagram
 from .core.modes import modal_analysis
@@ -79,8 +82,22 @@ def table2_markdown():
     return "\n".join(lines)
 
 
-def write_report(config, out_dir, source="config"):
-    os.makedirs(out_dir, exist_ok=True)
+def write_report(config, out_dir, source="config", force=False):
+    """Write ``report.md`` and its figures into ``out_dir``: made in a private folder and
+    moved in over nothing, or (``force``) over the report's own earlier files unchanged
+    (``io.safe``).  Returns {what: path}."""
+    make_folder(out_dir)
+    stage = tempfile.mkdtemp(prefix=".report-", dir=out_dir)
+    try:
+        staged = _write(config, stage, source)
+        names = {k: os.path.basename(v) for k, v in staged.items()}
+        publish(out_dir, {n: os.path.join(stage, n) for n in names.values()}, "report", force)
+    finally:
+        shutil.rmtree(stage, ignore_errors=True)
+    return {k: os.path.join(out_dir, n) for k, n in names.items()}
+
+
+def _write(config, out_dir, source):
     files = {}
     W = config.rotor_speed
     top = config.max_frequency
@@ -115,7 +132,7 @@ def write_report(config, out_dir, source="config"):
     for k, v in files.items():
         md.append(f"![{k}]({os.path.basename(v)})")
     path = os.path.join(out_dir, "report.md")
-    with open(path, "w", encoding="utf-8") as fh:
+    with create(path) as fh:
         fh.write("\n".join(md) + "\n")
     files["report"] = path
     return files

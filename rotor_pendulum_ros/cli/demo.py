@@ -26,6 +26,9 @@ def register(sub):
     rep = sub.add_parser("report", help="paper reproduction tables (Markdown) and figures")
     add_config(rep)
     rep.add_argument("--out", required=True, metavar="DIR")
+    rep.add_argument(
+        "--force", action="store_true", help="replace the report's own earlier files in DIR"
+    )
     add_json(rep)
     rep.set_defaults(func=cmd_report)
 
@@ -98,7 +101,9 @@ def cmd_report(args):
     from ..report import write_report
 
     cfg = resolve_config(args.config, args.node)
-    files = write_report(cfg, args.out, source=os.path.basename(str(cfg.source)))
+    files = write_report(
+        cfg, args.out, source=os.path.basename(str(cfg.source)), force=args.force
+    )
     if args.json:
         write_json(files)
     else:

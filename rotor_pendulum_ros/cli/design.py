@@ -35,6 +35,10 @@ def register(sub):
     t.add_argument("--mass", metavar="MIN:MAX", help="mass bounds [kg]")
     t.add_argument("--write-config", metavar="OUT.yaml")
     t.add_argument(
+        "--force", action="store_true",
+        help="replace an OUT.yaml that tune wrote itself (never another file)",
+    )
+    t.add_argument(
         "--objective",
         choices=("root", "hub"),
         default="root",
@@ -85,7 +89,7 @@ def cmd_tune(args):
         raise
     a, a0 = res.absorber, res.initial_absorber
     if args.write_config:
-        write_tuned_config(cfg, args.config, res, args.write_config, args.node)
+        write_tuned_config(cfg, args.config, res, args.write_config, args.node, args.force)
     if args.json:
         out = {
             "absorber": a.name,
@@ -157,8 +161,13 @@ def cmd_tune(args):
     return 0
 
 
-def write_tuned_config(cfg, source, res, out_path, args_node=None):
-    """Copy the config's parameters with the tuned absorber into a new params file."""
+def write_tuned_config(cfg, source, res, out_path, args_node=None, force=False):
+    """Copy the config's parameters with the tuned absorber into a new params file.
+
+    Never over an existing file unless ``force``, and then only over a config ``tune``
+    wrote itself, unchanged (``io.safe``): a user's config, the input's included, stays.
+    """
+    from ..io.safe import UnsafeOutput, publish_text
     import yaml
     from ..config import load_parameters
     from ..config import paper, flat_parameters
@@ -182,16 +191,17 @@ def write_tuned_config(cfg, source, res, out_path, args_node=None):
         for p in parts[:-1]:
             d = d.setdefault(p, {})
         d[parts[-1]] = val.tolist() if hasattr(val, "tolist") else val
+    text = (
+        f"# tuned by rotor-pendulum tune --absorber {a.name}: J {res.initial_objective:.4f} "
+        f"-> {res.objective:.4f}\n"
+        + yaml.safe_dump(
+            {"/**": {"ros__parameters": nested}}, sort_keys=False, default_flow_style=None
+        )
+    )
     try:
-        with open(out_path, "w", encoding="utf-8") as fh:
-            fh.write(
-                f"# tuned by rotor-pendulum tune --absorber {a.name}: J "
-                f"{res.initial_objective:.4f} -> "
-                f"{res.objective:.4f}\n"
-            )
-            yaml.safe_dump(
-                {"/**": {"ros__parameters": nested}}, fh, sort_keys=False, default_flow_style=None
-            )
+        publish_text(out_path, text, "tune", force)
+    except UnsafeOutput as exc:
+        raise ConfigError("--write-config", out_path, str(exc).split(": ", 1)[-1]) from None
     except OSError as exc:
         raise ConfigError(
             "--write-config", out_path, f"cannot be written ({exc.strerror})"

@@ -37,6 +37,8 @@ __all__ = [
     "UnsafeOutput",
     "create",
     "make_folder",
+    "publish",
+    "publish_text",
     "replace_text",
 ]
 
@@ -211,3 +213,51 @@ class Manifest:
         if not self.files and not os.path.lexists(self.path):
             return
         replace_text(self.path, json.dumps({"tool": self.tool, "files": self.files}, indent=1))
+
+
+def publish(folder: str | os.PathLike, staged: dict, tool: str, force: bool) -> list:
+    """Move staged files {name: path} into ``folder``, each over nothing or (``force``)
+    over the tool's own earlier file unchanged (its manifest); UnsafeOutput naming the
+    first that is not, before anything moves.  Returns the destinations."""
+    folder = os.fspath(folder)
+    manifest = Manifest(folder, tool)
+    if manifest.foreign:
+        raise UnsafeOutput(f"{manifest.path} is not a manifest of this package: choose "
+                           "another folder")
+    for name in staged:
+        dest = os.path.join(folder, name)
+        if not os.path.lexists(dest):
+            continue
+        if not force:
+            raise UnsafeOutput(
+                f"{dest} exists: never overwritten; --force replaces {tool}'s own earlier "
+                "output (only that)"
+            )
+        if not manifest.owns(name):
+            raise UnsafeOutput(
+                f"{dest} is not a file {tool} wrote (or it has changed since): not replaced "
+                "even with --force"
+            )
+    out = []
+    for name, path in staged.items():
+        os.replace(path, os.path.join(folder, name))
+        out.append(os.path.join(folder, name))
+    manifest.record(list(staged))
+    return out
+
+
+def publish_text(path: str | os.PathLike, text: str, tool: str, force: bool) -> str:
+    """Write ``text`` as the file ``path`` by :func:`publish` (staged beside it)."""
+    path = os.fspath(path)
+    folder = os.path.dirname(os.path.abspath(path))
+    if _is_link(folder):
+        raise UnsafeOutput(f"{folder} is a link: {os.path.basename(path)} not written into it")
+    fd, tmp = tempfile.mkstemp(prefix="." + os.path.basename(path) + ".", dir=folder)
+    try:
+        with os.fdopen(fd, "w", encoding="utf-8") as fh:
+            fh.write(text)
+        publish(folder, {os.path.basename(path): tmp}, tool, force)
+    finally:
+        if os.path.lexists(tmp):
+            os.remove(tmp)
+    return path
