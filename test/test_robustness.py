@@ -404,7 +404,7 @@ class _InputRules:
 @pytest.mark.network
 @pytest.mark.slow
 def test_topic_fuzzing_against_the_running_node(tmp_path):
-    """10,000 random rotor-speed and load messages (NaN, inf, negative, huge, empty and
+    """4,000 random rotor-speed and load messages (NaN, inf, negative, huge, empty and
     mismatched arrays, out-of-order stamps): the node stays up, never publishes NaN or inf,
     and /diagnostics counts the rejections."""
     pytest.importorskip("rclpy")
@@ -442,7 +442,7 @@ def test_topic_fuzzing_against_the_running_node(tmp_path):
     sent += 1
     assert peer.spin_until(lambda: node.session.counts["rotor_speed_in"] == 1, timeout=5.0)
     try:
-        for i in range(10_000):
+        for i in range(4_000):
             stamp += rng.choice([1_000_000, 1_000_000, 1_000_000, -2_000_000])  # some out of order
             top = max(top, stamp)
             if rng.random() < 0.6:

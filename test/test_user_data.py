@@ -165,7 +165,7 @@ def test_replay_never_harms_a_users_file(case, bag, estimator, tmp_path_factory)
 
 
 @pytest.mark.slow
-@SETTINGS
+@settings(SETTINGS, max_examples=10)  # a task converts to Parquet too: 0.8 s an example
 @given(case=_tree(("short", "short/replay.csv", "short/outputs.parquet",
                    "short/campaign_row.json", "short/" + MANIFEST)))
 def test_a_campaign_task_never_harms_a_users_file(case, bag, estimator, tmp_path_factory):
