@@ -99,8 +99,12 @@ def rosbag2_metadata(files: Sequence[tuple], topics: Sequence[tuple]) -> dict:
 
 
 def write_metadata(directory: str | os.PathLike, info: dict) -> str:
-    """Write ``metadata.yaml`` atomically: through a fresh temporary file beside it
-    (``io.safe.replace_text``), so that nothing of the user's is written through."""
+    """
+    Write ``metadata.yaml`` atomically; its path.
+
+    Through a fresh temporary file beside it (``io.safe.replace_text``), so that nothing of the
+    user's is written through.
+    """
     from ..safe import replace_text
 
     return replace_text(os.path.join(directory, "metadata.yaml"),
