@@ -88,6 +88,12 @@ def main(argv=None):
         return EXIT_BAD_INPUT
     except BrokenPipeError:
         return 1
+    except OSError as exc:  # a full disk, a file-size limit, a vanished file: one line
+        where = f" ({exc.filename})" if exc.filename else ""
+        sys.stderr.write(
+            f"rotor-pendulum: error: {args.command}: {exc.strerror or exc}{where}\n"
+        )
+        return EXIT_BAD_INPUT
     except KeyboardInterrupt:
         sys.stderr.write("rotor-pendulum: interrupted\n")
         return 130

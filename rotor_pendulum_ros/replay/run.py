@@ -34,7 +34,7 @@ from ..core.estimator import OK, WARN, BatchOrdersEstimate, Estimator, ModalSche
 from ..core.response import ROOT_LOADS
 from ..io import cdr
 from ..io.bag import BagError, BagReader
-from ..io.safe import create, make_folder
+from ..io.safe import MANIFEST, create, make_folder
 from ..session.session import Session, Status
 from ..worker import ModalChain
 from .errors import ReplayError
@@ -383,23 +383,35 @@ def replay(
                 show(read_count, "replay")
         stream.drain()
         show(read_count, "replay", final=True)
-    except BaseException:
-        out.csv.close()
-        out.bag.close()
+        out.close()
+    except BaseException as exc:
+        out.abort()
+        if isinstance(exc, OSError):  # a full disk, a file-size limit
+            raise _partial(out_dir, exc) from None
         raise
     finally:
         chain.close()
         reader.close()
-    out.close()
     if read_count == 0 and reader.skipped:
         out.remove()
         raise ReplayError(
             "nothing could be read: " + "; ".join(str(s) for s in reader.skipped[:3])
         )
-    summary = _finish(inp, out_dir, estimator, reader, session, out, names, warnings, plots,
-                      read_count, t_start)
+    try:
+        summary = _finish(inp, out_dir, estimator, reader, session, out, names, warnings,
+                          plots, read_count, t_start)
+    except OSError as exc:
+        raise _partial(out_dir, exc) from None
     manifest.record(written_files())
     return summary
+
+
+def _partial(out_dir, exc):
+    """The one-line error of a replay that could not write its outputs."""
+    return ReplayError(
+        f"{out_dir}: writing the outputs failed ({exc.strerror or exc}): what was written is "
+        f"partial, marked so in {MANIFEST}; make room and run again with --force"
+    )
 
 
 def _finish(inp, out_dir, estimator, reader, session, out, names, warnings, plots, read_count,

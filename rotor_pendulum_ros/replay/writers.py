@@ -14,6 +14,7 @@ from ..io import cdr
 from ..io.bag import BagWriter
 from ..io.msgdefs import WRENCH_STAMPED
 from ..io.safe import create
+from ..core.errors import RotorPendulumError
 from .errors import ReplayError
 
 #: units of the CSV columns (docs/cli.md)
@@ -221,12 +222,26 @@ class ReplayOutputs:
         self.computed += n
 
     def close(self):
+        """Finish every output (ReplayError if the bag could not be written)."""
         self.csv.close()
         if self.sensing_csv is not None:
             self.sensing_csv.close()
         self.bag.close()
         if self.bag.error:
-            raise ReplayError(self.bag.error)
+            raise ReplayError(
+                f"{self.bag.error}: the outputs are partial; make room and run again with "
+                "--force"
+            )
+
+    def abort(self):
+        """Close every output after a failure, whatever else fails (a full disk)."""
+        for f in (self.csv, self.sensing_csv, self.bag):
+            if f is None:
+                continue
+            try:
+                f.close()
+            except (OSError, RotorPendulumError):
+                pass
 
     def remove(self):
         """Remove what this replay wrote (nothing else)."""

@@ -75,6 +75,7 @@ class EstimatorCore:
         self.refused = False  # another node of this name was on the graph at the start
         self._duplicate = None
         self.recorder = None
+        self._recording_failed = False
         self.pubs = {}
         self._subs, self._timers = [], []
         self._hub_topics = {}
@@ -434,8 +435,14 @@ class EstimatorCore:
             return
         if self._duplicate is None:
             self._check_duplicate()
+        failed = self.recorder.writer.error if self.recorder is not None else None
         if self._duplicate:
             level, message = ERROR, self._duplicate
+        elif failed:
+            level, message = ERROR, f"recording stopped: {failed}; the estimates go on"
+            if not self._recording_failed:
+                self._recording_failed = True
+                self.get_logger().error(message)
         else:
             level, message = OK, "re-tuned model building" if live.building else "running"
         statuses = [

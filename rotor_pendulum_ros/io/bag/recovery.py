@@ -145,10 +145,13 @@ def reindex(path: str | os.PathLike, force: bool = False) -> dict:
         finally:
             reader.close()
             if writer is not None and not writer.closed:
-                writer.close()
+                try:
+                    writer.close()
+                except OSError as exc:
+                    writer.error = writer.error or f"{target}: {exc.strerror or exc}"
                 if writer.error:
                     _discard(folder, manifest, written)
-                    raise BagError(writer.error)
+                    raise BagError(f"reindex stopped, nothing of it kept: {writer.error}")
         report["warnings"].extend(reader.warnings)
         entry["messages"] = count
         report["messages"] += count
