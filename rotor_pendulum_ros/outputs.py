@@ -12,7 +12,8 @@ What the values on each topic mean (SI units, REP-103); the topics, types and Qo
     is 0: its rod is locked in-plane).
 ``natural_frequencies`` (sensor_msgs/JointState): one entry per mode below
     ``max_frequency``, sorted: name ``mode<k>_<F|C|T>`` with ``_PM`` for a pendulum mode,
-    velocity = natural frequency [rad/s], position = frequency per rev omega/Omega (0 at rest),
+    velocity = natural frequency [rad/s], position = frequency per rev omega/Omega (0 at rest
+    and where the ratio would overflow: no NaN or Inf is ever published),
     effort = damping ratio zeta = Im omega / |omega| (positive: the mode decays).
 ``root_loads/order_<k>/real|imag``, ``pendulum_deflection/order_<k>/real|imag``: the same
     for each further blade order k of ``harmonic_orders`` (loads on
@@ -90,7 +91,8 @@ def mode_fields(modal):
     for k, m in enumerate(modal.modes, 1):
         names.append(f"mode{k}_{m.label}{'_PM' if m.pendulum_mode else ''}")
         vel.append(float(m.frequency))
-        pos.append(float(m.frequency / W) if W > 0 else 0.0)
+        per_rev = float(m.frequency / W) if W > 0 else 0.0
+        pos.append(per_rev if np.isfinite(per_rev) else 0.0)  # 0 at rest (and next to it)
         eff.append(float(m.damping_ratio))
     return names, pos, vel, eff
 

@@ -623,3 +623,15 @@ def test_unwritable_record_path_is_a_clear_error_at_start(tmp_path):
         env=dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE="OFF"),
     )
     assert p.returncode == 2 and "record_path" in p.stderr and "Traceback" not in p.stderr
+
+
+def test_no_inf_on_natural_frequencies_next_to_rest():
+    """A rotor speed of 5e-324 rad/s (the smallest double, a legal input): the frequency per
+    rev would overflow; it is published as 0, as at rest (no NaN or Inf on any topic)."""
+    from types import SimpleNamespace
+
+    from rotor_pendulum_ros.outputs import mode_fields
+
+    mode = SimpleNamespace(frequency=10.0, label="F", pendulum_mode=False, damping_ratio=0.0)
+    names, pos, vel, eff = mode_fields(SimpleNamespace(rotor_speed=5e-324, modes=[mode]))
+    assert all(math.isfinite(v) for v in pos + vel + eff) and pos == [0.0]
