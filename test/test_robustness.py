@@ -635,3 +635,23 @@ def test_no_inf_on_natural_frequencies_next_to_rest():
     mode = SimpleNamespace(frequency=10.0, label="F", pendulum_mode=False, damping_ratio=0.0)
     names, pos, vel, eff = mode_fields(SimpleNamespace(rotor_speed=5e-324, modes=[mode]))
     assert all(math.isfinite(v) for v in pos + vel + eff) and pos == [0.0]
+
+
+@pytest.mark.process
+@pytest.mark.parametrize("case", ["paper_table2_spherical", "damped_example.yaml"])
+def test_a_response_on_a_natural_frequency_says_what_it_is(case):
+    """Excited exactly on a natural frequency (the root ``modes`` reports): undamped, the
+    JSON flags the result ``unbounded`` (its numbers are round-off); with the model's
+    damping the response is a valid answer, not flagged, and the warning says the damping
+    sets it."""
+    import json
+
+    cfg = case if case.startswith("paper") else os.path.join(CONFIG_DIR, case)
+    modes = json.loads(run("modes", cfg, "--json", check_rc=0).stdout)["modes"]
+    f = modes[2]["frequency_rad_s"]
+    p = run("response", cfg, "--frequency", repr(f), "--json", check_rc=0)
+    (res,) = json.loads(p.stdout)["results"]
+    damped = not case.startswith("paper")
+    assert res["unbounded"] is (not damped)
+    assert ("set by the model's damping" in p.stderr) is damped
+    assert ("unbounded" in p.stderr) is (not damped)

@@ -50,7 +50,24 @@ def register(sub):
     hb.set_defaults(func=cmd_hub)
 
 
-def response_json(res, absorbers):
+#: closer than this (relative) to an undamped natural frequency the response is unbounded
+UNBOUNDED_MARGIN = 1e-6
+
+
+def _damped(cfg):
+    """The model has damping (a loss factor or a hinge damper): no response is unbounded."""
+    return cfg.blade.damped or any(a.hinge_damping > 0.0 for a in cfg.absorbers)
+
+
+def _unbounded(res, i, damped):
+    n = res.nearest_mode[i] if res.nearest_mode else None
+    return bool(not damped and n is not None and n["margin"] < UNBOUNDED_MARGIN)
+
+
+def response_json(res, absorbers, damped=False):
+    """The JSON of a response: per frequency the root loads, the angles, the flags and
+    the nearest mode; ``unbounded`` where an undamped response sits on a natural frequency
+    (its numbers are round-off there, not a prediction)."""
     out = {"rotor_speed_rad_s": res.rotor_speed, "results": []}
     kinds = {a.name: a.kind for a in absorbers}
     for i in range(res.frequencies.size):
@@ -70,6 +87,7 @@ def response_json(res, absorbers):
                 "pendulum_angles_deg": angles,
                 "constrained": r["constrained"],
                 "nearest_mode": r["nearest_mode"],
+                "unbounded": _unbounded(res, i, damped),
             }
         )
     return out
@@ -90,7 +108,7 @@ def _frequencies(args, cfg):
     return np.array([w])
 
 
-def _warn_resonant(res, margin):
+def _warn_resonant(res, margin, damped=False):
     near = res.resonant()
     if len(near) > 5:
         warn(
@@ -99,12 +117,13 @@ def _warn_resonant(res, margin):
         )
     for i in near[:3] if len(near) > 5 else near:
         n = res.nearest_mode[i]
-        why = (
-            "the undamped response there is unbounded: these numbers are round-off, not a "
-            "prediction"
-            if n["margin"] < 1e-6
-            else "the undamped response there hangs on damping the model leaves out"
-        )
+        if damped:
+            why = "the response there is set by the model's damping"
+        elif n["margin"] < UNBOUNDED_MARGIN:
+            why = ("the undamped response there is unbounded: these numbers are round-off, "
+                   "not a prediction (JSON: unbounded)")
+        else:
+            why = "the undamped response there hangs on damping the model leaves out"
         warn(
             f"response at {res.frequencies[i]:.6g} rad/s is {100 * n['margin']:.3g} % from "
             "natural frequency "
@@ -138,7 +157,7 @@ def cmd_response(args):
             cfg, along_span=args.along_span, resonance_margin=args.resonance_margin
         )
     for _, res in runs:
-        _warn_resonant(res, args.resonance_margin)
+        _warn_resonant(res, args.resonance_margin, _damped(cfg))
     if args.plot:
         from dataclasses import replace as _replace
         from ..plots import response_plot
@@ -168,7 +187,7 @@ def cmd_response(args):
     if args.json:
         out = None
         for order, res in runs:
-            part = response_json(res, cfg.absorbers)
+            part = response_json(res, cfg.absorbers, _damped(cfg))
             if args.along_span:
                 from ..core.field import STATE_NAMES
 
@@ -236,7 +255,7 @@ def cmd_hub(args):
         )
     runs = response_by_order(cfg, resonance_margin=args.resonance_margin)
     for _, res in runs:
-        _warn_resonant(res, args.resonance_margin)
+        _warn_resonant(res, args.resonance_margin, _damped(cfg))
     roots = {order: {k: complex(v[0]) for k, v in res.root_loads.items()} for order, res in runs}
     harm = hub_harmonics(roots, cfg.blades, cfg.blade.hub_offset, cfg.rotor_speed)
     out = {
