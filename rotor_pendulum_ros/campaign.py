@@ -83,7 +83,8 @@ def expand_inputs(paths):
     metadata.yaml expands to what it holds that is a bag (sub-folders that are bags, .mcap
     files; run ``rotor-pendulum reindex`` first on a split recording without metadata),
     sorted; a path that does not exist stays (its row reports it).  Names are the base
-    names (``.mcap`` dropped), made unique with ``-2``, ``-3`` ..."""
+    names (``.mcap`` dropped), made unique with ``-2``, ``-3`` ..., and never one of the
+    campaign's own files (``-bag`` added)."""
     items = []
     for p in paths:
         p = os.fspath(p)
@@ -105,6 +106,8 @@ def expand_inputs(paths):
             base = base[: -len(".mcap")]
         base = "".join(ch if ch.isalnum() or ch in "-_." else "_" for ch in base).lstrip(".")
         base = base or "bag"
+        if base in CAMPAIGN_FILES:  # a bag named outputs.parquet.mcap: not the campaign's file
+            base += "-bag"
         n = seen.get(base, 0) + 1
         seen[base] = n
         out.append((base if n == 1 else f"{base}-{n}", p))
@@ -400,10 +403,12 @@ def _check_out(out_dir, items, force):
     if os.path.lexists(out_dir) and not os.path.isdir(out_dir):
         raise CampaignError(f"--out {out_dir} exists and is not a folder")
     present = [f for f in CAMPAIGN_FILES if os.path.lexists(os.path.join(out_dir, f))]
-    if present and not force and not os.path.isfile(os.path.join(out_dir, "campaign.json")):
+    manifest = Manifest(out_dir, "a campaign")
+    foreign = [f for f in present if not manifest.owns(f)]
+    if foreign or manifest.foreign:  # refused before any work, not after all of it
         raise CampaignError(
-            f"{out_dir} holds {', '.join(present)} but no campaign.json: not a campaign's "
-            "folder; choose another --out"
+            f"{out_dir} holds {', '.join(foreign or [MANIFEST])}, which a campaign did not "
+            "write (or which changed since): choose another --out"
         )
 
 

@@ -264,3 +264,26 @@ def test_real_scheduler_two_workers_and_a_killed_worker_task_is_redone(tmp_path)
             except ProcessLookupError:
                 pass
             p.wait(timeout=30)
+
+
+@pytest.mark.process
+@pytest.mark.slow
+def test_names_of_the_campaigns_own_files(tmp_path):
+    """A bag named outputs.parquet.mcap gets a folder of its own name (outputs.parquet-bag),
+    never the campaign's outputs.parquet; a folder named campaign.json in --out is refused
+    in one line before any work (it crashed the campaign after all of it)."""
+    from rotor_pendulum_ros.campaign import expand_inputs
+
+    src = tmp_path / "in"
+    src.mkdir()
+    short_bag(tmp_path / "b", n=8)
+    (mcap,) = [f for f in os.listdir(tmp_path / "b") if f.endswith(".mcap")]
+    shutil.copy(tmp_path / "b" / mcap, src / "outputs.parquet.mcap")
+    ((name, _),) = expand_inputs([str(src / "outputs.parquet.mcap")])
+    assert name == "outputs.parquet-bag"
+    out = tmp_path / "out"
+    (out / "campaign.json").mkdir(parents=True)
+    r = run("campaign", str(src), "--out", str(out), "--workers", "1")
+    assert r.returncode == 2 and len(r.stderr.strip().splitlines()) == 1, r.stderr
+    assert "campaign.json" in r.stderr and (out / "campaign.json").is_dir()
+    assert sorted(os.listdir(out)) == ["campaign.json"]  # no work was done
