@@ -195,3 +195,45 @@ def test_a_killed_node_leaves_no_worker_behind(tmp_path):
     for w in alive:
         os.kill(w, signal.SIGKILL)
     assert not alive, "the worker outlived its node"
+
+
+REPLAY_FOREVER = """
+import sys
+from rotor_pendulum_ros.core.estimator import Estimator
+from rotor_pendulum_ros.config import default_config
+from rotor_pendulum_ros.replay import replay
+est = Estimator(default_config())
+k = 0
+while True:  # replays of the sample bag, the natural frequencies in the worker process
+    k += 1
+    print("replay", k, flush=True)
+    replay(sys.argv[1], est, f"{sys.argv[2]}/{k}", plots=False, parallel=True)
+"""
+
+
+@pytest.mark.process
+@pytest.mark.slow
+def test_a_killed_replay_leaves_no_worker_behind(tmp_path):
+    """replay's worker process (and multiprocessing's resource tracker) end when the replay
+    is SIGKILLed, not linger as orphans."""
+    from helpers import SAMPLE
+
+    proc = subprocess.Popen(
+        [sys.executable, "-c", REPLAY_FOREVER, SAMPLE, str(tmp_path)],
+        stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True, start_new_session=True,
+    )
+    try:
+        while not _children(proc.pid):
+            assert proc.poll() is None
+            proc.stdout.readline()  # a replay began: its worker starts
+        workers = _children(proc.pid)
+    finally:
+        os.killpg(proc.pid, signal.SIGKILL)
+        proc.wait(timeout=10)
+    t_end = time.monotonic() + 10  # the orphan watch looks every 0.5 s
+    while any(os.path.exists(f"/proc/{w}") for w in workers) and time.monotonic() < t_end:
+        time.sleep(0.1)
+    alive = [w for w in workers if os.path.exists(f"/proc/{w}")]
+    for w in alive:
+        os.kill(w, signal.SIGKILL)
+    assert not alive, "the worker outlived its replay"
