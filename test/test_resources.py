@@ -117,3 +117,35 @@ def test_the_node_says_when_its_recording_stops(tmp_path):
         peer.close()
     assert proc.returncode == 0, err.decode()[-2000:]
     assert "recording closed" in err.decode() and "incomplete" in err.decode()
+
+
+SHRINKING = """
+import os, sys
+from rotor_pendulum_ros.core.errors import RotorPendulumError
+from rotor_pendulum_ros.io.bag import BagReader
+path = sys.argv[1]
+(mcap,) = [os.path.join(path, f) for f in os.listdir(path) if f.endswith(".mcap")]
+r = BagReader(path)
+r.scan()  # sizes and chunks known ...
+os.truncate(mcap, os.path.getsize(mcap) // 3)  # ... then the file shrinks under the reader
+n = 0
+try:
+    for m in r.messages():
+        n += 1
+except RotorPendulumError as exc:
+    print("refused:", exc)
+    sys.exit(2)
+print("read", n, "skipped", len(r.skipped))
+"""
+
+
+@pytest.mark.process
+def test_a_file_that_shrinks_while_read_is_a_clear_error_not_a_crash(tmp_path):
+    """The reader reads by pread, not through a memory map: a file cut while it is read is
+    a one-line error or damage read past, never SIGBUS."""
+    bag = tmp_path / "bag"
+    shutil.copytree(SAMPLE, bag)
+    p = subprocess.run([sys.executable, "-c", SHRINKING, str(bag)], capture_output=True,
+                       text=True, timeout=120, cwd=ROOT)
+    assert p.returncode in (0, 2), (p.returncode, p.stderr[-500:])
+    assert "Traceback" not in p.stderr, p.stderr

@@ -5,7 +5,6 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 import heapq
 import io
-import mmap
 import os
 import stat
 import struct
@@ -25,6 +24,9 @@ COMPRESSIONS = ("", "zstd", "lz4")
 MAX_CHUNK_BYTES = 256 * 1024 * 1024
 _REC = struct.Struct("<BQ")
 _CHUNK_HEAD = struct.Struct("<QQQII")  # start, end, uncompressed size, crc, compression length
+_FOOTER = struct.Struct("<BQQQI")
+_INDEX_HEAD = struct.Struct("<BQHI")
+_U64, _U32 = struct.Struct("<Q"), struct.Struct("<I")
 
 
 @dataclass
@@ -72,6 +74,50 @@ class _ChunkRef:
     t1: int
     messages: int | None = None
     loose: list | None = None  # top-level Message records instead of a chunk: [(start, end)]
+
+
+class _FileView:
+    """Bytes of a file read on demand by ``os.pread``: what ``mmap`` gave, without its
+    SIGBUS when the file shrinks while it is read (a short read instead, which the reader
+    reports as the file having changed)."""
+
+    def __init__(self, fd, size):
+        self.fd = fd
+        self.size = size
+
+    def __len__(self):
+        return self.size
+
+    def __getitem__(self, key):
+        if isinstance(key, slice):
+            start, stop, _ = key.indices(self.size)
+            return os.pread(self.fd, max(stop - start, 0), start) if stop > start else b""
+        data = os.pread(self.fd, 1, key if key >= 0 else self.size + key)
+        if not data:
+            raise IndexError(key)
+        return data[0]
+
+    def unpack(self, st, offset):
+        """``st`` (a struct.Struct) unpacked at ``offset``; BagError if the file has shrunk."""
+        data = self[offset: offset + st.size]
+        if len(data) < st.size:
+            raise BagError(f"the file shrank while it was read (at byte {offset})")
+        return st.unpack(data)
+
+    def find(self, sub, start=0, block=1 << 20):
+        """The first offset >= ``start`` of ``sub``, or -1 (read a block at a time)."""
+        while start < self.size:
+            data = self[start: start + block + len(sub) - 1]
+            i = data.find(sub)
+            if i >= 0:
+                return start + i
+            if len(data) < block:
+                return -1
+            start += block
+        return -1
+
+    def close(self):
+        os.close(self.fd)
 
 
 class _File:
@@ -184,9 +230,11 @@ class BagReader:
                 if not stat.S_ISREG(st.st_mode):
                     self._warn(f"{path}: not a regular file (a FIFO, device or socket): not read")
                     continue
-                with open(path, "rb") as fh:
-                    f.size = st.st_size
-                    f.mm = mmap.mmap(fh.fileno(), 0, access=mmap.ACCESS_READ) if f.size else None
+                f.size = st.st_size
+                fd = os.open(path, os.O_RDONLY)
+                f.mm = _FileView(fd, f.size) if f.size else None
+                if f.mm is None:
+                    os.close(fd)
             except OSError as exc:
                 self._warn(f"{path}: cannot be opened ({exc.strerror})")
                 continue
@@ -223,8 +271,8 @@ class BagReader:
         if foot < 8 or mm[n - 8:] != MAGIC or mm[foot] != OP_FOOTER:
             return
         try:
-            op, ln, s_start, so_start, crc = struct.unpack_from("<BQQQI", mm, foot)
-        except struct.error:
+            op, ln, s_start, so_start, crc = mm.unpack(_FOOTER, foot)
+        except (struct.error, BagError):
             return
         if ln != 20 or s_start == 0 or not 8 <= s_start < foot:
             return
@@ -265,7 +313,7 @@ class BagReader:
             for idx in f.summary_index.get(off, []):
                 if idx + 15 > f.size:
                     return None
-                op, _, _, nbytes = struct.unpack_from("<BQHI", f.mm, idx)
+                op, _, _, nbytes = f.mm.unpack(_INDEX_HEAD, idx)
                 if op != OP_MESSAGE_INDEX:
                     return None
                 total += nbytes // 16
@@ -276,7 +324,7 @@ class BagReader:
         mm = f.mm
         if ln < _CHUNK_HEAD.size + 8 or p + 9 + ln > f.size:
             return None
-        t0, t1, usize, _, clen = _CHUNK_HEAD.unpack_from(mm, p + 9)
+        t0, t1, usize, _, clen = mm.unpack(_CHUNK_HEAD, p + 9)
         if t0 > t1 or usize > MAX_CHUNK_BYTES or clen > 8:
             return None
         q = p + 9 + _CHUNK_HEAD.size
@@ -286,7 +334,7 @@ class BagReader:
                 return None
         except UnicodeDecodeError:
             return None
-        (rlen,) = struct.unpack_from("<Q", mm, q + clen)
+        (rlen,) = mm.unpack(_U64, q + clen)
         if _CHUNK_HEAD.size + clen + 8 + rlen != ln:
             return None
         return _ChunkRef(f.index, p, p + 9 + ln, t0, t1)
@@ -306,7 +354,7 @@ class BagReader:
         the next offset holding a plausible chunk whose CRC checks; None if there is none."""
         for off in f.summary_chunks:
             if off >= after and off + 9 <= f.size:
-                op, ln = _REC.unpack_from(f.mm, off)
+                op, ln = f.mm.unpack(_REC, off)
                 if op == OP_CHUNK and self._chunk_ref(f, off, ln) is not None:
                     return off
         q = after
@@ -314,7 +362,7 @@ class BagReader:
             q = f.mm.find(b"\x06", q)
             if q < 0 or q + 9 > f.size:
                 return None
-            _, ln = _REC.unpack_from(f.mm, q)
+            _, ln = f.mm.unpack(_REC, q)
             ref = self._chunk_ref(f, q, ln)
             if ref is not None and self._chunk_valid(f, ref):
                 return q
@@ -333,7 +381,7 @@ class BagReader:
                     f, p, n, "the file ends inside a record header (a recording cut short?)"
                 )
                 break
-            op, ln = _REC.unpack_from(mm, p)
+            op, ln = mm.unpack(_REC, p)
             end = p + 9 + ln
             ref = None
             bad = None
@@ -363,7 +411,7 @@ class BagReader:
                 last_chunk = ref
             elif op == OP_MESSAGE_INDEX:
                 if last_chunk is not None and ln >= 6:
-                    (nbytes,) = struct.unpack_from("<I", mm, p + 9 + 2)
+                    (nbytes,) = mm.unpack(_U32, p + 9 + 2)
                     last_chunk.messages = (last_chunk.messages or 0) + nbytes // 16
             else:
                 last_chunk = None
@@ -392,7 +440,7 @@ class BagReader:
         for k in range(0, len(loose), 4096):
             part = loose[k: k + 4096]
             times = [
-                struct.unpack_from("<Q", f.mm, a + 9 + 2 + 4)[0]
+                f.mm.unpack(_U64, a + 9 + 2 + 4)[0]
                 for a, _ in part
                 if _ - a >= 9 + 22
             ]
