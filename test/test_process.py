@@ -237,3 +237,34 @@ def test_a_killed_replay_leaves_no_worker_behind(tmp_path):
     for w in alive:
         os.kill(w, signal.SIGKILL)
     assert not alive, "the worker outlived its replay"
+
+
+@pytest.mark.process
+@pytest.mark.parametrize(
+    "case",
+    ["number_for_a_string_in_a_file", "number_for_a_string_on_the_command_line",
+     "missing_params_file", "params_file_not_yaml"],
+)
+def test_every_refused_start_is_one_fatal_line_and_exit_2(tmp_path, case):
+    """A number for a string parameter (``frame_id: 12``; ``-p rotor_joint:=3``), a params
+    file that is missing or not YAML: the one FATAL line naming the key or the file, exit
+    status 2 -- never a crash at the first input or rcl's traceback."""
+    good = os.path.join(CONFIG_DIR, "paper_table2_blade.yaml")
+    if case == "number_for_a_string_in_a_file":
+        f = tmp_path / "p.yaml"
+        text = open(good).read()
+        f.write_text(text.replace("ros__parameters:", "ros__parameters:\n    frame_id: 12", 1))
+        args, key = ["--params-file", str(f)], "frame_id"
+    elif case == "number_for_a_string_on_the_command_line":
+        args, key = ["--params-file", good, "-p", "rotor_joint:=3"], "rotor_joint"
+    elif case == "missing_params_file":
+        args, key = ["--params-file", str(tmp_path / "nowhere.yaml")], "nowhere.yaml"
+    else:
+        f = tmp_path / "bad.yaml"
+        f.write_text("{[: not yaml\n")
+        args, key = ["--params-file", str(f)], "bad.yaml"
+    p = subprocess.run(ENTRY + ["--ros-args", *args], env=_env(64), capture_output=True,
+                       text=True, timeout=60)
+    assert p.returncode == 2, p.stderr
+    lines = [ln for ln in p.stderr.splitlines() if ln.strip()]
+    assert len(lines) == 1 and "FATAL" in lines[0] and key in lines[0], p.stderr

@@ -42,7 +42,18 @@ def run(node_factory, args=None, lifecycle=False):
 
     if _STOP.is_set():
         return 0
-    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    refused = _params_files_refused(sys.argv[1:] if args is None else args)
+    if refused:
+        sys.stderr.write(
+            f"[FATAL] [rotor_vibration_estimator]: invalid configuration: {refused}\n"
+        )
+        return EXIT_CONFIG
+    try:
+        rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    except Exception as exc:  # rcl's own argument errors: one line, not its traceback
+        text = " ".join(str(exc).split())[:300]
+        sys.stderr.write(f"[FATAL] [rotor_vibration_estimator]: invalid arguments: {text}\n")
+        return EXIT_CONFIG
     node = None
     code = 0
     try:
@@ -71,6 +82,21 @@ def run(node_factory, args=None, lifecycle=False):
                 )
         rclpy.try_shutdown()
     return code
+
+
+def _params_files_refused(argv):
+    """The rule a ``--params-file`` of ``argv`` breaks (missing, unreadable, not a ROS 2
+    parameters file), or None: rcl would end in a traceback from ``rclpy.init``."""
+    from ..config import load_parameters
+    from ..core.errors import RotorPendulumError
+
+    files = [b for a, b in zip(argv, argv[1:]) if a == "--params-file"]
+    for path in files:
+        try:
+            load_parameters(path)
+        except RotorPendulumError as exc:
+            return str(exc)
+    return None
 
 
 def estimator(args=None):

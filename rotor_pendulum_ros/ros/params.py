@@ -54,6 +54,30 @@ def _coerce(kind, value):
     return value
 
 
+def _type_rule(kind, value):
+    """None if ``value`` is of the schema's ``kind``, else the rule it breaks: a number given
+    to a string parameter (``frame_id: 12``, ``-p rotor_joint:=3``) is refused, never
+    declared as a number (rclpy types a parameter by its first value)."""
+    def number(v):
+        return isinstance(v, (int, float)) and not isinstance(v, bool)
+
+    ok = {
+        "string": lambda v: isinstance(v, str),
+        "string[]": lambda v: isinstance(v, list) and all(isinstance(x, str) for x in v),
+        "double": lambda v: isinstance(v, float),
+        "int": lambda v: isinstance(v, int) and not isinstance(v, bool),
+        "double[]": lambda v: isinstance(v, list) and all(number(x) for x in v),
+        "int[]": lambda v: isinstance(v, list)
+        and all(isinstance(x, int) and not isinstance(x, bool) for x in v),
+    }.get(kind)
+    if ok is None or ok(value):
+        return None
+    if kind == "string":
+        return ("must be a string: quote it (YAML '12'; on the command line "
+                "-p name:=\"'12'\")")
+    return f"must be of type {kind}"
+
+
 def plain(value):
     """A parameter value as the core takes it: rclpy gives arrays set through the
     parameter services as ``array.array`` (declared ones as lists); the core reads lists."""
@@ -83,6 +107,9 @@ def declare_all(node, live_blade=False):
         value = _coerce(kind, value)
         if value is None:
             return
+        broken = _type_rule(kind, value)
+        if broken:
+            raise ConfigError(key, value, broken)
         ro = not (is_live(key) or (live_blade and entry not in NODE_SCHEMA))
         try:
             node.declare_parameter(
