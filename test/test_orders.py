@@ -23,7 +23,7 @@ from rotor_pendulum_ros.session.inputs import InputState
 from rotor_pendulum_ros.io import cdr
 from rotor_pendulum_ros.io.bag import BagReader, BagWriter
 
-from helpers import NAMES, run
+from helpers import NAMES, paper_config, run
 from helpers import time_domain_hub
 
 BEST_EFFORT = {
@@ -335,3 +335,20 @@ def test_replay_identifies_the_load_from_recorded_measurements(tmp_path):
         assert abs(got - load[u]) < 1e-6 * abs(load["l_z"]), (u, got)
     with BagReader(out / "bag") as reader:
         assert "/estimated_load/real" in reader.channels()
+
+
+def test_after_the_clock_goes_back_outputs_carry_the_current_clocks_stamps():
+    """A sim clock 7000 -> 6000 s (a bag played again): a speed-only input after it gives an
+    output stamped with that speed's stamp, not with the load's from before (it was 1007 s
+    ahead of the clock)."""
+    from rotor_pendulum_ros.core.estimator import Estimator
+
+    est = Estimator(paper_config("paper_table2_spherical"))
+    st = InputState(max_lead_ns=500_000_000)
+    s = 1_000_000_000
+    st.on_rotor_speed(["main_rotor"], [37.7], 7000 * s, est, now_ns=7000 * s)
+    st.on_load((0, 0, 100.0), (0, 0, 0), 7007 * s // 1, now_ns=7007 * s)
+    assert st.current(est)[2] == 7007 * s
+    st.on_rotor_speed(["main_rotor"], [37.7], 6000 * s, est, now_ns=6000 * s)  # it went back
+    assert st.clock_resets == 1
+    assert st.current(est)[2] == 6000 * s  # the newest input on the current clock

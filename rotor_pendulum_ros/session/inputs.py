@@ -18,7 +18,9 @@ bag record's log time; 0 means "no clock yet" and disables the clock rules):
   of its topic -- where an accepted stamp counts at most as "now" (its receive time), so
   that one message stamped ahead of the clock can never hold back the ones after it;
 * when the clock itself jumps back by more than ``max_lead_ns`` (a simulation reset, a
-  bag played again) the ordering starts afresh.
+  bag played again, ``use_sim_time`` switched on) the ordering starts afresh, and the
+  inputs held from before count as stamped 0: an output carries the stamp of the newest
+  input it used on the current clock.
 """
 
 from __future__ import annotations
@@ -64,8 +66,7 @@ class InputState:
                     f"{self.max_lead_ns * 1e-9:g} s ahead is a fault",
                 )
             if last is not None and now_ns + self.max_lead_ns < last:
-                self._keys.clear()  # the clock went back: start afresh
-                self.clock_resets += 1
+                self._restart()
                 last = None
             key = min(stamp_ns, now_ns)
         else:
@@ -75,6 +76,20 @@ class InputState:
                 topic, f"stamp {stamp_ns} ns", f"older than the newest accepted ({last} ns)"
             )
         return key
+
+    def _restart(self):
+        """The clock went back (a simulation reset, a bag played again): the ordering
+        starts afresh, and the inputs held from before count as stamped 0, so that an
+        output carries the stamp of the newest input on the current clock."""
+        self._keys.clear()
+        self.clock_resets += 1
+        if self.speed is not None:
+            self.speed = (self.speed[0], 0)
+        if self.load_re is not None:
+            self.load_re = (self.load_re[0], 0)
+        self.load_im = (self.load_im[0], 0)
+        for pair in self.order_loads.values():
+            pair[:] = [(v, 0) for v, _ in pair]
 
     def on_rotor_speed(self, names, velocities, stamp_ns, estimator=None, now_ns=0):
         names = list(names)
