@@ -300,3 +300,22 @@ def test_natural_frequencies_follow_a_hold(rig):
         peer.speed(held)
         peer.spin(0.01)
     assert peer.spin_until(lambda: last_speed() == pytest.approx(held, rel=1e-9), timeout=60)
+
+
+def test_the_duplicate_status_clears_when_the_duplicate_has_gone(rig, monkeypatch):
+    """Another node of this name on the graph after the start turns the ``node`` status
+    ERROR; once it has left, the status is OK again (it stayed ERROR for good)."""
+    from rotor_pendulum_ros.ros import node as node_module
+
+    monkeypatch.setattr(node_module, "DUPLICATE_WINDOW", 0.0)  # past the start's refusal
+    peer, node = rig(params={"diagnostics_period": 0.1})
+    twin = rclpy.create_node("rotor_vibration_estimator", context=peer.ctx)
+
+    def level_now(want):
+        return lambda: peer.statuses(": node") and peer.statuses(": node")[-1][0] == want
+
+    assert peer.spin_until(level_now(2), timeout=30)
+    assert "another node named" in peer.statuses(": node")[-1][1]
+    twin.destroy_node()
+    assert peer.spin_until(level_now(0), timeout=30)
+    assert not node.refused

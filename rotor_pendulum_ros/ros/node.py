@@ -293,7 +293,9 @@ class EstimatorCore:
         except Exception:
             return
         me = (self.get_name(), self.get_namespace())
-        if sum(1 for n in names if n == me) > 1:
+        if sum(1 for n in names if n == me) <= 1:
+            self._duplicate = None  # (again) alone on the graph: the status clears
+        else:
             self._duplicate = (
                 f"another node named {self._fqn} is on the graph: each input "
                 "would be answered twice"
@@ -433,8 +435,7 @@ class EstimatorCore:
         live = self.live
         if not self._active or live is None or live.stopped or not self.context.ok():
             return
-        if self._duplicate is None:
-            self._check_duplicate()
+        self._check_duplicate()  # every time: a duplicate that has gone clears the status
         failed = self.recorder.writer.error if self.recorder is not None else None
         if self._duplicate:
             level, message = ERROR, self._duplicate
