@@ -45,8 +45,10 @@ class ModalSchedule:
     """When the natural frequencies are recomputed (the node's rule, replayed the same):
     when Omega has moved by more than ``tolerance`` from the last computation, or, once
     Omega has stayed within a tenth of the tolerance for ``hold`` seconds, at the held
-    speed (so that a run-up stopping between two recomputations is not left with the
-    frequencies of a speed it has left).  Times are the rotor-speed stamps [ns]."""
+    speed if that is more than a tenth of the tolerance from the last computation (so that
+    a run-up stopping between two recomputations is not left with the frequencies of a
+    speed it has left, and a speed held with jitter is computed once).  Times are the
+    rotor-speed stamps [ns]."""
 
     def __init__(self, tolerance, hold):
         self.tolerance = float(tolerance)
@@ -63,7 +65,9 @@ class ModalSchedule:
         if self._ref is None or abs(W - self._ref[0]) > 0.1 * self.tolerance or t < self._ref[1]:
             self._ref = (W, t)
             return False
-        return t - self._ref[1] >= self.hold_ns and abs(W - self.last) > 1e-9 * max(abs(W), 1.0)
+        # held long enough, and somewhere else than the last computation (beyond the hold
+        # band): a speed held with jitter below it is computed once, not at every hold
+        return t - self._ref[1] >= self.hold_ns and abs(W - self.last) > 0.1 * self.tolerance
 
     def done(self, W, stamp_ns):
         self.last = float(W)

@@ -1,0 +1,66 @@
+"""The session's rules on their own (no ROS, no bag): the modal schedule, rejections and
+the status records the node and replay both publish."""
+
+import numpy as np
+
+from rotor_pendulum_ros.core.errors import InputError
+from rotor_pendulum_ros.core.estimator import ERROR, OK, WARN, Estimator, ModalSchedule
+from rotor_pendulum_ros.session import Session
+
+from helpers import paper_config
+
+S = 1_000_000_000
+
+
+def test_a_held_speed_with_jitter_is_computed_once():
+    """A speed held 10 s with +-3 mrad/s of jitter (far below the 0.5 rad/s tolerance) after
+    one computation: nothing more is due (it was due at every hold, 0.5 s, and each request
+    superseded the one in progress)."""
+    sched = ModalSchedule(0.5, 0.5)
+    rng = np.random.default_rng(3)
+    due = []
+    for k in range(1000):
+        W = 37.7 + rng.uniform(-3e-3, 3e-3)
+        if sched.due(W, k * S // 100):
+            sched.done(W, k * S // 100)
+            due.append(k)
+    assert due == [0]
+
+
+def test_a_speed_held_elsewhere_than_the_last_computation_is_computed_after_the_hold():
+    """A run-up that stops 0.3 rad/s past its last computation (inside the tolerance): the
+    frequencies of the held speed are due once it has held for ``hold`` (0.5 s), then not
+    again."""
+    sched = ModalSchedule(0.5, 0.5)
+    assert sched.due(37.4, 0)
+    sched.done(37.4, 0)
+    due = []
+    for k in range(1, 200):
+        if sched.due(37.7, k * S // 100):
+            sched.done(37.7, k * S // 100)
+            due.append(k)
+    assert due == [51]  # the first stamp 0.5 s after the hold began (at 0.01 s)
+
+
+def test_rejections_and_the_inputs_status():
+    est = Estimator(paper_config("paper_table2_spherical"))
+    s = Session(est, now_s=0.0)
+    try:
+        s.rotor_speed(["tail_rotor"], [30.0], [], S, S)
+    except InputError as exc:
+        s.reject(str(exc))
+    s.rotor_speed(["main_rotor"], [30.0], [], 2 * S, 2 * S)
+    st = s.input_status(2.0)
+    assert st.level == ERROR and "rejected 1 input(s)" in st.message
+    assert st.values["rejected"] == 1 and st.values["rotor_speed_in"] == 2
+    assert st.values["rotor_speed_rate_hz"] == 1.0  # two inputs over the 2 s period
+    assert s.input_status(3.0).level == OK  # the next period: no new rejection
+
+
+def test_an_estimate_at_rest_warns_and_is_not_a_rejection():
+    est = Estimator(paper_config("paper_table2_spherical"))
+    s = Session(est)
+    assert s.estimate_failed(0.0, InputError("rotor_speed", 0.0, "is zero")) is None
+    assert s.estimate.level == WARN and s.counts["rejected"] == 0
+    reason = s.estimate_failed(30.0, RuntimeError("boom"))
+    assert s.counts["rejected"] == 1 and reason.startswith("estimate: RuntimeError")
