@@ -1,6 +1,9 @@
-"""Shared fixtures: the paper's cases, built once per session."""
+"""Shared fixtures: the paper's cases, built once per session; a watchdog per test."""
 
+import faulthandler
 import os
+import signal
+import sys
 
 from hypothesis import settings
 import pytest
@@ -16,6 +19,35 @@ from helpers import paper_config
 settings.register_profile("repeatable", derandomize=True)
 settings.register_profile("explore", derandomize=False)
 settings.load_profile(os.environ.get("HYPOTHESIS_PROFILE", "repeatable"))
+
+# A test that hangs fails after this many seconds (with every thread's traceback on stderr)
+# and the suite goes on: one hang must not eat CI's whole budget with no word of where.  The
+# slowest test takes about a minute on a loaded 2-core machine; RPR_TEST_LIMIT_S=0 turns the
+# watchdog off (a debugger).
+TEST_LIMIT_S = float(os.environ.get("RPR_TEST_LIMIT_S", "600"))
+
+
+@pytest.hookimpl(hookwrapper=True)
+def pytest_runtest_call(item):
+    """Run the test under a SIGALRM watchdog of TEST_LIMIT_S; a hang stuck in C, where the
+    alarm's Python handler cannot run, ends the run 60 s later with the tracebacks."""
+    if TEST_LIMIT_S <= 0:
+        yield
+        return
+
+    def expire(signum, frame):
+        faulthandler.dump_traceback(file=sys.stderr, all_threads=True)
+        pytest.fail(f"ran longer than RPR_TEST_LIMIT_S={TEST_LIMIT_S:g} s: stopped", False)
+
+    previous = signal.signal(signal.SIGALRM, expire)
+    signal.setitimer(signal.ITIMER_REAL, TEST_LIMIT_S)
+    faulthandler.dump_traceback_later(TEST_LIMIT_S + 60, exit=True)
+    try:
+        yield
+    finally:
+        faulthandler.cancel_dump_traceback_later()
+        signal.setitimer(signal.ITIMER_REAL, 0)
+        signal.signal(signal.SIGALRM, previous)
 
 
 @pytest.fixture(scope="session")

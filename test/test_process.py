@@ -220,16 +220,21 @@ def test_a_killed_replay_leaves_no_worker_behind(tmp_path):
 
     proc = subprocess.Popen(
         [sys.executable, "-c", REPLAY_FOREVER, SAMPLE, str(tmp_path)],
-        stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True, start_new_session=True,
+        stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True,
     )
+    # Poll: a replay's worker lives only while that replay runs, so a look only between
+    # replays (as this test once did, blocked on the child's stdout) can miss every one.
     try:
-        while not _children(proc.pid):
-            assert proc.poll() is None
-            proc.stdout.readline()  # a replay began: its worker starts
-        workers = _children(proc.pid)
+        workers = []
+        t_give_up = time.monotonic() + 300  # many replays even on a loaded machine
+        while not workers and time.monotonic() < t_give_up:
+            assert proc.poll() is None, "the replay loop ended"
+            workers = _children(proc.pid)
+            time.sleep(0.02)
     finally:
         os.killpg(proc.pid, signal.SIGKILL)
         proc.wait(timeout=10)
+    assert workers, "no worker seen in 300 s of replays"
     t_end = time.monotonic() + 10  # the orphan watch looks every 0.5 s
     while any(os.path.exists(f"/proc/{w}") for w in workers) and time.monotonic() < t_end:
         time.sleep(0.1)
