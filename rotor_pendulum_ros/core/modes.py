@@ -384,16 +384,60 @@ def mode_shapes(system: BladeSystem, roots):
     singular values (n, k) of the march's root system at each root (null vector = last),
     the states recovered along the span by back-substitution (``BladeSystem.states``).
     A root repeated j times in ``roots`` (``roots.multiplicity``: a null space of that
-    dimension) takes the j smallest singular vectors, one each."""
+    dimension) takes the j smallest singular vectors, one each, turned into the basis
+    that separates flap from lag and torsion (:func:`_separate`)."""
     roots = np.asarray(roots)
     m = system.march(roots, record=True)
     _, s, vh = np.linalg.svd(m.M)
-    rank = np.zeros(roots.size, dtype=int)  # 0 for a root's first occurrence, 1 next ...
-    for i in range(1, roots.size):
-        if roots[i] == roots[i - 1]:
-            rank[i] = rank[i - 1] + 1
-    w = vh[np.arange(roots.size), -1 - rank, :].conj()
-    return system.states(m, w), m.unknowns(w), s
+    w = vh[:, -1, :].conj()
+    groups = []
+    i = 0
+    while i < roots.size:  # runs of equal roots
+        j = i + 1
+        while j < roots.size and roots[j] == roots[i]:
+            j += 1
+        if j - i > 1:
+            # the null space from the first one's SVD: each copy's matrix is the same only
+            # to round-off (batched BLAS), and the singular vectors of a repeated singular
+            # value are any basis of its space, so copies' own vectors need not be orthogonal
+            w[i:j] = vh[i, -(j - i):, :][::-1].conj()
+            groups.append(np.arange(i, j))
+        i = j
+    states, u = system.states(m, w), m.unknowns(w)
+    for group in groups:
+        states[group], u[group] = _separate(system, states[group], u[group])
+    return states, u, s
+
+
+def _separate(system, states, u):
+    """The shapes of one repeated root in the basis that diagonalises the flap energy
+    against the blade's whole kinetic energy (a generalised Hermitian eigenproblem on
+    the null space, smallest flap share first).
+
+    Any basis of the null space is a set of mode shapes of the root; which one LAPACK's
+    SVD returns is round-off (a uniform blade of equal flap and lag stiffness at rest
+    gave pure flap and lag shapes with one OpenBLAS, two mixtures with the next).  This
+    basis is the pure flap and pure lag shape whenever the two are uncoupled, and the
+    shapes are linear in the null vector, so the same combination turns ``states`` and
+    ``u``.  A group whose blade energy form is singular (a shape with no blade motion)
+    is left as it came."""
+    from scipy.linalg import eigh
+
+    mass, ip = system.blade.inertia_weights(system.edges)
+    h = 0.5 * np.diff(system.edges)
+
+    def gram(weight, col):
+        y = states[:, :, col]
+        prod = weight * np.conj(y)[:, None, :] * y[None, :, :]
+        return np.sum((prod[..., 1:] + prod[..., :-1]) * h, axis=-1)
+
+    flap = gram(mass, 0)
+    total = flap + gram(mass, 1) + gram(ip, 4)
+    ev = np.linalg.eigvalsh(total)
+    if ev[0] <= 1e-12 * ev[-1]:
+        return states, u
+    _, v = eigh(flap, total)
+    return np.einsum("ij,i...->j...", v, states), np.einsum("ij,i...->j...", v, u)
 
 
 def _blade_energies(system, x, states):
