@@ -40,8 +40,8 @@ def parameters_from_yaml(
     return parameters_for(text, node or NODE_FQN, source=source)
 
 
-def load_parameters(path: str | os.PathLike, node: str | None = None) -> dict:
-    path = os.fspath(path)
+def _read_parameters_file(path: str) -> bytes:
+    """The bytes of a parameters file: a regular file of at most MAX_BYTES, else ConfigError."""
     from .paramfile import MAX_BYTES
 
     try:
@@ -55,10 +55,25 @@ def load_parameters(path: str | os.PathLike, node: str | None = None) -> dict:
                 f"is {st.st_size} bytes, larger than a parameter file may be " f"({MAX_BYTES})",
             )
         with open(path, "rb") as fh:
-            text = fh.read(MAX_BYTES + 1)
+            return fh.read(MAX_BYTES + 1)
     except OSError as exc:
         raise ConfigError("config", path, f"cannot be read ({exc.strerror})") from None
-    return parameters_from_yaml(text, source=path, node=node)
+
+
+def check_parameters_file(path: str | os.PathLike) -> None:
+    """Raise ConfigError unless ``path`` is a readable ROS 2 parameters file (YAML, node sections
+    with ``ros__parameters``).  Which of its sections apply to a node is not checked: that
+    needs the node's name after remapping, which only rcl knows."""
+    from .paramfile import parse
+
+    path = os.fspath(path)
+    parse(_read_parameters_file(path), source=path)
+
+
+def load_parameters(path: str | os.PathLike, node: str | None = None) -> dict:
+    """Read the flat parameters node ``node`` gets from the parameters file ``path``."""
+    path = os.fspath(path)
+    return parameters_from_yaml(_read_parameters_file(path), source=path, node=node)
 
 
 def load_config(path: str | os.PathLike, node: str | None = None) -> RotorConfig:

@@ -86,14 +86,16 @@ def run(node_factory, args=None, lifecycle=False):
 
 def _params_files_refused(argv):
     """The rule a ``--params-file`` of ``argv`` breaks (missing, unreadable, not a ROS 2
-    parameters file), or None: rcl would end in a traceback from ``rclpy.init``."""
-    from ..config import load_parameters
+    parameters file), or None: rcl would end in a traceback from ``rclpy.init``.  Only the
+    file is checked here: which sections apply is the node's business once rcl has resolved
+    its name (``-r __ns:=/rotor1 -r __node:=est_a`` and a dump's ``/rotor1/est_a:``)."""
+    from ..config.build import check_parameters_file
     from ..core.errors import RotorPendulumError
 
     files = [b for a, b in zip(argv, argv[1:]) if a == "--params-file"]
     for path in files:
         try:
-            load_parameters(path)
+            check_parameters_file(path)
         except RotorPendulumError as exc:
             return str(exc)
     return None
