@@ -308,6 +308,9 @@ def test_a_remapped_namespaced_node_records_the_graph_names_and_qos(colcon_insta
     # an input: what the client's publisher offers (best effort), not the node's guess
     (offered,) = topics["/heli/rotor_speed"]["offered_qos_profiles"]
     assert offered["reliability"] == "best_effort"
+    # ... and, as rosbag2 records another node's publisher, its history unknown (the graph
+    # does not carry it) with depth 0 -- not the node's own keep_all guess
+    assert (offered["history"], offered["depth"]) == ("unknown", 0)
 
 
 # -- a parameter dump loaded back --------------------------------------------------------------
@@ -326,7 +329,8 @@ def _dump(c, fqn):
     out = {}
     for n, v in zip(names, values):
         v = parameter_value_to_python(v)
-        v = list(v) if not isinstance(v, (str, bytes, bool, int, float)) else v
+        if v is not None and not isinstance(v, (str, bytes, bool, int, float)):
+            v = list(v)  # unset (harmonic_orders): None, which ros2 param dump writes null
         d = out
         parts = n.split(".")
         for p in parts[:-1]:
@@ -375,6 +379,8 @@ def test_a_parameter_dump_loads_back_without_a_word(colcon_install, tmp_path):
     for k, v in before.items():
         if isinstance(v, float) and v != v:
             assert after[k] != after[k], k
+        elif v is None:  # unset (harmonic_orders), dumped as null: unset again
+            assert after[k] is None, k
         else:
             assert (
                 list(after[k]) if not isinstance(v, (str, bool, int, float)) else after[k]

@@ -26,9 +26,11 @@ W0 = paper.OMEGA_360RPM
 def rig(tmp_path):
     made = []
 
-    def make(config="paper_table2_spherical.yaml", params=None, **kw):
+    def make(config="paper_table2_spherical.yaml", params=None, files=(), **kw):
         peer = Peer(tmp_path / f"bag{len(made)}")
         args = ["--ros-args", "--params-file", os.path.join(CONFIG_DIR, config)]
+        for f in files:
+            args += ["--params-file", str(f)]
         for k, v in (params or {}).items():
             args += ["-p", f"{k}:={v}"]
         node = EstimatorNode(context=peer.ctx, cli_args=args, **kw)
@@ -319,3 +321,192 @@ def test_the_duplicate_status_clears_when_the_duplicate_has_gone(rig, monkeypatc
     twin.destroy_node()
     assert peer.spin_until(level_now(0), timeout=30)
     assert not node.refused
+
+
+def _describe(peer, fqn, names=None):
+    """{name: descriptor} of ``fqn``'s parameters as ``ros2 param describe`` gets them
+    (every listed one when ``names`` is None)."""
+    from rcl_interfaces.srv import DescribeParameters, ListParameters
+
+    if names is None:
+        cli = peer.node.create_client(ListParameters, f"{fqn}/list_parameters")
+        assert cli.wait_for_service(timeout_sec=5.0)
+        fut = cli.call_async(ListParameters.Request())
+        assert peer.spin_until(fut.done, timeout=5.0)
+        names = list(fut.result().result.names)
+    cli = peer.node.create_client(DescribeParameters, f"{fqn}/describe_parameters")
+    assert cli.wait_for_service(timeout_sec=5.0)
+    fut = cli.call_async(DescribeParameters.Request(names=names))
+    assert peer.spin_until(fut.done, timeout=5.0)
+    return {d.name: d for d in fut.result().descriptors}
+
+
+def test_every_parameter_is_listed_with_its_type_and_range(rig):
+    """harmonic_orders (default []) is listed with its type (it was not declared when empty,
+    so neither listed nor settable) and every parameter can be got at once, as ``ros2 param
+    dump`` does (a statically typed unset parameter makes rclpy answer such a request with no
+    values at all); loss factor and load amplitudes advertise the ranges of their rules
+    (docs/configuration.md: loss_factor in [0, 1], l_z in [0, 1e9]); and every numeric key
+    whose rule has a lower bound advertises a range."""
+    from rcl_interfaces.msg import ParameterType
+    from rcl_interfaces.srv import GetParameters
+
+    from rotor_pendulum_ros.config.schema import schema_entry
+
+    peer, node = rig()
+    fqn = "/rotor_vibration_estimator"
+    d = _describe(peer, fqn)
+    assert "int[]" in d["harmonic_orders"].additional_constraints
+    cli = peer.node.create_client(GetParameters, f"{fqn}/get_parameters")
+    assert cli.wait_for_service(timeout_sec=5.0)
+    fut = cli.call_async(GetParameters.Request(names=sorted(d)))
+    assert peer.spin_until(fut.done, timeout=5.0)
+    got = dict(zip(sorted(d), fut.result().values))
+    assert len(got) == len(d) and got["harmonic_orders"].type == ParameterType.PARAMETER_NOT_SET
+    r = d["blade.loss_factor"].floating_point_range[0]
+    assert (r.from_value, r.to_value) == (0.0, 1.0)
+    r = d["loads.tip.l_z"].floating_point_range[0]
+    assert (r.from_value, r.to_value) == (0.0, 1e9)
+    scalar = {ParameterType.PARAMETER_DOUBLE: "floating_point_range",
+              ParameterType.PARAMETER_INTEGER: "integer_range"}
+    unranged = [
+        name
+        for name, x in d.items()
+        if x.type in scalar
+        and (e := schema_entry(name)) is not None
+        and e.lo is not None
+        and "NaN" not in e.extra
+        and not getattr(x, scalar[x.type])
+    ]
+    assert unranged == []
+    assert node.session.estimator.orders == (4,)  # unset harmonic_orders: none besides 4/rev
+
+
+def test_a_value_outside_an_advertised_range_is_refused_with_the_rule(tmp_path):
+    """rclpy enforces an advertised range itself; the rule speaks first (the key, the value
+    and the range; not rclpy's exception text)."""
+    from rotor_pendulum_ros.core.errors import ConfigError
+
+    peer = Peer(tmp_path / "b")
+    try:
+        with pytest.raises(ConfigError) as e:
+            EstimatorNode(
+                context=peer.ctx,
+                cli_args=[
+                    "--ros-args",
+                    "--params-file",
+                    os.path.join(CONFIG_DIR, "paper_table2_spherical.yaml"),
+                    "-p",
+                    "blade.loss_factor:=2.0",
+                ],
+            )
+        assert e.value.field == "blade.loss_factor" and "0 <= x <= 1" in str(e.value)
+        assert "Exception" not in str(e.value)
+    finally:
+        peer.close()
+
+
+def test_qos_overrides_apply_and_the_ones_not_taken_are_reported(rig, tmp_path):
+    """A params file's ``qos_overrides`` (rclpy's QoSOverridingOptions: history, depth,
+    reliability per resolved topic) change the node's own subscriptions and publishers, the
+    recording stores the publishers as made, and overrides no entity takes (another topic,
+    a policy the node does not override) are named, never silently dropped (they were all
+    ignored without a word)."""
+    import yaml
+    from rclpy.qos import ReliabilityPolicy
+
+    over = tmp_path / "qos.yaml"
+    over.write_text(yaml.safe_dump({"/**": {"ros__parameters": {"qos_overrides": {
+        "/rotor_speed": {"subscription": {"depth": 7, "reliability": "reliable"}},
+        "/root_loads/real": {"publisher": {"depth": 3}},
+        "/no_such_topic": {"publisher": {"depth": 3}},
+        "/natural_frequencies": {"publisher": {"durability": "volatile"}},
+    }}}}))
+    bag = tmp_path / "rec"
+    peer, node = rig(files=[over], params={"record_path": str(bag)})
+    (speed,) = [s for s in node._subs if s.topic_name == "/rotor_speed"]
+    assert speed.qos_profile.depth == 7
+    assert speed.qos_profile.reliability == ReliabilityPolicy.RELIABLE
+    assert node.pubs["root_loads/real"].qos_profile.depth == 3
+    assert node.pubs["root_loads/imag"].qos_profile.depth == 10  # the contract's
+    assert node._unused_qos_overrides() == [
+        "qos_overrides./natural_frequencies.publisher.durability",
+        "qos_overrides./no_such_topic.publisher.depth",
+    ]
+    # the peer's best-effort speeds no longer reach a reliable subscription: a reliable
+    # publisher does, once matched
+    from rclpy.event_handler import PublisherEventCallbacks
+    from sensor_msgs.msg import JointState
+
+    matched = []
+    peer.pub_speed = peer.node.create_publisher(
+        JointState, "rotor_speed", 10,
+        event_callbacks=PublisherEventCallbacks(matched=lambda e: matched.append(e)),
+    )
+    assert peer.spin_until(lambda: any(e.current_count for e in matched)), "never matched"
+    peer.speed(W0)
+    peer.load(l_z=TIP)
+    peer.output_for_newest()
+    node.destroy_node()
+    import yaml as y
+
+    meta = y.safe_load((bag / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
+    qos = {
+        t["topic_metadata"]["name"]: t["topic_metadata"]["offered_qos_profiles"]
+        for t in meta["topics_with_message_count"]
+    }
+    assert [p["depth"] for p in qos["/root_loads/real"]] == [3]
+    assert [p["depth"] for p in qos["/root_loads/imag"]] == [10]
+
+
+def test_a_qos_override_rclpy_cannot_apply_is_a_config_error(tmp_path):
+    """A bad value (rclpy's own error is a KeyError naming no key) refuses the start with
+    the key, the value and the rule."""
+    import yaml
+
+    from rotor_pendulum_ros.core.errors import ConfigError
+
+    for policy, value, rule in (("reliability", "sometimes", "reliable, best_effort"),
+                                ("depth", 0, "[1, 100000]")):
+        over = tmp_path / f"{policy}.yaml"
+        over.write_text(yaml.safe_dump({"/**": {"ros__parameters": {"qos_overrides": {
+            "/rotor_speed": {"subscription": {policy: value}}}}}}))
+        peer = Peer(tmp_path / policy)
+        try:
+            with pytest.raises(ConfigError) as e:
+                EstimatorNode(
+                    context=peer.ctx, cli_args=["--ros-args", "--params-file", str(over)]
+                )
+            assert e.value.field == f"qos_overrides./rotor_speed.subscription.{policy}"
+            assert rule in str(e.value)
+        finally:
+            peer.close()
+
+
+def test_the_managed_node_says_cleanup_and_configure_not_restart(tmp_path):
+    """A configured managed node refuses blade data with the way to change it that works
+    without a restart: cleanup, set, configure."""
+    from rclpy.parameter import Parameter
+
+    from rotor_pendulum_ros.ros.lifecycle import ManagedEstimatorNode
+
+    peer = Peer(tmp_path / "b")
+    node = ManagedEstimatorNode(context=peer.ctx, cli_args=["--ros-args"])
+    try:
+        node.trigger_configure()
+        gj = list(node.get_parameter("blade.gj").value)
+        (r,) = node.set_parameters([Parameter("blade.gj", value=[2 * g for g in gj])])
+        assert not r.successful
+        assert "cleanup" in r.reason and "configure" in r.reason and "restart" not in r.reason
+        node.trigger_cleanup()
+        (r,) = node.set_parameters([Parameter("blade.gj", value=[2 * g for g in gj])])
+        assert r.successful, r.reason
+        # harmonic_orders is declared unset (dynamically typed, for rclpy's sake): the node
+        # checks the type of what is set itself
+        from rotor_pendulum_ros.ros.params import type_rule
+
+        assert "int[]" in type_rule("harmonic_orders", ["five"])
+        assert type_rule("harmonic_orders", [3, 5]) is None
+    finally:
+        node.destroy_node()
+        peer.close()

@@ -22,11 +22,14 @@ from ..contract import NODE_NAME
 from ..core.errors import ConfigError, RotorPendulumError
 from . import qos as Q
 from .node import EstimatorCore
-from .params import declare_all, is_live, plain
+from .params import declare_all, is_live, plain, type_rule, value_of
 
 
 class ManagedEstimatorNode(EstimatorCore, LifecycleNode):
     """The estimator as a managed node (see the module docstring)."""
+
+    _READ_ONLY = "read-only while configured: cleanup, set it, then configure"
+    _REMAKE = "cleanup and configure again"
 
     def __init__(self, node_name=NODE_NAME, **kwargs):
         super().__init__(node_name, **kwargs)
@@ -40,7 +43,11 @@ class ManagedEstimatorNode(EstimatorCore, LifecycleNode):
         return is_live(name) or not self._configured
 
     def _on_set_parameters(self, params):
-        if not self._configured:  # unconfigured: take anything the schema has
+        if not self._configured:  # unconfigured: take anything of the schema's type
+            for prm in params:
+                broken = prm.name in self._params and type_rule(prm.name, plain(prm.value))
+                if broken:
+                    return self._refuse(f"{prm.name}: {plain(prm.value)!r} {broken}")
             for prm in params:
                 if prm.name in self._params:
                     self._params[prm.name] = plain(prm.value)
@@ -48,13 +55,15 @@ class ManagedEstimatorNode(EstimatorCore, LifecycleNode):
         return EstimatorCore._on_set_parameters(self, params)
 
     def _create_publisher(self, msg, topic):
-        return self.create_lifecycle_publisher(msg, topic, Q.profile(topic))
+        return self.create_lifecycle_publisher(
+            msg, topic, Q.profile(topic), qos_overriding_options=Q.overriding_options()
+        )
 
     # -- transitions ---------------------------------------------------------------------------
     def on_configure(self, state):
         """Validate the parameters and build the estimator and its session."""
         try:
-            self._params = {name: plain(self.get_parameter(name).value) for name in self._params}
+            self._params = {name: value_of(self, name) for name in self._params}
             self._configure()
         except RotorPendulumError as exc:
             self.get_logger().error(f"configure failed: {exc}")

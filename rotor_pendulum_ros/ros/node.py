@@ -43,7 +43,7 @@ from ..session.live import LiveSession
 from ..session.session import Session
 from . import messages as M
 from . import qos as Q
-from .params import core_params, declare_all, is_live, plain
+from .params import core_params, declare_all, is_live, plain, type_rule
 
 #: for this long after the start [s] a node of the same name on the graph makes this one
 #: refuse to run (looked for every DUPLICATE_CHECK_PERIOD: discovery takes a moment)
@@ -67,6 +67,11 @@ def output_topics(estimator):
 
 class EstimatorCore:
     """What the plain and the managed node share; mixed into a ``Node``/``LifecycleNode``."""
+
+    #: how a read-only parameter is changed, how the topics are made again (the managed
+    #: node: cleanup and configure, no restart)
+    _READ_ONLY = "read-only (restart the node to change it)"
+    _REMAKE = "restart the node"
 
     def _init_state(self):
         self.session = None  # the Session of the configured estimator
@@ -99,6 +104,11 @@ class EstimatorCore:
             hw or (ns.strip("/") if ns != "/" else "") or estimator.config.blade.name
         )
         self._fqn = self.get_fully_qualified_name()
+        for name, prm in getattr(self, "_parameter_overrides", {}).items():
+            if name.startswith("qos_overrides."):  # checked before rclpy applies them
+                broken = Q.override_rule(name, prm.value)
+                if broken:
+                    raise ConfigError(name, prm.value, broken)
         self.session = Session(
             estimator,
             self._joint,
@@ -117,8 +127,11 @@ class EstimatorCore:
             if prm.name not in self._params:
                 return self._refuse(f"{prm.name}: unknown parameter")
             if not self._settable(prm.name):
-                return self._refuse(f"{prm.name}: read-only (restart the node to change it)")
+                return self._refuse(f"{prm.name}: {self._READ_ONLY}")
             v = plain(prm.value)
+            broken = type_rule(prm.name, v)
+            if broken:
+                return self._refuse(f"{prm.name}: {v!r} {broken}")
             if (
                 isinstance(v, int)
                 and not isinstance(v, bool)
@@ -139,7 +152,7 @@ class EstimatorCore:
         if self._active and lost:  # the hub topics are made at start
             self.get_logger().warn(
                 f"re-tune ({', '.join(changes)}) reaches the hub orders {lost}, which have no "
-                "topic (hub topics are made at start): restart the node to publish them"
+                f"topic (hub topics are made at start): {self._REMAKE} to publish them"
             )
         self._params = merged
         if self.live is not None:
@@ -164,7 +177,29 @@ class EstimatorCore:
 
     # -- entities ----------------------------------------------------------------------------
     def _create_publisher(self, msg, topic):
-        return self.create_publisher(msg, topic, Q.profile(topic))
+        return self.create_publisher(
+            msg, topic, Q.profile(topic), qos_overriding_options=Q.overriding_options()
+        )
+
+    def _unused_qos_overrides(self):
+        """The ``qos_overrides.*`` of the params file that no publisher or subscription of
+        this node took (another topic, an entity id, a policy besides history, depth and
+        reliability)."""
+        return sorted(
+            name
+            for name in getattr(self, "_parameter_overrides", {})
+            if name.startswith("qos_overrides.") and not self.has_parameter(name)
+        )
+
+    def _warn_unused_qos_overrides(self):
+        """Name the overrides not taken once, at the start: never silently dropped."""
+        unused = self._unused_qos_overrides()
+        if unused:
+            self.get_logger().warn(
+                f"qos_overrides not applied: {', '.join(unused)} (the node overrides "
+                "history, depth and reliability of its own topics, by resolved name: "
+                "qos_overrides./ns/topic.publisher|subscription.<policy>)"
+            )
 
     def _start_io(self):
         """Publishers, subscriptions, timers, recorder and the live session."""
@@ -184,12 +219,20 @@ class EstimatorCore:
 
             try:
                 self.recorder = TopicRecorder(
-                    self, path, {**input_topics(est), **output_topics(est)}
+                    self,
+                    path,
+                    {**input_topics(est), **output_topics(est)},
+                    profiles={t: Q.profile_of_rclpy(p.qos_profile) for t, p in self.pubs.items()},
                 )
             except RotorPendulumError as exc:
                 raise ConfigError("record_path", path, str(exc)) from None
         self.live = LiveSession(self.session, self)
-        sub = self.create_subscription
+
+        def sub(msg, topic, callback, qos):
+            return self.create_subscription(
+                msg, topic, callback, qos, qos_overriding_options=Q.overriding_options()
+            )
+
         self._subs = [
             sub(JointState, "rotor_speed", self._on_rotor_speed, Q.profile("rotor_speed")),
         ]
@@ -214,6 +257,7 @@ class EstimatorCore:
         self.live.start()
         self._active = True
         self._startup_log()
+        self._warn_unused_qos_overrides()
 
     def _stop_io(self):
         self._active = False

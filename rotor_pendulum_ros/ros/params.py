@@ -8,6 +8,7 @@ from __future__ import annotations
 import math
 
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
+from rclpy.parameter import Parameter
 
 from ..config import flat_parameters, paper
 from ..config.schema import NODE_SCHEMA, SCHEMA, is_live, is_ros_owned, schema_entry
@@ -15,17 +16,35 @@ from ..core.rules import REQUIRED
 from ..core.errors import ConfigError
 
 
-def descriptor(entry, read_only, context):
-    """A ParameterDescriptor of a schema entry; a numeric range where the rule has one."""
+#: the array kinds: an empty one is declared unset (rclpy types a parameter by its first
+#: value, and ``[]`` has none)
+_ARRAY_KINDS = ("string[]", "int[]", "double[]")
+#: how ``ros2 param dump`` writes a parameter declared without a value (rcl reads it back
+#: as this string)
+UNSET_SPELLINGS = ("null", "~", "")
+
+
+def descriptor(entry, read_only, context, kind=None, unset=False):
+    """A ParameterDescriptor of a schema entry; a numeric range where the rule has one.
+
+    ``kind``: the type declared where the entry allows two ("double or double[]"): a
+    number gets the range (rclpy checks ranges of scalars only).  ``unset``: an empty
+    array, declared without a value.  rclpy's statically typed unset parameter fails
+    every ``get_parameters`` request that names it -- ``ros2 param dump`` and ``get`` of
+    the whole node come back empty -- so it is declared dynamically typed, and the node
+    checks the type of what is set (``type_rule``).
+    """
+    kind = kind or entry.kind
     d = ParameterDescriptor(
         description=f"{entry.doc} [{entry.unit}] ({entry.rule})",
         read_only=read_only,
-        dynamic_typing=False,
+        dynamic_typing=unset,
+        additional_constraints=f"{kind}; unset: empty" if unset else "",
     )
-    if entry.kind in ("double", "int") and entry.lo is not None and "NaN" not in entry.extra:
+    if kind in ("double", "int") and entry.lo is not None and "NaN" not in entry.extra:
         lo, hi = entry.bounds(context)
         if lo is not None:
-            if entry.kind == "double":
+            if kind == "double":
                 d.floating_point_range = [
                     FloatingPointRange(
                         from_value=float(lo),
@@ -43,8 +62,12 @@ def descriptor(entry, read_only, context):
 
 
 def _coerce(kind, value):
-    if kind.endswith("[]") and isinstance(value, (list, tuple)) and not value:
-        return None  # an empty array has no type to declare: left undeclared (the default)
+    if kind.endswith("[]") and (
+        value is None
+        or (isinstance(value, (list, tuple)) and not value)
+        or (isinstance(value, str) and value.strip() in UNSET_SPELLINGS)
+    ):
+        return None  # empty (rcl reads `[]` as no value; a dump writes `null`): unset
     if kind == "double" and isinstance(value, int) and not isinstance(value, bool):
         return float(value)
     if kind == "double[]" and isinstance(value, (list, tuple)):
@@ -78,14 +101,35 @@ def _type_rule(kind, value):
     return f"must be of type {kind}"
 
 
+def type_rule(name, value):
+    """None if ``value`` (as the core takes it) is of the type of parameter ``name``, else
+    the rule it breaks: the check rclpy cannot make on an array declared unset."""
+    entry = schema_entry(name)
+    if entry is None or value == []:
+        return None
+    kind = entry.kind
+    if " or " in kind:
+        kind = "double[]" if isinstance(value, list) else "double"
+    if kind == "double" and isinstance(value, int) and not isinstance(value, bool):
+        return None
+    return _type_rule(kind, value)
+
+
 def plain(value):
     """A parameter value as the core takes it: rclpy gives arrays set through the
     parameter services as ``array.array`` (declared ones as lists); the core reads lists."""
     import array
 
+    if value is None:  # an array parameter declared by its type, unset: empty
+        return []
     if isinstance(value, (array.array, tuple)):
         return list(value)
     return value
+
+
+def value_of(node, name):
+    """A declared parameter's value as the core takes it (an array declared unset: [])."""
+    return plain(node.get_parameter_or(name, Parameter(name)).value)
 
 
 def declare_all(node, live_blade=False):
@@ -104,16 +148,24 @@ def declare_all(node, live_blade=False):
     context = dict(values)
 
     def declare(key, kind, value, entry):
+        if " or " in kind:  # "double or double[]": declared as the value given
+            kind = "double[]" if isinstance(value, (list, tuple)) else "double"
         value = _coerce(kind, value)
-        if value is None:
+        if value is None and kind not in _ARRAY_KINDS:
             return
-        broken = _type_rule(kind, value)
+        broken = value is not None and _type_rule(kind, value)
         if broken:
             raise ConfigError(key, value, broken)
         ro = not (is_live(key) or (live_blade and entry not in NODE_SCHEMA))
+        if value is not None and kind in ("double", "int") and entry.lo is not None:
+            # a range is declared (and rclpy enforces it): the rule speaks first
+            broken = entry.check(value, context)
+            if broken:
+                raise ConfigError(key, value, broken)
         try:
             node.declare_parameter(
-                key, value, descriptor(entry, ro, context), ignore_override=True
+                key, value, descriptor(entry, ro, context, kind, value is None),
+                ignore_override=True,
             )
         except Exception as exc:  # type or range errors of a params file: name the key
             raise ConfigError(
@@ -122,7 +174,7 @@ def declare_all(node, live_blade=False):
                 f"cannot be declared as {kind} ({type(exc).__name__}: "
                 f"{str(exc).splitlines()[0][:160] if str(exc) else ''})",
             ) from None
-        declared[key] = plain(node.get_parameter(key).value)
+        declared[key] = value_of(node, key)
 
     for entry in SCHEMA:
         if "<name>" in entry.name:
@@ -148,10 +200,7 @@ def declare_all(node, live_blade=False):
                     raise ConfigError(
                         k, values[k], "is not a known key (see docs/configuration.md)"
                     )
-                kind = entry.kind
-                if " or " in kind:
-                    kind = "double[]" if isinstance(values[k], (list, tuple)) else "double"
-                declare(k, kind, values[k], entry)
+                declare(k, entry.kind, values[k], entry)
     for entry in NODE_SCHEMA:
         declare(entry.name, entry.kind, values.get(entry.name, entry.default), entry)
     unknown = sorted(k for k in overrides if k not in declared and not is_ros_owned(k))

@@ -9,9 +9,10 @@ receive time as log time and the sender's source timestamp as publish time.
   exactly as the node's own publishers and subscriptions are.
 * ``offered_qos_profiles`` are what the publishers on the graph offer
   (``get_publishers_info_by_topic`` when the topic's first message arrives): the recording
-  node's own publishers exactly as the contract (``contract.ROLES``) makes them, other nodes'
-  as the graph reports them (reliability, durability; the rmw reports no queue depth, so
-  0 as rosbag2 records it); a topic that stays silent gets the table's profile.
+  node's own publishers exactly as they were made (the contract's, ``contract.ROLES``,
+  with the params file's ``qos_overrides``), other nodes' as the graph reports them
+  (reliability, durability; the rmw reports neither history nor queue depth: ``unknown``
+  and 0, as rosbag2 records them); a topic that stays silent gets the table's profile.
 * The subscription is compatible with every publisher of the table (same reliability and
   durability) with a deep queue, so the recorder does not drop a burst the node takes.
 * The writer finishes a chunk every second (``flush_period``), so a SIGKILL loses at most
@@ -43,10 +44,13 @@ class TopicRecorder:
     ``sent``: topics this process publishes itself; they are not subscribed back (a
     subscription in the publishing process may drop a burst its executor has no time
     for) but recorded whole as they are sent (:meth:`record_sent`).
+    ``profiles``: {role: profile} of the recording node's own publishers as they were
+    made (``qos_overrides`` applied); the contract's where a role is not given.
     """
 
-    def __init__(self, node, path, topics, flush_period=1.0, sent=()):
+    def __init__(self, node, path, topics, flush_period=1.0, sent=(), profiles=None):
         self.node = node
+        self._own = dict(profiles or {})
         self.writer = BagWriter(path, flush_period=flush_period)
         self._subs = []
         self._lock = threading.Lock()
@@ -56,7 +60,7 @@ class TopicRecorder:
             name = node.resolve_topic_name(role)
             self.names[role] = name
             if role in sent:
-                self.writer.add_topic(name, msgtype, [offered(role.lstrip("/"))])
+                self.writer.add_topic(name, msgtype, [self._offered(role)])
                 continue
             self._pending[name] = (msgtype, role)
             profile = offered(role.lstrip("/"))
@@ -82,14 +86,17 @@ class TopicRecorder:
         try:
             for info in self.node.get_publishers_info_by_topic(name):
                 if (info.node_name, info.node_namespace) == me:
-                    p = offered(role.lstrip("/"))  # our own publisher: exactly the table's
+                    p = self._offered(role)  # our own publisher: exactly as it was made
                 else:
                     p = Q.profile_of_rclpy(info.qos_profile)  # the graph's (depth 0: not reported)
                 if p not in profiles:
                     profiles.append(p)
         except Exception:
             profiles = []
-        self.writer.add_topic(name, msgtype, profiles or [offered(role.lstrip("/"))])
+        self.writer.add_topic(name, msgtype, profiles or [self._offered(role)])
+
+    def _offered(self, role):
+        return self._own.get(role) or offered(role.lstrip("/"))
 
     def _callback(self, name):
         def cb(data, info):
