@@ -27,8 +27,10 @@
   <exec_depend>python3-yaml</exec_depend>
   <exec_depend>python3-matplotlib</exec_depend>
   <exec_depend>python3-rosbags-pip</exec_depend>
-  <!-- mcap (>= 1.6, record_path, replay, reindex) has no rosdep key: pip install 'mcap>=1.6,<2'
-       (requirements/base.txt); see the README's dependency table -->
+  <!-- mcap (>= 1.6: record_path, replay, reindex): rosdistro has no key for it; this
+       package defines one in requirements/rosdep.yaml (register it, or skip the key and
+       pip install 'mcap>=1.6,<2'); see docs/node.md, Deployment -->
+  <exec_depend>python3-mcap-pip</exec_depend>
 
   <test_depend>python3-pytest</test_depend>
   <test_depend>python3-hypothesis</test_depend>

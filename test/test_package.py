@@ -21,6 +21,66 @@ def test_package_xml_format3_with_exec_depends():
     assert root.find("export/build_type").text == "ament_python"
 
 
+#: module -> rosdep key, for the modules the package imports from outside the standard
+#: library (ROS packages are their own keys)
+ROSDEP_KEY = {
+    "numpy": "python3-numpy",
+    "scipy": "python3-scipy",
+    "yaml": "python3-yaml",
+    "matplotlib": "python3-matplotlib",
+    "rosbags": "python3-rosbags-pip",
+    "mcap": "python3-mcap-pip",
+}
+#: the campaign's optional extra (setup.py extras_require, requirements/campaign.txt): not
+#: a dependency of the ROS package, and each import says how to install it when missing
+OPTIONAL = {"dask", "distributed", "pyarrow", "threadpoolctl"}
+#: the python3-* keys of package.xml that ros/rosdistro's rosdep/python.yaml defines
+#: (looked up in rosdistro 8468e88 of 2026-08-22); any other must be in requirements/rosdep.yaml
+ROSDISTRO_KEYS = {
+    "python3-numpy", "python3-scipy", "python3-yaml", "python3-matplotlib",
+    "python3-rosbags-pip", "python3-pytest", "python3-hypothesis",
+}
+
+
+def _imported_modules():
+    import ast
+
+    out = set()
+    pkg = os.path.join(ROOT, "rotor_pendulum_ros")
+    for dirpath, _, files in os.walk(pkg):
+        for f in files:
+            if f.endswith(".py"):
+                tree = ast.parse(open(os.path.join(dirpath, f)).read())
+                for node in ast.walk(tree):
+                    if isinstance(node, ast.Import):
+                        out.update(a.name.split(".")[0] for a in node.names)
+                    elif isinstance(node, ast.ImportFrom) and node.level == 0 and node.module:
+                        out.add(node.module.split(".")[0])
+    return out - set(sys.stdlib_module_names) - {"rotor_pendulum_ros"}
+
+
+def test_every_import_is_a_dependency_with_a_rosdep_key():
+    """Each module the package imports is an exec_depend of package.xml (mcap was not), and
+    each python3-* key resolves: rosdistro defines it, or requirements/rosdep.yaml does, in
+    rosdep's source layout (a pip installer per platform)."""
+    import yaml
+
+    root = ET.parse(os.path.join(ROOT, "package.xml")).getroot()
+    deps = {e.text for e in root.findall("exec_depend")}
+    tests = {e.text for e in root.findall("test_depend")}
+    missing = sorted(
+        m for m in _imported_modules() - OPTIONAL if ROSDEP_KEY.get(m, m) not in deps
+    )
+    assert missing == [], f"imported but not in package.xml: {missing}"
+    own = yaml.safe_load(open(os.path.join(ROOT, "requirements", "rosdep.yaml")))
+    for key in sorted(k for k in deps | tests if k.startswith("python3-")):
+        if key in ROSDISTRO_KEYS:
+            continue
+        assert key in own, f"{key}: neither rosdistro's nor requirements/rosdep.yaml's"
+        for platform in ("debian", "ubuntu"):
+            assert own[key][platform]["pip"]["packages"], (key, platform)
+
+
 @pytest.mark.process
 def test_colcon_lists_ros_ament_python(tmp_path):
     """colcon sees an ament_python package (its log goes to a temporary folder, not into
