@@ -107,6 +107,10 @@ def env_for(install, domain_id):
     return env
 
 
+#: every process ros2_run started: conftest's teardown kills those a failed test left
+STARTED = []
+
+
 def ros2_run(install, executable, ros_args, domain_id, stderr_path):
     """``ros2 run rotor_pendulum_ros <executable> --ros-args ...`` as a process."""
     exe = ros2run_resolve(PKG, executable, str(install / PKG))
@@ -119,7 +123,27 @@ def ros2_run(install, executable, ros_args, domain_id, stderr_path):
         start_new_session=True,
     )
     proc.err = err
+    STARTED.append(proc)
     return proc
+
+
+def kill_left_over():
+    """SIGKILL the process group of every ros2_run process still running (a test that
+    failed before it stopped them: they ran on for the rest of the suite, each a DDS
+    participant in its test's domain); the pids killed."""
+    import signal
+
+    killed = []
+    while STARTED:
+        p = STARTED.pop()
+        if p.poll() is None:
+            try:
+                os.killpg(p.pid, signal.SIGKILL)
+            except ProcessLookupError:
+                pass
+            p.wait()
+            killed.append(p.pid)
+    return killed
 
 
 # -- the launch XML subset ----------------------------------------------------------------

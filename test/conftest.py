@@ -72,6 +72,16 @@ def colcon_install(tmp_path_factory):
     return install
 
 
+@pytest.fixture(autouse=True)
+def _no_process_outlives_its_test():
+    """A node a test started with ``colcon_install.ros2_run`` ends with the test, passed
+    or failed."""
+    yield
+    mod = sys.modules.get("colcon_install")
+    if mod is not None:
+        mod.kill_left_over()
+
+
 # -- the validation matrix -------------------------------------------------------------------
 _VALIDATION = []
 
