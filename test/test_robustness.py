@@ -287,6 +287,10 @@ HOSTILE = {  # the issue's configs that hung, took gigabytes or gave tracebacks
         "blade.mass",
     ),
     "max_frequency_1e6": (lambda p: p.update(max_frequency=1.0e6), "max_frequency"),
+    # within the rule's range but beyond the work budget: the node refused them in 5 s,
+    # the command line searched for 20 minutes and more (one budget for both now)
+    "max_frequency_1e5": (lambda p: p.update(max_frequency=1.0e5), "max_frequency"),
+    "max_frequency_6e4": (lambda p: p.update(max_frequency=6.0e4), "max_frequency"),
     "rotor_speed_1e6": (lambda p: p.update(rotor_speed=1.0e6), "rotor_speed"),
     "span_1e300": (lambda p: p["blade"].update(span=1.0e300), "blade.span"),
     # one more than MAX_STATIONS (10,000): the rule, not the size, is what refuses it

@@ -27,9 +27,6 @@ from .response import ROOT_LOADS, constrained_at, root_loads_of
 
 OK, WARN, ERROR = 0, 1, 2
 _LAST = object()  # status(): "the estimator's last modal result"
-#: Largest work of a natural-frequency computation: segments times the samples of the
-#: counted search (about 2 s of a 2-core machine).
-MODAL_WORK_BUDGET = 1_000_000
 #: ... and of building a rung's rotor-speed interpolant (about 1,500 march points).
 SWEEP_SAMPLES, SWEEP_WORK_BUDGET = 1500, 1_500_000
 #: Chebyshev points per piece, geometric cuts and acceptance tolerance of the rotor-speed
@@ -228,7 +225,7 @@ class Estimator:
         the counted search's samples).
         """
         from .model import BudgetError
-        from .modes import search_samples
+        from .modes import check_modal_work
 
         cfg = self.config
         key = "excitation.frequency" if cfg.frequency > 0.0 else "excitation.harmonic"
@@ -260,15 +257,9 @@ class Estimator:
             cfg.max_frequency,
             budget_key="max_frequency",
         )
-        work = n * search_samples(cfg.max_frequency)
-        if work > MODAL_WORK_BUDGET:
-            raise BudgetError(
-                "max_frequency",
-                cfg.max_frequency,
-                f"natural frequencies to it at Omega = {self.settings.max_rotor_speed:g} "
-                "rad/s would "
-                f"take {work:.3g} segment evaluations; the work budget is {MODAL_WORK_BUDGET:.3g}",
-            )
+        check_modal_work(
+            n, None, cfg.max_frequency, rotor_speed=self.settings.max_rotor_speed
+        )
 
     def schedule(self) -> ModalSchedule:
         """Return a fresh :class:`ModalSchedule` with this estimator's tolerance and hold."""

@@ -121,6 +121,7 @@ def natural_frequencies(
     root is looked for (``entry_margin``).
     """
     lo, top = _band(system, max_frequency, min_frequency)
+    check_modal_work(system.segments.count, lo, top)
     seeds = [z for a in system.absorbers for z in a.uncoupled_roots()]
     fun = band_function(system, lo, seeds)
     height = system.damping_height(top)
@@ -175,6 +176,28 @@ def band_function(system, lo, uncoupled=None):
         return system.determinant(z) / np.prod((z[..., None] - r) / c, axis=-1)
 
     return fun
+
+
+#: Largest work of a natural-frequency computation: segments times the samples of the
+#: counted search (about 2 s of a 2-core machine).  Every caller is held to it -- the
+#: command line, replay, the fan and the node alike -- before the search begins.
+MODAL_WORK_BUDGET = 1_000_000
+
+
+def check_modal_work(segments, lo, top, rotor_speed=None):
+    """Refuse (BudgetError on ``max_frequency``) a counted search over [lo, top] of a model
+    of ``segments`` segments that exceeds MODAL_WORK_BUDGET, before any of it is done."""
+    from .model import BudgetError
+
+    work = segments * search_samples(top, lo)
+    if work > MODAL_WORK_BUDGET:
+        at = f" at Omega = {rotor_speed:g} rad/s" if rotor_speed is not None else ""
+        raise BudgetError(
+            "max_frequency",
+            top,
+            f"natural frequencies to it{at} would take {work:.3g} segment evaluations "
+            f"({segments} segments); the work budget is {MODAL_WORK_BUDGET:.3g}",
+        )
 
 
 def search_samples(top, lo=None):
