@@ -167,8 +167,16 @@ def order_topic(base: str, part: str, order: int | None = None) -> str:
 
 
 def hub_topic_orders(hub_orders: Iterable[int]) -> dict:
-    """{fixed-frame order n: topic order} (None for the lowest: the plain hub_loads topics)."""
-    return {n: (None if i == 0 else n) for i, n in enumerate(sorted(hub_orders))}
+    """
+    Map each fixed-frame order n to its topic order (None: the plain hub_loads topics).
+
+    The plain topics carry the lowest vibratory order (n >= 1) reached, or the steady order
+    0 when it is the only one; every other order is on hub_loads/order_<n>
+    (hub_loads/order_0 the steady load).
+    """
+    orders = sorted(hub_orders)
+    plain = next((n for n in orders if n >= 1), orders[0] if orders else None)
+    return {n: (None if n == plain else n) for n in orders}
 
 
 def role_order(name: str) -> tuple:

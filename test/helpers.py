@@ -109,7 +109,8 @@ def time_domain_hub(roots, blades, e, orders_out, samples=256):
     """The hub loads by summing the blades in time: blade m at psi_m = psi + 2 pi m / N_b
     carries Re(A_k e^{i k psi_m}) of each order; its root force (0, v_y, v_z) and moment
     (m_x, -m_y, m_z) in (e_r, e_t, e_z), plus (e e_r) x force, rotated into the hub frame
-    (x aft, y starboard, z up); the sum's n/rev coefficient C of Re(C e^{i n psi})."""
+    (x aft, y starboard, z up); the sum's n/rev coefficient C of Re(C e^{i n psi}) (n = 0:
+    the mean)."""
     psi = 2 * np.pi * np.arange(samples) / samples
     F = np.zeros((samples, 3))
     M = np.zeros((samples, 3))
@@ -129,7 +130,8 @@ def time_domain_hub(roots, blades, e, orders_out, samples=256):
     out = {}
     for n in orders_out:
         c = np.exp(-1j * n * psi)[:, None]
-        out[n] = (2.0 / samples * (F * c).sum(0), 2.0 / samples * (M * c).sum(0))
+        w = (1.0 if n == 0 else 2.0) / samples  # n = 0: the mean, C = the steady load
+        out[n] = (w * (F * c).sum(0), w * (M * c).sum(0))
     return out
 
 

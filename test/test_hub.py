@@ -89,11 +89,14 @@ def test_what_a_blade_applies_to_the_hub_is_statics():
     np.testing.assert_allclose(m, er, atol=1e-6)  # a twisting moment about e_r
 
 
-@pytest.mark.parametrize("blades,orders", [(4, [3, 4, 5]), (3, [2, 3, 4, 6]), (1, [2, 4])])
+@pytest.mark.parametrize(
+    "blades,orders", [(4, [3, 4, 5]), (3, [2, 3, 4, 6]), (1, [2, 4]), (3, [1]), (4, [1, 3])]
+)
 def test_hub_equals_the_time_domain_sum_over_the_blades(blades, orders, validation):
     """Root loads of several orders (the model's, hub offset 0.3 m): the hub's n/rev force
-    and moment equal the time-domain sum's for every n up to 12 -- nothing at orders the
-    rule does not list (below 1e-12 of the largest load)."""
+    and moment equal the time-domain sum's for every n from 0 (steady) up to 12 -- nothing
+    at orders the rule does not list (below 1e-12 of the largest load).  A 1/rev load gives
+    a steady hub load whatever N_b (it was dropped: 3 blades, 1/rev only gave none)."""
     p = _params(orders, blades=blades, hub_offset=0.3)
     cfg = config_from_parameters(p)
     roots = {
@@ -101,7 +104,7 @@ def test_hub_equals_the_time_domain_sum_over_the_blades(blades, orders, validati
         for o, res in response_by_order(cfg)
     }
     ours = {h.order: h for h in hub_harmonics(roots, blades, 0.3, cfg.rotor_speed)}
-    td = time_domain_hub(roots, blades, 0.3, range(1, 13))
+    td = time_domain_hub(roots, blades, 0.3, range(0, 13))
     scale = max(abs(v) for r in roots.values() for v in r.values())
     worst = 0.0
     for n, (f, m) in td.items():
@@ -109,8 +112,11 @@ def test_hub_equals_the_time_domain_sum_over_the_blades(blades, orders, validati
             worst = max(worst, np.abs(ours[n].force - f).max(), np.abs(ours[n].moment - m).max())
         else:
             worst = max(worst, np.abs(f).max(), np.abs(m).max())
-    assert set(ours) == {n for n in range(1, 14) if n % blades == 0
+    assert set(ours) == {n for n in range(0, 14) if n % blades == 0
                          and any(abs(n - k) <= 1 for k in orders)}
+    if 1 in orders:
+        assert 0 in ours and np.abs(ours[0].force[:2]).max() > 1e-3 * scale
+        assert np.all(ours[0].force.imag == 0) and np.all(ours[0].moment.imag == 0)
     validation(
         f"hub loads of {blades} blades from orders {orders}: the closed-form rule",
         "time-domain sum over the blades (written in the test)",
@@ -162,6 +168,16 @@ def test_hub_command_json(tmp_path):
     assert h["frequency_rad_s"] == pytest.approx(4 * p["rotor_speed"])
     assert set(h["force"]) == set(h["moment"]) == {"x", "y", "z"}
     assert all(math.isfinite(v) for c in h["force"].values() for v in c)
+    # a 1/rev load alone on three blades: the steady hub load (it printed "harmonics": [])
+    nested["loads"] = {"names": ["h1"], "h1": dict(nested["loads"]["h3"], harmonic=1)}
+    nested["rotor"]["blades"] = 3
+    path.write_text(yaml.safe_dump({"/**": {"ros__parameters": nested}}))
+    r = run("hub", str(path), "--json")
+    assert r.returncode == 0, r.stderr
+    (h,) = json.loads(r.stdout)["harmonics"]
+    assert h["order"] == 0 and h["frequency_rad_s"] == 0.0
+    assert max(abs(h["force"][c][0]) for c in "xy") > 0
+    assert all(h[part][c][1] == 0.0 for part in ("force", "moment") for c in "xyz")
 
 
 def test_tune_can_minimise_the_hub_loads(tmp_path):
@@ -200,3 +216,13 @@ def test_tune_hub_objective_needs_an_order_that_reaches_the_hub():
 
     with pytest.raises(ConfigError, match="rotor.blades"):
         tune_absorber(cfg, "pendulum", station=(1.0, 3.0), objective="hub")
+
+
+def test_the_plain_hub_topics_carry_the_lowest_vibratory_order():
+    """A steady (0/rev) hub load goes to hub_loads/order_0 beside a vibratory order, which
+    keeps the plain hub_loads topics (N_b/rev users see no change); alone it takes them."""
+    from rotor_pendulum_ros.contract import hub_topic_orders
+
+    assert hub_topic_orders([0, 4, 8]) == {0: 0, 4: None, 8: 8}
+    assert hub_topic_orders([0]) == {0: None}
+    assert hub_topic_orders([]) == {}

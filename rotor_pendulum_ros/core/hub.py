@@ -18,7 +18,9 @@ blades keeps sum_m e^{i n psi_m} = N_b e^{i n psi} for n = 0 mod N_b, else 0
 the vertical force and the shaft torque (z) of order k pass to the fixed order n = k when
 N_b divides k; the in-plane components, X + i Y = sum_m (A_r + i A_t)^(m) e^{i psi_m},
 pass k = n - 1 and k = n + 1 to the fixed order n = p N_b.  A fixed-frame component is
-given as the complex C of Re(C e^{i n psi}).
+given as the complex C of Re(C e^{i n psi}).  Order n = 0 is the steady hub load that the
+in-plane components of the 1/rev blade loads give (k = n + 1 = 1; the vertical force and
+the torque would need a steady blade load): its C is real, the load itself.
 """
 
 from __future__ import annotations
@@ -43,8 +45,9 @@ def blade_loads_on_hub(root, hub_offset):
 
 
 def reached_orders(blade_orders, blades):
-    """The fixed-frame orders n = p N_b >= 1 that rotating-frame loads of the orders
-    ``blade_orders`` reach (k - 1, k or k + 1 a multiple of N_b), sorted."""
+    """The fixed-frame orders n = p N_b >= 0 that rotating-frame loads of the orders
+    ``blade_orders`` reach (k - 1, k or k + 1 a multiple of N_b), sorted; 0 (steady) from
+    k = 1 whatever N_b."""
     if isinstance(blades, bool) or not isinstance(blades, (int, np.integer)) or blades < 1:
         raise ConfigError("rotor.blades", blades, "must be an integer >= 1")
     N = int(blades)
@@ -53,7 +56,7 @@ def reached_orders(blade_orders, blades):
             n
             for k in blade_orders
             for n in (int(k) - 1, int(k), int(k) + 1)
-            if n >= 1 and n % N == 0
+            if n >= 0 and n % N == 0
         }
     )
 
@@ -95,8 +98,8 @@ def hub_harmonics(
     Return the fixed-frame harmonics the rotating orders reach.
 
     ``root_by_order`` {k: root loads of order k} (complex scalars, or arrays over n rotor speeds
-    ``rotor_speed``); returns [HubHarmonic] sorted by order (only orders p N_b >= 1 that some k
-    reaches).
+    ``rotor_speed``); returns [HubHarmonic] sorted by order (only orders p N_b >= 0 that some k
+    reaches; the steady order 0 with real C).
     """
     N = int(blades)
     reached = reached_orders(root_by_order, blades)
@@ -113,6 +116,8 @@ def hub_harmonics(
             Qc = 0.5 * N * (vec[n + 1][j][0] - 1j * vec[n + 1][j][1]) if n + 1 in vec else 0.0
             C[0] = P + Qc  # X = Re(P e^{in psi} + Q e^{-in psi}), Qc = conj(Q)
             C[1] = -1j * (P - Qc)
+            if n == 0:  # Re(C e^{i 0}) = Re(C): the steady load; its imaginary part is none
+                C = C.real.astype(complex)
             parts.append(C)
         w = n * (float(rotor_speed) if np.ndim(rotor_speed) == 0 else np.asarray(rotor_speed))
         out.append(HubHarmonic(n, w, parts[0], parts[1]))

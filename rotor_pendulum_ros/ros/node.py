@@ -460,9 +460,10 @@ class EstimatorCore:
             self._publish_pair(
                 "estimated_pendulum_deflection", None, M.angle_states(angles, self._frame, stamp)
             )
-        if res.hub:
+        plain = [h for h in res.hub if hub_topic_orders(h.order for h in res.hub)[h.order] is None]
+        if plain:  # the order of the plain hub_loads topics
             self._publish_pair(
-                "estimated_hub_loads", None, M.hub_wrenches(res.hub[0], self._hub_frame, stamp)
+                "estimated_hub_loads", None, M.hub_wrenches(plain[0], self._hub_frame, stamp)
             )
 
     def log(self, level, text, throttle=False):
