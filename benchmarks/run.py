@@ -689,6 +689,58 @@ def bench_node_latency(ref, quick):
             "report" if echo else "<= 20 ms", echo or out["max_ms"] <= 20.0, ref)
 
 
+# 15 --------------------------------------------------------------------------------------
+_MANY_ABSORBERS = (
+    "import resource, sys, time\n"
+    "from rotor_pendulum_ros.blas import single_threaded\n"
+    "single_threaded()\n"
+    "from rotor_pendulum_ros.config import config_from_parameters, flat_parameters, paper\n"
+    "from rotor_pendulum_ros.core import system_for\n"
+    "from rotor_pendulum_ros.core.model import BudgetError\n"
+    "from rotor_pendulum_ros.core.modes import modal_analysis\n"
+    "n = int(sys.argv[1])\n"
+    "p = flat_parameters(paper.cases()['paper_table2_spherical'])\n"
+    "base = {k.split('.')[-1]: v for k, v in p.items() if k.startswith('absorbers.pendulum.')}\n"
+    "for k in [k for k in p if k.startswith('absorbers.')]:\n"
+    "    del p[k]\n"
+    "R = p['blade.span']\n"
+    "p['absorbers.names'] = [f'p{i}' for i in range(n)]\n"
+    "for i in range(n):\n"
+    "    for key, v in base.items():\n"
+    "        p[f'absorbers.p{i}.{key}'] = v\n"
+    "    p[f'absorbers.p{i}.station'] = round(0.2 * R + 0.8 * R * (i + 0.5) / n, 4)\n"
+    "    p[f'absorbers.p{i}.mass'] = base['mass'] / n\n"
+    "cfg = config_from_parameters(p)\n"
+    "t = time.perf_counter()\n"
+    "try:\n"
+    "    res = modal_analysis(system_for(cfg, cfg.rotor_speed, cfg.max_frequency),\n"
+    "                         cfg.max_frequency)\n"
+    "    what = f'{len(res.modes)} modes'\n"
+    "except BudgetError as exc:\n"
+    "    what = 'refused: ' + str(exc).split(':')[0]\n"
+    "print(time.perf_counter() - t, resource.getrusage(resource.RUSAGE_SELF).ru_maxrss, what)\n"
+)
+
+
+def bench_many_absorbers(ref, quick):
+    """Peak RSS and time of the natural frequencies of the Table 2 blade with its pendulum
+    split into 16, 32 and 64 spherical pendulums (64: the rules' maximum, 133 unknowns),
+    each in its own process: answered within 500 MB (the march in chunks), or refused by
+    the work budget, which counts the unknowns, before any of the search."""
+    for n in (16, 32) if quick else (16, 32, 64):
+        out = subprocess.run(
+            [sys.executable, "-c", _MANY_ABSORBERS, str(n)],
+            capture_output=True, text=True, cwd=ROOT, check=True,
+        )
+        el, rss_kb, what = out.stdout.split(maxsplit=2)
+        mb = int(rss_kb) / 1024
+        row(
+            f"15 natural frequencies, {n} pendulums: peak RSS ({what.strip()}, "
+            f"{float(el):.1f} s)",
+            mb, "MB", "<= 500 MB", mb <= 500, ref, seconds=float(el),
+        )
+
+
 def main():
     ap = argparse.ArgumentParser(
         description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
@@ -712,6 +764,7 @@ def main():
         bench_core(ref, args.quick)
         bench_replay(ref, args.quick)
         bench_replay_memory(ref, args.quick)
+        bench_many_absorbers(ref, args.quick)
         bench_sensing(ref)
         bench_scale(ref, args.quick)
         if not args.skip_campaign:

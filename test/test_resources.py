@@ -149,3 +149,47 @@ def test_a_file_that_shrinks_while_read_is_a_clear_error_not_a_crash(tmp_path):
                        text=True, timeout=120, cwd=ROOT)
     assert p.returncode in (0, 2), (p.returncode, p.stderr[-500:])
     assert "Traceback" not in p.stderr, p.stderr
+
+
+def _absorbers(n):
+    """The paper's Table 2 spherical case with its pendulum split into ``n`` equal ones
+    spread over the outer 80 % of the span (the same total mass)."""
+    from rotor_pendulum_ros.config import config_from_parameters, flat_parameters, paper
+
+    p = flat_parameters(paper.cases()["paper_table2_spherical"])
+    base = {k.split(".")[-1]: v for k, v in p.items() if k.startswith("absorbers.pendulum.")}
+    for k in [k for k in p if k.startswith("absorbers.")]:
+        del p[k]
+    R = p["blade.span"]
+    names = [f"p{i}" for i in range(n)]
+    p["absorbers.names"] = names
+    for i, name in enumerate(names):
+        for key, v in base.items():
+            p[f"absorbers.{name}.{key}"] = v
+        p[f"absorbers.{name}.station"] = round(0.2 * R + 0.8 * R * (i + 0.5) / n, 4)
+        p[f"absorbers.{name}.mass"] = base["mass"] / n
+    return config_from_parameters(p)
+
+
+@pytest.mark.slow
+def test_natural_frequencies_of_many_absorbers_stay_within_the_march_budget():
+    """Sixteen spherical pendulums (37 unknowns): the counted search's determinant and the
+    mode shapes are taken in chunks of BladeSystem.MARCH_BYTES, so numpy's peak allocation
+    (tracemalloc) stays below two chunks' worth -- one chunk's march and what is kept of
+    the others.  Whole batches took 617 MB here (and 3.9 GB with 32 pendulums, 9 GB and
+    more with the 64 the rules allow)."""
+    import tracemalloc
+
+    from rotor_pendulum_ros.core import BladeSystem, system_for
+    from rotor_pendulum_ros.core.modes import modal_analysis
+
+    cfg = _absorbers(16)
+    s = system_for(cfg, cfg.rotor_speed, cfg.max_frequency)
+    tracemalloc.start()
+    try:
+        res = modal_analysis(s, cfg.max_frequency)
+        peak = tracemalloc.get_traced_memory()[1]
+    finally:
+        tracemalloc.stop()
+    assert len(res.modes) > 16  # every pendulum has its modes in the band
+    assert peak < 2 * BladeSystem.MARCH_BYTES, f"peak {peak / 1e6:.0f} MB"

@@ -281,6 +281,19 @@ def _blade_table(b, n):
             )
 
 
+def _pendulums(p, n):
+    """The config's pendulum split into ``n`` equal ones over the outer 80 % of the span."""
+    ab = p["absorbers"]
+    base = ab[ab["names"][0]]
+    R = p["blade"]["span"]
+    names = [f"p{i}" for i in range(n)]
+    p["absorbers"] = {"names": names}
+    for i, name in enumerate(names):
+        p["absorbers"][name] = dict(
+            base, station=round(0.2 * R + 0.8 * R * (i + 0.5) / n, 4), mass=base["mass"] / n
+        )
+
+
 HOSTILE = {  # the issue's configs that hung, took gigabytes or gave tracebacks
     "mass_1e12": (
         lambda p: p["blade"].update(mass=[1.0e12] * len(p["blade"]["mass"])),
@@ -291,6 +304,10 @@ HOSTILE = {  # the issue's configs that hung, took gigabytes or gave tracebacks
     # the command line searched for 20 minutes and more (one budget for both now)
     "max_frequency_1e5": (lambda p: p.update(max_frequency=1.0e5), "max_frequency"),
     "max_frequency_6e4": (lambda p: p.update(max_frequency=6.0e4), "max_frequency"),
+    # 64 pendulums (the rules' maximum): 9 GB and no answer in minutes; 32: 3.9 GB, 54 s.
+    # The work budget counts the unknowns (133 and 69) and refuses both before any search
+    "64_pendulums": (lambda p: _pendulums(p, 64), "absorbers.names"),
+    "32_pendulums": (lambda p: _pendulums(p, 32), "absorbers.names"),
     "rotor_speed_1e6": (lambda p: p.update(rotor_speed=1.0e6), "rotor_speed"),
     "span_1e300": (lambda p: p["blade"].update(span=1.0e300), "blade.span"),
     # one more than MAX_STATIONS (10,000): the rule, not the size, is what refuses it

@@ -258,7 +258,11 @@ class Estimator:
             budget_key="max_frequency",
         )
         check_modal_work(
-            n, None, cfg.max_frequency, rotor_speed=self.settings.max_rotor_speed
+            n,
+            None,
+            cfg.max_frequency,
+            5 + sum(len(a.angles) for a in cfg.absorbers),
+            rotor_speed=self.settings.max_rotor_speed,
         )
 
     def schedule(self) -> ModalSchedule:

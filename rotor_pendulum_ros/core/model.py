@@ -494,7 +494,7 @@ class BladeSystem:
         if self.cancel is not None:
             self.cancel()
         v = np.atleast_1d(np.asarray(values))
-        chunk = max(1, int(self.MARCH_BYTES // (self.segments.count * 1600)))
+        chunk = self.march_chunk(len(cases), record)
         if v.size > chunk and not record:
             parts = [
                 self._march(v[i: i + chunk], cases, False, _final_qr)
@@ -508,6 +508,30 @@ class BladeSystem:
                 None,
             )
         return self._march(v, cases, record, _final_qr)
+
+    def march_bytes(self, cases: int = 0, record: bool = False) -> int:
+        """
+        Return the bytes one sweep point of a march holds at its peak.
+
+        The segment propagators (10 x 10 each), the solution stack and its products (rows
+        10 + 2 p by k = 5 + p unknowns, p the free pendulum angles: a few copies), the
+        absorbers' blocks and, with ``record``, every edge's states and every
+        factorisation's R.  Many absorbers make the stack, not the propagators, the larger
+        part (64 spherical pendulums: 133 unknowns, 0.57 MB a point for the stack alone).
+        """
+        k = self.n_unknowns
+        rows = 10 + 2 * (k - 5)
+        nseg = self.segments.count
+        c = max(int(cases), 1)
+        n = 100 * nseg + 4 * rows * k + 3 * rows * c
+        n += sum(4 * (5 + a.n_angles) ** 2 for a in self.absorbers)
+        if record:
+            n += (nseg + 1) * 10 * (k + c) + len(self._qr_after) * k * (k + c)
+        return 16 * n
+
+    def march_chunk(self, cases: int = 0, record: bool = False) -> int:
+        """Sweep points a march takes at once within MARCH_BYTES (at least one)."""
+        return max(1, int(self.MARCH_BYTES // self.march_bytes(cases, record)))
 
     def _march(self, values, cases, record, final_qr=True):
         sv, om, Wv = self.points(values)
@@ -740,18 +764,37 @@ class BladeSystem:
         det R, and det R = sqrt(det S^H S) (diag R > 0): the same function for a Gram
         determinant instead of a QR per frequency.  Its rounding (the Gram matrix squares
         S's condition number, at most MAX_GROWTH_BETWEEN_QR since the last factorisation)
-        scales the function by a positive factor 1 + O(1e-10) and moves no root.
+        scales the function by a positive factor 1 + O(1e-10) and moves no root.  Taken in
+        chunks of ``march_chunk`` points, so that the march's matrices of thousands of
+        frequencies are never held at once (k x k each: 133 unknowns, 0.28 MB a point).
         """
-        m = self.march(omega, _final_qr=False)
-        S = np.concatenate([m.M, m.root / self.segments.scale[None, 5:, None], m.angles], axis=1)
-        gram = np.swapaxes(S.conj(), 1, 2) @ S  # (a batched product: einsum is 10x slower)
-        return np.linalg.det(m.M) / np.sqrt(np.linalg.det(gram).real)
+        om = np.asarray(omega)
+        flat = np.atleast_1d(om).ravel()
+        chunk = self.march_chunk()
+        out = np.empty(flat.shape, dtype=complex)
+        for i in range(0, flat.size, chunk):
+            m = self.march(flat[i: i + chunk], _final_qr=False)
+            S = np.concatenate(
+                [m.M, m.root / self.segments.scale[None, 5:, None], m.angles], axis=1
+            )
+            gram = np.swapaxes(S.conj(), 1, 2) @ S  # (a batched product: einsum is 10x slower)
+            out[i: i + chunk] = np.linalg.det(m.M) / np.sqrt(np.linalg.det(gram).real)
+        return out.reshape(np.shape(om)) if om.ndim else out
 
     def solve(self, values: np.ndarray, cases: Sequence[LoadCase]) -> tuple:
-        """Unknowns u = (z_f(0), angles) for each load case: (n, k, c)."""
-        m = self.march(values, cases)
-        w = np.linalg.solve(m.M, m.rhs)
-        return m.unknowns(w)
+        """
+        Return the unknowns u = (z_f(0), angles) for each load case: (n, k, c).
+
+        In chunks of ``march_chunk`` points (the march's matrices are not held for all at
+        once).
+        """
+        v = np.atleast_1d(np.asarray(values))
+        chunk = self.march_chunk(len(cases))
+        parts = []
+        for i in range(0, v.size, chunk):
+            m = self.march(v[i: i + chunk], cases)
+            parts.append(m.unknowns(np.linalg.solve(m.M, m.rhs)))
+        return parts[0] if len(parts) == 1 else np.concatenate(parts)
 
     def sweep_matrices(self, speeds: np.ndarray, cases: Sequence[LoadCase]) -> np.ndarray:
         """

@@ -121,7 +121,7 @@ def natural_frequencies(
     root is looked for (``entry_margin``).
     """
     lo, top = _band(system, max_frequency, min_frequency)
-    check_modal_work(system.segments.count, lo, top)
+    check_modal_work(system.segments.count, lo, top, system.n_unknowns, system.rotor_speed)
     seeds = [z for a in system.absorbers for z in a.uncoupled_roots()]
     fun = band_function(system, lo, seeds)
     height = system.damping_height(top)
@@ -179,25 +179,46 @@ def band_function(system, lo, uncoupled=None):
 
 
 #: Largest work of a natural-frequency computation: segments times the samples of the
-#: counted search (about 2 s of a 2-core machine).  Every caller is held to it -- the
-#: command line, replay, the fan and the node alike -- before the search begins.
+#: counted search (about 2 s of a 2-core machine), for a model of BUDGET_UNKNOWNS unknowns.
+#: Every caller is held to it -- the command line, replay, the fan and the node alike --
+#: before the search begins.
 MODAL_WORK_BUDGET = 1_000_000
+#: the unknowns of the case the budget is measured on (the paper's Table 2: the root's five
+#: and one spherical pendulum's two angles).  A sample of a segment costs more with more:
+#: the solution stack has k columns and 10 + 2 p rows (measured per segment and sample:
+#: 2.8 us at 13 unknowns, 17 at 37, 54 at 69; about k^2), so the work counts (k / 7)^2.
+BUDGET_UNKNOWNS = 7
 
 
-def check_modal_work(segments, lo, top, rotor_speed=None):
-    """Refuse (BudgetError on ``max_frequency``) a counted search over [lo, top] of a model
-    of ``segments`` segments that exceeds MODAL_WORK_BUDGET, before any of it is done."""
+def modal_work(segments, lo, top, unknowns=BUDGET_UNKNOWNS):
+    """The work of a counted search over [lo, top] (``lo`` None: the band's default) of a
+    model of ``segments`` segments and ``unknowns`` unknowns, in segment evaluations of a
+    model of BUDGET_UNKNOWNS."""
+    return segments * search_samples(top, lo) * max(1.0, (unknowns / BUDGET_UNKNOWNS) ** 2)
+
+
+def check_modal_work(segments, lo, top, unknowns=BUDGET_UNKNOWNS, rotor_speed=None):
+    """Refuse a counted search that exceeds MODAL_WORK_BUDGET, before any of it is done.
+
+    A BudgetError on ``max_frequency``, or on ``absorbers.names`` when the search of a
+    model with BUDGET_UNKNOWNS would be within the budget (the pendulums' angles make it
+    too much).
+    """
     from .model import BudgetError
 
-    work = segments * search_samples(top, lo)
-    if work > MODAL_WORK_BUDGET:
-        at = f" at Omega = {rotor_speed:g} rad/s" if rotor_speed is not None else ""
-        raise BudgetError(
-            "max_frequency",
-            top,
-            f"natural frequencies to it{at} would take {work:.3g} segment evaluations "
-            f"({segments} segments); the work budget is {MODAL_WORK_BUDGET:.3g}",
-        )
+    work = modal_work(segments, lo, top, unknowns)
+    if work <= MODAL_WORK_BUDGET:
+        return
+    at = f" at Omega = {rotor_speed:g} rad/s" if rotor_speed is not None else ""
+    detail = (
+        f"natural frequencies to {top:g} rad/s{at} would take {work:.3g} segment evaluations "
+        f"({segments} segments, {unknowns} unknowns); the work budget is "
+        f"{MODAL_WORK_BUDGET:.3g}"
+    )
+    if modal_work(segments, lo, top) <= MODAL_WORK_BUDGET:
+        n_angles = unknowns - 5
+        raise BudgetError("absorbers.names", f"{n_angles} pendulum angles", detail)
+    raise BudgetError("max_frequency", top, detail)
 
 
 def search_samples(top, lo=None):
@@ -408,8 +429,24 @@ def mode_shapes(system: BladeSystem, roots):
     the states recovered along the span by back-substitution (``BladeSystem.states``).
     A root repeated j times in ``roots`` (``roots.multiplicity``: a null space of that
     dimension) takes the j smallest singular vectors, one each, turned into the basis
-    that separates flap from lag and torsion (:func:`_separate`)."""
+    that separates flap from lag and torsion (:func:`_separate`).  The roots are taken in
+    chunks that keep the march's record within ``BladeSystem.MARCH_BYTES`` (equal roots
+    together)."""
     roots = np.asarray(roots)
+    chunk = system.march_chunk(record=True)
+    if roots.size > chunk:
+        ends = [i for i in range(1, roots.size) if roots[i] != roots[i - 1]] + [roots.size]
+        parts, begin = [], 0
+        for end in ends:  # the end of a run of equal roots closes a full chunk
+            if end - begin >= chunk or end == roots.size:
+                parts.append((begin, end))
+                begin = end
+        out = [_mode_shapes(system, roots[a:b]) for a, b in parts]
+        return tuple(np.concatenate([o[j] for o in out]) for j in range(3))
+    return _mode_shapes(system, roots)
+
+
+def _mode_shapes(system, roots):
     m = system.march(roots, record=True)
     _, s, vh = np.linalg.svd(m.M)
     w = vh[:, -1, :].conj()
