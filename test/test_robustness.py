@@ -310,6 +310,14 @@ HOSTILE = {  # the issue's configs that hung, took gigabytes or gave tracebacks
     "32_pendulums": (lambda p: _pendulums(p, 32), "absorbers.names"),
     "rotor_speed_1e6": (lambda p: p.update(rotor_speed=1.0e6), "rotor_speed"),
     "span_1e300": (lambda p: p["blade"].update(span=1.0e300), "blade.span"),
+    # both within their rules; the wavenumber (m omega^2 / EI)^(1/4) overflows (it was an
+    # OverflowError traceback in the segment count)
+    "ei_1e-300_under_mass_1e5": (
+        lambda p: p["blade"].update(
+            mass=[1.0e5] * len(p["blade"]["mass"]), ei_flap=[1.0e-300] * len(p["blade"]["mass"])
+        ),
+        "blade.ei_flap",
+    ),
     # one more than MAX_STATIONS (10,000): the rule, not the size, is what refuses it
     "10001_stations": (lambda p: _blade_table(p["blade"], 10001), "blade.stations"),
     "harmonic_1000": (lambda p: p["excitation"].update(harmonic=1000), "excitation.harmonic"),

@@ -187,11 +187,12 @@ def local_wavenumber(blade, x, interval, rotor_speed, tension, omega_max, reduce
     ip = prop("mk1_sq") + prop("mk2_sq") + m * prop("cg_offset") ** 2
     gj = prop("gj")
     w2 = omega_max**2 + rotor_speed**2
-    kb = (w2 * m / ei) ** 0.25
-    kt = np.sqrt(np.abs(tension) / ei)
-    kq = np.sqrt(w2 * ip / gj) + np.sqrt(
-        rotor_speed**2 * np.abs(prop("mk2_sq") - prop("mk1_sq")) / gj
-    )
+    with np.errstate(over="ignore"):  # a stiffness tiny against its mass: inf, refused later
+        kb = (w2 * m / ei) ** 0.25
+        kt = np.sqrt(np.abs(tension) / ei)
+        kq = np.sqrt(w2 * ip / gj) + np.sqrt(
+            rotor_speed**2 * np.abs(prop("mk2_sq") - prop("mk1_sq")) / gj
+        )
     k = np.maximum(np.maximum(kb, kt), kq)
     return np.max(k) if reduce else k
 

@@ -260,7 +260,8 @@ class BladeSystem:
             c = np.concatenate([[0.0], np.cumsum(0.5 * (kp[1:] + kp[:-1]) * np.diff(pr))])
             kap.append(kp)
             cum.append(c)
-            counts.append(max(MIN_SEGMENTS_PER_PIECE, math.ceil(c[-1] / STEP_PER_WAVENUMBER)))
+            # a float: a stiffness tiny against its mass makes the wavenumber overflow (inf)
+            counts.append(max(float(MIN_SEGMENTS_PER_PIECE), c[-1] / STEP_PER_WAVENUMBER))
         return a, b, probes, kap, cum, np.ceil(np.array(counts, dtype=float) * refinement)
 
     def _build_segments(self, cuts, refinement):
@@ -270,7 +271,7 @@ class BladeSystem:
         blade = self.blade
         a, b, probe, kap, cum, counts = self._pieces(cuts, refinement)
         total = float(np.sum(counts))
-        if total > MAX_SEGMENTS:
+        if not total <= MAX_SEGMENTS:  # also inf and NaN
             self._refuse(total, a.size, refinement)
         if getattr(self, "_count_only", False):
             self.segment_count = int(total)
@@ -386,6 +387,8 @@ class BladeSystem:
 
     def _refuse(self, total, pieces, refinement):
         """BudgetError naming the parameter that drives the segment count."""
+        if not math.isfinite(total):
+            self._refuse_unresolvable()
         key = self.budget_key
         if key is None:
             if pieces * MIN_SEGMENTS_PER_PIECE * refinement > MAX_SEGMENTS:
@@ -406,6 +409,26 @@ class BladeSystem:
             f"{self.max_frequency:g} rad/s at Omega = {self.rotor_speed:g} rad/s); the work "
             "budget "
             f"is {MAX_SEGMENTS}",
+        )
+
+    def _refuse_unresolvable(self):
+        """BudgetError on the stiffness whose local wavenumber overflows (EI or GJ tiny
+        against the mass or inertia it carries: EI 1e-300 under 1e5 kg/m)."""
+        b = self.blade
+        w2 = self.max_frequency**2 + self.rotor_speed**2
+        with np.errstate(over="ignore", divide="ignore", invalid="ignore"):
+            ratio = {
+                "blade.ei_flap": np.max(w2 * b.mass / b.ei_flap),
+                "blade.ei_chord": np.max(w2 * b.mass / b.ei_chord),
+                "blade.gj": np.max(w2 * (b.mk1_sq + b.mk2_sq + b.mass * b.cg_offset**2) / b.gj),
+            }
+        key = max(ratio, key=lambda k: ratio[k] if np.isfinite(ratio[k]) else math.inf)
+        name = key.split(".")[1]
+        raise BudgetError(
+            key,
+            f"min {float(np.min(getattr(b, name))):g}",
+            "too small for the mass it carries: the local wavenumber overflows, so no "
+            f"number of Magnus segments resolves the band (the work budget is {MAX_SEGMENTS})",
         )
 
     def points(self, values: np.ndarray) -> np.ndarray:
