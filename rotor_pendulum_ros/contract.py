@@ -15,7 +15,8 @@ role's type and QoS.  What the values on each topic mean (units, sign convention
 :mod:`rotor_pendulum_ros.outputs`.
 
 QoS: inputs are sensor data (best effort, volatile, a queue deep enough that a 1 kHz burst
-is taken whole and coalesced by the node rather than dropped by the middleware); outputs
+is taken whole and coalesced by the node rather than dropped by the middleware; virtual
+sensing's samples, none of which is superseded, a queue of 1,000); outputs
 are reliable with a short queue (a consumer wants the newest estimate, not a backlog); the
 natural frequencies are latched (transient local, depth 1) so a late subscriber gets the
 current set.
@@ -56,6 +57,14 @@ PROFILES: Mapping[str, Mapping[str, object]] = {
     "sensor_input": {
         "history": "keep_last",
         "depth": 100,
+        "reliability": "best_effort",
+        "durability": "volatile",
+    },
+    # virtual sensing's samples: each one counts in the demodulation (none is superseded),
+    # so the queue holds 5 s at 200 Hz, 1 s at 1 kHz, through any pause of the executor
+    "sensor_samples": {
+        "history": "keep_last",
+        "depth": 1000,
         "reliability": "best_effort",
         "durability": "volatile",
     },
@@ -112,7 +121,7 @@ ROLES: tuple = (
     Role("harmonic_load", "harmonic_load", WRENCH_STAMPED, "sensor_input", "in", per_order=True),
     Role("quadrature", "harmonic_load/quadrature", WRENCH_STAMPED, "sensor_input", "in",
          per_order=True),
-    Role("measured_root_loads", "measured_root_loads", WRENCH_STAMPED, "sensor_input", "in",
+    Role("measured_root_loads", "measured_root_loads", WRENCH_STAMPED, "sensor_samples", "in",
          served="orders"),
     *_pair("root_loads", WRENCH_STAMPED, "always", True),
     *_pair("pendulum_deflection", JOINT_STATE, "pendulums", True),

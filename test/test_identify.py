@@ -8,6 +8,7 @@ noise-free and noisy synthetic measurements; Gaussian sampling theory for the co
 """
 
 import dataclasses
+import math
 import json
 
 import numpy as np
@@ -192,3 +193,96 @@ def test_virtual_sensor_identifies_the_load_from_instantaneous_samples():
     res = sensor.identify(due[-1]).identification
     for u, t in TRUTH.items():
         assert abs(res.estimate[u] - t) < 1e-7 * abs(TRUTH["l_z"]), (u, res.estimate[u], t)
+
+
+def _sensed(rate, length_factor, noise, seconds=8.0, seed=11):
+    """p-values of every identification of the node's sensing chain (VirtualSensor)
+    over ``seconds`` of samples at ``rate`` Hz from the forward model of a blade whose
+    pendulum is ``length_factor`` x the configured one, with ``noise`` x each root load's
+    amplitude of Gaussian noise; the rotor speed and position at half the rate."""
+    import math
+
+    from rotor_pendulum_ros.core.estimator import Estimator
+    from rotor_pendulum_ros.core.sensing import VirtualSensor
+
+    cfg, _, _ = _setup()
+    _, s, om = _setup(length_factor)
+    R = cfg.blade.span
+    r = forced_response(s, LoadCase([PointLoad(R, span=R, **TRUTH)]), [om])
+    ph = {k: complex(v[0]) for k, v in r.root_loads.items()}
+    W = cfg.rotor_speed
+    sensor = VirtualSensor(Estimator(cfg))
+    rng = np.random.default_rng(seed)
+    t0, dt = 1_700_000_000_000_000_000, int(round(1e9 / rate))
+    p = []
+    for i in range(int(rate * seconds)):
+        ns = t0 + i * dt
+        psi = W * (ns - t0) * 1e-9
+        if i % 2 == 0:
+            sensor.on_rotor_speed(W, math.fmod(psi, 2 * math.pi), ns)
+        root = {k: (v * np.exp(4j * psi)).real + noise * abs(v) * rng.standard_normal()
+                for k, v in ph.items()}
+        if sensor.on_measurement(ns, root):
+            p.append(sensor.identify(ns).identification.p_value)
+    return np.array(p)
+
+
+@pytest.mark.parametrize("rate", [100.0, 200.0, 1000.0])
+def test_exact_samples_pass_the_chi_square_in_every_window(rate):
+    """Noise-free samples of the configured blade: every identification is consistent
+    (p >= 0.01).  The demodulation's scatter of exact samples is round-off, and without the
+    model-accuracy floor (core.sensing.MODEL_ACCURACY) the test weighed the interpolant's
+    few 1e-9 against it: 29 of 44 windows at 100 Hz failed, p down to 0."""
+    p = _sensed(rate, 1.0, 0.0)
+    assert p.size >= 40 and np.all(p >= 0.01), (np.sum(p < 0.01), p.min())
+
+
+def test_a_pendulum_two_percent_longer_is_flagged_through_the_sensor():
+    """The floor leaves the test its power: a pendulum 2 % longer than configured, 0.5 %
+    noise, 200 Hz -- every window inconsistent (p < 0.01); the same samples of the
+    configured blade in none (0.5 % noise is far above the floor)."""
+    assert np.all(_sensed(200.0, 1.02, 0.005) < 0.01)
+    assert np.all(_sensed(200.0, 1.0, 0.005) >= 0.01)
+
+
+def test_the_chi_square_tail_is_scipys():
+    """core.identify.chi2_sf (finite sums of the incomplete gamma function, no scipy.stats
+    at run time) against scipy.stats.chi2.sf for 1-30 degrees of freedom from 1e-8 to 700:
+    relative 1e-12 (4e-14 measured; the sums' round-off)."""
+    from scipy.stats import chi2
+
+    from rotor_pendulum_ros.core.identify import chi2_sf
+
+    xs = np.concatenate([np.geomspace(1e-8, 1.0, 40), np.linspace(1.0, 80.0, 200), [200.0, 700.0]])
+    worst = max(
+        abs(chi2_sf(x, d) - chi2.sf(x, d)) / chi2.sf(x, d) for d in range(1, 31) for x in xs
+    )
+    assert worst < 1e-12, worst
+    assert chi2_sf(0.0, 4) == 1.0 and chi2_sf(math.inf, 4) == 0.0
+
+
+@pytest.mark.process
+def test_an_identification_imports_no_scipy_stats():
+    """The node's sensing thread identifies at its first full window; scipy.stats took it
+    half a second (longer on a loaded machine) holding the interpreter, while the samples
+    queued in the middleware (and beyond its queue, dropped)."""
+    import subprocess
+    import sys
+
+    code = (
+        "import sys\n"
+        "from rotor_pendulum_ros.config import default_config\n"
+        "from rotor_pendulum_ros.core.estimator import Estimator\n"
+        "from rotor_pendulum_ros.core.identify import identify\n"
+        "cfg = default_config()\n"
+        "est = Estimator(cfg)\n"
+        "W = cfg.rotor_speed\n"
+        "r = est.estimate(W, (10.0, 100.0, 1000.0)).root_loads\n"
+        "res = identify(est.system(W), 4 * W, r, {k: 1.0 for k in r}, unit=est.unit_response(W))\n"
+        "assert res.consistent\n"
+        "print('scipy.stats' in sys.modules)\n"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         timeout=120)
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.strip() == "False"

@@ -222,3 +222,63 @@ def test_node_warns_when_the_pendulum_is_longer_than_configured(tmp_path):
     _, _, statuses = _sensing_run(tmp_path, 1.1, 0.005)
     assert statuses and statuses[-1][0] == 1, statuses[-1:]
     assert "inconsistent" in statuses[-1][1] and float(statuses[-1][2]["p_value"]) < 0.01
+
+
+@pytest.mark.slow
+def test_every_sample_of_a_200_hz_stream_is_taken_and_consistent(tmp_path):
+    """Noise-free root-load samples of the configured model at 200 Hz in real time (not
+    paced by the node), the rotor speed with its position at 100 Hz, for 6 s: the node
+    takes every sample its peer sent (a queue of 1,000 for them: 5 s through any pause) and
+    every sensing status is consistent (the node took 100-963 of 1,200 and warned
+    "inconsistent" in 15 of 38 statuses).  Counts what arrived; the pacing only sets the
+    rate."""
+    import math
+    import time as _time
+
+    from sensor_msgs.msg import JointState
+
+    peer = Peer(tmp_path / "peer_bag")
+    node = EstimatorNode(context=peer.ctx, cli_args=["--ros-args", "--params-file", CONFIG])
+    peer.add_node(node)
+    pub = peer.node.create_publisher(WrenchStamped, "measured_root_loads", SENSOR)
+    cfg = load_config(CONFIG)
+    W = cfg.rotor_speed
+    est = Estimator(cfg)
+    ph = est.estimate(W, (40.0 + 10j, 250.0 - 80j, 2000.0 + 300j)).root_loads
+    counts = node.session.counts
+    try:
+        assert peer.spin_until(lambda: pub.get_subscription_count() > 0)
+        t0 = _time.time_ns() - 2_000_000_000
+        start = _time.monotonic()
+        n = 1200
+        for i in range(n):
+            ns = t0 + i * 5_000_000
+            psi = W * (ns - t0) * 1e-9
+            if i % 2 == 0:
+                js = JointState()
+                js.header.stamp = time_msg(ns)
+                js.name, js.velocity = ["main_rotor"], [W]
+                js.position = [math.fmod(psi, 2 * math.pi)]
+                peer.pub_speed.publish(js)
+            m = WrenchStamped()
+            m.header.stamp = time_msg(ns)
+            v = {k: (c * np.exp(4j * psi)).real for k, c in ph.items()}
+            m.wrench.torque.x, m.wrench.torque.y, m.wrench.torque.z = v["m_x"], v["m_y"], v["m_z"]
+            m.wrench.force.y, m.wrench.force.z = v["v_y"], v["v_z"]
+            pub.publish(m)
+            due = start + (i + 1) * 0.005
+            peer.spin_until(lambda: _time.monotonic() >= due, timeout=1.0)
+        assert peer.spin_until(lambda: counts["measured_in"] >= n, timeout=60.0), counts
+        assert counts["measured_in"] == n
+        # a window a revolution once the first 4 revolutions are in: about 30 in 6 s
+
+        def identified():
+            st = peer.statuses(": sensing")
+            return st and int(st[-1][2].get("identifications", 0)) >= 25
+
+        assert peer.spin_until(identified, timeout=30.0), peer.statuses(": sensing")[-1:]
+        statuses = peer.statuses(": sensing")
+        assert all(level == 0 for level, *_ in statuses), [s[1] for s in statuses if s[0]]
+    finally:
+        node.destroy_node()
+        peer.close()

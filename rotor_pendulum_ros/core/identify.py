@@ -102,6 +102,37 @@ def unit_responses(system, omega, station):
     return H, angles
 
 
+def chi2_sf(x, dof):
+    """P(X > x) for X chi-square with ``dof`` (a positive integer) degrees of freedom: the
+    regularised upper incomplete gamma function Q(dof/2, x/2) by its finite sums
+    (Abramowitz and Stegun 26.4.4-26.4.5): e^{-x/2} sum_{i<k} (x/2)^i / i! for dof = 2k,
+    and erfc(sqrt(x/2)) + sqrt(2x/pi) e^{-x/2} sum_{i<k} x^i / (1 3 ... (2i+1)) for dof =
+    2k + 1.  Exact for the few degrees of freedom an identification has (2 x root loads -
+    2 x unknowns, at most 10), without importing scipy.stats (half a second the node's
+    sensing thread would spend holding the interpreter at its first identification)."""
+    dof = int(dof)
+    if dof < 1:
+        raise ValueError(f"dof must be a positive integer, not {dof}")
+    x = float(x)
+    if x <= 0.0:
+        return 1.0
+    if not math.isfinite(x):
+        return 0.0
+    h = 0.5 * x
+    if dof % 2 == 0:
+        term, total = 1.0, 1.0
+        for i in range(1, dof // 2):
+            term *= h / i
+            total += term
+        return min(1.0, math.exp(-h) * total)
+    term, total = math.sqrt(x), math.sqrt(x)
+    for i in range(1, (dof - 1) // 2):
+        term *= x / (2 * i + 1)
+        total += term
+    tail = math.sqrt(2.0 / math.pi) * math.exp(-h) * total if dof > 1 else 0.0
+    return min(1.0, math.erfc(math.sqrt(h)) + tail)
+
+
 def identify(system, omega, measured, sigma, unknowns=UNKNOWNS, station=None, unit=None):
     """Identify the load components ``unknowns`` (a subset of q, l_y, l_z; the others
     zero) at ``station`` (default the tip) from ``measured`` root loads {load: complex}
@@ -109,8 +140,6 @@ def identify(system, omega, measured, sigma, unknowns=UNKNOWNS, station=None, un
     parts) at the excitation ``omega``.  ``unit``: (H, angles) of :func:`unit_responses`,
     if already computed.  Returns an :class:`Identification`; ConfigError when the
     measurements cannot determine the unknowns or an input breaks its rule."""
-    from scipy.stats import chi2 as chi2_dist
-
     unknowns = tuple(unknowns)
     bad = [u for u in unknowns if u not in UNKNOWNS]
     if not unknowns or bad or len(set(unknowns)) != len(unknowns):
@@ -169,7 +198,7 @@ def identify(system, omega, measured, sigma, unknowns=UNKNOWNS, station=None, un
     r = yw - Jw @ x
     chi2 = float(r @ r)
     dof = n_eq - n_un
-    p = float(chi2_dist.sf(chi2, dof)) if dof > 0 else 1.0
+    p = chi2_sf(chi2, dof) if dof > 0 else 1.0
     k = len(unknowns)
     est = {u: complex(x[i], x[k + i]) for i, u in enumerate(unknowns)}
     std = {u: (math.sqrt(cov[i, i]), math.sqrt(cov[k + i, k + i])) for i, u in enumerate(unknowns)}

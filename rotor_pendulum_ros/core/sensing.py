@@ -21,6 +21,13 @@ from .identify import identify
 from .response import ROOT_LOADS
 
 
+#: relative accuracy the identification credits the model with (of the largest root load):
+#: its rotor-speed interpolant (SWEEP_TOL 1e-10 per entry) and the march give the unit
+#: responses to a few 1e-9 of the loads (measured: 6e-9 on the paper's blade), so 1e-6
+#: leaves a margin and is far below any measurement's noise
+MODEL_ACCURACY = 1e-6
+
+
 @dataclass
 class SensingResult:
     rotor_speed: float
@@ -95,8 +102,26 @@ class VirtualSensor:
             raise RotorPendulumError("measured_root_loads: the window cannot be demodulated")
         j = ph.orders.index(self.k)
         measured = {k: complex(v) for k, v in zip(ROOT_LOADS, ph.value[j])}
-        sigma = {k: float(max(ph.std[j][i].max(), 1e-12)) for i, k in enumerate(ROOT_LOADS)}
+        floor = self.sigma_floor(measured)
+        sigma = {
+            k: float(math.hypot(ph.std[j][i].max(), floor[k])) for i, k in enumerate(ROOT_LOADS)
+        }
         return self._speed[0], measured, sigma, int(stamp_ns)
+
+    def sigma_floor(self, measured):
+        """{root load: the smallest standard deviation its phasor is given}: MODEL_ACCURACY of
+        the largest measured root load, moments taken over the span (N m / m against N).
+
+        The demodulation's own deviation is the scatter of the samples about the fitted
+        harmonics; with exact samples it is round-off (1e-12 and less), and the chi-square
+        test would then weigh the model's own approximation (its rotor-speed interpolant
+        agrees with the direct model to a few 1e-9 of the loads) as a mismatch: noise-free
+        samples consistent with the model failed it in 29 of 44 windows.  Measurement noise
+        above the floor is unaffected."""
+        span = self.estimator.config.blade.span
+        unit = {k: (span if k.startswith("m_") else 1.0) for k in ROOT_LOADS}
+        scale = max((abs(v) / unit[k] for k, v in measured.items()), default=0.0)
+        return {k: max(MODEL_ACCURACY * scale * unit[k], 1e-12) for k in ROOT_LOADS}
 
     def identify(self, stamp_ns, unknowns=("q", "l_y", "l_z")):
         """The :class:`SensingResult` of the current window."""
