@@ -741,6 +741,80 @@ def bench_many_absorbers(ref, quick):
         )
 
 
+# 16 --------------------------------------------------------------------------------------
+def _hostile_bags(d):
+    """A zstd bomb (eight chunks of 200 MB of zeros at one log time, 54 KB), a folder whose
+    metadata lists a sparse 4 GiB file of zeros beside the sample bag, and a 120 s stand
+    bag rewritten with every log time equal (all chunks overlap)."""
+    import shutil
+
+    from mcap.writer import CompressionType, Writer
+
+    from rotor_pendulum_ros.io import cdr
+    from rotor_pendulum_ros.io.bag import BagReader
+    from rotor_pendulum_ros.io.msgdefs import JOINT_STATE, message_definition
+
+    t0 = 1_000_000_000
+    bomb = os.path.join(d, "bomb.mcap")
+    with open(bomb, "wb") as fh:
+        w = Writer(fh, chunk_size=1 << 20, compression=CompressionType.ZSTD)
+        w.start(profile="ros2")
+        sj = w.register_schema(
+            name=JOINT_STATE, encoding="ros2msg", data=message_definition(JOINT_STATE).encode()
+        )
+        cj = w.register_channel(topic="/rotor_speed", message_encoding="cdr", schema_id=sj)
+        big = cdr.encode_joint_state(t0, "", ["main_rotor"], [0.0], [30.0]) + bytes(200 << 20)
+        for k in range(8):
+            w.add_message(channel_id=cj, log_time=t0, publish_time=t0, data=big, sequence=k)
+        w.finish()
+    sparse = os.path.join(d, "sparse")
+    os.makedirs(sparse)
+    sample = os.path.join(ROOT, "bags", "sample_runup")
+    shutil.copy(os.path.join(sample, "sample_runup_0.mcap"), sparse)
+    with open(os.path.join(sparse, "zeros_1.mcap"), "wb") as fh:
+        fh.truncate(4 << 30)
+    meta = open(os.path.join(sample, "metadata.yaml")).read()
+    with open(os.path.join(sparse, "metadata.yaml"), "w") as fh:
+        fh.write(meta.replace("  - sample_runup_0.mcap\n",
+                              "  - sample_runup_0.mcap\n  - zeros_1.mcap\n", 1))
+    src, _ = stand_bag(os.path.join(d, "stand"), seconds=120.0)
+    equal = os.path.join(d, "equal.mcap")
+    with open(equal, "wb") as fh, BagReader(src) as r:
+        w = Writer(fh, chunk_size=1 << 20, compression=CompressionType.ZSTD)
+        w.start(profile="ros2")
+        ids = {}
+        for m in r.messages():
+            if m.topic not in ids:
+                sid = w.register_schema(name=m.schema.name, encoding="ros2msg",
+                                        data=m.schema.data)
+                ids[m.topic] = w.register_channel(topic=m.topic, message_encoding="cdr",
+                                                  schema_id=sid)
+            w.add_message(channel_id=ids[m.topic], log_time=t0, publish_time=m.publish_time,
+                          data=m.data, sequence=m.sequence)
+        w.finish()
+    return {"zstd bomb, 8 x 200 MB chunks": bomb, "sparse 4 GiB file in metadata": sparse,
+            "stand bag, every log time equal": equal, "stand bag, sorted": src}
+
+
+def bench_hostile_bags(ref, quick):
+    """Peak RSS of replay (its own process, no plots) on hostile bags: each <= 500 MB."""
+    import tempfile
+
+    with tempfile.TemporaryDirectory() as d:
+        for name, bag in _hostile_bags(d).items():
+            out = os.path.join(d, "out_" + os.path.basename(bag))
+            t = time.perf_counter()
+            p = subprocess.run(
+                ["/usr/bin/time", "-f", "%M", sys.executable, "-m", "rotor_pendulum_ros",
+                 "replay", bag, "--out", out, "--no-plots"],
+                capture_output=True, text=True, cwd=ROOT,
+            )
+            el = time.perf_counter() - t
+            mb = int(p.stderr.strip().splitlines()[-1]) / 1024
+            row(f"16 replay, {name}: peak RSS (exit {p.returncode}, {el:.1f} s)",
+                mb, "MB", "<= 500 MB", mb <= 500, ref, seconds=el)
+
+
 def main():
     ap = argparse.ArgumentParser(
         description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
@@ -765,6 +839,7 @@ def main():
         bench_replay(ref, args.quick)
         bench_replay_memory(ref, args.quick)
         bench_many_absorbers(ref, args.quick)
+        bench_hostile_bags(ref, args.quick)
         bench_sensing(ref)
         bench_scale(ref, args.quick)
         if not args.skip_campaign:

@@ -504,3 +504,112 @@ def test_cdr_decoders_on_hostile_bytes():
                     dec(bytes(bad))
                 except cdr.CdrError:
                     pass
+
+
+# -- bombs and memory ----------------------------------------------------------------------
+def _one_time_bag(path, sizes, compression="zstd", good=20):
+    """One message per entry of ``sizes`` (bytes of zeros after a valid JointState), all at
+    one log time and each in a chunk of its own (a message that fills a chunk closes it),
+    then ``good`` ordinary rotor speeds after it (sequence numbers from 0; the big ones
+    from ``good``)."""
+    from mcap.writer import CompressionType, Writer
+
+    comp = {"zstd": CompressionType.ZSTD, "lz4": CompressionType.LZ4}[compression]
+    with open(path, "wb") as fh:
+        w = Writer(fh, chunk_size=1 << 16, compression=comp)
+        w.start(profile="ros2")
+        sj = w.register_schema(
+            name=JOINT_STATE, encoding="ros2msg", data=message_definition(JOINT_STATE).encode()
+        )
+        cj = w.register_channel(topic="/rotor_speed", message_encoding="cdr", schema_id=sj)
+        head = cdr.encode_joint_state(T0, "", ["main_rotor"], [0.0], [30.0])
+        for k, n in enumerate(sizes):
+            w.add_message(channel_id=cj, log_time=T0, publish_time=T0, sequence=good + k,
+                          data=head + b"\0" * n)
+        for k in range(good):
+            t = T0 + (k + 1) * 10_000_000
+            w.add_message(channel_id=cj, log_time=t, publish_time=t, sequence=k,
+                          data=cdr.encode_joint_state(t, "", ["main_rotor"], [0.0], [30.0]))
+        w.finish()
+    return path
+
+
+def _peak(fn):
+    import tracemalloc
+
+    tracemalloc.start()
+    try:
+        out = fn()
+        return out, tracemalloc.get_traced_memory()[1]
+    finally:
+        tracemalloc.stop()
+
+
+@pytest.mark.slow
+def test_a_compression_bomb_is_skipped_not_decompressed(tmp_path):
+    """Three zstd chunks of 80 MB of zeros each (a 12 KB file) at one log time: each is
+    skipped and reported with its size (more than MAX_CHUNK_BYTES, 64 MB), the ordinary
+    messages are read, and the reader's peak allocation stays below one chunk's limit
+    (eight 200 MB chunks took replay to 1.9 GB peak RSS)."""
+    from rotor_pendulum_ros.io.bag import reader as R
+
+    p = _one_time_bag(str(tmp_path / "bomb.mcap"), [80 << 20] * 3)
+    assert os.path.getsize(p) < 100_000
+
+    def read():
+        with BagReader(p) as r:
+            return [m.sequence for m in r.messages()], list(r.skipped)
+
+    (seqs, skipped), peak = _peak(read)
+    assert seqs == list(range(20))
+    assert len(skipped) == 3 and all("more than the reader decompresses" in s.reason
+                                     for s in skipped)
+    assert peak < R.MAX_CHUNK_BYTES, f"{peak / 1e6:.0f} MB"
+
+
+def test_an_lz4_chunk_that_understates_its_size_is_damage_not_a_bomb(tmp_path):
+    """An lz4 chunk whose header declares 64 bytes but whose frame holds 4 MB of zeros:
+    decompressed to at most 65 bytes and reported (the mcap library decompresses lz4 whole,
+    whatever the header says); the messages of other chunks are read."""
+    import struct
+
+    p = _one_time_bag(str(tmp_path / "lz4.mcap"), [4 << 20], compression="lz4")
+    raw = bytearray(open(p, "rb").read())
+    # the big chunk: the first chunk record (after the magic and the header); its
+    # uncompressed size at 9 + 16 from its start
+    with BagReader(p) as r:
+        r.scan()
+        start = min(ref.start for ref in r._refs)  # the test's own probe of the layout
+    struct.pack_into("<Q", raw, start + 9 + 16, 64)
+    open(p, "wb").write(bytes(raw))
+    with BagReader(p) as r:
+        seqs = [m.sequence for m in r.messages()]
+        reasons = [s.reason for s in r.skipped]
+    assert seqs == list(range(20))
+    assert len(reasons) == 1 and "not the 64 its header declares" in reasons[0], reasons
+
+
+def test_an_oversized_message_is_skipped_and_counted(tmp_path):
+    """A 2 MB "JointState" among ordinary ones (within the chunk limit): skipped, counted
+    and named in the warnings; every ordinary message read."""
+    p = _one_time_bag(str(tmp_path / "big.mcap"), [2 << 20])
+    with BagReader(p) as r:
+        seqs = [m.sequence for m in r.messages()]
+        assert r.oversized == {"/rotor_speed": 1}
+        assert any("larger than" in w for w in r.warnings)
+    assert seqs == list(range(20))
+
+
+def test_overlapping_chunks_are_held_within_the_budget(tmp_path, monkeypatch):
+    """Chunks that all overlap in time (every log time equal): with the reader's hold
+    budget set to 4 KB, every message is still read exactly once and the warning says the
+    order is the best the budget allows (the heap held the whole bag: 614 MB against 200 MB
+    for a sorted bag of the same size)."""
+    from rotor_pendulum_ros.io.bag import reader as R
+
+    monkeypatch.setattr(R, "MAX_HELD_BYTES", 4096)
+    p = _one_time_bag(str(tmp_path / "same.mcap"), [70_000] * 50, good=0)
+    with BagReader(p) as r:
+        seqs = [m.sequence for m in r.messages()]
+        assert any("overlap in time beyond" in w for w in r.warnings), r.warnings
+    assert sorted(seqs) == list(range(50))

@@ -30,6 +30,10 @@ ROSDEP_KEY = {
     "matplotlib": "python3-matplotlib",
     "rosbags": "python3-rosbags-pip",
     "mcap": "python3-mcap-pip",
+    # the mcap package's own requirements (Requires-Dist: lz4, zstandard), installed with it;
+    # the bag reader bounds their decompression itself
+    "zstandard": "python3-mcap-pip",
+    "lz4": "python3-mcap-pip",
 }
 #: the campaign's optional extra (setup.py extras_require, requirements/campaign.txt): not
 #: a dependency of the ROS package, and each import says how to install it when missing

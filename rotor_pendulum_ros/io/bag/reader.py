@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass, field
 import heapq
 import io
@@ -20,8 +21,18 @@ OP_DATA_END = 0x0F
 #: opcodes of the MCAP specification (0x01-0x0F) and its private range (0x80-0xFF)
 VALID_OPCODES = frozenset(range(0x01, 0x10)) | frozenset(range(0x80, 0x100))
 COMPRESSIONS = ("", "zstd", "lz4")
-#: a chunk larger than this (uncompressed) is taken for damage, not decompressed
-MAX_CHUNK_BYTES = 256 * 1024 * 1024
+#: a chunk larger than this (uncompressed) is not decompressed: skipped and reported (a
+#: recorder's chunks are a few MB; a compression bomb of 200 MB chunks took replay to 3 GB)
+MAX_CHUNK_BYTES = 64 * 1024 * 1024
+#: a message on a selected topic larger than this is skipped and counted (the topics read
+#: carry a few hundred bytes: a JointState of one joint, a WrenchStamped)
+MAX_MESSAGE_BYTES = 1024 * 1024
+#: decoded messages held at once to put chunks that overlap in time into log-time order;
+#: beyond it the earliest are released first and the order is the best this allows
+MAX_HELD_BYTES = 64 * 1024 * 1024
+#: messages of one log time kept to find duplicates among them (a bag whose log times are
+#: all equal would keep every message)
+MAX_SAME_TIME = 100_000
 _REC = struct.Struct("<BQ")
 _CHUNK_HEAD = struct.Struct("<QQQII")  # start, end, uncompressed size, crc, compression length
 _FOOTER = struct.Struct("<BQQQI")
@@ -74,6 +85,7 @@ class _ChunkRef:
     t1: int
     messages: int | None = None
     loose: list | None = None  # top-level Message records instead of a chunk: [(start, end)]
+    size: int = 0  # uncompressed bytes the chunk's header declares
 
 
 class _FileView:
@@ -132,6 +144,42 @@ class _File:
         self.complete = False
         self.summary_chunks = []  # chunk start offsets from a valid summary
         self.summary_index = {}  # chunk start offset -> its message index offsets
+
+
+def _decompress(chunk):
+    """A chunk's records, decompressed to at most the size its header declares (which
+    MAX_CHUNK_BYTES bounds): a header that understates it is damage, never a bomb.  (The
+    mcap library bounds zstd by that size but decompresses lz4 whole.)"""
+    size = int(chunk.uncompressed_size)
+    if size > MAX_CHUNK_BYTES:
+        raise BagError(f"a chunk of {size} bytes uncompressed (more than {MAX_CHUNK_BYTES})")
+    if chunk.compression == "zstd":
+        import zstandard
+
+        reader = zstandard.ZstdDecompressor().stream_reader(io.BytesIO(chunk.data))
+        parts, got = [], 0
+        while got <= size:  # a bounded read: never more than size + 1 bytes
+            block = reader.read(size + 1 - got)
+            if not block:
+                break
+            parts.append(block)
+            got += len(block)
+        out = b"".join(parts)
+    elif chunk.compression == "lz4":
+        import lz4.frame
+
+        d = lz4.frame.LZ4FrameDecompressor()
+        out = d.decompress(chunk.data, max_length=size + 1)
+    elif chunk.compression == "":
+        out = bytes(chunk.data)
+    else:
+        raise BagError(f"unknown compression {chunk.compression!r}")
+    if len(out) != size:
+        raise BagError(
+            f"the chunk decompresses to {'more' if len(out) > size else len(out)} bytes, "
+            f"not the {size} its header declares"
+        )
+    return out
 
 
 def _stream_records(raw):
@@ -200,6 +248,9 @@ class BagReader:
         self.warnings = []
         self.skipped = []
         self.duplicates = 0
+        self.oversized = {}  # topic -> messages larger than MAX_MESSAGE_BYTES, skipped
+        self._overlap_warned = False
+        self._same_time_warned = False
         self.counts = {}
         self.topics = None if topics is None else {t.lstrip("/") for t in topics}
         self.files = bag_files(self.path, self.warnings)
@@ -325,7 +376,7 @@ class BagReader:
         if ln < _CHUNK_HEAD.size + 8 or p + 9 + ln > f.size:
             return None
         t0, t1, usize, _, clen = mm.unpack(_CHUNK_HEAD, p + 9)
-        if t0 > t1 or usize > MAX_CHUNK_BYTES or clen > 8:
+        if t0 > t1 or clen > 8:
             return None
         q = p + 9 + _CHUNK_HEAD.size
         comp = bytes(mm[q: q + clen])
@@ -337,14 +388,22 @@ class BagReader:
         (rlen,) = mm.unpack(_U64, q + clen)
         if _CHUNK_HEAD.size + clen + 8 + rlen != ln:
             return None
-        return _ChunkRef(f.index, p, p + 9 + ln, t0, t1)
+        ref = _ChunkRef(f.index, p, p + 9 + ln, t0, t1)
+        ref.size = int(usize)
+        return ref
 
     def _chunk_valid(self, f, ref):
         """Decompress and check the CRC of a chunk found by resynchronisation."""
         try:
             from mcap.stream_reader import breakup_chunk
 
-            breakup_chunk(_first_record(bytes(f.mm[ref.start: ref.end])), validate_crc=True)
+            chunk = _first_record(bytes(f.mm[ref.start: ref.end]))
+            if chunk.uncompressed_size > MAX_CHUNK_BYTES:
+                return False
+            breakup_chunk(
+                dataclasses.replace(chunk, compression="", data=_decompress(chunk)),
+                validate_crc=True,
+            )
             return True
         except Exception:
             return False
@@ -396,6 +455,14 @@ class BagReader:
                 ref = self._chunk_ref(f, p, ln)
                 if ref is None:
                     bad = "a chunk whose header does not add up"
+                elif ref.size > MAX_CHUNK_BYTES:
+                    self._skip(
+                        f, p, end, f"a chunk of {ref.size} bytes uncompressed, more than the "
+                        f"reader decompresses ({MAX_CHUNK_BYTES}): not read", ref.messages
+                    )
+                    p = end
+                    last_chunk = None
+                    continue
             if bad is not None:
                 q = self._resync(f, p + 1)
                 stop = q if q is not None else n
@@ -513,8 +580,10 @@ class BagReader:
                 return [_first_record(bytes(f.mm[a:b])) for a, b in ref.loose]
             from mcap.stream_reader import breakup_chunk
 
+            chunk = _first_record(bytes(f.mm[ref.start: ref.end]))
+            plain = _decompress(chunk)
             return breakup_chunk(
-                _first_record(bytes(f.mm[ref.start: ref.end])), validate_crc=True
+                dataclasses.replace(chunk, compression="", data=plain), validate_crc=True
             )
         except Exception as exc:
             if not quiet:
@@ -550,6 +619,9 @@ class BagReader:
     def _message(self, f, ch, rec):
         if self.topics is not None and ch.topic.lstrip("/") not in self.topics:
             return None
+        if len(rec.data) > MAX_MESSAGE_BYTES:
+            self.oversized[ch.topic] = self.oversized.get(ch.topic, 0) + 1
+            return None
         schema = f.schemas.get(ch.schema_id)
         return BagMessage(
             int(rec.log_time),
@@ -572,44 +644,20 @@ class BagReader:
         self.scan()
         refs = self._refs
         files = {f.index: f for f in self._files}
-        heap = []
-        counter = 0
-        i = 0
         seen_t, seen = None, set()
-        while i < len(refs) or heap:
-            if not heap:
-                # the usual case: a chunk that no later chunk overlaps goes out in order directly
-                batch = sorted(
-                    self._decode(files[refs[i].file], refs[i]), key=lambda m: m.log_time
-                )
-                i += 1
-                if batch and (i == len(refs) or refs[i].t0 > batch[-1].log_time):
-                    for m in batch:
-                        t = m.log_time
-                        key = (m.topic, m.publish_time, m.sequence, m.data)
-                        if t != seen_t:
-                            seen_t, seen = t, set()
-                        if key in seen:
-                            self.duplicates += 1
-                            continue
-                        seen.add(key)
-                        self.counts[m.topic] = self.counts.get(m.topic, 0) + 1
-                        yield m
-                    continue
-                for m in batch:
-                    heapq.heappush(heap, (m.log_time, counter, m))
-                    counter += 1
-            while i < len(refs) and (not heap or refs[i].t0 <= heap[0][0]):
-                for m in self._decode(files[refs[i].file], refs[i]):
-                    heapq.heappush(heap, (m.log_time, counter, m))
-                    counter += 1
-                i += 1
-            if not heap:
-                continue
-            t, _, m = heapq.heappop(heap)
+        for m in self._ordered(refs, files):
+            t = m.log_time
             key = (m.topic, m.publish_time, m.sequence, m.data)
             if t != seen_t:
                 seen_t, seen = t, set()
+            elif len(seen) >= MAX_SAME_TIME:
+                if not self._same_time_warned:
+                    self._same_time_warned = True
+                    self._warn(
+                        f"more than {MAX_SAME_TIME} messages share one log time: duplicates "
+                        "among them are looked for only within each run of that many"
+                    )
+                seen = set()
             if key in seen:
                 self.duplicates += 1
                 continue
@@ -629,6 +677,54 @@ class BagReader:
                 f"{self.duplicates} duplicate message(s) (same topic, times, sequence and bytes) "
                 "were read once"
             )
+        for topic, n in sorted(self.oversized.items()):
+            self._warn(
+                f"{n} message(s) on {topic} larger than {MAX_MESSAGE_BYTES} bytes were skipped "
+                "(the topics read carry a few hundred bytes)"
+            )
+
+    def _ordered(self, refs, files):
+        """The chunks' messages in log-time order: a chunk that no later chunk overlaps
+        goes out as it is; overlapping ones through a heap that holds at most
+        MAX_HELD_BYTES of messages (beyond it the earliest are released, and the order
+        is the best that allows: said once in ``warnings``)."""
+        heap = []
+        counter = 0
+        held = 0
+        i = 0
+        while i < len(refs) or heap:
+            if not heap:
+                batch = sorted(
+                    self._decode(files[refs[i].file], refs[i]), key=lambda m: m.log_time
+                )
+                i += 1
+                if batch and (i == len(refs) or refs[i].t0 > batch[-1].log_time):
+                    yield from batch
+                    continue
+                for m in batch:
+                    heapq.heappush(heap, (m.log_time, counter, m))
+                    counter += 1
+                    held += len(m.data)
+            while i < len(refs) and (not heap or refs[i].t0 <= heap[0][0]):
+                if held > MAX_HELD_BYTES:
+                    if not self._overlap_warned:
+                        self._overlap_warned = True
+                        self._warn(
+                            f"chunks overlap in time beyond the {MAX_HELD_BYTES >> 20} MB the "
+                            "reader holds to sort them: messages are released earliest "
+                            "first, and some may come after later ones"
+                        )
+                    break
+                for m in self._decode(files[refs[i].file], refs[i]):
+                    heapq.heappush(heap, (m.log_time, counter, m))
+                    counter += 1
+                    held += len(m.data)
+                i += 1
+            if not heap:
+                continue
+            _, _, m = heapq.heappop(heap)
+            held -= len(m.data)
+            yield m
 
     def close(self) -> None:
         for f in self._files:
