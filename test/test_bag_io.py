@@ -613,3 +613,55 @@ def test_overlapping_chunks_are_held_within_the_budget(tmp_path, monkeypatch):
         seqs = [m.sequence for m in r.messages()]
         assert any("overlap in time beyond" in w for w in r.warnings), r.warnings
     assert sorted(seqs) == list(range(50))
+
+
+def _sim_loop_bag(path, loops=3, n=200, clock=True):
+    """A simulation run ``loops`` times from 7000 s (sim time): each loop 200 rotor speeds
+    10 ms apart and a load every fourth, stamped in sim time, with the sim clock on
+    /clock; log times (the recorder's wall clock) always forward."""
+    from mcap.writer import CompressionType, Writer
+
+    from rotor_pendulum_ros.io.msgdefs import CLOCK
+
+    with open(path, "wb") as fh:
+        w = Writer(fh, chunk_size=4096, compression=CompressionType.ZSTD)
+        w.start(profile="ros2")
+        defs = {}
+        for name in (JOINT_STATE, WRENCH_STAMPED, CLOCK):
+            text = message_definition(name).encode()
+            defs[name] = w.register_schema(name=name, encoding="ros2msg", data=text)
+        cj = w.register_channel("/rotor_speed", "cdr", defs[JOINT_STATE])
+        cw = w.register_channel("/harmonic_load", "cdr", defs[WRENCH_STAMPED])
+        cc = w.register_channel("/clock", "cdr", defs[CLOCK])
+        log = T0
+        for loop in range(loops):
+            for k in range(n):
+                sim = 7_000_000_000_000 + k * 10_000_000
+                log += 10_000_000
+                if clock:
+                    w.add_message(cc, log_time=log, publish_time=log, data=cdr.encode_clock(sim))
+                js = cdr.encode_joint_state(sim, "", ["main_rotor"], [0.0], [30.0 + 0.01 * k])
+                w.add_message(cj, log_time=log + 1, publish_time=log + 1, data=js)
+                if k % 4 == 1:
+                    ws = cdr.encode_wrench_stamped(sim + 1, "", (0.0, 50.0, 2000.0))
+                    w.add_message(cw, log_time=log + 2, publish_time=log + 2, data=ws)
+        w.finish()
+    return path
+
+
+def test_a_sim_time_loop_is_replayed_as_the_node_serves_it(tmp_path):
+    """A bag of a simulation run three times (its /clock and stamps go back 7002 -> 7000 s
+    twice, the log time forward): replay takes the bag's /clock as the rules' clock, as the
+    node with use_sim_time does, so every input of the three loops is taken (it rejected
+    loops 2 and 3 as stale: 398 of 600 rotor speeds) and it says the clock went back twice.
+    Without /clock the stamps going back are stale, as for a node on the wall clock."""
+    est = Estimator(paper_config("paper_table2_spherical"))
+    s = replay(_sim_loop_bag(str(tmp_path / "loop.mcap")), est, str(tmp_path / "out"),
+               plots=False)
+    assert s.rejected == 0, s.rejections
+    rows = open(tmp_path / "out" / "replay.csv").read().splitlines()[1:]
+    assert len(rows) == 3 * 250  # every input (the config's load serves before the first)
+    assert any("went back 2 time(s)" in w for w in s.warnings), s.warnings
+    bare = replay(_sim_loop_bag(str(tmp_path / "bare.mcap"), clock=False), est,
+                  str(tmp_path / "out_bare"), plots=False)
+    assert bare.rejections.get("rotor_speed", 0) >= 2 * 199, bare.rejections

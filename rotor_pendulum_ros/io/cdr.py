@@ -170,6 +170,29 @@ _HEAD = struct.Struct("<iII")  # stamp sec, nanosec, frame_id length
 _SIX = struct.Struct("<6d")
 
 
+# -- rosgraph_msgs/msg/Clock ---------------------------------------------------------------
+_CLOCK = struct.Struct("<4xiI")
+
+
+def encode_clock(stamp):
+    """A Clock message (sim time ``stamp`` [ns])."""
+    w = _Writer()
+    w.i32(int(stamp) // 1_000_000_000)
+    w.u32(int(stamp) % 1_000_000_000)
+    return w.done()
+
+
+def decode_clock(data):
+    """The sim time [ns] of a Clock message."""
+    d = bytes(data[:12])
+    if len(d) < 12 or d[0] != 0 or d[1] != 1:
+        raise CdrError(f"rosgraph_msgs/msg/Clock: not 12 bytes of little-endian CDR ({d!r})")
+    sec, nsec = _CLOCK.unpack(d)
+    if nsec >= 1_000_000_000:
+        raise CdrError(f"rosgraph_msgs/msg/Clock: nanosec {nsec} is not below 1e9")
+    return sec * 1_000_000_000 + nsec
+
+
 # -- sensor_msgs/msg/JointState ------------------------------------------------------------
 def encode_joint_state(stamp, frame_id="", name=(), position=(), velocity=(), effort=()):
     w = _Writer()

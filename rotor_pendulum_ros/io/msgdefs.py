@@ -16,6 +16,7 @@ from ..core.errors import RotorPendulumError
 JOINT_STATE = "sensor_msgs/msg/JointState"
 WRENCH_STAMPED = "geometry_msgs/msg/WrenchStamped"
 DIAGNOSTIC_ARRAY = "diagnostic_msgs/msg/DiagnosticArray"
+CLOCK = "rosgraph_msgs/msg/Clock"
 
 
 class MessageTypeError(RotorPendulumError):

@@ -34,6 +34,7 @@ from ..core.estimator import OK, WARN, BatchOrdersEstimate, Estimator, ModalSche
 from ..core.response import ROOT_LOADS
 from ..io import cdr
 from ..io.bag import BagError, BagReader
+from ..io.msgdefs import CLOCK
 from ..io.safe import MANIFEST, create, make_folder
 from ..session.session import Session, Status
 from ..worker import ModalChain
@@ -118,18 +119,30 @@ class _Stream:
         self.queued: list = []
         self.modal = None  # the natural frequencies in force before the queued batches
         self.last_diagnostics = None
+        self.clock_ns = None  # the bag's /clock (sim time), once it has one
 
     # -- messages --------------------------------------------------------------------------
     def message(self, m, role):
-        """One message of the bag (its role's rules); rejections go to the session."""
-        s, t = self.session, m.log_time
+        """One message of the bag (its role's rules); rejections go to the session.
+
+        The rules' clock is the bag's ``/clock`` where it has one (sim time, as the node
+        with ``use_sim_time`` reads it: a simulation that restarts, its clock going back,
+        starts the stamps' ordering afresh), else the record's log time."""
+        s, log_t = self.session, m.log_time
+        if role is None and m.topic == "/clock":
+            try:
+                self.clock_ns = cdr.decode_clock(m.data)
+            except cdr.CdrError as exc:
+                s.reject(str(exc))
+            return
+        t = self.clock_ns if self.clock_ns is not None else log_t
         try:
             if m.encoding != "cdr":
                 raise InputError(m.topic, m.encoding, "message encoding must be cdr")
             if m.msgtype and m.msgtype != role_type(role):
                 raise InputError(m.topic, m.msgtype, f"must be {role_type(role)}")
             if role == "measured_root_loads":
-                self._measurement(m, t)
+                self._measurement(m, t, log_t)
                 return
             if role == "rotor_speed":
                 js = cdr.decode_joint_state(m.data)
@@ -138,7 +151,7 @@ class _Stream:
                 if due is not None:  # the node's rule, at the speed message
                     W, ns = due
                     p = self.pending
-                    p.modal.append((len(p), W, t, ns, self.chain.submit([W])))
+                    p.modal.append((len(p), W, log_t, ns, self.chain.submit([W])))
             else:
                 ws = cdr.decode_wrench_stamped(m.data)
                 k, quad = role_order(role)
@@ -149,17 +162,20 @@ class _Stream:
         cur = s.current()
         if cur is not None:
             p = self.pending
-            if self.last_diagnostics is None or t - self.last_diagnostics >= DIAGNOSTICS_PERIOD_NS:
+            if (
+                self.last_diagnostics is None
+                or log_t - self.last_diagnostics >= DIAGNOSTICS_PERIOD_NS
+            ):
                 p.diagnostics.append((len(p), s.input_status(t * 1e-9)))
-                self.last_diagnostics = t
-            p.log_ns.append(t)
+                self.last_diagnostics = log_t
+            p.log_ns.append(log_t)
             p.speeds.append(cur[0])
             p.loads.append([cur[1].get(k, (0j, 0j, 0j)) for k in self.orders])
             p.stamps.append(cur[2])
             if len(p) >= self.batch:
                 self.flush()
 
-    def _measurement(self, m, t):
+    def _measurement(self, m, t, log_t):
         s = self.session
         if s.sensor is None:
             return
@@ -172,7 +188,7 @@ class _Stream:
                 s.reject(f"identification: {str(exc).split(':', 1)[0]}")
                 return
             s.identified(res)
-            self.out.sensing(t, res)
+            self.out.sensing(log_t, res)
 
     # -- batches ---------------------------------------------------------------------------
     def flush(self):
@@ -300,6 +316,8 @@ def _open(inp, topics, orders):
     names = resolve_topics(channels, topics, orders)
     role_of = {t.lstrip("/"): r for r, t in names.items()}
     reader.topics = set(role_of)
+    if channels.get("/clock", ("",))[0] == CLOCK:  # sim time: the clock of the rules
+        reader.topics.add("clock")
     warnings = [
         f"topic {t} has message encoding {enc!r}, not cdr: its messages are rejected"
         for t, (mt, enc) in channels.items()
@@ -420,8 +438,8 @@ def _finish(inp, out_dir, estimator, reader, session, out, names, warnings, plot
     warnings = reader.warnings + warnings
     if session.inputs.clock_resets:
         warnings.append(
-            f"the log time went back {session.inputs.clock_resets} time(s): the stamp "
-            "ordering was restarted"
+            f"the clock (the bag's /clock, else the log time) went back "
+            f"{session.inputs.clock_resets} time(s): the stamp ordering was restarted"
         )
     files = {"bag": out.bag_dir, "csv": out.csv_path}
     if plots and out.computed:
