@@ -665,3 +665,19 @@ def test_a_sim_time_loop_is_replayed_as_the_node_serves_it(tmp_path):
     bare = replay(_sim_loop_bag(str(tmp_path / "bare.mcap"), clock=False), est,
                   str(tmp_path / "out_bare"), plots=False)
     assert bare.rejections.get("rotor_speed", 0) >= 2 * 199, bare.rejections
+
+
+def test_the_clock_codec_is_rosbags():
+    """encode_clock / decode_clock against rosbags' Jazzy type store (an independent CDR
+    implementation): the same bytes both ways."""
+    from rosbags.typesys import Stores, get_typestore
+
+    ts = get_typestore(Stores.ROS2_JAZZY)
+    for ns in (0, 1, 7_000_123_456_789, 2**31 * 1_000_000_000 - 1):
+        ours = cdr.encode_clock(ns)
+        m = ts.deserialize_cdr(ours, "rosgraph_msgs/msg/Clock")
+        assert m.clock.sec * 1_000_000_000 + m.clock.nanosec == ns
+        assert bytes(ts.serialize_cdr(m, "rosgraph_msgs/msg/Clock")) == ours
+        assert cdr.decode_clock(ours) == ns
+    with pytest.raises(cdr.CdrError):
+        cdr.decode_clock(b"\x00\x01\x00\x00\x01")
