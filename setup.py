@@ -45,11 +45,8 @@ setup(
                  "a ROS 2 estimator node"),
     license="Apache-2.0",
     tests_require=["pytest"],
-    entry_points={
-        "console_scripts": [
-            "rotor-pendulum = rotor_pendulum_ros.cli:main",
-            "estimator = rotor_pendulum_ros.ros.entry:estimator",
-            "managed_estimator = rotor_pendulum_ros.ros.entry:managed_estimator",
-        ]
-    },
+    entry_points={"console_scripts": ["rotor-pendulum = rotor_pendulum_ros.cli:main"]},
+    # the node executables are plain scripts: a console script's wrapper imports
+    # importlib.metadata before the entry point's signal handlers are in place
+    scripts=["scripts/estimator", "scripts/managed_estimator"],
 )

@@ -508,3 +508,25 @@ def test_the_main_job_runs_from_the_install(colcon_install, tmp_path):
     assert p.returncode == 0, p.stderr[-2000:]
     assert os.path.join(share_dir(colcon_install), "bags", "sample_runup") in p.stdout + p.stderr
     assert (tmp_path / "demo" / "replay" / "replay.csv").is_file()
+
+
+# -- the executables' first imports -------------------------------------------------------------
+@pytest.mark.process
+@pytest.mark.parametrize("executable", ["estimator", "managed_estimator"])
+def test_the_installed_executable_imports_the_entry_point_first(colcon_install, executable):
+    """The executable ``ros2 run`` finds imports the entry point (which installs the signal
+    handlers as its first act) before anything else of its own: no importlib.metadata, the
+    console-script wrapper's first import, whose scan of every installed distribution left
+    a signal in the first 0.1-0.25 s of a start to end it with a traceback.  Read from the
+    interpreter's own import log (PYTHONPROFILEIMPORTTIME); the node is stopped at once by
+    an unknown parameter (exit 2)."""
+    exe = ros2run_resolve(PKG, executable, str(colcon_install / PKG))
+    env = dict(env_for(colcon_install, domain_id(73)), PYTHONPROFILEIMPORTTIME="1")
+    p = subprocess.run([exe, "--ros-args", "-p", "no_such_key:=1"], env=env,
+                       capture_output=True, text=True, timeout=120)
+    assert p.returncode == 2, p.stderr[-2000:]
+    imported = [ln.rsplit("|", 1)[1].strip() for ln in p.stderr.splitlines()
+                if ln.startswith("import time:") and "|" in ln]
+    entry = imported.index("rotor_pendulum_ros.ros.entry")
+    before = set(imported[:entry])
+    assert "importlib.metadata" not in before and "numpy" not in before, sorted(before)
