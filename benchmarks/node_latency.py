@@ -2,7 +2,7 @@
 """Node latency at 200 Hz from an independent process (benchmark 11).
 
     .venv/bin/python benchmarks/node_latency.py [--inputs 10000] [--rate 200] [--echo]
-        [--json OUT]
+        [--record] [--load N] [--matrix] [--json OUT]
 
 Starts the node in its own process (``rotor_pendulum_ros.ros.entry``, the embedded
 default), waits until its subscription is matched, then publishes ``rotor_speed`` at
@@ -15,6 +15,11 @@ at the first message shows as the maximum.  Prints median, p99, max and the coun
 inputs without an answer (coalesced by the node or lost).  ``--echo`` measures the same
 path against a node that only copies each input's stamp into a WrenchStamped (this
 module's ``echo_node``): the transport's own latency, the floor under the node's.
+``--record`` sets the node's record_path (and counts the speeds its bag holds), ``--load
+N`` runs N busy processes beside it, and ``--matrix`` runs the echo node, the node and the
+recording node alternately without and with two busy processes and prints them side by
+side: the node's p99 against the echo's, inputs the node counts lost, speeds not in the
+bag.
 """
 
 from __future__ import annotations
@@ -95,7 +100,20 @@ def stream_peer(ctx, name, subscriptions):
     return peer, pub, stop
 
 
-def measure(inputs=10000, rate=200.0, startup_timeout=60.0, log=print, echo=False):
+def busy(n):
+    """``n`` busy processes (``python -c 'while 1: pass'``), the CPU load of a loaded stack;
+    the list to end with :func:`unbusy`."""
+    return [subprocess.Popen([sys.executable, "-c", "while 1: pass"]) for _ in range(n)]
+
+
+def unbusy(procs):
+    for p in procs:
+        p.kill()
+        p.wait()
+
+
+def measure(inputs=10000, rate=200.0, startup_timeout=60.0, log=print, echo=False,
+            record=False):
     import numpy as np
     import rclpy
     from rclpy.context import Context
@@ -107,10 +125,18 @@ def measure(inputs=10000, rate=200.0, startup_timeout=60.0, log=print, echo=Fals
     env = dict(os.environ, ROS_DOMAIN_ID=dom, ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
     os.environ.update(ROS_DOMAIN_ID=dom, ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
     t_launch = time.monotonic()
-    proc = subprocess.Popen(
+    import tempfile
+
+    rec_dir = tempfile.mkdtemp(prefix="latency_rec_") if record and not echo else None
+    cmd = (
         [sys.executable, os.path.abspath(__file__), "--echo-node"]
         if echo
-        else [sys.executable, "-m", "rotor_pendulum_ros.ros.entry"],
+        else [sys.executable, "-m", "rotor_pendulum_ros.ros.entry"]
+        + (["--ros-args", "-p", f"record_path:={rec_dir}/bag"] if rec_dir else [])
+    )
+    diags = []
+    proc = subprocess.Popen(
+        cmd,
         env=env,
         stdout=subprocess.DEVNULL,
         stderr=subprocess.DEVNULL,
@@ -124,8 +150,11 @@ def measure(inputs=10000, rate=200.0, startup_timeout=60.0, log=print, echo=Fals
     def on_out(m):
         got.setdefault(m.header.stamp.sec * 10**9 + m.header.stamp.nanosec, time.perf_counter())
 
+    from diagnostic_msgs.msg import DiagnosticArray
+
     peer, pub, stop = stream_peer(
-        ctx, "bench_latency", [(WrenchStamped, "root_loads/real", on_out, 1000)]
+        ctx, "bench_latency", [(WrenchStamped, "root_loads/real", on_out, 1000),
+                               (DiagnosticArray, "/diagnostics", diags.append, 100)]
     )
     try:
         t_end = time.monotonic() + startup_timeout
@@ -155,13 +184,27 @@ def measure(inputs=10000, rate=200.0, startup_timeout=60.0, log=print, echo=Fals
     finally:
         stop.set()
         stop.thread.join(timeout=2)
-        proc.terminate()
+        proc.send_signal(2)  # SIGINT: the node closes its recording
         try:
             proc.wait(timeout=10)
         except subprocess.TimeoutExpired:
             proc.kill()
         peer.destroy_node()
         rclpy.try_shutdown(context=ctx)
+    lost = None  # inputs the node counts lost (its inputs status, from sequence gaps)
+    for arr in diags:
+        for st in arr.status:
+            if st.name.endswith(": inputs"):
+                lost = {kv.key: kv.value for kv in st.values}.get("lost", lost)
+    recorded = None
+    if rec_dir:
+        import shutil
+
+        from rotor_pendulum_ros.io.bag import BagReader
+
+        with BagReader(os.path.join(rec_dir, "bag")) as r:
+            recorded = sum(1 for m in r.messages() if m.topic == "/rotor_speed")
+        shutil.rmtree(rec_dir, ignore_errors=True)
     lat = np.array([got[s] - t for s, t in sent.items() if s in got]) * 1e3
     out = {
         "inputs": inputs,
@@ -173,13 +216,47 @@ def measure(inputs=10000, rate=200.0, startup_timeout=60.0, log=print, echo=Fals
         "max_ms": float(lat.max()) if lat.size else math.nan,
         "first_ms": float(got[stamp0] - sent[stamp0]) * 1e3 if stamp0 in got else math.nan,
         "subscribed_after_s": matched,
+        "lost_by_node": None if lost is None else int(lost),
+        "speeds_recorded": recorded,
     }
     log(
         f"    {out['answered']}/{inputs} answered, median {out['median_ms']:.2f} ms, "
         f"p99 {out['p99_ms']:.2f} ms, max {out['max_ms']:.1f} ms, first {out['first_ms']:.1f} ms"
         f" (node subscribed {matched:.1f} s after launch)"
+        + (f", node counts {out['lost_by_node']} lost" if lost is not None else "")
+        + (f", bag holds {recorded} speeds" if recorded is not None else "")
     )
     return out
+
+
+def matrix(inputs, rate, log=print):
+    """The node and the echo node alternately, with and without recording, with and
+    without two busy processes: p50/p99/max and unanswered of each, the node's p99 against
+    the echo's of the same load, inputs lost by the node and speeds missing from its bag."""
+    rows = []
+    for load in (0, 2):
+        extra = busy(load)
+        try:
+            for name, kw in (("echo", {"echo": True}), ("node", {}),
+                             ("node + recording", {"record": True})):
+                log(f"  {name}, {load} busy process(es):")
+                r = measure(inputs, rate, log=log, **kw)
+                rows.append(dict(r, name=name, load=load))
+        finally:
+            unbusy(extra)
+    log("")
+    log(f"{'':<18} {'load':>4} {'p50 ms':>8} {'p99 ms':>8} {'max ms':>8} {'unanswered':>10} "
+        f"{'p99/echo':>8} {'lost':>5} {'not in bag':>10}")
+    for r in rows:
+        echo = next(e for e in rows if e["name"] == "echo" and e["load"] == r["load"])
+        ratio = r["p99_ms"] / echo["p99_ms"] if echo["p99_ms"] else math.nan
+        missing = "" if r["speeds_recorded"] is None else str(inputs - r["speeds_recorded"])
+        lost = "" if r["lost_by_node"] is None else str(r["lost_by_node"])
+        log(f"{r['name']:<18} {r['load']:>4} {r['median_ms']:>8.2f} {r['p99_ms']:>8.2f} "
+            f"{r['max_ms']:>8.1f} {r['unanswered']:>10} {ratio:>8.2f} {lost:>5} {missing:>10}")
+    log("targets: p99 <= 3x the echo's p99; 0 inputs lost by the node to recording; every "
+        "speed in the bag")
+    return rows
 
 
 def main():
@@ -187,12 +264,23 @@ def main():
     ap.add_argument("--inputs", type=int, default=10000)
     ap.add_argument("--rate", type=float, default=200.0)
     ap.add_argument("--echo", action="store_true", help="against the echo node (the floor)")
+    ap.add_argument("--record", action="store_true", help="the node with record_path set")
+    ap.add_argument("--load", type=int, default=0, help="busy processes beside the run")
+    ap.add_argument("--matrix", action="store_true",
+                    help="node and echo alternately, with and without recording and load")
     ap.add_argument("--json", default=None)
     ap.add_argument("--echo-node", action="store_true", help=argparse.SUPPRESS)
     a = ap.parse_args()
     if a.echo_node:
         return echo_node()
-    out = measure(a.inputs, a.rate, echo=a.echo)
+    if a.matrix:
+        out = matrix(a.inputs, a.rate)
+    else:
+        extra = busy(a.load)
+        try:
+            out = measure(a.inputs, a.rate, echo=a.echo, record=a.record)
+        finally:
+            unbusy(extra)
     if a.json:
         with open(a.json, "w") as fh:
             json.dump(out, fh, indent=2)

@@ -510,3 +510,41 @@ def test_the_managed_node_says_cleanup_and_configure_not_restart(tmp_path):
     finally:
         node.destroy_node()
         peer.close()
+
+
+def test_the_bag_holds_every_input_taken_and_every_output_sent(rig, tmp_path):
+    """With record_path set, 300 rotor speeds at 200 Hz in real time: the bag holds every
+    speed the node took and, topic by topic, every message the node published (its own
+    outputs are recorded as it sends them, not subscribed back)."""
+    import time as _time
+
+    from rotor_pendulum_ros.io.bag import BagReader
+
+    bag = tmp_path / "rec"
+    peer, node = rig(params={"record_path": str(bag)})
+    published = {}
+    for topic, pub in node.pubs.items():
+
+        def counting(msg, _pub=pub, _topic=topic, _orig=pub.publish):
+            published[_topic] = published.get(_topic, 0) + 1
+            return _orig(msg)
+        pub.publish = counting
+    counts = node.session.counts
+    start = _time.monotonic()
+    for i in range(300):
+        peer.speed(W0 + 0.001 * i)
+        due = start + (i + 1) * 0.005
+        peer.spin_until(lambda: _time.monotonic() >= due, timeout=1.0)
+    assert peer.spin_until(lambda: counts["rotor_speed_in"] >= 300, timeout=30.0)
+    peer.spin(0.5)
+    taken = counts["rotor_speed_in"]
+    sent = {node.resolve_topic_name(t): n for t, n in published.items()}
+    node.destroy_node()
+    with BagReader(str(bag)) as r:
+        inbag = {}
+        for m in r.messages():
+            inbag[m.topic] = inbag.get(m.topic, 0) + 1
+    assert inbag.get("/rotor_speed") == taken == 300
+    assert sent.get("/root_loads/real", 0) > 0
+    for topic, n in sent.items():
+        assert inbag.get(topic, 0) == n, (topic, n, inbag)

@@ -80,6 +80,7 @@ class EstimatorCore:
         self.refused = False  # another node of this name was on the graph at the start
         self._duplicate = None
         self.recorder = None
+        self._sent = frozenset()  # output topics the recorder takes as they are sent
         self._recording_failed = False
         self.pubs = {}
         self._subs, self._timers = [], []
@@ -215,14 +216,20 @@ class EstimatorCore:
             self.pubs[topic] = self._create_publisher(msg, topic)
         path = self.get_parameter("record_path").value
         if path:
-            from .recorder import TopicRecorder
+            from .recorder import TopicRecorder, wire_bytes
 
             try:
+                # the node's own outputs are recorded as it sends them (serialised once
+                # more here), not subscribed back: a subscription in this process costs
+                # the executor a callback per output, which it needs for the inputs
+                self._sent = frozenset(t for t in output_topics(est) if t in self.pubs)
+                self._encode = wire_bytes
                 self.recorder = TopicRecorder(
                     self,
                     path,
                     {**input_topics(est), **output_topics(est)},
                     profiles={t: Q.profile_of_rclpy(p.qos_profile) for t, p in self.pubs.items()},
+                    sent=self._sent,
                 )
             except RotorPendulumError as exc:
                 raise ConfigError("record_path", path, str(exc)) from None
@@ -412,6 +419,9 @@ class EstimatorCore:
             return False
         try:
             pub.publish(msg)
+            rec = self.recorder
+            if rec is not None and topic in self._sent:
+                rec.record_sent(topic, self._encode(msg))
             return True
         except Exception:
             if not self._active or not self.context.ok():

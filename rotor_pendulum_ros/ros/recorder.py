@@ -29,6 +29,7 @@ import time
 
 from ..contract import offered
 from ..io.bag import BagWriter
+from ..io.msgdefs import message_definition, type_hash
 from . import qos as Q
 
 
@@ -56,6 +57,12 @@ class TopicRecorder:
         self._lock = threading.Lock()
         self._pending = {}  # resolved name -> (msgtype, role): not registered yet
         self.names = {}  # role -> resolved name
+        # the schemas now, not at each topic's first message in the executor's callback:
+        # loading the type store took 0.13 s there, 40 inputs at 200 Hz held up and
+        # superseded, a p99 latency of 200 ms with recording against 4 ms without
+        for msgtype in set(topics.values()):
+            message_definition(msgtype)
+            type_hash(msgtype)
         for role, msgtype in topics.items():
             name = node.resolve_topic_name(role)
             self.names[role] = name
@@ -137,3 +144,38 @@ class TopicRecorder:
             for name in list(self._pending):
                 self._register(name)
         self.writer.close()
+
+
+def wire_bytes(msg):
+    """The CDR bytes of one of the node's own messages (JointState, WrenchStamped,
+    DiagnosticArray) by ``io.cdr``'s encoders, for the recording: rclpy's
+    ``serialize_message`` leaves a few bytes past the end of some messages (a JointState
+    with empty arrays: 92 bytes for 84), which ``rosbags`` refuses to read."""
+    from diagnostic_msgs.msg import DiagnosticArray
+    from geometry_msgs.msg import WrenchStamped
+    from sensor_msgs.msg import JointState
+
+    from ..io import cdr
+
+    h = msg.header
+    ns = int(h.stamp.sec) * 1_000_000_000 + int(h.stamp.nanosec)
+    if isinstance(msg, JointState):
+        return cdr.encode_joint_state(
+            ns, h.frame_id, list(msg.name), list(msg.position), list(msg.velocity),
+            list(msg.effort),
+        )
+    if isinstance(msg, WrenchStamped):
+        f, t = msg.wrench.force, msg.wrench.torque
+        return cdr.encode_wrench_stamped(ns, h.frame_id, (f.x, f.y, f.z), (t.x, t.y, t.z))
+    if isinstance(msg, DiagnosticArray):
+        return cdr.encode_diagnostic_array(
+            ns,
+            [
+                {"level": int.from_bytes(s.level, "little") if isinstance(s.level, bytes)
+                 else int(s.level), "name": s.name, "message": s.message,
+                 "hardware_id": s.hardware_id, "values": {kv.key: kv.value for kv in s.values}}
+                for s in msg.status
+            ],
+            h.frame_id,
+        )
+    raise TypeError(f"no CDR encoder for {type(msg).__name__}")

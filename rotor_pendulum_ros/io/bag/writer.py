@@ -242,7 +242,10 @@ class McapFileWriter:
                 self.error = self.error or f"finishing {self.path} failed: {exc.strerror}"
                 return False
             finally:
-                self._fh.close()
+                try:  # closing flushes what is buffered: a full disk raises here too
+                    self._fh.close()
+                except OSError as exc:
+                    self.error = self.error or f"closing {self.path} failed: {exc.strerror}"
 
 
 class BagWriter(McapFileWriter):
