@@ -313,9 +313,10 @@ def test_demo_main_job(tmp_path):
     # interleaving of the two topics (the executor takes the two subscriptions in its own
     # order, so at 12x real time the load it holds may be some messages older than the
     # newest speed, or the speed older than the newest load): it must equal, to 1e-6, the
-    # estimate of a recorded speed and a recorded load both stamped up to 3 s (of bag
-    # time, 250 ms at 12x) before it -- a pair of real inputs, never a mixture or garbage.
-    # On a loaded machine a 0.54 s old load has been seen; the window is about the
+    # estimate of a recorded speed and a recorded load both stamped up to 12 s (of bag
+    # time, 1 s at 12x) before it -- a pair of real inputs, never a mixture or garbage.
+    # On a loaded machine a 0.54 s old load has been seen, and beside a second test
+    # worker (pytest -n 2) a pair older than 3 s of bag time; the window is about the
     # machine, the 1e-6 is about the numbers.  The root loads are linear in the load, so
     # each candidate speed gives the one load that would fit, which must be recorded.
     cfg = paper_config("paper_table2_spherical")
@@ -327,6 +328,7 @@ def test_demo_main_job(tmp_path):
         _ns(mm.header.stamp): _vec(mm)
         for mm in rosbags_read(out / "replay" / "bag")["/root_loads/real"]
     }
+    WINDOW_NS = 12_000_000_000
     differing = set()
     last = {}
     unit = {}
@@ -338,8 +340,8 @@ def test_demo_main_job(tmp_path):
         differing.add(st)
         # the recorded loads, and the config's point load: the node's load until the first
         # wrench reaches it (a speed may overtake the first wrench over DDS)
-        lz = np.array([f for t, f in loads if st - 3_000_000_000 <= t <= st] + [config_lz])
-        cand = [W for t, W in speeds if st - 3_000_000_000 <= t <= st and W > 0.0]
+        lz = np.array([f for t, f in loads if st - WINDOW_NS <= t <= st] + [config_lz])
+        cand = [W for t, W in speeds if st - WINDOW_NS <= t <= st and W > 0.0]
 
         def same(W):
             if W not in unit:
