@@ -200,3 +200,22 @@ def test_fan_and_modes_label_a_mode_alike():
             assert not any(m["pendulum_mode"] for m in modes)
     at_design = {round(m["frequency_rad_s"], 1): (m["label"], m["pendulum_mode"]) for m in modes}
     assert at_design[112.2] == ("T", True)
+
+
+@pytest.mark.process
+def test_replay_modes_tolerance_once_computes_the_natural_frequencies_once(tmp_path):
+    """``--modes-tolerance once`` (or inf): one natural_frequencies message for the whole
+    sample run-up (inf was refused, and 1000 still gave 41 through the hold rule); a word
+    that is neither a number nor 'once' is one line naming the option."""
+    from rotor_pendulum_ros.io.bag import BagReader
+
+    from helpers import SAMPLE
+
+    out = tmp_path / "out"
+    run("replay", SAMPLE, "--out", str(out), "--no-plots", "--modes-tolerance", "once",
+        check_rc=0)
+    with BagReader(str(out / "bag")) as r:
+        n = sum(1 for m in r.messages() if m.topic.endswith("natural_frequencies"))
+    assert n == 1
+    p = run("replay", SAMPLE, "--out", str(tmp_path / "o2"), "--modes-tolerance", "never")
+    assert p.returncode == 2 and "--modes-tolerance" in p.stderr and "once" in p.stderr

@@ -11,9 +11,9 @@ from .common import (
     add_config,
     add_harmonic_orders,
     add_json,
-    positive_float,
     positive_int,
     resolve_config,
+    tolerance_arg,
     write_json,
 )
 
@@ -58,10 +58,10 @@ def register(sub):
     rp.add_argument("--no-plots", action="store_true")
     rp.add_argument(
         "--modes-tolerance",
-        type=positive_float("--modes-tolerance"),
+        type=tolerance_arg("--modes-tolerance"),
         metavar="RAD_S",
         help="recompute natural frequencies after Omega moved this much (default: as the "
-        "node, 0.5)",
+        "node, 0.5); 'once': at the first speed only",
     )
     rp.add_argument(
         "--force",

@@ -67,6 +67,24 @@ def float_arg(key, strict):
     return conv
 
 
+def tolerance_arg(key):
+    """argparse type: a finite number > 0, or ``once`` (also ``inf``): infinity, computed
+    once and never again (``ModalSchedule``)."""
+    finite = float_arg(key, strict=True)
+
+    def conv(text):
+        if text.strip().lower() in ("once", "inf", "infinity"):
+            return math.inf
+        try:
+            return finite(text)
+        except argparse.ArgumentTypeError:
+            raise argparse.ArgumentTypeError(
+                f"{key}: {text!r} is invalid: must be a finite number > 0, or 'once'"
+            ) from None
+
+    return conv
+
+
 def positive_float(key):
     return float_arg(key, strict=True)
 
