@@ -475,8 +475,8 @@ def _separate(system, states, u):
     the null space, smallest flap share first).
 
     Any basis of the null space is a set of mode shapes of the root; which one LAPACK's
-    SVD returns is round-off (a uniform blade of equal flap and lag stiffness at rest
-    gave pure flap and lag shapes with one OpenBLAS, two mixtures with the next).  This
+    SVD returns is round-off (for a uniform blade of equal flap and lag stiffness at rest
+    it may be any two mixtures of the flap and the lag shape).  This
     basis is the pure flap and pure lag shape whenever the two are uncoupled, and the
     shapes are linear in the null vector, so the same combination turns ``states`` and
     ``u``.  A group whose blade energy form is singular (a shape with no blade motion)

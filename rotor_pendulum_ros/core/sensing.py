@@ -115,8 +115,8 @@ class VirtualSensor:
         The demodulation's own deviation is the scatter of the samples about the fitted
         harmonics; with exact samples it is round-off (1e-12 and less), and the chi-square
         test would then weigh the model's own approximation (its rotor-speed interpolant
-        agrees with the direct model to a few 1e-9 of the loads) as a mismatch: noise-free
-        samples consistent with the model failed it in 29 of 44 windows.  Measurement noise
+        agrees with the direct model to a few 1e-9 of the loads) as a mismatch, so that
+        noise-free samples consistent with the model would fail it.  Measurement noise
         above the floor is unaffected."""
         span = self.estimator.config.blade.span
         unit = {k: (span if k.startswith("m_") else 1.0) for k in ROOT_LOADS}

@@ -57,9 +57,8 @@ class TopicRecorder:
         self._lock = threading.Lock()
         self._pending = {}  # resolved name -> (msgtype, role): not registered yet
         self.names = {}  # role -> resolved name
-        # the schemas now, not at each topic's first message in the executor's callback:
-        # loading the type store took 0.13 s there, 40 inputs at 200 Hz held up and
-        # superseded, a p99 latency of 200 ms with recording against 4 ms without
+        # the schemas now, not at each topic's first message in the executor's callback,
+        # where loading the type store (about 0.13 s) would hold up the inputs
         for msgtype in set(topics.values()):
             message_definition(msgtype)
             type_hash(msgtype)

@@ -22,7 +22,7 @@ OP_DATA_END = 0x0F
 VALID_OPCODES = frozenset(range(0x01, 0x10)) | frozenset(range(0x80, 0x100))
 COMPRESSIONS = ("", "zstd", "lz4")
 #: a chunk larger than this (uncompressed) is not decompressed: skipped and reported (a
-#: recorder's chunks are a few MB; a compression bomb of 200 MB chunks took replay to 3 GB)
+#: recorder's chunks are a few MB; a larger one is damage or a compression bomb)
 MAX_CHUNK_BYTES = 64 * 1024 * 1024
 #: a message on a selected topic larger than this is skipped and counted (the topics read
 #: carry a few hundred bytes: a JointState of one joint, a WrenchStamped)
