@@ -14,6 +14,19 @@ def _pyplot():
     return plt
 
 
+def _save(fig, path, plt, left=0.9, right=0.25, top=0.45, bottom=0.6, hspace=0.25):
+    """Fixed margins in inches, then the PNG: tight_layout measured every tick label
+    (0.3-0.7 s a figure, more than drawing it); these fit the labels the figures use."""
+    w, h = fig.get_size_inches()
+    fig.subplots_adjust(
+        left=left / w, right=1.0 - right / w, top=1.0 - top / h, bottom=bottom / h,
+        hspace=hspace,
+    )
+    fig.savefig(path)
+    plt.close(fig)
+    return path
+
+
 def fan_plot(fan, path, title="Fan diagram", per_rev=range(1, 9), operating_points=None):
     """Campbell diagram: tracked natural frequencies and the N/rev lines."""
     plt = _pyplot()
@@ -46,10 +59,7 @@ def fan_plot(fan, path, title="Fan diagram", per_rev=range(1, 9), operating_poin
     ax.set_title(title)
     ax.grid(alpha=0.3)
     ax.legend(loc="upper left", fontsize=8)
-    fig.tight_layout()
-    fig.savefig(path)
-    plt.close(fig)
-    return path
+    return _save(fig, path, plt)
 
 
 ROOT_LABELS = {
@@ -88,10 +98,7 @@ def response_plot(res, path, bare=None, title="Root loads", natural=None):
     axes[0].legend(fontsize=8, loc="upper right")
     axes[0].set_title(f"{title} (Ω = {res.rotor_speed:.2f} rad/s; grey lines: N/rev)")
     axes[-1].set_xlabel("excitation frequency ω [rad/s]")
-    fig.tight_layout()
-    fig.savefig(path)
-    plt.close(fig)
-    return path
+    return _save(fig, path, plt)
 
 
 def replay_plot(t, W, mags, path):
@@ -114,10 +121,7 @@ def replay_plot(t, W, mags, path):
     axes[0].grid(alpha=0.3)
     axes[0].set_title("Replay: rotor speed and root-load amplitudes")
     axes[-1].set_xlabel("bag time [s]")
-    fig.tight_layout()
-    fig.savefig(path)
-    plt.close(fig)
-    return path
+    return _save(fig, path, plt)
 
 
 def hub_replay_plot(t, W, mags, orders, blades, path):
@@ -149,10 +153,7 @@ def hub_replay_plot(t, W, mags, orders, blades, path):
         f"Replay: hub loads of {blades} blades (hub frame: x aft, y starboard, z up)"
     )
     axes[-1].set_xlabel("bag time [s]")
-    fig.tight_layout()
-    fig.savefig(path)
-    plt.close(fig)
-    return path
+    return _save(fig, path, plt)
 
 
 def campbell_operating_plot(estimator, W, w, path, count=16):
@@ -219,10 +220,7 @@ def determinant_plot(
         ax.grid(alpha=0.3)
     axes[0].set_title(title)
     axes[1].set_xlabel("ω [rad/s]  (dots: natural frequencies)")
-    fig.tight_layout()
-    fig.savefig(path)
-    plt.close(fig)
-    return path
+    return _save(fig, path, plt)
 
 
 def campaign_plots(rows, fan, out_dir):
@@ -247,10 +245,9 @@ def campaign_plots(rows, fan, out_dir):
         ax.grid(alpha=0.3, axis="y")
     axes[-1].set_xticks(x, names, rotation=60, ha="right", fontsize=7)
     axes[0].set_title("Peak root loads per bag")
-    fig.tight_layout()
-    path = os.path.join(out_dir, "peak_root_loads.png")
-    fig.savefig(path)
-    plt.close(fig)
+    # the bags' names under the bars, at 60 degrees in 7 pt: about 0.05 in a character
+    below = 0.45 + 0.05 * max((len(n) for n in names), default=0)
+    path = _save(fig, os.path.join(out_dir, "peak_root_loads.png"), plt, bottom=below)
     out["peak root loads per bag"] = path
 
     modes = sorted({m for r in done for m in (r.get("dwell_by_mode_s") or {})})
@@ -266,10 +263,7 @@ def campaign_plots(rows, fan, out_dir):
     if modes:
         ax.legend(fontsize=7)
     ax.grid(alpha=0.3, axis="y")
-    fig.tight_layout()
-    path = os.path.join(out_dir, "resonance_dwell.png")
-    fig.savefig(path)
-    plt.close(fig)
+    path = _save(fig, os.path.join(out_dir, "resonance_dwell.png"), plt, bottom=below)
     out["time near each mode"] = path
 
     pts = [
