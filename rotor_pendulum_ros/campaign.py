@@ -308,7 +308,9 @@ def replay_task(
         if not os.path.lexists(inp):
             raise CampaignError(f"{inp}: no such file or folder")
         est = Estimator(config, settings)
-        s = replay(inp, est, partial, plots=plots, parallel=False, progress=False)
+        s = replay(
+            inp, est, partial, plots=plots, parallel=False, progress=False, fan=fan
+        )
         row.update(
             computed=s.computed,
             rejected=s.rejected,

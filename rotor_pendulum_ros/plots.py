@@ -156,16 +156,25 @@ def hub_replay_plot(t, W, mags, orders, blades, path):
     return _save(fig, path, plt)
 
 
-def campbell_operating_plot(estimator, W, w, path, count=16):
+def campbell_operating_plot(estimator, W, w, path, count=16, fan=None):
     """Campbell diagram over the bag's speed range with its operating points (Omega, omega)
-    and the excitation line omega(Omega)."""
+    and the excitation line omega(Omega).  ``fan``: a fan diagram of the same rotor already
+    made (a campaign's), drawn when it covers the operating points; otherwise one of
+    ``count`` speeds is made here (a modal analysis at each)."""
     from .core.fan import fan_diagram
 
     W, w = np.asarray(W, dtype=float), np.asarray(w, dtype=float)
     cfg = estimator.config
     top = max(cfg.max_frequency, 1.1 * float(w.max()))
     hi = max(float(W.max()), 1e-3)
-    fan = fan_diagram(cfg.blade, cfg.absorbers, np.linspace(0.0, hi * 1.05, count), top)
+    covers = (
+        fan is not None
+        and fan.rotor_speeds.size > 1
+        and float(np.max(fan.rotor_speeds)) >= hi
+        and fan.max_frequency >= float(w.max())
+    )
+    if not covers:
+        fan = fan_diagram(cfg.blade, cfg.absorbers, np.linspace(0.0, hi * 1.05, count), top)
     return fan_plot(
         fan,
         path,

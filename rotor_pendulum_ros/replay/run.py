@@ -26,6 +26,7 @@ import sys
 import time
 
 import numpy as np
+from typing import TYPE_CHECKING
 
 from .. import outputs
 from ..contract import NODE_FQN, role_order
@@ -43,6 +44,9 @@ from .folder import prepare_output, refuse_input_inside, written_files
 from .summary import ReplaySummary
 from .topics import resolve_topics, role_type
 from .writers import ReplayOutputs
+
+if TYPE_CHECKING:  # annotations only
+    from ..core.fan import FanResult
 
 #: the node name replay's diagnostics carry (the node's default)
 NODE = NODE_FQN
@@ -342,6 +346,7 @@ def replay(
     hardware_id: str | None = None,
     parallel: bool | str = "auto",
     hub_frame_id: str = "hub",
+    fan: FanResult | None = None,
 ) -> ReplaySummary:
     """
     Run a bag through ``estimator``; write OUTDIR/{bag/, replay.csv, *.png, summary.json}.
@@ -354,8 +359,9 @@ def replay(
     them in a second process while this one estimates and writes ("auto": on a machine
     with two cores or more, for bags of 20,000 input messages or more).  ``frame_id``,
     ``hub_frame_id``, ``node`` and ``hardware_id`` are those of the node's messages.
-    Returns a :class:`ReplaySummary`; raises ReplayError (one line) when nothing can be
-    read or the output folder is unsafe.
+    ``fan``: a fan diagram of this rotor already made (a campaign's) for campbell.png,
+    used when it covers the bag's operating points.  Returns a :class:`ReplaySummary`;
+    raises ReplayError (one line) when nothing can be read or the output folder is unsafe.
     """
     hardware_id = hardware_id or estimator.config.blade.name
     t_start = time.perf_counter()
@@ -417,7 +423,7 @@ def replay(
         )
     try:
         summary = _finish(inp, out_dir, estimator, reader, session, out, names, warnings,
-                          plots, read_count, t_start)
+                          plots, read_count, t_start, fan)
     except OSError as exc:
         raise _partial(out_dir, exc) from None
     manifest.record(written_files())
@@ -433,7 +439,7 @@ def _partial(out_dir, exc):
 
 
 def _finish(inp, out_dir, estimator, reader, session, out, names, warnings, plots, read_count,
-            t_start):
+            t_start, fan=None):
     """The plots and ``summary.json`` of a streamed replay; its summary."""
     warnings = reader.warnings + warnings
     if session.inputs.clock_resets:
@@ -443,7 +449,7 @@ def _finish(inp, out_dir, estimator, reader, session, out, names, warnings, plot
         )
     files = {"bag": out.bag_dir, "csv": out.csv_path}
     if plots and out.computed:
-        files.update(_plots(estimator, out, out_dir))
+        files.update(_plots(estimator, out, out_dir, fan))
     elapsed = time.perf_counter() - t_start
     summary = ReplaySummary(
         input=os.fspath(inp),
@@ -482,7 +488,7 @@ def _finish(inp, out_dir, estimator, reader, session, out, names, warnings, plot
     return summary
 
 
-def _plots(estimator, out, out_dir):
+def _plots(estimator, out, out_dir, fan=None):
     """The replay's figures: root loads, the operating line on the fan, the hub loads."""
     from ..plots import campbell_operating_plot, hub_replay_plot, replay_plot
 
@@ -497,7 +503,7 @@ def _plots(estimator, out, out_dir):
     files = {
         "root_loads_png": save("root_loads.png", lambda fh: replay_plot(t, W, mags, fh)),
         "campbell_png": save(
-            "campbell.png", lambda fh: campbell_operating_plot(estimator, W, w, fh)
+            "campbell.png", lambda fh: campbell_operating_plot(estimator, W, w, fh, fan=fan)
         ),
     }
     if out.hub_tags:
