@@ -223,16 +223,14 @@ def _own_outputs(final):
     return os.path.isfile(os.path.join(final, "campaign_row.json"))
 
 
-def install(partial, final, inp, force):
-    """Move a finished task's outputs from ``partial`` into ``final``: a rename when
-    ``final`` does not exist; over an earlier campaign's outputs only with ``force``, and
-    then only files the manifests record as replay's or the campaign's own, unchanged
-    (``io.safe``); never into a link."""
-    from .replay import prepare_output
+def check_install(final, inp, force):
+    """Raise CampaignError (or ReplayError) when a task's outputs may not go into
+    ``final``, changing nothing: the rules of :func:`install`, checked again there.
+    Returns the campaign's own files present in ``final``."""
+    from .replay import check_output
 
     if not os.path.lexists(final):
-        os.rename(partial, final)
-        return
+        return []
     if os.path.islink(final) or not os.path.isdir(final):
         raise CampaignError(f"{final} exists and is a link or not a folder: not written into")
     if not force:
@@ -248,6 +246,21 @@ def install(partial, final, inp, force):
                 f"{os.path.join(final, f)} is not a file a campaign wrote (or it has changed "
                 "since): not replaced"
             )
+    check_output(inp, final, force=True)  # replay's own files only
+    return present
+
+
+def install(partial, final, inp, force):
+    """Move a finished task's outputs from ``partial`` into ``final``: a rename when
+    ``final`` does not exist; over an earlier campaign's outputs only with ``force``, and
+    then only files the manifests record as replay's or the campaign's own, unchanged
+    (``io.safe``); never into a link."""
+    from .replay import prepare_output
+
+    if not os.path.lexists(final):
+        os.rename(partial, final)
+        return
+    present = check_install(final, inp, force)
     prepare_output(inp, final, force=True)  # replay's own files only
     old = Manifest(final, "campaign")
     for f in present:
@@ -337,6 +350,26 @@ def replay_task(
             limits.restore_original_limits()
     row["seconds"] = time.perf_counter() - t0
     return row
+
+
+def _as_completed(futures):
+    from distributed import as_completed
+
+    return as_completed(futures)
+
+
+def _error_row(name, inp, out_dir, exc):
+    """The row of a bag that has no outputs: its error in one line."""
+    return {
+        "input": os.path.abspath(inp),
+        "name": name,
+        "output": os.path.join(out_dir, name),
+        "computed": 0,
+        "rejected": 0,
+        "error": _one_line(exc),
+        "seconds": 0.0,
+        "skipped": False,
+    }
 
 
 # -- the client ------------------------------------------------------------------------------
@@ -473,10 +506,6 @@ def run_campaign(
     fan = fan_diagram(
         config.blade, config.absorbers, np.linspace(0.0, top, fan_speeds), config.max_frequency
     )
-    client, engine, close = open_client(workers, scheduler)
-    partial_dir = os.path.join(out_dir, f".partial-{uuid.uuid4().hex[:8]}")  # this run's own
-    make_folder(out_dir)
-    os.mkdir(partial_dir)
     rows = {}
     todo = []
     for name, p in items:
@@ -491,11 +520,23 @@ def run_campaign(
                 done["skipped"] = True
                 rows[name] = done
                 continue
+        try:  # a folder its outputs may not go into: refused before any work on it
+            check_install(os.path.join(out_dir, name), p, force)
+        except RotorPendulumError as exc:
+            rows[name] = _error_row(name, p, out_dir, exc)
+            continue
         todo.append((name, p))
+    failed = sum(1 for r in rows.values() if r.get("error"))
+    if todo:
+        client, engine, close = open_client(workers, scheduler)
+    else:  # nothing to compute: no cluster
+        client, close = None, (lambda: None)
+        engine = {"name": "dask", "scheduler": scheduler, "workers": 0}
+    partial_dir = os.path.join(out_dir, f".partial-{uuid.uuid4().hex[:8]}")  # this run's own
     show = _progress(progress, len(items))
-    failed = 0
     try:
-        from distributed import as_completed
+        make_folder(out_dir)
+        os.mkdir(partial_dir)
 
         # the fan goes with each task (a few kB): data scattered to a worker that dies
         # would take its dependants with it
@@ -518,7 +559,7 @@ def run_campaign(
         futures = {submit(name, p): (name, p) for name, p in todo}
         attempts = {name: 1 for name, _ in todo}
         show(len(rows), failed)
-        pending = as_completed(futures)
+        pending = _as_completed(futures) if futures else []
         for fut in pending:
             name, p = futures.pop(fut)
             try:
@@ -533,16 +574,7 @@ def run_campaign(
                     futures[again] = (name, p)
                     pending.add(again)
                     continue
-                row = {
-                    "input": os.path.abspath(p),
-                    "name": name,
-                    "output": os.path.join(out_dir, name),
-                    "computed": 0,
-                    "rejected": 0,
-                    "error": _one_line(exc),
-                    "seconds": 0.0,
-                    "skipped": False,
-                }
+                row = _error_row(name, p, out_dir, exc)
             fut.release()
             rows[name] = row
             failed += bool(row.get("error"))
@@ -550,7 +582,7 @@ def run_campaign(
         show(len(rows), failed, final=True)
         worker_rss = {}
         try:
-            worker_rss = client.run(_peak_rss_kb)
+            worker_rss = client.run(_peak_rss_kb) if client is not None else {}
         except Exception:
             pass
     finally:

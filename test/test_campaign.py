@@ -135,9 +135,12 @@ def test_campaign_never_writes_where_its_input_is_and_keeps_foreign_files(bags, 
     r = run(
         "campaign", str(bags / "short_a"), "--out", str(out), "--workers", "1", "--json", "--force"
     )
-    (row,) = json.loads(r.stdout)["bags"]
+    res = json.loads(r.stdout)
+    (row,) = res["bags"]
     assert "not a file a campaign wrote" in row["error"]
     assert (out / "short_a" / "outputs.parquet").read_text() == "mine"
+    # refused before any work on it: no replay ran, no cluster was started for nothing
+    assert row["seconds"] == 0.0 and res["engine"]["workers"] == 0
 
 
 @pytest.mark.process

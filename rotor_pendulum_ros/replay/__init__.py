@@ -10,7 +10,7 @@ plots and ``summary.json`` (``replay.summary``).  Which topic plays which role:
 """
 
 from .errors import ReplayError
-from .folder import inside, prepare_output
+from .folder import check_output, inside, prepare_output
 from .run import replay
 from .summary import ReplaySummary, print_summary
 from .topics import resolve_topics
@@ -18,6 +18,7 @@ from .topics import resolve_topics
 __all__ = [
     "ReplayError",
     "ReplaySummary",
+    "check_output",
     "inside",
     "prepare_output",
     "print_summary",

@@ -40,15 +40,14 @@ def refuse_input_inside(inp, out_dir) -> None:
         )
 
 
-def prepare_output(
+def check_output(
     inp: str | os.PathLike, out_dir: str | os.PathLike, force: bool = False
-) -> Manifest:
+) -> tuple[Manifest, list]:
     """
-    Check that replay may write its outputs into ``out_dir``; its manifest there.
+    Check that replay may write its outputs into ``out_dir``, changing nothing.
 
-    With ``force`` remove its own earlier outputs: only files its manifest records
-    unchanged (``io.safe``), never through a link. Raises ReplayError with one line
-    otherwise, before anything is removed.
+    Returns its manifest there and its own earlier outputs (relative paths) that
+    ``force`` would remove; raises ReplayError with one line otherwise.
     """
     out_dir = os.fspath(out_dir)
     refuse_input_inside(inp, out_dir)
@@ -62,7 +61,7 @@ def prepare_output(
     if os.path.lexists(bag):
         present.append("bag/")
     if not present:
-        return manifest
+        return manifest, []
     if not force:
         raise ReplayError(
             f"{out_dir} already holds {', '.join(present)}: replay never overwrites; "
@@ -85,6 +84,23 @@ def prepare_output(
                 f"{os.path.join(out_dir, rel)} is not a file replay wrote (or it has changed "
                 "since): not replaced even with --force"
             )
+    return manifest, own
+
+
+def prepare_output(
+    inp: str | os.PathLike, out_dir: str | os.PathLike, force: bool = False
+) -> Manifest:
+    """
+    Check that replay may write its outputs into ``out_dir``; its manifest there.
+
+    With ``force`` remove its own earlier outputs: only files its manifest records
+    unchanged (``io.safe``), never through a link. Raises ReplayError with one line
+    otherwise, before anything is removed (:func:`check_output`).
+    """
+    manifest, own = check_output(inp, out_dir, force)
+    bag = os.path.join(os.fspath(out_dir), "bag")
+    if not own and not os.path.lexists(bag):
+        return manifest
     for rel in own:
         manifest.remove(rel, "replay")
     if os.path.isdir(bag) and not os.listdir(bag):
