@@ -5,14 +5,21 @@ import os
 import signal
 import sys
 
-from hypothesis import settings
-import pytest
+from rotor_pendulum_ros.blas import single_threaded
 
-from rotor_pendulum_ros.config import paper
-from rotor_pendulum_ros.core import system_for
-from rotor_pendulum_ros.core.modes import modal_analysis
+# One BLAS thread, as the executables run (rotor_pendulum_ros.blas): on 10 x 10 matrices a
+# second thread only spins -- in-process numerics took 1.5 times their wall time in CPU,
+# the other test worker's (pytest -n 2) -- and the test's child processes inherit it.
+single_threaded()
 
-from helpers import paper_config
+from hypothesis import settings  # noqa: E402
+import pytest  # noqa: E402
+
+from rotor_pendulum_ros.config import paper  # noqa: E402
+from rotor_pendulum_ros.core import system_for  # noqa: E402
+from rotor_pendulum_ros.core.modes import modal_analysis  # noqa: E402
+
+from helpers import paper_config  # noqa: E402
 
 # Property tests draw the same examples in every run (a red CI is a finding, never a
 # dice roll); HYPOTHESIS_PROFILE=explore draws new ones.
@@ -48,6 +55,17 @@ def pytest_runtest_call(item):
         faulthandler.cancel_dump_traceback_later()
         signal.setitimer(signal.ITIMER_REAL, 0)
         signal.signal(signal.SIGALRM, previous)
+
+
+def pytest_collection_modifyitems(config, items):
+    """With test workers (pytest-xdist, ``-n 2``) the slow tests go first, in file order
+    (a stable sort): the longest jobs first keep both workers busy to the end, where in
+    file order a worker could be left alone with a campaign or a demo at the end."""
+    if getattr(config, "workerinput", None) is None and not getattr(
+        config.option, "numprocesses", None
+    ):
+        return
+    items.sort(key=lambda item: item.get_closest_marker("slow") is None)
 
 
 @pytest.fixture(scope="session")

@@ -32,7 +32,8 @@ from colcon_install import (
 )
 from helpers import NAMES
 
-pytestmark = pytest.mark.network  # every test here talks over DDS
+# every test here talks over DDS; one worker builds the colcon install (-n 2)
+pytestmark = [pytest.mark.network, pytest.mark.xdist_group("colcon")]
 
 W0 = paper.OMEGA_360RPM
 

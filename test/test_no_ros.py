@@ -11,6 +11,8 @@ import pytest
 
 from helpers import ROOT
 
+pytestmark = pytest.mark.xdist_group("bare_venv")  # one worker makes the venv (-n 2)
+
 
 @pytest.fixture(scope="module")
 def bare_venv(tmp_path_factory):

@@ -16,7 +16,8 @@ from rotor_pendulum_ros.core.estimator import Estimator
 from colcon_install import PKG, ros2run_resolve
 from helpers import NAMES, CONFIG_DIR
 
-pytestmark = pytest.mark.network  # every test here talks over DDS
+# every test here talks over DDS; one worker builds the colcon install (-n 2)
+pytestmark = [pytest.mark.network, pytest.mark.xdist_group("colcon")]
 
 
 @pytest.fixture
