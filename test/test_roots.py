@@ -211,6 +211,36 @@ def test_overdamped_pendulum_pair_found(validation):
     )
 
 
+@pytest.mark.slow
+def test_a_pendulum_damped_far_off_the_axis_is_found_in_one_search():
+    """Table 2's pendulum with a hinge damper of 20 N m s/rad: its pair of roots lies about
+    100 rad/s off the real axis (c / (2 M l^2) = 91 rad/s uncoupled), the contour is 137
+    rad/s tall, 34 cells of the search.  Every root a fine contour counts is found, with
+    fewer determinant evaluations than the vertical edges alone took when every inner edge
+    was sampled at half a cell's width: 15,707 samples, after which that search missed a
+    root and was made again on grids twice and four times as fine (about 330,000
+    evaluations, 237 s)."""
+    cfg = paper_config("paper_table2_spherical")
+    a = cfg.absorbers[0]
+    ab = [Absorber(a.name, a.kind, a.station, a.mass, a.length, eta=a.eta, zeta=a.zeta,
+                   hinge_damping=20.0)]
+    s = BladeSystem(cfg.blade, ab, cfg.rotor_speed, 450.0)
+    evaluations = [0]
+    determinant = s.determinant
+
+    def counted(z):
+        evaluations[0] += np.size(z)
+        return determinant(z)
+
+    s.determinant = counted
+    roots = modal_analysis(s, 450.0).roots
+    used = evaluations[0]
+    s.determinant = determinant
+    assert len(roots) == _fine_count(s, s.damping_height(450.0))
+    assert max(roots.imag) > 90.0  # the damped pendulum's pair is among them
+    assert used < 15_707, used
+
+
 def test_a_repeated_root_is_found_as_often_as_it_is_a_root(validation):
     """A uniform blade of equal flap and chord stiffness at rest, without twist or offsets:
     its first flap and first lag modes coincide (a double root: one point to every

@@ -29,7 +29,7 @@ import numpy as np
 
 from .errors import SolverError
 from .model import BladeSystem
-from .roots import contour_points, count_roots, secant, search_band
+from .roots import INNER_VERTICAL_PIECES, contour_points, count_roots, secant, search_band
 
 #: Cells per rad/s of band for the counted root search (at least MIN_GRID): 4 rad/s
 #: cells, half as tall; the count does not depend on it, only how often an edge needs
@@ -239,11 +239,19 @@ def counted_roots(fun, lo, top, min_grid=MIN_GRID, min_delta=0.0, cluster=None, 
         # the contour's half height: half a cell (no lower near 0: the roots a pendulum
         # has there at rest are divided out, band_function)
         delta = max(0.5 * (top - lo) / (n_grid - 1), min_delta)
-        res = search_band(
-            fun, lo, top, n_grid=n_grid, delta=delta, cluster=cluster, seeds=seeds
-        )
-        if res.complete:
-            return res
+        # a tall (damped) contour is searched with its inner vertical edges sampled
+        # coarsely first (INNER_VERTICAL_PIECES: most of its work otherwise); when every
+        # counted root was found but cells disagree (a turn an inner edge hid), in full
+        tall = delta > 0.5 * (top - lo) / (n_grid - 1)
+        for inner in (INNER_VERTICAL_PIECES, None) if tall else (None,):
+            res = search_band(
+                fun, lo, top, n_grid=n_grid, delta=delta, cluster=cluster, seeds=seeds,
+                inner=inner,
+            )
+            if res.complete:
+                return res
+            if res.roots.size != res.counted:
+                break  # roots missing, not misplaced: a finer grid
         n_grid = 2 * n_grid + 1
     raise SolverError(
         f"natural frequencies in [{lo:g}, {top:g}] rad/s: the argument principle counts "

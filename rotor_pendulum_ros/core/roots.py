@@ -172,6 +172,31 @@ def _vertical_edges(fun, xv, delta, nv, fb, fm, ft):
     return Z[:, :-1].ravel(), Z[:, 1:].ravel(), V[:, :-1].ravel(), V[:, 1:].ravel(), owner
 
 
+#: Pieces per half of an inner vertical edge (between two cells) of a tall contour in a
+#: first, quick search (``search_band(inner=...)``).  An inner edge is shared by two
+#: cells: a phase turn it hid would add to one cell's count what it takes from the
+#: other's, so the outer contour's count -- always sampled in full
+#: (``_vertical_pieces``) -- stays right and the two cells disagree with the roots found
+#: in them: the search is reported incomplete and made again in full, never wrong.
+#: Sampled at half a cell's width, the inner edges of a contour 30 cells tall took 96 %
+#: of a damped search's evaluations (each a Pade exponential, so far off the real axis).
+INNER_VERTICAL_PIECES = 4
+
+
+def _inner_and_outer_edges(fun, x, delta, nv, inner, fb, fm, ft):
+    """:func:`_vertical_edges` at every cell edge ``x``: the band's two ends in ``nv``
+    pieces per half, the inner ones in at most ``inner`` (None: ``nv``)."""
+    nin = nv if inner is None else min(nv, max(1, int(inner)))
+    if nin == nv or x.size <= 2:
+        return _vertical_edges(fun, x, delta, nv, fb, fm, ft)
+    ends = np.array([0, x.size - 1])
+    inner = np.arange(1, x.size - 1)
+    a = _vertical_edges(fun, x[ends], delta, nv, fb[ends], fm[ends], ft[ends])
+    b = _vertical_edges(fun, x[inner], delta, nin, fb[inner], fm[inner], ft[inner])
+    owner = np.concatenate([ends[a[4]], inner[b[4]]])
+    return tuple(np.concatenate([u, v]) for u, v in zip(a[:4], b[:4])) + (owner,)
+
+
 def contour_points(lo, hi, n_grid, delta, cluster=None):
     """The samples of :func:`count_roots`' contour (for evaluating them with other points
     in one call and passing the values back)."""
@@ -222,11 +247,15 @@ class BandSearch:
     windings: np.ndarray = field(repr=False, default=None)
 
 
-def search_band(fun, lo, hi, n_grid=200, tol=1e-11, delta=None, cluster=None, seeds=None):
+def search_band(
+    fun, lo, hi, n_grid=200, tol=1e-11, delta=None, cluster=None, seeds=None, inner=None
+):
     """All roots of ``fun`` in [lo, hi] x [-delta, delta], counted (module docstring).
     ``delta`` defaults to half a cell; ``cluster``: see :func:`line_pieces`; ``seeds``:
     points near which roots are expected (the uncoupled pendulum roots), tried first in
-    the cells that hold them, beside the cell's own starting points."""
+    the cells that hold them, beside the cell's own starting points; ``inner``: at most
+    this many pieces per half of an inner vertical edge (INNER_VERTICAL_PIECES; None: as
+    many as the outer ones)."""
     n = max(int(n_grid), 2)
     h = (hi - lo) / (n - 1)
     delta = 0.5 * h if delta is None else float(delta)
@@ -237,9 +266,10 @@ def search_band(fun, lo, hi, n_grid=200, tol=1e-11, delta=None, cluster=None, se
     fbl, fm, ftl = F[:nf], F[nf: nf + n], F[nf + n:]
     fb, ft = fbl[::r], ftl[::r]  # at the cell edges
     # edges: bottom pieces (zb_i -> zb_i+1, r per cell), top pieces, vertical j from
-    # bottom to top in pieces (more than two when the contour is tall)
+    # bottom to top in pieces (more than two when the contour is tall); the inner
+    # vertical edges in at most INNER_VERTICAL_PIECES (see there)
     nv = _vertical_pieces(delta, h)
-    va, vz, vfa, vfz, owner = _vertical_edges(fun, x, delta, nv, fb, fm, ft)
+    va, vz, vfa, vfz, owner = _inner_and_outer_edges(fun, x, delta, nv, inner, fb, fm, ft)
     inc, rel = phase_increments(
         fun,
         np.concatenate([zb[:-1], zt[:-1], va]),
@@ -313,8 +343,12 @@ def search_band(fun, lo, hi, n_grid=200, tol=1e-11, delta=None, cluster=None, se
 
         frac = np.array([0.2, 0.5, 0.8])
         s0 = (x[short, None] + h * frac[None, :]).ravel().astype(complex)
+        # points at heights up to the contour's in a tall one (a damped pendulum's root
+        # far above the line is no secant's from near it), and every seed: a seed's
+        # root may lie in a neighbouring cell when the blade couples it
+        heights = (0.3, 0.6, 0.9) if delta > h else (0.3,)
         s0 = np.concatenate(
-            [s0 + 0.3j * delta, s0 - 0.3j * delta, seeds[np.isin(seed_cell, short)]]
+            [s0 + sgn * 1j * y * delta for y in heights for sgn in (1, -1)] + [seeds]
         )
         xs, ok = secant(deflated, s0, s0 + 0.05 * h, tol, maxiter=40)
         new = _accept(xs[ok], lo, hi, delta, roots)
