@@ -185,3 +185,27 @@ def test_stepped_shaft_torsion_closed_form(validation):
         1e-10,
         np.max(np.abs(np.array(tors) / np.array(exact) - 1)),
     )
+
+
+def test_the_assignment_is_scipys():
+    """core.assignment (the mode pairing's linear assignment, without importing
+    scipy.optimize) against scipy.optimize.linear_sum_assignment, an independent
+    implementation: 600 matrices of 1-11 rows and columns, both orientations.  Real-valued
+    costs have one optimum: the same pairs; integer costs with ties: the same total (to
+    1e-12) with each row and column used once."""
+    from scipy.optimize import linear_sum_assignment as scipys
+
+    from rotor_pendulum_ros.core.assignment import linear_sum_assignment
+
+    rng = np.random.default_rng(7)
+    for k in range(600):
+        n, m = rng.integers(1, 12, size=2)
+        c = rng.normal(size=(n, m)) if k % 2 else rng.integers(0, 4, size=(n, m)) * 1.0
+        r1, c1 = scipys(c)
+        r2, c2 = linear_sum_assignment(c)
+        assert len(r2) == min(n, m) and len(set(c2)) == len(c2) and len(set(r2)) == len(r2)
+        assert abs(c[r1, c1].sum() - c[r2, c2].sum()) <= 1e-12 * (1 + abs(c).sum())
+        if k % 2:
+            assert np.array_equal(r1, r2) and np.array_equal(c1, c2)
+    empty = linear_sum_assignment(np.zeros((0, 3)))
+    assert empty[0].size == 0 and empty[1].size == 0

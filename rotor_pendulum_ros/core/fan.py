@@ -14,6 +14,7 @@ import math
 import numpy as np
 from typing import Callable, Sequence, TYPE_CHECKING
 
+from .assignment import linear_sum_assignment
 from .model import BladeSystem
 from .modes import mac as _mac, modal_analysis, predict_roots, shape_signature as _signature
 
@@ -106,8 +107,6 @@ def fan_diagram(
                 for c, m in enumerate(res.modes):
                     mac = _mac(prev_sig[r], sigs[c])
                     cost[r, c] = -(mac - 0.5 * abs(m.frequency - f_prev) / max(max_frequency, 1.0))
-            from scipy.optimize import linear_sum_assignment  # 0.35 s to import: when used
-
             rows, cols = linear_sum_assignment(cost)
             for r, c in zip(rows, cols):
                 if _mac(prev_sig[r], sigs[c]) >= MIN_MAC:

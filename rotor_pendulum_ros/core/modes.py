@@ -27,6 +27,7 @@ import math
 
 import numpy as np
 
+from .assignment import linear_sum_assignment
 from .errors import SolverError
 from .model import BladeSystem
 from .roots import INNER_VERTICAL_PIECES, contour_points, count_roots, secant, search_band
@@ -676,8 +677,6 @@ def modal_analysis(
                 keys.append((a.name, name))
     if keys and modes:
         score = np.array([[shares_by_angle[id(m)].get(k, 0.0) for m in modes] for k in keys])
-        from scipy.optimize import linear_sum_assignment  # 0.35 s to import: when used
-
         rows, cols = linear_sum_assignment(-score)
         for c in cols:
             modes[int(c)].pendulum_mode = True
