@@ -180,7 +180,7 @@ def _vertical_edges(fun, xv, delta, nv, fb, fm, ft):
 #: in them: the search is reported incomplete and made again in full, never wrong.
 #: Sampled at half a cell's width, the inner edges of a contour 30 cells tall took 96 %
 #: of a damped search's evaluations (each a Pade exponential, so far off the real axis).
-INNER_VERTICAL_PIECES = 4
+INNER_VERTICAL_PIECES = 12
 
 
 def _inner_and_outer_edges(fun, x, delta, nv, inner, fb, fm, ft):
