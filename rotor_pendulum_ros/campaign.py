@@ -280,11 +280,13 @@ def install(partial, final, inp, force):
 
 
 def replay_task(
-    name, inp, config, settings, out_dir, force=False, fan=None, plots=True, partial_dir=None
+    name, inp, config, settings, out_dir, force=False, fan=None, plots=True, partial_dir=None,
+    time_limit=None,
 ):
     """One bag of a campaign (runs on a worker): ``replay`` into DIR/.partial/, the
     outputs converted to Parquet, the dwell near the modes, then moved to DIR/<name>/.
-    Returns the bag's row; a failure is the row's ``error``, never an exception."""
+    ``time_limit``: the replay's, in seconds (``replay(time_limit=)``).  Returns the
+    bag's row; a failure is the row's ``error``, never an exception."""
     from .core.estimator import Estimator
     from .replay import replay
 
@@ -322,7 +324,8 @@ def replay_task(
             raise CampaignError(f"{inp}: no such file or folder")
         est = Estimator(config, settings)
         s = replay(
-            inp, est, partial, plots=plots, parallel=False, progress=False, fan=fan
+            inp, est, partial, plots=plots, parallel=False, progress=False, fan=fan,
+            time_limit=time_limit,
         )
         row.update(
             computed=s.computed,
@@ -491,8 +494,10 @@ def run_campaign(
     progress=False,
     report=True,
     fan_speeds=16,
+    time_limit=None,
 ):
     """Replay ``inputs`` on Dask; write DIR/campaign.json, outputs.parquet and the report.
+    ``time_limit``: seconds each bag's replay may take (its row's error beyond them).
     Returns the campaign dict (as written to campaign.json)."""
     t_start = time.perf_counter()
     out_dir = os.path.abspath(os.fspath(out_dir))
@@ -552,6 +557,7 @@ def run_campaign(
                 fan,
                 report,
                 partial_dir,
+                time_limit,
                 key=f"replay-{name}-{uuid.uuid4().hex[:8]}",
                 pure=False,
             )

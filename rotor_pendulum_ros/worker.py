@@ -146,10 +146,11 @@ def _strip(modal):
     return modal
 
 
-def _chain(speeds, est=None):
-    """The modal results at ``speeds`` in order (the worker's estimator by default)."""
+def _chain(speeds, est=None, cancel=None):
+    """The modal results at ``speeds`` in order (the worker's estimator by default);
+    ``cancel`` as for ``Estimator.natural_frequencies``."""
     est = _STATE["estimator"] if est is None else est
-    return [_strip(est.natural_frequencies(W, force=True)[0]) for W in speeds]
+    return [_strip(est.natural_frequencies(W, force=True, cancel=cancel)[0]) for W in speeds]
 
 
 def modal_job(
@@ -198,8 +199,16 @@ class ModalChain:
     process, else at once in this one.
     """
 
-    def __init__(self, estimator: Estimator, parallel: bool = False) -> None:
+    def __init__(
+        self,
+        estimator: Estimator,
+        parallel: bool = False,
+        cancel: Callable[[], None] | None = None,
+    ) -> None:
+        """``cancel``: checked at every march of an in-process computation (a time limit);
+        it raises ``Cancelled``."""
         self.estimator = estimator
+        self.cancel = cancel
         self.pool = None
         if parallel:
             ctx = multiprocessing.get_context("spawn")
@@ -209,7 +218,7 @@ class ModalChain:
         """Return a future of the modal results at ``speeds``, continued in order."""
         speeds = [float(W) for W in speeds]
         if self.pool is None:
-            return _Done(_chain(speeds, self.estimator))
+            return _Done(_chain(speeds, self.estimator, self.cancel))
         if not speeds:
             return _Done([])
         with without_main_script():

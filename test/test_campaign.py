@@ -290,3 +290,36 @@ def test_names_of_the_campaigns_own_files(tmp_path):
     assert r.returncode == 2 and len(r.stderr.strip().splitlines()) == 1, r.stderr
     assert "campaign.json" in r.stderr and (out / "campaign.json").is_dir()
     assert sorted(os.listdir(out)) == ["campaign.json"]  # no work was done
+
+
+@pytest.mark.process
+@pytest.mark.slow
+def test_a_time_limit_stops_a_replay_and_a_campaigns_bag(tmp_path):
+    """``--time-limit S``: a replay still running after S seconds stops with one line and
+    exit 2, its outputs marked partial in its manifest (a rerun with --force replaces
+    them); in a campaign the bag's row says so and nothing of it is installed.  0.3 s is
+    less than the sample run-up's replay takes on any machine (its first natural
+    frequencies near rest alone take longer), so the limit is always reached."""
+    from rotor_pendulum_ros.campaign import replay_task
+    from rotor_pendulum_ros.core.estimator import Estimator
+    from rotor_pendulum_ros.io.safe import MANIFEST
+
+    from helpers import paper_config
+
+    out = tmp_path / "r"
+    r = run("replay", SAMPLE, "--out", str(out), "--no-plots", "--time-limit", "0.3")
+    assert r.returncode == 2, r.stderr
+    (line,) = r.stderr.strip().splitlines()
+    assert "time limit of 0.3 s" in line and "partial" in line
+    manifest = json.loads((out / MANIFEST).read_text())
+    assert manifest["files"]["replay.csv"] == "partial"
+    again = run("replay", SAMPLE, "--out", str(out), "--no-plots", "--force", "--json")
+    assert again.returncode == 0, again.stderr
+    assert run("replay", SAMPLE, "--out", str(out), "--time-limit", "0").returncode == 2
+    est = Estimator(paper_config("paper_table2_spherical"))
+    camp = tmp_path / "c"
+    camp.mkdir()
+    row = replay_task("sample", SAMPLE, est.config, est.settings, str(camp), plots=False,
+                      time_limit=0.3)
+    assert "time limit of 0.3 s" in row["error"] and row["computed"] == 0
+    assert os.listdir(camp) == [] or not (camp / "sample").exists()

@@ -11,6 +11,7 @@ from .common import (
     add_config,
     add_harmonic_orders,
     add_json,
+    positive_float,
     positive_int,
     resolve_config,
     tolerance_arg,
@@ -39,6 +40,7 @@ def register(sub):
         "--force", action="store_true", help="redo bags done before (their outputs replaced)"
     )
     cp.add_argument("--no-report", action="store_true", help="no plots and no campaign.md")
+    add_time_limit(cp, "each bag's replay stops after S seconds: its row says so")
     add_json(cp)
     cp.set_defaults(func=cmd_campaign)
     rp = sub.add_parser(
@@ -68,6 +70,7 @@ def register(sub):
         action="store_true",
         help="replace replay's own earlier outputs in OUTDIR (never anything else)",
     )
+    add_time_limit(rp, "stop after S seconds (exit 2, the outputs marked partial)")
     add_json(rp)
     rp.set_defaults(func=cmd_replay)
     ri = sub.add_parser(
@@ -133,6 +136,13 @@ def _replay_estimator(args):
     )
 
 
+def add_time_limit(parser, help):
+    """``--time-limit S``: a finite number of seconds > 0."""
+    parser.add_argument(
+        "--time-limit", type=positive_float("--time-limit"), metavar="S", help=help
+    )
+
+
 def cmd_replay(args):
     from ..replay import print_summary, replay
 
@@ -147,6 +157,7 @@ def cmd_replay(args):
         plots=not args.no_plots,
         modes_tolerance=args.modes_tolerance,
         force=args.force,
+        time_limit=args.time_limit,
     )
     if args.json:
         write_json(summary.as_dict())
@@ -172,6 +183,7 @@ def cmd_campaign(args):
         force=args.force,
         progress=(not args.json) and sys.stderr.isatty(),
         report=not args.no_report,
+        time_limit=args.time_limit,
     )
     if args.json:
         write_json(res)

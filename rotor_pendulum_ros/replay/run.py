@@ -21,6 +21,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 import json
+import math
 import os
 import sys
 import time
@@ -30,7 +31,7 @@ from typing import TYPE_CHECKING
 
 from .. import outputs
 from ..contract import NODE_FQN, role_order
-from ..core.errors import InputError, RotorPendulumError
+from ..core.errors import Cancelled, InputError, RotorPendulumError
 from ..core.estimator import OK, WARN, BatchOrdersEstimate, Estimator, ModalSchedule
 from ..core.response import ROOT_LOADS
 from ..io import cdr
@@ -347,6 +348,7 @@ def replay(
     parallel: bool | str = "auto",
     hub_frame_id: str = "hub",
     fan: FanResult | None = None,
+    time_limit: float | None = None,
 ) -> ReplaySummary:
     """
     Run a bag through ``estimator``; write OUTDIR/{bag/, replay.csv, *.png, summary.json}.
@@ -360,7 +362,10 @@ def replay(
     with two cores or more, for bags of 20,000 input messages or more).  ``frame_id``,
     ``hub_frame_id``, ``node`` and ``hardware_id`` are those of the node's messages.
     ``fan``: a fan diagram of this rotor already made (a campaign's) for campbell.png,
-    used when it covers the bag's operating points.  Returns a :class:`ReplaySummary`;
+    used when it covers the bag's operating points.  ``time_limit``: seconds after
+    which the replay stops with a ReplayError (its outputs marked partial), checked
+    between messages and at every march of a natural-frequency computation (then made in
+    this process).  Returns a :class:`ReplaySummary`;
     raises ReplayError (one line) when nothing can be read or the output folder is unsafe.
     """
     hardware_id = hardware_id or estimator.config.blade.name
@@ -396,7 +401,10 @@ def replay(
         )
     if parallel == "auto":
         parallel = (os.cpu_count() or 1) >= 2 and reader.message_estimate() >= 20000
-    chain = ModalChain(estimator, parallel=bool(parallel))
+    over = _time_limit(t_start, time_limit)
+    if over is not None:
+        parallel = False  # the limit reaches into the computations made here
+    chain = ModalChain(estimator, parallel=bool(parallel), cancel=over)
     stream = _Stream(estimator, session, out, chain, angle_names, node, hardware_id, batch)
     read_count = 0
     try:
@@ -405,6 +413,8 @@ def replay(
             stream.message(m, role_of.get(m.topic.lstrip("/")))
             if read_count % 5000 == 0:
                 show(read_count, "replay")
+            if over is not None and read_count % 64 == 0:
+                over()
         stream.drain()
         show(read_count, "replay", final=True)
         out.close()
@@ -412,6 +422,11 @@ def replay(
         out.abort()
         if isinstance(exc, OSError):  # a full disk, a file-size limit
             raise _partial(out_dir, exc) from None
+        if isinstance(exc, Cancelled):
+            raise ReplayError(
+                f"{os.fspath(inp)}: {exc} after {read_count} messages: what was written is "
+                f"partial, marked so in {MANIFEST}"
+            ) from None
         raise
     finally:
         chain.close()
@@ -428,6 +443,22 @@ def replay(
         raise _partial(out_dir, exc) from None
     manifest.record(written_files())
     return summary
+
+
+def _time_limit(t_start, limit):
+    """A check raising Cancelled once ``limit`` seconds have passed since ``t_start``
+    (perf_counter), or None without a limit."""
+    if limit is None:
+        return None
+    if not (limit > 0.0 and math.isfinite(limit)):
+        raise ReplayError(f"time limit {limit!r}: must be a positive number of seconds")
+    deadline = t_start + float(limit)
+
+    def over():
+        if time.perf_counter() > deadline:
+            raise Cancelled(f"stopped at its time limit of {limit:g} s")
+
+    return over
 
 
 def _partial(out_dir, exc):
