@@ -209,3 +209,21 @@ def test_the_assignment_is_scipys():
             assert np.array_equal(r1, r2) and np.array_equal(c1, c2)
     empty = linear_sum_assignment(np.zeros((0, 3)))
     assert empty[0].size == 0 and empty[1].size == 0
+
+
+def test_the_balancing_is_lapacks():
+    """core.field.balance_scale (the exponent's balancing, without importing scipy.linalg)
+    against scipy.linalg.matrix_balance (LAPACK's dgebal, job 'S'): the same powers of two
+    to the bit on 400 nonnegative matrices of 2-13 rows spanning 16 decades, some entries
+    zero -- so every propagator, and every output, is the same as with LAPACK's."""
+    import scipy.linalg
+
+    from rotor_pendulum_ros.core.field import balance_scale
+
+    rng = np.random.default_rng(3)
+    for _ in range(400):
+        n = rng.integers(2, 14)
+        m = np.abs(rng.normal(size=(n, n))) * 10.0 ** rng.uniform(-8, 8, size=(n, n))
+        m[rng.random((n, n)) < 0.3] = 0.0
+        _, (expected, _) = scipy.linalg.matrix_balance(m, permute=False, separate=True)
+        assert np.array_equal(balance_scale(m), expected)

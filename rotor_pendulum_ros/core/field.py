@@ -402,8 +402,16 @@ class FieldSegments:
         return P
 
     def direct(self, sv):
-        """Pade exponential of the balanced exponents: (n, nseg, 10, 10)."""
-        return expm_batched(self.exponents(sv, balanced=True))
+        """Pade exponential of the balanced exponents: (n, nseg, 10, 10); points off the
+        real axis (the sides of a damped contour, thousands of them) in pieces whose
+        working copies stay within EXPM_BYTES.  (The degree and scaling are chosen per
+        piece, so a real sweep stays in one piece: its results are those of before.)"""
+        X = self.exponents(sv, balanced=True)
+        per_point = EXPM_COPIES * X[0].nbytes if X.shape[0] else 1
+        step = max(1, int(EXPM_BYTES // per_point))
+        if X.shape[0] <= step or not np.iscomplexobj(sv):
+            return expm_batched(X)
+        return np.concatenate([expm_batched(X[i: i + step]) for i in range(0, X.shape[0], step)])
 
     def _interpolated(self, sv):
         """The propagators from the per-segment Chebyshev interpolant in s over
@@ -483,21 +491,71 @@ class FieldSegments:
         return self._scale
 
 
+#: Copies of its input the Pade exponential (:func:`expm_batched`) holds at its peak (X,
+#: its powers X^2, X^4, X^6, U, V, V - U, V + U, the solve's and the squarings'), and the
+#: bytes they may take at once: the sides of a loss factor 1 contour, thousands of points
+#: off the real axis in one sweep, took the process to 600 MB in one piece.
+EXPM_COPIES = 10
+EXPM_BYTES = 64 * 1024 * 1024
+
+
 def _balance(coefficients, s_ref):
     """Diagonal similarity that balances the exponents at the top of the sweep.
 
-    Parlett-Reinsch balancing (scipy.linalg.matrix_balance, powers of two) of the
-    element-wise largest exponent magnitude over the segments: the state mixes metres,
-    radians, N m and N, and unbalanced the 1-norm is several times the spectral scale, which
-    would cost the exponential a higher Pade degree and squarings.
+    Parlett-Reinsch balancing (:func:`balance_scale`, powers of two) of the element-wise
+    largest exponent magnitude over the segments: the state mixes metres, radians, N m and
+    N, and unbalanced the 1-norm is several times the spectral scale, which would cost the
+    exponential a higher Pade degree and squarings.
     """
-    import scipy.linalg
-
     powers = np.array([s_ref**k for k in range(coefficients.shape[0])])
     X = np.tensordot(powers, coefficients, axes=(0, 0))
     rep = np.abs(X).max(axis=0)
-    _, (sc, _) = scipy.linalg.matrix_balance(rep, permute=False, separate=True)
-    return sc
+    return balance_scale(rep)
+
+
+def balance_scale(a):
+    """The scaling of LAPACK's dgebal with job 'S' (Parlett & Reinsch 1969; the 2-norm
+    form of LAPACK 3.5 on): powers of two d_i such that D^-1 A D has rows and columns of
+    balanced norms.  What ``scipy.linalg.matrix_balance(a, permute=False,
+    separate=True)`` returns, to the bit (test), without importing scipy.linalg (0.17 s
+    of every command's start) for a 10 x 10 matrix."""
+    a = np.array(a, dtype=float)
+    n = a.shape[0]
+    scale = np.ones(n)
+    radix, factor = 2.0, 0.95
+    sfmin1 = np.finfo(float).tiny / np.finfo(float).eps
+    sfmax1 = 1.0 / sfmin1
+    sfmin2 = sfmin1 * radix
+    sfmax2 = 1.0 / sfmin2
+    noconv = True
+    while noconv:
+        noconv = False
+        for i in range(n):
+            c, r = np.linalg.norm(a[:, i]), np.linalg.norm(a[i, :])
+            ca, ra = np.max(np.abs(a[:, i])), np.max(np.abs(a[i, :]))
+            if c == 0.0 or r == 0.0:
+                continue
+            if not np.isfinite(c + ca + r + ra):
+                raise ValueError("balance_scale: the matrix has entries that are not finite")
+            g, f, s = r / radix, 1.0, c + r
+            while not (c >= g or max(f, c, ca) >= sfmax2 or min(r, g, ra) <= sfmin2):
+                f, c, ca = f * radix, c * radix, ca * radix
+                r, g, ra = r / radix, g / radix, ra / radix
+            g = c / radix
+            while not (g < r or max(r, ra) >= sfmax2 or min(f, c, g, ca) <= sfmin2):
+                f, c, g, ca = f / radix, c / radix, g / radix, ca / radix
+                r, ra = r * radix, ra * radix
+            if c + r >= factor * s:
+                continue
+            if f < 1.0 and scale[i] < 1.0 and f * scale[i] <= sfmin1:
+                continue
+            if f > 1.0 and scale[i] > 1.0 and scale[i] >= sfmax1 / f:
+                continue
+            scale[i] *= f
+            noconv = True
+            a[i, :] *= 1.0 / f
+            a[:, i] *= f
+    return scale
 
 
 # Pade approximants of exp (Higham 2005, "The scaling and squaring method for the matrix

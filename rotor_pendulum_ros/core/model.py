@@ -72,11 +72,6 @@ MAX_GROWTH_BETWEEN_QR = 1e3
 #: The most Magnus segments a model may have (work budget): memory and time of a sweep
 #: grow with it; a model that would need more is refused with the rule.
 MAX_SEGMENTS = 4000
-#: Copies of the propagators the Pade exponential (``field.expm_batched``) holds at its
-#: peak: X, its powers X^2, X^4, X^6, U, V, V - U, V + U, the solve's and the squarings'
-#: (off the real axis, where the interpolants do not serve: a damped contour's sides).
-#: Counted as one, a 64 MB chunk of a loss factor 1 search took the process to 600 MB.
-EXPM_COPIES = 10
 
 
 class BudgetError(ConfigError):
@@ -541,10 +536,10 @@ class BladeSystem:
         """
         Return the bytes one sweep point of a march holds at its peak.
 
-        The segment propagators (10 x 10 each, EXPM_COPIES of them while the Pade
-        exponential makes them off the real axis), the solution stack and its products
-        (rows 10 + 2 p by k = 5 + p unknowns, p the free pendulum angles: a few copies),
-        the absorbers' blocks and, with ``record``, every edge's states and every
+        The segment propagators (10 x 10 each; the Pade exponential's working copies are
+        bounded apart, ``field.EXPM_BYTES``), the solution stack and its products (rows
+        10 + 2 p by k = 5 + p unknowns, p the free pendulum angles: a few copies), the
+        absorbers' blocks and, with ``record``, every edge's states and every
         factorisation's R.  Many absorbers make the stack, not the propagators, the larger
         part (64 spherical pendulums: 133 unknowns, 0.57 MB a point for the stack alone).
         """
@@ -552,7 +547,7 @@ class BladeSystem:
         rows = 10 + 2 * (k - 5)
         nseg = self.segments.count
         c = max(int(cases), 1)
-        n = 100 * nseg * EXPM_COPIES + 4 * rows * k + 3 * rows * c
+        n = 100 * nseg + 4 * rows * k + 3 * rows * c
         n += sum(4 * (5 + a.n_angles) ** 2 for a in self.absorbers)
         if record:
             n += (nseg + 1) * 10 * (k + c) + len(self._qr_after) * k * (k + c)
