@@ -802,7 +802,12 @@ class BladeSystem:
                 [m.M, m.root / self.segments.scale[None, 5:, None], m.angles], axis=1
             )
             gram = np.swapaxes(S.conj(), 1, 2) @ S  # (a batched product: einsum is 10x slower)
-            out[i: i + chunk] = np.linalg.det(m.M) / np.sqrt(np.linalg.det(gram).real)
+            dg = np.linalg.det(gram).real
+            lost = ~(dg > 0.0)  # S too ill-conditioned for its square (a 10 m mass offset)
+            if np.any(lost):  # det R of a QR there: never NaN
+                r = np.linalg.qr(S[lost], mode="r")
+                dg[lost] = np.abs(np.prod(np.diagonal(r, axis1=-2, axis2=-1), axis=-1)) ** 2
+            out[i: i + chunk] = np.linalg.det(m.M) / np.sqrt(dg)
         return out.reshape(np.shape(om)) if om.ndim else out
 
     def solve(self, values: np.ndarray, cases: Sequence[LoadCase]) -> tuple:
