@@ -64,3 +64,33 @@ def test_an_estimate_at_rest_warns_and_is_not_a_rejection():
     assert s.estimate.level == WARN and s.counts["rejected"] == 0
     reason = s.estimate_failed(30.0, RuntimeError("boom"))
     assert s.counts["rejected"] == 1 and reason.startswith("estimate: RuntimeError")
+
+
+def test_a_noisy_tachometer_is_not_a_moving_rotor():
+    """A speed held at 37.7 rad/s read by a tachometer with 1 rad/s of Gaussian noise at
+    1 kHz for 2 s (tolerance 0.5 rad/s): the frequencies are due at most ten times, at the
+    first readings, before the noise is known (eight second differences), then a 4.2-sigma
+    event of the difference of two readings; the plain rule had them due at 1,468 of the
+    2,000 readings (a difference of two noisy readings exceeds 0.5 rad/s 72 % of the
+    time).  The noise estimate is within 30 % of 1 rad/s (64 second differences: about
+    +-15 % one sigma).  A noise-free
+    run-up in steps of 3 mrad/s is due every 167 steps (0.501 > 0.5 > 0.498), as without
+    the noise rule: 1 + floor(12000 / 167) = 72 times."""
+    rng = np.random.default_rng(11)
+    sched = ModalSchedule(0.5, 0.5)
+    due = 0
+    for k in range(2000):
+        W = 37.7 + rng.normal(0.0, 1.0)
+        if sched.due(W, k * S // 1000):
+            sched.done(W, k * S // 1000)
+            due += 1
+    assert 1 <= due <= 10, due
+    assert 0.7 < sched.noise() < 1.3
+    sched = ModalSchedule(0.5, 0.5)
+    due = []
+    for k in range(12001):
+        W = 0.003 * k
+        if sched.due(W, k * S // 1000):
+            sched.done(W, k * S // 1000)
+            due.append(k)
+    assert len(due) == 1 + 12000 // 167 and due[1] == 167
