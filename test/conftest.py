@@ -8,8 +8,8 @@ import sys
 from rotor_pendulum_ros.blas import single_threaded
 
 # One BLAS thread, as the executables run (rotor_pendulum_ros.blas): on 10 x 10 matrices a
-# second thread only spins -- in-process numerics took 1.5 times their wall time in CPU,
-# the other test worker's (pytest -n 2) -- and the test's child processes inherit it.
+# second thread only spins, on the other test worker's core (pytest -n 2), costing an
+# in-process analysis 1.5 times its wall time in CPU; the test's child processes inherit it.
 single_threaded()
 
 from hypothesis import settings  # noqa: E402

@@ -51,8 +51,8 @@ class ModalSchedule:
     times the noise's standard deviation, estimated from the second differences of the
     last NOISE_WINDOW speeds (median |d2 W| x 1.4826 / sqrt 6: zero for a run-up however
     fast, whose second differences are its acceleration times dt^2; until eight are known,
-    the tolerance alone).  Noise of 1 rad/s against a tolerance of 0.5 had a recomputation
-    due at 1,468 of 2,000 readings, 6 to 9 now."""
+    the tolerance alone).  Noise of 1 rad/s at 1 kHz against a tolerance of 0.5: 6 to 9 of
+    2,000 readings are due (by the tolerance alone, 72 % of them)."""
 
     NOISE_SIGMAS = 6.0
     NOISE_WINDOW = 64

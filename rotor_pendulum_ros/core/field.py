@@ -405,7 +405,7 @@ class FieldSegments:
         """Pade exponential of the balanced exponents: (n, nseg, 10, 10); points off the
         real axis (the sides of a damped contour, thousands of them) in pieces whose
         working copies stay within EXPM_BYTES.  (The degree and scaling are chosen per
-        piece, so a real sweep stays in one piece: its results are those of before.)"""
+        piece, so a real sweep stays in one piece: its results do not depend on it.)"""
         X = self.exponents(sv, balanced=True)
         per_point = EXPM_COPIES * X[0].nbytes if X.shape[0] else 1
         step = max(1, int(EXPM_BYTES // per_point))
@@ -493,8 +493,8 @@ class FieldSegments:
 
 #: Copies of its input the Pade exponential (:func:`expm_batched`) holds at its peak (X,
 #: its powers X^2, X^4, X^6, U, V, V - U, V + U, the solve's and the squarings'), and the
-#: bytes they may take at once: the sides of a loss factor 1 contour, thousands of points
-#: off the real axis in one sweep, took the process to 600 MB in one piece.
+#: bytes they may take at once: the sides of a loss factor 1 contour are thousands of points
+#: off the real axis in one sweep, about 600 MB of working copies in one piece.
 EXPM_COPIES = 10
 EXPM_BYTES = 64 * 1024 * 1024
 

@@ -178,8 +178,8 @@ def _vertical_edges(fun, xv, delta, nv, fb, fm, ft):
 #: other's, so the outer contour's count -- always sampled in full
 #: (``_vertical_pieces``) -- stays right and the two cells disagree with the roots found
 #: in them: the search is reported incomplete and made again in full, never wrong.
-#: Sampled at half a cell's width, the inner edges of a contour 30 cells tall took 96 %
-#: of a damped search's evaluations (each a Pade exponential, so far off the real axis).
+#: Sampled at half a cell's width, the inner edges of a contour 30 cells tall are 96 % of
+#: a damped search's evaluations (each a Pade exponential, so far off the real axis).
 INNER_VERTICAL_PIECES = 12
 
 
