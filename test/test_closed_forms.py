@@ -225,5 +225,6 @@ def test_the_balancing_is_lapacks():
         n = rng.integers(2, 14)
         m = np.abs(rng.normal(size=(n, n))) * 10.0 ** rng.uniform(-8, 8, size=(n, n))
         m[rng.random((n, n)) < 0.3] = 0.0
-        _, (expected, _) = scipy.linalg.matrix_balance(m, permute=False, separate=True)
+        with np.errstate(invalid="ignore"):  # scipy's own cast of its permutation output
+            _, (expected, _) = scipy.linalg.matrix_balance(m, permute=False, separate=True)
         assert np.array_equal(balance_scale(m), expected)
