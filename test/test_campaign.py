@@ -297,9 +297,9 @@ def test_names_of_the_campaigns_own_files(tmp_path):
 def test_a_time_limit_stops_a_replay_and_a_campaigns_bag(tmp_path):
     """``--time-limit S``: a replay still running after S seconds stops with one line and
     exit 2, its outputs marked partial in its manifest (a rerun with --force replaces
-    them); in a campaign the bag's row says so and nothing of it is installed.  0.3 s is
-    less than the sample run-up's replay takes on any machine (its first natural
-    frequencies near rest alone take longer), so the limit is always reached."""
+    them); in a campaign the bag's row says so and nothing of it is installed.  A limit of
+    1 ns has passed by the first check (the first natural frequencies, or the 64th
+    message) on any machine, however fast."""
     from rotor_pendulum_ros.campaign import replay_task
     from rotor_pendulum_ros.core.estimator import Estimator
     from rotor_pendulum_ros.io.safe import MANIFEST
@@ -307,10 +307,10 @@ def test_a_time_limit_stops_a_replay_and_a_campaigns_bag(tmp_path):
     from helpers import paper_config
 
     out = tmp_path / "r"
-    r = run("replay", SAMPLE, "--out", str(out), "--no-plots", "--time-limit", "0.3")
+    r = run("replay", SAMPLE, "--out", str(out), "--no-plots", "--time-limit", "1e-9")
     assert r.returncode == 2, r.stderr
     (line,) = r.stderr.strip().splitlines()
-    assert "time limit of 0.3 s" in line and "partial" in line
+    assert "time limit of 1e-09 s" in line and "partial" in line
     manifest = json.loads((out / MANIFEST).read_text())
     assert manifest["files"]["replay.csv"] == "partial"
     again = run("replay", SAMPLE, "--out", str(out), "--no-plots", "--force", "--json")
@@ -320,6 +320,6 @@ def test_a_time_limit_stops_a_replay_and_a_campaigns_bag(tmp_path):
     camp = tmp_path / "c"
     camp.mkdir()
     row = replay_task("sample", SAMPLE, est.config, est.settings, str(camp), plots=False,
-                      time_limit=0.3)
-    assert "time limit of 0.3 s" in row["error"] and row["computed"] == 0
+                      time_limit=1e-9)
+    assert "time limit of 1e-09 s" in row["error"] and row["computed"] == 0
     assert os.listdir(camp) == [] or not (camp / "sample").exists()

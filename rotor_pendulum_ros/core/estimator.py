@@ -9,6 +9,7 @@ given the same inputs they publish the same numbers.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+import collections
 import itertools
 import math
 
@@ -62,8 +63,9 @@ class ModalSchedule:
         self.hold_ns = int(round(float(hold) * 1e9))
         self.last = None  # speed of the last computation
         self._ref = None  # (speed, stamp) where the current hold began
-        self._recent: list = []  # the last three speeds
-        self._curvature: list = []  # |second differences| of the last NOISE_WINDOW
+        self._recent = collections.deque(maxlen=3)  # the last three speeds
+        # |second differences| of the last NOISE_WINDOW speeds
+        self._curvature = collections.deque(maxlen=self.NOISE_WINDOW)
 
     def noise(self):
         """The speed's noise, one standard deviation [rad/s] (0 before 8 samples)."""
@@ -74,12 +76,8 @@ class ModalSchedule:
     def _observe(self, W):
         r = self._recent
         r.append(W)
-        if len(r) > 3:
-            del r[0]
         if len(r) == 3:
             self._curvature.append(abs(r[2] - 2.0 * r[1] + r[0]))
-            if len(self._curvature) > self.NOISE_WINDOW:
-                del self._curvature[0]
 
     def due(self, W, stamp_ns):
         W, t = float(W), int(stamp_ns)

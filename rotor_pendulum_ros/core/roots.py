@@ -190,10 +190,10 @@ def _inner_and_outer_edges(fun, x, delta, nv, inner, fb, fm, ft):
     if nin == nv or x.size <= 2:
         return _vertical_edges(fun, x, delta, nv, fb, fm, ft)
     ends = np.array([0, x.size - 1])
-    inner = np.arange(1, x.size - 1)
+    mid = np.arange(1, x.size - 1)
     a = _vertical_edges(fun, x[ends], delta, nv, fb[ends], fm[ends], ft[ends])
-    b = _vertical_edges(fun, x[inner], delta, nin, fb[inner], fm[inner], ft[inner])
-    owner = np.concatenate([ends[a[4]], inner[b[4]]])
+    b = _vertical_edges(fun, x[mid], delta, nin, fb[mid], fm[mid], ft[mid])
+    owner = np.concatenate([ends[a[4]], mid[b[4]]])
     return tuple(np.concatenate([u, v]) for u, v in zip(a[:4], b[:4])) + (owner,)
 
 
