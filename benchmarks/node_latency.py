@@ -2,7 +2,7 @@
 """Node latency at 200 Hz from an independent process (benchmark 11).
 
     .venv/bin/python benchmarks/node_latency.py [--inputs 10000] [--rate 200] [--echo]
-        [--record] [--load N] [--matrix] [--json OUT]
+        [--record] [--load N] [--matrix] [--storm SETS] [--json OUT]
 
 Starts the node in its own process (``rotor_pendulum_ros.ros.entry``, the embedded
 default), waits until its subscription is matched, then publishes ``rotor_speed`` at
@@ -229,6 +229,93 @@ def measure(inputs=10000, rate=200.0, startup_timeout=60.0, log=print, echo=Fals
     return out
 
 
+def storm(sets=1000, seconds=5.0, rate=160.0, startup_timeout=60.0, log=print):
+    """``sets`` parameter sets over ``seconds`` while speeds come at ``rate`` Hz: answered
+    by the storm's end, seconds until the last answer, outputs a second before and during
+    the storm."""
+    import rclpy
+    from rclpy.context import Context
+    from rclpy.parameter import Parameter
+    from rcl_interfaces.srv import SetParameters
+    from geometry_msgs.msg import WrenchStamped
+    from sensor_msgs.msg import JointState
+    from rotor_pendulum_ros.ros.messages import time_msg
+
+    dom = str(1 + (os.getpid() + 43) % 100)
+    env = dict(os.environ, ROS_DOMAIN_ID=dom, ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
+    os.environ.update(ROS_DOMAIN_ID=dom, ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "rotor_pendulum_ros.ros.entry"], env=env,
+        stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True,
+    )
+    ctx = Context()
+    rclpy.init(context=ctx)
+    outs = []
+    peer, pub, stop = stream_peer(
+        ctx, "bench_storm",
+        [(WrenchStamped, "root_loads/real", lambda m: outs.append(time.monotonic()), 1000)],
+    )
+    speeding = threading.Event()
+    try:
+        t_end = time.monotonic() + startup_timeout
+        while peer.count_subscribers("rotor_speed") == 0 and time.monotonic() < t_end:
+            time.sleep(0.01)
+        cli = peer.create_client(SetParameters, "/rotor_vibration_estimator/set_parameters")
+        if not cli.wait_for_service(timeout_sec=startup_timeout):
+            raise RuntimeError("the node's set_parameters service did not appear")
+
+        def speeds():
+            t0, i = time.perf_counter(), 0
+            while not speeding.is_set():
+                dt = t0 + i / rate - time.perf_counter()
+                if dt > 0:
+                    time.sleep(dt)
+                m = JointState(name=["main_rotor"], velocity=[37.7 + 0.3 * math.sin(i / 50)])
+                m.header.stamp = time_msg(10**9 + i * int(1e9 / rate))
+                pub.publish(m)
+                i += 1
+
+        threading.Thread(target=speeds, daemon=True).start()
+        time.sleep(3.0)  # the model built, the outputs flowing
+        t0 = time.monotonic()
+        futures = []
+        for k in range(sets):
+            nxt = t0 + k * seconds / sets
+            dt = nxt - time.monotonic()
+            if dt > 0:
+                time.sleep(dt)
+            value = 1.2 + 1e-4 * k
+            futures.append(cli.call_async(SetParameters.Request(parameters=[
+                Parameter("absorbers.pendulum.station", value=value).to_parameter_msg()
+            ])))
+        t1 = time.monotonic()
+        by_end = sum(f.done() for f in futures)
+        while not all(f.done() for f in futures) and time.monotonic() < t1 + 300.0:
+            time.sleep(0.01)
+        t_all = time.monotonic() - t0
+        answered = sum(f.done() for f in futures)
+    finally:
+        speeding.set()
+        stop.set()
+        stop.thread.join(timeout=2)
+        proc.send_signal(2)
+        try:
+            proc.wait(timeout=10)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+        peer.destroy_node()
+        rclpy.try_shutdown(context=ctx)
+    before = sum(1 for t in outs if t0 - 1.0 <= t < t0)
+    during = sum(1 for t in outs if t0 <= t <= t1) / (t1 - t0)
+    out = {"sets": sets, "storm_s": t1 - t0, "answered_by_storm_end": by_end,
+           "answered": answered, "last_answer_s": t_all, "outputs_per_s_before": before,
+           "outputs_per_s_during": during}
+    log(f"  {sets} parameter sets in {t1 - t0:.1f} s: {by_end} answered by its end, "
+        f"{answered} in all, the last {t_all:.1f} s after the first was sent; outputs "
+        f"{before}/s before, {during:.0f}/s during (speeds at {rate:g} Hz)")
+    return out
+
+
 def matrix(inputs, rate, log=print):
     """The node and the echo node alternately, with and without recording, with and
     without two busy processes: p50/p99/max and unanswered of each, the node's p99 against
@@ -268,12 +355,20 @@ def main():
     ap.add_argument("--load", type=int, default=0, help="busy processes beside the run")
     ap.add_argument("--matrix", action="store_true",
                     help="node and echo alternately, with and without recording and load")
+    ap.add_argument("--storm", type=int, default=0, metavar="SETS",
+                    help="parameter sets over 5 s while speeds flow")
     ap.add_argument("--json", default=None)
     ap.add_argument("--echo-node", action="store_true", help=argparse.SUPPRESS)
     a = ap.parse_args()
     if a.echo_node:
         return echo_node()
-    if a.matrix:
+    if a.storm:
+        extra = busy(a.load)
+        try:
+            out = storm(a.storm)
+        finally:
+            unbusy(extra)
+    elif a.matrix:
         out = matrix(a.inputs, a.rate)
     else:
         extra = busy(a.load)

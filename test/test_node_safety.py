@@ -556,3 +556,32 @@ def test_the_bag_holds_every_input_taken_and_every_output_sent(rig, tmp_path):
     assert sent.get("/root_loads/real", 0) > 0
     for topic, n in sent.items():
         assert inbag.get(topic, 0) == n, (topic, n, inbag)
+
+
+def test_throttled_lines_are_dropped_before_rclpys_logger(rig, monkeypatch):
+    """A storm of rejected inputs or parameter sets logs one line a LOG_THROTTLE, the next
+    saying how many were left out; the others never reach rclpy's logger, which finds its
+    caller's source line (about 3 ms) before its own throttle drops a line."""
+    import rotor_pendulum_ros.ros.node as N
+
+    peer, node = rig()
+    calls = []
+
+    class Logger:
+        def __getattr__(self, level):
+            return lambda text, **kw: calls.append((level, text, kw))
+
+    monkeypatch.setattr(node, "get_logger", lambda: Logger())
+    monkeypatch.setattr(N, "LOG_THROTTLE", 30.0)
+    for k in range(100):
+        node.log("warn", f"rejected: input {k}", throttle=True)
+    node.log("info", "re-tune accepted (x=1)", throttle=True)  # another kind: its own line
+    node.log("warn", "not throttled")
+    assert calls == [
+        ("warn", "rejected: input 0", {}),
+        ("info", "re-tune accepted (x=1)", {}),
+        ("warn", "not throttled", {}),
+    ]
+    monkeypatch.setattr(N, "LOG_THROTTLE", 0.0)
+    node.log("warn", "rejected: input 100", throttle=True)
+    assert calls[-1][1].startswith("rejected: input 100 (99 more like it in the last ")

@@ -1,6 +1,8 @@
 """The session's rules on their own (no ROS, no bag): the modal schedule, rejections and
 the status records the node and replay both publish."""
 
+import time
+
 import numpy as np
 
 from rotor_pendulum_ros.core.errors import InputError
@@ -94,3 +96,54 @@ def test_a_noisy_tachometer_is_not_a_moving_rotor():
             sched.done(W, k * S // 1000)
             due.append(k)
     assert len(due) == 1 + 12000 // 167 and due[1] == 167
+
+
+class _Sink:
+    """A live session's sink that keeps its log lines."""
+
+    def __init__(self):
+        self.lines = []
+
+    def publish_estimate(self, est, stamp_ns):
+        pass
+
+    def publish_modes(self, modal, stamp_ns):
+        pass
+
+    def publish_sensing(self, res):
+        pass
+
+    def publish_diagnostics(self):
+        pass
+
+    def log(self, level, text, throttle=False):
+        self.lines.append((level, text))
+
+
+def test_a_storm_of_retunes_builds_the_newest_once():
+    """50 re-tunes 5 ms apart (a storm of parameter sets, each validated by the executor in
+    milliseconds) are built as one model, the newest: each build holds the interpreter the
+    executor needs to answer the next set.  The settle is widened to 2 s so that the storm
+    (0.25 s) falls inside it on any machine; without it the build thread, woken by each
+    re-tune, builds one after another (all 50 here)."""
+    from rotor_pendulum_ros.session.live import LiveSession
+
+    cfg = paper_config("paper_table2_spherical")
+    session = Session(Estimator(cfg))
+    live = LiveSession(session, _Sink())
+    live.retune_settle = (2.0, 60.0)
+    storm = [Estimator(cfg) for _ in range(50)]
+    live.start()
+    try:
+        for e in storm:
+            live.retune(e)
+            time.sleep(0.005)
+        deadline = time.monotonic() + 60.0
+        while (live.building or session.generation == 0) and time.monotonic() < deadline:
+            time.sleep(0.01)
+        assert session.generation == 1
+        assert session.estimator is storm[-1]
+        assert session.counts["retunes"] == 50
+        assert live.sink.lines == [("info", "re-tuned model in service")]
+    finally:
+        live.stop()

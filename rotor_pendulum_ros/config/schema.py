@@ -10,6 +10,8 @@ them (``ros.params``) and ``config.build`` checks every value against them.
 
 from __future__ import annotations
 
+import functools
+
 from ..core.rules import REQUIRED, Key
 from ..core.settings import SETTINGS_KEYS
 
@@ -412,9 +414,11 @@ def is_ros_owned(key):
     return key in ROS_OWNED or key.startswith(ROS_OWNED_PREFIXES)
 
 
+@functools.lru_cache(maxsize=4096)
 def schema_entry(key):
     """The SCHEMA (or NODE_SCHEMA) entry of a concrete key (``absorbers.pendulum.mass``
-    matches ``absorbers.<name>.mass``), or None."""
+    matches ``absorbers.<name>.mass``), or None.  Memoized: a config reads a hundred keys,
+    and a node's parameter set is validated by building its config."""
     parts = key.split(".")
     for k in SCHEMA + NODE_SCHEMA:
         kp = k.name.split(".")

@@ -23,6 +23,7 @@ managed (lifecycle) variant is ``ros.lifecycle`` (executable ``managed_estimator
 
 from __future__ import annotations
 
+import math
 import sys
 import time
 
@@ -48,6 +49,9 @@ from .params import core_params, declare_all, is_live, plain, type_rule
 #: for this long after the start [s] a node of the same name on the graph makes this one
 #: refuse to run (looked for every DUPLICATE_CHECK_PERIOD: discovery takes a moment)
 DUPLICATE_WINDOW, DUPLICATE_CHECK_PERIOD = 5.0, 0.25
+#: throttled log lines: at most one of a level and first word this often [s]
+LOG_THROTTLE = 1.0
+
 _CLASSES = {WRENCH_STAMPED: WrenchStamped, JOINT_STATE: JointState}
 
 
@@ -85,6 +89,7 @@ class EstimatorCore:
         self.pubs = {}
         self._subs, self._timers = [], []
         self._hub_topics = {}
+        self._throttled = {}  # (level, first word): (monotonic time logged, lines left out)
 
     # -- configuration -----------------------------------------------------------------------
     @property
@@ -161,9 +166,11 @@ class EstimatorCore:
         else:  # a managed node not active: serve it from the next activation
             self.session.use(new)
             self.session.counts["retunes"] += 1
-        self.get_logger().info(
+        self.log(  # throttled: a storm of sets is counted (re-tunes), not logged each
+            "info",
             f"re-tune accepted ({', '.join(f'{k}={v}' for k, v in changes.items())}); "
-            "building its model beside the running one"
+            "building its model beside the running one",
+            throttle=True,
         )
         return SetParametersResult(successful=True)
 
@@ -173,7 +180,7 @@ class EstimatorCore:
         elif self.session is not None:
             self.session.counts["parameters_rejected"] += 1
             self.session.last_parameter_rejection = reason
-        self.get_logger().warn(f"parameter set refused: {reason}")
+        self.log("warn", f"parameter set refused: {reason}", throttle=True)
         return SetParametersResult(successful=False, reason=reason)
 
     # -- entities ----------------------------------------------------------------------------
@@ -477,13 +484,27 @@ class EstimatorCore:
             )
 
     def log(self, level, text, throttle=False):
-        """A log line of the live session."""
-        logger = self.get_logger()
-        fn = {"info": logger.info, "warn": logger.warn, "error": logger.error}[level]
+        """
+        A log line of the live session.
+
+        ``throttle``: at most one line of this level and first word a ``LOG_THROTTLE``
+        seconds, saying how many were left out.  Throttled here, not by rclpy's
+        ``throttle_duration_sec``: rclpy finds the caller's source line (realpath, stat,
+        linecache: about 3 ms) before its throttle filter drops a line, which a storm of
+        rejected inputs or parameter sets then pays on the executor at every one.
+        """
         if throttle:
-            fn(text, throttle_duration_sec=1.0)
-        else:
-            fn(text)
+            now = time.monotonic()
+            key = (level, text.split(" ", 1)[0])
+            last, left_out = self._throttled.get(key, (-math.inf, 0))
+            if now - last < LOG_THROTTLE:
+                self._throttled[key] = (last, left_out + 1)
+                return
+            self._throttled[key] = (now, 0)
+            if left_out:
+                text += f" ({left_out} more like it in the last {now - last:.1f} s)"
+        logger = self.get_logger()
+        {"info": logger.info, "warn": logger.warn, "error": logger.error}[level](text)
 
     def publish_diagnostics(self):
         """The session's statuses on /diagnostics (also the diagnostics timer)."""

@@ -13,8 +13,9 @@ numerics:
   (``worker.ModalWorker``); a newer request supersedes one in progress, and each has the
   ``modal_timeout``;
 * re-tunes: a new estimator (validated by the caller) is prepared beside the running one,
-  which keeps serving until it is ready; a newer one supersedes a build in progress; a
-  result is never published from a mixture of the two (the generation);
+  which keeps serving until it is ready; re-tunes closer than ``RETUNE_SETTLE`` are built
+  once, as the newest; a newer one supersedes a build in progress; a result is never
+  published from a mixture of the two (the generation);
 * virtual sensing: a due window is identified by its own thread.
 """
 
@@ -37,6 +38,12 @@ from .session import Session, Status
 INLINE_GAP = 0.002
 #: a rejection publishes the diagnostics at once unless they went out this recently [s]
 DIAGNOSTICS_AFTER_REJECTION = 0.1
+#: a re-tune's model is built once no newer re-tune has come for this long [s], and at
+#: the latest this long after the first one waiting: a storm of parameter sets then builds
+#: a model a second, not back to back, and the executor that validates them keeps the
+#: interpreter (a build holds it for 0.1-0.2 s)
+RETUNE_SETTLE = 0.05
+RETUNE_SETTLE_MAX = 1.0
 
 
 class Sink(Protocol):
@@ -76,6 +83,8 @@ class LiveSession:
         #: estimates made in their input's callback
         self.inline_estimates = 0
         self._pending: Estimator | None = None  # newest re-tune awaiting its model
+        self._pending_at = 0.0  # when it came (monotonic)
+        self.retune_settle = (RETUNE_SETTLE, RETUNE_SETTLE_MAX)
         self._building = False
         self._build_wake = threading.Event()
         self._sensing_due = None
@@ -234,6 +243,7 @@ class LiveSession:
         """Prepare ``estimator`` (validated) beside the running one, then serve it."""
         with self.lock:
             self._pending = estimator
+            self._pending_at = time.monotonic()
             self.session.counts["retunes"] += 1
         self._build_wake.set()
 
@@ -243,10 +253,25 @@ class LiveSession:
             self.session.counts["parameters_rejected"] += 1
             self.session.last_parameter_rejection = reason
 
+    def _settle(self) -> None:
+        """Wait while re-tunes keep coming (``retune_settle``: ``RETUNE_SETTLE``, at most
+        ``RETUNE_SETTLE_MAX``)."""
+        settle, longest = self.retune_settle
+        first = time.monotonic()
+        while not self._stop:
+            with self.lock:
+                if self._pending is None:
+                    return
+                quiet = time.monotonic() - self._pending_at
+            if quiet >= settle or time.monotonic() - first >= longest:
+                return
+            time.sleep(min(settle - quiet, 0.1))
+
     def _build_loop(self) -> None:
         while not self._stop:
             self._build_wake.wait(0.5)
             self._build_wake.clear()
+            self._settle()
             with self.lock:
                 new, self._pending = self._pending, None
                 speed = self.session.inputs.speed
