@@ -585,3 +585,46 @@ def test_throttled_lines_are_dropped_before_rclpys_logger(rig, monkeypatch):
     monkeypatch.setattr(N, "LOG_THROTTLE", 0.0)
     node.log("warn", "rejected: input 100", throttle=True)
     assert calls[-1][1].startswith("rejected: input 100 (99 more like it in the last ")
+
+
+def test_fifty_publishers_losses_are_counted(rig):
+    """50 publishers on rotor_speed each send one message the node takes, then 99 more
+    while the node is not spun: its keep-last queue of 100 keeps the last two of each, and
+    the sequence-number gaps count the other 4,850 as lost (the publishers tell themselves
+    apart by their numbers only: the inputs status names them and says "at least").  With a
+    tracker of 8 streams 50 publishers' losses went uncounted."""
+    from ros_harness import SENSOR
+    from sensor_msgs.msg import JointState
+    from rotor_pendulum_ros.ros.messages import time_msg
+
+    peer, node = rig()
+    pubs = [peer.node.create_publisher(JointState, "rotor_speed", SENSOR) for _ in range(50)]
+    assert peer.spin_until(
+        lambda: node.count_publishers("rotor_speed") >= 51
+        and all(p.get_subscription_count() >= 1 for p in pubs),
+        timeout=30.0,
+    )
+
+    def round_():
+        for p in pubs:
+            m = JointState(name=["main_rotor"], velocity=[W0])
+            m.header.stamp = time_msg(peer.next_stamp())
+            p.publish(m)
+
+    round_()
+    assert peer.spin_until(lambda: node.session.counts["rotor_speed_in"] >= 50, timeout=30.0)
+    for _ in range(99):
+        round_()
+    assert peer.spin_until(lambda: node.session.counts["rotor_speed_in"] >= 150, timeout=30.0)
+    peer.spin(0.2)
+    taken = node.session.counts["rotor_speed_in"]
+    assert taken == 150
+    n = len(peer.statuses(": inputs"))
+    assert peer.spin_until(lambda: len(peer.statuses(": inputs")) > n, timeout=30.0)
+    st = peer.statuses(": inputs")[-1]  # made after the last was taken
+    assert int(st[2]["lost"]) == 4850
+    assert int(st[2]["publishers[rotor_speed]"]) >= 50
+    warned = [s[1] for s in peer.statuses(": inputs") if "cannot keep up" in s[1]]
+    assert warned and all(
+        "at least" in w and "publishers on rotor_speed" in w for w in warned
+    ), warned

@@ -1,6 +1,7 @@
 """The session's rules on their own (no ROS, no bag): the modal schedule, rejections and
 the status records the node and replay both publish."""
 
+import collections
 import time
 
 import numpy as np
@@ -147,3 +148,61 @@ def test_a_storm_of_retunes_builds_the_newest_once():
         assert live.sink.lines == [("info", "re-tuned model in service")]
     finally:
         live.stop()
+
+
+def _through_a_queue(publishers, rounds, depth, take_every, seed, rates=None):
+    """Messages of ``publishers`` publishers (``rates[p]`` of them a round, default 1), each
+    round's order shuffled, through a keep-last queue of ``depth`` from which 1-3 are taken
+    every ``take_every`` arrivals (a node behind a burst): (sequence numbers taken, in
+    order; the losses counted from each publisher's own numbers between its first and
+    last taken message)."""
+    rng = np.random.default_rng(seed)
+    rates = rates or [1] * publishers
+    seq = [0] * publishers
+    queue = collections.deque(maxlen=depth)
+    taken = collections.defaultdict(list)
+    arrival = []
+
+    def take_one():
+        p, s = queue.popleft()
+        taken[p].append(s)
+        arrival.append(s)
+
+    n = 0
+    for r in range(rounds):
+        for p in rng.permutation([p for p in range(publishers) for _ in range(rates[p])]):
+            seq[p] += 1
+            queue.append((p, seq[p]))
+            n += 1
+            if n % take_every == 0:
+                for _ in range(min(int(rng.integers(1, 4)), len(queue))):
+                    take_one()
+    while queue:
+        take_one()
+    truth = sum(v[-1] - v[0] + 1 - len(v) for v in taken.values())
+    return arrival, truth
+
+
+def test_losses_of_fifty_publishers_are_counted_from_their_numbers_alone():
+    """50 publishers on one topic, nothing saying which sent a message (rclpy's MessageInfo
+    has no publisher identity): behind a burst (a keep-last queue of 100, two messages
+    taken every three arrivals: 31 % lost) the gaps total the losses counted publisher by publisher (the truth, from the
+    senders' own numbers), also with publishers at 1 and 20 messages a round side by side;
+    behind heavier losses the count stays a lower bound (what the status then says).  A
+    tracker of 8 streams, first fit, counted 0 of the 1,528-1,594 of the first case."""
+    from rotor_pendulum_ros.session.session import SequenceGaps
+
+    def counted(arrival):
+        gaps = SequenceGaps()
+        for s in arrival:
+            gaps.take(s)
+        return gaps.lost
+
+    for seed in range(3):
+        arrival, truth = _through_a_queue(50, 100, 100, 3, seed)
+        assert truth > 1000 and counted(arrival) == truth
+        arrival, truth = _through_a_queue(10, 100, 100, 3, seed, rates=[1, 20] * 5)
+        assert truth > 1000 and counted(arrival) == truth
+        for take_every in (7, 20):
+            arrival, truth = _through_a_queue(50, 100, 100, take_every, seed)
+            assert 0 < counted(arrival) <= truth

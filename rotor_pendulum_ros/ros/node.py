@@ -88,6 +88,7 @@ class EstimatorCore:
         self._recording_failed = False
         self.pubs = {}
         self._subs, self._timers = [], []
+        self._input_names = []
         self._hub_topics = {}
         self._throttled = {}  # (level, first word): (monotonic time logged, lines left out)
 
@@ -250,17 +251,20 @@ class EstimatorCore:
         self._subs = [
             sub(JointState, "rotor_speed", self._on_rotor_speed, Q.profile("rotor_speed")),
         ]
+        self._input_names = ["rotor_speed"]  # the session's name of each subscription's topic
         for k in (None, *est.orders[1:]):
             for quad in (False, True):
                 topic = load_topic(k, quad)
                 self._subs.append(
                     sub(WrenchStamped, topic, self._load_callback(k, quad), Q.profile(topic))
                 )
+                self._input_names.append(topic)
         if est.orders:
             self._subs.append(
                 sub(WrenchStamped, "measured_root_loads", self._on_measured,
                     Q.profile("measured_root_loads"))
             )
+            self._input_names.append("measured_root_loads")
         self._timers = [
             self.create_timer(
                 self.get_parameter("diagnostics_period").value, self._publish_diagnostics
@@ -522,6 +526,11 @@ class EstimatorCore:
                 self.get_logger().error(message)
         else:
             level, message = OK, "re-tuned model building" if live.building else "running"
+        # the publishers on each input topic (the gaps in their numbers count the losses)
+        live.session.publishers = {
+            topic: self.count_publishers(s.topic_name)
+            for topic, s in zip(self._input_names, self._subs)
+        }
         statuses = [
             outputs.status(f"{self._fqn}: {suffix}", st.level, st.message, st.values,
                            self._hardware_id)

@@ -22,6 +22,7 @@ lock; replay is sequential).
 
 from __future__ import annotations
 
+import bisect
 from dataclasses import dataclass, field
 from typing import Sequence
 
@@ -65,25 +66,40 @@ class Status:
 
 
 class SequenceGaps:
-    """Inputs lost before the node took them, from gaps in the publishers' sequence
-    numbers (``MessageInfo.publication_sequence_number``): each publisher's numbers form a
-    stream; a number that continues none of them starts a new one."""
+    """
+    Inputs lost before the node took them, from gaps in the publishers' sequence numbers.
 
-    def __init__(self, window: int = 100_000):
+    ``MessageInfo.publication_sequence_number`` counts each publisher's messages from 1, and
+    nothing in a MessageInfo says which publisher sent one.  So each publisher's numbers form
+    a stream, and a number continues the stream whose last number is the largest below it
+    (within ``window``; the smallest gap it can close).  With one publisher the count is
+    exact; with several it is exact while the node takes most of them (a burst through
+    the keep-last queue, publishers at different rates alike: ``test_session.py``) and a
+    lower bound behind heavier losses, where numbers of different publishers can no
+    longer be told apart.  A number that continues none starts a stream (a new
+    publisher, or one restarted at 1); at most ``max_streams`` are followed (the one
+    continued longest ago is forgotten).
+    """
+
+    def __init__(self, window: int = 100_000, max_streams: int = 256):
         self.window = window
-        self.streams: list = []
+        self.max_streams = max_streams
+        self.streams: list = []  # [last number, tick of its last use], sorted by number
         self.lost = 0
+        self._tick = 0
 
     def take(self, seq: int | None) -> None:
         """Count the numbers skipped before ``seq`` in the stream it continues."""
         if not seq:
             return
-        for i, last in enumerate(self.streams):
-            if last < seq <= last + self.window:
-                self.lost += seq - last - 1
-                self.streams[i] = seq
-                return
-        self.streams = (self.streams + [seq])[-8:]
+        self._tick += 1
+        i = bisect.bisect_left(self.streams, seq, key=lambda st: st[0]) - 1
+        if i >= 0 and seq <= self.streams[i][0] + self.window:
+            self.lost += seq - self.streams[i][0] - 1
+            del self.streams[i]
+        elif len(self.streams) >= self.max_streams:
+            del self.streams[min(range(len(self.streams)), key=lambda k: self.streams[k][1])]
+        bisect.insort(self.streams, [seq, self._tick], key=lambda st: st[0])
 
 
 class Session:
@@ -112,6 +128,9 @@ class Session:
         self.last_parameter_rejection = ""
         self.recent_rejections = 0
         self.gaps: dict = {}
+        #: {input topic: publishers on it} as the adapter last saw the graph (the node; a
+        #: bag has none): with several, the losses are told apart by numbers only
+        self.publishers: dict = {}
         #: bumped at every re-tune: a result of an older estimator is not used
         self.generation = 0
         self.estimate = Status(OK, "waiting for rotor speed")
@@ -328,11 +347,19 @@ class Session:
         }
         taken = delta["rotor_speed_in"] + delta["harmonic_load_in"] + delta["quadrature_in"]
         level, message = OK, "inputs OK"
+        shared = {t: n for t, n in self.publishers.items() if n > 1}
         if delta["lost"] > 0:
             frac = delta["lost"] / max(delta["lost"] + taken, 1)
             level, message = WARN, (
-                f"cannot keep up: {delta['lost']} input(s) lost before the node took them "
-                f"({100 * frac:.0f} % over {dt:.1f} s)"
+                f"cannot keep up: {'at least ' if shared else ''}{delta['lost']} input(s) "
+                f"lost before the node took them ({100 * frac:.0f} % over {dt:.1f} s)"
+                + (
+                    "; "
+                    + ", ".join(f"{n} publishers on {t}" for t, n in sorted(shared.items()))
+                    + " told apart by their sequence numbers only"
+                    if shared
+                    else ""
+                )
             )
         if recent:
             level, message = ERROR, f"rejected {recent} input(s): {self.last_rejection}"
@@ -344,6 +371,7 @@ class Session:
             "rejected_recent": recent,
             "last_rejection": self.last_rejection,
             **{f"rejected[{k}]": v for k, v in self.rejections.items()},
+            **{f"publishers[{t}]": n for t, n in sorted(self.publishers.items())},
         }
         return Status(level, message, values)
 
