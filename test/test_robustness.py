@@ -321,6 +321,12 @@ HOSTILE = {  # the issue's configs that hung, took gigabytes or gave tracebacks
     # one more than MAX_STATIONS (10,000): the rule, not the size, is what refuses it
     "10001_stations": (lambda p: _blade_table(p["blade"], 10001), "blade.stations"),
     "harmonic_1000": (lambda p: p["excitation"].update(harmonic=1000), "excitation.harmonic"),
+    # undamped, 3000 rad/s is within the budget; a loss factor of 1 makes the contour half
+    # the band tall, whose vertical edges the budget counts (minutes of search otherwise)
+    "loss_factor_1_to_3000": (
+        lambda p: (p.update(max_frequency=3000.0), p["blade"].update(loss_factor=1.0)),
+        "max_frequency",
+    ),
 }
 
 

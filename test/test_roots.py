@@ -262,3 +262,48 @@ def test_a_repeated_root_is_found_as_often_as_it_is_a_root(validation):
         1e-8,
         max(abs(m.frequency - closed) / closed for m in bending[:2]),
     )
+
+
+@pytest.mark.parametrize("delta", [0.0, 3.0, 40.0])
+def test_the_budget_counts_every_sample_of_a_first_pass(delta):
+    """The work budget's samples of a pass (``modes.pass_samples``) are the evaluations
+    ``search_band`` makes, counted by a wrapper on a function without roots (nothing to
+    refine): the three lines, and the vertical edges of a contour made tall by damping
+    (the inner ones in INNER_VERTICAL_PIECES, the two ends in full).  A budget that counted
+    the lines alone let a damped search take 10-30 times its count."""
+    from rotor_pendulum_ros.core.modes import GRID_PER_RAD_S, pass_samples
+    from rotor_pendulum_ros.core.roots import INNER_VERTICAL_PIECES
+
+    calls = []
+
+    def fun(z):
+        z = np.asarray(z)
+        calls.append(z.size)
+        return np.exp(0.01 * z) + 0.0 * z  # no zeros anywhere
+
+    lo, top = 1.0, 400.0
+    n = int(math.ceil(GRID_PER_RAD_S * (top - lo)))
+    width = (top - lo) / (n - 1)
+    d = max(0.5 * width, delta)
+    res = search_band(fun, lo, top, n_grid=n, delta=d, inner=INNER_VERTICAL_PIECES)
+    assert res.counted == 0 and res.roots.size == 0
+    assert sum(calls) == pass_samples(lo, top, n, delta)
+
+
+def test_a_pass_beyond_the_budget_is_not_made():
+    """counted_roots refuses a pass whose samples exceed ``max_samples`` in one line
+    naming the budget, before evaluating anything (a tall contour's inner edges in full
+    grow with the square of the grid)."""
+    from rotor_pendulum_ros.core.errors import SolverError
+    from rotor_pendulum_ros.core.modes import counted_roots
+
+    calls = []
+
+    def fun(z):
+        calls.append(np.size(z))
+        return np.asarray(z) - 100.0
+
+    with pytest.raises(SolverError, match="beyond the work budget"):
+        counted_roots(fun, 1.0, 400.0, min_delta=100.0, max_samples=1000)
+    assert calls == []
+    assert counted_roots(fun, 1.0, 400.0, min_delta=100.0).roots.size == 1

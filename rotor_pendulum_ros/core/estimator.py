@@ -259,7 +259,7 @@ class Estimator:
         the excitation), and the natural frequencies' model at ``max_rotor_speed`` (segments times
         the counted search's samples).
         """
-        from .model import BudgetError
+        from .model import BudgetError, damping_height
         from .modes import check_modal_work
 
         cfg = self.config
@@ -298,6 +298,7 @@ class Estimator:
             cfg.max_frequency,
             5 + sum(len(a.angles) for a in cfg.absorbers),
             rotor_speed=self.settings.max_rotor_speed,
+            delta=damping_height(cfg.blade, cfg.absorbers, cfg.max_frequency),
         )
 
     def schedule(self) -> ModalSchedule:

@@ -109,6 +109,18 @@ class March:
         )
 
 
+def damping_height(blade: Blade, absorbers: Iterable[Absorber], top: float) -> float:
+    """:meth:`BladeSystem.damping_height` of a blade and its absorbers, without the model
+    (the work budget counts a damped search's taller contour before anything is built)."""
+    g = float(np.max(blade.loss_factor)) if blade.damped else 0.0
+    im = math.sin(0.5 * math.atan(g)) * top
+    for a in absorbers:
+        c = a.hinge_damping
+        if c > 0.0 and a.angles and a.mass > 0.0:
+            im = max(im, c / (2.0 * a.mass * a.length**2))
+    return min(BladeSystem.DAMPED_MARGIN * im, 0.5 * top) if im > 0.0 else 0.0
+
+
 class BladeSystem:
     """
     Blade and absorbers, ready to be swept over frequency or over rotor speed.
@@ -357,13 +369,7 @@ class BladeSystem:
         (c/(2 M l^2))^2)), at most half the band; 0 without damping. Roots further from the real
         axis (a pendulum damped past about critical) are not reported.
         """
-        g = float(np.max(self.blade.loss_factor)) if self.blade.damped else 0.0
-        im = math.sin(0.5 * math.atan(g)) * top
-        for a in self.absorbers:
-            c = a.absorber.hinge_damping
-            if c > 0.0 and a.n_angles and a.mass > 0.0:
-                im = max(im, c / (2.0 * a.mass * a.length**2))
-        return min(self.DAMPED_MARGIN * im, 0.5 * top) if im > 0.0 else 0.0
+        return damping_height(self.blade, [a.absorber for a in self.absorbers], top)
 
     def _qr_schedule(self, kappa_max):
         """Segments after which the march orthonormalises: where the growth of the fastest

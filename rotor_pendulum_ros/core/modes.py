@@ -30,7 +30,14 @@ import numpy as np
 from .assignment import linear_sum_assignment
 from .errors import SolverError
 from .model import BladeSystem
-from .roots import INNER_VERTICAL_PIECES, contour_points, count_roots, secant, search_band
+from .roots import (
+    INNER_VERTICAL_PIECES,
+    contour_points,
+    count_roots,
+    search_band,
+    secant,
+    vertical_samples,
+)
 
 #: Cells per rad/s of band for the counted root search (at least MIN_GRID): 4 rad/s
 #: cells, half as tall; the count does not depend on it, only how often an edge needs
@@ -122,10 +129,15 @@ def natural_frequencies(
     root is looked for (``entry_margin``).
     """
     lo, top = _band(system, max_frequency, min_frequency)
-    check_modal_work(system.segments.count, lo, top, system.n_unknowns, system.rotor_speed)
+    height = system.damping_height(top)
+    check_modal_work(
+        system.segments.count, lo, top, system.n_unknowns, system.rotor_speed, height
+    )
+    # a pass searched again (finer, or a tall contour's inner edges in full) is held to
+    # the budget too; what the budget lets through is the first pass (check_modal_work)
+    max_samples = budget_samples(system.segments.count, system.n_unknowns)
     seeds = [z for a in system.absorbers for z in a.uncoupled_roots()]
     fun = band_function(system, lo, seeds)
-    height = system.damping_height(top)
     cluster = root_cluster(system)
     roots = None
     if guesses is not None and len(guesses):
@@ -138,9 +150,13 @@ def natural_frequencies(
             min_delta=height,
             cluster=cluster,
             seeds=seeds,
+            max_samples=max_samples,
         )
     if roots is None:
-        roots = counted_roots(fun, lo, top, min_delta=height, cluster=cluster, seeds=seeds).roots
+        roots = counted_roots(
+            fun, lo, top, min_delta=height, cluster=cluster, seeds=seeds,
+            max_samples=max_samples,
+        ).roots
     return roots
 
 
@@ -180,9 +196,12 @@ def band_function(system, lo, uncoupled=None):
 
 
 #: Largest work of a natural-frequency computation: segments times the samples of the
-#: counted search (about 2 s of a 2-core machine), for a model of BUDGET_UNKNOWNS unknowns.
-#: Every caller is held to it -- the command line, replay, the fan and the node alike --
-#: before the search begins.
+#: counted search's first pass (its lines, and the vertical edges of a contour made tall
+#: by damping: :func:`pass_samples`), for a model of BUDGET_UNKNOWNS unknowns (on a 2-core
+#: machine about 5 s undamped -- the paper blade to 2000 rad/s, 94,500, in 0.5 s -- and up
+#: to 40 s for a contour half the band tall, whose roots take longer to refine).  Every
+#: caller is held to it -- the command line, replay, the fan and the node alike -- before
+#: the search begins, and each pass searched again is held to it too (counted_roots).
 MODAL_WORK_BUDGET = 1_000_000
 #: the unknowns of the case the budget is measured on (the paper's Table 2: the root's five
 #: and one spherical pendulum's two angles).  A sample of a segment costs more with more:
@@ -191,51 +210,84 @@ MODAL_WORK_BUDGET = 1_000_000
 BUDGET_UNKNOWNS = 7
 
 
-def modal_work(segments, lo, top, unknowns=BUDGET_UNKNOWNS):
+def modal_work(segments, lo, top, unknowns=BUDGET_UNKNOWNS, delta=0.0):
     """The work of a counted search over [lo, top] (``lo`` None: the band's default) of a
     model of ``segments`` segments and ``unknowns`` unknowns, in segment evaluations of a
-    model of BUDGET_UNKNOWNS."""
-    return segments * search_samples(top, lo) * max(1.0, (unknowns / BUDGET_UNKNOWNS) ** 2)
+    model of BUDGET_UNKNOWNS; ``delta``: the contour's half height
+    (``BladeSystem.damping_height``), whose vertical edges a damped search samples too."""
+    return (
+        segments
+        * search_samples(top, lo, delta)
+        * max(1.0, (unknowns / BUDGET_UNKNOWNS) ** 2)
+    )
 
 
-def check_modal_work(segments, lo, top, unknowns=BUDGET_UNKNOWNS, rotor_speed=None):
+def budget_samples(segments, unknowns=BUDGET_UNKNOWNS):
+    """Samples of one pass of the counted search the work budget allows a model of
+    ``segments`` segments and ``unknowns`` unknowns."""
+    return MODAL_WORK_BUDGET / (segments * max(1.0, (unknowns / BUDGET_UNKNOWNS) ** 2))
+
+
+def check_modal_work(segments, lo, top, unknowns=BUDGET_UNKNOWNS, rotor_speed=None,
+                     delta=0.0):
     """Refuse a counted search that exceeds MODAL_WORK_BUDGET, before any of it is done.
 
     A BudgetError on ``max_frequency``, or on ``absorbers.names`` when the search of a
     model with BUDGET_UNKNOWNS would be within the budget (the pendulums' angles make it
-    too much).
+    too much).  ``delta``: the contour's half height (a damped model's, see
+    :func:`modal_work`).
     """
     from .model import BudgetError
 
-    work = modal_work(segments, lo, top, unknowns)
+    work = modal_work(segments, lo, top, unknowns, delta)
     if work <= MODAL_WORK_BUDGET:
         return
     at = f" at Omega = {rotor_speed:g} rad/s" if rotor_speed is not None else ""
+    tall = f", a contour {delta:g} rad/s tall for its damping" if delta > 0.0 else ""
     detail = (
         f"natural frequencies to {top:g} rad/s{at} would take {work:.3g} segment evaluations "
-        f"({segments} segments, {unknowns} unknowns); the work budget is "
+        f"({segments} segments, {unknowns} unknowns{tall}); the work budget is "
         f"{MODAL_WORK_BUDGET:.3g}"
     )
-    if modal_work(segments, lo, top) <= MODAL_WORK_BUDGET:
+    if modal_work(segments, lo, top, delta=delta) <= MODAL_WORK_BUDGET:
         n_angles = unknowns - 5
         raise BudgetError("absorbers.names", f"{n_angles} pendulum angles", detail)
     raise BudgetError("max_frequency", top, detail)
 
 
-def search_samples(top, lo=None):
-    """Samples of the counted search over a band to ``top`` (its three lines; before any
-    subdivision or refinement): what the work budget counts."""
+def _grid(lo, top, min_grid=MIN_GRID):
+    """Grid points of the counted search's first pass over [lo, top]."""
+    return max(min_grid, int(math.ceil(GRID_PER_RAD_S * (top - lo))))
+
+
+def pass_samples(lo, top, n_grid, delta, inner=INNER_VERTICAL_PIECES):
+    """Samples of one pass of the counted search on ``n_grid`` points with half height at
+    least ``delta`` (its three lines, and the vertical edges of a tall contour: the inner
+    ones in ``inner`` pieces a half, None: in full; before any subdivision or
+    refinement)."""
+    width = (top - lo) / (n_grid - 1)
+    return 3 * n_grid + vertical_samples(n_grid, width, max(0.5 * width, delta), inner)
+
+
+def search_samples(top, lo=None, delta=0.0):
+    """Samples of the counted search's first pass over a band to ``top`` (see
+    :func:`pass_samples`): what the work budget counts."""
     lo = max(1e-3 * top, 1e-2) if lo is None else lo
-    return 3 * max(MIN_GRID, int(math.ceil(GRID_PER_RAD_S * (top - lo))))
+    return pass_samples(lo, top, _grid(lo, top), delta)
 
 
-def counted_roots(fun, lo, top, min_grid=MIN_GRID, min_delta=0.0, cluster=None, seeds=None):
+def counted_roots(fun, lo, top, min_grid=MIN_GRID, min_delta=0.0, cluster=None, seeds=None,
+                  max_samples=math.inf):
     """The band's roots by the counted search (``roots.search_band``); a count the roots
     found do not match is searched again on a grid twice as fine, then a SolverError.
     ``min_delta``: the contour's half height at least this (damped roots lie that far
     from the real axis: ``BladeSystem.damping_height``); ``cluster``: see
-    :func:`root_cluster`; ``seeds``: starting points tried first (``search_band``)."""
-    n_grid = max(min_grid, int(math.ceil(GRID_PER_RAD_S * (top - lo))))
+    :func:`root_cluster`; ``seeds``: starting points tried first (``search_band``);
+    ``max_samples``: a pass that would take more (:func:`pass_samples`; a tall contour's
+    inner edges in full grow with the square of the grid) is not made: the SolverError
+    says so."""
+    n_grid = _grid(lo, top, min_grid)
+    res = None
     for attempt in range(3):
         # the contour's half height: half a cell (no lower near 0: the roots a pendulum
         # has there at rest are divided out, band_function)
@@ -245,6 +297,19 @@ def counted_roots(fun, lo, top, min_grid=MIN_GRID, min_delta=0.0, cluster=None, 
         # counted root was found but cells disagree (a turn an inner edge hid), in full
         tall = delta > 0.5 * (top - lo) / (n_grid - 1)
         for inner in (INNER_VERTICAL_PIECES, None) if tall else (None,):
+            samples = pass_samples(lo, top, n_grid, delta, inner)
+            if samples > max_samples:
+                raise SolverError(
+                    f"natural frequencies in [{lo:g}, {top:g}] rad/s: "
+                    + (
+                        f"the argument principle counts {res.counted} but {res.roots.size} "
+                        "were found, and searching again "
+                        if res is not None
+                        else "the search "
+                    )
+                    + f"would take {samples} samples, beyond the work budget's "
+                    f"{max_samples:.0f}"
+                )
             res = search_band(
                 fun, lo, top, n_grid=n_grid, delta=delta, cluster=cluster, seeds=seeds,
                 inner=inner,
@@ -265,7 +330,8 @@ def counted_roots(fun, lo, top, min_grid=MIN_GRID, min_delta=0.0, cluster=None, 
 WINDOW_GRID = 24
 
 
-def _recount(fun, roots, windows, lo, top, min_delta=0.0, cluster=None, seeds=None):
+def _recount(fun, roots, windows, lo, top, min_delta=0.0, cluster=None, seeds=None,
+             max_samples=math.inf):
     """``roots`` with those inside each window (a, b) replaced by the window's counted
     search; None if the windows cover most of the band (the full scan is as cheap)."""
     merged = []
@@ -282,7 +348,7 @@ def _recount(fun, roots, windows, lo, top, min_delta=0.0, cluster=None, seeds=No
             keep.extend(
                 counted_roots(
                     fun, a, b, min_grid=WINDOW_GRID, min_delta=min_delta, cluster=cluster,
-                    seeds=seeds,
+                    seeds=seeds, max_samples=max_samples,
                 ).roots
             )
         except SolverError:
@@ -331,7 +397,8 @@ def entry_margin(speed_step, lo, top):
 
 
 def continue_roots(
-    fun, guesses, lo, top, tol=1e-8, margin=None, min_delta=0.0, cluster=None, seeds=None
+    fun, guesses, lo, top, tol=1e-8, margin=None, min_delta=0.0, cluster=None, seeds=None,
+    max_samples=math.inf,
 ):
     """Refine predicted roots; None when the prediction is not safe to use.
 
@@ -423,7 +490,7 @@ def continue_roots(
             windows.append((a, b))
     if not windows:
         return np.sort_complex(x)
-    return _recount(fun, trusted, windows, lo, top, min_delta, cluster, seeds)
+    return _recount(fun, trusted, windows, lo, top, min_delta, cluster, seeds, max_samples)
 
 
 def mode_shape(system: BladeSystem, root):

@@ -183,6 +183,16 @@ def _vertical_edges(fun, xv, delta, nv, fb, fm, ft):
 INNER_VERTICAL_PIECES = 12
 
 
+def vertical_samples(n_grid, width, delta, inner=None):
+    """Evaluations of the vertical edges of a contour of ``n_grid`` grid points ``width``
+    apart and half height ``delta`` (the two ends in full, the inner ones in at most
+    ``inner`` pieces a half; None: in full), beyond the three lines' samples: none for a
+    contour half a cell tall (``_vertical_edges`` reuses the lines' values)."""
+    nv = _vertical_pieces(delta, width)
+    nin = nv if inner is None else min(nv, max(1, int(inner)))
+    return 2 * (2 * nv - 2) + max(n_grid - 2, 0) * (2 * nin - 2)
+
+
 def _inner_and_outer_edges(fun, x, delta, nv, inner, fb, fm, ft):
     """:func:`_vertical_edges` at every cell edge ``x``: the band's two ends in ``nv``
     pieces per half, the inner ones in at most ``inner`` (None: ``nv``)."""
