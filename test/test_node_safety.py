@@ -628,3 +628,50 @@ def test_fifty_publishers_losses_are_counted(rig):
     assert warned and all(
         "at least" in w and "publishers on rotor_speed" in w for w in warned
     ), warned
+
+
+def test_the_recording_is_written_off_the_executor(rig, tmp_path):
+    """The bag's writer (MCAP packing, chunk compression, flushes) runs on the recorder's
+    own thread: the executor's callbacks and the estimate's publisher only queue what they
+    received or sent (with two busy processes beside it, writing in those threads took the
+    node's p99 latency from 15-20 ms to 70-216 ms).  Closing writes everything queued."""
+    import threading
+
+    bag = tmp_path / "rec"
+    peer, node = rig(params={"record_path": str(bag)})
+    writer = node.recorder.writer
+    threads = []
+    orig = writer.write
+
+    def write(*a, **kw):
+        threads.append(threading.current_thread().name)
+        return orig(*a, **kw)
+
+    writer.write = write
+    for i in range(50):
+        peer.speed(W0 + 0.001 * i)
+        peer.spin(0.005)
+    peer.load(l_z=TIP)
+    peer.output_for_newest()
+    node.destroy_node()
+    assert threads and set(threads) == {"bag-write"}
+    assert sum(writer.counts.values()) == len(threads)
+
+
+def test_a_recording_that_falls_behind_says_so(rig, tmp_path, monkeypatch):
+    """A writer that cannot keep up (a stalled disk; here a queue limit of 0) drops what
+    does not fit, counts it and turns the node status ERROR "recording incomplete"; the
+    estimates go on."""
+    import rotor_pendulum_ros.ros.recorder as R
+
+    monkeypatch.setattr(R, "QUEUE_LIMIT", 0)
+    peer, node = rig(params={"record_path": str(tmp_path / "rec")})
+    peer.speed(W0)
+    peer.load(l_z=TIP)
+    peer.output_for_newest()
+    assert node.recorder.dropped > 0
+    assert peer.spin_until(
+        lambda: any(s[0] == 2 and "recording incomplete" in s[1] and "dropped" in s[1]
+                    for s in peer.statuses(": node")),
+        timeout=30.0,
+    )

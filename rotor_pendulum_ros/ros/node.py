@@ -224,14 +224,14 @@ class EstimatorCore:
             self.pubs[topic] = self._create_publisher(msg, topic)
         path = self.get_parameter("record_path").value
         if path:
-            from .recorder import TopicRecorder, wire_bytes
+            from .recorder import TopicRecorder
 
             try:
                 # the node's own outputs are recorded as it sends them (serialised once
-                # more here), not subscribed back: a subscription in this process costs
-                # the executor a callback per output, which it needs for the inputs
+                # more by the recorder's thread), not subscribed back: a subscription in
+                # this process costs the executor a callback per output, which it needs
+                # for the inputs
                 self._sent = frozenset(t for t in output_topics(est) if t in self.pubs)
-                self._encode = wire_bytes
                 self.recorder = TopicRecorder(
                     self,
                     path,
@@ -294,8 +294,8 @@ class EstimatorCore:
             msg = f"recording closed: {self.recorder.path}: " + ", ".join(
                 f"{k} {v}" for k, v in counts.items()
             )
-            if self.recorder.writer.error:
-                msg += f" (incomplete: {self.recorder.writer.error})"
+            if self.recorder.error:
+                msg += f" (incomplete: {self.recorder.error})"
             sys.stderr.write(msg + "\n")
             self.recorder = None
 
@@ -432,7 +432,7 @@ class EstimatorCore:
             pub.publish(msg)
             rec = self.recorder
             if rec is not None and topic in self._sent:
-                rec.record_sent(topic, self._encode(msg))
+                rec.record_sent(topic, msg)  # encoded by the recorder's writer thread
             return True
         except Exception:
             if not self._active or not self.context.ok():
@@ -516,11 +516,12 @@ class EstimatorCore:
         if not self._active or live is None or live.stopped or not self.context.ok():
             return
         self._check_duplicate()  # every time: a duplicate that has gone clears the status
-        failed = self.recorder.writer.error if self.recorder is not None else None
+        failed = self.recorder.error if self.recorder is not None else None
         if self._duplicate:
             level, message = ERROR, self._duplicate
         elif failed:
-            level, message = ERROR, f"recording stopped: {failed}; the estimates go on"
+            stopped = "stopped" if self.recorder.writer.error else "incomplete"
+            level, message = ERROR, f"recording {stopped}: {failed}; the estimates go on"
             if not self._recording_failed:
                 self._recording_failed = True
                 self.get_logger().error(message)

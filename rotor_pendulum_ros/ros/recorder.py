@@ -15,14 +15,22 @@ receive time as log time and the sender's source timestamp as publish time.
   and 0, as rosbag2 records them); a topic that stays silent gets the table's profile.
 * The subscription is compatible with every publisher of the table (same reliability and
   durability) with a deep queue, so the recorder does not drop a burst the node takes.
+* The callbacks and :meth:`TopicRecorder.record_sent` only queue what they are given; a
+  thread of the recorder's own encodes the node's messages and writes them (the MCAP
+  writer's packing, its chunk compression and flushes held the executor and the
+  estimate's publisher: with two busy processes beside it, the node's p99 latency went
+  from 15-20 ms to 70-216 ms when it recorded).  The queue holds what the thread has not
+  written yet, at most ``QUEUE_LIMIT`` messages (a disk that stalls): beyond, messages are
+  counted as dropped and :attr:`TopicRecorder.error` says so.
 * The writer finishes a chunk every second (``flush_period``), so a SIGKILL loses at most
-  the last second of messages; ``close()`` finishes the file and is also called from an
-  ``atexit`` hook.
+  the last second of messages; ``close()`` writes what is queued, finishes the file and is
+  also called from an ``atexit`` hook.
 """
 
 from __future__ import annotations
 
 import atexit
+import collections
 import importlib
 import threading
 import time
@@ -31,6 +39,13 @@ from ..contract import offered
 from ..io.bag import BagWriter
 from ..io.msgdefs import message_definition, type_hash
 from . import qos as Q
+
+
+#: messages received or sent that the writer thread may be behind by (about 60 MB of
+#: the node's messages); more are dropped, counted and reported
+QUEUE_LIMIT = 200_000
+#: how long closing waits for the writer thread to write what is queued [s]
+CLOSE_WAIT = 30.0
 
 
 def message_class(msgtype):
@@ -57,6 +72,12 @@ class TopicRecorder:
         self._lock = threading.Lock()
         self._pending = {}  # resolved name -> (msgtype, role): not registered yet
         self.names = {}  # role -> resolved name
+        # (resolved name, CDR bytes or a message to encode, log time, publish time), in the
+        # order received or sent; written by the writer thread
+        self._queue: collections.deque = collections.deque()
+        self._wake = threading.Event()
+        self._closing = False
+        self.dropped = 0  # messages not recorded: the queue was full
         # the schemas now, not at each topic's first message in the executor's callback,
         # where loading the type store (about 0.13 s) would hold up the inputs
         for msgtype in set(topics.values()):
@@ -78,7 +99,24 @@ class TopicRecorder:
                     message_class(msgtype), role, self._callback(name), sub_qos, raw=True
                 )
             )
+        self._thread = threading.Thread(target=self._write_loop, name="bag-write", daemon=True)
+        self._thread.start()
         atexit.register(self.close)
+
+    def _write_loop(self):
+        q = self._queue
+        while True:
+            self._wake.wait(0.1)
+            self._wake.clear()
+            while q:
+                name, data, log_ns, pub_ns = q.popleft()
+                if not isinstance(data, (bytes, bytearray, memoryview)):
+                    data = wire_bytes(data)
+                if not self.writer.has_topic(name):
+                    self._register(name)
+                self.writer.write(name, data, log_time_ns=log_ns, publish_time_ns=pub_ns)
+            if self._closing:
+                return
 
     def _register(self, name):
         """Register a topic with the QoS its publishers offer (the table's if none is seen)."""
@@ -106,22 +144,47 @@ class TopicRecorder:
 
     def _callback(self, name):
         def cb(data, info):
-            if not self.writer.has_topic(name):
-                self._register(name)
-            self.writer.write(
+            if len(self._queue) >= QUEUE_LIMIT:
+                self.dropped += 1
+                return
+            self._queue.append((
                 name,
                 data,
-                log_time_ns=info.get("received_timestamp") or None,
-                publish_time_ns=info.get("source_timestamp") or None,
-            )
+                info.get("received_timestamp") or None,
+                info.get("source_timestamp") or None,
+            ))
+            self._wake.set()
 
         return cb
 
-    def record_sent(self, role, data):
-        """Record the serialised message ``data`` this process has just published on
-        ``role`` (one of the recorder's ``sent`` topics); log time = send time."""
+    def record_sent(self, role, msg):
+        """Record the message ``msg`` this process has just published on ``role`` (one of
+        the recorder's ``sent`` topics; its CDR bytes, or the message, which the writer
+        thread encodes with :func:`wire_bytes`: it is not changed after its publication);
+        log time = send time."""
+        if len(self._queue) >= QUEUE_LIMIT:
+            self.dropped += 1
+            return
         now = time.time_ns()
-        self.writer.write(self.names[role], data, log_time_ns=now, publish_time_ns=now)
+        self._queue.append((self.names[role], msg, now, now))
+        self._wake.set()
+
+    @property
+    def error(self):
+        """Why the recording is incomplete (the writer's failure, messages dropped), or None."""
+        if self.writer.error:
+            return self.writer.error
+        if self.dropped:
+            return (
+                f"the bag's writer fell {QUEUE_LIMIT} messages behind (a stalled disk?): "
+                f"{self.dropped} dropped"
+            )
+        return None
+
+    @property
+    def queued(self):
+        """Messages received or sent and not written yet."""
+        return len(self._queue)
 
     @property
     def counts(self):
@@ -139,6 +202,14 @@ class TopicRecorder:
             except Exception:
                 pass
         self._subs = []
+        self._closing = True
+        self._wake.set()
+        if self._thread.is_alive() and self._thread is not threading.current_thread():
+            # everything queued is written before the file is finished; a disk that does
+            # not take it in CLOSE_WAIT is left with what it has (the rest counted dropped)
+            self._thread.join(CLOSE_WAIT)
+            if self._thread.is_alive():
+                self.dropped += len(self._queue)
         if not self.writer.closed:
             for name in list(self._pending):
                 self._register(name)
