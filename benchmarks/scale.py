@@ -15,7 +15,13 @@ so that the ratio holds on a noisy machine.
     blade: 1 -> 0.5 of the paper's properties, -10 deg pretwist) and a 100-station wavy
     blade (1 - 0.6 t + 0.3 sin 7t), against the 2-station one; one pendulum against ten
     (a tenth of its mass each, from its station to 0.9 of the span);
-13  replay of the sample run-up with the node's natural frequencies and without, msgs/s.
+13  replay of the sample run-up with the node's natural frequencies and without, msgs/s;
+    the 1 kHz test-stand bag (``run.stand_bag``, 20 s) with them;
+29  what a user waits for (issue 29): the command line ``rotor-pendulum replay
+    bags/sample_runup --out DIR`` with its plots, wall time of the whole process, and the
+    same with ``--no-plots --modes-tolerance inf`` (no natural frequencies, no plots);
+    ``modes --json`` on the default; the slowest of the run-up's first ten continued
+    analyses from rest (0.6 rad/s steps).
 """
 
 from __future__ import annotations
@@ -32,6 +38,12 @@ ROOT = os.path.dirname(HERE)
 
 TARGETS = {
     "paper_ms": ("<= 2 ms", lambda v: v <= 2.0),
+    "absorbers10_ms": ("<= 5 ms", lambda v: v <= 5.0),
+    "near_rest_max_ms": ("<= 20 ms", lambda v: v <= 20.0),
+    "cli_replay_s": ("<= 1.5 s", lambda v: v <= 1.5),
+    "cli_replay_ratio": ("<= 3x", lambda v: v <= 3.0),
+    "cli_modes_s": ("<= 0.5 s", lambda v: v <= 0.5),
+    "stand_modal_msgs": (">= 20000/s", lambda v: v >= 20000),
     "stations_growth": ("<= 2x (2 -> 100 stations)", lambda v: v <= 2.0),
     "absorbers_growth": ("<= 3x (1 -> 10 absorbers)", lambda v: v <= 3.0),
     "replay_ratio": ("<= 1.5x", lambda v: v <= 1.5),
@@ -108,6 +120,13 @@ def _worker(code):
         ("absorbers10", absorbers(10)),
     ):
         out[key + "_ms"], out[key + "_max_ms"] = continued(p)
+    e = Estimator(config_from_parameters(flat_parameters(params()), source="bench"))
+    ts = []
+    for i in range(10):  # a run-up from rest, as the node and replay continue it
+        t0 = time.perf_counter()
+        e.natural_frequencies(0.6 * i, force=True)
+        ts.append(time.perf_counter() - t0)
+    out["near_rest_max_ms"] = max(ts) * 1e3
     out["ref_after_ms"] = ref() * 1e3
     from rotor_pendulum_ros.replay import replay
 
@@ -123,6 +142,24 @@ def _worker(code):
             el = time.perf_counter() - t0
             out[f"replay_{key}_s"] = el
             out[f"replay_{key}_msgs"] = sum(s.messages_read.values()) / el
+        from run import stand_bag
+
+        stand, n = stand_bag(os.path.join(d, "stand"), seconds=20.0)
+        t0 = time.perf_counter()
+        replay(stand, Estimator(cfg), os.path.join(d, "stand_out"), plots=False)
+        out["stand_modal_msgs"] = n / (time.perf_counter() - t0)
+        env = dict(os.environ, PYTHONPATH=code)
+        cli = [sys.executable, "-m", "rotor_pendulum_ros"]
+        for key, extra in (("cli_replay_s", []),
+                           ("cli_plain_s", ["--no-plots", "--modes-tolerance", "inf"])):
+            t0 = time.perf_counter()
+            subprocess.run(cli + ["replay", sample, "--out", os.path.join(d, key)] + extra,
+                           env=env, cwd=d, check=True, capture_output=True)
+            out[key] = time.perf_counter() - t0
+        t0 = time.perf_counter()
+        subprocess.run(cli + ["modes", "--json"], env=env, cwd=d, check=True,
+                       capture_output=True)
+        out["cli_modes_s"] = time.perf_counter() - t0
     print(json.dumps(out))
 
 
@@ -132,6 +169,8 @@ def derived(r):
     r["stations_growth"] = max(r["taper100_ms"], r["wavy100_ms"]) / r["taper2_ms"]
     r["absorbers_growth"] = r["absorbers10_ms"] / r["absorbers1_ms"]
     r["replay_ratio"] = r["replay_modal_s"] / r["replay_plain_s"]
+    if "cli_replay_s" in r:
+        r["cli_replay_ratio"] = r["cli_replay_s"] / r["cli_plain_s"]
     return r
 
 
@@ -161,6 +200,12 @@ ROWS = [
     ("replay_modal_msgs", "13 replay of the sample run-up, natural frequencies", "msgs/s"),
     ("replay_plain_msgs", "13 replay of the sample run-up, root loads only", "msgs/s"),
     ("replay_ratio", "13 replay time with / without natural frequencies", "x"),
+    ("stand_modal_msgs", "13 replay of the 1 kHz stand bag, natural frequencies", "msgs/s"),
+    ("near_rest_max_ms", "29 slowest of the run-up's first ten analyses from rest", "ms"),
+    ("cli_replay_s", "29 `replay bags/sample_runup --out DIR`, with plots", "s"),
+    ("cli_plain_s", "29 the same, --no-plots --modes-tolerance inf", "s"),
+    ("cli_replay_ratio", "29 with plots and frequencies / without", "x"),
+    ("cli_modes_s", "29 `modes --json` on the default", "s"),
     ("ref_ms", "   reference workload", "ms"),
 ]
 
@@ -175,7 +220,7 @@ def table(results, log=print):
     log(f"{'figure':<56}" + "".join(f"{lab:>14}" for lab in labels) + "  target")
     rows = []
     for key, name, unit in ROWS:
-        vals = [med[lab][key] for lab in labels]
+        vals = [med[lab].get(key, float("nan")) for lab in labels]
         target, rule = TARGETS.get(key, ("", None))
         flag = ("met" if rule(vals[-1]) else "MISSED") if rule else ""
         log(
@@ -187,7 +232,7 @@ def table(results, log=print):
             {
                 "figure": name,
                 "unit": unit,
-                **{lab: med[lab][key] for lab in labels},
+                **{lab: med[lab].get(key, float("nan")) for lab in labels},
                 "target": target,
                 "met": None if rule is None else bool(rule(vals[-1])),
             }

@@ -186,8 +186,9 @@ def _through_a_queue(publishers, rounds, depth, take_every, seed, rates=None):
 def test_losses_of_fifty_publishers_are_counted_from_their_numbers_alone():
     """50 publishers on one topic, nothing saying which sent a message (rclpy's MessageInfo
     has no publisher identity): behind a burst (a keep-last queue of 100, two messages
-    taken every three arrivals: 31 % lost) the gaps total the losses counted publisher by publisher (the truth, from the
-    senders' own numbers), also with publishers at 1 and 20 messages a round side by side;
+    taken every three arrivals: 31 % lost) the gaps total the losses counted publisher by
+    publisher (the truth, from the senders' own numbers), also with publishers at 1 and 20
+    messages a round side by side;
     behind heavier losses the count stays a lower bound (what the status then says).  A
     tracker of 8 streams, first fit, counted 0 of the 1,528-1,594 of the first case."""
     from rotor_pendulum_ros.session.session import SequenceGaps
