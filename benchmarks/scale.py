@@ -17,6 +17,10 @@ so that the ratio holds on a noisy machine.
     (a tenth of its mass each, from its station to 0.9 of the span);
 13  replay of the sample run-up with the node's natural frequencies and without, msgs/s;
     the 1 kHz test-stand bag (``run.stand_bag``, 20 s) with them;
+27  the same continued analysis on the NREL 5-MW blade of pyBModes's reference deck (49
+    stations, precone set to 0; steps of a 60th of its rated speed from half of it, band
+    100 rad/s: its first eight modes), against the paper blade's (measured only where
+    pyBModes is installed and the tree reads decks);
 29  what a user waits for (issue 29): the command line ``rotor-pendulum replay
     bags/sample_runup --out DIR`` with its plots, wall time of the whole process, and the
     same with ``--no-plots --modes-tolerance inf`` (no natural frequencies, no plots);
@@ -44,6 +48,7 @@ TARGETS = {
     "cli_replay_ratio": ("<= 3x", lambda v: v <= 3.0),
     "cli_modes_s": ("<= 0.5 s", lambda v: v <= 0.5),
     "stand_modal_msgs": (">= 20000/s", lambda v: v >= 20000),
+    "deck_growth": ("<= 1.5x", lambda v: v <= 1.5),
     "stations_growth": ("<= 2x (2 -> 100 stations)", lambda v: v <= 2.0),
     "absorbers_growth": ("<= 3x (1 -> 10 absorbers)", lambda v: v <= 3.0),
     "replay_ratio": ("<= 1.5x", lambda v: v <= 1.5),
@@ -127,6 +132,7 @@ def _worker(code):
         e.natural_frequencies(0.6 * i, force=True)
         ts.append(time.perf_counter() - t0)
     out["near_rest_max_ms"] = max(ts) * 1e3
+    out["deck_ms"] = _deck_ms()
     out["ref_after_ms"] = ref() * 1e3
     from rotor_pendulum_ros.replay import replay
 
@@ -163,12 +169,58 @@ def _worker(code):
     print(json.dumps(out))
 
 
+def _deck_ms():
+    """Median [ms] of 30 continued analyses of the NREL 5-MW blade deck (NaN without
+    pyBModes or a tree that cannot read decks)."""
+    import math
+    import re
+    import statistics
+    import tempfile
+    import time
+
+    try:
+        import importlib.resources as resources
+
+        from rotor_pendulum_ros.config import load_config
+        from rotor_pendulum_ros.core.estimator import Estimator
+
+        src = (resources.files("pybmodes") / "_examples/sample_inputs/reference_turbines"
+               / "01_nrel5mw_land")
+    except ImportError:
+        return math.nan
+    with tempfile.TemporaryDirectory() as d:
+        for f in src.iterdir():
+            text = f.read_text(encoding="latin-1")
+            if f.name.endswith(".bmi"):
+                text = re.sub(r"(?m)^\S+(\s+precone:)", r"0.0\1", text)
+                deck = os.path.join(d, f.name)
+            with open(os.path.join(d, f.name), "w", encoding="latin-1") as fh:
+                fh.write(text)
+        try:
+            cfg = load_config(deck)
+        except Exception:
+            return math.nan
+        import dataclasses
+
+        cfg = dataclasses.replace(cfg, max_frequency=100.0)
+        e = Estimator(cfg)
+        W, step = 0.5 * cfg.rotor_speed, cfg.rotor_speed / 60.0
+        e.natural_frequencies(W, force=True)
+        ts = []
+        for i in range(1, 31):
+            t0 = time.perf_counter()
+            e.natural_frequencies(W + step * i, force=True)
+            ts.append(time.perf_counter() - t0)
+    return statistics.median(ts) * 1e3
+
+
 def derived(r):
     r = dict(r)
     r["paper_ref"] = r["paper_ms"] / r["ref_ms"]
     r["stations_growth"] = max(r["taper100_ms"], r["wavy100_ms"]) / r["taper2_ms"]
     r["absorbers_growth"] = r["absorbers10_ms"] / r["absorbers1_ms"]
     r["replay_ratio"] = r["replay_modal_s"] / r["replay_plain_s"]
+    r["deck_growth"] = r.get("deck_ms", float("nan")) / r["paper_ms"]
     if "cli_replay_s" in r:
         r["cli_replay_ratio"] = r["cli_replay_s"] / r["cli_plain_s"]
     return r
@@ -201,6 +253,8 @@ ROWS = [
     ("replay_plain_msgs", "13 replay of the sample run-up, root loads only", "msgs/s"),
     ("replay_ratio", "13 replay time with / without natural frequencies", "x"),
     ("stand_modal_msgs", "13 replay of the 1 kHz stand bag, natural frequencies", "msgs/s"),
+    ("deck_ms", "27 NREL 5-MW blade deck (49 stations), continued", "ms"),
+    ("deck_growth", "27 the same against the paper blade", "x"),
     ("near_rest_max_ms", "29 slowest of the run-up's first ten analyses from rest", "ms"),
     ("cli_replay_s", "29 `replay bags/sample_runup --out DIR`, with plots", "s"),
     ("cli_plain_s", "29 the same, --no-plots --modes-tolerance inf", "s"),

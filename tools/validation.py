@@ -28,6 +28,7 @@ TESTS = [
     "test/test_hub.py",
     "test/test_identify.py",
     "test/test_roots.py",
+    "test/test_bmodes.py",
 ]
 HEADER = """# Validation matrix
 

@@ -3,11 +3,13 @@
 One module per command group, each with ``register(sub)`` adding its sub-commands and a
 ``cmd_*`` function per command: ``analysis`` (modes, fan), ``response`` (response, hub),
 ``design`` (tune, identify), ``bags`` (replay, campaign, reindex), ``demo`` (demo,
-report); ``common`` holds what they share.  A command imports what it needs when it
-runs, so that ``modes --json`` does not pay for the plots or the bag code.
+report), ``decks`` (import); ``common`` holds what they share.  A command imports what
+it needs when it runs, so that ``modes --json`` does not pay for the plots or the bag
+code.
 
-CONFIG is a ROS 2 parameters YAML file, or the name of a shipped paper case
-(``paper_table1_spherical``...); without it the embedded default (the paper's Table 2
+CONFIG is a ROS 2 parameters YAML file, a BModes blade deck (``.bmi``, with its section
+file beside it), or the name of a shipped paper case (``paper_table1_spherical``...);
+without it the embedded default (the paper's Table 2
 blade with its spherical pendulum) is used.  Bad input: one line on stderr naming the key,
 the value and the rule, exit status 2.
 """
@@ -22,11 +24,11 @@ single_threaded()  # before numpy loads (see rotor_pendulum_ros.blas)
 
 # the rest after it (E402)
 from ..core.errors import RotorPendulumError  # noqa: E402
-from . import analysis, bags, demo, design, response  # noqa: E402
+from . import analysis, bags, decks, demo, design, response  # noqa: E402
 from .common import EXIT_BAD_INPUT, Parser  # noqa: E402
 
 #: the command groups, in the order ``--help`` lists them
-GROUPS = (analysis, response, design, bags, demo)
+GROUPS = (analysis, response, design, bags, demo, decks)
 
 
 def build_parser():

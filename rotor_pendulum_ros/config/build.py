@@ -71,8 +71,16 @@ def check_parameters_file(path: str | os.PathLike) -> None:
 
 
 def load_parameters(path: str | os.PathLike, node: str | None = None) -> dict:
-    """Read the flat parameters node ``node`` gets from the parameters file ``path``."""
+    """
+    Read the flat parameters node ``node`` gets from the parameters file ``path``.
+
+    A path ending in ``.bmi`` is a BModes blade deck (``config.bmodes``: no node sections).
+    """
     path = os.fspath(path)
+    if path.lower().endswith(".bmi"):
+        from .bmodes import deck_parameters
+
+        return flat_parameters(deck_parameters(path)[0])
     return parameters_from_yaml(_read_parameters_file(path), source=path, node=node)
 
 
