@@ -19,6 +19,7 @@ setup(
         ("share/ament_index/resource_index/packages", [f"resource/{PACKAGE}"]),
         (f"share/{PACKAGE}", ["package.xml"]),
         (f"share/{PACKAGE}/config", sorted(glob("config/*.yaml"))),
+        (f"share/{PACKAGE}/config/bmodes", sorted(glob("config/bmodes/*"))),
         (f"share/{PACKAGE}/launch", sorted(glob("launch/*.launch.xml"))),
         (f"share/{PACKAGE}/bags", ["bags/README.md"]),
         (f"share/{PACKAGE}/bags/sample_runup", sorted(glob("bags/sample_runup/*"))),

@@ -233,3 +233,36 @@ def test_import_writes_the_equivalent_params_file(tmp_path):
     p = run("import", UNIFORM, "--out", str(mine))
     assert p.returncode == 2 and len(p.stderr.strip().splitlines()) == 1
     assert mine.read_text() == "# my own\n"
+
+
+def test_the_nrel5mw_example_pendulum_is_tuned_to_the_first_edge_mode():
+    """config/nrel5mw_edgewise_pendulum.yaml (the shipped deck imported without its
+    precone, with a 100 kg spherical pendulum at 50 m): the pendulum's in-plane frequency
+    (eq. 8) is the blade alone's first edge frequency at 12.1 rpm to 1e-4 (the length is
+    given to 4 digits), and, excited there by the tip's edgewise load, the root's in-plane
+    moment m_z is finite and below a fifth of what the blade alone gives well below its
+    resonance, at 5 rad/s (the absorber's antiresonance: measured 9.3 times below; the
+    blade alone is resonant there, undamped)."""
+    from rotor_pendulum_ros.config import config_from_parameters, flat_parameters
+    from rotor_pendulum_ros.config.bmodes import deck_parameters
+    from rotor_pendulum_ros.core import system_for
+    from rotor_pendulum_ros.core.absorbers import AbsorberAtStation
+    from rotor_pendulum_ros.core.response import forced_response
+
+    root = os.path.dirname(HERE)
+    cfg = load_config(os.path.join(root, "config", "nrel5mw_edgewise_pendulum.yaml"))
+    params, notes = deck_parameters(os.path.join(root, "config", "bmodes", "nrel5mw_blade.bmi"),
+                                    30.0, without_precone=True)
+    assert any("precone = -2.5 deg in the deck is NOT modelled" in n for n in notes)
+    alone = config_from_parameters(
+        flat_parameters({**params, "loads": {"names": ["tip"],
+                                             "tip": {"station": 61.5, "l_y": 1000.0}}})
+    )
+    W = cfg.rotor_speed
+    modal = Estimator(alone).natural_frequencies(W, force=True)[0]
+    edge = next(float(np.real(m.frequency)) for m in modal.modes if m.label == "C")
+    p1 = AbsorberAtStation(cfg.absorbers[0], cfg.blade, W).pendulum_frequencies[0]
+    assert p1 == pytest.approx(edge, rel=1e-4)
+    tuned = forced_response(system_for(cfg, W), cfg.loads, [edge]).root_loads["m_z"][0]
+    bare = forced_response(system_for(alone, W), alone.loads, [5.0]).root_loads["m_z"][0]
+    assert 0.0 < abs(tuned) < 0.2 * abs(bare)

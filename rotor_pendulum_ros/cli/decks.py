@@ -21,6 +21,11 @@ def register(sub):
         help="the natural frequencies' band (default: the config default, 450 rad/s)",
     )
     p.add_argument(
+        "--without-precone", action="store_true",
+        help="take a coned blade without its precone (not modelled; said in the file) "
+        "instead of refusing it",
+    )
+    p.add_argument(
         "--force", action="store_true",
         help="replace a CONFIG.yaml that import wrote itself (never another file)",
     )
@@ -32,7 +37,7 @@ def cmd_import(args):
     from ..config.bmodes import deck_yaml
     from ..io.safe import UnsafeOutput, publish_text
 
-    text = deck_yaml(args.deck, args.max_frequency)
+    text = deck_yaml(args.deck, args.max_frequency, args.without_precone)
     try:
         publish_text(args.out, text, "import", args.force)
     except UnsafeOutput as exc:

@@ -19,7 +19,9 @@ kg m) -> mk1_sq/mk2_sq, ``str_tw`` -> pretwist_deg and ``bl_thp`` -> collective_
 
 What the model cannot represent is refused in one line naming the field, the value and
 why, never dropped: a tower deck (``beam_type`` 2), a root other than a cantilever
-(``hub_conn``), precone (not in the model yet), a tip mass's rotary inertias or axial
+(``hub_conn``), precone (not in the model yet; ``without_precone``, the import's
+``--without-precone``, takes the blade without it and says so), a tip mass's rotary
+inertias or axial
 offset, an inertia twist other than the structural twist, shear-centre and
 tension-centre offsets, a material other than isotropic.  ``axial_stff`` is read and
 not used: the blade is inextensible (eq. 18's tension, no axial strain).  BModes's
@@ -174,7 +176,7 @@ def read_section_properties(path: str) -> dict:
     return {c: [r[j] for r in rows] for j, c in enumerate(SECTION_COLUMNS)}
 
 
-def _refuse_unmodelled(deck: Deck) -> None:
+def _refuse_unmodelled(deck: Deck, without_precone: bool = False) -> None:
     f, s, name = deck.fields, deck.sections, os.path.basename(deck.path)
 
     def refuse(key, value, why):
@@ -186,9 +188,10 @@ def _refuse_unmodelled(deck: Deck) -> None:
         refuse("hub_conn", f["hub_conn"], "must be 1: the model's root is a cantilever")
     if f["id_mat"] != 1:
         refuse("id_mat", f["id_mat"], "must be 1 (isotropic)")
-    if f["precone"] != 0.0:
+    if f["precone"] != 0.0 and not without_precone:
         refuse("precone", f["precone"], "is not in the model (a coned blade's centrifugal "
-                                        "field): set it to 0 to take the blade without it")
+                                        "field): import the deck --without-precone to take "
+                                        "the blade without it")
     for k in ("ixx_tip", "iyy_tip", "izz_tip", "ixy_tip", "izx_tip", "iyz_tip", "cm_axial"):
         if f[k] != 0.0 and f["tip_mass"] != 0.0:
             refuse(k, f[k], "is not in the model: the tip mass is a point mass on the "
@@ -208,17 +211,19 @@ def _refuse_unmodelled(deck: Deck) -> None:
         refuse("radius", f["radius"], f"must exceed hub_rad ({f['hub_rad']}) >= 0")
 
 
-def deck_parameters(path: str | os.PathLike, max_frequency: float | None = None):
+def deck_parameters(path: str | os.PathLike, max_frequency: float | None = None,
+                    without_precone: bool = False):
     """
     The nested parameters of a BModes blade deck, and the mapping notes.
 
     (params, notes): params as a params file's ``ros__parameters`` hold them; notes, one
     line per decision ("rotor_speed = rot_rpm x rpm_mult = ..."), for the written file's
     comments.  ``max_frequency`` [rad/s]: the band of the natural frequencies (default:
-    the config default, 450 rad/s).
+    the config default, 450 rad/s).  ``without_precone``: take a coned blade without its
+    precone (said in the notes) instead of refusing it.
     """
     deck = read_deck(path)
-    _refuse_unmodelled(deck)
+    _refuse_unmodelled(deck, without_precone)
     f, s = deck.fields, deck.sections
     span = f["radius"] - f["hub_rad"]
     rpm = f["rot_rpm"] * f["rpm_mult"]
@@ -230,6 +235,12 @@ def deck_parameters(path: str | os.PathLike, max_frequency: float | None = None)
         "blade.hub_offset = hub_rad; blade.stations = sec_loc x span",
         f"blade.collective_deg = bl_thp = {f['bl_thp']:g} deg; blade.pretwist_deg = str_tw",
     ]
+    if f["precone"] != 0.0:
+        notes.append(
+            f"precone = {f['precone']:g} deg in the deck is NOT modelled (--without-precone): "
+            "the blade is taken in the plane of rotation (tension 1/cos^2 larger, no flap "
+            "softening Omega^2 sin^2); pyBModes ignores it as well"
+        )
     blade = {
         "span": span,
         "hub_offset": f["hub_rad"],
@@ -260,12 +271,13 @@ def deck_parameters(path: str | os.PathLike, max_frequency: float | None = None)
     return params, notes
 
 
-def deck_yaml(path: str | os.PathLike, max_frequency: float | None = None) -> str:
+def deck_yaml(path: str | os.PathLike, max_frequency: float | None = None,
+              without_precone: bool = False) -> str:
     """The params file of a BModes deck (``rotor-pendulum import``): the mapping in
     comments, then ``/**: ros__parameters:``."""
     import yaml
 
-    params, notes = deck_parameters(path, max_frequency)
+    params, notes = deck_parameters(path, max_frequency, without_precone)
     head = "".join(
         "# " + "".join(c if c.isprintable() else "?" for c in n) + "\n" for n in notes
     )
