@@ -5,12 +5,14 @@
 # in-plane frequency omega_p1 = Omega sqrt(x_A / l) (eq. 8, x_A = 51.5 m from the axis) equals the
 # blade's first edge frequency at 12.1 rpm, 7.0331 rad/s (rotor-pendulum modes on the blade alone):
 # l = 51.5 / (7.0331 / 1.26711)^2 = 1.6716 m; and a 1 kN edgewise (l_y) harmonic load at the tip.
+# (--without-precone: a pendulum on a coned blade is not modelled; the deck's precone of
+# -2.5 deg lowers the blade alone's first flap frequency at 12.1 rpm by 0.02 %.)
 # The import's mapping:
 # BModes deck nrel5mw_blade.bmi (NREL 5MW reference turbine — land-based — BLADE — single rotating cantilever at deck RotSpeed); sections from 01_nrel5mw_land_blade_sec_props.dat (49 stations)
 # rotor_speed = rot_rpm x rpm_mult = 12.1 x 1 rpm
 # blade.span = radius - hub_rad = 63 - 1.5 m; blade.hub_offset = hub_rad; blade.stations = sec_loc x span
 # blade.collective_deg = bl_thp = 0 deg; blade.pretwist_deg = str_tw
-# precone = -2.5 deg in the deck is NOT modelled (--without-precone): the blade is taken in the plane of rotation (tension 1/cos^2 larger, no flap softening Omega^2 sin^2); pyBModes ignores it as well
+# precone = -2.5 deg in the deck is NOT taken (--without-precone): the blade is in the plane of rotation (tension 1/cos^2 larger, no flap softening Omega^2 sin^2); pyBModes ignores precone as well
 # blade.mass = mass_den x sec_mass_mult (1)
 # blade.ei_flap = flp_stff x flp_stff_mult (1)
 # blade.ei_chord = edge_stff x edge_stff_mult (1)

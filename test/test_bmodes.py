@@ -58,8 +58,8 @@ def test_a_uniform_blade_deck_is_the_euler_bernoulli_cantilever(validation):
 def _reference_deck(tmp_path, name, rpm=None):
     """A published reference blade deck of pyBModes 1.19.1 copied to ``tmp_path`` with its
     precone set to 0 (pyBModes's finite elements do not model precone: the deck's -2.5
-    deg gives the same frequencies to 4e-10; this model refuses it) and, with ``rpm``,
-    another rotor speed."""
+    deg gives the same frequencies to 4e-10; this model does, test_precone.py) and, with
+    ``rpm``, another rotor speed."""
     resources = pytest.importorskip("importlib.resources")
     pytest.importorskip("pybmodes", reason="pyBModes is the reference (requirements/base.txt)")
     src = resources.files("pybmodes") / "_examples/sample_inputs/reference_turbines" / name
@@ -158,7 +158,7 @@ def _last_column(value):
 @pytest.mark.parametrize(
     "edits,section_edit,field",
     [
-        ({"precone": "2.5"}, None, "precone"),
+        ({"precone": "2.5", "tip_mass": "50", "cm_loc": "0.1"}, None, "cm_loc"),
         ({"hub_conn": "2"}, None, "hub_conn"),
         ({"beam_type": "2"}, None, "beam_type"),
         ({"tip_mass": "50", "izz_tip": "3"}, None, "izz_tip"),
@@ -237,7 +237,8 @@ def test_import_writes_the_equivalent_params_file(tmp_path):
 
 def test_the_nrel5mw_example_pendulum_is_tuned_to_the_first_edge_mode():
     """config/nrel5mw_edgewise_pendulum.yaml (the shipped deck imported without its
-    precone, with a 100 kg spherical pendulum at 50 m): the pendulum's in-plane frequency
+    precone -- a pendulum on a coned blade is not modelled -- with a 100 kg spherical
+    pendulum at 50 m): the pendulum's in-plane frequency
     (eq. 8) is the blade alone's first edge frequency at 12.1 rpm to 1e-4 (the length is
     given to 4 digits), and, excited there by the tip's edgewise load, the root's in-plane
     moment m_z is finite and below a fifth of what the blade alone gives well below its
@@ -253,7 +254,7 @@ def test_the_nrel5mw_example_pendulum_is_tuned_to_the_first_edge_mode():
     cfg = load_config(os.path.join(root, "config", "nrel5mw_edgewise_pendulum.yaml"))
     params, notes = deck_parameters(os.path.join(root, "config", "bmodes", "nrel5mw_blade.bmi"),
                                     30.0, without_precone=True)
-    assert any("precone = -2.5 deg in the deck is NOT modelled" in n for n in notes)
+    assert any("precone = -2.5 deg in the deck is NOT taken" in n for n in notes)
     alone = config_from_parameters(
         flat_parameters({**params, "loads": {"names": ["tip"],
                                              "tip": {"station": 61.5, "l_y": 1000.0}}})

@@ -29,6 +29,7 @@ TESTS = [
     "test/test_identify.py",
     "test/test_roots.py",
     "test/test_bmodes.py",
+    "test/test_precone.py",
 ]
 HEADER = """# Validation matrix
 

@@ -14,14 +14,15 @@ hub_rad``; ``sec_loc`` is a fraction of that span); every section property is ta
 times its multiplier: ``mass_den`` -> mass, ``flp_stff``/``edge_stff``/``tor_stff`` ->
 ei_flap/ei_chord/gj, ``flp_iner``/``edge_iner`` (mass moments of inertia per length,
 kg m) -> mk1_sq/mk2_sq, ``str_tw`` -> pretwist_deg and ``bl_thp`` -> collective_deg
-(both toward feather), ``cg_offst`` -> cg_offset.  A tip mass is a concentrated mass
+(both toward feather), ``cg_offst`` -> cg_offset, ``precone`` -> precone_deg (the model
+takes a coned blade without cg offsets and with concentrated masses only, ``core.blade``;
+``without_precone``, the import's ``--without-precone``, takes it in the plane of rotation
+instead, as pyBModes does, and says so).  A tip mass is a concentrated mass
 (``absorbers.tip_mass``, type ``mass``) at the tip.
 
 What the model cannot represent is refused in one line naming the field, the value and
 why, never dropped: a tower deck (``beam_type`` 2), a root other than a cantilever
-(``hub_conn``), precone (not in the model yet; ``without_precone``, the import's
-``--without-precone``, takes the blade without it and says so), a tip mass's rotary
-inertias or axial
+(``hub_conn``), a tip mass's rotary inertias or axial
 offset, an inertia twist other than the structural twist, shear-centre and
 tension-centre offsets, a material other than isotropic.  ``axial_stff`` is read and
 not used: the blade is inextensible (eq. 18's tension, no axial strain).  BModes's
@@ -188,10 +189,12 @@ def _refuse_unmodelled(deck: Deck, without_precone: bool = False) -> None:
         refuse("hub_conn", f["hub_conn"], "must be 1: the model's root is a cantilever")
     if f["id_mat"] != 1:
         refuse("id_mat", f["id_mat"], "must be 1 (isotropic)")
-    if f["precone"] != 0.0 and not without_precone:
-        refuse("precone", f["precone"], "is not in the model (a coned blade's centrifugal "
-                                        "field): import the deck --without-precone to take "
-                                        "the blade without it")
+    if f["precone"] != 0.0 and not without_precone and f["tip_mass"] != 0.0 \
+            and f["cm_loc"] != 0.0:
+        refuse("cm_loc", f["cm_loc"], "must be 0 on a coned blade (precone "
+                                      f"{f['precone']:g} deg): an offset tip mass's coupling "
+                                      "through the coning depends on a sign convention not "
+                                      "checked here")
     for k in ("ixx_tip", "iyy_tip", "izz_tip", "ixy_tip", "izx_tip", "iyz_tip", "cm_axial"):
         if f[k] != 0.0 and f["tip_mass"] != 0.0:
             refuse(k, f[k], "is not in the model: the tip mass is a point mass on the "
@@ -219,8 +222,8 @@ def deck_parameters(path: str | os.PathLike, max_frequency: float | None = None,
     (params, notes): params as a params file's ``ros__parameters`` hold them; notes, one
     line per decision ("rotor_speed = rot_rpm x rpm_mult = ..."), for the written file's
     comments.  ``max_frequency`` [rad/s]: the band of the natural frequencies (default:
-    the config default, 450 rad/s).  ``without_precone``: take a coned blade without its
-    precone (said in the notes) instead of refusing it.
+    the config default, 450 rad/s).  ``without_precone``: take a coned blade in the plane of
+    rotation (said in the notes), as pyBModes does.
     """
     deck = read_deck(path)
     _refuse_unmodelled(deck, without_precone)
@@ -235,16 +238,23 @@ def deck_parameters(path: str | os.PathLike, max_frequency: float | None = None,
         "blade.hub_offset = hub_rad; blade.stations = sec_loc x span",
         f"blade.collective_deg = bl_thp = {f['bl_thp']:g} deg; blade.pretwist_deg = str_tw",
     ]
-    if f["precone"] != 0.0:
+    if f["precone"] != 0.0 and without_precone:
         notes.append(
-            f"precone = {f['precone']:g} deg in the deck is NOT modelled (--without-precone): "
-            "the blade is taken in the plane of rotation (tension 1/cos^2 larger, no flap "
-            "softening Omega^2 sin^2); pyBModes ignores it as well"
+            f"precone = {f['precone']:g} deg in the deck is NOT taken (--without-precone): "
+            "the blade is in the plane of rotation (tension 1/cos^2 larger, no flap "
+            "softening Omega^2 sin^2); pyBModes ignores precone as well"
+        )
+    elif f["precone"] != 0.0:
+        notes.append(
+            f"blade.precone_deg = precone = {f['precone']:g} deg (its sign does not matter "
+            "without offsets: only cos^2 and sin^2 enter)"
         )
     blade = {
         "span": span,
         "hub_offset": f["hub_rad"],
         "collective_deg": f["bl_thp"],
+        **({"precone_deg": f["precone"]} if f["precone"] != 0.0 and not without_precone
+           else {}),
         "stations": [x * span for x in s["sec_loc"]],
     }
     for col, mult, key in SECTION_MAP:

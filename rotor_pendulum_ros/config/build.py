@@ -244,6 +244,7 @@ def config_from_parameters(params: dict, source: str = "<dict>") -> RotorConfig:
         cg_offset=arrays["cg_offset"],
         pretwist=np.radians(arrays["pretwist_deg"]),
         collective=math.radians(P.double("blade.collective_deg", 0.0)),
+        precone=math.radians(P.double("blade.precone_deg", 0.0)),
         loss_factor=P.table("blade.loss_factor", stations.size),
     )
     absorbers = []

@@ -96,6 +96,16 @@ SCHEMA = (
             hi=90.0,
         ),
         Key(
+            name="blade.precone_deg",
+            kind="double",
+            unit="deg",
+            doc="built-in precone: the blade axis out of the plane of rotation (tension times "
+            "cos^2, flap softened by Omega^2 sin^2; with concentrated masses only, no cg offset)",
+            default=0.0,
+            lo=-45.0,
+            hi=45.0,
+        ),
+        Key(
             name="blade.loss_factor",
             kind="double or double[]",
             unit="-",

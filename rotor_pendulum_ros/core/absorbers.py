@@ -169,6 +169,9 @@ class AbsorberAtStation:
         self.y0 = self.y - l * self.s1
         self.z0 = self.z
         self.n_angles = len(a.angles)
+        #: the blade's precone gamma: the rotation axis is (sin gamma, 0, cos gamma) in the
+        #: blade's axes (only a concentrated mass is modelled on a coned blade, BladeSystem)
+        self.precone = float(getattr(blade, "precone", 0.0))
 
     # -- steady state ---------------------------------------------------------------
     @property
@@ -284,12 +287,23 @@ class AbsorberAtStation:
         dp = dp + drho
         # acceleration G dp per frequency
         G = np.zeros((n, 3, 3), dtype=complex)
-        G[:, 0, 0] = G[:, 1, 1] = -(w2 + W * W)
-        G[:, 0, 1] = -2j * om * W
-        G[:, 1, 0] = 2j * om * W
-        G[:, 2, 2] = -w2
+        if self.precone == 0.0:
+            G[:, 0, 0] = G[:, 1, 1] = -(w2 + W * W)
+            G[:, 0, 1] = -2j * om * W
+            G[:, 1, 0] = 2j * om * W
+            G[:, 2, 2] = -w2
+            a0 = -(W * W)[:, None] * np.array([self.x0, self.y0, 0.0])[None, :]  # (n, 3)
+        else:
+            # the rotating frame's acceleration of a rotation Omega e, e = (sin, 0, cos)
+            # in the blade's axes: -omega^2 + 2 i omega [Omega x] + [Omega x]^2, and the
+            # steady [Omega x]^2 p0 (which reduce to the lines above at gamma = 0)
+            e = np.array([math.sin(self.precone), 0.0, math.cos(self.precone)])
+            S = _skew(e)
+            G[:] = -w2[:, None, None] * np.eye(3)
+            G += (2j * om * W)[:, None, None] * S + (W * W)[:, None, None] * (S @ S)
+            p0 = np.array([self.x0, self.y0, self.z0])
+            a0 = (W * W)[:, None] * (S @ S @ p0)[None, :]
         da = G @ dp  # (n, 3, ncol)
-        a0 = -(W * W)[:, None] * np.array([self.x0, self.y0, 0.0])[None, :]  # (n, 3)
         F0 = -M * a0
         dF = -M * da
         # arm from the deformed shear centre to the mass

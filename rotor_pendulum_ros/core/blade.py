@@ -58,6 +58,15 @@ class Blade:
             (positive along the chordwise axis eta).
         pretwist: built-in twist [rad], added to ``collective``.
         collective: root collective pitch [rad].
+        precone: built-in precone gamma [rad], the blade axis out of the plane of rotation
+            (toward the rotation axis's positive side for gamma > 0): the centrifugal
+            field Omega^2 (p - (p . e) e) of a rotation about e = (sin gamma, 0, cos gamma)
+            in the blade's axes gives the tension times cos^2 gamma and a flapwise
+            softening m Omega^2 sin^2 gamma w (as the lag's m Omega^2 v), the propeller
+            moment times cos^2 gamma; the steady flapwise load -m Omega^2 r sin cos (the
+            coning's own) is static and leaves the vibration about the undeformed blade.
+            Its couplings through a cg offset are not modelled: a coned blade must have
+            cg_offset 0 (``core.model`` refuses it otherwise).
         loss_factor: hysteretic structural damping g over ``stations`` (or one number),
             >= 0: EI_1, EI_2 and GJ act as (1 + i g) times their value in the harmonic
             equations (centrifugal stiffening is not damped).
@@ -77,6 +86,7 @@ class Blade:
     collective: float = 0.0
     loss_factor: np.ndarray = 0.0
     name: str = "blade"
+    precone: float = 0.0
     _cum: np.ndarray = field(init=False, repr=False, compare=False)
 
     def __post_init__(self):
@@ -87,6 +97,10 @@ class Blade:
         if hub < 0.0:
             raise ConfigError("blade.hub_offset", self.hub_offset, "must be >= 0 m")
         _finite("blade.collective", self.collective)
+        gamma = _finite("blade.precone", self.precone)
+        if not abs(gamma) <= 0.5 * math.pi:
+            raise ConfigError("blade.precone", self.precone, "must lie in [-pi/2, pi/2] rad")
+        object.__setattr__(self, "precone", gamma)
         st = np.asarray(self.stations, dtype=float)
         if st.ndim != 1 or st.size < 2:
             raise ConfigError(

@@ -91,6 +91,10 @@ def section_matrices(blade, x, interval, tau):
     AW[:, MX, PSI] = a63
     AW[:, MX, NU] = a64
     AW[:, MX, PHI] = (mk2 - mk1) * np.cos(2.0 * beta)
+    g = blade.precone
+    if g:  # a coned blade (Blade.precone; tau carries its cos^2 already)
+        AW[:, MX, PHI] *= math.cos(g) ** 2  # the in-section field diag(1, sin^2)
+        AW[:, NVZ, W] = m * math.sin(g) ** 2  # flapwise softening, as the lag's below
     Aw[:, MX, PHI] = -(mk1 + mk2)
     # bending rows
     AW[:, MZ, NU] = tau

@@ -109,6 +109,24 @@ class March:
         )
 
 
+def _check_coned(blade, absorbers):
+    """A coned blade (``Blade.precone``) is modelled without cg offsets and with
+    concentrated masses only: refuse the rest in one line."""
+    deg = math.degrees(blade.precone)
+    if np.any(blade.cg_offset != 0.0):
+        raise ConfigError(
+            "blade.precone_deg", deg, "is modelled for a blade without cg offset (the coning's "
+            "steady flapwise load at an offset centre of mass is not): cg_offset must be 0"
+        )
+    for a in absorbers:
+        if a.kind != "mass":
+            raise ConfigError(
+                "blade.precone_deg", deg, f"is modelled with concentrated masses only: "
+                f"absorbers.{a.name} is a {a.kind} pendulum (its steady position and "
+                "equations on a coned blade are not derived here)"
+            )
+
+
 def damping_height(blade: Blade, absorbers: Iterable[Absorber], top: float) -> float:
     """:meth:`BladeSystem.damping_height` of a blade and its absorbers, without the model
     (the work budget counts a damped search's taller contour before anything is built)."""
@@ -202,6 +220,8 @@ class BladeSystem:
             self.angle_columns.append(list(range(col, col + a.n_angles)))
             col += a.n_angles
         self.n_unknowns = col
+        if blade.precone:
+            _check_coned(blade, self.absorbers)
         for s in extra_stations:
             if not (0.0 <= s <= blade.span):
                 raise ConfigError(
@@ -223,6 +243,13 @@ class BladeSystem:
         """T(x)/Omega^2 [kg m]: eq. (18) plus eq. (19) for the absorbers outboard."""
         x = np.atleast_1d(np.asarray(x, dtype=float))
         tau = self.blade.centrifugal_integral(x)
+        g = self.blade.precone
+        if g:  # a coned blade: the centrifugal field's axial part (Blade.precone)
+            c, s = math.cos(g), math.sin(g)
+            tau = tau * (c * c)
+            for a in self.absorbers:
+                tau = tau + np.where(x < a.station, a.mass * (a.x0 * c * c - a.z0 * s * c), 0.0)
+            return tau
         for a in self.absorbers:
             tau = tau + np.where(x < a.station, a.mass * a.x0, 0.0)
         return tau

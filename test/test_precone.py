@@ -1,0 +1,115 @@
+"""A coned blade (``Blade.precone``): the centrifugal field of a rotation about
+e = (sin gamma, 0, cos gamma) in the blade's axes, checked by the identities its
+equations must satisfy and by the coned NREL 5-MW deck."""
+
+import dataclasses
+import math
+
+import numpy as np
+import pytest
+
+from rotor_pendulum_ros.core import Absorber, BladeSystem, modal_analysis
+from rotor_pendulum_ros.core.errors import ConfigError
+
+from helpers import uniform_blade
+
+
+def _modes(blade, W, top, absorbers=()):
+    r = modal_analysis(BladeSystem(blade, list(absorbers), W, top), top)
+    return [(float(np.real(m.frequency)), m.label) for m in r.modes]
+
+
+@pytest.mark.parametrize("gamma_deg", [10.0, 30.0, 90.0])
+def test_a_coned_uniform_blade_is_the_flat_one_at_omega_cos_gamma(gamma_deg, validation):
+    """A uniform untwisted blade without offsets (hub offset 1 m, so the tension has both
+    of its terms) coned by gamma at Omega: the field's axial part is the flat blade's at
+    Omega cos(gamma) (tension times cos^2), and the section plane sees Omega^2 in lag and
+    Omega^2 sin^2 in flap.  So every bending frequency satisfies omega^2 = omega_flat^2(Omega
+    cos gamma) - Omega^2 sin^2 gamma (flap: the softening; lag: Omega^2 = (Omega cos)^2 +
+    Omega^2 sin^2) and every torsion frequency omega = omega_flat(Omega cos gamma) (the
+    propeller moment times cos^2), mode by mode; at 90 deg (spinning about its own axis)
+    that is the blade at rest less Omega^2.  Tolerance 1e-9: both sides are this model,
+    one search each."""
+    g = math.radians(gamma_deg)
+    flat = dataclasses.replace(uniform_blade(L=5.0), hub_offset=1.0)
+    coned = dataclasses.replace(flat, precone=g)
+    W, top = 30.0, 400.0
+    ref = _modes(flat, W * math.cos(g), top + 40.0)
+    got = _modes(coned, W, top)
+    s2 = (W * math.sin(g)) ** 2
+    expect = sorted(
+        (math.sqrt(f * f - s2) if label in "FC" else f, label)
+        for f, label in ref
+        if (f * f - s2 if label in "FC" else f * f) > 0.0
+    )
+    expect = [(f, label) for f, label in expect if f < top]
+    assert [label for _, label in got] == [label for _, label in expect]
+    worst = max(abs(a / b - 1.0) for (a, _), (b, _) in zip(got, expect))
+    validation(
+        f"coned uniform blade, gamma = {gamma_deg:g} deg: every frequency from the flat "
+        "blade's at Omega cos gamma",
+        "closed-form identity of the equations (the field of a rotation about a coned axis)",
+        1e-9, worst,
+    )
+
+
+def test_a_coned_blade_refuses_what_it_does_not_model():
+    """Precone with a cg offset, or with a pendulum, is refused in one line naming
+    blade.precone_deg (a concentrated mass is modelled: its point matrix takes the rotation
+    vector as it is)."""
+    b = dataclasses.replace(uniform_blade(e=0.01), precone=math.radians(5.0))
+    with pytest.raises(ConfigError, match="blade.precone_deg.*cg_offset must be 0"):
+        BladeSystem(b, [], 30.0, 400.0)
+    b = dataclasses.replace(uniform_blade(), precone=math.radians(5.0))
+    p = Absorber("p", "spherical", 4.0, 1.0, 0.3)
+    with pytest.raises(ConfigError, match="blade.precone_deg.*spherical pendulum"):
+        BladeSystem(b, [p], 30.0, 400.0)
+    BladeSystem(b, [Absorber("m", "mass", 5.0, 1.0)], 30.0, 400.0)
+
+
+def test_a_mass_on_a_barely_coned_blade_is_the_flat_ones():
+    """The concentrated mass's point matrix with the general rotation vector (its
+    Coriolis and centrifugal terms from e = (sin, 0, cos)) is continuous at gamma = 0: at
+    1e-7 rad the frequencies of the uniform blade with a 2 kg mass at its tip offset 5 cm
+    chordwise are the flat blade's to 1e-9 (the branch for gamma = 0 is the original
+    code's, kept bit for bit)."""
+    m = [Absorber("m", "mass", 5.0, 2.0, 0.0, eta=0.05)]
+    flat = uniform_blade()
+    coned = dataclasses.replace(flat, precone=1e-7)
+    a = np.array([f for f, _ in _modes(flat, 30.0, 400.0, m)])
+    b = np.array([f for f, _ in _modes(coned, 30.0, 400.0, m)])
+    assert a.size == b.size and np.max(np.abs(b / a - 1.0)) < 1e-9
+
+
+def test_the_coned_nrel5mw_deck_lowers_its_flap_modes_by_the_conings_share():
+    """The shipped NREL 5-MW deck with its 2.5 deg precone, at 12.1 rpm: each flap mode's
+    omega^2 is below the flat blade's by sin^2(gamma) (omega_flat^2 - omega_rest^2) (the
+    tension's share of its stiffness, Southwell) plus Omega^2 sin^2(gamma) (the flap
+    softening), to 2 % of that shift (first-order perturbation; measured 0.7 %); every mode
+    is lower.  The edge modes' shift is larger than their tension share (2.5 deg is the
+    twist's order: they carry flap motion), so only their sign is asserted."""
+    import os
+
+    from rotor_pendulum_ros.config import load_config
+    from rotor_pendulum_ros.core.estimator import Estimator
+
+    here = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+    cfg = load_config(os.path.join(here, "config", "bmodes", "nrel5mw_blade.bmi"))
+    cfg = dataclasses.replace(cfg, max_frequency=100.0)
+    assert cfg.blade.precone == pytest.approx(math.radians(-2.5))
+    flat = dataclasses.replace(cfg, blade=dataclasses.replace(cfg.blade, precone=0.0))
+
+    def freqs(c, W):
+        m = Estimator(c).natural_frequencies(W, force=True)[0]
+        return np.array([float(np.real(x.frequency)) for x in m.modes]), [x.label for x in m.modes]
+
+    W, s2 = cfg.rotor_speed, math.sin(cfg.blade.precone) ** 2
+    coned, labels = freqs(cfg, W)
+    ff, flat_labels = freqs(flat, W)
+    rest, _ = freqs(flat, 0.0)
+    assert labels == flat_labels and coned.size == ff.size == rest.size == 8
+    shift = ff**2 - coned**2
+    assert np.all(shift > 0.0)
+    flap = np.array([lab == "F" for lab in labels])
+    est = s2 * (ff**2 - rest**2) + W * W * s2
+    np.testing.assert_allclose(shift[flap], est[flap], rtol=0.02)
