@@ -1,18 +1,17 @@
-# The NREL 5-MW blade (config/bmodes/nrel5mw_blade.bmi) with an edgewise pendulum tuned to its
-# first edge mode at the rated 12.1 rpm. Made by:
-#   rotor-pendulum import config/bmodes/nrel5mw_blade.bmi --without-precone --max-frequency 30 --out F
+# The NREL 5-MW blade (config/bmodes/nrel5mw_blade.bmi, precone -2.5 deg) with an edgewise
+# pendulum tuned to its first edge mode at the rated 12.1 rpm. Made by:
+#   rotor-pendulum import config/bmodes/nrel5mw_blade.bmi --max-frequency 30 --out F
 # then the absorber and the load below added by hand: a 100 kg spherical pendulum at 50 m whose
-# in-plane frequency omega_p1 = Omega sqrt(x_A / l) (eq. 8, x_A = 51.5 m from the axis) equals the
-# blade's first edge frequency at 12.1 rpm, 7.0331 rad/s (rotor-pendulum modes on the blade alone):
-# l = 51.5 / (7.0331 / 1.26711)^2 = 1.6716 m; and a 1 kN edgewise (l_y) harmonic load at the tip.
-# (--without-precone: a pendulum on a coned blade is not modelled; the deck's precone of
-# -2.5 deg lowers the blade alone's first flap frequency at 12.1 rpm by 0.02 %.)
+# in-plane frequency omega_p1 = Omega sqrt(rho / l) (eq. 8; rho = 51.5 m cos 2.5 deg = 51.451 m,
+# the hinge's distance from the rotation axis) equals the coned blade's first edge frequency at
+# 12.1 rpm, 7.0328 rad/s (rotor-pendulum modes on the blade alone):
+# l = 51.451 / (7.0328 / 1.26711)^2 = 1.6702 m; and a 1 kN edgewise (l_y) harmonic load at the tip.
 # The import's mapping:
 # BModes deck nrel5mw_blade.bmi (NREL 5MW reference turbine — land-based — BLADE — single rotating cantilever at deck RotSpeed); sections from 01_nrel5mw_land_blade_sec_props.dat (49 stations)
 # rotor_speed = rot_rpm x rpm_mult = 12.1 x 1 rpm
 # blade.span = radius - hub_rad = 63 - 1.5 m; blade.hub_offset = hub_rad; blade.stations = sec_loc x span
 # blade.collective_deg = bl_thp = 0 deg; blade.pretwist_deg = str_tw
-# precone = -2.5 deg in the deck is NOT taken (--without-precone): the blade is in the plane of rotation (tension 1/cos^2 larger, no flap softening Omega^2 sin^2); pyBModes ignores precone as well
+# blade.precone_deg = precone = -2.5 deg (its sign does not matter without offsets: only cos^2 and sin^2 enter)
 # blade.mass = mass_den x sec_mass_mult (1)
 # blade.ei_flap = flp_stff x flp_stff_mult (1)
 # blade.ei_chord = edge_stff x edge_stff_mult (1)
@@ -29,6 +28,7 @@
       span: 61.5
       hub_offset: 1.5
       collective_deg: 0.0
+      precone_deg: -2.5
       stations: [0.0, 0.199875, 1.199865, 2.1998550000000003, 3.199845, 4.199835, 5.199825, 6.199815,
         7.199805, 8.201025, 9.199785, 10.199775, 11.199765, 12.199755, 13.200975, 14.199735, 15.199725,
         16.199714999999998, 18.200924999999998, 20.20029, 22.20027, 24.20025, 26.20023, 28.200825000000002,
@@ -86,7 +86,7 @@
         type: spherical
         station: 50.0
         mass: 100.0
-        length: 1.6716
+        length: 1.6702
     loads:
       names: [tip]
       tip:

@@ -236,13 +236,12 @@ def test_import_writes_the_equivalent_params_file(tmp_path):
 
 
 def test_the_nrel5mw_example_pendulum_is_tuned_to_the_first_edge_mode():
-    """config/nrel5mw_edgewise_pendulum.yaml (the shipped deck imported without its
-    precone -- a pendulum on a coned blade is not modelled -- with a 100 kg spherical
-    pendulum at 50 m): the pendulum's in-plane frequency
+    """config/nrel5mw_edgewise_pendulum.yaml (the shipped deck imported with its -2.5 deg
+    precone, with a 100 kg spherical pendulum at 50 m): the pendulum's in-plane frequency
     (eq. 8) is the blade alone's first edge frequency at 12.1 rpm to 1e-4 (the length is
     given to 4 digits), and, excited there by the tip's edgewise load, the root's in-plane
     moment m_z is finite and below a fifth of what the blade alone gives well below its
-    resonance, at 5 rad/s (the absorber's antiresonance: measured 9.3 times below; the
+    resonance, at 5 rad/s (the absorber's antiresonance: measured 9.4 times below; the
     blade alone is resonant there, undamped)."""
     from rotor_pendulum_ros.config import config_from_parameters, flat_parameters
     from rotor_pendulum_ros.config.bmodes import deck_parameters
@@ -250,11 +249,14 @@ def test_the_nrel5mw_example_pendulum_is_tuned_to_the_first_edge_mode():
     from rotor_pendulum_ros.core.absorbers import AbsorberAtStation
     from rotor_pendulum_ros.core.response import forced_response
 
+    def alone_precone(deg):
+        return math.radians(deg)
+
     root = os.path.dirname(HERE)
     cfg = load_config(os.path.join(root, "config", "nrel5mw_edgewise_pendulum.yaml"))
     params, notes = deck_parameters(os.path.join(root, "config", "bmodes", "nrel5mw_blade.bmi"),
-                                    30.0, without_precone=True)
-    assert any("precone = -2.5 deg in the deck is NOT taken" in n for n in notes)
+                                    30.0)
+    assert params["blade"]["precone_deg"] == -2.5 and cfg.blade.precone == alone_precone(-2.5)
     alone = config_from_parameters(
         flat_parameters({**params, "loads": {"names": ["tip"],
                                              "tip": {"station": 61.5, "l_y": 1000.0}}})
@@ -267,3 +269,42 @@ def test_the_nrel5mw_example_pendulum_is_tuned_to_the_first_edge_mode():
     tuned = forced_response(system_for(cfg, W), cfg.loads, [edge]).root_loads["m_z"][0]
     bare = forced_response(system_for(alone, W), alone.loads, [5.0]).root_loads["m_z"][0]
     assert 0.0 < abs(tuned) < 0.2 * abs(bare)
+
+
+@pytest.mark.process
+def test_replay_takes_a_deck_as_its_config(tmp_path):
+    """``replay --config DECK.bmi``: 40 rotor speeds from 1.0 to 1.2 rad/s and 10 edgewise
+    tip loads on the shipped NREL 5-MW deck (coned); every input is read and the last
+    root in-plane moment in replay.csv is the one the estimator gives for the last inputs
+    (1e-9: the CSV's digits)."""
+    import csv
+    import json
+
+    from rotor_pendulum_ros.contract import offered
+    from rotor_pendulum_ros.io import cdr
+    from rotor_pendulum_ros.io.bag import BagWriter
+
+    deck = os.path.join(os.path.dirname(HERE), "config", "bmodes", "nrel5mw_blade.bmi")
+    bag = str(tmp_path / "bag")
+    with BagWriter(bag, name="deck") as w:
+        w.add_topic("/rotor_speed", "sensor_msgs/msg/JointState", offered("rotor_speed"))
+        w.add_topic("/harmonic_load", "geometry_msgs/msg/WrenchStamped",
+                    offered("harmonic_load"))
+        t = 1_000_000_000
+        for k in range(40):
+            t += 10_000_000
+            W = 1.0 + 0.005 * k
+            w.write("/rotor_speed", cdr.encode_joint_state(t, "", ["main_rotor"], [0.0], [W]), t)
+            if k % 4 == 1:
+                t += 1
+                w.write("/harmonic_load",
+                        cdr.encode_wrench_stamped(t, "", (0.0, 1000.0, 0.0), (0.0, 0.0, 0.0)), t)
+    out = tmp_path / "out"
+    p = run("replay", bag, "--config", deck, "--out", str(out), "--no-plots", "--json",
+            check_rc=0)
+    summary = json.loads(p.stdout)
+    assert summary["messages_read"]["/rotor_speed"] == 40
+    rows = list(csv.DictReader(open(out / "replay.csv")))
+    est = Estimator(load_config(deck)).estimate(1.0 + 0.005 * 39, (0.0, 1000.0, 0.0))
+    expected = abs(est.root_loads["m_z"])
+    assert float(rows[-1]["m_z_abs_N_m"]) == pytest.approx(expected, rel=1e-9)

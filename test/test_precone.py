@@ -53,32 +53,58 @@ def test_a_coned_uniform_blade_is_the_flat_one_at_omega_cos_gamma(gamma_deg, val
     )
 
 
-def test_a_coned_blade_refuses_what_it_does_not_model():
-    """Precone with a cg offset, or with a pendulum, is refused in one line naming
-    blade.precone_deg (a concentrated mass is modelled: its point matrix takes the rotation
-    vector as it is)."""
+def test_a_coned_blade_with_a_cg_offset_is_refused_in_one_line():
+    """The coning's steady flapwise load at an offset centre of mass is not modelled:
+    refused naming blade.precone_deg and the rule."""
     b = dataclasses.replace(uniform_blade(e=0.01), precone=math.radians(5.0))
     with pytest.raises(ConfigError, match="blade.precone_deg.*cg_offset must be 0"):
         BladeSystem(b, [], 30.0, 400.0)
-    b = dataclasses.replace(uniform_blade(), precone=math.radians(5.0))
-    p = Absorber("p", "spherical", 4.0, 1.0, 0.3)
-    with pytest.raises(ConfigError, match="blade.precone_deg.*spherical pendulum"):
-        BladeSystem(b, [p], 30.0, 400.0)
-    BladeSystem(b, [Absorber("m", "mass", 5.0, 1.0)], 30.0, 400.0)
 
 
-def test_a_mass_on_a_barely_coned_blade_is_the_flat_ones():
-    """The concentrated mass's point matrix with the general rotation vector (its
-    Coriolis and centrifugal terms from e = (sin, 0, cos)) is continuous at gamma = 0: at
-    1e-7 rad the frequencies of the uniform blade with a 2 kg mass at its tip offset 5 cm
-    chordwise are the flat blade's to 1e-9 (the branch for gamma = 0 is the original
-    code's, kept bit for bit)."""
-    m = [Absorber("m", "mass", 5.0, 2.0, 0.0, eta=0.05)]
+ABSORBERS = [
+    [Absorber("m", "mass", 5.0, 2.0, 0.0, eta=0.05)],
+    [Absorber("p", "spherical", 4.0, 1.0, 0.3, eta=0.05, zeta=0.02)],
+    [Absorber("p", "simple", 4.0, 1.0, 0.3, eta=-0.04, hinge_damping=0.5)],
+]
+
+
+@pytest.mark.parametrize("absorbers", ABSORBERS, ids=["mass", "spherical", "simple_damped"])
+def test_absorbers_on_a_barely_coned_blade_are_the_flat_ones(absorbers):
+    """The absorbers' point matrices on a coned blade -- the rotating frame's acceleration
+    with the whole rotation vector e = (sin, 0, cos), the rod hanging radially from the
+    rotation axis and swinging about e and e x u -- are continuous at gamma = 0: at 1e-7
+    rad the frequencies are the flat blade's to 1e-9 (the branch for gamma = 0 is the
+    original code's, kept bit for bit)."""
     flat = uniform_blade()
     coned = dataclasses.replace(flat, precone=1e-7)
-    a = np.array([f for f, _ in _modes(flat, 30.0, 400.0, m)])
-    b = np.array([f for f, _ in _modes(coned, 30.0, 400.0, m)])
+    a = np.array([complex(f) for f, _ in _modes(flat, 30.0, 400.0, absorbers)])
+    b = np.array([complex(f) for f, _ in _modes(coned, 30.0, 400.0, absorbers)])
     assert a.size == b.size and np.max(np.abs(b / a - 1.0)) < 1e-9
+
+
+@pytest.mark.parametrize("gamma_deg", [20.0, 45.0])
+def test_a_pendulum_on_a_stiff_coned_blade_swings_at_its_hinges_radius(gamma_deg, validation):
+    """A 0.01 kg spherical pendulum (l = 0.3 m) hinged on the axis of a blade 1e6 times
+    stiffer than the uniform one, coned by gamma, at Omega = 30 rad/s: the hinge stands
+    still, and a pendulum in a centrifugal field swings at Omega sqrt(rho/l) in the plane
+    of rotation and Omega sqrt((rho + l)/l) out of it, rho the hinge's distance from the
+    rotation axis, (hub offset + station) cos gamma -- not the flat blade's radius.
+    Tolerance 1e-5: the stiff blade's coupling (its first frequency is 1,000 times the
+    pendulum's)."""
+    g = math.radians(gamma_deg)
+    b = uniform_blade(ei1=1e11, ei2=3e12, gj=5e10)
+    b = dataclasses.replace(b, hub_offset=1.0, precone=g)
+    W, x, l = 30.0, 4.0, 0.3  # noqa: E741  (the paper's pendulum length l)
+    p = Absorber("p", "spherical", x, 0.01, l)
+    got = np.array([f for f, lab in _modes(b, W, 200.0, [p])])
+    rho = (1.0 + x) * math.cos(g)
+    ref = np.array([W * math.sqrt(rho / l), W * math.sqrt((rho + l) / l)])
+    near = np.array([got[np.argmin(np.abs(got - r))] for r in ref])
+    validation(
+        f"pendulum on a stiff blade coned {gamma_deg:g} deg: its two frequencies",
+        "closed form (a pendulum in the centrifugal field, hinge at (R + x) cos gamma from "
+        "the axis)", 1e-5, np.max(np.abs(near / ref - 1.0)),
+    )
 
 
 def test_the_coned_nrel5mw_deck_lowers_its_flap_modes_by_the_conings_share():

@@ -22,8 +22,8 @@ def register(sub):
     )
     p.add_argument(
         "--without-precone", action="store_true",
-        help="take a coned blade without its precone (not modelled; said in the file) "
-        "instead of refusing it",
+        help="take a coned blade in the plane of rotation, as pyBModes does (said in the "
+        "file)",
     )
     p.add_argument(
         "--force", action="store_true",

@@ -15,7 +15,7 @@ times its multiplier: ``mass_den`` -> mass, ``flp_stff``/``edge_stff``/``tor_stf
 ei_flap/ei_chord/gj, ``flp_iner``/``edge_iner`` (mass moments of inertia per length,
 kg m) -> mk1_sq/mk2_sq, ``str_tw`` -> pretwist_deg and ``bl_thp`` -> collective_deg
 (both toward feather), ``cg_offst`` -> cg_offset, ``precone`` -> precone_deg (the model
-takes a coned blade without cg offsets and with concentrated masses only, ``core.blade``;
+takes a coned blade without cg offsets, ``core.blade``;
 ``without_precone``, the import's ``--without-precone``, takes it in the plane of rotation
 instead, as pyBModes does, and says so).  A tip mass is a concentrated mass
 (``absorbers.tip_mass``, type ``mass``) at the tip.

@@ -100,7 +100,7 @@ SCHEMA = (
             kind="double",
             unit="deg",
             doc="built-in precone: the blade axis out of the plane of rotation (tension times "
-            "cos^2, flap softened by Omega^2 sin^2; with concentrated masses only, no cg offset)",
+            "cos^2, flap softened by Omega^2 sin^2; a blade without cg offset)",
             default=0.0,
             lo=-45.0,
             hi=45.0,

@@ -169,9 +169,22 @@ class AbsorberAtStation:
         self.y0 = self.y - l * self.s1
         self.z0 = self.z
         self.n_angles = len(a.angles)
-        #: the blade's precone gamma: the rotation axis is (sin gamma, 0, cos gamma) in the
-        #: blade's axes (only a concentrated mass is modelled on a coned blade, BladeSystem)
+        #: the hinge's distance from the rotation axis (eq. 8's x_A c1 - y_A s1)
+        self.base = self.radius * self.c1 - self.y * self.s1
+        #: the blade's precone gamma: the rotation axis is e = (sin gamma, 0, cos gamma) in
+        #: the blade's axes
         self.precone = float(getattr(blade, "precone", 0.0))
+        if self.precone:
+            # the rod hangs radially from the rotation axis, in the plane of rotation: along
+            # u = P p_A / |P p_A|, P = I - e e^T (which is eq. 7's (c1, -s1, 0) at gamma = 0);
+            # it swings about e (theta1, in that plane) and about e x u (theta2, out of it)
+            e = np.array([math.sin(self.precone), 0.0, math.cos(self.precone)])
+            pA = np.array([self.radius, self.y, self.z])
+            PpA = pA - (pA @ e) * e
+            self.base = float(np.linalg.norm(PpA))
+            self.u = PpA / self.base
+            self.axes = (e, np.cross(e, self.u))
+            self.x0, self.y0, self.z0 = (float(v) for v in pA + l * self.u)
 
     # -- steady state ---------------------------------------------------------------
     @property
@@ -194,7 +207,7 @@ class AbsorberAtStation:
         if self.kind == "mass":
             return (None, None)
         W, l = float(rotor_speed), self.length  # noqa: E741
-        base = self.radius * self.c1 - self.y * self.s1
+        base = self.base
         p1 = W * math.sqrt(max(base, 0.0) / l)
         p2 = W * math.sqrt(max(base + l, 0.0) / l)
         return (p1 if self.kind == "spherical" else None, p2)
@@ -233,7 +246,7 @@ class AbsorberAtStation:
         w2 = np.asarray(omega) ** 2
         W = self.rotor_speed if rotor_speed is None else np.asarray(rotor_speed)
         W2, l = W**2, self.length  # noqa: E741
-        base = self.radius * self.c1 - self.y * self.s1
+        base = self.base
         a1 = w2 * l - W2 * base
         a2 = W2 * l - a1
         out = []
@@ -275,15 +288,28 @@ class AbsorberAtStation:
         dp[1, 1], dp[1, 4] = 1.0, -zA  # y: v - z_A phi
         dp[2, 0], dp[2, 4] = 1.0, yA  # z: w + y_A phi
         drho = np.zeros((3, ncol))  # rod perturbation (mass minus hinge)
-        for j, name in enumerate(self.absorber.angles):
-            if name == "theta1":
-                drho[:, 5 + j] = (-l * s1, -l * c1, 0.0)
-            else:
-                drho[:, 5 + j] = (0.0, 0.0, l)
-        if self.kind == "simple":
-            # flap hinge: in-plane the rod turns with the section's lag slope nu
-            drho[0, 3] += l * s1
-            drho[1, 3] += l * c1
+        coned = self.precone != 0.0
+        if coned:  # drho = -theta axis x rho0 for each axis (the lines below at gamma = 0)
+            e, et = self.axes
+            rho0 = l * self.u
+            for j, name in enumerate(self.absorber.angles):
+                drho[:, 5 + j] = -np.cross(e if name == "theta1" else et, rho0)
+            if self.kind == "simple":
+                # flap hinge: in-plane the rod turns with the section, r_s = (phi, -psi, nu),
+                # by its component along e: (r_s . e) e x rho0
+                turn = np.cross(e, rho0)
+                drho[:, 4] += e[0] * turn
+                drho[:, 3] += e[2] * turn
+        else:
+            for j, name in enumerate(self.absorber.angles):
+                if name == "theta1":
+                    drho[:, 5 + j] = (-l * s1, -l * c1, 0.0)
+                else:
+                    drho[:, 5 + j] = (0.0, 0.0, l)
+            if self.kind == "simple":
+                # flap hinge: in-plane the rod turns with the section's lag slope nu
+                drho[0, 3] += l * s1
+                drho[1, 3] += l * c1
         dp = dp + drho
         # acceleration G dp per frequency
         G = np.zeros((n, 3, 3), dtype=complex)
@@ -320,12 +346,15 @@ class AbsorberAtStation:
         jump[:, 4] = dF[:, 2]  # -v_z
         Bz, Bt = jump[:, :, :5], jump[:, :, 5:]
         # pendulum equations: n . (rho0 x da + drho x a0) = 0
-        rho0 = np.array([l * c1, -l * s1, 0.0])
+        rho0 = l * self.u if coned else np.array([l * c1, -l * s1, 0.0])
         mom = _skew(rho0) @ da - _skew_batch(a0) @ drho  # rho0 x da + drho x a0
         rows = []
         c = self.absorber.hinge_damping
         for j, name in enumerate(self.absorber.angles):
-            axis = np.array([0.0, 0.0, 1.0]) if name == "theta1" else np.array([s1, c1, 0.0])
+            if coned:
+                axis = self.axes[0] if name == "theta1" else self.axes[1]
+            else:
+                axis = np.array([0.0, 0.0, 1.0]) if name == "theta1" else np.array([s1, c1, 0.0])
             row = np.einsum("i,nij->nj", axis, mom)
             if c > 0.0:
                 # the damper resists the rod's rotation relative to the blade section:
@@ -336,7 +365,11 @@ class AbsorberAtStation:
                 # which gains -i omega c theta_rel / M
                 k = 1j * om * c / max(M, 1e-300)
                 row[:, 5 + j] -= k
-                if name == "theta1":
+                if coned:  # theta + axis . r_s, r_s = (phi, -psi, nu)
+                    row[:, 4] -= k * axis[0]
+                    row[:, 2] += k * axis[1]
+                    row[:, 3] -= k * axis[2]
+                elif name == "theta1":
                     row[:, 3] -= k
                 else:
                     row[:, 4] -= k * s1

@@ -66,7 +66,8 @@ class Blade:
             moment times cos^2 gamma; the steady flapwise load -m Omega^2 r sin cos (the
             coning's own) is static and leaves the vibration about the undeformed blade.
             Its couplings through a cg offset are not modelled: a coned blade must have
-            cg_offset 0 (``core.model`` refuses it otherwise).
+            cg_offset 0 (``core.model`` refuses it otherwise).  Absorbers take the rotation
+            vector as it is (``AbsorberAtStation``).
         loss_factor: hysteretic structural damping g over ``stations`` (or one number),
             >= 0: EI_1, EI_2 and GJ act as (1 + i g) times their value in the harmonic
             equations (centrifugal stiffening is not damped).

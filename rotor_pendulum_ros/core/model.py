@@ -110,21 +110,14 @@ class March:
 
 
 def _check_coned(blade, absorbers):
-    """A coned blade (``Blade.precone``) is modelled without cg offsets and with
-    concentrated masses only: refuse the rest in one line."""
+    """A coned blade (``Blade.precone``) is modelled without cg offsets: refuse them in one
+    line (``absorbers`` are taken as they are: ``AbsorberAtStation``)."""
     deg = math.degrees(blade.precone)
     if np.any(blade.cg_offset != 0.0):
         raise ConfigError(
             "blade.precone_deg", deg, "is modelled for a blade without cg offset (the coning's "
             "steady flapwise load at an offset centre of mass is not): cg_offset must be 0"
         )
-    for a in absorbers:
-        if a.kind != "mass":
-            raise ConfigError(
-                "blade.precone_deg", deg, f"is modelled with concentrated masses only: "
-                f"absorbers.{a.name} is a {a.kind} pendulum (its steady position and "
-                "equations on a coned blade are not derived here)"
-            )
 
 
 def damping_height(blade: Blade, absorbers: Iterable[Absorber], top: float) -> float:
