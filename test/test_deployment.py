@@ -51,7 +51,7 @@ def _stop(*procs, sig=signal.SIGINT):
             os.killpg(p.pid, sig)
     for p in procs:
         try:
-            codes.append(p.wait(timeout=30))
+            codes.append(p.wait(timeout=60))  # a loaded machine: an event, not a speed
         except subprocess.TimeoutExpired:
             os.killpg(p.pid, signal.SIGKILL)
             codes.append(None)
@@ -183,29 +183,35 @@ def test_a_four_bladed_rotor_from_the_launch_file(colcon_install, tmp_path):
             c.sub(f"/heli/blade{k}/root_loads/imag", WrenchStamped)
         c.sub("/diagnostics", DiagnosticArray)
         loads = {k: 1000.0 * k for k in range(1, 5)}
+        est = Estimator(default_config())
+        refs = {k: est.estimate(W0, (0.0, 0.0, lz)).root_loads for k, lz in loads.items()}
 
-        def all_answered():
-            return all(c.got[f"/heli/blade{k}/root_loads/imag"] for k in loads)
+        def answer(k):
+            real = c.got[f"/heli/blade{k}/root_loads/real"]
+            imag = c.got[f"/heli/blade{k}/root_loads/imag"]
+            return _root(real[-1], imag[-1]) if real and imag else None
+
+        def answered(k):
+            # a blade answers its own load once its load has reached it: before that (or
+            # with it lost on a loaded machine: best effort) it answers the config's
+            got = answer(k)
+            return got is not None and all(
+                got[n] == pytest.approx(refs[k][n], rel=1e-12) for n in NAMES
+            )
 
         t_end = time.monotonic() + 60
-        while not all_answered() and time.monotonic() < t_end:
+        while not all(answered(k) for k in loads) and time.monotonic() < t_end:
             c.speed("/heli/rotor_speed", W0)
             for k, lz in loads.items():
                 c.load(f"/heli/blade{k}/harmonic_load", lz)
             c.spin(0.2)
             for p in procs:
                 assert p.poll() is None, _text(p)
-        assert all_answered()
-        c.spin(0.5)
-        est = Estimator(default_config())
-        for k, lz in loads.items():
-            got = _root(
-                c.got[f"/heli/blade{k}/root_loads/real"][-1],
-                c.got[f"/heli/blade{k}/root_loads/imag"][-1],
-            )
-            ref = est.estimate(W0, (0.0, 0.0, lz)).root_loads
+        for k in loads:
+            got = answer(k)
+            assert got is not None, k
             for name in NAMES:
-                assert got[name] == pytest.approx(ref[name], rel=1e-12), (k, name)
+                assert got[name] == pytest.approx(refs[k][name], rel=1e-12), (k, name)
         assert c.spin_until(
             lambda: {s.name for a in c.got["/diagnostics"] for s in a.status}
             >= {f"/heli/blade{k}/rotor_vibration_estimator: inputs" for k in loads},

@@ -30,6 +30,7 @@ TESTS = [
     "test/test_roots.py",
     "test/test_bmodes.py",
     "test/test_precone.py",
+    "test/test_elastodyn.py",
 ]
 HEADER = """# Validation matrix
 

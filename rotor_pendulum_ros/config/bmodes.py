@@ -81,7 +81,9 @@ class Deck:
     sec_props_path: str
 
 
-def _read_text(path: str, key: str) -> str:
+def read_text(path: str, key: str) -> str:
+    """A deck file's text (a regular file of at most MAX_DECK_BYTES; UTF-8, else latin-1),
+    or a ConfigError on ``key``."""
     try:
         if not os.path.isfile(path):
             raise ConfigError(key, path, "is not a regular file")
@@ -99,7 +101,8 @@ def _read_text(path: str, key: str) -> str:
         return data.decode("latin-1")
 
 
-def _number(text: str, key: str) -> float:
+def parse_number(text: str, key: str) -> float:
+    """A deck's number (Fortran's 1.0d0 too), finite, or a ConfigError on ``key``."""
     try:
         v = float(text.strip().strip("'\"").replace("d", "e").replace("D", "E"))
     except ValueError:
@@ -119,7 +122,7 @@ def read_deck(path: str | os.PathLike) -> Deck:
     13 columns of ``SECTION_COLUMNS`` (two header lines of names and units between).
     """
     path = os.fspath(path)
-    text = _read_text(path, "config")
+    text = read_text(path, "config")
     lines = text.splitlines()
     title = lines[1].strip() if len(lines) > 1 else ""
     found = {}
@@ -138,7 +141,7 @@ def read_deck(path: str | os.PathLike) -> Deck:
         if k == "sec_props_file":
             fields[k] = raw.strip("'\"").replace("\\", "/")
         else:
-            fields[k] = _number(raw, f"{os.path.basename(path)}: {k}")
+            fields[k] = parse_number(raw, f"{os.path.basename(path)}: {k}")
     sec_path = os.path.join(os.path.dirname(os.path.abspath(path)), fields["sec_props_file"])
     sections = read_section_properties(sec_path)
     return Deck(path=path, title=title, fields=fields, sections=sections,
@@ -148,13 +151,13 @@ def read_deck(path: str | os.PathLike) -> Deck:
 def read_section_properties(path: str) -> dict:
     """The section-property table of a BModes deck: {column: [values]} (SECTION_COLUMNS)."""
     name = os.path.basename(path)
-    lines = _read_text(path, "sec_props_file").splitlines()
+    lines = read_text(path, "sec_props_file").splitlines()
     n = None
     start = 0
     for i, line in enumerate(lines):
         words = line.split()
         if len(words) >= 2 and words[1].rstrip(":") == "n_secs":
-            n = _number(words[0], f"{name}: n_secs")
+            n = parse_number(words[0], f"{name}: n_secs")
             start = i + 1
             break
     if n is None:
@@ -168,7 +171,7 @@ def read_section_properties(path: str) -> dict:
             break
         if len(words) >= len(SECTION_COLUMNS):
             try:
-                rows.append([_number(w, name) for w in words[: len(SECTION_COLUMNS)]])
+                rows.append([parse_number(w, name) for w in words[: len(SECTION_COLUMNS)]])
             except ConfigError:
                 continue  # the names and units lines
     if len(rows) != int(n):
@@ -285,20 +288,27 @@ def deck_yaml(path: str | os.PathLike, max_frequency: float | None = None,
               without_precone: bool = False) -> str:
     """The params file of a BModes deck (``rotor-pendulum import``): the mapping in
     comments, then ``/**: ros__parameters:``."""
+    params, notes = deck_parameters(path, max_frequency, without_precone)
+    return params_text(path, params, notes)
+
+
+def params_text(source, params: dict, notes: list) -> str:
+    """A params file of ``params`` (nested) with ``notes`` in comments, imported from
+    ``source`` (``rotor-pendulum import``): ``/**: ros__parameters:``."""
     import yaml
 
-    params, notes = deck_parameters(path, max_frequency, without_precone)
     head = "".join(
         "# " + "".join(c if c.isprintable() else "?" for c in n) + "\n" for n in notes
     )
     body = yaml.safe_dump({"/**": {"ros__parameters": params}}, sort_keys=False,
                           default_flow_style=None, width=100)
     return (
-        f"# written by rotor-pendulum import from {os.path.abspath(os.fspath(path))}\n"
+        f"# written by rotor-pendulum import from {os.path.abspath(os.fspath(source))}\n"
         + head
         + "# absorbers go under absorbers: (names: [...], then one block each)\n"
         + body
     )
 
 
-__all__ = ["Deck", "deck_parameters", "deck_yaml", "read_deck", "read_section_properties"]
+__all__ = ["Deck", "deck_parameters", "deck_yaml", "params_text", "parse_number", "read_deck",
+           "read_section_properties", "read_text"]
