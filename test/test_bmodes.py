@@ -308,3 +308,39 @@ def test_replay_takes_a_deck_as_its_config(tmp_path):
     est = Estimator(load_config(deck)).estimate(1.0 + 0.005 * 39, (0.0, 1000.0, 0.0))
     expected = abs(est.root_loads["m_z"])
     assert float(rows[-1]["m_z_abs_N_m"]) == pytest.approx(expected, rel=1e-9)
+
+
+def test_a_rotating_uniform_blade_deck_is_wrights_table(validation):
+    """pyBModes's third analytical case (its ``03_rotating_uniform_blade``, copied to
+    test/data): case 01's blade at Omega = 6 rad/s.  Its first three flap frequencies are
+    Bir 2009 (AIAA 2009-1035) Table 3a after Wright et al. 1982: 7.360, 26.809, 66.684
+    rad/s.  Tolerance 1.5e-3 rad/s: half the table's last digit (5e-4), and the deck's
+    L = 31.623 m, not sqrt(1000), which moves EI / (m L^4) from 1 by 2.8e-5 (1.4e-5 of a
+    frequency: 9e-4 rad/s on the third)."""
+    deck = os.path.join(HERE, "data", "bmodes", "rotating_blade.bmi")
+    cfg = load_config(deck)
+    assert cfg.rotor_speed == pytest.approx(6.0, rel=1e-7)
+    modal = Estimator(dataclasses.replace(cfg, max_frequency=80.0)).natural_frequencies(
+        cfg.rotor_speed, force=True)[0]
+    flap = [float(np.real(m.frequency)) for m in modal.modes if m.label == "F"][:3]
+    ref = np.array([7.360, 26.809, 66.684])
+    validation(
+        "BModes deck: pyBModes's rotating uniform blade, Omega = 6 rad/s: first three flap "
+        "frequencies", "published table (Bir 2009 Table 3a, Wright et al. 1982)", 1.5e-3,
+        np.max(np.abs(np.array(flap) - ref)), measure="absolute rad/s",
+    )
+
+
+@pytest.mark.parametrize("case,field", [("02_tower_topmass", "beam_type"),
+                                        ("04_pinned_free_cable", "hub_conn")])
+def test_pybmodes_cases_the_model_has_no_place_for_are_refused(case, field):
+    """pyBModes's other two analytical cases, a tower with a top mass and a pinned-free
+    cable, are outside this model (a cantilevered blade): each is refused in one line
+    naming the field, not run as something else."""
+    resources = pytest.importorskip("importlib.resources")
+    pytest.importorskip("pybmodes", reason="the cases are pyBModes's")
+    d = resources.files("pybmodes") / "_examples/sample_inputs" / case
+    deck = next(str(f) for f in d.iterdir() if f.name.endswith(".bmi"))
+    with pytest.raises(ConfigError) as exc:
+        load_config(deck)
+    assert field in str(exc.value) and "\n" not in str(exc.value)
