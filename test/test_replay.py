@@ -424,3 +424,45 @@ def test_parallel_replay_equals_in_process(tmp_path):
     for ma, mb in zip(a["/natural_frequencies"], b["/natural_frequencies"]):
         assert list(ma.name) == list(mb.name)
         assert np.allclose(ma.velocity, mb.velocity, rtol=1e-12, atol=0)
+
+
+@pytest.mark.process
+@pytest.mark.network
+def test_a_killed_demo_stops_its_node(tmp_path):
+    """SIGKILL to the demo once its node is up (no finally runs): the node, in a session of
+    its own that no terminal's Ctrl-C reaches, is told by the kernel (its parent-death
+    signal, SIGINT) and exits.  It was left running."""
+    pytest.importorskip("rclpy")
+    import signal
+    import time
+
+    out = tmp_path / "demo"
+    p = subprocess.Popen(
+        [sys.executable, "-m", "rotor_pendulum_ros", "demo", "--out", str(out)],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.DEVNULL,
+        text=True,
+        cwd=ROOT,
+        env=dict(os.environ, ROS_DOMAIN_ID=str(domain_id(62))),
+    )
+    try:
+        line = p.stdout.readline()  # "node started (pid N, ..."
+        assert line.startswith("node started (pid "), line
+        pid = int(line.split("pid ", 1)[1].split(",")[0])
+    finally:
+        p.kill()
+        p.wait()
+
+    def alive():
+        try:
+            with open(f"/proc/{pid}/stat") as fh:
+                return fh.read().split()[2] != "Z"
+        except FileNotFoundError:
+            return False
+
+    t_end = time.monotonic() + 60.0
+    while alive() and time.monotonic() < t_end:
+        time.sleep(0.1)
+    if alive():
+        os.kill(pid, signal.SIGKILL)
+        pytest.fail("the node outlived its killed demo by 60 s")

@@ -54,15 +54,8 @@ def run_demo(bag, out, rate=4.0, config=None, stream=sys.stdout, force=False):
     cmd = [sys.executable, "-m", "rotor_pendulum_ros.ros.entry"]
     if config:
         cmd += ["--ros-args", "--params-file", config]
-    node = subprocess.Popen(
-        cmd, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, start_new_session=True
-    )
-    with BagReader(bag, set(PLAYED)) as reader:
+    with BagReader(bag, set(PLAYED)) as reader:  # before the node: a bad bag starts nothing
         msgs = [(m.log_time, m.topic.lstrip("/"), m.msgtype, m.data) for m in reader.messages()]
-    stream.write(
-        f"node started (pid {node.pid}, ROS_DOMAIN_ID {domain}); playing {len(msgs)} messages "
-        f"from {bag} at {rate:g}x\n"
-    )
     ctx = Context()
     rclpy.init(context=ctx)
     peer = rclpy.create_node("rotor_pendulum_player", context=ctx)
@@ -77,7 +70,17 @@ def run_demo(bag, out, rate=4.0, config=None, stream=sys.stdout, force=False):
     rec = TopicRecorder(peer, live, TOPICS, sent=PLAYED)
     ex = SingleThreadedExecutor(context=ctx)
     ex.add_node(peer)
+    node = subprocess.Popen(
+        cmd, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, start_new_session=True,
+        preexec_fn=_stop_with_parent,
+    )
     try:
+        # inside the try: a closed stdout (demo | head) must still stop the node
+        stream.write(
+            f"node started (pid {node.pid}, ROS_DOMAIN_ID {domain}); playing {len(msgs)} "
+            f"messages from {bag} at {rate:g}x\n"
+        )
+
         # wait until the node has joined the graph both ways: its subscriptions see our
         # publishers and our recorder sees its publishers (best effort and volatile
         # outputs sent before that are lost); the inputs we play are recorded as sent
@@ -129,6 +132,18 @@ def run_demo(bag, out, rate=4.0, config=None, stream=sys.stdout, force=False):
         + "\n"
     )
     return live, rc, counts
+
+
+def _stop_with_parent():
+    """In the node's child before its exec (Linux): SIGINT it when this process dies, by
+    any signal, SIGKILL included -- the node is in a session of its own (no terminal's
+    Ctrl-C reaches it) and would otherwise be left running."""
+    try:
+        import ctypes
+
+        ctypes.CDLL(None, use_errno=True).prctl(1, int(signal.SIGINT))  # PR_SET_PDEATHSIG
+    except (OSError, AttributeError):
+        pass  # not Linux: the demo's finally still stops it on every exit it survives
 
 
 def _clear_own_bag(path, force):
