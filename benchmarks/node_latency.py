@@ -100,6 +100,22 @@ def stream_peer(ctx, name, subscriptions):
     return peer, pub, stop
 
 
+def _teardown(proc, peer, stop, ctx):
+    """Stop the peer's spin thread, SIGINT the node (it closes its recording; killed after
+    10 s) and shut the peer's context down."""
+    import rclpy
+
+    stop.set()
+    stop.thread.join(timeout=2)
+    proc.send_signal(2)
+    try:
+        proc.wait(timeout=10)
+    except subprocess.TimeoutExpired:
+        proc.kill()
+    peer.destroy_node()
+    rclpy.try_shutdown(context=ctx)
+
+
 def busy(n):
     """``n`` busy processes (``python -c 'while 1: pass'``), the CPU load of a loaded stack;
     the list to end with :func:`unbusy`."""
@@ -182,15 +198,7 @@ def measure(inputs=10000, rate=200.0, startup_timeout=60.0, log=print, echo=Fals
             pub.publish(m)
         time.sleep(1.0)
     finally:
-        stop.set()
-        stop.thread.join(timeout=2)
-        proc.send_signal(2)  # SIGINT: the node closes its recording
-        try:
-            proc.wait(timeout=10)
-        except subprocess.TimeoutExpired:
-            proc.kill()
-        peer.destroy_node()
-        rclpy.try_shutdown(context=ctx)
+        _teardown(proc, peer, stop, ctx)
     lost = None  # inputs the node counts lost (its inputs status, from sequence gaps)
     for arr in diags:
         for st in arr.status:
@@ -296,15 +304,7 @@ def storm(sets=1000, seconds=5.0, rate=160.0, startup_timeout=60.0, log=print):
         answered = sum(f.done() for f in futures)
     finally:
         speeding.set()
-        stop.set()
-        stop.thread.join(timeout=2)
-        proc.send_signal(2)
-        try:
-            proc.wait(timeout=10)
-        except subprocess.TimeoutExpired:
-            proc.kill()
-        peer.destroy_node()
-        rclpy.try_shutdown(context=ctx)
+        _teardown(proc, peer, stop, ctx)
     before = sum(1 for t in outs if t0 - 1.0 <= t < t0)
     during = sum(1 for t in outs if t0 <= t <= t1) / (t1 - t0)
     out = {"sets": sets, "storm_s": t1 - t0, "answered_by_storm_end": by_end,

@@ -249,14 +249,12 @@ def test_the_nrel5mw_example_pendulum_is_tuned_to_the_first_edge_mode():
     from rotor_pendulum_ros.core.absorbers import AbsorberAtStation
     from rotor_pendulum_ros.core.response import forced_response
 
-    def alone_precone(deg):
-        return math.radians(deg)
-
     root = os.path.dirname(HERE)
     cfg = load_config(os.path.join(root, "config", "nrel5mw_edgewise_pendulum.yaml"))
     params, notes = deck_parameters(os.path.join(root, "config", "bmodes", "nrel5mw_blade.bmi"),
                                     30.0)
-    assert params["blade"]["precone_deg"] == -2.5 and cfg.blade.precone == alone_precone(-2.5)
+    assert params["blade"]["precone_deg"] == -2.5
+    assert cfg.blade.precone == pytest.approx(math.radians(-2.5))
     alone = config_from_parameters(
         flat_parameters({**params, "loads": {"names": ["tip"],
                                              "tip": {"station": 61.5, "l_y": 1000.0}}})
