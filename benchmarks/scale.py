@@ -17,10 +17,10 @@ so that the ratio holds on a noisy machine.
     (a tenth of its mass each, from its station to 0.9 of the span);
 13  replay of the sample run-up with the node's natural frequencies and without, msgs/s;
     the 1 kHz test-stand bag (``run.stand_bag``, 20 s) with them;
-27  the same continued analysis on the NREL 5-MW blade of pyBModes's reference deck (49
-    stations, precone set to 0; steps of a 60th of its rated speed from half of it, band
-    100 rad/s: its first eight modes), against the paper blade's (measured only where
-    pyBModes is installed and the tree reads decks);
+27  the same continued analysis on the shipped NREL 5-MW blade deck (config/bmodes: 49
+    stations, coned 2.5 deg; steps of a 60th of its rated speed from half of it, band 100
+    rad/s: its first eight modes), against the paper blade's (NaN for a tree that cannot
+    read decks);
 29  what a user waits for (issue 29): the command line ``rotor-pendulum replay
     bags/sample_runup --out DIR`` with its plots, wall time of the whole process, and the
     same with ``--no-plots --modes-tolerance inf`` (no natural frequencies, no plots);
@@ -170,47 +170,29 @@ def _worker(code):
 
 
 def _deck_ms():
-    """Median [ms] of 30 continued analyses of the NREL 5-MW blade deck (NaN without
-    pyBModes or a tree that cannot read decks)."""
+    """Median [ms] of 30 continued analyses of the shipped NREL 5-MW blade deck
+    (config/bmodes, coned), NaN in a tree that cannot read decks."""
+    import dataclasses
     import math
-    import re
     import statistics
-    import tempfile
     import time
 
+    from rotor_pendulum_ros.config import load_config
+    from rotor_pendulum_ros.core.errors import RotorPendulumError
+    from rotor_pendulum_ros.core.estimator import Estimator
+
     try:
-        import importlib.resources as resources
-
-        from rotor_pendulum_ros.config import load_config
-        from rotor_pendulum_ros.core.estimator import Estimator
-
-        src = (resources.files("pybmodes") / "_examples/sample_inputs/reference_turbines"
-               / "01_nrel5mw_land")
-    except ImportError:
+        cfg = load_config(os.path.join(ROOT, "config", "bmodes", "nrel5mw_blade.bmi"))
+    except (RotorPendulumError, ValueError, OSError):
         return math.nan
-    with tempfile.TemporaryDirectory() as d:
-        for f in src.iterdir():
-            text = f.read_text(encoding="latin-1")
-            if f.name.endswith(".bmi"):
-                text = re.sub(r"(?m)^\S+(\s+precone:)", r"0.0\1", text)
-                deck = os.path.join(d, f.name)
-            with open(os.path.join(d, f.name), "w", encoding="latin-1") as fh:
-                fh.write(text)
-        try:
-            cfg = load_config(deck)
-        except Exception:
-            return math.nan
-        import dataclasses
-
-        cfg = dataclasses.replace(cfg, max_frequency=100.0)
-        e = Estimator(cfg)
-        W, step = 0.5 * cfg.rotor_speed, cfg.rotor_speed / 60.0
-        e.natural_frequencies(W, force=True)
-        ts = []
-        for i in range(1, 31):
-            t0 = time.perf_counter()
-            e.natural_frequencies(W + step * i, force=True)
-            ts.append(time.perf_counter() - t0)
+    e = Estimator(dataclasses.replace(cfg, max_frequency=100.0))
+    W, step = 0.5 * cfg.rotor_speed, cfg.rotor_speed / 60.0
+    e.natural_frequencies(W, force=True)
+    ts = []
+    for i in range(1, 31):
+        t0 = time.perf_counter()
+        e.natural_frequencies(W + step * i, force=True)
+        ts.append(time.perf_counter() - t0)
     return statistics.median(ts) * 1e3
 
 

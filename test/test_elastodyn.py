@@ -1,7 +1,6 @@
 """OpenFAST ElastoDyn blades (``config.elastodyn``): against pyBModes's own ElastoDyn
 adapter run side by side, what ElastoDyn does not carry stated, broken files in one line."""
 
-import dataclasses
 import math
 import os
 import warnings
@@ -45,9 +44,8 @@ def test_the_nrel5mw_elastodyn_blade_matches_pybmodes(validation):
 
     coarse, fine = pyb(641), pyb(1281)
     assert np.max(np.abs(coarse / fine - 1)) < 1e-4
-    params, _ = elastodyn_parameters(main, 100.0)
+    params, _ = elastodyn_parameters(main, 100.0, without_precone=True)
     cfg = config_from_parameters(flat_parameters(params))
-    cfg = dataclasses.replace(cfg, blade=dataclasses.replace(cfg.blade, precone=0.0))
     modal = Estimator(cfg).natural_frequencies(cfg.rotor_speed, force=True)[0]
     ours = np.array([float(np.real(m.frequency)) for m in modal.modes])[:8]
     validation(

@@ -591,8 +591,8 @@ def test_fifty_publishers_losses_are_counted(rig):
     """50 publishers on rotor_speed each send one message the node takes, then 99 more
     while the node is not spun: its keep-last queue of 100 keeps the last two of each, and
     the sequence-number gaps count the other 4,850 as lost (the publishers tell themselves
-    apart by their numbers only: the inputs status names them and says "at least").  With a
-    tracker of 8 streams 50 publishers' losses went uncounted."""
+    apart by their numbers only: the inputs status names them and says "at least").  A
+    tracker of 8 streams, first fit, counts 776 of them."""
     from ros_harness import SENSOR
     from sensor_msgs.msg import JointState
     from rotor_pendulum_ros.ros.messages import time_msg
@@ -633,8 +633,8 @@ def test_fifty_publishers_losses_are_counted(rig):
 def test_the_recording_is_written_off_the_executor(rig, tmp_path):
     """The bag's writer (MCAP packing, chunk compression, flushes) runs on the recorder's
     own thread: the executor's callbacks and the estimate's publisher only queue what they
-    received or sent (with two busy processes beside it, writing in those threads took the
-    node's p99 latency from 15-20 ms to 70-216 ms).  Closing writes everything queued."""
+    received or sent (writing in those threads holds up the inputs: under load it takes
+    the node's p99 latency to several times the echo node's).  Closing writes everything queued."""
     import threading
 
     bag = tmp_path / "rec"

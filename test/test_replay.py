@@ -431,7 +431,7 @@ def test_parallel_replay_equals_in_process(tmp_path):
 def test_a_killed_demo_stops_its_node(tmp_path):
     """SIGKILL to the demo once its node is up (no finally runs): the node, in a session of
     its own that no terminal's Ctrl-C reaches, is told by the kernel (its parent-death
-    signal, SIGINT) and exits.  It was left running."""
+    signal, SIGINT) and exits; without that signal it outlives the demo."""
     pytest.importorskip("rclpy")
     import signal
     import time

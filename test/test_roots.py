@@ -216,10 +216,9 @@ def test_a_pendulum_damped_far_off_the_axis_is_found_in_one_search():
     """Table 2's pendulum with a hinge damper of 20 N m s/rad: its pair of roots lies about
     100 rad/s off the real axis (c / (2 M l^2) = 91 rad/s uncoupled), the contour is 137
     rad/s tall, 34 cells of the search.  Every root a fine contour counts is found, with
-    fewer determinant evaluations than the vertical edges alone took when every inner edge
-    was sampled at half a cell's width: 15,707 samples, after which that search missed a
-    root and was made again on grids twice and four times as fine (about 330,000
-    evaluations, 237 s)."""
+    fewer determinant evaluations than the vertical edges alone take with every inner edge
+    sampled at half a cell's width: 15,707 samples, after which that search misses a root
+    and is made again on grids twice and four times as fine (about 330,000 evaluations)."""
     cfg = paper_config("paper_table2_spherical")
     a = cfg.absorbers[0]
     ab = [Absorber(a.name, a.kind, a.station, a.mass, a.length, eta=a.eta, zeta=a.zeta,

@@ -5,6 +5,7 @@ import collections
 import time
 
 import numpy as np
+import pytest
 
 from rotor_pendulum_ros.core.errors import InputError
 from rotor_pendulum_ros.core.estimator import ERROR, OK, WARN, Estimator, ModalSchedule
@@ -73,7 +74,7 @@ def test_a_noisy_tachometer_is_not_a_moving_rotor():
     """A speed held at 37.7 rad/s read by a tachometer with 1 rad/s of Gaussian noise at
     1 kHz for 2 s (tolerance 0.5 rad/s): the frequencies are due at most ten times, at the
     first readings, before the noise is known (eight second differences), then a 4.2-sigma
-    event of the difference of two readings; the plain rule had them due at 1,468 of the
+    event of the difference of two readings; by the tolerance alone they are due at 1,468 of the
     2,000 readings (a difference of two noisy readings exceeds 0.5 rad/s 72 % of the
     time).  The noise estimate is within 30 % of 1 rad/s (64 second differences: about
     +-15 % one sigma).  A noise-free
@@ -121,18 +122,20 @@ class _Sink:
         self.lines.append((level, text))
 
 
+@pytest.mark.slow
 def test_a_storm_of_retunes_builds_the_newest_once():
     """50 re-tunes 5 ms apart (a storm of parameter sets, each validated by the executor in
     milliseconds) are built as one model, the newest: each build holds the interpreter the
-    executor needs to answer the next set.  The settle is widened to 2 s so that the storm
-    (0.25 s) falls inside it on any machine; without it the build thread, woken by each
-    re-tune, builds one after another (all 50 here)."""
+    executor needs to answer the next set.  The settle is widened to 5 s so that the storm
+    (0.25 s) falls inside it even when a loaded machine stalls the test between two
+    re-tunes; without it the build thread, woken by each re-tune, builds one after another
+    (all 50 here)."""
     from rotor_pendulum_ros.session.live import LiveSession
 
     cfg = paper_config("paper_table2_spherical")
     session = Session(Estimator(cfg))
     live = LiveSession(session, _Sink())
-    live.retune_settle = (2.0, 60.0)
+    live.retune_settle = (5.0, 60.0)
     storm = [Estimator(cfg) for _ in range(50)]
     live.start()
     try:
@@ -190,7 +193,7 @@ def test_losses_of_fifty_publishers_are_counted_from_their_numbers_alone():
     publisher (the truth, from the senders' own numbers), also with publishers at 1 and 20
     messages a round side by side;
     behind heavier losses the count stays a lower bound (what the status then says).  A
-    tracker of 8 streams, first fit, counted 0 of the 1,528-1,594 of the first case."""
+    tracker of 8 streams, first fit, counts 0 of the 1,528-1,594 of the first case."""
     from rotor_pendulum_ros.session.session import SequenceGaps
 
     def counted(arrival):

@@ -231,6 +231,7 @@ def deck_parameters(path: str | os.PathLike, max_frequency: float | None = None,
     deck = read_deck(path)
     _refuse_unmodelled(deck, without_precone)
     f, s = deck.fields, deck.sections
+    cone = 0.0 if without_precone else f["precone"]  # what the model takes
     span = f["radius"] - f["hub_rad"]
     rpm = f["rot_rpm"] * f["rpm_mult"]
     notes = [
@@ -247,7 +248,7 @@ def deck_parameters(path: str | os.PathLike, max_frequency: float | None = None,
             "the blade is in the plane of rotation (tension 1/cos^2 larger, no flap "
             "softening Omega^2 sin^2); pyBModes ignores precone as well"
         )
-    elif f["precone"] != 0.0:
+    elif cone:
         notes.append(
             f"blade.precone_deg = precone = {f['precone']:g} deg (its sign does not matter "
             "without offsets: only cos^2 and sin^2 enter)"
@@ -256,8 +257,7 @@ def deck_parameters(path: str | os.PathLike, max_frequency: float | None = None,
         "span": span,
         "hub_offset": f["hub_rad"],
         "collective_deg": f["bl_thp"],
-        **({"precone_deg": f["precone"]} if f["precone"] != 0.0 and not without_precone
-           else {}),
+        **({"precone_deg": cone} if cone else {}),
         "stations": [x * span for x in s["sec_loc"]],
     }
     for col, mult, key in SECTION_MAP:

@@ -98,12 +98,14 @@ def read_blade(path: str) -> tuple:
 
 
 def elastodyn_parameters(path: str | os.PathLike, max_frequency: float | None = None,
-                         gj_ratio: float = GJ_RATIO, gyration_radius: float = GYRATION_RADIUS):
+                         gj_ratio: float = GJ_RATIO, gyration_radius: float = GYRATION_RADIUS,
+                         without_precone: bool = False):
     """
     The nested parameters of an ElastoDyn blade (main file and its BldFile(1)), and notes.
 
     ``gj_ratio``: GJ = gj_ratio x max(FlpStff, EdgStff) at each station; ``gyration_radius``
     [m]: flp_iner = edge_iner = BMassDen r^2.  Both are stated in the notes.
+    ``without_precone``: the blade in the plane of rotation (said in the notes).
     """
     path = os.fspath(path)
     if not (math.isfinite(gj_ratio) and gj_ratio > 0.0):
@@ -134,15 +136,18 @@ def elastodyn_parameters(path: str | os.PathLike, max_frequency: float | None = 
         "cg_offset": [0.0] * len(mass),
         "pretwist_deg": list(col["StrcTwst"]),
     }
-    if main["PreCone(1)"] != 0.0:
-        blade["precone_deg"] = main["PreCone(1)"]
+    cone = main["PreCone(1)"]
+    if cone and not without_precone:
+        blade["precone_deg"] = cone
     notes = [
         f"ElastoDyn main file {os.path.basename(path)}, blade file "
         f"{os.path.basename(main['BldFile'])} ({len(mass)} stations)",
         f"rotor_speed = RotSpeed = {main['RotSpeed']:g} rpm; blade.span = TipRad - HubRad = "
         f"{main['TipRad']:g} - {main['HubRad']:g} m; blade.hub_offset = HubRad",
-        f"blade.collective_deg = BlPitch(1); blade.precone_deg = PreCone(1) = "
-        f"{main['PreCone(1)']:g} deg; blade.pretwist_deg = StrcTwst",
+        "blade.collective_deg = BlPitch(1); blade.pretwist_deg = StrcTwst; "
+        + (f"PreCone(1) = {cone:g} deg NOT taken (--without-precone): the blade is in the "
+           "plane of rotation" if cone and without_precone
+           else f"blade.precone_deg = PreCone(1) = {cone:g} deg"),
         f"blade.mass = BMassDen x AdjBlMs ({scal['AdjBlMs']:g}); blade.ei_flap = FlpStff x "
         f"AdjFlSt ({scal['AdjFlSt']:g}); blade.ei_chord = EdgStff x AdjEdSt "
         f"({scal['AdjEdSt']:g})",
@@ -164,11 +169,8 @@ def elastodyn_yaml(path, max_frequency=None, without_precone=False, gj_ratio=GJ_
     plane of rotation (said in the file)."""
     from .bmodes import params_text
 
-    params, notes = elastodyn_parameters(path, max_frequency, gj_ratio, gyration_radius)
-    precone = params["blade"].pop("precone_deg", 0.0) if without_precone else 0.0
-    if precone:
-        notes.append(f"PreCone(1) = {precone:g} deg NOT taken (--without-precone): the blade "
-                     "is in the plane of rotation")
+    params, notes = elastodyn_parameters(path, max_frequency, gj_ratio, gyration_radius,
+                                         without_precone)
     return params_text(path, params, notes)
 
 

@@ -173,7 +173,7 @@ class AbsorberAtStation:
         self.base = self.radius * self.c1 - self.y * self.s1
         #: the blade's precone gamma: the rotation axis is e = (sin gamma, 0, cos gamma) in
         #: the blade's axes
-        self.precone = float(getattr(blade, "precone", 0.0))
+        self.precone = blade.precone
         if self.precone:
             # the rod hangs radially from the rotation axis, in the plane of rotation: along
             # u = P p_A / |P p_A|, P = I - e e^T (which is eq. 7's (c1, -s1, 0) at gamma = 0);
@@ -313,7 +313,7 @@ class AbsorberAtStation:
         dp = dp + drho
         # acceleration G dp per frequency
         G = np.zeros((n, 3, 3), dtype=complex)
-        if self.precone == 0.0:
+        if not coned:
             G[:, 0, 0] = G[:, 1, 1] = -(w2 + W * W)
             G[:, 0, 1] = -2j * om * W
             G[:, 1, 0] = 2j * om * W
@@ -323,8 +323,7 @@ class AbsorberAtStation:
             # the rotating frame's acceleration of a rotation Omega e, e = (sin, 0, cos)
             # in the blade's axes: -omega^2 + 2 i omega [Omega x] + [Omega x]^2, and the
             # steady [Omega x]^2 p0 (which reduce to the lines above at gamma = 0)
-            e = np.array([math.sin(self.precone), 0.0, math.cos(self.precone)])
-            S = _skew(e)
+            S = _skew(self.axes[0])
             G[:] = -w2[:, None, None] * np.eye(3)
             G += (2j * om * W)[:, None, None] * S + (W * W)[:, None, None] * (S @ S)
             p0 = np.array([self.x0, self.y0, self.z0])

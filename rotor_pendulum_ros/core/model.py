@@ -109,9 +109,9 @@ class March:
         )
 
 
-def _check_coned(blade, absorbers):
+def _check_coned(blade):
     """A coned blade (``Blade.precone``) is modelled without cg offsets: refuse them in one
-    line (``absorbers`` are taken as they are: ``AbsorberAtStation``)."""
+    line (its absorbers are taken as they are: ``AbsorberAtStation``)."""
     deg = math.degrees(blade.precone)
     if np.any(blade.cg_offset != 0.0):
         raise ConfigError(
@@ -214,7 +214,7 @@ class BladeSystem:
             col += a.n_angles
         self.n_unknowns = col
         if blade.precone:
-            _check_coned(blade, self.absorbers)
+            _check_coned(blade)
         for s in extra_stations:
             if not (0.0 <= s <= blade.span):
                 raise ConfigError(

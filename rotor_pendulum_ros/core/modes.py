@@ -215,17 +215,18 @@ def modal_work(segments, lo, top, unknowns=BUDGET_UNKNOWNS, delta=0.0):
     model of ``segments`` segments and ``unknowns`` unknowns, in segment evaluations of a
     model of BUDGET_UNKNOWNS; ``delta``: the contour's half height
     (``BladeSystem.damping_height``), whose vertical edges a damped search samples too."""
-    return (
-        segments
-        * search_samples(top, lo, delta)
-        * max(1.0, (unknowns / BUDGET_UNKNOWNS) ** 2)
-    )
+    return segments * search_samples(top, lo, delta) * _unknowns_cost(unknowns)
 
 
 def budget_samples(segments, unknowns=BUDGET_UNKNOWNS):
     """Samples of one pass of the counted search the work budget allows a model of
     ``segments`` segments and ``unknowns`` unknowns."""
-    return MODAL_WORK_BUDGET / (segments * max(1.0, (unknowns / BUDGET_UNKNOWNS) ** 2))
+    return MODAL_WORK_BUDGET / (segments * _unknowns_cost(unknowns))
+
+
+def _unknowns_cost(unknowns):
+    """A segment sample's cost with ``unknowns`` unknowns, in BUDGET_UNKNOWNS's (k / 7)^2."""
+    return max(1.0, (unknowns / BUDGET_UNKNOWNS) ** 2)
 
 
 def check_modal_work(segments, lo, top, unknowns=BUDGET_UNKNOWNS, rotor_speed=None,

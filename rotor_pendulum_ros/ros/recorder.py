@@ -17,11 +17,10 @@ receive time as log time and the sender's source timestamp as publish time.
   durability) with a deep queue, so the recorder does not drop a burst the node takes.
 * The callbacks and :meth:`TopicRecorder.record_sent` only queue what they are given; a
   thread of the recorder's own encodes the node's messages and writes them (the MCAP
-  writer's packing, its chunk compression and flushes held the executor and the
-  estimate's publisher: with two busy processes beside it, the node's p99 latency went
-  from 15-20 ms to 70-216 ms when it recorded).  The queue holds what the thread has not
-  written yet, at most ``QUEUE_LIMIT`` messages (a disk that stalls): beyond, messages are
-  counted as dropped and :attr:`TopicRecorder.error` says so.
+  writer's packing, its chunk compression and flushes would otherwise hold up the
+  executor and the estimate's publisher, and the inputs with them).  The queue holds what
+  the thread has not written yet, at most ``QUEUE_LIMIT`` messages (a disk that stalls):
+  beyond, messages are counted as dropped and :attr:`TopicRecorder.error` says so.
 * The writer finishes a chunk every second (``flush_period``), so a SIGKILL loses at most
   the last second of messages; ``close()`` writes what is queued, finishes the file and is
   also called from an ``atexit`` hook.
