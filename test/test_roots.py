@@ -322,8 +322,10 @@ def test_a_continued_run_up_is_the_counted_search_with_two_marches(validation, m
     the continuation cannot vouch for a stretch (a veering: two guesses converged to one
     root, or far from their guess) and its secant found as many distinct
     roots there as the argument principle counts, those are the stretch's roots without
-    a counted search of it: above 5 rad/s (the pendulum roots through the lag and second
-    flap modes near 13 and 14 rad/s) none is made."""
+    a counted search of it, and so are the roots the deflated secant adds from the
+    pendulums' uncoupled roots and the guesses (the pendulum roots entering the band at
+    0.5 rad/s and crossing the first flap mode near 2-3 rad/s; they enter the history
+    from rest at 0, ``ModalResult.entering``): the counted search runs once, at rest."""
     from rotor_pendulum_ros.core import modes as modes_module
     from rotor_pendulum_ros.core.estimator import Estimator
     from rotor_pendulum_ros.core.modes import mac, shape_signature
@@ -372,11 +374,46 @@ def test_a_continued_run_up_is_the_counted_search_with_two_marches(validation, m
     assert worst_mac < 1e-9
     speeds = np.arange(0.0, 37.8, 0.5)
     assert all(c == 2 for W, c in zip(speeds, counts) if W >= 25.0), counts
-    assert searched and max(searched) < 5.0, searched
+    assert searched == [0.0], searched
     validation(
         "sample run-up 0 to 37.7 rad/s, 0.5 rad/s steps: continued natural frequencies",
         "the counted search at every speed", 1e-9, worst,
     )
+
+
+def test_deflation_finds_the_root_beside_a_known_one():
+    """(z - 1)(z - 1.001)(z - 3): the secant started at 0.9999 converges to the known
+    root 1 (checked); divided by (z - 1) it converges to 1.001 instead, to the secant's
+    1e-8 (relative; the closed form's root).  No more roots are returned than wanted, and
+    with every root of the window known none."""
+    from rotor_pendulum_ros.core.modes import _deflated_roots
+    from rotor_pendulum_ros.core.roots import secant
+
+    def fun(z):
+        z = np.asarray(z, dtype=complex)
+        return (z - 1.0) * (z - 1.001) * (z - 3.0)
+
+    x, ok = secant(fun, np.array([0.9999 + 0j]), np.array([0.99991 + 0j]), 1e-12)
+    assert ok[0] and abs(x[0] - 1.0) < 1e-9
+    found = _deflated_roots(fun, [1.0], ([0.9999],), 0.5, 2.0, 0.1, 2)
+    assert len(found) == 1 and abs(found[0] - 1.001) < 1e-8
+    two = _deflated_roots(fun, [1.0], ([0.9999, 2.9],), 0.5, 4.0, 0.1, 1)
+    assert len(two) == 1
+    assert _deflated_roots(fun, [1.0, 1.001], ([0.9999],), 0.5, 2.0, 0.1, 1) == []
+
+
+def test_the_pendulum_roots_at_rest_enter_the_history_at_zero():
+    """At rest a free pendulum angle's uncoupled root is 0 (omega_p = 0: eq. 8 with Omega =
+    0), left of the band: the result carries one per angle (two for the spherical
+    pendulum) ahead of the band's roots; turning at 3 rad/s the roots are in the band
+    (omega_p1 = 3.3 Omega on the paper's design, above its 0.45 rad/s start) and none is
+    carried."""
+    cfg = paper_config("paper_table2_spherical")
+    rest = modal_analysis(BladeSystem(cfg.blade, cfg.absorbers, 0.0, 450.0), 450.0)
+    assert rest.entering.size == 2 and not np.any(rest.entering)
+    np.testing.assert_array_equal(rest.tracked_roots[2:], rest.roots)
+    turning = modal_analysis(BladeSystem(cfg.blade, cfg.absorbers, 3.0, 450.0), 450.0)
+    assert turning.entering.size == 0
 
 
 def test_predictions_extrapolate_smooth_roots_and_not_crowded_ones():

@@ -485,7 +485,8 @@ class Estimator:
             guesses=predict_roots(hist, W, band=band_of(self.config.max_frequency)),
             speed_step=(W - hist[-1][0]) if hist else None,
         )
-        self._modal_history = (self._modal_history + [(W, self.modal.roots)])[-PREDICT_POINTS:]
+        entry = (W, self.modal.tracked_roots)
+        self._modal_history = (self._modal_history + [entry])[-PREDICT_POINTS:]
         self._modal_speed = W
         return self.modal, True
 

@@ -98,7 +98,7 @@ def fan_diagram(
             guesses=predict_roots(history[-PREDICT_POINTS:], W, band=band_of(max_frequency)),
             speed_step=(W - history[-1][0]) if history else None,
         )
-        history.append((W, res.roots))
+        history.append((W, res.tracked_roots))
         sigs = [_signature(system, m, grid) for m in res.modes]
         assigned = [None] * len(res.modes)
         if active and res.modes:

@@ -86,11 +86,21 @@ class Mode:
 
 @dataclass
 class ModalResult:
+    """
+    The natural modes in the band at one rotor speed.
+
+    ``roots``: the modes' complex roots; ``entering``: the free pendulum angles' roots
+    left of the band (at rest at 0, where the band's function divides them out), which
+    enter it as the rotor speeds up -- a continuation's history carries them
+    (:attr:`tracked_roots`) so that their first speeds in the band are predicted too.
+    """
+
     rotor_speed: float
     max_frequency: float
     modes: list
     pendulum_frequencies: dict
     roots: np.ndarray | None = field(default=None, repr=False)
+    entering: np.ndarray = field(default_factory=lambda: np.zeros(0, complex), repr=False)
 
     @property
     def frequencies(self) -> np.ndarray:
@@ -99,6 +109,12 @@ class ModalResult:
     @property
     def labels(self) -> list:
         return [m.label for m in self.modes]
+
+    @property
+    def tracked_roots(self) -> np.ndarray:
+        """Return what a continuation's history keeps: the entering roots, then the band's."""
+        band = np.zeros(0, complex) if self.roots is None else self.roots
+        return np.concatenate([self.entering, band])
 
 
 def nearest_modes(modal, w, margin):
@@ -177,6 +193,14 @@ def root_cluster(system):
     one per free pendulum angle (pendulums tuned alike put theirs side by side) and two
     blade modes."""
     return system.n_unknowns - 5 + 2
+
+
+def entering_roots(system, lo):
+    """Each free pendulum angle's uncoupled root of positive frequency
+    (``AbsorberAtStation.uncoupled_roots``, the first of its pair) left of ``lo``: the
+    roots that enter the band from below as the rotor speeds up (at rest all at 0)."""
+    r = [z for a in system.absorbers for z in a.uncoupled_roots()[0::2]]
+    return np.array(sorted((z for z in r if z.real < lo), key=lambda z: z.real), complex)
 
 
 def band_function(system, lo, uncoupled=None):
@@ -379,7 +403,7 @@ WINDOW_GRID = 24
 
 
 def _recount(fun, roots, windows, lo, top, min_delta=0.0, cluster=None, seeds=None,
-             max_samples=math.inf, found=()):
+             max_samples=math.inf, found=(), starts=()):
     """``roots`` with those inside each window (a, b) replaced by the window's roots;
     None if the windows cover most of the band (the full scan is as cheap).
 
@@ -401,8 +425,11 @@ def _recount(fun, roots, windows, lo, top, min_delta=0.0, cluster=None, seeds=No
         n_grid = _grid(a, b, WINDOW_GRID)  # the contour of the counted search's first pass
         delta = max(0.5 * (b - a) / (n_grid - 1), min_delta)
         inside = accept_roots(found, a, b, delta, [])
-        if inside:
+        groups = (seeds or (), starts)
+        if inside or accept_roots([z for g in groups for z in g], a, b, delta, inside):
             n, reliable = count_roots(fun, a, b, n_grid, delta, cluster=cluster)
+            if reliable and n > len(inside):
+                inside += _deflated_roots(fun, inside, groups, a, b, delta, n - len(inside))
             if reliable and n == len(inside):
                 keep.extend(inside)
                 continue
@@ -417,6 +444,38 @@ def _recount(fun, roots, windows, lo, top, min_delta=0.0, cluster=None, seeds=No
             return None  # the whole band's search decides
 
     return np.array(sorted(keep, key=lambda z: z.real), dtype=complex)
+
+
+#: Secant steps a start of :func:`_deflated_roots` is given (a start that needs more is a
+#: poor one: the counted search decides).
+DEFLATED_STEPS = 12
+
+
+def _deflated_roots(fun, known, groups, a, b, delta, wanted, tol=1e-8):
+    """Up to ``wanted`` roots of ``fun`` inside the window [a, b] x [-delta, delta] other
+    than ``known``: the secant from each start of each group of ``groups`` in turn on
+    ``fun`` divided by (omega - r) for each root r known or found so far (the same roots
+    but those, so that no start converges to one again), until ``wanted`` are found.
+    Where the pendulum roots enter the band or cross a blade mode (the run-up's first
+    speeds) the absorbers' uncoupled roots, then the guesses, are such starts."""
+    known = [complex(z) for z in known]
+    scale = max(b - a, 1.0)
+    out = []
+    for starts in groups:
+        z0 = np.asarray(accept_roots(starts, a, b, delta, known + out), dtype=complex)
+        if len(out) >= wanted:
+            break
+        if z0.size == 0:
+            continue
+        r = np.asarray(known + out, dtype=complex)
+
+        def deflated(z, r=r):
+            z = np.asarray(z, dtype=complex)
+            return fun(z) / np.prod((z[..., None] - r) / scale, axis=-1)
+
+        x, ok = secant(deflated, z0, z0 * (1 + 1e-6) + 1e-6, tol, maxiter=DEFLATED_STEPS)
+        out += accept_roots(x[ok], a, b, delta, known + out)[: wanted - len(out)]
+    return out
 
 
 #: History entries a prediction extrapolates through (at most): the roots are smooth in
@@ -635,7 +694,7 @@ def continue_roots(
     if not windows:
         return np.sort_complex(x)
     return _recount(fun, trusted, windows, lo, top, min_delta, cluster, seeds, max_samples,
-                    found=x[ok])
+                    found=x[ok], starts=g)
 
 
 def mode_shape(system: BladeSystem, root):
@@ -934,4 +993,5 @@ def modal_analysis(
         modes=modes,
         pendulum_frequencies=pend,
         roots=np.array([complex(m.frequency, m.frequency_imag) for m in modes]),
+        entering=entering_roots(system, lo_band),
     )
