@@ -14,6 +14,20 @@ def _pyplot():
     return plt
 
 
+def warm() -> None:
+    """Import matplotlib with its Agg backend and draw a small figure with a log axis (what
+    a process that will draw does first: the import about 0.6-0.9 s on the 2-core VM, the
+    first figure's fonts and its tick labels' mathtext parser 0.15 s more)."""
+    import io
+
+    plt = _pyplot()
+    fig, ax = plt.subplots(figsize=(2, 2), dpi=20)
+    ax.semilogy([0.0, 1.0], [1.0, 1e3], label="Ω")
+    ax.set_xlabel("t [s]")
+    ax.legend()
+    _save(fig, io.BytesIO(), plt, left=0.0, right=0.0, top=0.0, bottom=0.0)
+
+
 def _save(fig, path, plt, left=0.9, right=0.25, top=0.45, bottom=0.6, hspace=0.25):
     """Fixed margins in inches, then the PNG: tight_layout measured every tick label
     (0.3-0.7 s a figure, more than drawing it); these fit the labels the figures use.  A

@@ -45,7 +45,10 @@ if TYPE_CHECKING:  # annotations only: no import at run time (no cycle)
     from .core.rotor import RotorConfig
     from .core.settings import Settings
 
-__all__ = ["ModalChain", "ModalWorker", "modal_job", "prepare_job", "without_main_script"]
+__all__ = [
+    "ModalChain", "ModalWorker", "background_pool", "modal_job", "prepare_job",
+    "without_main_script",
+]
 
 _SIGNALS = {signal.SIGINT, signal.SIGTERM}
 #: BLAS threads of the worker
@@ -123,6 +126,26 @@ def _pool(ctx, cancel_event, pid_value, config=None, settings=None):
     )
     with _spawning():
         pool.submit(os.getpid)
+    return pool
+
+
+def background_pool(warm: Callable[[], object] | None = None) -> cf.ProcessPoolExecutor | None:
+    """
+    Start a one-process pool for work off the caller's critical path (replay's figures).
+
+    Set up as the modal worker's (:func:`_pool`), ``warm`` run in it first (an import, while
+    the caller works on). None where this process cannot have one (a daemonic process, as a
+    Dask worker is) or the system refuses it.
+    """
+    if multiprocessing.current_process().daemon:
+        return None
+    try:
+        pool = _pool(multiprocessing.get_context("spawn"), None, None)
+        if warm is not None:
+            with _spawning():
+                pool.submit(warm)
+    except (OSError, RuntimeError):
+        return None
     return pool
 
 

@@ -486,7 +486,7 @@ def test_campbell_draws_the_replays_own_natural_frequencies(tmp_path, monkeypatc
 
     monkeypatch.setattr(fan_module, "fan_diagram", refuse)
     est = Estimator(paper_config(paper.DEFAULT_CASE))
-    s = replay(SAMPLE, est, tmp_path / "runup")
+    s = replay(SAMPLE, est, tmp_path / "runup", parallel=False)  # drawn here, patched
     assert os.path.getsize(s.files["campbell_png"]) > 10_000
 
     def counted(*a, **k):
@@ -504,7 +504,8 @@ def test_campbell_draws_the_replays_own_natural_frequencies(tmp_path, monkeypatc
                     t)
             w.write("/harmonic_load", cdr.encode_wrench_stamped(
                 t + 1, "", (0.0, 0.0, 2000.0), (0.0, 0.0, 0.0)), t + 1)
-    s = replay(str(steady), Estimator(paper_config(paper.DEFAULT_CASE)), tmp_path / "out")
+    s = replay(str(steady), Estimator(paper_config(paper.DEFAULT_CASE)), tmp_path / "out",
+               parallel=False)
     assert len(calls) == 1 and os.path.exists(s.files["campbell_png"])
     record = ModalRecord()
     mode = Mode(10.0, 0.0, "F", False, {}, {}, np.zeros(0), np.zeros((0, 10)))
@@ -544,3 +545,42 @@ def test_the_root_loads_figure_shows_the_resonances_not_the_floor(tmp_path, monk
         assert scale == "log"
         assert lo == pytest.approx(peak * 10.0 ** -plots.REPLAY_DECADES) and hi > peak
         assert [lab.split()[0] for lab in labels] == list(names)
+
+
+@pytest.mark.process
+def test_figures_drawn_in_their_own_process_are_the_ones_drawn_here(tmp_path, monkeypatch):
+    """With two cores the figures are drawn in a process of their own that imported
+    matplotlib while the replay ran (``parallel="auto"``): the three PNGs are byte for byte
+    those drawn in the replay's process (``parallel=False``; Agg is deterministic and its
+    PNGs carry no time), each written once through ``io.safe.create``.  A replay that
+    stops (its time limit, before the figures) ends that process too: no child is left."""
+    import multiprocessing
+
+    from rotor_pendulum_ros.replay import run as run_module
+    from rotor_pendulum_ros.replay.errors import ReplayError
+
+    monkeypatch.setattr(os, "cpu_count", lambda: 2)
+    pools = []
+    real = run_module._drawer
+
+    def recorded():
+        pools.append(real())
+        return pools[-1]
+
+    monkeypatch.setattr(run_module, "_drawer", recorded)
+    outs = {}
+    for par in ("auto", False):
+        s = replay(SAMPLE, Estimator(paper_config(paper.DEFAULT_CASE)), tmp_path / str(par),
+                   parallel=par)
+        outs[par] = {k: open(s.files[k], "rb").read()
+                     for k in ("root_loads_png", "campbell_png", "hub_loads_png")}
+    assert len(pools) == 1 and pools[0] is not None
+    for key, data in outs[False].items():
+        assert outs["auto"][key] == data, key
+    assert multiprocessing.active_children() == []
+    with pytest.raises(ReplayError, match="time limit"):
+        replay(SAMPLE, Estimator(paper_config(paper.DEFAULT_CASE)), tmp_path / "stopped",
+               time_limit=1e-6)
+    assert len(pools) == 2 and pools[1] is not None
+    assert multiprocessing.active_children() == []
+    assert not os.path.exists(tmp_path / "stopped" / "root_loads.png")

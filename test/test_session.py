@@ -143,7 +143,9 @@ def test_a_storm_of_retunes_builds_the_newest_once():
             live.retune(e)
             time.sleep(0.005)
         deadline = time.monotonic() + 60.0
-        while (live.building or session.generation == 0) and time.monotonic() < deadline:
+        # the line is logged after the model is in use (and its worker told): wait for it
+        while (live.building or session.generation == 0 or not live.sink.lines) and \
+                time.monotonic() < deadline:
             time.sleep(0.01)
         assert session.generation == 1
         assert session.estimator is storm[-1]
@@ -313,3 +315,16 @@ def test_a_request_behind_the_family_build_is_not_timed_out_by_it():
     w._preparing = build
     assert w.compute(est.token, cfg, est.settings, cfg.rotor_speed, 0.1) == "modes"
     assert job.polls == 20
+
+
+def test_a_daemonic_process_draws_its_figures_itself(monkeypatch):
+    """A daemonic process (a Dask worker) cannot have children: ``background_pool`` gives
+    None there (replay then draws in its own process) and starts nothing."""
+    import multiprocessing
+
+    from rotor_pendulum_ros import worker
+
+    started = []
+    monkeypatch.setattr(worker, "_pool", lambda *a, **k: started.append(a))
+    monkeypatch.setattr(multiprocessing.current_process(), "daemon", True)
+    assert worker.background_pool() is None and started == []

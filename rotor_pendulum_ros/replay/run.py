@@ -39,7 +39,7 @@ from ..io.bag import BagError, BagReader
 from ..io.msgdefs import CLOCK
 from ..io.safe import MANIFEST, create, make_folder
 from ..session.session import Session, Status
-from ..worker import ModalChain
+from ..worker import ModalChain, background_pool
 from .errors import ReplayError
 from .folder import prepare_output, refuse_input_inside, written_files
 from .summary import ReplaySummary
@@ -358,8 +358,10 @@ def replay(
     (``Estimator.schedule``: Omega moved by more than ``modes_tolerance``, default the
     estimator's ``frequency_tolerance``, or held for ``modes_hold``) at the rotor-speed
     messages, as the node does; ``math.inf`` computes them once.  ``parallel``: compute
-    them in a second process while this one estimates and writes ("auto": on a machine
-    with two cores or more, for bags of 20,000 input messages or more).  ``frame_id``,
+    them in a second process while this one estimates and writes, and draw the figures
+    in another, which imports matplotlib meanwhile ("auto": the figures so on a machine
+    with two cores or more, the natural frequencies too for bags of 20,000 input
+    messages or more; False: all in this process).  ``frame_id``,
     ``hub_frame_id``, ``node`` and ``hardware_id`` are those of the node's messages.
     ``fan``: a fan diagram of this rotor already made (a campaign's) for campbell.png,
     used when it covers the bag's operating points.  ``time_limit``: seconds after
@@ -399,50 +401,67 @@ def replay(
         warnings.append(
             "measured_root_loads not identified: a fixed excitation.frequency has no order"
         )
+    cores = os.cpu_count() or 1
+    # the figures' process imports matplotlib while this one replays (on one core it
+    # would only take turns with it)
+    apart = plots and (cores >= 2 if parallel == "auto" else bool(parallel))
     if parallel == "auto":
-        parallel = (os.cpu_count() or 1) >= 2 and reader.message_estimate() >= 20000
+        parallel = cores >= 2 and reader.message_estimate() >= 20000
     over = _time_limit(t_start, time_limit)
     if over is not None:
         parallel = False  # the limit reaches into the computations made here
     chain = ModalChain(estimator, parallel=bool(parallel), cancel=over)
     stream = _Stream(estimator, session, out, chain, angle_names, node, hardware_id, batch)
     read_count = 0
-    try:
-        for m in reader.messages():
-            read_count += 1
-            stream.message(m, role_of.get(m.topic.lstrip("/")))
-            if read_count % 5000 == 0:
-                show(read_count, "replay")
-            if over is not None and read_count % 64 == 0:
-                over()
-        stream.drain()
-        show(read_count, "replay", final=True)
-        out.close()
-    except BaseException as exc:
-        out.abort()
-        if isinstance(exc, OSError):  # a full disk, a file-size limit
-            raise _partial(out_dir, exc) from None
-        if isinstance(exc, Cancelled):
+    drawer = _drawer() if apart else None
+    try:  # the figures' process ends with the replay, however it ends
+        try:
+            for m in reader.messages():
+                read_count += 1
+                stream.message(m, role_of.get(m.topic.lstrip("/")))
+                if read_count % 5000 == 0:
+                    show(read_count, "replay")
+                if over is not None and read_count % 64 == 0:
+                    over()
+            stream.drain()
+            show(read_count, "replay", final=True)
+            out.close()
+        except BaseException as exc:
+            out.abort()
+            if isinstance(exc, OSError):  # a full disk, a file-size limit
+                raise _partial(out_dir, exc) from None
+            if isinstance(exc, Cancelled):
+                raise ReplayError(
+                    f"{os.fspath(inp)}: {exc} after {read_count} messages: what was written "
+                    f"is partial, marked so in {MANIFEST}"
+                ) from None
+            raise
+        finally:
+            chain.close()
+            reader.close()
+        if read_count == 0 and reader.skipped:
+            out.remove()
             raise ReplayError(
-                f"{os.fspath(inp)}: {exc} after {read_count} messages: what was written is "
-                f"partial, marked so in {MANIFEST}"
-            ) from None
-        raise
+                "nothing could be read: " + "; ".join(str(s) for s in reader.skipped[:3])
+            )
+        try:
+            summary = _finish(inp, out_dir, estimator, reader, session, out, names, warnings,
+                              plots, read_count, t_start, fan, drawer)
+        except OSError as exc:
+            raise _partial(out_dir, exc) from None
     finally:
-        chain.close()
-        reader.close()
-    if read_count == 0 and reader.skipped:
-        out.remove()
-        raise ReplayError(
-            "nothing could be read: " + "; ".join(str(s) for s in reader.skipped[:3])
-        )
-    try:
-        summary = _finish(inp, out_dir, estimator, reader, session, out, names, warnings,
-                          plots, read_count, t_start, fan)
-    except OSError as exc:
-        raise _partial(out_dir, exc) from None
+        if drawer is not None:
+            drawer.shutdown(wait=True, cancel_futures=True)
     manifest.record(written_files())
     return summary
+
+
+def _drawer():
+    """The process replay's figures are drawn in (``worker.background_pool``, matplotlib
+    imported first), or None where there can be none."""
+    from ..plots import warm
+
+    return background_pool(warm)
 
 
 def _time_limit(t_start, limit):
@@ -470,8 +489,9 @@ def _partial(out_dir, exc):
 
 
 def _finish(inp, out_dir, estimator, reader, session, out, names, warnings, plots, read_count,
-            t_start, fan=None):
-    """The plots and ``summary.json`` of a streamed replay; its summary."""
+            t_start, fan=None, drawer=None):
+    """The plots (by ``drawer``, if given: see :func:`_plots`) and ``summary.json`` of a
+    streamed replay; its summary."""
     warnings = reader.warnings + warnings
     if session.inputs.clock_resets:
         warnings.append(
@@ -480,7 +500,7 @@ def _finish(inp, out_dir, estimator, reader, session, out, names, warnings, plot
         )
     files = {"bag": out.bag_dir, "csv": out.csv_path}
     if plots and out.computed:
-        files.update(_plots(estimator, out, out_dir, fan))
+        files.update(_plots(estimator, out, out_dir, fan, drawer))
     elapsed = time.perf_counter() - t_start
     summary = ReplaySummary(
         input=os.fspath(inp),
@@ -519,26 +539,32 @@ def _finish(inp, out_dir, estimator, reader, session, out, names, warnings, plot
     return summary
 
 
-def _plots(estimator, out, out_dir, fan=None):
+def _plots(estimator, out, out_dir, fan=None, pool=None):
     """The replay's figures: root loads, the operating line on the fan (the replay's own
-    natural frequencies where they cover the bag), the hub loads."""
-    from ..plots import campbell_operating_plot, hub_replay_plot, replay_plot
+    natural frequencies where they cover the bag), the hub loads; drawn by ``pool`` (a
+    :func:`~rotor_pendulum_ros.worker.background_pool` that imported matplotlib while the
+    replay ran) when given, else here."""
+    from .. import plots
 
     t, W, w, mags = out.envelope.arrays()
-
-    def save(name, draw):
-        path = os.path.join(out_dir, name)
-        with create(path, text=False) as fh:  # never over a file, never through a link
-            draw(fh)
-        return path
-
-    files = {
-        "root_loads_png": save("root_loads.png", lambda fh: replay_plot(t, W, mags, fh)),
-        "campbell_png": save("campbell.png", lambda fh: campbell_operating_plot(
-            estimator.config, W, w, fh, fan=fan, modal=out.modal_record.points())),
+    jobs = {
+        "root_loads_png": ("root_loads.png", plots.replay_plot, (t, W, mags), {}),
+        "campbell_png": ("campbell.png", plots.campbell_operating_plot, (
+            estimator.config, W, w), {"fan": fan, "modal": out.modal_record.points()}),
     }
     if out.hub_tags:
-        files["hub_loads_png"] = save("hub_loads.png", lambda fh: hub_replay_plot(
-            t, W, mags[:, len(ROOT_LOADS):], list(out.hub_tags), estimator.config.blades, fh
-        ))
-    return files
+        jobs["hub_loads_png"] = ("hub_loads.png", plots.hub_replay_plot, (
+            t, W, mags[:, len(ROOT_LOADS):], list(out.hub_tags), estimator.config.blades), {})
+    jobs = {key: (os.path.join(out_dir, name), *rest) for key, (name, *rest) in jobs.items()}
+    if pool is None:
+        return {key: _figure(*job) for key, job in jobs.items()}
+    futures = {key: pool.submit(_figure, *job) for key, job in jobs.items()}
+    return {key: f.result() for key, f in futures.items()}
+
+
+def _figure(path, draw, args, kwargs):
+    """``draw(*args, file, **kwargs)`` into a new file at ``path`` (never over a file,
+    never through a link); the path."""
+    with create(path, text=False) as fh:
+        draw(*args, fh, **kwargs)
+    return path
