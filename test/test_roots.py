@@ -398,7 +398,7 @@ def test_deflation_finds_the_root_beside_a_known_one():
     found = _deflated_roots(fun, [1.0], ([0.9999],), 0.5, 2.0, 0.1, 2)
     assert len(found) == 1 and abs(found[0] - 1.001) < 1e-8
     two = _deflated_roots(fun, [1.0], ([0.9999, 2.9],), 0.5, 4.0, 0.1, 1)
-    assert len(two) == 1
+    assert len(two) == 1 and min(abs(two[0] - 1.001), abs(two[0] - 3.0)) < 1e-8
     assert _deflated_roots(fun, [1.0, 1.001], ([0.9999],), 0.5, 2.0, 0.1, 1) == []
 
 

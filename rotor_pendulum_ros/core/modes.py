@@ -35,6 +35,7 @@ from .roots import (
     accept_roots,
     contour_points,
     count_roots,
+    deflate,
     search_band,
     secant,
     vertical_samples,
@@ -459,20 +460,14 @@ def _deflated_roots(fun, known, groups, a, b, delta, wanted, tol=1e-8):
     Where the pendulum roots enter the band or cross a blade mode (the run-up's first
     speeds) the absorbers' uncoupled roots, then the guesses, are such starts."""
     known = [complex(z) for z in known]
-    scale = max(b - a, 1.0)
     out = []
     for starts in groups:
-        z0 = np.asarray(accept_roots(starts, a, b, delta, known + out), dtype=complex)
         if len(out) >= wanted:
             break
+        z0 = np.asarray(accept_roots(starts, a, b, delta, known + out), dtype=complex)
         if z0.size == 0:
             continue
-        r = np.asarray(known + out, dtype=complex)
-
-        def deflated(z, r=r):
-            z = np.asarray(z, dtype=complex)
-            return fun(z) / np.prod((z[..., None] - r) / scale, axis=-1)
-
+        deflated = deflate(fun, known + out, max(b - a, 1.0))
         x, ok = secant(deflated, z0, z0 * (1 + 1e-6) + 1e-6, tol, maxiter=DEFLATED_STEPS)
         out += accept_roots(x[ok], a, b, delta, known + out)[: wanted - len(out)]
     return out

@@ -343,14 +343,7 @@ def search_band(
         short = np.where(windings > found)[0]
         if short.size == 0:
             break
-        known = np.array(roots) if roots else np.zeros(0, complex)
-
-        def deflated(z, known=known):
-            out = fun(z)
-            for r in known:
-                out = out / (z - r)
-            return out
-
+        deflated = deflate(fun, roots)
         frac = np.array([0.2, 0.5, 0.8])
         s0 = (x[short, None] + h * frac[None, :]).ravel().astype(complex)
         # points at heights up to the contour's in a tall one (a damped pendulum's root
@@ -410,6 +403,21 @@ def _repeated(fun, roots, x, windings, h):
         m = multiplicity(fun, r, radius)
         out.extend([r] * max(m or 1, 1))
     return out
+
+
+def deflate(fun, known, scale=1.0):
+    """``fun`` divided by (omega - r) / ``scale`` for each root r of ``known``: the same
+    roots but those, so that a secant started near one converges to another
+    (``scale``, a window's width, keeps the quotient's size near ``fun``'s)."""
+    known = [complex(r) for r in known]
+
+    def deflated(z):
+        out = fun(z)
+        for r in known:
+            out = out / ((z - r) / scale)
+        return out
+
+    return deflated
 
 
 def find_roots(fun, lo, hi, n_grid=200, tol=1e-11, max_imag=None):
