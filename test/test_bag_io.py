@@ -145,6 +145,65 @@ def test_writer_output_read_by_validating_readers(tmp_path):
     )  # the QoS table's profiles
 
 
+@pytest.mark.parametrize("chunk_size", [1, 700, 4096, 1 << 20])
+@pytest.mark.parametrize("compression", ["zstd", ""])
+def test_batched_rows_are_the_bytes_of_the_library_writing_each_message(
+    tmp_path, monkeypatch, chunk_size, compression
+):
+    """``write_rows`` lays out a batch's Message records itself (one numpy array) instead
+    of calling ``mcap.writer.Writer.add_message`` per message: the file must be the one the
+    library writes message by message, byte for byte (records, chunk boundaries -- which
+    fall inside rows at these chunk sizes, one message a chunk at 1 byte --, message
+    indexes, statistics, summary), with single messages, a flush and sequences that wrap
+    at 2^32 between the batches; and the batches must not have gone through add_message."""
+    from mcap.writer import Writer
+    from rotor_pendulum_ros.io.bag.writer import McapFileWriter
+
+    calls = []
+    add = Writer.add_message
+
+    def counted(self, *a, **k):
+        calls.append(1)
+        return add(self, *a, **k)
+
+    monkeypatch.setattr(Writer, "add_message", counted)
+    rng = np.random.default_rng(7)
+    topics = ["/rotor_speed", "/root_loads/real", "/pendulum_deflection/real"]
+    types = [JOINT_STATE, WRENCH_STAMPED, JOINT_STATE]
+    batches = []
+    for b in range(4):
+        n = 23 + 5 * b
+        T = T0 + 1000 * b + 7 * np.arange(n) - (np.arange(n) % 3)  # not monotonic
+        batches.append((T, [rng.integers(0, 256, (n, 40 + 24 * i), dtype=np.uint8)
+                            for i in range(3)]))
+
+    def write(path, rows):
+        w = McapFileWriter(path, compression=compression, chunk_size=chunk_size,
+                           flush_period=None)
+        for t, mt in zip(topics, types):
+            w.add_topic(t, mt, offered("rotor_speed"))
+        w._counts[topics[2]] = 2**32 - 40  # the sequence wraps within the batches
+        w.write(topics[1], b"first", T0 - 5)
+        for b, (T, pays) in enumerate(batches):
+            if rows:
+                assert w.write_rows(topics, pays, T)
+            else:
+                for j in range(T.size):
+                    for t, p in zip(topics, pays):
+                        w.write(t, bytes(p[j]), int(T[j]))
+            w.write(topics[0], b"single", T0 + 3)
+            if b == 1:
+                w.flush()
+        w.close()
+        return (tmp_path / path).read_bytes()
+
+    one_by_one = write(tmp_path / "each.mcap", False)
+    calls.clear()
+    batched = write(tmp_path / "rows.mcap", True)
+    assert len(calls) == 1 + len(batches)  # only the single messages
+    assert batched == one_by_one
+
+
 @pytest.mark.parametrize("compression", ["zstd", "lz4", ""])
 def test_reader_reads_library_files(tmp_path, compression):
     p = _library_file(tmp_path / "a.mcap", compression=compression)

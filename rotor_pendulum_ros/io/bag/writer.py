@@ -1,12 +1,27 @@
 """Writing bags: one MCAP file through ``mcap.writer.Writer`` (:class:`McapFileWriter`)
-and a rosbag2 folder with its ``metadata.yaml`` (:class:`BagWriter`)."""
+and a rosbag2 folder with its ``metadata.yaml`` (:class:`BagWriter`).
+
+A replay writes six or more messages for every one it reads, and the library's
+``Writer.add_message`` costs about 40 us each in Python (two thirds of a replay's time
+at 1 kHz).  :func:`_append_rows` therefore lays a batch's Message records out itself, in
+one numpy array, and hands them to the writer's chunk in the library's own way: the
+same bytes, statistics and message indexes as ``add_message`` would make, chunks closed
+after the same message (``Writer`` closes one as soon as it holds more than its
+``chunk_size``), the chunk's compression, indexes and summary left to the library.  It
+reaches into the writer's private chunk builder, so it checks that the writer has the
+layout it knows (``mcap`` 1.x) and leaves every other case to ``add_message``; a test
+compares the two files byte for byte.
+"""
 
 from __future__ import annotations
 
+import functools
 import os
 import threading
 import time
 from typing import Sequence
+
+import numpy as np
 
 from ..msgdefs import message_definition, type_hash
 from ..safe import UnsafeOutput, create, make_folder
@@ -168,15 +183,16 @@ class McapFileWriter:
             add = self._writer.add_message
             seqs = [self._counts[t] for t in topics]
             try:
-                for j, t in enumerate(times):
-                    for i, cid in enumerate(ids):
-                        add(
-                            channel_id=cid,
-                            log_time=t,
-                            data=bytes(payloads[i][j]),
-                            publish_time=t,
-                            sequence=(seqs[i] + j) & 0xFFFFFFFF,
-                        )
+                if not _append_rows(self._writer, ids, seqs, payloads, times):
+                    for j, t in enumerate(times):
+                        for i, cid in enumerate(ids):
+                            add(
+                                channel_id=cid,
+                                log_time=t,
+                                data=bytes(payloads[i][j]),
+                                publish_time=t,
+                                sequence=(seqs[i] + j) & 0xFFFFFFFF,
+                            )
             except OSError as exc:
                 self.error = f"writing {self.path} failed: {exc.strerror}"
                 return False
@@ -246,6 +262,119 @@ class McapFileWriter:
                     self._fh.close()
                 except OSError as exc:
                     self.error = self.error or f"closing {self.path} failed: {exc.strerror}"
+
+
+#: a Message record's fixed part (MCAP spec): opcode, record length, channel id, sequence,
+#: log time, publish time, little-endian and unpadded (31 bytes)
+_MESSAGE_HEAD = np.dtype(
+    [("op", "u1"), ("length", "<u8"), ("channel", "<u2"), ("sequence", "<u4"),
+     ("log_time", "<u8"), ("publish_time", "<u8")]
+)
+_MESSAGE_OPCODE = 0x05
+_MESSAGE_INDEX_OPCODE = 0x07
+
+
+def _chunk_builder(writer):
+    """The writer's chunk builder and statistics if it has the layout of ``mcap`` 1.x
+    (``Writer`` chunking into a ``ChunkBuilder`` over a BytesIO), else None."""
+    from mcap._chunk_builder import ChunkBuilder
+    from mcap.data_stream import RecordBuilder
+    from mcap.writer import Writer
+
+    if type(writer) is not Writer:
+        return None
+    cb = getattr(writer, "_Writer__chunk_builder", None)
+    st = getattr(writer, "_Writer__statistics", None)
+    size = getattr(writer, "_Writer__chunk_size", None)
+    finish = getattr(writer, "_Writer__finalize_chunk", None)
+    if (type(cb) is not ChunkBuilder or type(cb.record_writer) is not RecordBuilder
+            or not isinstance(size, int) or finish is None
+            or not all(hasattr(st, a) for a in ("message_count", "message_start_time",
+                                                "message_end_time", "channel_message_counts"))):
+        return None
+    return cb, st, size, finish
+
+
+@functools.lru_cache(maxsize=None)
+def _message_index_type():
+    """``mcap.records.MessageIndex`` whose record is written with one pack (the library's
+    writes two integers per message at a time): the same bytes."""
+    from mcap.records import MessageIndex
+
+    class PackedMessageIndex(MessageIndex):
+        def write(self, stream):
+            stream.start_record(_MESSAGE_INDEX_OPCODE)
+            stream.write2(self.channel_id)
+            stream.write4(len(self.records) * 16)
+            stream.write(np.array(self.records, dtype="<u8").reshape(-1).tobytes())
+            stream.finish_record()
+
+    return PackedMessageIndex
+
+
+def _append_rows(writer, ids, seqs, payloads, times):
+    """Row j's message ``payloads[i][j]`` on channel ``ids[i]`` (sequence seqs[i] + j) at
+    ``times[j]``, for every row, in row order, as ``Writer.add_message`` would add them one
+    by one (see the module docstring).  False, with nothing written, where this does not
+    apply: another writer layout, payloads that are not 2-D uint8 arrays of the rows, or a
+    time outside uint64 (the library then raises as it does)."""
+    state = _chunk_builder(writer)
+    n, k = len(times), len(ids)
+    if state is None or n == 0 or k == 0:
+        return False
+    if not all(isinstance(p, np.ndarray) and p.dtype == np.uint8 and p.ndim == 2
+               and p.shape[0] == n for p in payloads):
+        return False
+    if any(not isinstance(t, int) for t in times) or min(times) < 0 or max(times) >= 1 << 64:
+        return False
+    index_type = _message_index_type()
+    cb, st, limit, finish = state
+    T = np.array(times, dtype=np.uint64)
+    rows = []
+    for cid, seq, p in zip(ids, seqs, payloads):
+        head = np.empty(n, _MESSAGE_HEAD)
+        head["op"] = _MESSAGE_OPCODE
+        head["length"] = 22 + p.shape[1]
+        head["channel"] = cid
+        head["sequence"] = (np.arange(n, dtype=np.int64) + int(seq)) & 0xFFFFFFFF
+        head["log_time"] = T
+        head["publish_time"] = T
+        rows += [head.view(np.uint8).reshape(n, _MESSAGE_HEAD.itemsize), p]
+    flat = np.concatenate(rows, axis=1).reshape(-1)  # the records in row order
+    sizes = np.tile(np.array([_MESSAGE_HEAD.itemsize + p.shape[1] for p in payloads]), n)
+    ends = np.cumsum(sizes)  # each record's end, from the batch's start
+    channel = np.tile(np.asarray(ids), n)
+    a = 0  # the first message not yet added
+    while a < n * k:
+        base = cb.record_writer.count - (int(ends[a - 1]) if a else 0)
+        # the writer closes the chunk after the first message that takes it past limit
+        over = np.flatnonzero(base + ends[a:] > limit)
+        b = a + int(over[0]) + 1 if over.size else n * k
+        first = int(ends[a - 1]) if a else 0
+        offsets = (base + first + np.concatenate([[0], np.cumsum(sizes[a: b - 1])])).tolist()
+        t_seg = T[np.arange(a, b) // k]
+        t_list = t_seg.tolist()
+        ch = channel[a:b]
+        # statistics and chunk times as Writer.add_message and ChunkBuilder.add_message
+        lo, hi = int(t_seg.min()), int(t_seg.max())
+        st.message_start_time = lo if st.message_count == 0 else min(st.message_start_time, lo)
+        st.message_end_time = max(st.message_end_time, hi)
+        cb.message_start_time = lo if cb.num_messages == 0 else min(cb.message_start_time, lo)
+        cb.message_end_time = max(cb.message_end_time, hi)
+        order = list(dict.fromkeys(ch[: min(k, b - a)].tolist()))  # first appearance
+        for cid in order:
+            sel = np.flatnonzero(ch == cid).tolist()
+            st.channel_message_counts[cid] += len(sel)
+            if not cb.message_indices.get(cid):
+                cb.message_indices[cid] = index_type(channel_id=cid, records=[])
+            cb.message_indices[cid].records.extend((t_list[j], offsets[j]) for j in sel)
+        st.message_count += b - a
+        cb.num_messages += b - a
+        cb.record_writer.write(flat[first: int(ends[b - 1])].tobytes())
+        if cb.record_writer.count > limit:
+            finish()
+        a = b
+    return True
 
 
 class BagWriter(McapFileWriter):
