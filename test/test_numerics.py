@@ -378,3 +378,36 @@ def test_the_march_by_groups_equals_the_march_by_segments(monkeypatch):
     assert all(v is None for v in plain._group_cache.values())
     np.testing.assert_allclose(d1, d2, rtol=1e-11, atol=1e-11 * np.abs(d2).max())
     np.testing.assert_allclose(u1, u2, rtol=1e-10, atol=1e-11 * np.abs(u2).max())
+
+
+def test_the_states_along_the_span_of_a_recorded_march_by_groups(monkeypatch):
+    """A recorded march by groups keeps the stacks at its stops only and fills the edges
+    inside a group from the state at its tip side, segment by segment: the mode shapes
+    (the null vectors of the paper blade's roots, its pendulum's among them) and a tip
+    load's states at every edge equal those of the march that records every edge
+    (segment by segment, the group interpolant refused), within 1e-10 of each point's
+    largest state entry (the interpolants' 1e-12 through the growth between two
+    factorisations, at most 1e3; measured 1e-12 and 2.4e-12)."""
+    from rotor_pendulum_ros.core import model
+
+    cfg = paper_config("paper_table2_spherical")
+    case = LoadCase([PointLoad(cfg.blade.span, q=10.0, l_y=200.0, l_z=2224.0)])
+
+    def along(grouped):
+        if not grouped:
+            monkeypatch.setattr(model.BladeSystem, "GROUP_TOL", -1.0)
+        s = BladeSystem(cfg.blade, cfg.absorbers, 37.7, 450.0)
+        roots = natural_frequencies(s, 450.0)
+        m = s.march(roots, record=True)
+        kinds = {r[0] for r in m.records}
+        assert ("inner" in kinds) == grouped
+        w = np.linalg.svd(m.M)[2][:, -1, :].conj()
+        forced = forced_response(s, case, np.array([30.0, 97.3, 250.0]), along_span=True)
+        return roots, m, w, s, forced
+
+    roots, mg, wg, sg, fg = along(True)
+    roots_p, mp, wp, sp, fp = along(False)
+    np.testing.assert_allclose(roots, roots_p, rtol=1e-10)
+    for a, b in ((sg.states(mg, wp), sp.states(mp, wp)), (fg.states, fp.states)):
+        scale = np.abs(b).max(axis=(1, 2), keepdims=True)
+        assert np.max(np.abs(a - b) / scale) < 1e-10

@@ -621,7 +621,7 @@ class BladeSystem:
                     Et,
                 )
             )
-        grouped = None if (record or any(c.distributed for c in cases)) else (
+        grouped = None if any(c.distributed for c in cases) else (
             self._group_steps(sv, set(load_at))
         )
         props = self.segments.propagators(sv) if grouped is None else None
@@ -659,6 +659,10 @@ class BladeSystem:
             )
         if grouped is not None:
             steps = grouped
+            if record:  # the edges inside each group: from its tip side's state (states())
+                _, groups, _ = self._groups(set(load_at))
+                inner = dict(groups)
+                records.append(("points", sv))
         elif record or dist:
             steps = [(s, props[:, s]) for s in range(nseg - 1, -1, -1)]
         else:
@@ -679,6 +683,8 @@ class BladeSystem:
                 records.append(
                     ("edge", s, active[0], S[:, :10, : active[0]].copy(), P[:, :10, :].copy())
                 )
+                if grouped is not None and inner[s] - s > 1:
+                    records.append(("inner", s, inner[s]))
         p_rows = list(range(10, 10 + p))
         M = np.concatenate([S[:, :5, :], S[:, p_rows, :]], axis=1)
         rhs = -np.concatenate([P[:, :5, :], P[:, p_rows, :]], axis=1)
@@ -782,25 +788,40 @@ class BladeSystem:
 
         For final coordinates ``w`` (n, k) -- a mode -- or (n, k, c) with the load cases'
         particular parts (one state per case: (n, n_edges, 10, c)); back-substitution through the
-        factorisations of a recorded march.
+        factorisations of a recorded march.  A march by groups records its stops only: the
+        edges inside a group follow from the state at its tip side, segment by segment
+        (nothing acts between two stops), so that recording costs the groups' march.
         """
         D = self.segments.scale
         cases = w.ndim == 3
         cur = w if cases else w[..., None]
         nedge = self.edges.size
         out = np.zeros((w.shape[0], nedge, 10, cur.shape[2]), dtype=complex)
+        inner, sv = [], None
         for rec in reversed(march.records):
             if rec[0] == "qr":
                 _, R, coeff = rec
                 a0 = R.shape[1]
                 x = cur[:, :a0, :] - (coeff if cases else 0.0)
                 cur = np.linalg.solve(R, x)
+            elif rec[0] == "inner":
+                inner.append(rec[1:])
+            elif rec[0] == "points":
+                sv = rec[1]
             else:
                 _, e, a0, Y, Pst = rec
                 z = Y @ cur[:, :a0, :]
                 if cases:
                     z = z + Pst
-                out[:, e] = z * D[None, :, None]
+                out[:, e] = z
+        if inner:
+            # a group of a grouped march was recorded at its ends only: its inner edges
+            # from the state at its tip side, segment by segment (nothing acts between)
+            T = self.segments.propagators(sv)
+            for b, end in inner:
+                for e in range(end - 1, b, -1):
+                    out[:, e] = T[:, e] @ out[:, e + 1]
+        out *= D[None, None, :, None]
         return out if cases else out[..., 0]
 
     def determinant(self, omega: complex | np.ndarray) -> np.ndarray:
