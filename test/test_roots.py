@@ -7,7 +7,7 @@ import pytest
 
 from rotor_pendulum_ros.core import Absorber, BladeSystem, modal_analysis, system_for
 from rotor_pendulum_ros.core.modes import band_function, root_cluster
-from rotor_pendulum_ros.core.roots import count_roots, find_roots, search_band
+from rotor_pendulum_ros.core.roots import contour_points, count_roots, find_roots, search_band
 
 from helpers import BL, paper_config, uniform_blade
 
@@ -98,6 +98,33 @@ def test_continuation_catches_roots_entering_the_band():
         np.testing.assert_allclose(np.sort(cont.real), np.sort(full.real), rtol=1e-8)
     counts = [len(h[1]) for h in history]
     assert max(counts) > min(counts)  # roots did cross the band's top
+
+
+def test_a_tall_contour_is_counted_from_one_batch_of_values():
+    """``contour_points`` holds every sample of ``count_roots``' contour, the inner points
+    of its vertical edges too (a contour taller than half a cell has them: the
+    continuation's counts at the band's ends, evaluated with the secant's starts in one
+    march), so that counting from those values calls the function no more where no
+    edge needs subdividing; the count is the closed form's (a polynomial's roots: one
+    0.8 off the axis inside the 2 rad/s half height, two outside the contour)."""
+    roots = np.array([445.0 + 0.8j, 445.0 + 6.0j, 425.0])
+
+    def fun(z):
+        z = np.asarray(z, dtype=complex)
+        return np.prod((z[..., None] - roots) / 20.0, axis=-1)
+
+    calls = []
+
+    def counted(z):
+        calls.append(np.size(z))
+        return fun(z)
+
+    args = (440.0, 450.0, 4, 2.0)  # three cells of 3.3 rad/s: two pieces a half-edge
+    pts = contour_points(*args, cluster=4)
+    assert pts.size > 2 * 7 + 2  # the vertical edges' inner points are among them
+    n, reliable = count_roots(counted, *args, values=fun(pts), cluster=4)
+    assert (n, reliable) == (1, True) and calls == []
+    assert count_roots(counted, *args, cluster=4) == (1, True) and len(calls) == 1
 
 
 def test_interpolated_propagators_equal_the_exponentials():

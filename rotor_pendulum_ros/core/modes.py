@@ -46,8 +46,9 @@ from .roots import (
 #: subdividing and how many roots share a cell.
 GRID_PER_RAD_S = 0.25
 MIN_GRID = 96
-#: Scan density of the band's ends in the continuation (points per rad/s).
-EDGE_SCAN_PER_RAD_S = 0.5
+#: Widest cell [rad/s] of the contours that count the roots at the band's ends in the
+#: continuation (``continue_roots``): the counted search's (1 / GRID_PER_RAD_S).
+EDGE_CELL = 1.0 / GRID_PER_RAD_S
 
 
 @dataclass
@@ -616,6 +617,7 @@ def continue_roots(
     # nearest to it and the next, clear of both roots) and sampled in the same call as
     # the secant's two starting points
     m = max(10.0, 0.2 * (top - lo)) if margin is None else margin
+    height = 0.5 * (top - lo) / (_grid(lo, top) - 1)  # the counted search's half height
     ends = []
     for a, b, inner in ((lo, min(top, lo + m), 1), (max(lo, top - m), top, 0)):
         if b <= a:
@@ -628,8 +630,12 @@ def continue_roots(
             nb = others[k + 1] if inner and k + 1 < others.size else (others[k - 1] if k else lo)
             edge = 0.5 * (near[0].real + nb)
             a, b = (a, max(edge, a + 0.5 * m)) if inner else (min(edge, b - 0.5 * m), b)
-        cells = max(8, int(math.ceil(EDGE_SCAN_PER_RAD_S * (b - a))))
-        delta = max(min(0.5 * (b - a) / cells, 2.0 * lo), min_delta)
+        # cells twice as wide as the contour is tall, at most the counted search's; half
+        # height at least that search's own (a root it counts is counted here too), and
+        # in a narrow band (whose search has small cells) the end's eight cells
+        cells = max(8, int(math.ceil(0.5 * (b - a))))
+        delta = max(min(0.5 * (b - a) / cells, 2.0 * lo), height, min_delta)
+        cells = max(2, int(math.ceil((b - a) / min(2.0 * delta, EDGE_CELL))))
         ends.append((a, b, cells + 1, delta))
     g1 = g * (1 + 1e-6) + 1e-6
     pts = [contour_points(*e, cluster=cluster) for e in ends]

@@ -156,18 +156,28 @@ def _vertical_pieces(delta, width):
     return max(1, int(math.ceil(delta / (0.5 * max(width, 1e-300)))))
 
 
-def _vertical_edges(fun, xv, delta, nv, fb, fm, ft):
+def _vertical_inner(xv, delta, nv):
+    """The samples of the vertical edges at ``xv`` (``nv`` pieces a half) other than their
+    ends and middles: (points (m, 2 nv - 2), their column indices)."""
+    ys = np.linspace(-delta, delta, 2 * nv + 1)
+    inner = [k for k in range(1, 2 * nv) if k != nv]
+    return np.asarray(xv)[:, None] + 1j * ys[None, inner], inner
+
+
+def _vertical_edges(fun, xv, delta, nv, fb, fm, ft, inner_values=None):
     """(za, zz, fa, fz, owner) of the vertical edges at ``xv`` from -i delta to +i delta,
-    each half cut into ``nv`` pieces (bottom, middle and top values given); ``owner``:
+    each half cut into ``nv`` pieces (bottom, middle and top values given; the others too
+    as ``inner_values`` at :func:`_vertical_inner`'s points, else evaluated); ``owner``:
     the index into ``xv`` of each piece."""
     m = xv.size
     ys = np.linspace(-delta, delta, 2 * nv + 1)
     Z = xv[:, None] + 1j * ys[None, :]
     V = np.empty(Z.shape, dtype=complex)
     V[:, 0], V[:, nv], V[:, -1] = fb, fm, ft
-    inner = [k for k in range(1, 2 * nv) if k != nv]
+    zi, inner = _vertical_inner(xv, delta, nv)
     if inner:
-        V[:, inner] = np.asarray(fun(Z[:, inner].ravel())).reshape(m, len(inner))
+        vals = fun(zi.ravel()) if inner_values is None else inner_values
+        V[:, inner] = np.asarray(vals).reshape(m, len(inner))
     owner = np.repeat(np.arange(m), 2 * nv)
     return Z[:, :-1].ravel(), Z[:, 1:].ravel(), V[:, :-1].ravel(), V[:, 1:].ravel(), owner
 
@@ -211,7 +221,10 @@ def contour_points(lo, hi, n_grid, delta, cluster=None):
     """The samples of :func:`count_roots`' contour (for evaluating them with other points
     in one call and passing the values back)."""
     x, xf, _ = _line_grid(lo, hi, max(int(n_grid), 2), delta, cluster)
-    return np.concatenate([xf - 1j * delta, xf + 1j * delta, x[[0, -1]].astype(complex)])
+    zi, _ = _vertical_inner(x[[0, -1]], delta, _vertical_pieces(delta, x[1] - x[0]))
+    return np.concatenate(
+        [xf - 1j * delta, xf + 1j * delta, x[[0, -1]].astype(complex), zi.ravel()]
+    )
 
 
 def count_roots(fun, lo, hi, n_grid, delta, values=None, cluster=None):
@@ -223,14 +236,15 @@ def count_roots(fun, lo, hi, n_grid, delta, values=None, cluster=None):
     n = xf.size
     zb, zt = xf - 1j * delta, xf + 1j * delta
     if values is None:
-        F = fun(np.concatenate([zb, zt, x[[0, -1]].astype(complex)]))
+        F = fun(contour_points(lo, hi, n_grid, delta, cluster))
     else:
         F = np.asarray(values, dtype=complex)
-    fb, ft, fm = F[:n], F[n: 2 * n], F[2 * n:]
+    fb, ft, fm = F[:n], F[n: 2 * n], F[2 * n: 2 * n + 2]
     # the outer contour only: bottom and top lines, the two vertical ends
     nv = _vertical_pieces(delta, x[1] - x[0])
     va, vz, vfa, vfz, owner = _vertical_edges(
-        fun, x[[0, -1]], delta, nv, fb[[0, -1]], fm, ft[[0, -1]]
+        fun, x[[0, -1]], delta, nv, fb[[0, -1]], fm, ft[[0, -1]],
+        inner_values=F[2 * n + 2:],
     )
     za = np.concatenate([zb[:-1], zt[:-1], va])
     zz = np.concatenate([zb[1:], zt[1:], vz])
