@@ -37,6 +37,28 @@ def test_interpolant_of_entire_functions_is_at_round_off():
     assert np.max(np.abs(got - ref) / scale) < 1e-12
 
 
+def test_a_trimmed_interpolant_drops_only_round_off_terms():
+    """A cubic and exp(x/4) on [0, 8] in one piece of 14 points (27 terms after the
+    refit): with ``trim`` the cubic's entry needs its four terms and exp's 13 or 14 (on
+    the piece exp(1 + t), whose terms are 2 e I_j(1) / e^2 ~ 1 / (2^j j!): 2e-14 at j =
+    13), so the piece keeps about 14 of the 27; the values stay within the trim (1e-13,
+    relative to each entry's magnitude) of the closed forms at 200 points, plus the
+    1e-15 round-off of the sums."""
+
+    def f(x):
+        return np.stack([1.0 + 2.0 * x - 0.5 * x**3, np.exp(0.25 * x)], axis=1)
+
+    full = PiecewiseChebyshev.build(f, 0.0, 8.0, (2,), degree=14, octaves=0, max_depth=0)
+    cut = PiecewiseChebyshev.build(f, 0.0, 8.0, (2,), degree=14, octaves=0, max_depth=0,
+                                   trim=1e-13)
+    kept = cut.pieces[0].coeffs.shape[0]
+    assert full.pieces[0].coeffs.shape[0] == 27 and 12 <= kept <= 16
+    x = np.random.default_rng(1).uniform(0.0, 8.0, 200)
+    ref = f(x)
+    scale = np.abs(ref).max(axis=0)
+    assert np.max(np.abs(cut(x) - ref) / scale) < 1e-13 + 1e-14
+
+
 def test_interpolant_leaves_a_kink_to_the_function():
     """|x - 1| is not analytic: the pieces next to the kink cannot meet the tolerance
     and are left to the function, which ``__call__`` then evaluates (exactly)."""

@@ -64,7 +64,8 @@ class PiecewiseChebyshev:
         return cls(lo, hi, tuple(shape), [Piece(lo, hi, coeffs, error)])
 
     @classmethod
-    def build(cls, f, lo, hi, shape, degree=16, tol=1e-12, octaves=12, max_depth=6, rows=None):
+    def build(cls, f, lo, hi, shape, degree=16, tol=1e-12, octaves=12, max_depth=6, rows=None,
+              trim=None):
         """Sample ``f`` and build the pieces.
 
         Args:
@@ -76,6 +77,10 @@ class PiecewiseChebyshev:
             octaves: geometric cuts hi/2, hi/4, ... down to hi/2**octaves (above lo).
             max_depth: halvings of a failing piece before it is left to ``f`` itself.
             rows: axis-0 size of one value used for the row-scaled floor (default shape[0]).
+            trim: drop each piece's trailing coefficients whose absolute values sum to at
+                most this relative to the entries' magnitudes (the measure of ``tol``):
+                on the real interval |T_j| <= 1, so the values move by no more (an
+                interpolant evaluated off the real axis must not be trimmed so).
         """
         self = cls(float(lo), float(hi), tuple(shape), tol=tol)
         cuts = [hi]
@@ -103,7 +108,10 @@ class PiecewiseChebyshev:
                 pm = _chebval(mids, c)
                 err = _relative_error(pm, vm, v, shape, rows)
                 if err <= tol:
-                    self.pieces.append(Piece(a, b, refit @ v, err))
+                    c = refit @ v
+                    if trim is not None:
+                        c = _trimmed(c, _scale(v, shape, rows), trim)
+                    self.pieces.append(Piece(a, b, c, err))
                 elif depth < max_depth:
                     m = 0.5 * (a + b)
                     nxt += [(a, m, depth + 1), (m, b, depth + 1)]
@@ -218,12 +226,24 @@ def _chebval(t, c):
     return B @ c
 
 
-def _relative_error(p, v, allv, shape, rows):
-    """max over entries of |p - v| / scale; scale = the entry's max over the piece,
-    floored at 1e-3 of the largest entry of its row on the piece."""
+def _scale(allv, shape, rows):
+    """Each entry's magnitude on a piece (its max over the samples ``allv``), floored at
+    1e-3 of the largest entry of its row there; 1 where all are zero."""
     mag = np.abs(allv).max(axis=0)  # (E,)
     r = shape[0] if rows is None else rows
     rowmax = mag.reshape(r, -1).max(axis=1, keepdims=True)
     scale = np.maximum(mag.reshape(r, -1), 1e-3 * rowmax).ravel()
-    scale = np.where(scale > 0.0, scale, 1.0)
-    return float((np.abs(p - v) / scale).max())
+    return np.where(scale > 0.0, scale, 1.0)
+
+
+def _relative_error(p, v, allv, shape, rows):
+    """max over entries of |p - v| / scale (:func:`_scale`)."""
+    return float((np.abs(p - v) / _scale(allv, shape, rows)).max())
+
+
+def _trimmed(c, scale, trim):
+    """``c`` (m, E) without its trailing rows whose absolute values sum, entry by entry, to
+    at most ``trim`` times ``scale`` (at least one row kept)."""
+    tail = np.cumsum((np.abs(c) / scale).max(axis=1)[::-1])[::-1]  # bound from row j on
+    keep = int(np.argmax(np.append(tail, 0.0) <= trim))
+    return np.ascontiguousarray(c[: max(keep, 1)])
