@@ -33,12 +33,13 @@ SPEED_DEGREE = 10
 #: acceptance of the Omega^2 interpolant, relative per entry (as the omega^2 one)
 SPEED_TOL = 1e-12
 #: the Omega^2 series' trailing terms dropped while they sum to at most this (relative, as
-#: SPEED_TOL): on the paper blade's rungs 8 of the 19 terms remain, the rest round-off
-#: (1e-15 each), so a model at a new speed reads less than half the coefficients
+#: SPEED_TOL): on the paper blade's rungs 7 of the 19 terms remain, the rest round-off
+#: (1e-15 each), so a model at a new speed reads about a third of the coefficients
 SPEED_TRIM = 1e-13
-#: largest family [bytes] (its samples while built, its coefficients after: each
-#: (2 SPEED_DEGREE - 1) x (2 PROPAGATOR_DEGREE - 1) x segments x 100 doubles, 9 MB on the
-#: paper blade's 31 segments); a model with more segments does without (``usable`` False)
+#: largest family [bytes] (its samples while built: (2 SPEED_DEGREE - 1) x
+#: (2 PROPAGATOR_DEGREE - 1) x segments x 100 doubles, 9 MB on the paper blade's 31
+#: segments; its coefficients after, trimmed: 3.3 MB there); a model with more segments
+#: does without (``usable`` False)
 FAMILY_BYTES = 128 * 1024 * 1024
 
 
