@@ -149,6 +149,63 @@ def background_pool(warm: Callable[[], object] | None = None) -> cf.ProcessPoolE
     return pool
 
 
+def run_forked(calls: Sequence[tuple], workers: int) -> None:
+    """
+    Make ``calls`` [(fn, args), ...], ``workers`` at a time, their results discarded.
+
+    The first here, the others split between ``workers - 1`` children forked from this
+    process, which have what it imported and warmed (the figures' process: matplotlib and
+    its fonts), so that a background pool's one process draws on two cores at the end.
+    A child dies with this process (Linux) and ignores the signals it ignores; one that
+    fails (its traceback on stderr) makes a RuntimeError here once all have ended.  All
+    here, in order, with one worker or where there is no fork.
+    """
+    n = max(1, min(int(workers), len(calls)))
+    if n == 1 or not hasattr(os, "fork"):
+        for fn, args in calls:
+            fn(*args)
+        return
+    parent = os.getpid()
+    children = []
+    try:
+        for i in range(n - 1):
+            share = calls[1 + i:: n - 1]
+            pid = os.fork()
+            if pid == 0:  # the child: its share, then out without the parent's clean-up
+                code = 1
+                try:
+                    _die_with(parent)
+                    for fn, args in share:
+                        fn(*args)
+                    code = 0
+                except BaseException:
+                    import traceback
+
+                    traceback.print_exc()
+                finally:
+                    os._exit(code)
+            children.append(pid)
+        fn, args = calls[0]
+        fn(*args)
+    finally:
+        failed = [pid for pid in children if os.waitstatus_to_exitcode(os.waitpid(pid, 0)[1])]
+    if failed:
+        raise RuntimeError(f"{len(failed)} of {len(calls) - 1} forked call(s) failed")
+
+
+def _die_with(parent: int) -> None:
+    """This forked child gets SIGKILL when its parent ends (Linux's PR_SET_PDEATHSIG);
+    out now if it already has."""
+    try:
+        import ctypes
+
+        ctypes.CDLL(None, use_errno=True).prctl(1, signal.SIGKILL)
+    except (OSError, AttributeError):
+        pass
+    if os.getppid() != parent:
+        os._exit(1)
+
+
 def _estimator(token, config, settings):
     """The worker's estimator of (config, settings), made anew when ``token`` changes."""
     from .core.estimator import Estimator

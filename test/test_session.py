@@ -2,6 +2,7 @@
 the status records the node and replay both publish."""
 
 import collections
+import os
 import time
 
 import numpy as np
@@ -328,3 +329,34 @@ def test_a_daemonic_process_draws_its_figures_itself(monkeypatch):
     monkeypatch.setattr(worker, "_pool", lambda *a, **k: started.append(a))
     monkeypatch.setattr(multiprocessing.current_process(), "daemon", True)
     assert worker.background_pool() is None and started == []
+
+
+def _touch(path, fail=False):
+    """A file at ``path`` holding this process's id (``run_forked``'s calls)."""
+    if fail:
+        raise ValueError("refused")
+    with open(path, "w") as fh:
+        fh.write(str(os.getpid()))
+
+
+def test_forked_calls_run_beside_this_process_and_report_a_failure(tmp_path):
+    """``worker.run_forked`` (the figures' process draws on two cores): the first call here,
+    the others in one child forked from this process, every call made once; a call that
+    fails in the child is a RuntimeError here once all have ended (the others done, no
+    child left to wait for); with one worker all are made here, in order."""
+    from rotor_pendulum_ros.worker import run_forked
+
+    paths = [tmp_path / f"{i}.txt" for i in range(3)]
+    run_forked([(_touch, (p,)) for p in paths], 2)
+    pids = [int(p.read_text()) for p in paths]
+    assert pids[0] == os.getpid() and pids[1] == pids[2] != os.getpid()
+    with pytest.raises(ChildProcessError):
+        os.waitpid(pids[1], os.WNOHANG)  # the child was waited for: not left a zombie
+    bad = [(_touch, (tmp_path / "a.txt",)), (_touch, (tmp_path / "b.txt", True)),
+           (_touch, (tmp_path / "c.txt",))]
+    with pytest.raises(RuntimeError, match="1 of 2 forked call"):
+        run_forked(bad, 3)
+    assert (tmp_path / "a.txt").exists() and (tmp_path / "c.txt").exists()
+    assert not (tmp_path / "b.txt").exists()
+    run_forked([(_touch, (tmp_path / "d.txt",)), (_touch, (tmp_path / "e.txt",))], 1)
+    assert {int((tmp_path / f).read_text()) for f in ("d.txt", "e.txt")} == {os.getpid()}

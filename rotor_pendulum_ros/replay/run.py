@@ -39,7 +39,7 @@ from ..io.bag import BagError, BagReader
 from ..io.msgdefs import CLOCK
 from ..io.safe import MANIFEST, create, make_folder
 from ..session.session import Session, Status
-from ..worker import ModalChain, background_pool
+from ..worker import ModalChain, background_pool, run_forked
 from .errors import ReplayError
 from .folder import prepare_output, refuse_input_inside, written_files
 from .summary import ReplaySummary
@@ -558,8 +558,14 @@ def _plots(estimator, out, out_dir, fan=None, pool=None):
     jobs = {key: (os.path.join(out_dir, name), *rest) for key, (name, *rest) in jobs.items()}
     if pool is None:
         return {key: _figure(*job) for key, job in jobs.items()}
-    futures = {key: pool.submit(_figure, *job) for key, job in jobs.items()}
-    return {key: f.result() for key, f in futures.items()}
+    pool.submit(_figures, list(jobs.values()), os.cpu_count() or 1).result()
+    return {key: job[0] for key, job in jobs.items()}
+
+
+def _figures(jobs, cores):
+    """In the figures' process: the jobs of :func:`_plots`, ``cores`` at a time
+    (``worker.run_forked``: the others in children forked from it, as warm as it is)."""
+    run_forked([(_figure, job) for job in jobs], cores)
 
 
 def _figure(path, draw, args, kwargs):
