@@ -22,7 +22,9 @@ a running one, and each has a time limit (``modal_timeout``); both go through a 
 event that the analysis checks at every march (``BladeSystem.cancel``), and a job that
 does not stop within a grace period has its process killed and the pool made anew.
 Results are those of the same code in-process; mode shapes are dropped (the users need
-frequencies, labels and the pendulum flags only).
+frequencies, labels and the pendulum flags only).  :func:`background_pool` is a process set
+up the same way for replay's figures, which draws them on every core at the end by
+forking itself (:func:`run_forked`: the children have its imports warm).
 """
 
 from __future__ import annotations
