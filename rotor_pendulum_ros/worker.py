@@ -160,7 +160,8 @@ def run_forked(calls: Sequence[tuple], workers: int) -> None:
     its fonts), so that a background pool's one process draws on two cores at the end.
     A child dies with this process (Linux) and ignores the signals it ignores; one that
     fails (its traceback on stderr) makes a RuntimeError here once all have ended.  All
-    here, in order, with one worker or where there is no fork.
+    here, in order, with one worker or where there is no fork (a share whose fork is
+    refused, too).
     """
     n = max(1, min(int(workers), len(calls)))
     if n == 1 or not hasattr(os, "fork"):
@@ -168,11 +169,15 @@ def run_forked(calls: Sequence[tuple], workers: int) -> None:
             fn(*args)
         return
     parent = os.getpid()
-    children = []
+    children, here = [], [calls[0]]
     try:
         for i in range(n - 1):
             share = calls[1 + i:: n - 1]
-            pid = os.fork()
+            try:
+                pid = os.fork()
+            except OSError:  # no more processes: this one makes them
+                here += share
+                continue
             if pid == 0:  # the child: its share, then out without the parent's clean-up
                 code = 1
                 try:
@@ -187,12 +192,14 @@ def run_forked(calls: Sequence[tuple], workers: int) -> None:
                 finally:
                     os._exit(code)
             children.append(pid)
-        fn, args = calls[0]
-        fn(*args)
+        for fn, args in here:
+            fn(*args)
     finally:
         failed = [pid for pid in children if os.waitstatus_to_exitcode(os.waitpid(pid, 0)[1])]
     if failed:
-        raise RuntimeError(f"{len(failed)} of {len(calls) - 1} forked call(s) failed")
+        raise RuntimeError(
+            f"{len(failed)} of {len(children)} forked children failed (tracebacks on stderr)"
+        )
 
 
 def _die_with(parent: int) -> None:

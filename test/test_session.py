@@ -354,7 +354,7 @@ def test_forked_calls_run_beside_this_process_and_report_a_failure(tmp_path):
         os.waitpid(pids[1], os.WNOHANG)  # the child was waited for: not left a zombie
     bad = [(_touch, (tmp_path / "a.txt",)), (_touch, (tmp_path / "b.txt", True)),
            (_touch, (tmp_path / "c.txt",))]
-    with pytest.raises(RuntimeError, match="1 of 2 forked call"):
+    with pytest.raises(RuntimeError, match="1 of 2 forked children failed"):
         run_forked(bad, 3)
     assert (tmp_path / "a.txt").exists() and (tmp_path / "c.txt").exists()
     assert not (tmp_path / "b.txt").exists()

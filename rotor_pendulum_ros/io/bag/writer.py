@@ -275,8 +275,8 @@ _MESSAGE_INDEX_OPCODE = 0x07
 
 
 def _chunk_builder(writer):
-    """The writer's chunk builder and statistics if it has the layout of ``mcap`` 1.x
-    (``Writer`` chunking into a ``ChunkBuilder`` over a BytesIO), else None."""
+    """(chunk builder, statistics, chunk size, the chunk's finish) of ``writer`` if it has
+    the layout of ``mcap`` 1.x (a ``Writer`` chunking into a ``ChunkBuilder``), else None."""
     from mcap._chunk_builder import ChunkBuilder
     from mcap.data_stream import RecordBuilder
     from mcap.writer import Writer
