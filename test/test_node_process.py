@@ -89,11 +89,14 @@ def test_ros2run_resolved_node_in_its_own_process(install, tmp_path, sig):
         assert [got[k].real for k in NAMES] == pytest.approx(
             paper.TABLE2["paper_table2_blade"], rel=1e-2
         )
-        peer.spin_until(
+        # the test's recorder writes in its own thread: wait for it to have every received
+        # output (at once, unless a loaded machine holds that thread back: it once lagged
+        # by one message past a 2 s wait)
+        assert peer.spin_until(
             lambda: peer.recorder.counts["/root_loads/real"]
             >= len(peer.received["root_loads/real"]),
-            timeout=2.0,
-        )
+            timeout=60.0,
+        ), "the test's own recorder did not catch up with what it received"
     finally:
         os.killpg(proc.pid, sig)
         try:
