@@ -821,28 +821,30 @@ def _blade_energies(system, x, states):
 
 
 def _absorber_energy(system, states, u, edges=None):
-    """The absorbers' kinetic-energy measure of one mode and each free angle's |l theta|^2
-    (``edges``: each absorber's edge index, if the caller has them)."""
-    absorber = 0.0
+    """The absorbers' kinetic-energy measure of modes ``states`` (n, edges, 10) with
+    unknowns ``u`` (n, k), and each free angle's |l theta|^2: ((n,), {(absorber, angle):
+    (n,)}) (``edges``: each absorber's edge index, if the caller has them)."""
+    absorber = np.zeros(states.shape[0])
     angle_energy = {}
     for j, a in enumerate(system.absorbers):
         e = system.edge_of(a.station) if edges is None else edges[j]
-        zd = states[e, :5]
-        th = u[system.angle_columns[j]]
+        zd = states[:, e, :5]
+        th = u[:, system.angle_columns[j]]
         # displacement of the mass: hinge motion plus rod swing (absorbers.blocks)
-        dx = -a.y * zd[3] - a.z * zd[2]
-        dy = zd[1] - a.z * zd[4] + a.axial * zd[3]
-        dz = zd[0] + a.y * zd[4] + a.axial * zd[2]
+        dx = -a.y * zd[:, 3] - a.z * zd[:, 2]
+        dy = zd[:, 1] - a.z * zd[:, 4] + a.axial * zd[:, 3]
+        dz = zd[:, 0] + a.y * zd[:, 4] + a.axial * zd[:, 2]
         if a.kind == "mass" and np.any(a.inertia):  # its rotary inertia: r^H J r
-            r = np.array([zd[4], -zd[2], zd[3]])
-            absorber += float(np.real(np.conj(r) @ a.inertia @ r))
-        for name, t in zip(a.absorber.angles, th):
+            r = np.stack([zd[:, 4], -zd[:, 2], zd[:, 3]], axis=1)
+            absorber += np.real(np.einsum("ni,ij,nj->n", np.conj(r), a.inertia, r))
+        for c, name in enumerate(a.absorber.angles):
+            t = th[:, c]
             if name == "theta1":
                 dx, dy = dx - a.length * a.s1 * t, dy - a.length * a.c1 * t
             else:
                 dz = dz + a.length * t
-            angle_energy[(a.name, name)] = abs(a.length * t) ** 2
-        absorber += a.mass * (abs(dx) ** 2 + abs(dy) ** 2 + abs(dz) ** 2)
+            angle_energy[(a.name, name)] = np.abs(a.length * t) ** 2
+        absorber += a.mass * (np.abs(dx) ** 2 + np.abs(dy) ** 2 + np.abs(dz) ** 2)
     return absorber, angle_energy
 
 
@@ -917,23 +919,35 @@ def modal_analysis(
     energies = _blade_energies(system, x, all_states) if len(roots) else None
     absorber_edges = [system.edge_of(a.station) for a in system.absorbers]
     blade_mass = system.blade.total_mass
-    for i, r in enumerate(roots):
-        states, u, s = all_states[i], all_u[i], all_s[i]
-        if s[-1] > 1e-6 * s[0] and s[-1] > 0:
-            # not a clean root: the determinant vanished without a null vector
+    if len(roots):
+        bad = np.flatnonzero((all_s[:, -1] > 1e-6 * all_s[:, 0]) & (all_s[:, -1] > 0))
+        if bad.size:  # not a clean root: the determinant vanished without a null vector
+            r, sv = roots[bad[0]], all_s[bad[0]]
             raise SolverError(
-                f"root {r:.6g} rad/s has no null vector (s_min/s_max={s[-1]/s[0]:.2e})"
+                f"root {r:.6g} rad/s has no null vector (s_min/s_max={sv[-1]/sv[0]:.2e})"
             )
-        flap, chord, tors = (float(e[i]) for e in energies)
-        absorber, angle_energy = _absorber_energy(system, states, u, absorber_edges)
-        gm = flap + chord + tors + absorber
-        tiny = 1e-24 * blade_mass * float(np.sum(np.abs(u) ** 2))
-        scale = 1.0 / math.sqrt(gm) if gm > tiny else 1.0 / max(np.max(np.abs(u[5:])), 1e-300)
-        disp = np.concatenate([states[:, 0], states[:, 1]])
-        big = disp[np.argmax(np.abs(disp))] if disp.size else 1.0
-        phase = np.conj(big) / abs(big) if abs(big) > 0 else 1.0
-        states = states * scale * phase
-        u = u * scale * phase
+        # every mode at once: its generalised mass, scaled to one, the largest
+        # displacement turned real and positive
+        flaps, chords, torss = energies
+        absorbers, angle_energies = _absorber_energy(system, all_states, all_u, absorber_edges)
+        gms = flaps + chords + torss + absorbers
+        tiny = 1e-24 * blade_mass * np.sum(np.abs(all_u) ** 2, axis=1)
+        scales = np.empty(len(roots))
+        massive = gms > tiny
+        scales[massive] = 1.0 / np.sqrt(gms[massive])
+        for i in np.flatnonzero(~massive):
+            scales[i] = 1.0 / max(np.max(np.abs(all_u[i, 5:])), 1e-300)
+        disp = np.concatenate([all_states[:, :, 0], all_states[:, :, 1]], axis=1)
+        big = disp[np.arange(len(roots)), np.argmax(np.abs(disp), axis=1)]
+        mag = np.abs(big)
+        phases = np.where(mag > 0, np.conj(big) / np.where(mag > 0, mag, 1.0), 1.0)
+        all_states = all_states * scales[:, None, None] * phases[:, None, None]
+        all_u = all_u * scales[:, None] * phases[:, None]
+    for i, r in enumerate(roots):
+        states, u = all_states[i], all_u[i]
+        flap, chord, tors = float(flaps[i]), float(chords[i]), float(torss[i])
+        absorber, gm = float(absorbers[i]), float(gms[i])
+        angle_energy = {key: float(e[i]) for key, e in angle_energies.items()}
         g = gm if gm > 0 else 1.0  # a massless absorber's own mode carries no energy
         shares = {
             "flap": flap / g,
