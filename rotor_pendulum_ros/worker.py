@@ -158,13 +158,12 @@ def run_forked(calls: Sequence[tuple], workers: int) -> None:
     The first here, the others split between ``workers - 1`` children forked from this
     process, which have what it imported and warmed (the figures' process: matplotlib and
     its fonts), so that a background pool's one process draws on two cores at the end.
-    A child dies with this process (Linux) and ignores the signals it ignores; one that
-    fails (its traceback on stderr) makes a RuntimeError here once all have ended.  All
-    here, in order, with one worker or where there is no fork (a share whose fork is
-    refused, too).
+    A child dies with this process and ignores the signals it ignores; one that fails (its
+    traceback on stderr) makes a RuntimeError here once all have ended.  All here, in
+    order, with one worker or off Linux (a share whose fork is refused, too).
     """
     n = max(1, min(int(workers), len(calls)))
-    if n == 1 or not hasattr(os, "fork"):
+    if n == 1 or not sys.platform.startswith("linux"):  # fork elsewhere: not with macOS's BLAS
         for fn, args in calls:
             fn(*args)
         return
