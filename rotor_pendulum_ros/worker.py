@@ -29,6 +29,7 @@ forking itself (:func:`run_forked`: the children have its imports warm).
 
 from __future__ import annotations
 
+import atexit
 import concurrent.futures as cf
 import contextlib
 import multiprocessing
@@ -96,9 +97,13 @@ def _spawning() -> Iterator[None]:
                 os.environ[v] = value
 
 
-def _init(cancel_event, pid_value, config=None, settings=None) -> None:
-    """The worker's initializer: its own session, signals ignored, an orphan watch."""
+def _init(cancel_event, pid_value, config=None, settings=None, quick_exit=False) -> None:
+    """The worker's initializer: its own session, signals ignored, an orphan watch; with
+    ``quick_exit`` the interpreter's teardown skipped when the pool ends it
+    (:func:`_exit_now`)."""
     parent = os.getppid()
+    if quick_exit:
+        atexit.register(_exit_now)
     os.setsid()
     for s in _SIGNALS:
         signal.signal(s, signal.SIG_IGN)
@@ -111,6 +116,18 @@ def _init(cancel_event, pid_value, config=None, settings=None) -> None:
         _estimator(None, config, settings)
 
 
+def _exit_now() -> None:
+    """The end of a worker that holds nothing to write: its output flushed, then out
+    without tearing the interpreter down (0.15 s for one that imported matplotlib, which
+    the pool's shutdown waited for); what multiprocessing finalises has run before."""
+    for stream in (sys.stdout, sys.stderr):
+        try:
+            stream.flush()
+        except (OSError, ValueError, AttributeError):
+            pass
+    os._exit(0)
+
+
 def _exit_with(parent: int, period: float = 0.5) -> None:
     """End the worker when its parent is gone (it ignores signals; nothing else would)."""
     while os.getppid() == parent:
@@ -118,13 +135,13 @@ def _exit_with(parent: int, period: float = 0.5) -> None:
     os._exit(0)
 
 
-def _pool(ctx, cancel_event, pid_value, config=None, settings=None):
+def _pool(ctx, cancel_event, pid_value, config=None, settings=None, quick_exit=False):
     """A started one-process pool (a spawned interpreter takes a few hundred ms)."""
     pool = cf.ProcessPoolExecutor(
         max_workers=1,
         mp_context=ctx,
         initializer=_init,
-        initargs=(cancel_event, pid_value, config, settings),
+        initargs=(cancel_event, pid_value, config, settings, quick_exit),
     )
     with _spawning():
         pool.submit(os.getpid)
@@ -142,7 +159,7 @@ def background_pool(warm: Callable[[], object] | None = None) -> cf.ProcessPoolE
     if multiprocessing.current_process().daemon:
         return None
     try:
-        pool = _pool(multiprocessing.get_context("spawn"), None, None)
+        pool = _pool(multiprocessing.get_context("spawn"), None, None, quick_exit=True)
         if warm is not None:
             with _spawning():
                 pool.submit(warm)

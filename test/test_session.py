@@ -360,3 +360,22 @@ def test_forked_calls_run_beside_this_process_and_report_a_failure(tmp_path):
     assert not (tmp_path / "b.txt").exists()
     run_forked([(_touch, (tmp_path / "d.txt",)), (_touch, (tmp_path / "e.txt",))], 1)
     assert {int((tmp_path / f).read_text()) for f in ("d.txt", "e.txt")} == {os.getpid()}
+
+
+def _say(text):
+    """Print ``text`` to the process's stdout, buffered (a pipe or file: not flushed)."""
+    print(text)
+
+
+@pytest.mark.process
+def test_the_figures_process_ends_without_losing_its_output(capfd):
+    """The figures' pool skips its interpreter's teardown when it is shut down
+    (``worker._exit_now``: matplotlib's objects made it 0.15 s): what a job printed, left in
+    the buffer of a stdout that is not a terminal, still comes out, and the pool ends."""
+    from rotor_pendulum_ros.worker import background_pool
+
+    pool = background_pool()
+    assert pool is not None
+    pool.submit(_say, "drawn in the figures' process").result()
+    pool.shutdown(wait=True)
+    assert "drawn in the figures' process" in capfd.readouterr().out
