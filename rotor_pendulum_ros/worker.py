@@ -116,15 +116,20 @@ def _init(cancel_event, pid_value, config=None, settings=None, quick_exit=False)
         _estimator(None, config, settings)
 
 
-def _exit_now() -> None:
-    """The end of a worker that holds nothing to write: its output flushed, then out
-    without tearing the interpreter down (0.15 s for one that imported matplotlib, which
-    the pool's shutdown waited for); what multiprocessing finalises has run before."""
+def _flush_std() -> None:
+    """Flush this process's stdout and stderr (before an ``os._exit``, which does not)."""
     for stream in (sys.stdout, sys.stderr):
         try:
             stream.flush()
         except (OSError, ValueError, AttributeError):
             pass
+
+
+def _exit_now() -> None:
+    """The end of a worker that holds nothing to write: out without tearing the
+    interpreter down (0.15 s for one that imported matplotlib, which a shutdown would wait
+    for); multiprocessing has finalised and flushed before the atexit handlers run."""
+    _flush_std()
     os._exit(0)
 
 
@@ -186,6 +191,7 @@ def run_forked(calls: Sequence[tuple], workers: int) -> None:
         return
     parent = os.getpid()
     children, here = [], [calls[0]]
+    _flush_std()  # what is buffered now is written once, not once more by each child
     try:
         for i in range(n - 1):
             share = calls[1 + i:: n - 1]
@@ -206,6 +212,7 @@ def run_forked(calls: Sequence[tuple], workers: int) -> None:
 
                     traceback.print_exc()
                 finally:
+                    _flush_std()
                     os._exit(code)
             children.append(pid)
         for fn, args in here:

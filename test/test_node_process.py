@@ -90,8 +90,7 @@ def test_ros2run_resolved_node_in_its_own_process(install, tmp_path, sig):
             paper.TABLE2["paper_table2_blade"], rel=1e-2
         )
         # the test's recorder writes in its own thread: wait for it to have every received
-        # output (at once, unless a loaded machine holds that thread back: it once lagged
-        # by one message past a 2 s wait)
+        # output (at once, unless a loaded machine holds that thread back for seconds)
         assert peer.spin_until(
             lambda: peer.recorder.counts["/root_loads/real"]
             >= len(peer.received["root_loads/real"]),

@@ -3,6 +3,7 @@ the status records the node and replay both publish."""
 
 import collections
 import os
+import sys
 import time
 
 import numpy as np
@@ -339,15 +340,24 @@ def _touch(path, fail=False):
         fh.write(str(os.getpid()))
 
 
-def test_forked_calls_run_beside_this_process_and_report_a_failure(tmp_path):
+def test_forked_calls_run_beside_this_process_and_report_a_failure(tmp_path, monkeypatch):
     """``worker.run_forked`` (the figures' process draws on two cores): the first call here,
     the others in one child forked from this process, every call made once; a call that
     fails in the child is a RuntimeError here once all have ended (the others done, no
-    child left to wait for); with one worker all are made here, in order."""
+    child left to wait for); a child's buffered output comes out once (it flushes before
+    its ``os._exit``), and so does this process's from before the fork; with one worker
+    all are made here, in order."""
     from rotor_pendulum_ros.worker import run_forked
 
     paths = [tmp_path / f"{i}.txt" for i in range(3)]
-    run_forked([(_touch, (p,)) for p in paths], 2)
+    with open(tmp_path / "stdout.txt", "w") as fh:  # a buffered stdout, as a pipe's
+        monkeypatch.setattr(sys, "stdout", fh)
+        print("before the fork", end="")  # left in this process's buffer
+        run_forked([(_touch, (paths[0],)), (_touch, (paths[1],)), (_touch, (paths[2],)),
+                    (_say, ("said in the child",))], 2)
+        monkeypatch.undo()
+    out = (tmp_path / "stdout.txt").read_text()
+    assert out.count("before the fork") == 1 and out.count("said in the child") == 1
     pids = [int(p.read_text()) for p in paths]
     assert pids[0] == os.getpid() and pids[1] == pids[2] != os.getpid()
     with pytest.raises(ChildProcessError):
@@ -370,8 +380,10 @@ def _say(text):
 @pytest.mark.process
 def test_the_figures_process_ends_without_losing_its_output(capfd):
     """The figures' pool skips its interpreter's teardown when it is shut down
-    (``worker._exit_now``: matplotlib's objects made it 0.15 s): what a job printed, left in
-    the buffer of a stdout that is not a terminal, still comes out, and the pool ends."""
+    (``worker._exit_now``, an atexit ``os._exit``): what a job printed, left in the buffer
+    of a stdout that is not a terminal, must still come out -- the quick exit has to come
+    after multiprocessing's own flush of the streams (an ``os._exit`` any earlier, in the
+    worker's loop or its initializer, loses it) -- and the pool ends."""
     from rotor_pendulum_ros.worker import background_pool
 
     pool = background_pool()

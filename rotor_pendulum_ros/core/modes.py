@@ -630,11 +630,11 @@ def continue_roots(
             nb = others[k + 1] if inner and k + 1 < others.size else (others[k - 1] if k else lo)
             edge = 0.5 * (near[0].real + nb)
             a, b = (a, max(edge, a + 0.5 * m)) if inner else (min(edge, b - 0.5 * m), b)
-        # cells twice as wide as the contour is tall, at most the counted search's; half
-        # height at least that search's own (a root it counts is counted here too), and
-        # in a narrow band (whose search has small cells) the end's eight cells
-        cells = max(8, int(math.ceil(0.5 * (b - a))))
-        delta = max(min(0.5 * (b - a) / cells, 2.0 * lo), height, min_delta)
+        # half height at least the counted search's own (a root it counts is counted here
+        # too), in a narrow band (whose search has small cells) half of an eighth of the
+        # window; cells twice as wide as the contour is tall, at most the counted search's
+        narrow = min(0.5 * (b - a) / max(8, int(math.ceil(0.5 * (b - a)))), 2.0 * lo)
+        delta = max(narrow, height, min_delta)
         cells = max(2, int(math.ceil((b - a) / min(2.0 * delta, EDGE_CELL))))
         ends.append((a, b, cells + 1, delta))
     g1 = g * (1 + 1e-6) + 1e-6
